@@ -31,7 +31,7 @@ from .kinematics import LegGeometry, LegKinematics, PlatformMotion, leg_kinemati
 from .params import N_LEGS, PlatformParams
 
 
-class Variant(str, enum.Enum):
+class Variant(enum.StrEnum):
     """Model variants.  ``FULL`` is the paper's model; the others exist to quantify its claims."""
 
     FULL = "full"                 # every term, with the leg spin implied by the U joint
@@ -48,6 +48,9 @@ class Status(enum.IntFlag):
     ILL_CONDITIONED = 4    # the scaled Jacobian's 1-norm condition number exceeds JACOBIAN_MAX_COND
     INVALID_INPUT = 8      # NaN or infinite input (only reported by callers that do not raise)
 
+
+_STROKE_LIMIT, _NEAR_SINGULAR, _ILL_CONDITIONED = (int(Status.STROKE_LIMIT), int(Status.NEAR_SINGULAR),
+                                                   int(Status.ILL_CONDITIONED))
 
 #: |n_i x u_i| = sin(angle between the leg and its fixed U axis) below which a sample is flagged
 #: NEAR_SINGULAR (about 1.15 degrees).  The leg's spin rate grows like 1/sin of that angle.
@@ -153,35 +156,54 @@ class _LegTerms(NamedTuple):
 
 
 def _leg_terms(mot: PlatformMotion, geo: LegGeometry, ine: _LegInertia, md: _Model, sqrt) -> _LegTerms:
-    """Eqs (25)-(33) for one leg (floats) or all legs (arrays)."""
+    """Eqs (25)-(33) for one leg (floats) or all legs (arrays), written in components for speed."""
     k = leg_kinematics(mot, geo.b, geo.u, geo.p, md.spin, sqrt)
-    n, v, cp, w, a = k.n, k.v, k.cp, k.w_leg, k.a_leg
+    nx, ny, nz = k.n
+    vx, vy, vz = k.v
+    cpx, cpy, cpz = k.cp
+    wx, wy, wz = k.w_leg
+    ax, ay, az = k.a_leg
     # Euler's equation of both parts about their own centres of mass, evaluated in the leg frame
-    # T = [n v c'] where the inertias are constant: I alpha + omega x I omega.
-    w_loc = (v3.dot(w, n), v3.dot(w, v), v3.dot(w, cp))
-    a_loc = (v3.dot(a, n), v3.dot(a, v), v3.dot(a, cp))
-    h_loc = v3.add(v3.sym_mul(ine.inertia, a_loc), v3.cross(w_loc, v3.sym_mul(ine.inertia, w_loc)))
-    euler = v3.add(v3.add(v3.scale(h_loc[0], n), v3.scale(h_loc[1], v)), v3.scale(h_loc[2], cp))
+    # T = [n v c'] where the inertias are constant: h = I alpha + omega x I omega.
+    w0, w1, w2 = nx * wx + ny * wy + nz * wz, vx * wx + vy * wy + vz * wz, cpx * wx + cpy * wy + cpz * wz
+    a0, a1, a2 = nx * ax + ny * ay + nz * az, vx * ax + vy * ay + vz * az, cpx * ax + cpy * ay + cpz * az
+    ixx, iyy, izz, ixy, ixz, iyz = ine.inertia
+    iw0 = ixx * w0 + ixy * w1 + ixz * w2
+    iw1 = ixy * w0 + iyy * w1 + iyz * w2
+    iw2 = ixz * w0 + iyz * w1 + izz * w2
+    h0 = ixx * a0 + ixy * a1 + ixz * a2 + (w1 * iw2 - w2 * iw1)
+    h1 = ixy * a0 + iyy * a1 + iyz * a2 + (w2 * iw0 - w0 * iw2)
+    h2 = ixz * a0 + iyz * a1 + izz * a2 + (w0 * iw1 - w1 * iw0)
     # Centres of mass on the leg axis: L_d = e_d n, L_u = (l - e_u) n (eqs 25, 26), hence
     # L_d x L_d'' = e_d^2 n x n'' and L_u x L_u'' = (l - e_u) [(l - e_u) n x n'' + 2 l' n x n'].
     lu = k.l - ine.e_u
-    n_x_ndd = v3.cross(n, k.ndd)
-    n_x_nd = v3.cross(n, k.nd)
-    n_x_g = v3.cross(n, md.g)
     transport = ine.m_d * ine.e_d * ine.e_d + ine.m_u * lu * lu
+    coriolis = 2.0 * ine.m_u * lu * k.ld
     first_moment = ine.m_u * lu + ine.m_d * ine.e_d
+    ndx, ndy, ndz = k.nd
+    nddx, nddy, nddz = k.ndd
+    gx, gy, gz = md.g
+    # the moment terms that are all "n x something": transport, Coriolis and gravity
+    tx = transport * nddx + coriolis * ndx - first_moment * gx
+    ty = transport * nddy + coriolis * ndy - first_moment * gy
+    tz = transport * nddz + coriolis * ndz - first_moment * gz
+    fr = md.c_u + md.c_s
+    ox, oy, oz = mot.w
     # N_i of eq (30): everything in the leg's Euler equation about b_i except the joint reactions.
-    N = v3.add(euler, v3.scale(transport, n_x_ndd))
-    N = v3.add_scaled(N, 2.0 * ine.m_u * lu * k.ld, n_x_nd)
-    N = v3.add_scaled(N, -first_moment, n_x_g)
-    N = v3.add_scaled(N, md.c_u + md.c_s, w)
-    N = v3.add_scaled(N, -md.c_s, mot.w)
-    m_i = v3.dot(N, n) / k.s                                # eq (31), with c_i . n_i = s_i
+    Nx = h0 * nx + h1 * vx + h2 * cpx + (ny * tz - nz * ty) + fr * wx - md.c_s * ox
+    Ny = h0 * ny + h1 * vy + h2 * cpy + (nz * tx - nx * tz) + fr * wy - md.c_s * oy
+    Nz = h0 * nz + h1 * vz + h2 * cpz + (nx * ty - ny * tx) + fr * wz - md.c_s * oz
+    m_i = (Nx * nx + Ny * ny + Nz * nz) / k.s                # eq (31), with c_i . n_i = s_i
     # eq (32): F_perp = (N x n - m_i c x n) / l
-    f_perp = v3.scale(1.0 / k.l, v3.sub(v3.cross(N, n), v3.scale(m_i, v3.cross(k.c, n))))
+    cx, cy, cz = k.c
+    inv_l = 1.0 / k.l
+    Mx, My, Mz = Nx - m_i * cx, Ny - m_i * cy, Nz - m_i * cz
+    f_perp = ((My * nz - Mz * ny) * inv_l, (Mz * nx - Mx * nz) * inv_l, (Mx * ny - My * nx) * inv_l)
     # eq (33): F_act = -(n . F_i) + m_u n . (L_u'' - G) + C_p l', with n . L_u'' = l'' - (l - e_u)|n'|^2
-    h = ine.m_u * (k.ldd - lu * v3.dot(k.nd, k.nd) - v3.dot(n, md.g)) + md.c_p * k.ld
-    return _LegTerms(k, f_perp, m_i, h, n, v3.cross(k.q, n))
+    h = ine.m_u * (k.ldd - lu * (ndx * ndx + ndy * ndy + ndz * ndz) - (nx * gx + ny * gy + nz * gz)) \
+        + md.c_p * k.ld
+    qx, qy, qz = k.q
+    return _LegTerms(k, f_perp, m_i, h, k.n, (qy * nz - qz * ny, qz * nx - qx * nz, qx * ny - qy * nx))
 
 
 def _platform_rhs(mot: PlatformMotion, md: _Model, f_ext: v3.Vec, m_ext: v3.Vec):
@@ -236,10 +258,10 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
                                                               ("pose_ddot", pose_ddot)))
     f_ext, m_ext = _as6("f_ext", f_ext, 3), _as6("m_ext", m_ext, 3)
     _check_finite_single(pose, pose_dot, pose_ddot, f_ext, m_ext)
-    md = _model(params, Variant(variant))
+    md = _model(params, variant if isinstance(variant, Variant) else Variant(variant))
     mot = platform_motion(pose, pose_dot, pose_ddot)
     force, moment = _platform_rhs(mot, md, f_ext, m_ext)
-    status = Status.OK
+    status = 0  # plain int: IntFlag arithmetic costs microseconds on this path
     try:
         legs = [_leg_terms(mot, md.geom[i], md.inertia[i], md, math.sqrt) for i in range(N_LEGS)]
     except ZeroDivisionError:
@@ -249,31 +271,30 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
         force = v3.sub(force, t.f_perp)
         moment = v3.add_scaled(v3.sub(moment, v3.cross(t.k.q, t.f_perp)), md.c_s, v3.sub(t.k.w_leg, mot.w))
     inv_lc = 1.0 / md.l_c
-    A = np.array([[t.col_f[0] for t in legs], [t.col_f[1] for t in legs], [t.col_f[2] for t in legs],
-                  [t.col_m[0] * inv_lc for t in legs], [t.col_m[1] * inv_lc for t in legs],
-                  [t.col_m[2] * inv_lc for t in legs]])
-    wrench = np.array([force[0], force[1], force[2], moment[0] * inv_lc, moment[1] * inv_lc, moment[2] * inv_lc])
+    # one array of every per-leg scalar (a single numpy call is far cheaper than many)
+    table = np.array([(*t.col_f, t.col_m[0] * inv_lc, t.col_m[1] * inv_lc, t.col_m[2] * inv_lc, t.h,
+                       t.k.l, t.k.ld, t.k.ldd, t.k.s, *t.f_perp,
+                       t.m_u_joint * t.k.c[0], t.m_u_joint * t.k.c[1], t.m_u_joint * t.k.c[2],
+                       t.k.q[0] + pose[0], t.k.q[1] + pose[1], t.k.q[2] + pose[2]) for t in legs])
+    A = table[:, 0:6].T
+    wrench = np.array((force[0], force[1], force[2], moment[0] * inv_lc, moment[1] * inv_lc, moment[2] * inv_lc))
     try:
         A_inv = np.linalg.inv(A)
     except np.linalg.LinAlgError:
         A_inv = np.full((6, 6), np.inf)
     f_axial = A_inv @ wrench                                # eqs (37), (38): sum f_i [n_i; q_i x n_i] = wrench
-    cond = float(np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max())
-    h = np.array([t.h for t in legs])
-    f_act = h - f_axial                                      # eq (33)
-    lengths = np.array([t.k.l for t in legs])
-    if np.any(lengths < md.l_min) or np.any(lengths > md.l_max):
-        status |= Status.STROKE_LIMIT
+    cond = float(np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max())  # ||A||_1 ||A^-1||_1
+    f_act = table[:, 6] - f_axial                            # eq (33)
+    lengths = table[:, 7]
+    if min(t.k.l for t in legs) < md.l_min or max(t.k.l for t in legs) > md.l_max:
+        status |= _STROKE_LIMIT
     if min(t.k.s for t in legs) < UJOINT_MIN_SIN:
-        status |= Status.NEAR_SINGULAR
+        status |= _NEAR_SINGULAR
     if not cond <= JACOBIAN_MAX_COND:
-        status |= Status.ILL_CONDITIONED
-    n = np.array([t.k.n for t in legs])
-    joint_force = f_axial[:, None] * n + np.array([t.f_perp for t in legs])     # eq (32)
-    ujoint = np.array([t.m_u_joint for t in legs])[:, None] * np.array([t.k.c for t in legs])  # eq (28)
-    a = np.array([t.k.q for t in legs]) + np.array(pose[:3])
-    return InverseDynamicsResult(f_act, lengths, np.array([t.k.ld for t in legs]),
-                                 np.array([t.k.ldd for t in legs]), joint_force, ujoint, a, cond, int(status))
+        status |= _ILL_CONDITIONED
+    joint_force = f_axial[:, None] * table[:, 0:3] + table[:, 11:14]       # eq (32)
+    return InverseDynamicsResult(f_act, lengths, table[:, 8], table[:, 9], joint_force, table[:, 14:17],
+                                 table[:, 17:20], cond, status)
 
 
 def _degenerate_single(params: PlatformParams, pose, md: _Model) -> InverseDynamicsResult:

@@ -112,44 +112,78 @@ def leg_kinematics(m: PlatformMotion, b: v3.Vec, u: v3.Vec, p: v3.Vec, spin: boo
     """Kinematics of a leg with U joint at ``b`` (axis ``u``) and S joint at ``p`` (platform frame).
 
     ``spin=False`` is the earlier literature's assumption omega_i . n_i = alpha_i . n_i = 0.
+
+    Written out in components (not with :mod:`.vec3` calls) because this is the innermost loop of
+    the single-pose path, where Python call overhead would dominate; each block names its equation.
     """
-    q = v3.rotate(m.R, p)                                   # appendix: q_i = R p_i
-    L = v3.sub(v3.add(m.X, q), b)                           # eqs (1), (2), (6)
-    l = sqrt(v3.dot(L, L))                                  # eq (3)
+    R = m.R
+    px, py, pz = p
+    # appendix: q_i = R p_i
+    qx = R[0] * px + R[1] * py + R[2] * pz
+    qy = R[3] * px + R[4] * py + R[5] * pz
+    qz = R[6] * px + R[7] * py + R[8] * pz
+    # eqs (1), (2), (6): L_i = X + q_i - b_i;  (3) l_i = |L_i|;  (4) n_i = L_i / l_i
+    Lx, Ly, Lz = m.X[0] + qx - b[0], m.X[1] + qy - b[1], m.X[2] + qz - b[2]
+    l = sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
     inv_l = 1.0 / l
-    n = v3.scale(inv_l, L)                                  # eq (4)
-    Ld = v3.add(m.Xd, v3.cross(m.w, q))                     # velocity of a_i (derivative of eq 6)
-    Ldd = v3.add(v3.add(m.Xdd, v3.cross(m.al, q)), v3.cross(m.w, v3.cross(m.w, q)))
-    ld = v3.dot(n, Ld)                                      # eq (7)
-    # Universal-joint frame: v perpendicular to u and n; c = u x v; with this choice n.c = |n x u|.
-    nxu = v3.cross(n, u)
-    s = sqrt(v3.dot(nxu, nxu))
-    v = v3.scale(1.0 / s, nxu)
-    c = v3.cross(u, v)
-    cp = v3.cross(n, v)
-    # Angular velocity: the part perpendicular to the leg (eq 15) plus the spin about n_i fixed by
-    # omega_i . c_i = 0 (eqs 14, 16): omega_n = -(omega_perp . c) / (n . c).
-    w_perp = v3.scale(inv_l, v3.cross(n, Ld))               # eq (15)
+    nx, ny, nz = Lx * inv_l, Ly * inv_l, Lz * inv_l
+    # velocity and acceleration of a_i: L' = X' + w x q,  L'' = X'' + alpha x q + w x (w x q)
+    wx, wy, wz = m.w
+    wqx, wqy, wqz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
+    Ldx, Ldy, Ldz = m.Xd[0] + wqx, m.Xd[1] + wqy, m.Xd[2] + wqz
+    ax_, ay_, az_ = m.al
+    Lddx = m.Xdd[0] + (ay_ * qz - az_ * qy) + (wy * wqz - wz * wqy)
+    Lddy = m.Xdd[1] + (az_ * qx - ax_ * qz) + (wz * wqx - wx * wqz)
+    Lddz = m.Xdd[2] + (ax_ * qy - ay_ * qx) + (wx * wqy - wy * wqx)
+    # eq (7): l' = n . L'
+    ld = nx * Ldx + ny * Ldy + nz * Ldz
+    # universal-joint frame: v = n x u / |n x u| (second axis), c = u x v, c' = n x v; n . c = |n x u|
+    ux, uy, uz = u
+    wvx, wvy, wvz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
+    s = sqrt(wvx * wvx + wvy * wvy + wvz * wvz)
+    inv_s = 1.0 / s
+    vx, vy, vz = wvx * inv_s, wvy * inv_s, wvz * inv_s
+    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    cpx, cpy, cpz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
+    # eq (15): the angular velocity perpendicular to the leg, n x L' / l
+    opx = (ny * Ldz - nz * Ldy) * inv_l
+    opy = (nz * Ldx - nx * Ldz) * inv_l
+    opz = (nx * Ldy - ny * Ldx) * inv_l
     if spin:
-        w_n = -v3.dot(w_perp, c) / s                        # eq (16)
-        w_leg = v3.add_scaled(w_perp, w_n, n)               # eq (14)
+        # eqs (14), (16): the spin about n fixed by omega_i . c_i = 0
+        w_n = -(opx * cx + opy * cy + opz * cz) * inv_s
+        olx, oly, olz = opx + w_n * nx, opy + w_n * ny, opz + w_n * nz
     else:
-        w_leg = w_perp
-    w_u = v3.dot(w_leg, u)                                  # eq (12): omega_i = w_u u + w_v v (11)
-    w_v = v3.dot(w_leg, v)                                  # eq (13)
-    nd = v3.cross(w_leg, n)                                 # = (dL/dt - dl/dt n) / l
-    ldd = v3.dot(n, Ldd) + l * v3.dot(nd, nd)               # eq (8), from L = l n twice differentiated
-    # Angular acceleration: the perpendicular part from eq (10) crossed with n (eq 22); the axial
-    # part from alpha_i . c_i = w_u w_v, which eq (17) implies since c_i . c_i = 1 (eqs 21, 23, 24).
-    k = v3.add(v3.cross(w_leg, v3.scale(l, nd)), v3.scale(2.0 * ld, nd))  # w x (w x L) + 2 l' w x n
-    a_perp = v3.scale(inv_l, v3.cross(n, v3.sub(Ldd, k)))   # eq (22)
+        olx, oly, olz = opx, opy, opz
+    # eqs (11)-(13): omega_i = w_u u_i + w_v v_i
+    w_u = olx * ux + oly * uy + olz * uz
+    w_v = olx * vx + oly * vy + olz * vz
+    # n' = omega_i x n_i  (= (L' - l' n) / l)
+    ndx, ndy, ndz = oly * nz - olz * ny, olz * nx - olx * nz, olx * ny - oly * nx
+    # eq (8) from L = l n differentiated twice: l'' = n . L'' + l |n'|^2
+    nd2 = ndx * ndx + ndy * ndy + ndz * ndz
+    ldd = nx * Lddx + ny * Lddy + nz * Lddz + l * nd2
+    # eq (22): alpha_perp = n x (L'' - w x (w x L) - 2 l' w x n) / l, with w x L = l n'
+    kx = l * (oly * ndz - olz * ndy) + 2.0 * ld * ndx
+    ky = l * (olz * ndx - olx * ndz) + 2.0 * ld * ndy
+    kz = l * (olx * ndy - oly * ndx) + 2.0 * ld * ndz
+    rx, ry, rz = Lddx - kx, Lddy - ky, Lddz - kz
+    apx = (ny * rz - nz * ry) * inv_l
+    apy = (nz * rx - nx * rz) * inv_l
+    apz = (nx * ry - ny * rx) * inv_l
     if spin:
-        a_n = (w_u * w_v - v3.dot(a_perp, c)) / s           # eqs (17), (21), (24)
-        a_leg = v3.add_scaled(a_perp, a_n, n)               # eq (21)
+        # eqs (17), (21), (23), (24): alpha_i . c_i = w_u w_v fixes the axial part
+        a_n = (w_u * w_v - (apx * cx + apy * cy + apz * cz)) * inv_s
+        alx, aly, alz = apx + a_n * nx, apy + a_n * ny, apz + a_n * nz
     else:
-        a_leg = a_perp
-    ndd = v3.add(v3.cross(a_leg, n), v3.cross(w_leg, nd))
-    return LegKinematics(q, L, l, n, ld, ldd, v, c, cp, s, w_leg, a_leg, w_u, w_v, nd, ndd)
+        alx, aly, alz = apx, apy, apz
+    # n'' = alpha_i x n_i + omega_i x n'
+    nddx = (aly * nz - alz * ny) + (oly * ndz - olz * ndy)
+    nddy = (alz * nx - alx * nz) + (olz * ndx - olx * ndz)
+    nddz = (alx * ny - aly * nx) + (olx * ndy - oly * ndx)
+    return LegKinematics((qx, qy, qz), (Lx, Ly, Lz), l, (nx, ny, nz), ld, ldd, (vx, vy, vz), (cx, cy, cz),
+                         (cpx, cpy, cpz), s, (olx, oly, olz), (alx, aly, alz), w_u, w_v, (ndx, ndy, ndz),
+                         (nddx, nddy, nddz))
 
 
 @dataclass(frozen=True)
