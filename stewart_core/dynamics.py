@@ -59,6 +59,9 @@ UJOINT_MIN_SIN = 0.02
 #: The Jacobian has rows [n_i, (q_i x n_i) / L_c] with L_c = params.characteristic_length_m, so it is
 #: dimensionless; well-designed platforms stay below ~20 in their workspace.
 JACOBIAN_MAX_COND = 1.0e3
+#: Below this |n_i x u_i| the forces (which grow like 1/|n_i x u_i|^2) are numerically meaningless:
+#: they are returned as NaN, with NEAR_SINGULAR set.
+UJOINT_DEGENERATE_SIN = 1.0e-9
 
 
 class InverseDynamicsResult(NamedTuple):
@@ -257,7 +260,9 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
     pose, pose_dot, pose_ddot = (_as6(nm, x, 6) for nm, x in (("pose", pose), ("pose_dot", pose_dot),
                                                               ("pose_ddot", pose_ddot)))
     f_ext, m_ext = _as6("f_ext", f_ext, 3), _as6("m_ext", m_ext, 3)
-    _check_finite_single(pose, pose_dot, pose_ddot, f_ext, m_ext)
+    # fast path: a finite sum means every input is finite; otherwise find and name the culprit
+    if not math.isfinite(sum(pose) + sum(pose_dot) + sum(pose_ddot) + sum(f_ext) + sum(m_ext)):
+        _check_finite_single(pose, pose_dot, pose_ddot, f_ext, m_ext)
     md = _model(params, variant if isinstance(variant, Variant) else Variant(variant))
     mot = platform_motion(pose, pose_dot, pose_ddot)
     force, moment = _platform_rhs(mot, md, f_ext, m_ext)
@@ -267,9 +272,21 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
     except ZeroDivisionError:
         # a leg of zero length or exactly along its U axis: report, never return garbage
         return _degenerate_single(params, pose, md)
-    for t in legs:
-        force = v3.sub(force, t.f_perp)
-        moment = v3.add_scaled(v3.sub(moment, v3.cross(t.k.q, t.f_perp)), md.c_s, v3.sub(t.k.w_leg, mot.w))
+    if min(t.k.s for t in legs) < UJOINT_DEGENERATE_SIN:
+        return _degenerate_single(params, pose, md)
+    fx, fy, fz = force
+    mx, my, mz = moment
+    ox, oy, oz = mot.w
+    c_s = md.c_s
+    for t in legs:  # subtract each leg's perpendicular force and add its S-joint friction torque
+        px, py, pz = t.f_perp
+        qx, qy, qz = t.k.q
+        wx, wy, wz = t.k.w_leg
+        fx, fy, fz = fx - px, fy - py, fz - pz
+        mx = mx - (qy * pz - qz * py) + c_s * (wx - ox)
+        my = my - (qz * px - qx * pz) + c_s * (wy - oy)
+        mz = mz - (qx * py - qy * px) + c_s * (wz - oz)
+    force, moment = (fx, fy, fz), (mx, my, mz)
     inv_lc = 1.0 / md.l_c
     # one array of every per-leg scalar (a single numpy call is far cheaper than many)
     table = np.array([(*t.col_f, t.col_m[0] * inv_lc, t.col_m[1] * inv_lc, t.col_m[2] * inv_lc, t.h,
@@ -280,10 +297,12 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
     wrench = np.array((force[0], force[1], force[2], moment[0] * inv_lc, moment[1] * inv_lc, moment[2] * inv_lc))
     try:
         A_inv = np.linalg.inv(A)
-    except np.linalg.LinAlgError:
-        A_inv = np.full((6, 6), np.inf)
+    except np.linalg.LinAlgError:  # singular Jacobian: NaN forces, flagged ILL_CONDITIONED below
+        A_inv = np.full((6, 6), np.nan)
     f_axial = A_inv @ wrench                                # eqs (37), (38): sum f_i [n_i; q_i x n_i] = wrench
     cond = float(np.abs(A).sum(axis=0).max() * np.abs(A_inv).sum(axis=0).max())  # ||A||_1 ||A^-1||_1
+    if cond != cond:  # NaN: singular Jacobian
+        cond = math.inf
     f_act = table[:, 6] - f_axial                            # eq (33)
     lengths = table[:, 7]
     if min(t.k.l for t in legs) < md.l_min or max(t.k.l for t in legs) > md.l_max:
@@ -397,7 +416,7 @@ def _batch_chunk(md: _Model, pose, pose_d, pose_dd, f_ext, m_ext) -> InverseDyna
     status[np.any((k.l < md.l_min) | (k.l > md.l_max), axis=1)] |= int(Status.STROKE_LIMIT)
     status[~np.all(k.s >= UJOINT_MIN_SIN, axis=1)] |= int(Status.NEAR_SINGULAR)
     status[~(cond <= JACOBIAN_MAX_COND)] |= int(Status.ILL_CONDITIONED)
-    bad = ~np.all(k.s > 0.0, axis=1) | ~np.all(k.l > 0.0, axis=1)
+    bad = ~np.all(k.s >= UJOINT_DEGENERATE_SIN, axis=1) | ~np.all(k.l > 0.0, axis=1)
     if bad.any():  # exactly degenerate legs: NaN, never a finite-looking number
         for arr in (f_act, joint_force, ujoint):
             arr[bad] = np.nan
@@ -405,7 +424,7 @@ def _batch_chunk(md: _Model, pose, pose_d, pose_dd, f_ext, m_ext) -> InverseDyna
 
 
 def _batched_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of each 6x6 matrix; singular ones become inf (flagged by the caller), not an error."""
+    """Inverse of each 6x6 matrix; singular ones become NaN (flagged by the caller), not an error."""
     try:
         return np.linalg.inv(A), np.ones(A.shape[0], dtype=bool)
     except np.linalg.LinAlgError:
@@ -415,6 +434,6 @@ def _batched_inverse(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             try:
                 out[s] = np.linalg.inv(A[s])
             except np.linalg.LinAlgError:
-                out[s] = np.inf
+                out[s] = np.nan
                 ok[s] = False
         return out, ok

@@ -1,0 +1,381 @@
+"""pythonfmu slave of the StewartPlatform FMU: inverse dynamics of a 6-UPS Stewart platform.
+
+The variables (names, units, value references) come from :mod:`stewart_platform_interface`.
+Outputs are direct feedthrough: setting an input marks the outputs stale and the next get
+recomputes them with :func:`stewart_core.inverse_dynamics`, so a master reads the outputs of the
+inputs it has just set, without a one-step lag.  ``do_step`` only checks the call, evaluates if
+needed and advances time (and the derivative-estimation history).
+
+No exception may leave a method that pythonfmu calls from C: pythonfmu turns it into fmi2Fatal and
+destroys the instance.  Every entry point therefore catches, logs through :meth:`log` with the
+status the call should have, and returns.  The FMU's binary shim (``fmu/shim``) returns the worst
+status logged during a call as the call's FMI status; without the shim, ``do_step`` still returns
+fmi2Discard by returning False.
+"""
+
+from __future__ import annotations
+
+import math
+
+import stewart_core as sc
+import stewart_platform_derivatives as deriv
+import stewart_platform_interface as spi
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Status, Fmi2Variability, Integer, Real
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+_FLAG_TEXT = ((sc.Status.STROKE_LIMIT, "leg length outside the stroke"),
+              (sc.Status.NEAR_SINGULAR, "universal joint near its singularity"),
+              (sc.Status.ILL_CONDITIONED, "ill-conditioned Jacobian"),
+              (sc.Status.INVALID_INPUT, "invalid input"))
+
+
+class StewartPlatform(Fmi2Slave):
+    """FMI 2.0 co-simulation slave; see the module docstring and ``fmu/README-section.md``."""
+
+    author = "stewart-fmu"
+    description = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedrammehr & "
+                   "Mahboubkhah): actuator forces and joint reactions for a prescribed pose trajectory")
+    version = "0.1.0"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = spi.MODEL_IDENTIFIER
+        self._spec = spi.variables()
+        n_in, n_out = spi.N_INPUTS, spi.N_REAL_OUTPUTS
+        # Value storage indexed by value reference (= index in the interface table).
+        self._val: list = [v.start if v.start is not None else 0.0 for v in self._spec]
+        self._first_param = n_in
+        self._out0 = len(self._spec) - 1 - n_out          # first Real output
+        self._status_vr = len(self._spec) - 1
+        self._variant_vr = next(i for i, v in enumerate(self._spec) if v.kind == "variant")
+        self._estimate_vr = next(i for i, v in enumerate(self._spec) if v.kind == "estimate")
+        self._param_names = [(i, v.name) for i, v in enumerate(self._spec) if v.kind == "param"]
+        for i in range(self._out0, self._status_vr):
+            self._val[i] = math.nan                       # no valid output yet
+        self._val[self._status_vr] = 0
+        self._is_type = {t: bytes(v.type == t or (t == "Integer" and v.type == "Enumeration")
+                                  for v in self._spec) for t in ("Real", "Integer", "Boolean")}
+        self._mode = "instantiated"    # -> initialization -> stepping | invalid -> terminated
+        self._time = 0.0               # current communication point [s]
+        self._history: list = []       # accepted (t, pose) points for derivative estimation
+        self._dirty = True             # outputs stale w.r.t. inputs/time
+        self._params: sc.PlatformParams | None = None
+        self._variant = sc.Variant.FULL
+        self._eval_ok = False          # did the last evaluation succeed?
+        self._eval_message = ""
+        for vr, v in enumerate(self._spec):
+            self.register_variable(self._make_variable(vr, v), nested=False)
+
+    # ------------------------------------------------------------------ registration
+
+    def _make_variable(self, vr: int, v: spi.Variable):
+        cls = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean}[v.type]
+        kw = dict(causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability],
+                  description=v.description)
+
+        def getter(vr=vr):
+            return self._get_values([vr])[0]
+
+        def setter(value, vr=vr):
+            self._set_values([vr], [value], v.type)
+
+        return cls(v.name, getter=getter, setter=setter if v.causality != "output" else None, **kw)
+
+    # ------------------------------------------------------------------ FMI life cycle
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            self._time = float(start_time)
+        except Exception as exc:  # noqa: BLE001 -- never let an exception reach pythonfmu
+            self._error(f"setupExperiment: {exc}")
+
+    def enter_initialization_mode(self):
+        if self._mode != "instantiated":
+            self._error(f"enterInitializationMode called in state '{self._mode}'")
+            return
+        self._mode = "initialization"
+
+    def exit_initialization_mode(self):
+        try:
+            if self._mode != "initialization":
+                self._error(f"exitInitializationMode called in state '{self._mode}' "
+                            "(call enterInitializationMode first)")
+                return
+            if self._build_params():
+                self._mode = "stepping"
+                self._dirty = True
+                self._evaluate()                # outputs valid right after initialization
+            else:
+                self._mode = "invalid"
+        except Exception as exc:  # noqa: BLE001
+            self._mode = "invalid"
+            self._error(f"exitInitializationMode: unexpected {type(exc).__name__}: {exc}")
+
+    def do_step(self, current_time, step_size):
+        try:
+            return self._do_step(float(current_time), float(step_size))
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"doStep: unexpected {type(exc).__name__}: {exc}")
+            return False
+
+    def terminate(self):
+        self._mode = "terminated"
+
+    # ------------------------------------------------------------------ stepping
+
+    def _do_step(self, t: float, h: float) -> bool:
+        if self._mode != "stepping":
+            why = ("the parameters are invalid" if self._mode == "invalid"
+                   else f"the FMU is in state '{self._mode}'; call exitInitializationMode first")
+            self._error(f"doStep(currentCommunicationPoint={t!r}, communicationStepSize={h!r}) "
+                        f"rejected: {why}")
+            return False
+        if not (h > 0.0 and math.isfinite(h)):
+            self._error(f"doStep rejected: communicationStepSize = {h!r} must be a finite number > 0")
+            return False
+        if not math.isfinite(t) or (self._history and t <= self._history[-1][0]):
+            last = self._history[-1][0] if self._history else None
+            self._error(f"doStep rejected: currentCommunicationPoint = {t!r} does not follow the last "
+                        f"accepted communication point {last!r}")
+            return False
+        if t != self._time:
+            # A master may continue past a discarded step; the new point is where inputs apply.
+            self._time = t
+            self._dirty = True
+        if self._dirty and not self._evaluate():
+            self._discard(f"doStep at t = {t!r} discarded: {self._eval_message}")
+            return False
+        deriv.push(self._history, t, tuple(self._val[0:6]))
+        self._time = t + h
+        if self._val[self._estimate_vr]:
+            self._dirty = True     # the estimates depend on the time and the history
+        return True
+
+    # ------------------------------------------------------------------ parameters
+
+    def _build_params(self) -> bool:
+        variant = self._val[self._variant_vr]
+        if not (isinstance(variant, int) and 0 <= variant < len(spi.VARIANTS)):
+            self._error(f"invalid parameter variant = {variant!r}: must be one of "
+                        + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.VARIANTS)))
+            return False
+        flat = {name: self._val[vr] for vr, name in self._param_names}
+        try:
+            self._params = sc.unflatten_params(flat, name="fmu")
+        except sc.ParameterError as exc:
+            self._error(f"{exc} [parameter {exc.field}]")
+            return False
+        self._variant = sc.Variant(spi.VARIANTS[variant][0])
+        return True
+
+    # ------------------------------------------------------------------ evaluation
+
+    def _evaluate(self) -> bool:
+        """Recompute the outputs for the current inputs; on failure keep the last valid outputs,
+        set ``status`` and log with fmi2Discard.  Returns whether the outputs are valid."""
+        if self._params is None:
+            return False
+        val = self._val
+        self._dirty = False
+        pose = tuple(val[0:6])
+        bad = next((i for i in range(spi.N_INPUTS) if not math.isfinite(val[i])), None)
+        if bad is None and val[self._estimate_vr]:
+            bad = next((i for i in range(6) if not math.isfinite(val[i])), None)
+        if bad is not None:
+            return self._fail(sc.Status.INVALID_INPUT,
+                              f"input {self._spec[bad].name} = {val[bad]!r} is not a finite number")
+        if val[self._estimate_vr]:
+            pose_dot, pose_ddot = deriv.estimate(self._time, pose, self._history)
+        else:
+            pose_dot, pose_ddot = val[6:12], val[12:18]
+        try:
+            r = sc.inverse_dynamics(self._params, pose, pose_dot, pose_ddot, val[18:21], val[21:24],
+                                    self._variant)
+        except sc.InputError as exc:    # e.g. an estimated derivative overflowed
+            return self._fail(sc.Status.INVALID_INPUT, str(exc))
+        if r.status:
+            return self._fail(r.status, self._explain(r, pose))
+        out = (r.actuator_force_N.tolist() + r.leg_length_m.tolist() + r.leg_rate_m_s.tolist()
+               + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
+               + r.ujoint_moment_N_m.ravel().tolist())
+        out.append(float(r.jacobian_cond))
+        val[self._out0:self._status_vr] = out
+        val[self._status_vr] = 0
+        self._eval_ok = True
+        return True
+
+    def _fail(self, flags: int, message: str) -> bool:
+        self._val[self._status_vr] = int(flags)
+        self._eval_ok = False
+        self._eval_message = message
+        self._discard(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = "
+                      f"{int(flags)}")
+        return False
+
+    def _explain(self, r, pose) -> str:
+        """Name the input pose and the quantity that made the pose invalid."""
+        p = self._params
+        pose_text = ", ".join(f"pose.{k} = {x!r}" for k, x in zip(("x", "y", "z", "roll", "pitch", "yaw"),
+                                                                  pose, strict=True))
+        parts = []
+        if r.status & sc.Status.STROKE_LIMIT:
+            for i, length in enumerate(r.leg_length_m.tolist()):
+                if not p.stroke_min_m <= length <= p.stroke_max_m:
+                    parts.append(f"leg_length[{i + 1}] = {length:.9g} m outside the stroke "
+                                 f"[{p.stroke_min_m:g}, {p.stroke_max_m:g}] m")
+        if r.status & sc.Status.NEAR_SINGULAR:
+            parts.append(f"{self._singular_leg(r)} (universal-joint singularity, limit "
+                         f"{sc.UJOINT_MIN_SIN:g})")
+        if r.status & sc.Status.ILL_CONDITIONED:
+            parts.append(f"jacobian_cond = {float(r.jacobian_cond):.6g} > {sc.JACOBIAN_MAX_COND:g} "
+                         "(near a singular pose)")
+        flags = "; ".join(text for flag, text in _FLAG_TEXT if r.status & flag)
+        return f"{flags}: " + "; ".join(parts) + f" at {pose_text}"
+
+    def _singular_leg(self, r) -> str:
+        p = self._params
+        worst, worst_i = math.inf, 0
+        for i in range(sc.N_LEGS):
+            d = [a - b for a, b in zip(r.platform_joints_m[i].tolist(), p.base_joints_m[i].tolist(),
+                                       strict=True)]
+            n = math.sqrt(sum(x * x for x in d)) or 1.0
+            u = p.base_axes[i].tolist()
+            c = (d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0])
+            s = math.sqrt(sum(x * x for x in c)) / n
+            if s < worst:
+                worst, worst_i = s, i
+        return f"leg {worst_i + 1}: |n x u| = {worst:.6g}"
+
+    # ------------------------------------------------------------------ get / set
+
+    def _get_values(self, vrs):
+        if self._dirty and self._mode == "stepping":
+            out0 = self._out0
+            if any(vr >= out0 for vr in vrs):
+                self._evaluate()
+        val = self._val
+        return [val[vr] for vr in vrs]
+
+    def _set_values(self, vrs, values, type_name: str) -> None:
+        val, spec = self._val, self._spec
+        for vr, value in zip(vrs, values, strict=True):
+            if vr < spi.N_INPUTS:
+                val[vr] = float(value)
+                self._dirty = True
+                continue
+            v = spec[vr]
+            if v.causality == "output":
+                self._error(f"cannot set output {v.name}")
+            elif self._mode not in ("instantiated", "initialization"):
+                self._error(f"cannot set parameter {v.name} = {value!r} after initialization "
+                            "(variability fixed)")
+            elif v.type == "Boolean":
+                val[vr] = bool(value)
+            elif v.type in ("Integer", "Enumeration"):
+                val[vr] = int(value)
+            else:
+                val[vr] = float(value)
+
+    def _checked(self, vrs, type_name: str, what: str) -> bool:
+        mask = self._is_type[type_name]
+        try:
+            bad = next((vr for vr in vrs if not mask[vr]), None)
+        except (IndexError, TypeError):
+            bad = -1
+        if bad is None:
+            return True
+        self._error(f"{what}: value reference {bad} is not a {type_name} variable of this FMU")
+        return False
+
+    def get_real(self, vrs):
+        try:
+            if self._checked(vrs, "Real", "fmi2GetReal"):
+                return [float(x) for x in self._get_values(vrs)]
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2GetReal: unexpected {type(exc).__name__}: {exc}")
+        return [math.nan] * len(vrs)
+
+    def get_integer(self, vrs):
+        try:
+            if self._checked(vrs, "Integer", "fmi2GetInteger"):
+                return [int(x) for x in self._get_values(vrs)]
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2GetInteger: unexpected {type(exc).__name__}: {exc}")
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        try:
+            if self._checked(vrs, "Boolean", "fmi2GetBoolean"):
+                return [bool(x) for x in self._get_values(vrs)]
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2GetBoolean: unexpected {type(exc).__name__}: {exc}")
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        self._error("fmi2GetString: this FMU has no String variables")
+        return [""] * len(vrs)
+
+    def set_real(self, vrs, values):
+        try:
+            if self._checked(vrs, "Real", "fmi2SetReal"):
+                self._set_values(vrs, values, "Real")
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2SetReal: unexpected {type(exc).__name__}: {exc}")
+
+    def set_integer(self, vrs, values):
+        try:
+            if self._checked(vrs, "Integer", "fmi2SetInteger"):
+                self._set_values(vrs, values, "Integer")
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2SetInteger: unexpected {type(exc).__name__}: {exc}")
+
+    def set_boolean(self, vrs, values):
+        try:
+            if self._checked(vrs, "Boolean", "fmi2SetBoolean"):
+                self._set_values(vrs, values, "Boolean")
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2SetBoolean: unexpected {type(exc).__name__}: {exc}")
+
+    def set_string(self, vrs, values):
+        self._error("fmi2SetString: this FMU has no String variables")
+
+    # ------------------------------------------------------------------ FMU state
+
+    def _get_fmu_state(self):
+        # Plain JSON-compatible data (pythonfmu serializes it with json); the immutable
+        # PlatformParams are rebuilt from the parameter values on restore.
+        try:
+            return {"val": list(self._val), "mode": self._mode, "time": self._time,
+                    "history": [[t, list(q)] for t, q in self._history], "dirty": self._dirty,
+                    "eval_ok": self._eval_ok, "eval_message": self._eval_message}
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2GetFMUstate: unexpected {type(exc).__name__}: {exc}")
+            return {}
+
+    def _set_fmu_state(self, state):
+        try:
+            val = list(state["val"])
+            if len(val) != len(self._spec):
+                raise ValueError(f"state has {len(val)} values, expected {len(self._spec)}")
+            self._val = val
+            self._mode = state["mode"]
+            self._time = float(state["time"])
+            self._history = [(float(t), tuple(q)) for t, q in state["history"]]
+            self._dirty = bool(state["dirty"])
+            self._eval_ok = bool(state["eval_ok"])
+            self._eval_message = str(state["eval_message"])
+            self._params = None
+            if self._mode == "stepping" and not self._build_params():
+                self._mode = "invalid"
+        except Exception as exc:  # noqa: BLE001
+            self._error(f"fmi2SetFMUstate: invalid state ({type(exc).__name__}: {exc})")
+
+    # ------------------------------------------------------------------ logging
+
+    def _error(self, msg: str) -> None:
+        self.log(msg, Fmi2Status.error)
+
+    def _discard(self, msg: str) -> None:
+        self.log(msg, Fmi2Status.discard)
