@@ -26,12 +26,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-import stewart_core as sc
 from independent_dynamics import (
     N_LEGS,
-    external_power_W,
     dissipated_power_W,
+    external_power_W,
     mechanical_energy,
     platform_newton_euler_residual,
     reference_inverse_dynamics,
@@ -40,6 +38,8 @@ from independent_dynamics import (
     static_actuator_forces,
     u_joint_constraint_moments,
 )
+
+import stewart_core as sc
 
 #: Relative tolerance of model agreement (relative to the largest actuator force, plus a floor).
 RTOL = 1e-6
@@ -68,13 +68,9 @@ def vectors(lo: float, hi: float, n: int = 3) -> st.SearchStrategy[np.ndarray]:
 
 @st.composite
 def rotations(draw) -> np.ndarray:
-    """A rotation matrix from a random (non-degenerate) quaternion."""
-    q = draw(vectors(-1.0, 1.0, 4))
-    assume(np.linalg.norm(q) > 0.2)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """A rotation matrix from three random Euler angles."""
+    angles = draw(vectors(-math.pi, math.pi))
+    return rotation_matrix_zyx(*angles)
 
 
 @st.composite
@@ -126,11 +122,13 @@ def irregular_platforms(draw) -> sc.PlatformParams:
     lengths = np.linalg.norm(legs, axis=1)
     axes_u = []
     for i in range(N_LEGS):
-        u = draw(vectors(-1.0, 1.0))
-        assume(np.linalg.norm(u) > 0.2)
-        u = _unit(u)
-        assume(np.linalg.norm(np.cross(u, legs[i] / lengths[i])) > 2 * MIN_UJOINT_SIN)
-        axes_u.append(u)
+        # random direction in the plane perpendicular to the home leg, tilted towards the leg by at
+        # most atan(0.8) = 39 deg, so |n x u| >= 0.78 at home
+        n = legs[i] / lengths[i]
+        e1 = _unit(np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        e2 = np.cross(n, e1)
+        phi = draw(floats(-math.pi, math.pi))
+        axes_u.append(_unit(math.cos(phi) * e1 + math.sin(phi) * e2 + draw(floats(-0.8, 0.8)) * n))
 
     stroke_max = 1.6 * lengths.max()
 
@@ -249,6 +247,26 @@ def test_actuator_forces_match_kane_formulation(variant, case):
     np.testing.assert_allclose(result.platform_joints_m, ref.platform_joints_m, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", sc.BUILTIN_PLATFORMS)
+@pytest.mark.parametrize("variant", ["full", "massless_legs"])
+def test_builtin_platforms_match_kane_formulation(name, variant):
+    """The shipped platforms, five seeded random motions each (fast yaw included)."""
+    params = sc.builtin_params(name)
+    rng = np.random.default_rng(20240601)
+    for _ in range(5):
+        pose = params.home_pose + rng.uniform(-1, 1, 6) * [0.04, 0.04, 0.04, 0.1, 0.1, 0.3]
+        pose_dot = rng.uniform(-1, 1, 6) * [0.5, 0.5, 0.5, 1.5, 1.5, 6.0]
+        pose_ddot = rng.uniform(-1, 1, 6) * [5.0, 5.0, 5.0, 20.0, 20.0, 40.0]
+        f_ext, m_ext = rng.uniform(-200, 200, 3), rng.uniform(-40, 40, 3)
+        result = sc.inverse_dynamics(params, pose, pose_dot, pose_ddot, f_ext=f_ext, m_ext=m_ext,
+                                     variant=variant)
+        assert result.status == 0
+        ref = reference_inverse_dynamics(params, pose, pose_dot, pose_ddot, f_ext, m_ext,
+                                         massless_legs=(variant == "massless_legs"))
+        np.testing.assert_allclose(result.actuator_force_N, ref.actuator_force_N, rtol=0,
+                                   atol=force_tolerance(ref.actuator_force_N))
+
+
 @pytest.mark.parametrize("variant", ["full", "massless_legs"])
 @HYPOTHESIS
 @given(case=platform_and_motion())
@@ -302,8 +320,10 @@ def spinning_leg_platform() -> sc.PlatformParams:
 
 
 def test_no_spin_differs_from_full_model_with_large_axial_inertia_and_fast_yaw():
-    """The no-spin approximation drops the legs' spin about n; with I_nn large and a fast yawing
-    platform this changes the forces by several percent (measured: while "full" still matches the Kane solution."""
+    """The no-spin approximation drops the legs' spin about n.  With I_nn large and the platform
+    yawing fast (8 rad/s) the forces change by far more than 1 %: measured on this case,
+    max |F_no_spin - F_kane| = 15.1 % of max |F_kane| = 375 N, while "full" matches the Kane solution
+    to rounding (~4e-16 relative)."""
     params = spinning_leg_platform()
     motion = Motion(params.home_pose + [0.0, 0.0, 0.0, 0.0, 0.0, 0.2],
                     np.array([0.1, -0.05, 0.0, 0.3, -0.2, 8.0]),
