@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import math
 
-import stewart_core as sc
 import stewart_platform_derivatives as deriv
 import stewart_platform_interface as spi
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Status, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+import stewart_core as sc
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
@@ -105,8 +107,9 @@ class StewartPlatform(Fmi2Slave):
                 return
             if self._build_params():
                 self._mode = "stepping"
+                # Evaluated lazily at the first get: an invalid start pose is then reported by that
+                # fmi2GetReal (fmi2Discard) instead of failing the initialization.
                 self._dirty = True
-                self._evaluate()                # outputs valid right after initialization
             else:
                 self._mode = "invalid"
         except Exception as exc:  # noqa: BLE001
@@ -144,7 +147,9 @@ class StewartPlatform(Fmi2Slave):
             # A master may continue past a discarded step; the new point is where inputs apply.
             self._time = t
             self._dirty = True
-        if self._dirty and not self._evaluate():
+        if self._dirty:
+            self._evaluate()
+        if not self._eval_ok:
             self._discard(f"doStep at t = {t!r} discarded: {self._eval_message}")
             return False
         deriv.push(self._history, t, tuple(self._val[0:6]))
@@ -280,10 +285,8 @@ class StewartPlatform(Fmi2Slave):
 
     def _checked(self, vrs, type_name: str, what: str) -> bool:
         mask = self._is_type[type_name]
-        try:
-            bad = next((vr for vr in vrs if not mask[vr]), None)
-        except (IndexError, TypeError):
-            bad = -1
+        n = len(mask)
+        bad = next((vr for vr in vrs if not (0 <= vr < n and mask[vr])), None)
         if bad is None:
             return True
         self._error(f"{what}: value reference {bad} is not a {type_name} variable of this FMU")
@@ -375,7 +378,8 @@ class StewartPlatform(Fmi2Slave):
     # ------------------------------------------------------------------ logging
 
     def _error(self, msg: str) -> None:
-        self.log(msg, Fmi2Status.error)
+        # FMI 2.0 logger messages are printf formats: escape '%'
+        self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
     def _discard(self, msg: str) -> None:
-        self.log(msg, Fmi2Status.discard)
+        self.log(msg.replace("%", "%%"), Fmi2Status.discard)
