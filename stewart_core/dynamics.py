@@ -272,12 +272,12 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
     except ZeroDivisionError:
         # a leg of zero length or exactly along its U axis: report, never return garbage
         return _degenerate_single(params, pose, md)
-    if min(t.k.s for t in legs) < UJOINT_DEGENERATE_SIN:
-        return _degenerate_single(params, pose, md)
     fx, fy, fz = force
     mx, my, mz = moment
     ox, oy, oz = mot.w
     c_s = md.c_s
+    inv_lc = 1.0 / md.l_c
+    s_min = min([t.k.s for t in legs])
     for t in legs:  # subtract each leg's perpendicular force and add its S-joint friction torque
         px, py, pz = t.f_perp
         qx, qy, qz = t.k.q
@@ -286,8 +286,9 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
         mx = mx - (qy * pz - qz * py) + c_s * (wx - ox)
         my = my - (qz * px - qx * pz) + c_s * (wy - oy)
         mz = mz - (qx * py - qy * px) + c_s * (wz - oz)
+    if s_min < UJOINT_DEGENERATE_SIN:
+        return _degenerate_single(params, pose, md)
     force, moment = (fx, fy, fz), (mx, my, mz)
-    inv_lc = 1.0 / md.l_c
     # one array of every per-leg scalar (a single numpy call is far cheaper than many)
     table = np.array([(*t.col_f, t.col_m[0] * inv_lc, t.col_m[1] * inv_lc, t.col_m[2] * inv_lc, t.h,
                        t.k.l, t.k.ld, t.k.ldd, t.k.s, *t.f_perp,
@@ -305,9 +306,9 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
         cond = math.inf
     f_act = table[:, 6] - f_axial                            # eq (33)
     lengths = table[:, 7]
-    if min(t.k.l for t in legs) < md.l_min or max(t.k.l for t in legs) > md.l_max:
+    if lengths.min() < md.l_min or lengths.max() > md.l_max:
         status |= _STROKE_LIMIT
-    if min(t.k.s for t in legs) < UJOINT_MIN_SIN:
+    if s_min < UJOINT_MIN_SIN:
         status |= _NEAR_SINGULAR
     if not cond <= JACOBIAN_MAX_COND:
         status |= _ILL_CONDITIONED
