@@ -1,0 +1,105 @@
+"""Benchmark of the runner: steps/s of the FMU alone and with each sink.
+
+    python benchmarks/bench_runner.py             # 10,000 steps at 1 kHz: FMU only, +mcap, +rrd, both
+    python benchmarks/bench_runner.py --million   # also 1,000,000 steps with both sinks: peak RSS
+
+Each case is a full ``pipelines.runner.run`` (FMU instantiation, stepping, encoding, flushing and
+finalising the files) of the ``sine`` trajectory on the reference platform, timed wall-clock; the
+FMU is built beforehand so no case pays for a build.  The target is <= 2 s for 10,000 steps with
+both sinks.  ``--million`` samples the process's RSS (psutil) every 0.2 s during the long run; with
+streaming sinks it stays flat instead of growing with the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import psutil
+
+from pipelines.runner import RunConfig, ensure_fmu, run
+
+CASES = (("FMU only", ()), ("+mcap", ("mcap",)), ("+rrd", ("rrd",)), ("both", ("mcap", "rrd")))
+
+
+def one_run(sinks: tuple[str, ...], steps: int, out: Path, fmu: Path) -> dict:
+    cfg = RunConfig(trajectory="sine", traj_options={"duration": str(steps * 1e-3)}, step_size=1e-3,
+                    out_dir=out, sinks=sinks, quiet=True, progress=False, fmu_path=fmu)
+    t0 = time.perf_counter()
+    result = run(cfg)
+    wall = time.perf_counter() - t0
+    assert result.steps == steps, result.steps
+    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
+            "bytes": {k: p.stat().st_size for k, p in result.files.items() if p.exists()}}
+
+
+def peak_rss_during(fn) -> tuple[object, int, list[int]]:
+    proc = psutil.Process()
+    samples: list[int] = []
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.is_set():
+            rss = proc.memory_info().rss
+            for child in proc.children(recursive=True):   # the log-writer process
+                try:
+                    rss += child.memory_info().rss
+                except psutil.NoSuchProcess:
+                    pass
+            samples.append(rss)
+            done.wait(0.2)
+
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    try:
+        out = fn()
+    finally:
+        done.set()
+        th.join()
+    return out, max(samples), samples
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=10_000)
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case; the best is reported")
+    ap.add_argument("--million", action="store_true", help="also run 1,000,000 steps and report peak RSS")
+    ap.add_argument("--json", type=Path, default=None, help="write the figures to this file")
+    args = ap.parse_args()
+    fmu = ensure_fmu(None, lambda m: print(m, file=sys.stderr))
+    report: dict = {"steps": args.steps, "cases": {}}
+    with tempfile.TemporaryDirectory(prefix="stewart_bench_") as tmp:
+        one_run(("mcap", "rrd"), 500, Path(tmp) / "warmup", fmu)   # imports, page cache
+        print(f"{args.steps} steps at 1 kHz (best of {args.repeat}):")
+        print(f"{'case':<10} {'wall [s]':>9} {'steps/s':>9}")
+        for name, sinks in CASES:
+            best = min((one_run(sinks, args.steps, Path(tmp) / f"{name}-{i}", fmu) for i in range(args.repeat)),
+                       key=lambda r: r["wall_s"])
+            report["cases"][name] = best
+            print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f}")
+        both = report["cases"]["both"]["wall_s"]
+        print(f"target: both sinks <= 2 s for 10,000 steps -> {'PASS' if both <= 2.0 * args.steps / 1e4 else 'FAIL'}")
+        if args.million:
+            n = 1_000_000
+            rss0 = psutil.Process().memory_info().rss
+            res, peak, samples = peak_rss_during(lambda: one_run(("mcap", "rrd"), n, Path(tmp) / "million", fmu))
+            early = max(samples[: max(1, len(samples) // 10)])
+            report["million"] = {**res, "rss_before_MiB": rss0 / 2**20, "peak_rss_MiB": peak / 2**20,
+                                 "peak_rss_first_10pct_MiB": early / 2**20}
+            print(f"1,000,000 steps, both sinks: {res['wall_s']:.1f} s ({res['steps_per_s']:.0f} steps/s); "
+                  f"RSS (runner + log writer) before {rss0 / 2**20:.0f} MiB, "
+                  f"peak in the first 10% {early / 2**20:.0f} MiB, "
+                  f"peak overall {peak / 2**20:.0f} MiB; files "
+                  + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in res["bytes"].items()))
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

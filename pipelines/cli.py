@@ -1,0 +1,318 @@
+"""The ``stewart`` command line.
+
+Subcommands: ``run`` (the main job), ``build-fmu``, ``validate-fmu``, ``trajectories``,
+``platforms``, ``view``, ``check`` and ``summary``; each has ``--help``.
+
+Exit codes: 0 done (also when the trajectory left the workspace: those steps are status events),
+1 the FMU or a tool failed, 2 a usage or input error (bad option, file, output directory),
+130 interrupted (Ctrl-C; the logs are finalised up to that step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import stewart_core as sc
+
+from .errors import FmuError, UserError
+from .trajectories import DEFAULT_TRAJECTORY, parse_overrides, trajectory_help
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 3 comma-separated numbers, got {text!r}") from None
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected 3 comma-separated numbers, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stewart", description="Step the Stewart platform inverse-dynamics FMU along a trajectory and log "
+                                    "every step to MCAP (Foxglove) and rerun (.rrd).",
+        epilog="Run `stewart run` for the default job (point-to-point move on the reference platform).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a simulation and write run.mcap, run.rrd and summary.json",
+                       description="Build the FMU if missing or stale, step it through fmpy along a trajectory "
+                                   "and log every step.", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n  stewart run\n  stewart run --trajectory sine --duration 20\n"
+                              "  stewart run -t p2p -o end=0.05,0,0.85,0,0,10deg -o move=1.5\n"
+                              "  stewart run --trajectory csv:moves.csv --platform my_platform.toml --step 0.002\n"
+                              "See `stewart trajectories` for the trajectory kinds, options and the CSV format.")
+    p.add_argument("-t", "--trajectory", default=DEFAULT_TRAJECTORY, metavar="SPEC",
+                   help="p2p | sine | csv:PATH | PATH.csv | PATH.toml (default: %(default)s)")
+    p.add_argument("-o", "--traj-opt", action="append", metavar="KEY=VALUE", default=[],
+                   help="trajectory option, repeatable (e.g. move=1.5, end=0,0,0.8,0,0,5deg, amplitude.z=0.05)")
+    p.add_argument("-p", "--platform", default="reference", metavar="NAME|FILE.toml",
+                   help=f"built-in platform ({', '.join(sc.BUILTIN_PLATFORMS)}) or a parameter file "
+                        "(default: %(default)s)")
+    p.add_argument("--step", type=_positive, default=1e-3, metavar="S",
+                   help="communication step size [s] (default: %(default)s)")
+    p.add_argument("--duration", type=_positive, default=None, metavar="S",
+                   help="simulated time [s] (default: the trajectory's own duration)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default: logs/<UTC timestamp>-<trajectory>/)")
+    p.add_argument("--sinks", default="mcap,rrd", metavar="LIST",
+                   help="comma-separated sinks to write: mcap, rrd, or none (default: %(default)s)")
+    p.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")
+    p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table (errors only)")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    p.add_argument("--fmu", type=Path, default=None, metavar="FILE",
+                   help="use this FMU as it is (default: fmu/build/StewartPlatform.fmu, rebuilt when stale)")
+    p.add_argument("--variant", choices=("full", "no_spin", "massless_legs"), default="full",
+                   help="model variant (default: %(default)s)")
+    p.add_argument("--estimate-derivatives", action="store_true",
+                   help="let the FMU estimate pose_dot/pose_ddot from past poses instead of the trajectory's")
+    p.add_argument("--f-ext", type=_triple, default=(0.0, 0.0, 0.0), metavar="FX,FY,FZ",
+                   help="constant external force on the platform [N], platform frame")
+    p.add_argument("--m-ext", type=_triple, default=(0.0, 0.0, 0.0), metavar="MX,MY,MZ",
+                   help="constant external moment on the platform [N m], platform frame")
+    p.add_argument("--flush-every", type=_positive, default=1.0, metavar="S",
+                   help="flush the logs every S seconds of sim time, at most 1 (default: %(default)s)")
+    p.add_argument("--in-process-sinks", action="store_true",
+                   help="write the logs in the runner's process instead of a parallel log-writer process")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("build-fmu", help="build fmu/build/StewartPlatform.fmu",
+                       description="Build the FMU (pythonfmu) unless it is up to date.")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--check", action="store_true", help="only report whether it is stale (exit 1 if so)")
+    p.set_defaults(func=cmd_build_fmu)
+
+    p = sub.add_parser("validate-fmu", help="validate the built FMU with fmpy",
+                       description="Run fmpy's validation of the FMU's modelDescription and check that it "
+                                   "has every variable the runner needs; then instantiate it and do one step.")
+    p.add_argument("--fmu", type=Path, default=None, metavar="FILE", help="FMU to validate (default: the built one)")
+    p.set_defaults(func=cmd_validate_fmu)
+
+    p = sub.add_parser("trajectories", help="list the trajectory kinds, their options and the CSV format",
+                       description="List the trajectory kinds, their options and the CSV format.")
+    p.set_defaults(func=cmd_trajectories)
+
+    p = sub.add_parser("platforms", help="list the built-in platforms (or show one's parameters)",
+                       description="List the built-in platforms; with a name or TOML file, print its flat parameters.")
+    p.add_argument("name", nargs="?", help="built-in platform or TOML file to show")
+    p.set_defaults(func=cmd_platforms)
+
+    p = sub.add_parser("view", help="open a run's .rrd in rerun (prints the command without a display)",
+                       description="Open a run in the rerun viewer.  Without a display, print the commands to "
+                                   "use elsewhere instead.")
+    p.add_argument("path", nargs="?", type=Path, default=None,
+                   help="run directory or .rrd file (default: the newest run under logs/)")
+    p.add_argument("--web", action="store_true", help="serve the web viewer instead (rerun --web-viewer)")
+    p.add_argument("--print", action="store_true", dest="print_only", help="only print the command")
+    p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("check", help="verify a run's files (MCAP CRCs and indexes, rerun mcap check, rrd verify)",
+                       description="Read run.mcap back with CRC validation, run `rerun mcap check` and "
+                                   "`rerun rrd verify` on the run's files.")
+    p.add_argument("path", nargs="?", type=Path, default=None, help="run directory (default: the newest under logs/)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("summary", help="print the per-leg table of a finished run",
+                       description="Print the per-leg table from a run's summary.json.")
+    p.add_argument("path", nargs="?", type=Path, default=None, help="run directory (default: the newest under logs/)")
+    p.add_argument("--json", action="store_true", help="print the JSON document instead")
+    p.set_defaults(func=cmd_summary)
+    return parser
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .runner import SINKS, RunConfig, report, run
+
+    sinks = [] if args.sinks.strip() in ("", "none") else [s.strip() for s in args.sinks.split(",") if s.strip()]
+    for s in sinks:
+        if s not in SINKS:
+            raise UserError(f"--sinks: unknown sink {s!r} (choose from {', '.join(SINKS)}, or none)")
+    if args.no_mcap and "mcap" in sinks:
+        sinks.remove("mcap")
+    if args.no_rrd and "rrd" in sinks:
+        sinks.remove("rrd")
+    cfg = RunConfig(trajectory=args.trajectory, traj_options=parse_overrides(args.traj_opt), platform=args.platform,
+                    step_size=args.step, duration=args.duration, out_dir=args.out, sinks=tuple(sinks),
+                    quiet=args.quiet, progress=True if args.progress else None, fmu_path=args.fmu,
+                    variant=args.variant, estimate_derivatives=args.estimate_derivatives, f_ext=args.f_ext,
+                    m_ext=args.m_ext, batch_seconds=min(args.flush_every, 1.0),
+                    sink_process=False if args.in_process_sinks else None,
+                    command="stewart " + " ".join(sys.argv[1:]))
+    result = run(cfg)
+    if not args.quiet:
+        print(report(result))
+    elif result.summary["status"]["discarded_steps"]:
+        print(f"note: {result.summary['status']['discarded_steps']} steps discarded by the FMU (status events in "
+              f"{result.out_dir})", file=sys.stderr)
+    if result.interrupted:
+        print(f"stewart: interrupted; logs finalised in {result.out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+def cmd_build_fmu(args: argparse.Namespace) -> int:
+    from fmu import build
+
+    target = build.fmu_path()
+    if args.check:
+        stale = build.is_stale(target)
+        print(f"{target}: {'stale or missing' if stale else 'up to date'}")
+        return EXIT_FAILED if stale else EXIT_OK
+    if not args.force and not build.is_stale(target):
+        print(f"{target} is up to date (guid {build.built_guid(target)}); --force rebuilds")
+        return EXIT_OK
+    from .runner import ensure_fmu
+
+    path = ensure_fmu(None, lambda m: print(m, file=sys.stderr), force=True)
+    print(f"{path} (guid {build.built_guid(path)})")
+    return EXIT_OK
+
+
+def cmd_validate_fmu(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    from .runner import default_fmu_path
+
+    path = args.fmu or default_fmu_path()
+    if not Path(path).is_file():
+        raise UserError(f"no FMU at {path} (build it with `stewart build-fmu`)")
+    problems = validate_fmu(str(path))
+    if problems:
+        print(f"{path}: {len(problems)} problem(s) found by fmpy's validation:")
+        for prob in problems:
+            print(f"  - {prob}")
+        return EXIT_FAILED
+    print(f"{path}: fmpy validation passed")
+    # the runner's contract: every variable it sets and reads exists, and one step works
+    import numpy as np
+
+    from .fmu_session import FmuSession
+
+    params = sc.builtin_params("reference")
+    with FmuSession(Path(path), params, 1e-3, first_inputs=np.r_[params.home_pose, np.zeros(18)]) as session:
+        out = np.zeros((1, 61))
+        st, fs = np.zeros(1, np.int32), np.zeros(1, np.int8)
+        session.step_batch(0, np.zeros(1), np.r_[params.home_pose, np.zeros(18)][None], out, st, fs)
+        print(f"instantiated and stepped once: guid {session.guid}, status {int(st[0])}, "
+              f"actuator forces at home {np.round(out[0, :6], 2).tolist()} N")
+    return EXIT_OK
+
+
+def cmd_trajectories(args: argparse.Namespace) -> int:
+    print(trajectory_help())
+    return EXIT_OK
+
+
+def cmd_platforms(args: argparse.Namespace) -> int:
+    if args.name is None:
+        for name in sc.BUILTIN_PLATFORMS:
+            p = sc.builtin_params(name)
+            print(f"{name}: {p.description}")
+        print("\nA TOML parameter file works too: --platform FILE.toml (see stewart_core/platforms/reference.toml).")
+        return EXIT_OK
+    from .runner import load_platform
+
+    p = load_platform(args.name)
+    specs = {s.name: s for s in sc.PARAM_SPECS}
+    for key, value in sc.flatten_params(p).items():
+        print(f"{key:<36} {value:>14.6g} {specs[key].unit}")
+    return EXIT_OK
+
+
+def _latest_run(path: Path | None) -> Path:
+    if path is not None:
+        if not path.exists():
+            raise UserError(f"{path}: no such file or directory")
+        return path
+    runs = sorted((p for p in Path("logs").glob("*") if p.is_dir() and (p / "summary.json").exists()),
+                  key=lambda p: p.stat().st_mtime)
+    if not runs:
+        raise UserError("no runs under logs/ (run `stewart run` first, or give a path)")
+    return runs[-1]
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    target = _latest_run(args.path)
+    rrd = target / "run.rrd" if target.is_dir() else target
+    if not rrd.exists():
+        raise UserError(f"{rrd}: no such file (was the run made with --no-rrd?)")
+    cmd = ["rerun", str(rrd)] + (["--web-viewer"] if args.web else [])
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in (
+        "darwin", "win32")
+    mcap = rrd.with_suffix(".mcap")
+    if args.print_only or (not has_display and not args.web) or shutil.which("rerun") is None:
+        if not args.print_only:
+            print("no display here; on a machine with one, run:")
+        print(" ".join(cmd))
+        if mcap.exists():
+            print(f"or open {mcap} in Foxglove (app.foxglove.dev or the desktop app)")
+        return EXIT_OK
+    return subprocess.call(cmd)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .checks import check_run
+
+    target = _latest_run(args.path)
+    ok = check_run(target if target.is_dir() else target.parent, print)
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def cmd_summary(args: argparse.Namespace) -> int:
+    from .summary import format_table
+
+    target = _latest_run(args.path)
+    path = target / "summary.json" if target.is_dir() else target
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UserError(f"cannot read {path}: {exc}") from None
+    print(json.dumps(doc, indent=2) if args.json else format_table(doc))
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return args.func(args)
+    except (UserError, sc.ParameterError) as exc:
+        print(f"stewart {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except FmuError as exc:
+        print(f"stewart {args.command}: FMU error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"stewart {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

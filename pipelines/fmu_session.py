@@ -1,0 +1,190 @@
+"""One FMI 2.0 Co-Simulation instance of the StewartPlatform FMU, driven through fmpy.
+
+:class:`FmuSession` does the FMI life cycle -- instantiate, set parameters, setupExperiment,
+enter/exit initialization, doStep per communication point, terminate, freeInstance -- and steps a
+whole :class:`~pipelines.record.StepBatch` worth of inputs in one call.
+
+Why the raw ctypes functions: fmpy's ``FMU2Slave.setReal``/``getReal`` build two ctypes arrays
+from Python lists on every call, and ``doStep`` raises on fmi2Discard.  The runner instead calls
+the same C functions fmpy has loaded and typed (``slave.dll.fmi2DoStep`` etc.) with value
+reference arrays built once and numpy buffers passed by pointer, and reads the fmi2Status that
+``fmi2DoStep`` returns, so a discarded step is data (a status event), not an exception.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import stewart_core as sc
+
+from .errors import FmuError
+from .record import FMI_ERROR, INPUT_NAMES, OUTPUT_NAMES
+
+VARIANTS = ("full", "no_spin", "massless_legs")
+
+
+class FmuSession:
+    """A running FMU instance.  Use as a context manager; :meth:`close` is idempotent.
+
+    fmu_path: the .fmu file; params: platform parameters written to the FMU's parameters;
+    step_size: communication step h [s]; variant: ``full`` | ``no_spin`` | ``massless_legs``;
+    estimate_derivatives: let the FMU estimate pose_dot/pose_ddot from past poses.
+    """
+
+    def __init__(self, fmu_path: Path, params: sc.PlatformParams, step_size: float, *, variant: str = "full",
+                 estimate_derivatives: bool = False, stop_time: float | None = None,
+                 first_inputs: np.ndarray | None = None):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real
+
+        self.fmu_path = Path(fmu_path)
+        self.step_size = float(step_size)
+        self.messages: list[tuple[int, str]] = []
+        self.current_step = 0
+        self._slave: Any = None
+        self._initialized = False
+        self._failed = False
+        self._unzip_dir: str | None = None
+        try:
+            self.model_description = read_model_description(str(self.fmu_path))
+        except Exception as exc:  # fmpy raises several types for a broken archive or XML
+            raise FmuError(f"cannot read the FMU {self.fmu_path}: {exc}") from None
+        md = self.model_description
+        if md.coSimulation is None:
+            raise FmuError(f"{self.fmu_path} is not a Co-Simulation FMU")
+        self.guid = md.guid
+        variables = {v.name: v for v in md.modelVariables}
+        missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
+                               *(s.name for s in sc.PARAM_SPECS)) if n not in variables]
+        if missing:
+            raise FmuError(f"{self.fmu_path} lacks {len(missing)} expected variables, e.g. {missing[:3]} "
+                           "(rebuild it with `stewart build-fmu`)")
+        if variant not in VARIANTS:
+            raise FmuError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
+
+        def vrs(names) -> Any:
+            return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))
+
+        self._in_vr, self._n_in = vrs(INPUT_NAMES), len(INPUT_NAMES)
+        self._out_vr, self._n_out = vrs(OUTPUT_NAMES), len(OUTPUT_NAMES)
+        self._status_vr = vrs(["status"])
+        self._in_buf = np.zeros(self._n_in)
+        self._out_buf = np.zeros(self._n_out)
+        self._status_buf = (ctypes.c_int * 1)()
+        self._in_ptr = self._in_buf.ctypes.data_as(ctypes.POINTER(fmi2Real))
+        self._out_ptr = self._out_buf.ctypes.data_as(ctypes.POINTER(fmi2Real))
+
+        # The FMU reports why a step was discarded through the logger; keep those messages (with the
+        # step they belong to) for the status events instead of printing them.
+        def log(_env, _instance, status, _category, message):
+            text = message.decode("utf-8", "replace") if message else ""
+            self.messages.append((self.current_step, text))
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(log)
+        from fmpy.fmi2 import defaultCallbacks
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+
+        try:
+            self._unzip_dir = extract(str(self.fmu_path), unzipdir=tempfile.mkdtemp(prefix="stewart_fmu_run_"))
+            slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
+                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
+            self._slave = slave
+            slave.instantiate(callbacks=self._callbacks, loggingOn=False)
+            slave.setupExperiment(startTime=0.0, stopTime=stop_time)
+            flat = sc.flatten_params(params)
+            names = list(flat)
+            slave.setReal([variables[n].valueReference for n in names], [flat[n] for n in names])
+            slave.setInteger([variables["variant"].valueReference], [VARIANTS.index(variant)])
+            slave.setBoolean([variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
+            if first_inputs is not None:
+                # inputs of t = 0 before initialization, so no evaluation ever sees the start values
+                self._in_buf[:] = first_inputs
+                slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            self._initialized = True
+        except FmuError:
+            self.close()
+            raise
+        except Exception as exc:
+            detail = f" (FMU says: {self.messages[-1][1]})" if self.messages else ""
+            self.close()
+            raise FmuError(f"cannot initialise the FMU {self.fmu_path}: {exc}{detail}") from None
+        dll = slave.dll
+        self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
+        self._get_integer, self._do_step = dll.fmi2GetInteger, dll.fmi2DoStep
+        self._component = slave.component
+
+    # ----------------------------------------------------------------------------------------
+
+    def step_batch(self, first_step: int, t: np.ndarray, inputs: np.ndarray, outputs: np.ndarray,
+                   status: np.ndarray, fmi_status: np.ndarray, stop: Any = None) -> int:
+        """Step the FMU over ``len(t)`` communication points.
+
+        For each row k: set ``inputs[k]`` (see INPUT_NAMES), ``fmi2DoStep(t[k], h)``, read the
+        outputs into ``outputs[k]`` and ``status[k]``, store the doStep status in ``fmi_status[k]``.
+        ``stop()`` is polled each step (Ctrl-C); returns the number of rows done.  Raises
+        :class:`FmuError` if a step returns fmi2Error or fmi2Fatal (rows before it are filled).
+        """
+        # local names: this loop is the runner's hot path (about 10 us of Python per step)
+        set_real, get_real, get_integer, do_step = self._set_real, self._get_real, self._get_integer, self._do_step
+        comp, h = self._component, self.step_size
+        in_vr, n_in, in_ptr, in_buf = self._in_vr, self._n_in, self._in_ptr, self._in_buf
+        out_vr, n_out, out_ptr, out_buf = self._out_vr, self._n_out, self._out_ptr, self._out_buf
+        st_vr, st_buf = self._status_vr, self._status_buf
+        for k in range(len(t)):
+            if stop is not None and stop():
+                return k
+            self.current_step = first_step + k
+            in_buf[:] = inputs[k]
+            rc = set_real(comp, in_vr, n_in, in_ptr)
+            if rc < FMI_ERROR:
+                rc = max(rc, do_step(comp, float(t[k]), h, 1))
+            if rc >= FMI_ERROR:
+                fmi_status[k] = rc
+                self._failed = True
+                detail = f": {self.messages[-1][1]}" if self.messages else ""
+                raise FmuError(f"the FMU failed at t = {t[k]:.6g} s (step {first_step + k}, "
+                               f"fmi2Status {rc}){detail}")
+            get_real(comp, out_vr, n_out, out_ptr)
+            get_integer(comp, st_vr, 1, st_buf)
+            outputs[k] = out_buf
+            status[k] = st_buf[0]
+            fmi_status[k] = rc
+        return len(t)
+
+    def take_messages(self) -> list[tuple[int, str]]:
+        """FMU log messages since the last call, as (step index, text)."""
+        out, self.messages = self.messages, []
+        return out
+
+    def close(self) -> None:
+        """terminate (if initialised and not failed) and freeInstance; remove the unzipped FMU."""
+        slave, self._slave = self._slave, None
+        if slave is not None:
+            try:
+                if self._initialized and not self._failed:
+                    slave.terminate()
+            except Exception:  # the instance is freed below either way
+                pass
+            try:
+                slave.freeInstance()
+            except Exception:
+                pass
+        if self._unzip_dir is not None:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            self._unzip_dir = None
+
+    def __enter__(self) -> FmuSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,156 @@
+"""The per-step record: which FMU variables the runner sets and reads, and a batch of steps.
+
+Every step k at communication point t_k = k * h [s] stores the inputs set before
+``fmi2DoStep(t_k, h)`` and the outputs read right after it.  The FMU is algebraic (inverse
+dynamics of the pose it is given), so those outputs are the actuator forces and joint loads *of
+the pose at t_k*: the record is time-stamped t_k, not t_k + h.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_LEGS = 6
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+#: Real inputs in the order of a row of :attr:`StepBatch.inputs`.
+INPUT_NAMES: tuple[str, ...] = (
+    tuple(f"{g}.{a}" for g in ("pose", "pose_dot", "pose_ddot") for a in AXES)
+    + tuple(f"{g}.{a}" for g in ("f_ext", "m_ext") for a in "xyz")
+)
+
+#: Real outputs in the order of a row of :attr:`StepBatch.outputs`.
+OUTPUT_NAMES: tuple[str, ...] = (
+    tuple(f"{q}[{i}]" for q in ("actuator_force", "leg_length", "leg_rate", "leg_accel") for i in range(1, 7))
+    + tuple(f"{q}[{i}].{a}" for q in ("joint_force", "ujoint_moment") for i in range(1, 7) for a in "xyz")
+    + ("jacobian_cond",)
+)
+
+# column slices of StepBatch.outputs
+FORCE = slice(0, 6)           # actuator_force [N], positive extends the leg
+LENGTH = slice(6, 12)         # leg_length [m]
+RATE = slice(12, 18)          # leg_rate [m/s]
+ACCEL = slice(18, 24)         # leg_accel [m/s^2]
+JOINT_FORCE = slice(24, 42)   # joint_force[i].x|y|z [N], world frame, leg-major
+UJOINT_MOMENT = slice(42, 60)  # ujoint_moment[i].x|y|z [N m], world frame, leg-major
+COND = 60                     # jacobian_cond [1]
+
+# column slices of StepBatch.inputs
+POSE = slice(0, 6)
+POSE_DOT = slice(6, 12)
+POSE_DDOT = slice(12, 18)
+F_EXT = slice(18, 21)
+M_EXT = slice(21, 24)
+
+#: fmi2Status values.
+FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = 0, 1, 2, 3, 4
+
+#: Names of the FMU ``status`` flag bits (stewart_core.Status).
+STATUS_FLAGS = ((1, "stroke limit"), (2, "near singular"), (4, "ill-conditioned Jacobian"), (8, "invalid input"))
+
+
+def status_text(status: int) -> str:
+    """Human-readable flags, e.g. ``"stroke limit + near singular"``; ``"ok"`` for 0."""
+    names = [name for bit, name in STATUS_FLAGS if status & bit]
+    return " + ".join(names) if names else "ok"
+
+
+@dataclass
+class StepBatch:
+    """``n`` consecutive steps, as numpy arrays (the unit the sinks and the summary consume).
+
+    step: (n,) int64 step index k; t: (n,) sim time t_k [s]; inputs: (n, 24) see INPUT_NAMES;
+    outputs: (n, 61) see OUTPUT_NAMES; status: (n,) int32 FMU status flags; fmi_status: (n,) int8
+    return value of fmi2DoStep; messages: FMU log messages of the batch as (step index, text).
+    """
+
+    step: np.ndarray
+    t: np.ndarray
+    inputs: np.ndarray
+    outputs: np.ndarray
+    status: np.ndarray
+    fmi_status: np.ndarray
+    messages: list[tuple[int, str]]
+
+    @property
+    def n(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(n,) bool: the step returned fmi2OK or fmi2Warning, so its outputs belong to its pose
+        (after fmi2Discard the FMU keeps the last valid outputs)."""
+        return self.fmi_status <= FMI_WARNING
+
+
+@dataclass(frozen=True)
+class StatusEvent:
+    """A change of the FMU's status between consecutive steps (including the first non-ok step).
+
+    t: sim time [s] of the first step with the new state; step: its index; status: new flags;
+    previous: flags before; discarded: whether the new state's steps are fmi2Discard; message: what
+    the FMU logged for that step ('' if nothing).
+    """
+
+    t: float
+    step: int
+    status: int
+    previous: int
+    discarded: bool
+    message: str
+
+    @property
+    def text(self) -> str:
+        if self.status == 0 and not self.discarded:
+            return f"t = {self.t:.4f} s: status back to ok (was {status_text(self.previous)})"
+        what = "step discarded" if self.discarded else "outputs valid"
+        detail = f": {self.message}" if self.message else ""
+        return f"t = {self.t:.4f} s: {status_text(self.status)} ({what}){detail}"
+
+    def as_dict(self) -> dict:
+        return {"t_s": self.t, "step": self.step, "status": self.status, "flags": status_text(self.status),
+                "previous": self.previous, "discarded": self.discarded, "message": self.message}
+
+
+class EventDetector:
+    """Turns per-step status into :class:`StatusEvent` s, carrying state across batches."""
+
+    def __init__(self) -> None:
+        self._state = (0, False)
+
+    def detect(self, batch: StepBatch) -> list[StatusEvent]:
+        state = np.stack([batch.status.astype(np.int64), (~batch.valid).astype(np.int64)], axis=1)
+        prev = np.vstack([np.array(self._state, dtype=np.int64)[None], state[:-1]])
+        changed = np.nonzero(np.any(state != prev, axis=1))[0]
+        msgs: dict[int, str] = {}
+        for step, text in batch.messages:
+            msgs.setdefault(step, text)
+        events = [StatusEvent(float(batch.t[k]), int(batch.step[k]), int(state[k, 0]), int(prev[k, 0]),
+                              bool(state[k, 1]), msgs.get(int(batch.step[k]), "")) for k in changed]
+        if batch.n:
+            self._state = (int(state[-1, 0]), bool(state[-1, 1]))
+        return events
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a sink needs to know about the run before the first step."""
+
+    run_id: str
+    start_ns: int                 # run start, Unix epoch [ns]: log time of sim time 0
+    step_size: float              # [s]
+    n_steps: int                  # planned number of steps
+    platform: str
+    params: dict                  # flat parameters (stewart_core.flatten_params)
+    trajectory: dict              # Trajectory.describe()
+    fmu: dict                     # path, guid, version info
+    variant: str
+    estimate_derivatives: bool
+    versions: dict                # package versions
+    command: str                  # the command line
+
+    def time_ns(self, t: np.ndarray) -> np.ndarray:
+        """Log time [ns since the Unix epoch] of sim times ``t`` [s]."""
+        return self.start_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)

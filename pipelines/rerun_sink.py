@@ -1,0 +1,161 @@
+"""rerun recording (.rrd) of a run, with a default blueprint stored in the file.
+
+Timelines: ``sim_time`` (duration, seconds of simulated time) and ``step`` (sequence, step index).
+
+Entities:
+
+* ``/world`` (view coordinates right-handed, z up) -- ``/world/base`` base plate and U joints
+  (static); ``/world/platform`` the platform's Transform3D per step, with its plate and S joints
+  as static children; ``/world/legs`` per step 12 line strips -- each leg's cylinder (thick) and
+  rod (thin) -- coloured by actuator force (blue pulling, grey 0, red pushing).
+* ``/plots/actuator_force/leg<i>`` [N], ``/plots/leg_length/leg<i>`` [m],
+  ``/plots/leg_rate/leg<i>`` [m/s] -- Scalars per step; ``/plots/status/flags`` and
+  ``/plots/status/jacobian_cond``.
+* ``/events`` -- TextLog on every status change.
+
+Everything per step goes in with ``send_columns`` once per batch (one call per entity), never one
+``rr.log`` per step.  The recording streams into the file (``RecordingStream.save``); the runner
+flushes after each batch and :meth:`RerunSink.close` flushes and disconnects, which writes the
+file's footer, so ``rerun rrd verify`` accepts the result.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from . import record as rec
+from .errors import OutputError
+from .record import RunInfo, StatusEvent, StepBatch
+from .scene import N_LEGS, PlatformDrawing, SceneBatch, force_colors
+
+APPLICATION_ID = "stewart_platform"
+#: One colour per leg in the plots (matplotlib's tab10).
+LEG_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75))
+PLOTS = (("actuator_force", rec.FORCE, "Actuator force [N]"), ("leg_length", rec.LENGTH, "Leg length [m]"),
+         ("leg_rate", rec.RATE, "Leg rate [m/s]"))
+
+
+def blueprint() -> rrb.Blueprint:
+    """3D view of the platform beside the force, length and rate plots; events and status in tabs."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="Platform", origin="/world"),
+            rrb.Vertical(
+                *(rrb.TimeSeriesView(name=title, origin=f"/plots/{key}") for key, _, title in PLOTS),
+                rrb.Tabs(rrb.TextLogView(name="Status events", origin="/events"),
+                         rrb.TimeSeriesView(name="Status flags / Jacobian condition", origin="/plots/status")),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="expanded"),
+        collapse_panels=False,
+    )
+
+
+class RerunSink:
+    """Writes one run to ``path`` (.rrd)."""
+
+    name = "rrd"
+
+    def __init__(self, path: Path, drawing: PlatformDrawing, force_scale: float):
+        self.path = Path(path)
+        self.drawing = drawing
+        self.force_scale = force_scale
+        self._rec: rr.RecordingStream | None = None
+
+    def open(self, info: RunInfo) -> None:
+        self.info = info
+        try:
+            # fail early and clearly: rerun's file sink reports an unwritable path only in its log
+            self.path.touch()
+        except OSError as exc:
+            raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
+        r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=True)
+        r.save(str(self.path), default_blueprint=blueprint())
+        self._rec = r
+        r.send_recording_name(f"{info.trajectory.get('kind', 'run')} on {info.platform} ({info.run_id})")
+        r.send_property("run", rr.AnyValues(
+            run_id=info.run_id, start_time_ns=str(info.start_ns), command=info.command,
+            fmu_guid=str(info.fmu.get("guid", "")), platform=info.platform, variant=info.variant,
+            step_size_s=info.step_size, trajectory=str(info.trajectory), versions=str(info.versions)))
+        self._log_static()
+
+    def _log_static(self) -> None:
+        r, d = self._rec, self.drawing
+        assert r is not None
+        r.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        r.log("/world/base/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.base_radius], centers=[[0, 0, -0.015]],
+                                                  colors=[(140, 145, 150)]), static=True)
+        labels = [f"b{i + 1}" for i in range(N_LEGS)]
+        r.log("/world/base/joints", rr.Points3D(d.base_joints, radii=0.025, colors=(60, 60, 70), labels=labels),
+              static=True)
+        r.log("/world/platform/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.platform_radius], centers=[[0, 0, 0]],
+                                                      colors=[(90, 140, 205, 200)]), static=True)
+        r.log("/world/platform/joints", rr.Points3D(d.platform_joints, radii=0.025, colors=(60, 60, 70),
+                                                    labels=[f"p{i + 1}" for i in range(N_LEGS)]), static=True)
+        # constant per strip (cylinders then rods), so static: joined with every step's strips
+        radii = [c.radius for c in d.cylinders] + [c.radius for c in d.rods]
+        r.log("/world/legs", rr.LineStrips3D.from_fields(radii=radii), static=True)
+        for key, _, _ in PLOTS:
+            for i in range(N_LEGS):
+                r.log(f"/plots/{key}/leg{i + 1}", rr.SeriesLines(names=f"leg {i + 1}", colors=LEG_COLORS[i]),
+                      static=True)
+        r.log("/plots/status/flags", rr.SeriesLines(names="status flags", colors=(200, 60, 60)), static=True)
+        r.log("/plots/status/jacobian_cond", rr.SeriesLines(names="Jacobian condition", colors=(80, 80, 200)),
+              static=True)
+
+    def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+        r = self._rec
+        if r is None or batch.n == 0:
+            return
+        n, d = batch.n, self.drawing
+        index = [rr.TimeColumn("sim_time", duration=batch.t), rr.TimeColumn("step", sequence=batch.step)]
+        r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
+            translation=scene.platform_translation, quaternion=scene.platform_quaternion))
+        # leg i: cylinder from b_i along n_i, rod back from a_i along -n_i (both 2 points)
+        cyl_len = np.array([c.length for c in d.cylinders])[None, :, None]
+        rod_len = np.array([c.length for c in d.rods])[None, :, None]
+        b = d.base_joints[None]
+        strips = np.empty((n, 2 * N_LEGS, 2, 3))
+        strips[:, :N_LEGS, 0] = b
+        strips[:, :N_LEGS, 1] = b + cyl_len * scene.leg_unit
+        strips[:, N_LEGS:, 0] = scene.platform_joints - rod_len * scene.leg_unit
+        strips[:, N_LEGS:, 1] = scene.platform_joints
+        rgba = force_colors(batch.outputs[:, rec.FORCE], self.force_scale)
+        colors = np.concatenate([rgba, rgba], axis=1).reshape(-1, 4)
+        packed = (colors[:, 0].astype(np.uint32) << 24) | (colors[:, 1].astype(np.uint32) << 16) \
+            | (colors[:, 2].astype(np.uint32) << 8) | colors[:, 3].astype(np.uint32)
+        r.send_columns("/world/legs", indexes=index, columns=rr.LineStrips3D.columns(
+            strips=strips.reshape(n * 2 * N_LEGS, 2, 3), colors=packed).partition([2 * N_LEGS] * n))
+        for key, sl, _ in PLOTS:
+            values = batch.outputs[:, sl]
+            for i in range(N_LEGS):
+                r.send_columns(f"/plots/{key}/leg{i + 1}", indexes=index,
+                               columns=rr.Scalars.columns(scalars=values[:, i]))
+        r.send_columns("/plots/status/flags", indexes=index,
+                       columns=rr.Scalars.columns(scalars=batch.status.astype(np.float64)))
+        r.send_columns("/plots/status/jacobian_cond", indexes=index,
+                       columns=rr.Scalars.columns(scalars=batch.outputs[:, rec.COND]))
+        if events:
+            ev_index = [rr.TimeColumn("sim_time", duration=[e.t for e in events]),
+                        rr.TimeColumn("step", sequence=[e.step for e in events])]
+            r.send_columns("/events", indexes=ev_index, columns=rr.TextLog.columns(
+                text=[e.text for e in events],
+                level=["INFO" if e.status == 0 and not e.discarded else "WARN" for e in events]))
+        r.flush()
+
+    def close(self, result: dict | None = None) -> None:
+        """Flush and disconnect (writes the file's footer).  Idempotent."""
+        r, self._rec = self._rec, None
+        if r is None:
+            return
+        try:
+            if result is not None:
+                r.send_property("result", rr.AnyValues(**{k: str(v) for k, v in result.items()}))
+            r.flush()
+        finally:
+            r.disconnect()

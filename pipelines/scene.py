@@ -1,0 +1,153 @@
+"""Geometry for visualisation, vectorised over a batch of poses (shared by both sinks).
+
+Frames (the same names in MCAP and rerun):
+
+* ``world`` -- fixed, z up (stewart_core's world frame {W});
+* ``base`` -- fixed, coincides with ``world`` (the base plate and the U joints b_i);
+* ``platform`` -- at the pose: origin X, rotation R = Rz(yaw) Ry(pitch) Rx(roll) (frame {P});
+* ``leg<i>`` (i = 1..6) -- at the U joint b_i, child of ``base``: z along the leg n_i (towards the
+  platform), y along the U joint's moving axis v_i = n_i x u_i / |n_i x u_i|, x = y x z, so the
+  frame turns with the universal joint.  The cylinder (lower part) is drawn in it;
+* ``leg<i>_rod`` -- child of ``leg<i>`` at the S joint, translated by the leg length along z: the
+  piston (upper part) is drawn in it, so it slides out of the cylinder as the leg extends.
+
+Sizes come from the parameters: each leg part is drawn as a uniform rod of length 2 x its
+``com_distance`` and radius sqrt(2 I_nn / m) (the axial inertia of a solid cylinder is m r^2 / 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import stewart_core as sc
+
+N_LEGS = 6
+
+
+def rotation_matrices(rpy: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) R = Rz(yaw) Ry(pitch) Rx(roll) for (n, 3) roll, pitch, yaw [rad]."""
+    comps = sc.kinematics.rotation_components(rpy[:, 0], rpy[:, 1], rpy[:, 2], sin=np.sin, cos=np.cos)
+    return np.stack(comps, axis=-1).reshape(-1, 3, 3)
+
+
+def quaternions(R: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (x, y, z, w) of (..., 3, 3) rotation matrices (Shepperd's method:
+    branch on the largest diagonal term so no division by a small number)."""
+    m = R.reshape(-1, 3, 3)
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    q = np.empty((m.shape[0], 4))
+    diag = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], tr], axis=1)
+    case = np.argmax(diag, axis=1)
+    for c in range(4):
+        sel = case == c
+        if not np.any(sel):
+            continue
+        s = m[sel]
+        if c == 3:
+            r = np.sqrt(1.0 + tr[sel]) * 2.0
+            q[sel] = np.stack([(s[:, 2, 1] - s[:, 1, 2]) / r, (s[:, 0, 2] - s[:, 2, 0]) / r,
+                               (s[:, 1, 0] - s[:, 0, 1]) / r, 0.25 * r], axis=1)
+        else:
+            i, j, k = c, (c + 1) % 3, (c + 2) % 3
+            r = np.sqrt(1.0 + s[:, i, i] - s[:, j, j] - s[:, k, k]) * 2.0
+            out = np.empty((s.shape[0], 4))
+            out[:, i] = 0.25 * r
+            out[:, j] = (s[:, j, i] + s[:, i, j]) / r
+            out[:, k] = (s[:, k, i] + s[:, i, k]) / r
+            out[:, 3] = (s[:, k, j] - s[:, j, k]) / r
+            q[sel] = out
+    q *= np.where(q[:, 3:4] < 0.0, -1.0, 1.0)     # w >= 0: one representative per rotation
+    return q.reshape(*R.shape[:-2], 4)
+
+
+@dataclass(frozen=True)
+class PartSize:
+    """Drawn size of one leg part [m]."""
+
+    length: float
+    radius: float
+
+
+@dataclass(frozen=True)
+class PlatformDrawing:
+    """Constant drawing data of a platform: joint positions and part sizes [m]."""
+
+    base_joints: np.ndarray       # (6, 3) b_i, world
+    platform_joints: np.ndarray   # (6, 3) p_i, platform frame
+    base_axes: np.ndarray         # (6, 3) u_i, world
+    cylinders: tuple[PartSize, ...]
+    rods: tuple[PartSize, ...]
+    base_radius: float
+    platform_radius: float
+    stroke: tuple[float, float]
+
+    @staticmethod
+    def of(params: sc.PlatformParams) -> PlatformDrawing:
+        def size(part: sc.LegPart) -> PartSize:
+            radius = float(np.sqrt(2.0 * part.inertia_kg_m2[0, 0] / part.mass_kg))
+            return PartSize(2.0 * part.com_distance_m, min(max(radius, 0.005), 0.1))
+
+        return PlatformDrawing(
+            np.array(params.base_joints_m), np.array(params.platform_joints_m), np.array(params.base_axes),
+            tuple(size(p) for p in params.lower), tuple(size(p) for p in params.upper),
+            float(np.linalg.norm(params.base_joints_m[:, :2], axis=1).max()) * 1.1,
+            float(np.linalg.norm(params.platform_joints_m[:, :2], axis=1).max()) * 1.1,
+            (params.stroke_min_m, params.stroke_max_m))
+
+
+@dataclass(frozen=True)
+class SceneBatch:
+    """Visual state of n poses.  All in the world frame unless noted."""
+
+    platform_translation: np.ndarray  # (n, 3) [m]
+    platform_quaternion: np.ndarray   # (n, 4) x, y, z, w
+    platform_joints: np.ndarray       # (n, 6, 3) S-joint centres a_i [m]
+    leg_unit: np.ndarray              # (n, 6, 3) n_i
+    leg_length: np.ndarray            # (n, 6) |a_i - b_i| [m] (of the commanded pose)
+    leg_quaternion: np.ndarray        # (n, 6, 4) orientation of frame leg<i> in base
+    ujoint_sin: np.ndarray            # (n, 6) |n_i x u_i| (-> 0 at the U-joint singularity)
+
+
+def scene_batch(drawing: PlatformDrawing, pose: np.ndarray) -> SceneBatch:
+    """Frames and leg geometry of (n, 6) poses [m, rad] (the commanded pose, so a discarded step
+    still shows where the platform was asked to go)."""
+    R = rotation_matrices(pose[:, 3:6])
+    a = pose[:, None, :3] + np.einsum("nij,kj->nki", R, drawing.platform_joints)
+    leg = a - drawing.base_joints[None]
+    length = np.linalg.norm(leg, axis=2)
+    n = leg / np.maximum(length, 1e-12)[..., None]
+    v = np.cross(n, drawing.base_axes[None])
+    s = np.linalg.norm(v, axis=2)
+    # Near the U-joint singularity v is undefined: fall back to any axis perpendicular to n so the
+    # drawing stays finite (the FMU flags the step).
+    fallback = np.cross(n, np.where(np.abs(n[..., 2:3]) < 0.9, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]))
+    v = np.where((s > 1e-9)[..., None], v, fallback)
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    x = np.cross(v, n)
+    frame = np.stack([x, v, n], axis=-1)          # columns are the leg frame's axes in world
+    return SceneBatch(pose[:, :3].copy(), quaternions(R), a, n, length, quaternions(frame), s)
+
+
+def force_colors(force: np.ndarray, scale: float) -> np.ndarray:
+    """(..., 4) RGBA uint8 colours of actuator forces [N] on a diverging map: blue = pulling
+    (negative), grey = 0, red = pushing (positive), saturated at |force| = ``scale``."""
+    x = np.clip(np.asarray(force, dtype=float) / max(scale, 1e-9), -1.0, 1.0)
+    grey = np.array([190.0, 190.0, 190.0])
+    red = np.array([220.0, 40.0, 30.0])
+    blue = np.array([40.0, 90.0, 220.0])
+    w = np.abs(x)[..., None]
+    rgb = np.where((x >= 0.0)[..., None], grey + w * (red - grey), grey + w * (blue - grey))
+    out = np.empty((*x.shape, 4), dtype=np.uint8)
+    out[..., :3] = np.round(rgb).astype(np.uint8)
+    out[..., 3] = 255
+    return out
+
+
+def force_scale(params: sc.PlatformParams) -> float:
+    """Colour saturation force [N]: three times the largest static actuator force at home (the
+    order of the peak forces of brisk motions), so colours mean the same in every run."""
+    res = sc.inverse_dynamics(params, params.home_pose, np.zeros(6), np.zeros(6))
+    static = float(np.nanmax(np.abs(res.actuator_force_N)))
+    return 3.0 * static if np.isfinite(static) and static > 0.0 else 1000.0

@@ -1,0 +1,155 @@
+"""End-of-run summary: per-leg statistics accumulated batch by batch, printed and saved as JSON.
+
+Per leg: peak |actuator force| [N] with its sign and time [s], RMS actuator force [N], min/max leg
+length [m] -- over the steps whose outputs are valid (fmi2OK; a discarded step keeps the previous
+outputs, which would count twice) -- and the leg's status events: how many times the *commanded*
+pose took that leg out of its stroke or to its U-joint singularity (|n x u| < 0.02), with the
+number of steps it stayed there.  The run-level part lists every status change of the FMU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import record as rec
+from .record import StatusEvent, StepBatch
+from .scene import N_LEGS, SceneBatch
+
+#: |n_i x u_i| below which a leg counts as at its U-joint singularity (stewart_core.UJOINT_MIN_SIN).
+UJOINT_MIN_SIN = 0.02
+
+
+class Summary:
+    """Streaming statistics of a run (memory independent of its length)."""
+
+    def __init__(self, stroke: tuple[float, float]):
+        self.stroke = stroke
+        self.steps = 0
+        self.valid_steps = 0
+        self.discarded_steps = 0
+        self.peak_abs = np.full(N_LEGS, -1.0)
+        self.peak_signed = np.full(N_LEGS, math.nan)
+        self.peak_t = np.full(N_LEGS, math.nan)
+        self.sum_sq = np.zeros(N_LEGS)
+        self.min_len = np.full(N_LEGS, math.inf)
+        self.max_len = np.full(N_LEGS, -math.inf)
+        self.leg_events = np.zeros(N_LEGS, dtype=np.int64)
+        self.leg_event_steps = np.zeros(N_LEGS, dtype=np.int64)
+        self._leg_out = np.zeros(N_LEGS, dtype=bool)
+        self.status_steps: dict[str, int] = {}
+        self.events: list[StatusEvent] = []
+        self.t_end = 0.0
+
+    def update(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+        if batch.n == 0:
+            return
+        self.steps += batch.n
+        self.t_end = float(batch.t[-1])
+        valid = batch.valid
+        self.valid_steps += int(valid.sum())
+        self.discarded_steps += int((~valid).sum())
+        if valid.any():
+            force = batch.outputs[valid, rec.FORCE]
+            t = batch.t[valid]
+            absf = np.abs(force)
+            k = np.argmax(absf, axis=0)
+            peak = absf[k, np.arange(N_LEGS)]
+            better = peak > self.peak_abs
+            self.peak_abs = np.where(better, peak, self.peak_abs)
+            self.peak_signed = np.where(better, force[k, np.arange(N_LEGS)], self.peak_signed)
+            self.peak_t = np.where(better, t[k], self.peak_t)
+            self.sum_sq += np.sum(force * force, axis=0)
+            length = batch.outputs[valid, rec.LENGTH]
+            self.min_len = np.minimum(self.min_len, length.min(axis=0))
+            self.max_len = np.maximum(self.max_len, length.max(axis=0))
+        lo, hi = self.stroke
+        out = (scene.leg_length < lo) | (scene.leg_length > hi) | (scene.ujoint_sin < UJOINT_MIN_SIN)
+        prev = np.vstack([self._leg_out[None], out[:-1]])
+        self.leg_events += np.sum(out & ~prev, axis=0)
+        self.leg_event_steps += np.sum(out, axis=0)
+        self._leg_out = out[-1]
+        for value, count in zip(*np.unique(batch.status, return_counts=True), strict=True):
+            if value:
+                key = rec.status_text(int(value))
+                self.status_steps[key] = self.status_steps.get(key, 0) + int(count)
+        self.events.extend(events)
+
+    def legs(self) -> list[dict[str, Any]]:
+        rms = np.sqrt(self.sum_sq / self.valid_steps) if self.valid_steps else np.full(N_LEGS, math.nan)
+        out = []
+        for i in range(N_LEGS):
+            have = self.valid_steps > 0
+            out.append({
+                "leg": i + 1,
+                "peak_force_N": float(self.peak_signed[i]) if have else None,
+                "peak_abs_force_N": float(self.peak_abs[i]) if have else None,
+                "t_peak_s": float(self.peak_t[i]) if have else None,
+                "rms_force_N": float(rms[i]) if have else None,
+                "min_length_m": float(self.min_len[i]) if have else None,
+                "max_length_m": float(self.max_len[i]) if have else None,
+                "status_events": int(self.leg_events[i]),
+                "status_event_steps": int(self.leg_event_steps[i]),
+            })
+        return out
+
+    def as_dict(self, run: dict[str, Any]) -> dict[str, Any]:
+        """The summary.json document: ``run`` (caller's facts) + legs + status."""
+        return {
+            "run": run,
+            "legs": self.legs(),
+            "status": {
+                "steps": self.steps,
+                "valid_steps": self.valid_steps,
+                "discarded_steps": self.discarded_steps,
+                "steps_by_flags": self.status_steps,
+                "events": [e.as_dict() for e in self.events[:1000]],
+                "events_total": len(self.events),
+            },
+        }
+
+
+def format_table(doc: dict[str, Any]) -> str:
+    """The per-leg table and status lines of a summary document, for the terminal."""
+    def num(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
+    lines = [f"{'leg':>3} {'peak F [N]':>11} {'t peak [s]':>10} {'RMS F [N]':>10} {'min L [m]':>9} "
+             f"{'max L [m]':>9} {'events':>6} {'steps':>6}"]
+    for leg in doc["legs"]:
+        lines.append(f"{leg['leg']:>3} {num(leg['peak_force_N'], '11.2f')} {num(leg['t_peak_s'], '10.4f')} "
+                     f"{num(leg['rms_force_N'], '10.2f')} {num(leg['min_length_m'], '9.4f')} "
+                     f"{num(leg['max_length_m'], '9.4f')} {leg['status_events']:>6} "
+                     f"{leg['status_event_steps']:>6}")
+    st = doc["status"]
+    lines.append(f"steps: {st['steps']} ({st['valid_steps']} valid, {st['discarded_steps']} discarded by the FMU)")
+    if st["steps_by_flags"]:
+        flags = ", ".join(f"{k}: {v} steps" for k, v in st["steps_by_flags"].items())
+        lines.append(f"status flags: {flags}")
+    for ev in st["events"][:10]:
+        lines.append("  " + StatusEvent(ev["t_s"], ev["step"], ev["status"], ev["previous"], ev["discarded"],
+                                        ev["message"]).text)
+    if st["events_total"] > 10:
+        lines.append(f"  ... {st['events_total'] - 10} more status events in summary.json / the logs")
+    lines.append("events/steps: times a leg left its stroke or reached its U-joint singularity, and steps spent "
+                 "there (commanded pose)")
+    return "\n".join(lines)
+
+
+def write_json(doc: dict[str, Any], path: Path) -> None:
+    """Write ``doc`` to ``path`` atomically (a reader never sees half a file)."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False, default=_jsonable) + "\n")
+    tmp.replace(path)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)

@@ -1,0 +1,89 @@
+"""The vectorised protobuf rows decode with the official classes to exactly what went in."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+import stewart_core as sc
+from pipelines import pbwire as pw
+from pipelines import record as rec
+from pipelines import schemas
+from pipelines.mcap_sink import McapSink
+from pipelines.record import StepBatch
+from pipelines.scene import PlatformDrawing, quaternions, rotation_matrices, scene_batch
+
+
+def _batch(n: int, rng) -> StepBatch:
+    params = sc.builtin_params("reference")
+    pose = params.home_pose + rng.normal(scale=[0.02, 0.02, 0.02, 0.05, 0.05, 0.1], size=(n, 6))
+    inputs = np.hstack([pose, rng.normal(size=(n, 18))])
+    return StepBatch(np.arange(n, dtype=np.int64), np.arange(n) * 0.37, inputs, rng.normal(size=(n, 61)) * 100,
+                     rng.integers(0, 16, n).astype(np.int32), rng.integers(0, 3, n).astype(np.int8), [])
+
+
+def test_timestamps_of_every_width_roundtrip():
+    ns = np.array([0, 1, 127, 128, 999_999_999, 1_000_000_000, 1_765_000_000_123_456_789, 2**40 + 5])
+    for idx, body in pw.timestamp_groups(ns):
+        from google.protobuf.timestamp_pb2 import Timestamp
+
+        for i, row in zip(idx, body, strict=True):
+            ts = Timestamp.FromString(row.tobytes())
+            assert ts.seconds * 1_000_000_000 + ts.nanos == ns[i]
+
+
+def test_frame_transforms_and_leg_states_decode_exactly():
+    rng = np.random.default_rng(1)
+    params = sc.builtin_params("reference")
+    drawing = PlatformDrawing.of(params)
+    batch = _batch(50, rng)
+    scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
+    sink = McapSink(Path("unused.mcap"), drawing, 500.0)   # only the encoders are used (nothing opened)
+    ns = 1_765_000_000_000_000_000 + np.round(batch.t * 1e9).astype(np.int64)
+    tf = pw.encode_batch(ns, lambda idx, ts: sink._frame_transforms(idx, ts, scene))
+    legs = pw.encode_batch(ns, lambda idx, ts: sink._leg_states(idx, ts, batch.outputs))
+    status = pw.encode_batch(ns, lambda idx, ts: sink._status(idx, ts, batch))
+    inputs = pw.encode_batch(ns, lambda idx, ts: sink._inputs(idx, ts, batch.inputs))
+    LegStates, PlatformStatus, PlatformInputs = (schemas.message_class(n) for n in
+                                                 ("LegStates", "PlatformStatus", "PlatformInputs"))
+    for k in range(batch.n):
+        msg = FrameTransforms.FromString(tf[k])
+        assert [(f.parent_frame_id, f.child_frame_id) for f in msg.transforms][:3] == [
+            ("world", "base"), ("world", "platform"), ("base", "leg1")]
+        assert len(msg.transforms) == 14
+        plat = msg.transforms[1]
+        assert plat.timestamp.ToNanoseconds() == ns[k]
+        np.testing.assert_array_equal([plat.translation.x, plat.translation.y, plat.translation.z],
+                                      batch.inputs[k, :3])
+        q = [plat.rotation.x, plat.rotation.y, plat.rotation.z, plat.rotation.w]
+        np.testing.assert_allclose(q, quaternions(rotation_matrices(batch.inputs[k:k + 1, 3:6]))[0], atol=1e-15)
+        rod = msg.transforms[3]
+        assert rod.child_frame_id == "leg1_rod" and rod.translation.z == scene.leg_length[k, 0]
+        ls = LegStates.FromString(legs[k])
+        assert ls.timestamp.ToNanoseconds() == ns[k]
+        np.testing.assert_array_equal(ls.actuator_force, batch.outputs[k, rec.FORCE])
+        np.testing.assert_array_equal(ls.leg_rate, batch.outputs[k, rec.RATE])
+        np.testing.assert_array_equal(ls.joint_force_y, batch.outputs[k, rec.JOINT_FORCE].reshape(6, 3)[:, 1])
+        np.testing.assert_array_equal(ls.ujoint_moment_z, batch.outputs[k, rec.UJOINT_MOMENT].reshape(6, 3)[:, 2])
+        st = PlatformStatus.FromString(status[k])
+        assert st.status == batch.status[k] and st.fmi_status == batch.fmi_status[k]
+        assert st.jacobian_cond == batch.outputs[k, rec.COND] and st.discarded == (batch.fmi_status[k] > 1)
+        pi = PlatformInputs.FromString(inputs[k])
+        np.testing.assert_array_equal(pi.pose_ddot, batch.inputs[k, rec.POSE_DDOT])
+        np.testing.assert_array_equal(pi.m_ext, batch.inputs[k, rec.M_EXT])
+
+
+def test_quaternions_match_rotation_matrices():
+    rng = np.random.default_rng(2)
+    rpy = rng.uniform(-3, 3, size=(200, 3))
+    R = rotation_matrices(rpy)
+    q = quaternions(R)
+    x, y, z, w = q.T
+    back = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                     2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                     2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1).reshape(-1, 3, 3)
+    np.testing.assert_allclose(back, R, atol=1e-12)
+    for k in (0, 57, 199):
+        np.testing.assert_allclose(R[k], sc.rotation_matrix(*rpy[k]), atol=1e-15)
