@@ -51,7 +51,7 @@ def blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="expanded"),
+        rrb.TimePanel(state="expanded", timeline="sim_time"),  # open on simulated time, not the step index
         collapse_panels=False,
     )
 
