@@ -180,3 +180,32 @@ def test_setting_parameters_after_initialization_or_outputs_is_rejected(slave):
     text = " ".join(slave.texts(ERROR))
     assert "platform.mass" in text and "actuator_force[2]" in text and "99999" in text
     _assert_recovers(slave, 0.01)
+
+
+def _ill_conditioned_setup():
+    """The reference platform with a longer stroke, and a yaw (found with the core) where its
+    Jacobian is ill-conditioned but every leg is inside the stroke."""
+    params = REF.replace(stroke_max_m=1.3)
+    for yaw in np.linspace(1.5, 1.9, 401):
+        pose = np.array(REF.home_pose) + [0, 0, 0, 0, 0, yaw]
+        r = sc.inverse_dynamics(params, pose, [0] * 6, [0] * 6)
+        if r.status == sc.Status.ILL_CONDITIONED:
+            return params, pose
+    raise AssertionError("no ill-conditioned pose found for the test")
+
+
+def test_ill_conditioned_pose_is_discarded(slave):
+    params, pose = _ill_conditioned_setup()
+    slave.init(stroke__max_length=params.stroke_max_m)
+    slave.set_inputs(params.home_pose)
+    valid = slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    slave.set_inputs(pose)
+    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
+    assert slave.status() == sc.Status.ILL_CONDITIONED
+    text = " ".join(slave.texts(DISCARD))
+    assert "jacobian_cond" in text and "ill-conditioned" in text and f"pose.yaw = {float(pose[5])!r}" in text
+    np.testing.assert_array_equal(slave.outputs(), valid)      # last valid outputs kept
+    slave.set_inputs(params.home_pose)
+    assert slave.status() == 0
+    slave.fmu.doStep(0.02, 0.01)
