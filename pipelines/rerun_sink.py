@@ -13,10 +13,18 @@ Entities:
   ``/plots/status/jacobian_cond``.
 * ``/events`` -- TextLog on every status change.
 
-Everything per step goes in with ``send_columns`` once per batch (one call per entity), never one
-``rr.log`` per step.  The recording streams into the file (``RecordingStream.save``); the runner
-flushes after each batch and :meth:`RerunSink.close` flushes and disconnects, which writes the
-file's footer, so ``rerun rrd verify`` accepts the result.
+Everything per step goes in with ``send_columns`` (one call per entity), never one ``rr.log`` per
+step.  The recording streams into the file (``RecordingStream.save``); :meth:`RerunSink.close`
+flushes and disconnects, which writes the file's footer, so ``rerun rrd verify`` accepts the result.
+
+Memory: the footer holds a manifest of every chunk, which the file sink keeps in memory until the
+end -- about 2 KB per chunk here, and every ``send_columns`` call is one chunk.  Sending each runner
+batch (1 s of sim time, 22 entities) added ~45 MiB per 1,000,000 steps at 1 kHz, so the sink
+gathers the columns of several batches (``WRITE_ROWS`` steps or ``WRITE_SECONDS`` of sim time,
+whichever comes first; the converted columns only, float32 where rerun stores float32) and sends
+and flushes them together: 21 chunks per send, plus one ``/world/legs`` chunk per ``LEG_ROWS``
+steps.  A log writer killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP
+still flushes every batch); any other end, and the runner's death, sends the rest.
 """
 
 from __future__ import annotations
@@ -37,6 +45,13 @@ APPLICATION_ID = "stewart_platform"
 LEG_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75))
 PLOTS = (("actuator_force", rec.FORCE, "Actuator force [N]"), ("leg_length", rec.LENGTH, "Leg length [m]"),
          ("leg_rate", rec.RATE, "Leg rate [m/s]"))
+#: The sink sends what it has gathered once it holds this many steps ...
+WRITE_ROWS = 10_000
+#: ... or this much sim time [s] (bounds the chunks per second and what a killed writer loses).
+WRITE_SECONDS = 10.0
+#: Steps per chunk of ``/world/legs``: its conversion (12 strips per step, a Python loop inside
+#: rerun) leaves a few MiB of heap per 1,000 steps behind, so it goes in these smaller chunks.
+LEG_ROWS = 1_000
 
 
 def blueprint() -> rrb.Blueprint:
@@ -66,6 +81,10 @@ class RerunSink:
         self.drawing = drawing
         self.force_scale = force_scale
         self._rec: rr.RecordingStream | None = None
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._pending_events: list[StatusEvent] = []
+        self._pending_rows = 0
+        self._pending_start: float | None = None
 
     def open(self, info: RunInfo) -> None:
         self.info = info
@@ -109,37 +128,64 @@ class RerunSink:
               static=True)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
-        r = self._rec
-        if r is None or batch.n == 0:
+        """Convert ``batch`` to rerun's columns and gather them; send once enough has gathered."""
+        if self._rec is None or batch.n == 0:
             return
         n, d = batch.n, self.drawing
-        index = [rr.TimeColumn("sim_time", duration=batch.t), rr.TimeColumn("step", sequence=batch.step)]
-        r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
-            translation=scene.platform_translation, quaternion=scene.platform_quaternion))
         # leg i: cylinder from b_i along n_i, rod back from a_i along -n_i (both 2 points)
         cyl_len = np.array([c.length for c in d.cylinders])[None, :, None]
         rod_len = np.array([c.length for c in d.rods])[None, :, None]
         b = d.base_joints[None]
-        strips = np.empty((n, 2 * N_LEGS, 2, 3))
+        strips = np.empty((n, 2 * N_LEGS, 2, 3), dtype=np.float32)   # rerun stores Vec3D as f32
         strips[:, :N_LEGS, 0] = b
         strips[:, :N_LEGS, 1] = b + cyl_len * scene.leg_unit
         strips[:, N_LEGS:, 0] = scene.platform_joints - rod_len * scene.leg_unit
         strips[:, N_LEGS:, 1] = scene.platform_joints
         rgba = force_colors(batch.outputs[:, rec.FORCE], self.force_scale)
-        colors = np.concatenate([rgba, rgba], axis=1).reshape(-1, 4)
-        packed = (colors[:, 0].astype(np.uint32) << 24) | (colors[:, 1].astype(np.uint32) << 16) \
-            | (colors[:, 2].astype(np.uint32) << 8) | colors[:, 3].astype(np.uint32)
-        r.send_columns("/world/legs", indexes=index, columns=rr.LineStrips3D.columns(
-            strips=strips.reshape(n * 2 * N_LEGS, 2, 3), colors=packed).partition([2 * N_LEGS] * n))
-        for key, sl, _ in PLOTS:
-            values = batch.outputs[:, sl]
+        colors = np.concatenate([rgba, rgba], axis=1).reshape(n, 2 * N_LEGS, 4)
+        packed = (colors[..., 0].astype(np.uint32) << 24) | (colors[..., 1].astype(np.uint32) << 16) \
+            | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
+        scalars = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS]
+                                 + [batch.status.astype(np.float64)[:, None], batch.outputs[:, [rec.COND]]], axis=1)
+        self._pending.append((batch.t.copy(), batch.step.copy(), scene.platform_translation.astype(np.float32),
+                              scene.platform_quaternion.astype(np.float32), strips, packed, scalars))
+        self._pending_events.extend(events)
+        self._pending_rows += n
+        if self._pending_start is None:
+            self._pending_start = float(batch.t[0])
+        if self._pending_rows >= WRITE_ROWS or float(batch.t[-1]) - self._pending_start >= WRITE_SECONDS - 1e-9:
+            self._send()
+
+    def _send(self) -> None:
+        """Send the gathered columns (one chunk per entity) and flush the stream to the file."""
+        r = self._rec
+        pending, events = self._pending, self._pending_events
+        self._pending, self._pending_events, self._pending_rows, self._pending_start = [], [], 0, None
+        if r is None or not pending:
+            return
+        t, step, translation, quaternion, strips, packed, scalars = (
+            np.concatenate(cols) if len(pending) > 1 else cols[0] for cols in zip(*pending, strict=True))
+        del pending
+        n = t.shape[0]
+        index = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("step", sequence=step)]
+        r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
+            translation=translation, quaternion=quaternion))
+        for a in range(0, n, LEG_ROWS):     # the strips in smaller chunks: rerun converts them row by row
+            m = min(n, a + LEG_ROWS) - a
+            r.send_columns("/world/legs", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + m]),
+                                                   rr.TimeColumn("step", sequence=step[a:a + m])],
+                           columns=rr.LineStrips3D.columns(strips=strips[a:a + m].reshape(m * 2 * N_LEGS, 2, 3),
+                                                           colors=packed[a:a + m].reshape(-1))
+                           .partition([2 * N_LEGS] * m))
+        col = 0
+        for key, _, _ in PLOTS:
             for i in range(N_LEGS):
                 r.send_columns(f"/plots/{key}/leg{i + 1}", indexes=index,
-                               columns=rr.Scalars.columns(scalars=values[:, i]))
-        r.send_columns("/plots/status/flags", indexes=index,
-                       columns=rr.Scalars.columns(scalars=batch.status.astype(np.float64)))
+                               columns=rr.Scalars.columns(scalars=scalars[:, col]))
+                col += 1
+        r.send_columns("/plots/status/flags", indexes=index, columns=rr.Scalars.columns(scalars=scalars[:, col]))
         r.send_columns("/plots/status/jacobian_cond", indexes=index,
-                       columns=rr.Scalars.columns(scalars=batch.outputs[:, rec.COND]))
+                       columns=rr.Scalars.columns(scalars=scalars[:, col + 1]))
         if events:
             ev_index = [rr.TimeColumn("sim_time", duration=[e.t for e in events]),
                         rr.TimeColumn("step", sequence=[e.step for e in events])]
@@ -150,10 +196,14 @@ class RerunSink:
 
     def close(self, result: dict | None = None) -> None:
         """Flush and disconnect (writes the file's footer).  Idempotent."""
-        r, self._rec = self._rec, None
+        r = self._rec
         if r is None:
             return
         try:
+            try:
+                self._send()      # what has gathered since the last send
+            finally:
+                self._rec = None
             if result is not None:
                 r.send_property("result", rr.AnyValues(**{k: str(v) for k, v in result.items()}))
             r.flush()
