@@ -256,10 +256,14 @@ class StewartPlatform(Fmi2Slave):
     # ------------------------------------------------------------------ get / set
 
     def _get_values(self, vrs):
-        if self._dirty and self._mode == "stepping":
+        if self._dirty and self._mode in ("stepping", "initialization"):
             out0 = self._out0
             if any(vr >= out0 for vr in vrs):
-                self._evaluate()
+                # In initialization mode the outputs are initial unknowns: masters (e.g. to
+                # propagate start values across connections) may read them before
+                # exitInitializationMode, so evaluate with the parameters set so far.
+                if self._mode == "stepping" or self._params is not None or self._build_params():
+                    self._evaluate()
         val = self._val
         return [val[vr] for vr in vrs]
 
@@ -276,12 +280,20 @@ class StewartPlatform(Fmi2Slave):
             elif self._mode not in ("instantiated", "initialization"):
                 self._error(f"cannot set parameter {v.name} = {value!r} after initialization "
                             "(variability fixed)")
-            elif v.type == "Boolean":
-                val[vr] = bool(value)
-            elif v.type in ("Integer", "Enumeration"):
-                val[vr] = int(value)
             else:
-                val[vr] = float(value)
+                self._store_parameter(vr, v, value)
+
+    def _store_parameter(self, vr: int, v, value) -> None:
+        """Store a parameter before initialization ends; the platform is rebuilt from them lazily."""
+        val = self._val
+        self._params = None
+        self._dirty = True
+        if v.type == "Boolean":
+            val[vr] = bool(value)
+        elif v.type in ("Integer", "Enumeration"):
+            val[vr] = int(value)
+        else:
+            val[vr] = float(value)
 
     def _checked(self, vrs, type_name: str, what: str) -> bool:
         mask = self._is_type[type_name]

@@ -209,3 +209,15 @@ def test_ill_conditioned_pose_is_discarded(slave):
     slave.set_inputs(params.home_pose)
     assert slave.status() == 0
     slave.fmu.doStep(0.02, 0.01)
+
+
+def test_invalid_parameter_is_reported_by_a_get_in_initialization_mode(slave):
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.enterInitializationMode()
+    slave.set(platform__mass=-3.0)
+    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == ERROR
+    assert any("platform.mass" in m and "-3.0" in m for m in slave.texts(ERROR)), slave.messages
+    slave.set(platform__mass=50.0)                     # corrected before leaving initialization
+    assert _status_of(slave.fmu.exitInitializationMode) == OK
+    expected, _ = core_outputs(REF.replace(platform_mass_kg=50.0), REF.home_pose)
+    np.testing.assert_allclose(slave.outputs(), expected, rtol=1e-12, atol=1e-12)

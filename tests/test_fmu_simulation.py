@@ -39,6 +39,24 @@ def test_outputs_valid_right_after_initialization(slave):
     assert slave.status() == status == 0
 
 
+def test_outputs_are_valid_in_initialization_mode(slave):
+    """Outputs are initial unknowns: a master may read them before exitInitializationMode."""
+    irr = sc.builtin_params("irregular")
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.enterInitializationMode()
+    slave.set(**{n.replace(".", "__"): x for n, x in sc.flatten_params(irr).items()})
+    pose, pose_d, pose_dd = trajectory(0.3, irr.home_pose)
+    slave.set_inputs(pose, pose_d, pose_dd)
+    expected, _ = core_outputs(irr, pose, pose_d, pose_dd)
+    np.testing.assert_allclose(slave.outputs(), expected, **TOL)
+    # a parameter changed later in initialization mode is taken into account
+    slave.set(platform__mass=irr.platform_mass_kg + 10.0)
+    heavier = irr.replace(platform_mass_kg=irr.platform_mass_kg + 10.0)
+    np.testing.assert_allclose(slave.outputs(), core_outputs(heavier, pose, pose_d, pose_dd)[0], **TOL)
+    slave.fmu.exitInitializationMode()
+    np.testing.assert_allclose(slave.outputs(), core_outputs(heavier, pose, pose_d, pose_dd)[0], **TOL)
+
+
 @pytest.mark.parametrize("variant", list(range(len(spi.VARIANTS))))
 def test_trajectory_with_variable_steps_equals_core(slave, variant):
     slave.init(variant=variant)
