@@ -32,6 +32,10 @@ _FLAG_TEXT = ((sc.Status.STROKE_LIMIT, "leg length outside the stroke"),
               (sc.Status.INVALID_INPUT, "invalid input"))
 
 
+#: Input value references read when the FMU estimates the derivatives: pose (0-5), f_ext, m_ext (18-23).
+_INPUTS_USED_WHEN_ESTIMATING = (*range(0, 6), *range(18, 24))
+
+
 class StewartPlatform(Fmi2Slave):
     """FMI 2.0 co-simulation slave; see the module docstring and ``fmu/README-section.md``."""
 
@@ -185,9 +189,9 @@ class StewartPlatform(Fmi2Slave):
         val = self._val
         self._dirty = False
         pose = tuple(val[0:6])
-        bad = next((i for i in range(spi.N_INPUTS) if not math.isfinite(val[i])), None)
-        if bad is None and val[self._estimate_vr]:
-            bad = next((i for i in range(6) if not math.isfinite(val[i])), None)
+        # with estimate_derivatives the pose_dot/pose_ddot inputs (6..17) are ignored, so not checked
+        checked = _INPUTS_USED_WHEN_ESTIMATING if val[self._estimate_vr] else range(spi.N_INPUTS)
+        bad = next((i for i in checked if not math.isfinite(val[i])), None)
         if bad is not None:
             return self._fail(sc.Status.INVALID_INPUT,
                               f"input {self._spec[bad].name} = {val[bad]!r} is not a finite number")

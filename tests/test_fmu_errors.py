@@ -221,3 +221,15 @@ def test_invalid_parameter_is_reported_by_a_get_in_initialization_mode(slave):
     assert _status_of(slave.fmu.exitInitializationMode) == OK
     expected, _ = core_outputs(REF.replace(platform_mass_kg=50.0), REF.home_pose)
     np.testing.assert_allclose(slave.outputs(), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_nan_in_ignored_derivative_inputs_is_accepted_when_estimating(slave):
+    """With estimate_derivatives the pose_dot/pose_ddot inputs are unused: NaN there is harmless,
+    while NaN in the pose is still refused."""
+    slave.init(estimate_derivatives=True)
+    slave.set_inputs(REF.home_pose, pose_dot=(math.nan,) * 6, pose_ddot=(math.inf,) * 6)
+    np.testing.assert_allclose(slave.outputs(), core_outputs(REF, REF.home_pose)[0], rtol=1e-12, atol=1e-12)
+    assert slave.status() == 0
+    slave.set_named({"pose.x": math.nan})
+    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    assert any("pose.x" in m for m in slave.texts(DISCARD))
