@@ -61,6 +61,7 @@ class StewartPlatform(Fmi2Slave):
         for i in range(self._out0, self._status_vr):
             self._val[i] = math.nan                       # no valid output yet
         self._val[self._status_vr] = 0
+        self._last_checked: dict[str, list] = {}   # per type: the last value-reference list that passed
         self._is_type = {t: bytes(v.type == t or (t == "Integer" and v.type == "Enumeration")
                                   for v in self._spec) for t in ("Real", "Integer", "Boolean")}
         self._mode = "instantiated"    # -> initialization -> stepping | invalid -> terminated
@@ -191,7 +192,10 @@ class StewartPlatform(Fmi2Slave):
         pose = tuple(val[0:6])
         # with estimate_derivatives the pose_dot/pose_ddot inputs (6..17) are ignored, so not checked
         checked = _INPUTS_USED_WHEN_ESTIMATING if val[self._estimate_vr] else range(spi.N_INPUTS)
-        bad = next((i for i in checked if not math.isfinite(val[i])), None)
+        bad = None
+        # fast path, every step: a finite sum means every input is finite; else find the culprit
+        if not math.isfinite(sum([val[i] for i in checked])):
+            bad = next((i for i in checked if not math.isfinite(val[i])), None)
         if bad is not None:
             return self._fail(sc.Status.INVALID_INPUT,
                               f"input {self._spec[bad].name} = {val[bad]!r} is not a finite number")
@@ -300,10 +304,14 @@ class StewartPlatform(Fmi2Slave):
             val[vr] = float(value)
 
     def _checked(self, vrs, type_name: str, what: str) -> bool:
+        # masters repeat the same value-reference list every step: remember the last valid one
+        if vrs == self._last_checked.get(type_name):
+            return True
         mask = self._is_type[type_name]
         n = len(mask)
         bad = next((vr for vr in vrs if not (0 <= vr < n and mask[vr])), None)
         if bad is None:
+            self._last_checked[type_name] = list(vrs)
             return True
         self._error(f"{what}: value reference {bad} is not a {type_name} variable of this FMU")
         return False
