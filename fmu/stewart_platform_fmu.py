@@ -37,7 +37,7 @@ _INPUTS_USED_WHEN_ESTIMATING = (*range(0, 6), *range(18, 24))
 
 
 class StewartPlatform(Fmi2Slave):
-    """FMI 2.0 co-simulation slave; see the module docstring and ``fmu/README-section.md``."""
+    """FMI 2.0 co-simulation slave; see the module docstring and the FMU section of README.md."""
 
     author = "stewart-fmu"
     description = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedrammehr & "
