@@ -27,7 +27,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import vec3 as v3
-from .kinematics import LegGeometry, LegKinematics, PlatformMotion, leg_kinematics, platform_motion
+from .kinematics import (
+    LegGeometry,
+    LegKinematics,
+    PlatformMotion,
+    leg_kinematics,
+    leg_vectors,
+    platform_motion,
+    rotation_matrix,
+)
 from .params import N_LEGS, PlatformParams
 
 
@@ -318,11 +326,8 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=(0
 
 
 def _degenerate_single(params: PlatformParams, pose, md: _Model) -> InverseDynamicsResult:
-    from .kinematics import rotation_matrix
-
-    R = rotation_matrix(*pose[3:6])
-    a = np.asarray(pose[:3]) + params.platform_joints_m @ R.T
-    lengths = np.linalg.norm(a - params.base_joints_m, axis=1)
+    lengths, _ = leg_vectors(params, pose)
+    a = np.asarray(pose[:3]) + params.platform_joints_m @ rotation_matrix(*pose[3:6]).T
     status = Status.NEAR_SINGULAR
     if np.any(lengths < md.l_min) or np.any(lengths > md.l_max):
         status |= Status.STROKE_LIMIT

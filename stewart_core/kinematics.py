@@ -220,10 +220,5 @@ def leg_vectors(params: PlatformParams, pose) -> tuple[np.ndarray, np.ndarray]:
     return lengths, L / lengths[:, None]
 
 
-def stack(vec: v3.Vec) -> np.ndarray:
-    """Component tuple of (..., 6) arrays -> array (..., 6, 3)."""
-    return np.stack(np.broadcast_arrays(*vec), axis=-1)
-
-
 __all__ = ["N_LEGS", "LegGeometry", "LegKinematics", "PlatformMotion", "angular_velocity_acceleration",
-           "leg_kinematics", "leg_vectors", "platform_motion", "rotation_matrix", "stack"]
+           "leg_kinematics", "leg_vectors", "platform_motion", "rotation_matrix"]

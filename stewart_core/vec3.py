@@ -29,10 +29,6 @@ def add_scaled(a: Vec, s: Any, b: Vec) -> Vec:
     return (a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2])
 
 
-def dot(a: Vec, b: Vec) -> Any:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def cross(a: Vec, b: Vec) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
