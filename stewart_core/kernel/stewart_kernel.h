@@ -1,0 +1,108 @@
+/*
+ * stewart_kernel.h: the compiled inverse-dynamics kernel of stewart_core (C99, libm only).
+ *
+ * Inverse kinematics (paper eqs 1-26) and Newton-Euler inverse dynamics (eqs 27-38) of a 6-UPS
+ * Stewart platform, after Pedrammehr & Mahboubkhah, with the corrections of docs/model.md.
+ * The Python implementation in stewart_core is the readable reference; this kernel must agree
+ * with it to 1e-12 relative on every output field and give the identical status.
+ *
+ * No Python API, no global state, no allocation: the Python extension (_kernelmodule.c) and the
+ * native FMU (fmu/native/) compile this same file.  Thread-safe: every function works only on
+ * the structs it is given.
+ *
+ * Conventions (SI units throughout: m, rad, s, kg, kg m^2, N, N m):
+ *   pose      = (x, y, z, roll, pitch, yaw): platform origin in {W}, R = Rz(yaw) Ry(pitch) Rx(roll)
+ *   pose_dot  = time derivatives of those six numbers (Euler-angle rates, not angular velocity)
+ *   pose_ddot = second time derivatives
+ *   f_ext, m_ext: external force [N] and moment [N m] on the platform at its origin, platform frame
+ */
+#ifndef STEWART_KERNEL_H
+#define STEWART_KERNEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "sk_param_layout.h" /* generated from stewart_core's PARAM_SPECS: SK_N_PARAMS, SK_P_* offsets, names */
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define SK_N_LEGS 6
+
+/* Model variants (same order as stewart_core.Variant and the FMU's `variant` parameter). */
+typedef enum {
+    SK_VARIANT_FULL = 0,          /* the paper's model, with the leg spin implied by the U joint */
+    SK_VARIANT_NO_SPIN = 1,       /* earlier literature: omega_i . n_i = alpha_i . n_i = 0 */
+    SK_VARIANT_MASSLESS_LEGS = 2  /* legs without mass or inertia (friction kept) */
+} sk_variant;
+#define SK_N_VARIANTS 3
+
+/* Per-sample status flags (bitwise OR), same values as stewart_core.Status. */
+#define SK_STATUS_OK 0
+#define SK_STATUS_STROKE_LIMIT 1     /* a leg length outside [stroke.min_length, stroke.max_length] */
+#define SK_STATUS_NEAR_SINGULAR 2    /* |n_i x u_i| < SK_UJOINT_MIN_SIN for some leg */
+#define SK_STATUS_ILL_CONDITIONED 4  /* 1-norm condition number of the scaled Jacobian > SK_JACOBIAN_MAX_COND */
+#define SK_STATUS_INVALID_INPUT 8    /* a NaN or infinite input */
+#define SK_STATUS_NON_FINITE 16      /* finite inputs, but a result overflowed to inf/NaN */
+
+#define SK_UJOINT_MIN_SIN 0.02        /* NEAR_SINGULAR threshold on |n_i x u_i| (about 1.15 deg) */
+#define SK_UJOINT_DEGENERATE_SIN 1e-9 /* below this (or a zero-length leg) forces are returned as NaN */
+#define SK_JACOBIAN_MAX_COND 1e3      /* ILL_CONDITIONED threshold */
+
+/* Derived, per-(parameters, variant) model data, built once by sk_model_init.  Treat as opaque:
+ * its fields may change; only its size is part of the interface (callers embed it, no malloc). */
+typedef struct sk_model {
+    double params[SK_N_PARAMS]; /* the validated flat parameters, PARAM_SPECS order */
+    int variant;                /* sk_variant */
+    /* derived data (filled by sk_model_init; kernel-private layout) */
+    double b[SK_N_LEGS][3], u[SK_N_LEGS][3], p[SK_N_LEGS][3];
+    double m_d[SK_N_LEGS], m_u[SK_N_LEGS], e_d[SK_N_LEGS], e_u[SK_N_LEGS];
+    double leg_inertia[SK_N_LEGS][6]; /* lower + upper about their own COMs, leg frame: xx yy zz xy xz yz */
+    double m_p, r_o[3], inertia_p[6], g[3];
+    double c_u, c_s, c_p;
+    double l_c;                        /* mean |p_i|: scales the Jacobian's rotational columns */
+    double l_min, l_max;
+} sk_model;
+
+/* Every output of one sample (the fields of stewart_core.InverseDynamicsResult).  Vectors in {W}. */
+typedef struct sk_result {
+    double actuator_force_N[SK_N_LEGS];      /* along n_i, positive extends the leg       eq (33) */
+    double leg_length_m[SK_N_LEGS];          /*                                            eq (3)  */
+    double leg_rate_m_s[SK_N_LEGS];          /*                                            eq (7)  */
+    double leg_accel_m_s2[SK_N_LEGS];        /*                                            eq (8)  */
+    double joint_force_N[SK_N_LEGS][3];      /* force of the platform on leg i (S joint)  eq (32) */
+    double ujoint_moment_N_m[SK_N_LEGS][3];  /* U-joint reaction moment m_i c_i on leg i  eqs (28), (31) */
+    double platform_joints_m[SK_N_LEGS][3];  /* S-joint centres a_i in {W}                eq (2)  */
+    double jacobian_cond;                    /* 1-norm condition number of the scaled Jacobian */
+    int32_t status;                          /* SK_STATUS_* flags */
+    int32_t reserved_;                       /* padding, always 0 */
+} sk_result;
+
+/* Validate `params` (SK_N_PARAMS values in PARAM_SPECS order, see sk_param_layout.h) and the
+ * variant, and build `model`.  Returns -1 on success; otherwise the index of the offending
+ * parameter (SK_N_PARAMS for the variant) and writes a message such as
+ *   "invalid parameter platform.mass = -5: mass must be positive"
+ * into err (always NUL-terminated when err_len > 0; err may be NULL).  The rules are those of
+ * stewart_core.params.make_params. */
+int sk_model_init(sk_model *model, const double params[SK_N_PARAMS], int variant, char *err, size_t err_len);
+
+/* Evaluate one sample.  Fills every field of `out` and returns out->status.  Never fails: NaN/inf
+ * inputs give SK_STATUS_INVALID_INPUT with NaN outputs; degenerate legs give NaN forces. */
+int32_t sk_evaluate(const sk_model *model, const double pose[6], const double pose_dot[6],
+                    const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out);
+
+/* Evaluate n samples: pose, pose_dot, pose_ddot are n x 6 row-major, f_ext and m_ext n x 3
+ * (or 3 values used for every sample when the corresponding *_stride is 0; stride in doubles).
+ * Bitwise identical to n calls of sk_evaluate. */
+void sk_evaluate_batch(const sk_model *model, size_t n, const double *pose, const double *pose_dot,
+                       const double *pose_ddot, const double *f_ext, size_t f_ext_stride,
+                       const double *m_ext, size_t m_ext_stride, sk_result *out);
+
+/* Kernel version string, e.g. "stewart_kernel 1.0". */
+const char *sk_version(void);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* STEWART_KERNEL_H */
