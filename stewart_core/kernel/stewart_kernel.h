@@ -87,6 +87,11 @@ typedef struct sk_result {
  * stewart_core.params.make_params. */
 int sk_model_init(sk_model *model, const double params[SK_N_PARAMS], int variant, char *err, size_t err_len);
 
+/* Only the validation of sk_model_init (sk_params.c): returns -1 if `params` are valid, else
+ * the index of the offending parameter (the first component of a vector or tensor) with the
+ * message in err.  Exposed for tests and for hosts that check parameters before building. */
+int sk_params_validate(const double params[SK_N_PARAMS], char *err, size_t err_len);
+
 /* Evaluate one sample.  Fills every field of `out` and returns out->status.  Never fails: NaN/inf
  * inputs give SK_STATUS_INVALID_INPUT with NaN outputs; degenerate legs give NaN forces. */
 int32_t sk_evaluate(const sk_model *model, const double pose[6], const double pose_dot[6],
