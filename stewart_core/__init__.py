@@ -8,20 +8,14 @@ Public API (stable; the FMU and the runner build on it):
 * parameters: :class:`PlatformParams`, :func:`builtin_params`, :func:`load_params`,
   :func:`save_params`, :func:`flatten_params`, :func:`unflatten_params`, :data:`PARAM_SPECS`,
   :class:`ParameterError`;
-* one pose: :func:`inverse_dynamics`; N poses: :func:`inverse_dynamics_batch`;
+* one pose: :func:`inverse_dynamics`; N poses: :func:`inverse_dynamics_batch`, each with
+  ``backend="c"`` (the compiled C99 kernel in ``kernel/``, default) or ``backend="python"`` (the
+  readable numpy reference in ``kinematics.py`` and ``dynamics.py``);
 * :class:`Variant` (model variants), :class:`Status` (per-sample flags), :class:`InputError`.
 """
 
-from .dynamics import (
-    JACOBIAN_MAX_COND,
-    UJOINT_MIN_SIN,
-    InputError,
-    InverseDynamicsResult,
-    Status,
-    Variant,
-    inverse_dynamics,
-    inverse_dynamics_batch,
-)
+from .api import inverse_dynamics, inverse_dynamics_batch
+from .kernel import KernelLoadError
 from .kinematics import leg_vectors, rotation_matrix
 from .params import (
     BUILTIN_PLATFORMS,
@@ -38,12 +32,22 @@ from .params import (
     save_params,
     unflatten_params,
 )
+from .results import (
+    JACOBIAN_MAX_COND,
+    UJOINT_DEGENERATE_SIN,
+    UJOINT_MIN_SIN,
+    InputError,
+    InverseDynamicsResult,
+    Status,
+    Variant,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "BUILTIN_PLATFORMS", "JACOBIAN_MAX_COND", "N_LEGS", "PARAM_SPECS", "UJOINT_MIN_SIN", "InputError",
-    "InverseDynamicsResult", "LegPart", "ParamSpec", "ParameterError", "PlatformParams", "Status", "Variant",
-    "builtin_params", "flatten_params", "inverse_dynamics", "inverse_dynamics_batch", "leg_vectors",
-    "load_params", "make_params", "rotation_matrix", "save_params", "unflatten_params",
+    "BUILTIN_PLATFORMS", "JACOBIAN_MAX_COND", "N_LEGS", "PARAM_SPECS", "UJOINT_DEGENERATE_SIN", "UJOINT_MIN_SIN",
+    "InputError", "InverseDynamicsResult", "KernelLoadError", "LegPart", "ParamSpec", "ParameterError",
+    "PlatformParams", "Status", "Variant", "builtin_params", "flatten_params", "inverse_dynamics",
+    "inverse_dynamics_batch", "leg_vectors", "load_params", "make_params", "rotation_matrix", "save_params",
+    "unflatten_params",
 ]

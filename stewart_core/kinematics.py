@@ -1,40 +1,51 @@
-"""Inverse kinematics of the 6-UPS platform: paper eqs (1)-(26) and the appendix rotation.
+"""Inverse kinematics of the 6-UPS platform, paper eqs (1)-(24) and the appendix (Python reference).
 
-Pose convention: ``pose = (x, y, z, roll, pitch, yaw)`` [m, rad]: the platform origin in {W}
+This is the readable reference of the C kernel (``kernel/stewart_kernel.c``, same names, same
+order): plain vector algebra with numpy, one function per equation group.  Every array has a
+leading sample axis N; per-leg quantities have shape (N, 6) (scalars) or (N, 6, 3) (vectors).
+
+Pose convention: ``pose = (x, y, z, roll, pitch, yaw)`` [m, rad]: the platform origin X in {W}
 and R = Rz(yaw) Ry(pitch) Rx(roll).  ``pose_dot`` and ``pose_ddot`` are the plain time
 derivatives of those six numbers (Euler-angle rates, *not* angular velocity; see
 :func:`angular_velocity_acceleration`).
-
-The leg algorithm (:func:`leg_kinematics`) is written on component tuples (:mod:`.vec3`), so it
-runs unchanged on Python floats (one leg, fast single pose) and on numpy arrays (all legs of N
-poses at once).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import vec3 as v3
 from .params import N_LEGS, PlatformParams
 
 
-class PlatformMotion(NamedTuple):
-    """Platform motion in {W} for one pose (floats) or N poses (arrays of shape (N, 1))."""
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a . b over the last axis."""
+    return np.einsum("...i,...i->...", a, b)
 
-    X: v3.Vec        # position of the platform origin [m]
-    Xd: v3.Vec       # its velocity [m/s]
-    Xdd: v3.Vec      # its acceleration [m/s^2]
-    R: tuple         # rotation {P} -> {W}, row-major, 9 components
-    w: v3.Vec        # angular velocity omega [rad/s]
-    al: v3.Vec       # angular acceleration alpha [rad/s^2]
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (broadcasting)."""
+    a, b = np.broadcast_arrays(a, b)
+    return np.cross(a, b)
+
+
+def norm(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(dot(a, a))
+
+
+def rotate(R: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """R a for R (N, 3, 3) and a (N, 3) or (N, legs, 3)."""
+    return np.einsum("nij,n...j->n...i", R, a)
+
+
+# ---------------------------------------------------------------------------------------------
+# the platform: appendix
 
 
 def rotation_components(roll: Any, pitch: Any, yaw: Any, sin=math.sin, cos=math.cos) -> tuple:
-    """R = Rz(yaw) Ry(pitch) Rx(roll) (paper, appendix), row-major 9-tuple."""
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (paper, appendix), row-major 9-tuple (floats or arrays)."""
     cx, sx = cos(roll), sin(roll)
     cy, sy = cos(pitch), sin(pitch)
     cz, sz = cos(yaw), sin(yaw)
@@ -52,156 +63,135 @@ def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return np.array(rotation_components(roll, pitch, yaw)).reshape(3, 3)
 
 
-def angular_velocity_acceleration(rpy: Any, rpy_d: Any, rpy_dd: Any, sin=math.sin, cos=math.cos):
-    """Platform angular velocity and acceleration in {W} from Euler angles and their rates.
+def angular_velocity_acceleration(rpy, rpy_d, rpy_dd) -> tuple[np.ndarray, np.ndarray]:
+    """Platform angular velocity omega and acceleration alpha in {W} from the Euler angles and their
+    rates, (..., 3) each.
 
-    For R = Rz(psi) Ry(theta) Rx(phi): omega = E(theta, psi) [phi', theta', psi'] with the columns of
-    E equal to Rz Ry e_x, Rz e_y, e_z; alpha = E [phi'', theta'', psi''] + E' [phi', theta', psi'].
-    Returns (omega, alpha) as component tuples.
+    For R = Rz(yaw) Ry(pitch) Rx(roll): omega = E [roll', pitch', yaw'] where the columns of E are
+    Rz Ry e_x, Rz e_y, e_z; alpha = E [roll'', pitch'', yaw''] + E' [roll', pitch', yaw'].
     """
-    _, pitch, yaw = rpy
-    dphi, dth, dpsi = rpy_d
-    ddphi, ddth, ddpsi = rpy_dd
-    cth, sth = cos(pitch), sin(pitch)
-    cps, sps = cos(yaw), sin(yaw)
-    e0 = (cps * cth, sps * cth, -sth)      # Rz Ry e_x
-    e1 = (-sps, cps, 0.0 * cps)            # Rz e_y
-    w = (e0[0] * dphi + e1[0] * dth,
-         e0[1] * dphi + e1[1] * dth,
-         e0[2] * dphi + dpsi)
-    # time derivatives of the columns
-    de0 = (-sps * dpsi * cth - cps * sth * dth, cps * dpsi * cth - sps * sth * dth, -cth * dth)
-    de1 = (-cps * dpsi, -sps * dpsi)
-    al = (e0[0] * ddphi + e1[0] * ddth + de0[0] * dphi + de1[0] * dth,
-          e0[1] * ddphi + e1[1] * ddth + de0[1] * dphi + de1[1] * dth,
-          e0[2] * ddphi + ddpsi + de0[2] * dphi)
-    return w, al
+    rpy, rpy_d, rpy_dd = (np.asarray(a, dtype=float) for a in (rpy, rpy_d, rpy_dd))
+    pitch, yaw = rpy[..., 1], rpy[..., 2]
+    pitch_d, yaw_d = rpy_d[..., 1], rpy_d[..., 2]
+    cy, sy, cz, sz = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    zero, one = np.zeros_like(cy), np.ones_like(cy)
+    E = np.stack([np.stack([cz * cy, sz * cy, -sy], -1),          # Rz Ry e_x
+                  np.stack([-sz, cz, zero], -1),                  # Rz e_y
+                  np.stack([zero, zero, one], -1)], -1)           # e_z
+    E_d = np.stack([np.stack([-sz * yaw_d * cy - cz * sy * pitch_d, cz * yaw_d * cy - sz * sy * pitch_d,
+                              -cy * pitch_d], -1),
+                    np.stack([-cz * yaw_d, -sz * yaw_d, zero], -1),
+                    np.stack([zero, zero, zero], -1)], -1)
+    omega = np.einsum("...ij,...j->...i", E, rpy_d)
+    alpha = np.einsum("...ij,...j->...i", E, rpy_dd) + np.einsum("...ij,...j->...i", E_d, rpy_d)
+    return omega, alpha
 
 
-def platform_motion(pose, pose_d, pose_dd, sin=math.sin, cos=math.cos) -> PlatformMotion:
-    """:class:`PlatformMotion` from pose, pose rates and pose accelerations (6 components each:
-    floats, or arrays for a batch)."""
-    R = rotation_components(pose[3], pose[4], pose[5], sin, cos)
-    w, al = angular_velocity_acceleration(pose[3:6], pose_d[3:6], pose_dd[3:6], sin, cos)
-    return PlatformMotion(tuple(pose[0:3]), tuple(pose_d[0:3]), tuple(pose_dd[0:3]), R, w, al)
+class PlatformMotion(NamedTuple):
+    """Platform motion in {W}, N samples."""
+
+    X: np.ndarray      # (N, 3) position of the platform origin [m]
+    Xd: np.ndarray     # (N, 3) its velocity [m/s]
+    Xdd: np.ndarray    # (N, 3) its acceleration [m/s^2]
+    R: np.ndarray      # (N, 3, 3) rotation {P} -> {W}
+    w: np.ndarray      # (N, 3) angular velocity omega [rad/s]
+    al: np.ndarray     # (N, 3) angular acceleration alpha [rad/s^2]
+
+
+def platform_motion(pose: np.ndarray, pose_dot: np.ndarray, pose_ddot: np.ndarray) -> PlatformMotion:
+    """:class:`PlatformMotion` from poses, pose rates and pose accelerations, (N, 6) each."""
+    R = np.stack(rotation_components(pose[:, 3], pose[:, 4], pose[:, 5], np.sin, np.cos), -1).reshape(-1, 3, 3)
+    w, al = angular_velocity_acceleration(pose[:, 3:], pose_dot[:, 3:], pose_ddot[:, 3:])
+    return PlatformMotion(pose[:, :3], pose_dot[:, :3], pose_ddot[:, :3], R, w, al)
+
+
+# ---------------------------------------------------------------------------------------------
+# the legs: eqs (1)-(24)
 
 
 class LegKinematics(NamedTuple):
-    """Kinematics of one leg (floats) or all legs of N poses (arrays (N, 6)); vectors in {W}."""
+    """Kinematics of all legs of N samples, (N, 6) scalars and (N, 6, 3) vectors in {W}."""
 
-    q: v3.Vec        # R p_i: platform joint relative to the platform origin [m]
-    L: v3.Vec        # leg vector a_i - b_i [m]                                 eq (1), (6)
-    l: Any           # leg length [m]                                           eq (3)
-    n: v3.Vec        # unit leg vector                                          eq (4)
-    ld: Any          # leg length rate [m/s]                                    eq (7)
-    ldd: Any         # leg length acceleration [m/s^2]                          eq (8)
-    v: v3.Vec        # second U-joint axis, n x u / |n x u|
-    c: v3.Vec        # normal of the (u, v) plane, u x v
-    cp: v3.Vec       # normal of the (v, n) plane, n x v  (leg frame T = [n v c'])
-    s: Any           # |n x u| = n . c  (0 at the universal-joint singularity)
-    w_leg: v3.Vec    # leg angular velocity omega_i [rad/s]                     eqs (11)-(16)
-    a_leg: v3.Vec    # leg angular acceleration alpha_i [rad/s^2]              eqs (17)-(24)
-    w_u: Any         # omega_i . u_i  [rad/s]                                   eq (12)
-    w_v: Any         # omega_i . v_i  [rad/s]                                   eq (13)
-    nd: v3.Vec       # dn/dt = omega_i x n_i [1/s]
-    ndd: v3.Vec      # d2n/dt2 = alpha_i x n_i + omega_i x dn/dt [1/s^2]
+    q: np.ndarray      # R p_i: S joint relative to the platform origin [m]       appendix
+    n: np.ndarray      # unit leg vector                                           eq (4)
+    l: np.ndarray      # leg length [m]                                            eq (3)
+    ld: np.ndarray     # leg length rate [m/s]                                     eq (7)
+    ldd: np.ndarray    # leg length acceleration [m/s^2]                           eq (8)
+    nd: np.ndarray     # dn/dt [1/s]
+    ndd: np.ndarray    # d2n/dt2 [1/s^2]
+    v: np.ndarray      # second U-joint axis, n x u / |n x u|
+    c: np.ndarray      # u x v: normal of the (u, v) plane, direction of the U-joint moment
+    cp: np.ndarray     # n x v: normal of the (v, n) plane (leg frame T = [n v c'])
+    s: np.ndarray      # |n x u| = n . c  (0 at the universal-joint singularity)
+    w_leg: np.ndarray  # leg angular velocity omega_i [rad/s]                      eqs (11)-(16)
+    a_leg: np.ndarray  # leg angular acceleration alpha_i [rad/s^2]               eqs (17)-(24)
 
 
-def leg_kinematics(m: PlatformMotion, b: v3.Vec, u: v3.Vec, p: v3.Vec, spin: bool = True,
-                   sqrt=math.sqrt) -> LegKinematics:
-    """Kinematics of a leg with U joint at ``b`` (axis ``u``) and S joint at ``p`` (platform frame).
-
-    ``spin=False`` is the earlier literature's assumption omega_i . n_i = alpha_i . n_i = 0.
-
-    Written out in components (not with :mod:`.vec3` calls) because this is the innermost loop of
-    the single-pose path, where Python call overhead would dominate; each block names its equation.
-    """
-    R = m.R
-    px, py, pz = p
-    # appendix: q_i = R p_i
-    qx = R[0] * px + R[1] * py + R[2] * pz
-    qy = R[3] * px + R[4] * py + R[5] * pz
-    qz = R[6] * px + R[7] * py + R[8] * pz
-    # eqs (1), (2), (6): L_i = X + q_i - b_i;  (3) l_i = |L_i|;  (4) n_i = L_i / l_i
-    Lx, Ly, Lz = m.X[0] + qx - b[0], m.X[1] + qy - b[1], m.X[2] + qz - b[2]
-    l = sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
-    inv_l = 1.0 / l
-    nx, ny, nz = Lx * inv_l, Ly * inv_l, Lz * inv_l
-    # velocity and acceleration of a_i: L' = X' + w x q,  L'' = X'' + alpha x q + w x (w x q)
-    wx, wy, wz = m.w
-    wqx, wqy, wqz = wy * qz - wz * qy, wz * qx - wx * qz, wx * qy - wy * qx
-    Ldx, Ldy, Ldz = m.Xd[0] + wqx, m.Xd[1] + wqy, m.Xd[2] + wqz
-    ax_, ay_, az_ = m.al
-    Lddx = m.Xdd[0] + (ay_ * qz - az_ * qy) + (wy * wqz - wz * wqy)
-    Lddy = m.Xdd[1] + (az_ * qx - ax_ * qz) + (wz * wqx - wx * wqz)
-    Lddz = m.Xdd[2] + (ax_ * qy - ay_ * qx) + (wx * wqy - wy * wqx)
-    # eq (7): l' = n . L'
-    ld = nx * Ldx + ny * Ldy + nz * Ldz
-    # universal-joint frame: v = n x u / |n x u| (second axis), c = u x v, c' = n x v; n . c = |n x u|
-    ux, uy, uz = u
-    wvx, wvy, wvz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
-    s = sqrt(wvx * wvx + wvy * wvy + wvz * wvz)
-    inv_s = 1.0 / s
-    vx, vy, vz = wvx * inv_s, wvy * inv_s, wvz * inv_s
-    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    cpx, cpy, cpz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
-    # eq (15): the angular velocity perpendicular to the leg, n x L' / l
-    opx = (ny * Ldz - nz * Ldy) * inv_l
-    opy = (nz * Ldx - nx * Ldz) * inv_l
-    opz = (nx * Ldy - ny * Ldx) * inv_l
-    if spin:
-        # eqs (14), (16): the spin about n fixed by omega_i . c_i = 0
-        w_n = -(opx * cx + opy * cy + opz * cz) * inv_s
-        olx, oly, olz = opx + w_n * nx, opy + w_n * ny, opz + w_n * nz
-    else:
-        olx, oly, olz = opx, opy, opz
-    # eqs (11)-(13): omega_i = w_u u_i + w_v v_i
-    w_u = olx * ux + oly * uy + olz * uz
-    w_v = olx * vx + oly * vy + olz * vz
-    # n' = omega_i x n_i  (= (L' - l' n) / l)
-    ndx, ndy, ndz = oly * nz - olz * ny, olz * nx - olx * nz, olx * ny - oly * nx
-    # eq (8) from L = l n differentiated twice: l'' = n . L'' + l |n'|^2
-    nd2 = ndx * ndx + ndy * ndy + ndz * ndz
-    ldd = nx * Lddx + ny * Lddy + nz * Lddz + l * nd2
-    # eq (22): alpha_perp = n x (L'' - w x (w x L) - 2 l' w x n) / l, with w x L = l n'
-    kx = l * (oly * ndz - olz * ndy) + 2.0 * ld * ndx
-    ky = l * (olz * ndx - olx * ndz) + 2.0 * ld * ndy
-    kz = l * (olx * ndy - oly * ndx) + 2.0 * ld * ndz
-    rx, ry, rz = Lddx - kx, Lddy - ky, Lddz - kz
-    apx = (ny * rz - nz * ry) * inv_l
-    apy = (nz * rx - nx * rz) * inv_l
-    apz = (nx * ry - ny * rx) * inv_l
-    if spin:
-        # eqs (17), (21), (23), (24): alpha_i . c_i = w_u w_v fixes the axial part
-        a_n = (w_u * w_v - (apx * cx + apy * cy + apz * cz)) * inv_s
-        alx, aly, alz = apx + a_n * nx, apy + a_n * ny, apz + a_n * nz
-    else:
-        alx, aly, alz = apx, apy, apz
-    # n'' = alpha_i x n_i + omega_i x n'
-    nddx = (aly * nz - alz * ny) + (oly * ndz - olz * ndy)
-    nddy = (alz * nx - alx * nz) + (olz * ndx - olx * ndz)
-    nddz = (alx * ny - aly * nx) + (olx * ndy - oly * ndx)
-    return LegKinematics((qx, qy, qz), (Lx, Ly, Lz), l, (nx, ny, nz), ld, ldd, (vx, vy, vz), (cx, cy, cz),
-                         (cpx, cpy, cpz), s, (olx, oly, olz), (alx, aly, alz), w_u, w_v, (ndx, ndy, ndz),
-                         (nddx, nddy, nddz))
+def leg_vectors_batch(m: PlatformMotion, b: np.ndarray, p: np.ndarray):
+    """Eqs (1)-(6) and the appendix: q_i = R p_i, L_i = X + q_i - b_i, l_i = |L_i|, n_i = L_i / l_i;
+    and the first two derivatives of L_i (velocity and acceleration of the S joint a_i):
+    L' = X' + omega x q,  L'' = X'' + alpha x q + omega x (omega x q)."""
+    q = rotate(m.R, np.broadcast_to(p, (len(m.R), N_LEGS, 3)))
+    L = m.X[:, None] + q - b
+    l = norm(L)
+    n = L / l[..., None]
+    w, al = m.w[:, None], m.al[:, None]
+    Ld = m.Xd[:, None] + cross(w, q)
+    Ldd = m.Xdd[:, None] + cross(al, q) + cross(w, cross(w, q))
+    return q, L, l, n, Ld, Ldd
 
 
-@dataclass(frozen=True)
-class LegGeometry:
-    """Per-leg constant vectors as component tuples: floats for leg ``i`` or (6,) arrays."""
+def leg_length_rates(l, n, Ld, Ldd):
+    """Eq (7): l' = n . L';  n' = (L' - l' n) / l (from L = l n);
+    eq (8), from L = l n differentiated twice: l'' = n . L'' + l |n'|^2."""
+    ld = dot(n, Ld)
+    nd = (Ld - ld[..., None] * n) / l[..., None]
+    ldd = dot(n, Ldd) + l * dot(nd, nd)
+    return ld, nd, ldd
 
-    b: v3.Vec
-    u: v3.Vec
-    p: v3.Vec
 
-    @staticmethod
-    def of(params: PlatformParams, leg: int | None = None) -> LegGeometry:
-        def comp(a: np.ndarray) -> v3.Vec:
-            if leg is None:
-                return (a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy())
-            return (float(a[leg, 0]), float(a[leg, 1]), float(a[leg, 2]))
+def ujoint_frame(n: np.ndarray, u: np.ndarray):
+    """The universal joint's frame: v = n x u / |n x u| (second axis), c = u x v, c' = n x v, and
+    s = |n x u| = n . c (the sine of the angle between the leg and its fixed U axis)."""
+    nu = cross(n, u)
+    s = norm(nu)
+    v = nu / s[..., None]
+    return v, cross(u, v), cross(n, v), s
 
-        return LegGeometry(comp(params.base_joints_m), comp(params.base_axes), comp(params.platform_joints_m))
+
+def leg_angular_velocity(l, n, Ld, c, s, spin: bool):
+    """Eqs (11)-(16).  Eq (15): the part perpendicular to the leg, omega_perp = n x L' / l.  Eqs (14),
+    (16): the U joint confines omega_i to span(u_i, v_i), so omega_i . c_i = 0; with c . n = s that
+    fixes the spin omega_i . n_i = -(omega_perp . c) / s.  The no-spin variant drops it."""
+    w_perp = cross(n, Ld) / l[..., None]
+    if not spin:
+        return w_perp
+    return w_perp - (dot(w_perp, c) / s)[..., None] * n
+
+
+def leg_angular_acceleration(l, n, ld, nd, Ldd, u, v, c, s, w_leg, spin: bool):
+    """Eqs (17)-(24).  Eq (22): alpha_perp = n x (L'' - 2 l' n' - l omega_i x n') / l (from L = l n
+    and n'' = alpha_i x n + omega_i x n').  Eqs (17), (21), (23), (24) with the eq-20 correction
+    (model notes): alpha_i = a_u u + a_v v + w_u w_v (u x v), so alpha_i . c_i = w_u w_v with
+    w_u = omega_i . u_i, w_v = omega_i . v_i (eqs 11-13), which fixes the axial part."""
+    r = Ldd - 2.0 * ld[..., None] * nd - l[..., None] * cross(w_leg, nd)
+    a_perp = cross(n, r) / l[..., None]
+    if not spin:
+        return a_perp
+    w_u, w_v = dot(w_leg, u), dot(w_leg, v)
+    return a_perp + ((w_u * w_v - dot(a_perp, c)) / s)[..., None] * n
+
+
+def leg_kinematics(m: PlatformMotion, b: np.ndarray, u: np.ndarray, p: np.ndarray, spin: bool = True) -> LegKinematics:
+    """Eqs (1)-(24) for every leg: U joints at ``b`` with axes ``u`` ({W}), S joints at ``p`` ({P}),
+    (6, 3) each.  ``spin=False`` is the earlier literature's omega_i . n_i = alpha_i . n_i = 0."""
+    q, _, l, n, Ld, Ldd = leg_vectors_batch(m, b, p)
+    ld, nd, ldd = leg_length_rates(l, n, Ld, Ldd)
+    v, c, cp, s = ujoint_frame(n, u)
+    w_leg = leg_angular_velocity(l, n, Ld, c, s, spin)
+    a_leg = leg_angular_acceleration(l, n, ld, nd, Ldd, u, v, c, s, w_leg, spin)
+    ndd = cross(a_leg, n) + cross(w_leg, nd)               # n'' = alpha_i x n + omega_i x n'
+    return LegKinematics(q, n, l, ld, ldd, nd, ndd, v, c, cp, s, w_leg, a_leg)
 
 
 def leg_vectors(params: PlatformParams, pose) -> tuple[np.ndarray, np.ndarray]:
@@ -220,5 +210,5 @@ def leg_vectors(params: PlatformParams, pose) -> tuple[np.ndarray, np.ndarray]:
     return lengths, L / lengths[:, None]
 
 
-__all__ = ["N_LEGS", "LegGeometry", "LegKinematics", "PlatformMotion", "angular_velocity_acceleration",
-           "leg_kinematics", "leg_vectors", "platform_motion", "rotation_matrix"]
+__all__ = ["N_LEGS", "LegKinematics", "PlatformMotion", "angular_velocity_acceleration", "cross", "dot",
+           "leg_kinematics", "leg_vectors", "norm", "platform_motion", "rotation_components", "rotation_matrix"]

@@ -1,0 +1,31 @@
+"""Build of the compiled kernel (the rest of the project metadata is in pyproject.toml).
+
+The C99 kernel (stewart_core/kernel/stewart_kernel.c, sk_params.c) is compiled together with its
+CPython binding (_kernelmodule.c) into the extension module ``stewart_core.kernel._kernel`` by
+``python -m pip install -e .`` (or a wheel build).  gcc and clang get -ffp-contract=off so no
+multiply-add is fused: the results are deterministic and equal across builds of the same code.
+"""
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+KERNEL = "stewart_core/kernel"
+
+
+class BuildKernel(build_ext):
+    def build_extensions(self):
+        if self.compiler.compiler_type in ("unix", "mingw32", "cygwin"):
+            for ext in self.extensions:
+                ext.extra_compile_args += ["-ffp-contract=off", "-fno-fast-math"]
+        super().build_extensions()
+
+
+setup(
+    ext_modules=[Extension(
+        "stewart_core.kernel._kernel",
+        sources=[f"{KERNEL}/_kernelmodule.c", f"{KERNEL}/stewart_kernel.c", f"{KERNEL}/sk_params.c"],
+        depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h"],
+        include_dirs=[KERNEL],
+    )],
+    cmdclass={"build_ext": BuildKernel},
+)

@@ -1,0 +1,305 @@
+/*
+ * _kernelmodule.c: the CPython binding of the C kernel (module stewart_core.kernel._kernel).
+ *
+ * Deliberately thin: stewart_core/kernel/__init__.py and dynamics.py do the API work; this file
+ * only moves doubles.  No numpy C API (numpy is not a build dependency): inputs are read from
+ * tuples/lists of numbers or from any buffer of doubles, and results are written as sk_result
+ * structs into a caller-provided writable buffer (a preallocated numpy array).
+ *
+ *   Model(params, variant)            the kernel's sk_model, built by sk_model_init; params are
+ *                                     174 numbers in PARAM_SPECS order; ValueError(message)
+ *   validate(params) -> (index, msg)  sk_params_validate: (-1, "") when valid
+ *   evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status
+ *                                     one sample; out: writable buffer of RESULT_BYTES
+ *   evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid
+ *                                     N samples (C-contiguous doubles: (N,6) x3, (N,3) or (3,)
+ *                                     x2, out N * RESULT_BYTES); returns the index of the first
+ *                                     sample with a NaN/inf input, or -1; releases the GIL
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include "stewart_kernel.h"
+
+typedef struct {
+    PyObject_HEAD sk_model model;
+} ModelObject;
+
+static PyTypeObject ModelType;
+
+/* ------------------------------------------------------------------------------------------ */
+/* reading n doubles from a tuple, a list, a buffer of doubles or any sequence of numbers */
+
+static int read_doubles(PyObject *obj, double *dst, Py_ssize_t n, const char *name) {
+    Py_ssize_t i, len;
+    if (PyTuple_CheckExact(obj) || PyList_CheckExact(obj)) {
+        PyObject **items;
+        len = PySequence_Fast_GET_SIZE(obj);
+        if (len != n) goto bad_len;
+        items = PySequence_Fast_ITEMS(obj);
+        for (i = 0; i < n; ++i) {
+            PyObject *it = items[i];
+            if (PyFloat_CheckExact(it)) {
+                dst[i] = PyFloat_AS_DOUBLE(it);
+            } else {
+                dst[i] = PyFloat_AsDouble(it);
+                if (dst[i] == -1.0 && PyErr_Occurred()) return -1;
+            }
+        }
+        return 0;
+    }
+    if (PyObject_CheckBuffer(obj)) {
+        Py_buffer view;
+        if (PyObject_GetBuffer(obj, &view, PyBUF_ND | PyBUF_FORMAT) == 0) {
+            int ok = view.ndim == 1 && view.itemsize == 8 && view.format != NULL && view.format[0] == 'd' &&
+                     view.format[1] == '\0';
+            if (ok) {
+                if (view.shape[0] != n) {
+                    len = view.shape[0];
+                    PyBuffer_Release(&view);
+                    goto bad_len;
+                }
+                memcpy(dst, view.buf, (size_t)n * sizeof(double));
+                PyBuffer_Release(&view);
+                return 0;
+            }
+            PyBuffer_Release(&view);
+        } else {
+            PyErr_Clear();
+        }
+    }
+    {
+        PyObject *seq = PySequence_Fast(obj, "not a sequence of numbers");
+        if (seq == NULL) return -1;
+        len = PySequence_Fast_GET_SIZE(seq);
+        if (len != n) {
+            Py_DECREF(seq);
+            goto bad_len;
+        }
+        for (i = 0; i < n; ++i) {
+            dst[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+            if (dst[i] == -1.0 && PyErr_Occurred()) {
+                Py_DECREF(seq);
+                return -1;
+            }
+        }
+        Py_DECREF(seq);
+        return 0;
+    }
+bad_len:
+    PyErr_Format(PyExc_ValueError, "%s must have %zd components, got %zd", name, n, len);
+    return -1;
+}
+
+/* a C-contiguous buffer of doubles with `rows` x `cols` elements (rows < 0: any) */
+static int get_doubles(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t min_bytes, const char *name) {
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) != 0)
+        return -1;
+    if (view->itemsize != 8 || view->format == NULL || !(view->format[0] == 'd' && view->format[1] == '\0')) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_TypeError, "%s must be a contiguous buffer of float64", name);
+        return -1;
+    }
+    if (view->len < min_bytes) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_ValueError, "%s is too small (%zd bytes, need %zd)", name, view->len, min_bytes);
+        return -1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* Model */
+
+static int Model_init(ModelObject *self, PyObject *args, PyObject *kwds) {
+    static char *kwlist[] = {"params", "variant", NULL};
+    PyObject *params;
+    int variant, bad;
+    double flat[SK_N_PARAMS];
+    char err[512];
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "Oi", kwlist, &params, &variant)) return -1;
+    if (read_doubles(params, flat, SK_N_PARAMS, "params") < 0) return -1;
+    bad = sk_model_init(&self->model, flat, variant, err, sizeof err);
+    if (bad >= 0) {
+        PyErr_SetString(PyExc_ValueError, err);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *Model_get_params(ModelObject *self, void *closure) {
+    PyObject *t = PyTuple_New(SK_N_PARAMS);
+    int k;
+    (void)closure;
+    if (t == NULL) return NULL;
+    for (k = 0; k < SK_N_PARAMS; ++k) {
+        PyObject *x = PyFloat_FromDouble(self->model.params[k]);
+        if (x == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, k, x);
+    }
+    return t;
+}
+
+static PyObject *Model_get_variant(ModelObject *self, void *closure) {
+    (void)closure;
+    return PyLong_FromLong(self->model.variant);
+}
+
+static PyGetSetDef Model_getset[] = {
+    {"params", (getter)Model_get_params, NULL, "the validated flat parameters (PARAM_SPECS order)", NULL},
+    {"variant", (getter)Model_get_variant, NULL, "the variant (0 full, 1 no_spin, 2 massless_legs)", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject ModelType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "stewart_core.kernel._kernel.Model",
+    .tp_basicsize = sizeof(ModelObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Model(params, variant): the kernel's model data (sk_model) for 174 flat parameters",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Model_init,
+    .tp_getset = Model_getset,
+};
+
+/* ------------------------------------------------------------------------------------------ */
+/* functions */
+
+static PyObject *k_validate(PyObject *mod, PyObject *arg) {
+    double flat[SK_N_PARAMS];
+    char err[512];
+    int bad;
+    (void)mod;
+    if (read_doubles(arg, flat, SK_N_PARAMS, "params") < 0) return NULL;
+    bad = sk_params_validate(flat, err, sizeof err);
+    return Py_BuildValue("is", bad, bad >= 0 ? err : "");
+}
+
+static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    double in[24];
+    Py_buffer out;
+    int32_t status;
+    (void)mod;
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out)");
+        return NULL;
+    }
+    if (Py_TYPE(args[0]) != &ModelType) {
+        PyErr_SetString(PyExc_TypeError, "evaluate: model must be a stewart_core.kernel._kernel.Model");
+        return NULL;
+    }
+    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
+        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
+        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return NULL;
+    if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_result), "out") < 0) return NULL;
+    status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)out.buf);
+    PyBuffer_Release(&out);
+    return PyLong_FromLong(status);
+}
+
+static PyObject *k_evaluate_batch(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    static const char *names[5] = {"poses", "pose_dots", "pose_ddots", "f_ext", "m_ext"};
+    Py_buffer in[5], out;
+    size_t n, s, stride[2];
+    Py_ssize_t first_bad = -1;
+    int k, got = 0;
+    const sk_result *res;
+    (void)mod;
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out)");
+        return NULL;
+    }
+    if (Py_TYPE(args[0]) != &ModelType) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_batch: model must be a stewart_core.kernel._kernel.Model");
+        return NULL;
+    }
+    for (k = 0; k < 5; ++k, ++got)
+        if (get_doubles(args[1 + k], &in[k], 0, 0, names[k]) < 0) goto fail;
+    n = (size_t)in[0].len / (6 * sizeof(double));
+    if ((size_t)in[0].len != n * 6 * sizeof(double) || (size_t)in[1].len != (size_t)in[0].len ||
+        (size_t)in[2].len != (size_t)in[0].len) {
+        PyErr_SetString(PyExc_ValueError, "evaluate_batch: poses, pose_dots, pose_ddots must all be N x 6");
+        goto fail;
+    }
+    for (k = 0; k < 2; ++k) {
+        const size_t len = (size_t)in[3 + k].len;
+        if (len == 3 * sizeof(double))
+            stride[k] = 0;
+        else if (len == n * 3 * sizeof(double))
+            stride[k] = 3;
+        else {
+            PyErr_Format(PyExc_ValueError, "evaluate_batch: %s must be N x 3 or 3", names[3 + k]);
+            goto fail;
+        }
+    }
+    if (get_doubles(args[6], &out, 1, (Py_ssize_t)(n * sizeof(sk_result)), "out") < 0) goto fail;
+    Py_BEGIN_ALLOW_THREADS;
+    sk_evaluate_batch(&((ModelObject *)args[0])->model, n, (const double *)in[0].buf, (const double *)in[1].buf,
+                      (const double *)in[2].buf, (const double *)in[3].buf, stride[0], (const double *)in[4].buf,
+                      stride[1], (sk_result *)out.buf);
+    Py_END_ALLOW_THREADS;
+    res = (const sk_result *)out.buf;
+    for (s = 0; s < n; ++s)
+        if (res[s].status & SK_STATUS_INVALID_INPUT) {
+            first_bad = (Py_ssize_t)s;
+            break;
+        }
+    PyBuffer_Release(&out);
+    for (k = 0; k < 5; ++k) PyBuffer_Release(&in[k]);
+    return PyLong_FromSsize_t(first_bad);
+fail:
+    for (k = 0; k < got; ++k) PyBuffer_Release(&in[k]);
+    return NULL;
+}
+
+static PyObject *k_version(PyObject *mod, PyObject *unused) {
+    (void)mod;
+    (void)unused;
+    return PyUnicode_FromString(sk_version());
+}
+
+static PyMethodDef k_methods[] = {
+    {"validate", (PyCFunction)k_validate, METH_O, "validate(params) -> (index, message); (-1, '') if valid"},
+    {"evaluate", (PyCFunction)(void (*)(void))k_evaluate, METH_FASTCALL,
+     "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status (fills out with an sk_result)"},
+    {"evaluate_batch", (PyCFunction)(void (*)(void))k_evaluate_batch, METH_FASTCALL,
+     "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid sample or -1"},
+    {"version", (PyCFunction)k_version, METH_NOARGS, "the kernel's version string"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef k_module = {
+    PyModuleDef_HEAD_INIT, "_kernel", "CPython binding of the stewart_core C kernel (see _kernelmodule.c)", -1,
+    k_methods, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__kernel(void) {
+    PyObject *m, *names;
+    int k;
+    if (PyType_Ready(&ModelType) < 0) return NULL;
+    m = PyModule_Create(&k_module);
+    if (m == NULL) return NULL;
+    Py_INCREF(&ModelType);
+    if (PyModule_AddObject(m, "Model", (PyObject *)&ModelType) < 0) goto fail;
+    names = PyTuple_New(SK_N_PARAMS);
+    if (names == NULL) goto fail;
+    for (k = 0; k < SK_N_PARAMS; ++k) {
+        PyObject *s = PyUnicode_FromString(sk_param_names[k]);
+        if (s == NULL) {
+            Py_DECREF(names);
+            goto fail;
+        }
+        PyTuple_SET_ITEM(names, k, s);
+    }
+    if (PyModule_AddObject(m, "PARAM_NAMES", names) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "N_PARAMS", SK_N_PARAMS) < 0 ||
+        PyModule_AddIntConstant(m, "RESULT_BYTES", (long)sizeof(sk_result)) < 0)
+        goto fail;
+    return m;
+fail:
+    Py_DECREF(m);
+    return NULL;
+}
