@@ -1,16 +1,24 @@
-"""Build ``fmu/build/StewartPlatform.fmu`` with pythonfmu:  ``python -m fmu.build [--out-dir DIR]``.
+"""Build the StewartPlatform FMU:  ``python -m fmu.build [--pythonfmu] [--out-dir DIR] [--check]``.
 
-Steps: pythonfmu packs the slave script, the interface and derivative modules and the
-``stewart_core`` package into ``resources/`` (so a host needs only Python + numpy); the
-modelDescription.xml is then completed (:mod:`fmu.model_description`), the binary shim replaces
-pythonfmu's library entry point (:mod:`fmu.shim`), and the archive is rewritten reproducibly:
-sorted entries, fixed timestamps and permissions.  The GUID is a hash of every build input, so
+Two builds of the same interface (one table, :mod:`fmu.stewart_platform_interface`, generates
+both modelDescriptions and the native C header):
+
+* native (default) -> ``fmu/build/StewartPlatform.fmu``: the FMI framework and model in C
+  (``fmu/native``) over the stewart_core C kernel, no Python on the host.  Binaries for linux64,
+  win64 and darwin64 with zig (:mod:`fmu.native_build`), else linux64 with ``cc``; ``sources/``.
+* pythonfmu (``--pythonfmu``) -> ``fmu/build/pythonfmu/StewartPlatform.fmu``: the Python slave in
+  embedded CPython (:mod:`fmu.pythonfmu_build`), linux64 only.
+
+Both archives are written reproducibly (sorted entries, fixed timestamps and permissions), and the
+GUID is a hash of every input that determines the FMU (sources, build tooling, toolchain versions,
+build kind), so the same sources give the same bytes, different builds get different GUIDs, and
 :func:`is_stale` can tell whether a built FMU matches the current sources.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import io
 import os
@@ -22,52 +30,64 @@ import uuid
 import zipfile
 from pathlib import Path
 
-import pythonfmu
 from lxml import etree
 
-from . import model_description, shim
+from . import model_description, native_build
+from .documentation import index_html
 from .stewart_platform_interface import MODEL_IDENTIFIER
 
 FMU_DIR = Path(__file__).resolve().parent
 REPO = FMU_DIR.parent
 DEFAULT_OUT_DIR = FMU_DIR / "build"
-SLAVE_SCRIPT = FMU_DIR / "stewart_platform_fmu.py"
-#: Modules shipped next to the slave script in resources/ (top-level imports of the script).
-SLAVE_MODULES = (FMU_DIR / "stewart_platform_interface.py", FMU_DIR / "stewart_platform_derivatives.py")
-CORE_PACKAGE = REPO / "stewart_core"
-#: FMU capability flags passed to pythonfmu (it writes them into <CoSimulation>).
-CAPABILITIES = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
-                "canHandleVariableCommunicationStepSize": True}
+KINDS = ("native", "pythonfmu")
 #: Zip timestamp of every entry (the earliest a zip can store): content, not build time, decides.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
+NATIVE_FACTS_LOG_CATEGORIES = (
+    ("logStatusError", "fmi2Error messages (always passed to the logger)"),
+    ("logStatusDiscard", "fmi2Discard messages (always passed to the logger)"),
+    ("logStatusWarning", "fmi2Warning messages (always passed to the logger)"),
+    ("logStatusFatal", "fmi2Fatal messages (always passed to the logger)"),
+    ("logEvents", "instance state changes and step roll-backs (with logging on)"),
+    ("logCalls", "every FMI call (with logging on)"),
+)
 
-def fmu_path(out_dir: str | Path = DEFAULT_OUT_DIR) -> Path:
-    """Where :func:`build_fmu` writes the FMU for ``out_dir``."""
-    return Path(out_dir) / f"{MODEL_IDENTIFIER}.fmu"
+
+def fmu_path(out_dir: str | Path = DEFAULT_OUT_DIR, kind: str = "native") -> Path:
+    """Where :func:`build_fmu` writes the FMU of ``kind`` for ``out_dir``."""
+    out_dir = Path(out_dir)
+    return (out_dir if kind == "native" else out_dir / kind) / f"{MODEL_IDENTIFIER}.fmu"
 
 
-def _source_files() -> list[Path]:
-    """Every file whose content determines the FMU: build tooling, slave, core, shim source."""
-    files = sorted(FMU_DIR.glob("*.py")) + sorted((FMU_DIR / "shim").glob("*.c"))
-    files += sorted(p for p in CORE_PACKAGE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+def _tooling_files() -> list[Path]:
+    """The build tooling and interface: every fmu/*.py (they write the modelDescription and
+    documentation) and stewart_core's Python sources (parameter names and start values)."""
+    files = sorted(FMU_DIR.glob("*.py"))
+    files += sorted(p for p in (REPO / "stewart_core").rglob("*") if p.is_file() and "__pycache__" not in p.parts
                     and p.suffix in (".py", ".toml"))
     return files
 
 
-def source_digest() -> str:
-    """SHA-256 over the build inputs (relative paths and contents) and the pythonfmu version."""
-    h = hashlib.sha256()
-    h.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    for path in _source_files():
-        h.update(path.relative_to(REPO).as_posix().encode() + b"\0")
-        h.update(path.read_bytes() + b"\0")
+@functools.lru_cache(maxsize=8)
+def source_digest(kind: str = "native", model: str = "stewart") -> str:
+    """SHA-256 over the inputs of a build of ``kind``: tooling, sources, toolchains."""
+    h = hashlib.sha256(f"stewart-fmu build {kind} {model}\n".encode())
+    files = list(_tooling_files())
+    if kind == "native":
+        h.update(native_build.input_digest(model).encode())
+    else:
+        from . import pythonfmu_build
+
+        h.update(pythonfmu_build.digest_extra())
+        files += pythonfmu_build.input_files()
+    for path in sorted(set(files)):
+        h.update(path.relative_to(REPO).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
 
 
-def expected_guid() -> str:
+def expected_guid(kind: str = "native", model: str = "stewart") -> str:
     """The GUID a build of the current sources gets: a UUID made of the source digest."""
-    return "{" + str(uuid.UUID(source_digest()[:32])) + "}"
+    return "{" + str(uuid.UUID(source_digest(kind, model)[:32])) + "}"
 
 
 def built_guid(fmu: str | Path) -> str | None:
@@ -79,10 +99,10 @@ def built_guid(fmu: str | Path) -> str | None:
         return None
 
 
-def is_stale(fmu: str | Path | None = None) -> bool:
-    """True if ``fmu`` (default ``fmu/build/StewartPlatform.fmu``) is missing or was built from other
+def is_stale(fmu: str | Path | None = None, kind: str = "native") -> bool:
+    """True if ``fmu`` (default: the ``kind`` FMU in fmu/build) is missing or was built from other
     sources than the current ones (its GUID differs from :func:`expected_guid`)."""
-    return built_guid(fmu_path() if fmu is None else fmu) != expected_guid()
+    return built_guid(fmu_path(kind=kind) if fmu is None else fmu) != expected_guid(kind)
 
 
 def _generation_time() -> str:
@@ -99,19 +119,6 @@ def _generation_time() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(seconds))
 
 
-def _pythonfmu_build(tmp: Path) -> Path:
-    """Run pythonfmu's builder; returns the raw FMU it wrote into ``tmp``."""
-    from pythonfmu.builder import FmuBuilder
-
-    # pythonfmu imports the script by module name from its folder; keep sys.path as it was.
-    saved = list(sys.path)
-    try:
-        return Path(FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=tmp,
-                                         project_files=[*SLAVE_MODULES, CORE_PACKAGE], **CAPABILITIES))
-    finally:
-        sys.path[:] = saved
-
-
 def _write_reproducible(entries: dict[str, bytes], dest: Path) -> None:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
@@ -122,47 +129,72 @@ def _write_reproducible(entries: dict[str, bytes], dest: Path) -> None:
             mode = 0o755 if name.startswith("binaries/") else 0o644
             info.external_attr = (0o100000 | mode) << 16
             zf.writestr(info, entries[name], compresslevel=9)
+    dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_suffix(".fmu.tmp")
     tmp.write_bytes(buf.getvalue())
     tmp.replace(dest)             # atomic: a reader never sees a half-written FMU
 
 
-def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True) -> Path:
-    """Build the FMU into ``out_dir``; returns its path.  ``use_shim=False`` keeps pythonfmu's binary
-    as the entry point (then fmi2GetReal and fmi2ExitInitializationMode always return fmi2OK)."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    guid, stamp = expected_guid(), _generation_time()
+def _native_entries(tmp: Path, guid: str, stamp: str, model: str) -> dict[str, bytes]:
+    sources = tmp / "sources"
+    c_files = native_build.stage_sources(sources, guid, model)
+    entries = native_build.compile_binaries(sources, c_files, tmp / "bin")
+    for path in sorted(sources.iterdir()):
+        entries[f"sources/{path.name}"] = path.read_bytes()
+    facts = model_description.BuildFacts(
+        generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains())})",
+        needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files))
+    entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts)
+    return entries
+
+
+def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind: str = "native",
+              model: str = "stewart", dest: str | Path | None = None) -> Path:
+    """Build the FMU of ``kind`` (``native`` or ``pythonfmu``) into ``out_dir``; returns its path
+    (:func:`fmu_path`, or ``dest`` if given).  ``use_shim=False`` (pythonfmu only) keeps pythonfmu's
+    binary as the entry point.  ``model="nothing"`` (native only) builds the benchmark's do-nothing
+    FMU with the same variables."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown FMU build kind {kind!r}: use one of {', '.join(KINDS)}")
+    guid, stamp = expected_guid(kind, model), _generation_time()
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_") as tmpd:
-        raw = _pythonfmu_build(Path(tmpd))
-        with zipfile.ZipFile(raw) as zf:
-            entries = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()
-                       and "__pycache__" not in i.filename}
-        xml = model_description.complete(entries["modelDescription.xml"], guid, stamp)
-        problems = model_description.schema_problems(xml)
-        if problems:
-            raise RuntimeError("modelDescription.xml does not validate against the FMI 2.0 schema:\n"
-                               + "\n".join(problems))
-        entries["modelDescription.xml"] = xml
-        if use_shim:
-            entries.update(shim.binary_entries(entries, Path(tmpd)))
-    dest = fmu_path(out_dir)
-    _write_reproducible(entries, dest)
-    return dest
+        if kind == "native":
+            entries = _native_entries(Path(tmpd), guid, stamp, model)
+        else:
+            from . import pythonfmu_build
+
+            entries = pythonfmu_build.build_entries(Path(tmpd), guid, stamp, use_shim=use_shim)
+    problems = model_description.schema_problems(entries["modelDescription.xml"])
+    if problems:
+        raise RuntimeError("modelDescription.xml does not validate against the FMI 2.0 schema:\n"
+                           + "\n".join(problems))
+    entries["documentation/index.html"] = index_html(kind)
+    target = Path(dest) if dest is not None else fmu_path(out_dir, kind)
+    _write_reproducible(entries, target)
+    return target
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmu.build", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m fmu.build", description=__doc__.splitlines()[0],
+                                     epilog="Default: the native C FMU -> fmu/build/StewartPlatform.fmu.")
     parser.add_argument("--out-dir", default=str(DEFAULT_OUT_DIR), help="output folder (default fmu/build)")
+    parser.add_argument("--pythonfmu", action="store_true",
+                        help="build the pythonfmu variant instead -> OUT_DIR/pythonfmu/StewartPlatform.fmu")
     parser.add_argument("--check", action="store_true",
                         help="only report whether the FMU in --out-dir is stale (exit status 1 if so)")
-    parser.add_argument("--no-shim", action="store_true", help="keep pythonfmu's binary unwrapped")
+    parser.add_argument("--no-shim", action="store_true", help="with --pythonfmu: keep pythonfmu's binary unwrapped")
     args = parser.parse_args(argv)
+    kind = "pythonfmu" if args.pythonfmu else "native"
+    target = fmu_path(args.out_dir, kind)
     if args.check:
-        stale = is_stale(fmu_path(args.out_dir))
-        print(f"{fmu_path(args.out_dir)}: {'stale' if stale else 'up to date'}")
+        stale = is_stale(target, kind)
+        print(f"{target}: {'stale' if stale else 'up to date'}")
         return 1 if stale else 0
-    path = build_fmu(args.out_dir, use_shim=not args.no_shim)
+    try:
+        path = build_fmu(args.out_dir, use_shim=not args.no_shim, kind=kind)
+    except RuntimeError as exc:
+        print(f"python -m fmu.build: {exc}", file=sys.stderr)
+        return 2
     print(f"built {path} (guid {built_guid(path)})")
     return 0
 

@@ -1,23 +1,39 @@
-"""Complete the modelDescription.xml that pythonfmu writes, from the interface table.
+"""Write the FMU's modelDescription.xml from the interface table, for either build.
 
-pythonfmu 0.7 writes no units, no descriptions of its own choosing, start values with 16 digits
-(not enough to round-trip a double), an Outputs list without dependencies and no
-InitialUnknowns; ``fmpy validate`` and other checkers reject that.  :func:`complete` rewrites it
-with lxml from :mod:`stewart_platform_interface`, after checking that pythonfmu's variables are the
-table's variables in the same value-reference order.
+Both builds (native C and pythonfmu) get their modelDescription from :func:`generate`, so their
+variables, value references, units, start values, ranges and ModelStructure are the same by
+construction; only the build's own facts differ (GUID, generationTool, needsExecutionTool, log
+categories, the native build's ``<SourceFiles>``).  :func:`check_pythonfmu_variables` verifies
+that the variables pythonfmu registered from the slave are the table's, in value-reference order.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
 from . import stewart_platform_interface as spi
 
-#: Order of the children of fmiModelDescription required by the FMI 2.0 schema.
-_CHILD_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
-                "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure")
+DESCRIPTION = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedrammehr & Mahboubkhah): actuator "
+               "forces and joint reactions for a prescribed pose trajectory")
+
+
+@dataclass(frozen=True)
+class BuildFacts:
+    """What differs between the builds' modelDescriptions.
+
+    generation_tool: generationTool attribute.  needs_execution_tool: true for the pythonfmu build
+    (it needs a Python installation on the host).  log_categories: (name, description) in order.
+    source_files: file names under sources/ (native build only) for <SourceFiles>.
+    uses_memory_callbacks: whether the FMU allocates through the host's allocateMemory."""
+
+    generation_tool: str
+    needs_execution_tool: bool
+    log_categories: tuple[tuple[str, str], ...]
+    source_files: tuple[str, ...] = field(default=())
+    uses_memory_callbacks: bool = True
 
 
 def _num(x: float | int | bool) -> str:
@@ -34,26 +50,19 @@ def _unit_definitions() -> etree._Element:
     for name, exps in spi.UNITS.items():
         unit = etree.SubElement(units, "Unit", name=name)
         etree.SubElement(unit, "BaseUnit", {k: str(v) for k, v in exps.items()})
+        if name in spi.DISPLAY_UNITS:
+            display, factor = spi.DISPLAY_UNITS[name]
+            etree.SubElement(unit, "DisplayUnit", name=display, factor=_num(factor))
     return units
-
-
-def _type_definitions() -> etree._Element:
-    types = etree.Element("TypeDefinitions")
-    simple = etree.SubElement(types, "SimpleType", name=spi.VARIANT_TYPE,
-                              description="inverse-dynamics model variant")
-    enum = etree.SubElement(simple, "Enumeration")
-    for i, (name, text) in enumerate(spi.VARIANTS):
-        etree.SubElement(enum, "Item", name=name, value=str(i), description=text)
-    return types
 
 
 def _type_element(v: spi.Variable) -> etree._Element:
     attrs: dict[str, str] = {}
-    if v.type == "Enumeration":
-        attrs["declaredType"] = spi.VARIANT_TYPE
     if v.type == "Real" and v.unit is not None:
         attrs["unit"] = v.unit
-    if v.type in ("Real", "Integer", "Enumeration"):
+        if v.unit in spi.DISPLAY_UNITS:
+            attrs["displayUnit"] = spi.DISPLAY_UNITS[v.unit][0]
+    if v.type in ("Real", "Integer"):
         if v.min is not None:
             attrs["min"] = _num(v.min if v.type == "Real" else int(v.min))
         if v.max is not None:
@@ -64,55 +73,71 @@ def _type_element(v: spi.Variable) -> etree._Element:
 
 
 def _model_structure(spec: tuple[spi.Variable, ...]) -> etree._Element:
-    inputs = [str(i + 1) for i, v in enumerate(spec) if v.causality == "input"]
-    exact = [str(i + 1) for i, v in enumerate(spec) if v.causality in ("input", "parameter")]
+    deps = spi.output_dependencies(spec)
+    params = [i for i, v in enumerate(spec) if v.causality == "parameter"]
     structure = etree.Element("ModelStructure")
     outputs = etree.SubElement(structure, "Outputs")
     initial = etree.SubElement(structure, "InitialUnknowns")
-    for i, v in enumerate(spec):
-        if v.causality == "output":
-            # Direct feedthrough from every Real input; during initialization also the parameters.
-            etree.SubElement(outputs, "Unknown", index=str(i + 1), dependencies=" ".join(inputs))
-            etree.SubElement(initial, "Unknown", index=str(i + 1), dependencies=" ".join(exact))
+    for vr, inputs in deps.items():
+        # Outputs: direct feedthrough from exactly the inputs the output depends on.  During
+        # initialization the parameters (initial="exact") count too.
+        etree.SubElement(outputs, "Unknown", index=str(vr + 1), dependencies=" ".join(str(i + 1) for i in inputs))
+        etree.SubElement(initial, "Unknown", index=str(vr + 1),
+                         dependencies=" ".join(str(i + 1) for i in sorted((*inputs, *params))))
     return structure
 
 
-def complete(xml: bytes, guid: str, generation_time: str) -> bytes:
-    """The completed modelDescription.xml (UTF-8 bytes) for pythonfmu's ``xml``."""
-    root = etree.fromstring(xml, etree.XMLParser(remove_blank_text=True))
+def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
+    """The complete modelDescription.xml (UTF-8 bytes)."""
     spec = spi.variables()
-    root.set("guid", guid)
-    root.set("generationDateAndTime", generation_time)
-    root.set("variableNamingConvention", "structured")
-    for tag in ("UnitDefinitions", "TypeDefinitions", "ModelStructure"):
-        for old in root.findall(tag):
-            root.remove(old)
+    root = etree.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": spi.MODEL_IDENTIFIER, "guid": guid, "description": DESCRIPTION,
+        "author": "stewart-fmu", "version": "0.1.0", "license": "MIT", "generationTool": facts.generation_tool,
+        "generationDateAndTime": generation_time, "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0"})
+    cs = etree.SubElement(root, "CoSimulation", {
+        "modelIdentifier": spi.MODEL_IDENTIFIER,
+        "needsExecutionTool": _num(facts.needs_execution_tool),
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": _num(not facts.uses_memory_callbacks),
+        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false"})
+    if facts.source_files:
+        sources = etree.SubElement(cs, "SourceFiles")
+        for name in facts.source_files:
+            etree.SubElement(sources, "File", name=name)
     root.append(_unit_definitions())
-    root.append(_type_definitions())
+    cats = etree.SubElement(root, "LogCategories")
+    for name, text in facts.log_categories:
+        etree.SubElement(cats, "Category", name=name, description=text)
+    etree.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0",
+                     stepSize=_num(spi.DEFAULT_STEP_SIZE))
+    variables = etree.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(spec):
+        attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.causality == "output":
+            attrs["initial"] = "calculated"
+        elif v.causality == "parameter":
+            attrs["initial"] = "exact"
+        sv = etree.SubElement(variables, "ScalarVariable", attrs)
+        sv.append(_type_element(v))
     root.append(_model_structure(spec))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
+
+def check_pythonfmu_variables(xml: bytes) -> None:
+    """Raise if the variables pythonfmu wrote (from the slave's registrations) are not the table's
+    names, in value-reference order."""
+    root = etree.fromstring(xml)
+    spec = spi.variables()
     scalars = root.find("ModelVariables").findall("ScalarVariable")
     if [s.get("name") for s in scalars] != [v.name for v in spec]:
         raise RuntimeError("pythonfmu's ModelVariables differ from the interface table")
     for i, (sv, v) in enumerate(zip(scalars, spec, strict=True)):
         if sv.get("valueReference") != str(i):
             raise RuntimeError(f"{v.name}: valueReference {sv.get('valueReference')} != {i}")
-        sv.set("description", v.description)
-        sv.set("causality", v.causality)
-        sv.set("variability", v.variability)
-        if v.causality == "output":
-            sv.set("initial", "calculated")
-        elif "initial" in sv.attrib:
-            del sv.attrib["initial"]
-        for child in list(sv):
-            sv.remove(child)
-        sv.append(_type_element(v))
-
-    children = sorted(root, key=lambda e: _CHILD_ORDER.index(e.tag))
-    for child in children:
-        root.remove(child)
-        root.append(child)
-    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
 def schema_problems(xml: bytes) -> list[str]:

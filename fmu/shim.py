@@ -3,7 +3,7 @@
 The shim becomes ``binaries/linux64/<modelIdentifier>.so``; pythonfmu's own library moves to
 ``binaries/linux64/<modelIdentifier>_pythonfmu.so`` where the shim loads it.  See the C file for why
 (pythonfmu 0.7 cannot return fmi2Error or fmi2Discard from most calls).  Needs a C compiler (``cc``,
-or ``$CC``) at build time only; the FMI headers come from fmpy (``fmpy/c-code``).
+or ``$CC``) at build time only; the FMI headers are the standard's, in ``fmu/native/fmi2``.
 """
 
 from __future__ import annotations
@@ -14,12 +14,10 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import fmpy
-
 from .stewart_platform_interface import MODEL_IDENTIFIER
 
 SOURCE = Path(__file__).resolve().parent / "shim" / "status_shim.c"
-FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+FMI_HEADERS = Path(__file__).resolve().parent / "native" / "fmi2"  # the standard FMI 2.0 headers
 PLATFORM = "linux64"
 
 

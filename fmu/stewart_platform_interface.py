@@ -1,9 +1,10 @@
 """The FMU's interface: every FMI variable of the StewartPlatform FMU, in value-reference order.
 
-This table is the single source of truth: the slave script registers exactly these variables (the
-value reference of a variable is its index here), the build's modelDescription post-processing
-takes units, descriptions and ModelStructure from it, and ``python -m fmu.interface --markdown``
-prints it for the README.
+This table is the single source of truth for both builds of the FMU: it generates the
+modelDescription.xml (:mod:`fmu.model_description`) and the C value-reference header of the native
+FMU (``fmu/native/sp_variables.h``, written by ``python -m fmu.interface --c-header``); the pythonfmu
+slave registers exactly these variables (the value reference of a variable is its index here); and
+``python -m fmu.interface --markdown`` prints it for the README.
 
 The module ships inside the FMU (``resources/``), next to the slave script, so it depends only on
 the standard library and ``stewart_core``.  Its module name carries the project prefix because all
@@ -12,6 +13,8 @@ pythonfmu FMUs loaded into one process share a single ``sys.modules``.
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
 
 import stewart_core as sc
@@ -40,23 +43,69 @@ UNITS: dict[str, dict[str, int]] = {
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 
-#: Values of the ``variant`` parameter, in order (Enumeration item i has value i).
+#: Display units: unit name -> (display unit, factor) with display value = factor * value.
+DISPLAY_UNITS: dict[str, tuple[str, float]] = {
+    "rad": ("deg", 180.0 / math.pi),
+    "rad/s": ("deg/s", 180.0 / math.pi),
+    "rad/s2": ("deg/s2", 180.0 / math.pi),
+}
+
+#: Values of the Integer ``variant`` parameter, in order (an Integer, not an Enumeration: libcosim's
+#: FMI library ignores Enumeration variables).
 VARIANTS: tuple[tuple[str, str], ...] = (
     ("full", "the paper's model: every term, with the leg spin implied by the universal joint"),
     ("no_spin", "earlier literature: leg spin about its own axis neglected"),
     ("massless_legs", "legs without mass or inertia (friction kept)"),
 )
-VARIANT_TYPE = "StewartPlatform.Variant"
+
+#: Values of the Integer ``infeasible_pose_policy`` parameter: how an evaluation that gives no valid
+#: outputs (pose outside the stroke, near-singular or ill-conditioned, non-finite input or result)
+#: is reported.  Either way the outputs keep their last valid values and ``status`` gives the reason.
+POLICIES: tuple[tuple[str, str], ...] = (
+    ("discard", "fmi2GetReal and fmi2DoStep return fmi2Discard; the step is not accepted"),
+    ("warning", "fmi2GetReal and fmi2DoStep return fmi2Warning; the step is accepted and time advances"),
+)
+
+#: Status flags of the ``status`` output (bit value, meaning), as in stewart_core.Status plus 16.
+STATUS_FLAGS: tuple[tuple[int, str], ...] = (
+    (1, "leg length outside the stroke"),
+    (2, "universal joint near its singularity"),
+    (4, "ill-conditioned Jacobian"),
+    (8, "invalid input"),
+    (16, "non-finite result"),
+)
+
+#: Parameters whose bound is exclusive (> 0): FMI min is inclusive, so these get the smallest positive
+#: double as min (x >= 5e-324 is x > 0 for doubles).
+_POSITIVE = 5e-324
+_POSITIVE_PARAMS = re.compile(r"(leg\[\d\]\.(lower|upper)\.mass|platform\.mass|stroke\.(min|max)_length)$")
+
+#: Input groups an output depends on (ModelStructure): names of input prefixes.
+OUTPUT_DEPENDENCIES: dict[str, tuple[str, ...]] = {
+    "leg_length": ("pose",),
+    "jacobian_cond": ("pose",),
+    "leg_rate": ("pose", "pose_dot"),
+    "leg_accel": ("pose", "pose_dot", "pose_ddot"),
+    "actuator_force": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
+    "joint_force": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
+    "ujoint_moment": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
+    "status": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
+}
+
+#: Default communication step of the DefaultExperiment [s].
+DEFAULT_STEP_SIZE = 0.001
 
 
 @dataclass(frozen=True)
 class Variable:
     """One FMI scalar variable.
 
-    type: ``Real``, ``Integer``, ``Boolean`` or ``Enumeration`` (declared type :data:`VARIANT_TYPE`).
-    causality/variability: FMI 2.0 attribute values.  unit: FMI unit name (Real only).
-    start: start value (inputs and parameters), None for outputs.  kind: which part of the slave
-    owns the value (``input``, ``param``, ``variant``, ``estimate``, ``output``, ``status``).
+    type: ``Real``, ``Integer`` or ``Boolean``.
+    causality/variability: FMI 2.0 attribute values.  unit: FMI unit name (Real only); its display
+    unit, if any, is in :data:`DISPLAY_UNITS`.  start: start value (inputs and parameters), None
+    for outputs.  min/max: the accepted range where FMI can express it.  kind: which part of the
+    slave owns the value (``input``, ``param``, ``variant``, ``estimate``, ``policy``, ``output``,
+    ``status``).
     """
 
     name: str
@@ -96,14 +145,19 @@ def _inputs(home: tuple[float, ...]) -> list[Variable]:
 
 def _parameters(flat: dict[str, float]) -> list[Variable]:
     out = [Variable(s.name, "Real", "parameter", "fixed", s.description, s.unit, float(flat[s.name]),
-                    s.min, s.max, kind="param") for s in sc.PARAM_SPECS]
-    out.append(Variable("variant", "Enumeration", "parameter", "fixed",
+                    _POSITIVE if _POSITIVE_PARAMS.match(s.name) else s.min, s.max, kind="param")
+           for s in sc.PARAM_SPECS]
+    out.append(Variable("variant", "Integer", "parameter", "fixed",
                         "model variant: " + ", ".join(f"{i} {n}" for i, (n, _) in enumerate(VARIANTS)),
                         start=0, min=0, max=len(VARIANTS) - 1, kind="variant"))
     out.append(Variable("estimate_derivatives", "Boolean", "parameter", "fixed",
                         "if true, ignore the pose_dot/pose_ddot inputs and estimate them from the pose "
                         "at the last three communication points (backward differences, variable step)",
                         start=False, kind="estimate"))
+    out.append(Variable("infeasible_pose_policy", "Integer", "parameter", "fixed",
+                        "how an evaluation without valid outputs (infeasible pose, non-finite input or "
+                        "result) is reported: " + "; ".join(f"{i} {n}: {t}" for i, (n, t) in enumerate(POLICIES)),
+                        start=0, min=0, max=len(POLICIES) - 1, kind="policy"))
     return out
 
 
@@ -133,8 +187,8 @@ def _outputs() -> list[Variable]:
                         "1-norm condition number of the scaled leg Jacobian (dimensionless)", "1",
                         kind="output"))
     out.append(Variable("status", "Integer", "output", "discrete",
-                        "status flags of the last evaluation (bitwise OR): 0 ok, 1 stroke limit, "
-                        "2 near-singular universal joint, 4 ill-conditioned Jacobian, 8 invalid input",
+                        "status flags of the last evaluation (bitwise OR): 0 ok, "
+                        + ", ".join(f"{b} {t}" for b, t in STATUS_FLAGS),
                         kind="status"))
     return out
 
@@ -150,3 +204,16 @@ def variables() -> tuple[Variable, ...]:
 N_INPUTS = 24
 #: Number of Real outputs before the Integer ``status`` output (the last variable).
 N_REAL_OUTPUTS = 4 * sc.N_LEGS + 2 * 3 * sc.N_LEGS + 1
+
+
+def input_group(name: str) -> str:
+    """``pose_dot.x`` -> ``pose_dot``; ``actuator_force[2]`` -> ``actuator_force``."""
+    return re.split(r"[.\[]", name, maxsplit=1)[0]
+
+
+def output_dependencies(spec: tuple[Variable, ...] | None = None) -> dict[int, tuple[int, ...]]:
+    """Value reference of each output -> value references of the inputs it depends on."""
+    spec = variables() if spec is None else spec
+    inputs = [(vr, input_group(v.name)) for vr, v in enumerate(spec) if v.causality == "input"]
+    return {vr: tuple(i for i, g in inputs if g in OUTPUT_DEPENDENCIES[input_group(v.name)])
+            for vr, v in enumerate(spec) if v.causality == "output"}

@@ -1,5 +1,7 @@
-"""Helpers shared by the FMU tests (no tests here): the FMU built once per session, an fmpy
-FMU2Slave wrapper that captures the FMU's log messages, and the reference trajectory."""
+"""Helpers shared by the FMU tests (no tests here): each build of the FMU (native C, pythonfmu)
+built once per session, an fmpy FMU2Slave wrapper that captures the FMU's log messages, and the
+reference trajectory.  Test modules that run against both builds set
+``pytestmark = pytest.mark.parametrize("kind", KINDS)`` and pass ``kind`` on."""
 
 from __future__ import annotations
 
@@ -22,38 +24,47 @@ from fmpy.fmi2 import free as fmpy_free
 
 import stewart_core as sc
 from fmu import stewart_platform_interface as spi
-from fmu.build import build_fmu
+from fmu.build import KINDS, build_fmu
 
 POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
 INPUT_NAMES = [v.name for v in spi.variables() if v.causality == "input"]
 REAL_OUTPUT_NAMES = [v.name for v in spi.variables() if v.causality == "output" and v.type == "Real"]
 
 
-@functools.lru_cache(maxsize=1)
-def built_fmu() -> Path:
-    """The FMU, built once per test session into a temporary folder."""
-    out = Path(tempfile.mkdtemp(prefix="stewart_fmu_test_"))
-    return build_fmu(out)
+__all__ = ["KINDS"]
 
 
 @functools.lru_cache(maxsize=1)
-def unzipped() -> tuple[str, object]:
+def _build_root() -> Path:
+    return Path(tempfile.mkdtemp(prefix="stewart_fmu_test_"))
+
+
+@functools.lru_cache(maxsize=None)
+def built_fmu(kind: str = "native") -> Path:
+    """The FMU of ``kind`` (``native`` or ``pythonfmu``), built once per test session into a
+    temporary folder."""
+    return build_fmu(_build_root(), kind=kind)
+
+
+@functools.lru_cache(maxsize=None)
+def unzipped(kind: str = "native") -> tuple[str, object]:
     """(extracted folder, model description) of :func:`built_fmu`, shared by the slaves."""
-    fmu = built_fmu()
+    fmu = built_fmu(kind)
     return extract(str(fmu)), read_model_description(str(fmu))
 
 
 def cleanup() -> None:
-    if built_fmu.cache_info().currsize:
-        shutil.rmtree(built_fmu().parent, ignore_errors=True)
+    if _build_root.cache_info().currsize:
+        shutil.rmtree(_build_root(), ignore_errors=True)
 
 
 class Slave:
     """An instantiated FMU2Slave with name-based access and captured log messages
     (``messages``: list of (status, category, text))."""
 
-    def __init__(self, name: str = "instance", logging_on: bool = True):
-        directory, md = unzipped()
+    def __init__(self, name: str = "instance", logging_on: bool = True, kind: str = "native"):
+        directory, md = unzipped(kind)
+        self.kind = kind
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages: list[tuple[int, str | None, str]] = []

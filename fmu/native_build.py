@@ -1,0 +1,159 @@
+"""Compile the native FMU's binaries (``fmu/native`` + the stewart_core kernel) for each platform.
+
+Toolchains, chosen once per build:
+
+* linux64: ``python -m ziglang cc -target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17) when the
+  ``ziglang`` package is importable, else the host's ``cc`` (``$CC`` if set);
+* win64 (``x86_64-windows-gnu``), darwin64 (``x86_64-macos``): zig only; without zig the FMU has
+  linux64 only (and its ``sources/``, from which any importer can compile it).
+
+Every binary is built from the staged ``sources/`` folder that goes into the FMU, so what ships
+compiles.  Flags: C99, -O2, warnings as errors, symbols hidden except the fmi2* functions (the
+FMI headers mark them exported), stripped; no timestamps or paths end up in the output, so the
+same sources and toolchain give the same bytes.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from .c_header import c_header
+
+FMU_DIR = Path(__file__).resolve().parent
+REPO = FMU_DIR.parent
+NATIVE_DIR = FMU_DIR / "native"
+KERNEL_DIR = REPO / "stewart_core" / "kernel"
+
+#: The FMU's C sources (sources/ in the FMU; <SourceFiles> lists the .c files).  The framework
+#: and model files, and the kernel.  nothing_model.c replaces stewart_model.c in the benchmark's
+#: do-nothing FMU.
+MODEL_SOURCES = {"stewart": "stewart_model.c", "nothing": "nothing_model.c"}
+FRAMEWORK_SOURCES = ("fmu_framework.c",)
+KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c")
+HEADERS = ("fmu_model.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
+           "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
+KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h")
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
+
+#: FMI platform folder -> (zig target, library suffix).
+ZIG_TARGETS = {"linux64": ("x86_64-linux-gnu.2.17", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
+               "darwin64": ("x86_64-macos", ".dylib")}
+
+
+@dataclass(frozen=True)
+class Toolchain:
+    """How one platform's binary is compiled: the command prefix and a text identifying the
+    compiler (its version), which is part of the GUID."""
+
+    platform: str
+    command: tuple[str, ...]
+    identity: str
+    suffix: str
+
+    def compile(self, sources: Path, names: list[str], dest: Path) -> None:
+        cmd = [*self.command, "-shared", *CFLAGS, "-s", "-I.", "-o", str(dest), *names, "-lm"]
+        if self.platform == "linux64":
+            cmd[-1:-1] = ["-fPIC", "-Wl,--no-undefined"]
+        # relative paths from inside sources/: nothing of the build machine's layout gets in
+        result = subprocess.run(cmd, cwd=sources, capture_output=True, text=True, timeout=600)
+        if result.returncode != 0:
+            raise RuntimeError(f"compiling the native FMU for {self.platform} failed:\n{shlex.join(cmd)}\n"
+                               f"{result.stdout}{result.stderr}")
+
+
+def zig_available() -> bool:
+    return importlib.util.find_spec("ziglang") is not None
+
+
+def _version(cmd: list[str]) -> str:
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise RuntimeError(f"cannot run {shlex.join(cmd)}: {exc}") from exc
+    return (out.stdout or out.stderr).strip().splitlines()[0] if (out.stdout or out.stderr).strip() else "?"
+
+
+def _host_cc() -> list[str]:
+    if os.environ.get("CC"):
+        return shlex.split(os.environ["CC"])
+    for name in ("cc", "gcc", "clang"):
+        if shutil.which(name):
+            return [name]
+    raise RuntimeError("the native FMU needs a C compiler: install cc/gcc/clang (or set $CC), or "
+                       "`pip install ziglang`")
+
+
+@functools.lru_cache(maxsize=4)
+def toolchains(use_zig: bool | None = None) -> tuple[Toolchain, ...]:
+    """The toolchains of this machine: zig for all three platforms if available (``use_zig``
+    None = auto), else the host's cc for linux64 only."""
+    zig = zig_available() if use_zig is None else use_zig
+    if zig:
+        base = [sys.executable, "-m", "ziglang", "cc"]
+        version = "zig " + _version([sys.executable, "-m", "ziglang", "version"])
+        return tuple(Toolchain(plat, (*base, "-target", target), f"{version} -target {target}", suffix)
+                     for plat, (target, suffix) in ZIG_TARGETS.items())
+    cc = _host_cc()
+    return (Toolchain("linux64", tuple(cc), _version([*cc, "--version"]), ".so"),)
+
+
+def stage_sources(dest: Path, guid: str, model: str = "stewart") -> list[str]:
+    """Write the FMU's sources/ into ``dest``, flat (an importer compiles it with only ``-I sources``),
+    including the generated ``sp_variables.h`` and ``fmu_guid.h``; returns the .c file names."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in HEADERS:
+        text = c_header() if name == "sp_variables.h" else (NATIVE_DIR / name).read_text()
+        (dest / Path(name).name).write_text(text)
+    for name in KERNEL_HEADERS:
+        shutil.copyfile(KERNEL_DIR / name, dest / name)
+    c_files = [*FRAMEWORK_SOURCES, MODEL_SOURCES[model]]
+    for name in c_files:
+        shutil.copyfile(NATIVE_DIR / name, dest / name)
+    if model == "stewart":
+        for name in KERNEL_SOURCES:
+            shutil.copyfile(KERNEL_DIR / name, dest / name)
+        c_files += list(KERNEL_SOURCES)
+    (dest / "fmu_guid.h").write_text(
+        "/* generated by fmu/native_build.py: the GUID of this build (hash of its inputs) */\n"
+        f'#define FMU_GUID "{guid}"\n')
+    return c_files
+
+
+def input_digest(model: str = "stewart", use_zig: bool | None = None) -> str:
+    """SHA-256 over what determines the binaries: the staged sources (without the GUID header),
+    the compiler flags and the toolchains' identities."""
+    h = hashlib.sha256()
+    h.update(f"model {model}\nflags {' '.join(CFLAGS)}\n".encode())
+    for tc in toolchains(use_zig):
+        h.update(f"toolchain {tc.platform}: {tc.identity}\n".encode())
+    files = [NATIVE_DIR / n for n in (*HEADERS, *FRAMEWORK_SOURCES, MODEL_SOURCES[model]) if n != "sp_variables.h"]
+    files += [KERNEL_DIR / n for n in KERNEL_HEADERS]
+    if model == "stewart":
+        files += [KERNEL_DIR / n for n in KERNEL_SOURCES]
+    for path in files:
+        h.update(path.relative_to(REPO).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(b"sp_variables.h\0" + c_header().encode())
+    return h.hexdigest()
+
+
+def compile_binaries(sources: Path, c_files: list[str], work: Path,
+                     use_zig: bool | None = None) -> dict[str, bytes]:
+    """Compile the staged sources for every platform; returns {zip entry name: bytes}."""
+    from .stewart_platform_interface import MODEL_IDENTIFIER
+
+    out: dict[str, bytes] = {}
+    work.mkdir(parents=True, exist_ok=True)
+    for tc in toolchains(use_zig):
+        dest = work / f"{tc.platform}{tc.suffix}"
+        tc.compile(sources, c_files, dest)
+        out[f"binaries/{tc.platform}/{MODEL_IDENTIFIER}{tc.suffix}"] = dest.read_bytes()
+    return out
