@@ -1,0 +1,168 @@
+"""``stewart-sweep`` (also ``python -m sweeps``): run a study of FMU co-simulations, or a workspace map.
+
+Exit status: 0 done, every case ok; 1 done with failed cases (recorded in the table and the report),
+or the FMU/cluster failed; 2 bad command line or sweep file (one line, nothing run); 130 interrupted
+(the finished cases are kept: the same command resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import stewart_core as sc
+from pipelines.errors import FmuError, UserError
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+DESCRIPTION = """\
+Run a parameter/trajectory study of the StewartPlatform FMU on Dask: every case of the sweep file is
+one co-simulation (fmpy), summarised per leg (peak and RMS force, peak power, stroke use, discarded
+steps). Results go to OUT/results.parquet (a row per case), PNG plots and OUT/report.md. Every
+finished case is kept in OUT/cases/, so an interrupted study resumes where it stopped when the same
+command is run again.
+
+With --workspace, FILE is a workspace file instead: the inverse-dynamics kernel (no FMU) is evaluated
+over a grid of poses with velocity/acceleration envelopes, giving maps of the required actuator
+force, stroke use, singularity margin and Jacobian condition number.
+
+Sweep and workspace file format, metrics and units: docs/sweeps.md; examples:
+examples/sweep_payload.toml, examples/workspace_reference.toml."""
+
+EPILOG = """\
+examples:
+  stewart-sweep examples/sweep_payload.toml                 local cluster, one worker per core
+  stewart-sweep examples/sweep_payload.toml --workers 2 --out /tmp/payload
+  stewart-sweep study.toml --scheduler tcp://head:8786      an existing cluster (dask scheduler/worker)
+  stewart-sweep study.toml --dry-run                        validate and list the cases, run nothing
+  stewart-sweep --workspace examples/workspace_reference.toml"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options (shared by ``stewart-sweep`` and a ``stewart sweep`` subcommand)."""
+    p.add_argument("file", type=Path, metavar="FILE.toml", help="sweep file (or workspace file with --workspace)")
+    p.add_argument("--workspace", action="store_true",
+                   help="FILE is a workspace file: map the kernel over a pose grid (no FMU)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default: logs/sweep-<study name>, or logs/workspace-<name>)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                   help="run on this Dask scheduler instead of a local cluster")
+    p.add_argument("--workers", type=_count, default=None, metavar="N",
+                   help="local cluster: number of worker processes (default: the cores, at most 8)")
+    p.add_argument("--fresh", action="store_true", help="discard the finished cases in DIR and start again")
+    p.add_argument("--retry-failed", action="store_true", help="run the failed cases of DIR again (resume)")
+    p.add_argument("--fmu", type=Path, default=None, metavar="FILE",
+                   help="FMU to run (default: fmu/build/StewartPlatform.fmu, built when missing or stale)")
+    p.add_argument("--dry-run", action="store_true", help="validate the file and list the cases; run nothing")
+    p.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary (errors only)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="stewart-sweep", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    return p
+
+
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run the command; raises :class:`UserError` for bad input (the caller prints it in one line)."""
+    if args.workspace:
+        return _workspace(args)
+    from .design import load_study
+
+    study = load_study(args.file)
+    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
+    if args.dry_run:
+        print(f"{study.path}: {len(study.cases)} cases ({study.design}, seed {study.seed}), "
+              f"factors: {', '.join(f.name for f in study.factors)}")
+        for c in study.cases:
+            print(f"  {c.index:>5} {c.case_id}  " + ", ".join(f"{k} = {v!r}" for k, v in c.factors.items())
+                  + f"  ({c.n_steps} steps of {c.step_size_s:g} s, {c.variant})")
+        return EXIT_OK
+    from pipelines.runner import ensure_fmu
+
+    from . import results
+    from .case import FmuBlob
+    from .cluster import connect, run_cases
+
+    out = args.out or Path("logs") / f"sweep-{study.name}"
+    fmu_file = ensure_fmu(args.fmu, say)
+    blob = FmuBlob.read(fmu_file)
+    progress = not args.quiet and (args.progress or sys.stderr.isatty())
+    say(f"{study.name}: {len(study.cases)} cases -> {out}")
+    t0 = time.perf_counter()
+    with connect(args.scheduler, args.workers) as client:
+        run = run_cases(client, study, blob, out, fresh=args.fresh, retry_failed=args.retry_failed,
+                        progress=progress)
+    rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
+    note = (f"This run: {run.evaluated} cases on {run.workers} workers in {run.wall_s:.1f} s "
+            f"({rate:.2f} cases/s); {run.skipped} were already done.")
+    files = results.write_all(study, run.rows, Path(out), note)
+    if not args.quiet:
+        print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
+              f"{run.evaluated}, skipped (done before): {run.skipped}; {time.perf_counter() - t0:.1f} s, "
+              f"{rate:.2f} cases/s on {run.workers} workers")
+        for label, path in files.items():
+            print(f"  {label:<28} {path}")
+        if run.failed:
+            print(f"{run.failed} cases failed: see the report (errors per case) or rerun with --retry-failed")
+    if run.interrupted:
+        print(f"stewart-sweep: interrupted: {len(run.rows)} of {len(study.cases)} cases kept in {out}/cases; "
+              "run the same command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if run.failed else EXIT_OK
+
+
+def _workspace(args: argparse.Namespace) -> int:
+    from .workspace import load_workspace, run_workspace, write_workspace
+
+    ws = load_workspace(args.file)
+    if args.dry_run:
+        print(f"{ws.path}: {ws.n_poses} poses x {ws.n_motions} motions per pose, {ws.n_tasks} tasks")
+        return EXIT_OK
+    from .cluster import connect
+
+    out = args.out or Path("logs") / f"workspace-{ws.name}"
+    t0 = time.perf_counter()
+    with connect(args.scheduler, args.workers) as client:
+        result = run_workspace(client, ws, progress=not args.quiet and (args.progress or sys.stderr.isatty()))
+    files = write_workspace(ws, result, Path(out))
+    wall = time.perf_counter() - t0
+    if not args.quiet:
+        print(f"{ws.n_poses} poses ({ws.n_poses * ws.n_motions} kernel evaluations) in {result.wall_s:.2f} s: "
+              f"{ws.n_poses / result.wall_s:,.0f} poses/s on {result.workers} workers ({wall:.1f} s in all)")
+        for label, path in files.items():
+            print(f"  {label:<28} {path}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return cmd_sweep(args)
+    except (UserError, sc.ParameterError) as exc:
+        print(f"stewart-sweep: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except FmuError as exc:
+        print(f"stewart-sweep: FMU error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("stewart-sweep: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

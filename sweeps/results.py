@@ -1,0 +1,265 @@
+"""A study's results: one Parquet table, the PNG plots a designer looks at, and a Markdown report.
+
+* ``results.parquet``: a row per case (case order), the factors then the metrics as columns
+  (:func:`sweeps.case.result_columns`; failed cases have ``ok = false``, ``error`` and null metrics);
+* ``peak_force_vs_<factor>.png``: peak |actuator force| of each leg against each factor (every case
+  a point; the line is the worst case over the other factors at each level);
+* ``actuator_requirements.png``: what the actuators must deliver over the whole study, per leg:
+  force (peak and RMS), peak power, and the stroke used against the available one;
+* ``report.md``: the study, the worst cases, the failed cases, and links to the plots.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import stewart_core as sc
+
+from .case import N_LEGS, result_columns
+from .design import Study
+
+LEG_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+#: More distinct levels than this and a factor is plotted as a cloud, without the worst-case line.
+MAX_LINE_LEVELS = 25
+_UNITS = {s.name: s.unit for s in sc.PARAM_SPECS}
+
+
+def factor_unit(name: str) -> str:
+    """Unit of a factor for axis labels ('' when it has none or it is not known)."""
+    if name.startswith("f_ext."):
+        return "N"
+    if name.startswith("m_ext."):
+        return "N.m"
+    return _UNITS.get(name.replace("leg[*].", "leg[1].", 1), "")
+
+
+def _cell(value: Any) -> Any:
+    """Table cell: scalars as they are, anything else (a pose given as a list) as text."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return str(value)
+
+
+def table_rows(study: Study, rows: list[dict[str, Any]]) -> tuple[list[str], list[dict[str, Any]]]:
+    """Column order (case, case_id, factors, metrics) and the rows with every column present."""
+    factors = [f.name for f in study.factors]
+    rest = [c for c in result_columns() if c not in ("case", "case_id")]
+    columns = ["case", "case_id", *factors, *rest]
+    return columns, [{c: _cell(r.get(c)) for c in columns} for r in rows]
+
+
+def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
+    """The results table as Parquet (atomically: a reader never sees half a file)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns, cells = table_rows(study, rows)
+    data = {c: [r[c] for r in cells] for c in columns}
+    for c in ("status_flags", "steps", "valid_steps", "discarded_steps"):
+        data[c] = pa.array(data[c], type=pa.int64())
+    table = pa.table({c: data[c] for c in columns})
+    meta = {b"stewart_sweep": f"{study.name}; design {study.design}; seed {study.seed}; file {study.path}".encode()}
+    table = table.replace_schema_metadata(meta)
+    tmp = path.with_name(path.name + ".tmp")
+    pq.write_table(table, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_parquet(path: Path) -> list[dict[str, Any]]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+# --------------------------------------------------------------------------------------------
+# plots
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_factor(study: Study, rows: list[dict[str, Any]], factor: str, path: Path) -> Path:
+    """Peak |F| of each leg against one factor (numeric axis, or categories in their order)."""
+    plt = _pyplot()
+    ok = [r for r in rows if r.get("ok")]
+    spec = next(f for f in study.factors if f.name == factor)
+    values = [_cell(r[factor]) for r in ok]
+    numeric = spec.numeric and all(isinstance(v, int | float) for v in values)
+    if numeric:
+        x = np.array(values, dtype=float)
+        ticks = None
+    else:
+        cats = list(dict.fromkeys(_cell(v) for v in (spec.levels or values)))
+        x = np.array([cats.index(v) for v in values], dtype=float)
+        ticks = cats
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=110)
+    levels = np.unique(x)
+    jitter = 0.0 if numeric else 0.06
+    for i in range(N_LEGS):
+        y = np.array([r[f"leg{i + 1}.peak_force_N"] for r in ok], dtype=float)
+        ax.scatter(x + jitter * (i - 2.5), y, s=14, color=LEG_COLOURS[i], alpha=0.6)
+        if len(levels) <= MAX_LINE_LEVELS:
+            worst = [np.nanmax(y[x == lv]) for lv in levels]
+            ax.plot(levels, worst, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
+        else:
+            ax.scatter([], [], color=LEG_COLOURS[i], label=f"leg {i + 1}")
+    unit = factor_unit(factor)
+    ax.set_xlabel(f"{factor} [{unit}]" if unit else factor)
+    ax.set_ylabel("peak |actuator force| [N]")
+    others = len(study.factors) - 1
+    what = f"; line: worst case over the other {others} factor(s)" if others and len(levels) <= MAX_LINE_LEVELS \
+        else ""
+    ax.set_title(f"{study.name}: peak actuator force per leg vs {factor}\n({len(ok)} cases{what})", fontsize=10)
+    if ticks is not None:
+        ax.set_xticks(range(len(ticks)), [str(t) for t in ticks])
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=3, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def requirements(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Per leg, over the finished cases: required force (max peak), max RMS, max peak power,
+    shortest and longest length [m]."""
+    ok = [r for r in rows if r.get("ok")]
+
+    def col(metric: str, fn) -> np.ndarray:
+        return np.array([fn([r[f"leg{i + 1}.{metric}"] for r in ok]) if ok else math.nan
+                         for i in range(N_LEGS)], dtype=float)
+
+    return {"peak_force_N": col("peak_force_N", np.nanmax), "rms_force_N": col("rms_force_N", np.nanmax),
+            "peak_power_W": col("peak_power_W", np.nanmax), "min_length_m": col("min_length_m", np.nanmin),
+            "max_length_m": col("max_length_m", np.nanmax)}
+
+
+def plot_requirements(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
+    """Force, power and stroke the actuators need over the study, per leg."""
+    plt = _pyplot()
+    req = requirements(rows)
+    legs = np.arange(1, N_LEGS + 1)
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13, 4.5), dpi=110)
+    a1.bar(legs - 0.2, req["peak_force_N"], 0.4, color="#d62728", label="peak |F| (worst case)")
+    a1.bar(legs + 0.2, req["rms_force_N"], 0.4, color="#1f77b4", label="RMS F (worst case)")
+    a1.set_ylabel("actuator force [N]")
+    a1.set_title("required actuator force", fontsize=10)
+    a1.legend(fontsize=8)
+    a2.bar(legs, req["peak_power_W"], 0.6, color="#9467bd")
+    a2.set_ylabel("peak |F * dl/dt| [W]")
+    a2.set_title("required actuator power", fontsize=10)
+    lo, hi = study.base["params"]["stroke.min_length"], study.base["params"]["stroke.max_length"]
+    a3.bar(legs, req["max_length_m"] - req["min_length_m"], 0.6, bottom=req["min_length_m"], color="#2ca02c",
+           label="length range used")
+    a3.axhline(lo, color="k", ls="--", lw=1, label=f"stroke limits [{lo:.3g}, {hi:.3g}] m")
+    a3.axhline(hi, color="k", ls="--", lw=1)
+    a3.set_ylabel("leg length [m]")
+    a3.set_title("required stroke (min to max length over all cases)", fontsize=10)
+    a3.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+    a3.legend(fontsize=8, loc="lower right")
+    for ax in (a1, a2, a3):
+        ax.set_xlabel("leg")
+        ax.set_xticks(legs)
+        ax.grid(True, axis="y", alpha=0.3)
+    n_ok = sum(bool(r.get("ok")) for r in rows)
+    fig.suptitle(f"{study.name}: actuator requirements over {n_ok} cases", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# report
+
+
+def _fmt(x: Any, spec: str = ".4g") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return format(x, spec) if isinstance(x, int | float) else str(x)
+
+
+def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files: dict[str, Path],
+                 run_note: str = "") -> Path:
+    """``report.md``: what was run, the worst case per leg, failed cases, the plots."""
+    ok = [r for r in rows if r.get("ok")]
+    failed = [r for r in rows if not r.get("ok")]
+    req = requirements(rows)
+    lines = [f"# Study `{study.name}`", "",
+             f"Sweep file `{study.path}`; design `{study.design}`, seed {study.seed}; platform `{study.platform}`.",
+             f"{len(rows)} of {len(study.cases)} cases finished: {len(ok)} ok, {len(failed)} failed. "
+             f"{run_note}".rstrip(),
+             "", "## Factors", "", "| factor | levels |", "|---|---|"]
+    for f in study.factors:
+        if f.levels:
+            shown = ", ".join(_fmt(v) for v in f.levels[:12]) + (" ..." if len(f.levels) > 12 else "")
+        else:
+            d, a, b = f.distribution or ("?", 0, 0)
+            shown = f"{d}({a:g}, {b:g}), one draw per case"
+        unit = factor_unit(f.name)
+        lines.append(f"| `{f.name}`{f' [{unit}]' if unit else ''} | {shown} |")
+    lines += ["", "## Actuator requirements (worst case over the study)", "",
+              "| leg | peak \\|F\\| [N] | worst case | RMS F [N] | peak power [W] | length range [m] |",
+              "|---|---|---|---|---|---|"]
+    for i in range(N_LEGS):
+        key = f"leg{i + 1}.peak_force_N"
+        worst = max(ok, key=lambda r, k=key: r[k] if r[k] is not None and math.isfinite(r[k]) else -1.0) \
+            if ok else None
+        where = ", ".join(f"{f.name} = {_fmt(worst[f.name])}" for f in study.factors) if worst else "-"
+        lines.append(f"| {i + 1} | {_fmt(req['peak_force_N'][i], '.1f')} | case {worst['case'] if worst else '-'}: "
+                     f"{where} | {_fmt(req['rms_force_N'][i], '.1f')} | {_fmt(req['peak_power_W'][i], '.1f')} | "
+                     f"{_fmt(req['min_length_m'][i], '.4f')} - {_fmt(req['max_length_m'][i], '.4f')} |")
+    discarded = sum(int(r.get("discarded_steps") or 0) for r in ok)
+    if discarded:
+        n = sum(1 for r in ok if r.get("discarded_steps"))
+        lines += ["", f"{n} cases had steps discarded by the FMU (pose outside the stroke, near-singular or "
+                      f"ill-conditioned; {discarded} steps in all): their metrics cover the valid steps only "
+                      "(column `discarded_steps`)."]
+    if failed:
+        lines += ["", "## Failed cases", "", "| case | factors | error |", "|---|---|---|"]
+        for r in failed[:50]:
+            fac = ", ".join(f"{f.name} = {_fmt(r.get(f.name))}" for f in study.factors)
+            lines.append(f"| {r['case']} | {fac} | {str(r.get('error', '')).replace('|', '/')[:300]} |")
+        if len(failed) > 50:
+            lines.append(f"| ... | {len(failed) - 50} more in the table (`ok = false`) | |")
+    lines += ["", "## Files", ""]
+    for label, p in files.items():
+        lines.append(f"* {label}: [`{p.name}`]({p.name})")
+    lines += [""]
+    for label, p in files.items():
+        if p.suffix == ".png":
+            lines += [f"![{label}]({p.name})", ""]
+    lines += ["Load the table with `pyarrow.parquet.read_table(\"results.parquet\")` (or pandas/polars); "
+              "columns and metrics: docs/sweeps.md.", ""]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "") -> dict[str, Path]:
+    """Table, plots and report of a study into ``out_dir``; returns the files by label."""
+    out_dir = Path(out_dir)
+    files = {"results table": write_parquet(study, rows, out_dir / "results.parquet")}
+    if any(r.get("ok") for r in rows):
+        files["actuator requirements"] = plot_requirements(study, rows, out_dir / "actuator_requirements.png")
+        for f in study.factors:
+            files[f"peak force vs {f.name}"] = plot_factor(study, rows, f.name,
+                                                           out_dir / f"peak_force_vs_{_safe(f.name)}.png")
+    files["report"] = write_report(study, rows, out_dir, files, run_note)
+    return files
