@@ -1,0 +1,449 @@
+"""Workspace mode (no FMU): the batch kernel over a grid of poses with velocity/acceleration envelopes.
+
+A workspace file (format: ``docs/sweeps.md``)::
+
+    [workspace]
+    name = "reference"
+    platform = "reference"            # built-in name or a platform TOML (relative to this file)
+    variant = "full"
+    origin = "home"                   # grid values are offsets from the home pose ("zero": absolute)
+    poses_per_task = 400              # poses per Dask task
+
+    [workspace.grid]                  # per axis a fixed value or {from, to, num}; [m] and [rad] ("10deg" ok)
+    x = { from = -0.1, to = 0.1, num = 21 }
+    y = { from = -0.1, to = 0.1, num = 21 }
+    yaw = { from = "-10deg", to = "10deg", num = 3 }
+
+    [workspace.envelope]              # |pose_dot_j| <= velocity_j, |pose_ddot_j| <= acceleration_j
+    velocity = [0.2, 0.2, 0.2, 0.5, 0.5, 0.5]          # [m/s, rad/s]
+    acceleration = [2.0, 2.0, 2.0, 5.0, 5.0, 5.0]      # [m/s^2, rad/s^2]
+    velocity_points = "axes"          # "axes": 0 and +-v_j on each axis alone; "corners": all 64 signs
+
+Per pose, what the actuators must deliver inside the envelope.  For a fixed pose and pose_dot the
+inverse dynamics are affine in pose_ddot (eqs 25-38: every acceleration enters linearly), so the
+largest |F_i| over the acceleration box |pose_ddot_j| <= a_j is exactly
+``|F_i(q, qd, 0)| + sum_j |F_i(q, qd, a_j e_j) - F_i(q, qd, 0)|`` (e_j the unit vector of axis j):
+seven kernel evaluations per velocity point (zero acceleration and one per axis) instead of 64
+corners.
+The velocity enters quadratically, so it is sampled at the ``velocity_points``.
+
+Maps (per pose): ``required_force_N`` per leg (the worst case above), ``required_power_W`` (that force
+times |dl_i/dt|, worst over the velocity points), ``stroke_use`` = max_i |l_i - l_mid| / (half the
+stroke) (0 at mid-stroke, 1 at an end, > 1 outside), ``singularity_margin`` = min_i |n_i x u_i| (the
+kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`), and ``jacobian_cond``, the
+1-norm condition number of the scaled Jacobian (ILL_CONDITIONED above
+:data:`stewart_core.JACOBIAN_MAX_COND`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import stewart_core as sc
+from pipelines.fmu_session import VARIANTS
+
+from .design import SweepError, read_toml, resolve_platform
+
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+N_LEGS = sc.N_LEGS
+#: Flags that make a pose unusable (the FMU would discard it).
+INFEASIBLE = int(sc.Status.STROKE_LIMIT | sc.Status.NEAR_SINGULAR | sc.Status.ILL_CONDITIONED | sc.Status.NON_FINITE)
+VELOCITY_POINTS = ("axes", "corners")
+_KEYS = {"name", "platform", "variant", "origin", "poses_per_task", "grid", "envelope", "f_ext", "m_ext"}
+MAX_POSES = 5_000_000
+
+
+@dataclass
+class Workspace:
+    """A parsed workspace file: the grid (levels per axis), the envelope, the platform."""
+
+    path: Path
+    name: str
+    platform: str
+    params: dict[str, float]       # flat parameters (stewart_core.flatten_params)
+    variant: str
+    levels: tuple[np.ndarray, ...]  # per axis, absolute pose values [m, rad]
+    velocity: np.ndarray           # (6,) envelope |pose_dot| [m/s, rad/s]
+    acceleration: np.ndarray       # (6,) envelope |pose_ddot| [m/s^2, rad/s^2]
+    velocity_points: str
+    poses_per_task: int
+    f_ext: np.ndarray
+    m_ext: np.ndarray
+
+    @property
+    def n_poses(self) -> int:
+        return math.prod(len(lv) for lv in self.levels)
+
+    @property
+    def n_motions(self) -> int:
+        """Kernel evaluations per pose."""
+        return len(velocity_set(self.velocity, self.velocity_points)) * (1 + N_LEGS)
+
+    @property
+    def n_tasks(self) -> int:
+        return -(-self.n_poses // self.poses_per_task)
+
+    def poses(self) -> np.ndarray:
+        """(n_poses, 6) the grid, C order over the axes x, y, z, roll, pitch, yaw."""
+        mesh = np.meshgrid(*self.levels, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def _angle_or_number(value: Any, where: str) -> float:
+    """A number, or for convenience a string with a ``deg`` suffix (converted to rad)."""
+    if isinstance(value, str) and value.strip().lower().endswith("deg"):
+        try:
+            return math.radians(float(value.strip()[:-3]))
+        except ValueError:
+            raise SweepError(f"{where} = {value!r}: not a number of degrees") from None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SweepError(f"{where} = {value!r}: expected a finite number (or a string like \"10deg\")")
+    return float(value)
+
+
+def _six(value: Any, where: str, positive: bool = False) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != 6:
+        raise SweepError(f"{where} = {value!r}: expected 6 numbers ({', '.join(AXES)})")
+    out = np.array([_angle_or_number(v, f"{where}[{AXES[i]}]") for i, v in enumerate(value)])
+    if positive and np.any(out < 0):
+        raise SweepError(f"{where} = {value!r}: envelope bounds must be >= 0")
+    return out
+
+
+def load_workspace(path: str | Path) -> Workspace:
+    """Parse and validate a workspace file (the ``[workspace]`` table).  Raises :class:`SweepError`."""
+    path = Path(path)
+    doc = read_toml(path, "workspace")
+    where = f"{path}: workspace"
+    table = doc.get("workspace")
+    if not isinstance(table, dict):
+        raise SweepError(f"{path}: no [workspace] table (a workspace file needs [workspace] and [workspace.grid])")
+    bad = set(table) - _KEYS
+    if bad:
+        raise SweepError(f"{where}: unknown key {sorted(bad)[0]!r} (keys: {', '.join(sorted(_KEYS))})")
+    platform = resolve_platform(table.get("platform", "reference"), path.parent, f"{where}.platform")
+    from pipelines.runner import load_platform
+
+    try:
+        params = load_platform(platform)
+    except sc.ParameterError as exc:
+        raise SweepError(f"{where}.platform: {exc}") from None
+    variant = table.get("variant", "full")
+    if variant not in VARIANTS:
+        raise SweepError(f"{where}.variant: unknown variant {variant!r} (choose from {', '.join(VARIANTS)})")
+    origin = table.get("origin", "home")
+    if origin not in ("home", "zero"):
+        raise SweepError(f"{where}.origin = {origin!r}: expected \"home\" or \"zero\"")
+    per_task = table.get("poses_per_task", 400)
+    if isinstance(per_task, bool) or not isinstance(per_task, int) or per_task < 1:
+        raise SweepError(f"{where}.poses_per_task = {per_task!r}: expected an integer >= 1")
+    grid = table.get("grid", {})
+    if not isinstance(grid, dict):
+        raise SweepError(f"{where}.grid = {grid!r}: expected a table [workspace.grid]")
+    unknown = set(grid) - set(AXES)
+    if unknown:
+        raise SweepError(f"{where}.grid: unknown axis {sorted(unknown)[0]!r} (axes: {', '.join(AXES)})")
+    base = params.home_pose if origin == "home" else np.zeros(6)
+    levels = []
+    for j, axis in enumerate(AXES):
+        spec = grid.get(axis, 0.0)
+        label = f"{where}.grid.{axis}"
+        if isinstance(spec, dict):
+            if set(spec) != {"from", "to", "num"}:
+                raise SweepError(f"{label} = {spec!r}: expected {{from, to, num}} or a number")
+            lo, hi = (_angle_or_number(spec[k], f"{label}.{k}") for k in ("from", "to"))
+            num = spec["num"]
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                raise SweepError(f"{label}.num = {num!r}: expected an integer >= 1")
+            if num > 1 and not lo < hi:
+                raise SweepError(f"{label}: empty range from {lo} to {hi} (need from < to)")
+            values = np.linspace(lo, hi, num)
+        else:
+            values = np.array([_angle_or_number(spec, label)])
+        levels.append(base[j] + values)
+    n = math.prod(len(lv) for lv in levels)
+    if n > MAX_POSES:
+        raise SweepError(f"{where}.grid: {n} poses (more than {MAX_POSES}); use fewer points")
+    env = table.get("envelope", {})
+    if not isinstance(env, dict):
+        raise SweepError(f"{where}.envelope = {env!r}: expected a table [workspace.envelope]")
+    bad = set(env) - {"velocity", "acceleration", "velocity_points"}
+    if bad:
+        raise SweepError(f"{where}.envelope: unknown key {sorted(bad)[0]!r} "
+                         "(keys: velocity, acceleration, velocity_points)")
+    velocity = _six(env.get("velocity", [0.0] * 6), f"{where}.envelope.velocity", positive=True)
+    acceleration = _six(env.get("acceleration", [0.0] * 6), f"{where}.envelope.acceleration", positive=True)
+    vpoints = env.get("velocity_points", "axes")
+    if vpoints not in VELOCITY_POINTS:
+        raise SweepError(f"{where}.envelope.velocity_points = {vpoints!r}: choose from {', '.join(VELOCITY_POINTS)}")
+    loads = []
+    for key in ("f_ext", "m_ext"):
+        v = table.get(key, [0.0, 0.0, 0.0])
+        if not isinstance(v, list) or len(v) != 3:
+            raise SweepError(f"{where}.{key} = {v!r}: expected 3 numbers")
+        loads.append(np.array([_angle_or_number(x, f"{where}.{key}") for x in v]))
+    name = str(table.get("name", path.stem))
+    return Workspace(path.resolve(), name, platform, sc.flatten_params(params), variant, tuple(levels), velocity,
+                     acceleration, vpoints, per_task, loads[0], loads[1])
+
+
+def velocity_set(velocity: np.ndarray, points: str) -> np.ndarray:
+    """The pose_dot values the envelope is evaluated at, (V, 6): zero and +-v_j on each axis alone
+    (``axes``), or every sign combination of the nonzero bounds (``corners``, zero included)."""
+    active = [j for j in range(6) if velocity[j] > 0.0]
+    out = [np.zeros(6)]
+    if points == "axes":
+        for j in active:
+            for s in (1.0, -1.0):
+                v = np.zeros(6)
+                v[j] = s * velocity[j]
+                out.append(v)
+    else:
+        for signs in itertools.product((1.0, -1.0), repeat=len(active)):
+            v = np.zeros(6)
+            v[active] = np.array(signs) * velocity[active]
+            out.append(v)
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------------------------
+# one task
+
+_PARAMS_CACHE: dict[int, sc.PlatformParams] = {}
+
+
+def _params(flat: dict[str, float]) -> sc.PlatformParams:
+    key = hash(tuple(sorted(flat.items())))
+    p = _PARAMS_CACHE.get(key)
+    if p is None:
+        p = _PARAMS_CACHE[key] = sc.unflatten_params(flat, name="workspace")
+    return p
+
+
+def evaluate_poses(flat: dict[str, float], variant: str, poses: np.ndarray, velocity_points: np.ndarray,
+                   acceleration: np.ndarray, f_ext: np.ndarray, m_ext: np.ndarray) -> dict[str, np.ndarray]:
+    """The workspace quantities of ``poses`` (m, 6) (one Dask task): see the module docstring.
+
+    Returns arrays with a leading axis m: required_force_N (m, 6), required_power_W (m, 6),
+    leg_length_m (m, 6), stroke_use, singularity_margin, jacobian_cond, status (m,).
+    """
+    params = _params(flat)
+    m, V = len(poses), len(velocity_points)
+    probes = np.zeros((1 + 6, 6))
+    probes[1:] = np.diag(acceleration)                  # pose_ddot = 0, then a_j e_j
+    P = 1 + 6
+    q = np.broadcast_to(poses[:, None, None, :], (m, V, P, 6)).reshape(-1, 6)
+    qd = np.broadcast_to(velocity_points[None, :, None, :], (m, V, P, 6)).reshape(-1, 6)
+    qdd = np.broadcast_to(probes[None, None, :, :], (m, V, P, 6)).reshape(-1, 6)
+    r = sc.inverse_dynamics_batch(params, q, qd, qdd, f_ext, m_ext, variant=variant)
+    F = r.actuator_force_N.reshape(m, V, P, N_LEGS)
+    F0 = F[:, :, 0, :]
+    # affine in pose_ddot: max over the box |qdd_j| <= a_j of |F0 + sum_j qdd_j dF/dqdd_j|
+    fmax = np.abs(F0) + np.sum(np.abs(F[:, :, 1:, :] - F0[:, :, None, :]), axis=2)       # (m, V, legs)
+    rate = r.leg_rate_m_s.reshape(m, V, P, N_LEGS)[:, :, 0, :]
+    first = slice(0, None, V * P)                        # one sample per pose: pose-only quantities
+    length = r.leg_length_m[first]
+    a = r.platform_joints_m[first]                       # S joints in {W}
+    legs = a - params.base_joints_m
+    n = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+    margin = np.min(np.linalg.norm(np.cross(n, params.base_axes), axis=-1), axis=1)
+    lo, hi = params.stroke_min_m, params.stroke_max_m
+    use = np.max(np.abs(length - 0.5 * (lo + hi)), axis=1) / (0.5 * (hi - lo))
+    status = np.bitwise_or.reduce(np.asarray(r.status).reshape(m, V * P), axis=1)
+    return {"required_force_N": fmax.max(axis=1), "required_power_W": (fmax * np.abs(rate)).max(axis=1),
+            "leg_length_m": length, "stroke_use": use, "singularity_margin": margin,
+            "jacobian_cond": np.asarray(r.jacobian_cond)[first], "status": status.astype(np.int64)}
+
+
+# --------------------------------------------------------------------------------------------
+# the whole grid on Dask
+
+
+@dataclass
+class WorkspaceResult:
+    poses: np.ndarray
+    values: dict[str, np.ndarray]
+    wall_s: float
+    workers: int
+    tasks: int
+
+
+def run_workspace(client: Any, ws: Workspace, progress: bool = False) -> WorkspaceResult:
+    """Split the grid into tasks of ``poses_per_task`` poses, evaluate them on ``client``, gather."""
+    from distributed import as_completed
+
+    from .cluster import worker_count
+
+    poses = ws.poses()
+    vset = velocity_set(ws.velocity, ws.velocity_points)
+    chunks = [poses[i:i + ws.poses_per_task] for i in range(0, len(poses), ws.poses_per_task)]
+    t0 = time.perf_counter()
+    futures = [client.submit(evaluate_poses, ws.params, ws.variant, c, vset, ws.acceleration, ws.f_ext, ws.m_ext,
+                             pure=False) for c in chunks]
+    index = {f.key: i for i, f in enumerate(futures)}
+    parts: list[dict[str, np.ndarray] | None] = [None] * len(chunks)
+    pbar = None
+    if progress:
+        from tqdm import tqdm
+
+        pbar = tqdm(total=len(poses), unit="pose", unit_scale=True, file=sys.stderr, desc="workspace")
+    try:
+        for fut in as_completed(futures):
+            i = index[fut.key]
+            parts[i] = fut.result()
+            if pbar is not None:
+                pbar.update(len(chunks[i]))
+    finally:
+        if pbar is not None:
+            pbar.close()
+    wall = time.perf_counter() - t0
+    values = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}   # type: ignore[index]
+    return WorkspaceResult(poses, values, wall, worker_count(client), len(chunks))
+
+
+# --------------------------------------------------------------------------------------------
+# outputs
+
+
+def workspace_table(ws: Workspace, res: WorkspaceResult) -> dict[str, np.ndarray]:
+    """Columns of workspace.parquet: the pose, then per leg and overall quantities."""
+    v = res.values
+    cols: dict[str, np.ndarray] = {axis: res.poses[:, j] for j, axis in enumerate(AXES)}
+    for i in range(N_LEGS):
+        cols[f"leg{i + 1}.required_force_N"] = v["required_force_N"][:, i]
+    for i in range(N_LEGS):
+        cols[f"leg{i + 1}.required_power_W"] = v["required_power_W"][:, i]
+    for i in range(N_LEGS):
+        cols[f"leg{i + 1}.length_m"] = v["leg_length_m"][:, i]
+    cols["required_force_max_N"] = v["required_force_N"].max(axis=1)
+    cols["required_power_max_W"] = v["required_power_W"].max(axis=1)
+    for k in ("stroke_use", "singularity_margin", "jacobian_cond", "status"):
+        cols[k] = v[k]
+    cols["feasible"] = (v["status"] & INFEASIBLE) == 0
+    return cols
+
+
+def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[str, Path]:
+    """workspace.parquet, workspace_maps.png, workspace_force_per_leg.png and workspace.md."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .results import _pyplot
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cols = workspace_table(ws, res)
+    files: dict[str, Path] = {}
+    table = pa.table(cols)
+    tmp = out_dir / "workspace.parquet.tmp"
+    pq.write_table(table, tmp)
+    tmp.replace(out_dir / "workspace.parquet")
+    files["workspace table"] = out_dir / "workspace.parquet"
+    plt = _pyplot()
+    shape = tuple(len(lv) for lv in ws.levels)
+    varying = [j for j in range(6) if shape[j] > 1]
+    map_axes = sorted(sorted(varying, key=lambda j: -shape[j])[:2])
+    feasible = cols["feasible"].reshape(shape)
+    quantities = [("required_force_max_N", "required actuator force, max over legs [N]", "max", "viridis"),
+                  ("stroke_use", "stroke use max_i |l_i - l_mid| / half-stroke [1]", "max", "magma"),
+                  ("singularity_margin", "singularity margin min_i |n_i x u_i| [1]", "min", "viridis_r"),
+                  ("jacobian_cond", "Jacobian condition number (1-norm) [1]", "max", "plasma")]
+    note = ""
+    if len(map_axes) == 2:
+        reduce_axes = tuple(j for j in range(6) if j not in map_axes)
+        others = [AXES[j] for j in reduce_axes if shape[j] > 1]
+        note = f"worst case over {', '.join(others)}; " if others else ""
+        ok = np.all(feasible, axis=reduce_axes)
+        xa, ya = ws.levels[map_axes[0]], ws.levels[map_axes[1]]
+
+        def reduced(key: str, how: str) -> np.ndarray:
+            arr = cols[key].reshape(shape).astype(float)
+            out = arr.max(axis=reduce_axes) if how == "max" else arr.min(axis=reduce_axes)
+            return np.where(ok, out, np.nan)
+
+        def draw(ax, grid: np.ndarray, title: str, cmap: str, log: bool = False):
+            from matplotlib.colors import LogNorm
+
+            finite = grid[np.isfinite(grid)]
+            wide = finite.size and finite.min() > 0 and finite.max() > 20 * finite.min()
+            norm = LogNorm() if log and wide else None    # log only when the range spans decades
+            mesh = ax.pcolormesh(xa, ya, grid.T, shading="nearest", cmap=cmap, norm=norm)
+            ax.set_facecolor("#d0d0d0")
+            ax.set_xlabel(f"{AXES[map_axes[0]]} [{AXIS_UNITS[map_axes[0]]}]")
+            ax.set_ylabel(f"{AXES[map_axes[1]]} [{AXIS_UNITS[map_axes[1]]}]")
+            ax.set_title(title, fontsize=9)
+            plt.colorbar(mesh, ax=ax)
+            return mesh
+
+        fig, axs = plt.subplots(2, 2, figsize=(11, 9), dpi=110)
+        for ax, (key, title, how, cmap) in zip(axs.ravel(), quantities, strict=True):
+            grid = reduced(key, how)
+            draw(ax, grid, title, cmap, log=(key == "jacobian_cond"))
+            if key == "singularity_margin" and np.any(np.isfinite(grid)):
+                try:
+                    ax.contour(xa, ya, grid.T, levels=[sc.UJOINT_MIN_SIN], colors="r", linewidths=1)
+                except ValueError:
+                    pass
+        fig.suptitle(f"{ws.name}: workspace maps ({note}grey: outside the stroke, near-singular or "
+                     "ill-conditioned)", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(out_dir / "workspace_maps.png")
+        plt.close(fig)
+        files["workspace maps"] = out_dir / "workspace_maps.png"
+        fig, axs = plt.subplots(2, 3, figsize=(14, 8), dpi=100)
+        for i, ax in enumerate(axs.ravel()):
+            draw(ax, reduced(f"leg{i + 1}.required_force_N", "max"), f"leg {i + 1}: required force [N]", "viridis")
+        fig.suptitle(f"{ws.name}: required actuator force per leg ({note}envelope v = {ws.velocity.tolist()}, "
+                     f"a = {ws.acceleration.tolist()})", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(out_dir / "workspace_force_per_leg.png")
+        plt.close(fig)
+        files["required force per leg"] = out_dir / "workspace_force_per_leg.png"
+    elif len(map_axes) == 1:
+        j = map_axes[0]
+        fig, axs = plt.subplots(1, 4, figsize=(16, 4), dpi=100)
+        for ax, (key, title, _how, _cmap) in zip(axs, quantities, strict=True):
+            y = np.where(cols["feasible"], cols[key].astype(float), np.nan)
+            ax.plot(ws.levels[j], y, "o-", ms=3)
+            ax.set_xlabel(f"{AXES[j]} [{AXIS_UNITS[j]}]")
+            ax.set_title(title, fontsize=9)
+            ax.grid(True, alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out_dir / "workspace_maps.png")
+        plt.close(fig)
+        files["workspace maps"] = out_dir / "workspace_maps.png"
+    files["report"] = _report(ws, res, cols, out_dir, files)
+    return files
+
+
+def _report(ws: Workspace, res: WorkspaceResult, cols: dict[str, np.ndarray], out_dir: Path,
+            files: dict[str, Path]) -> Path:
+    feas = cols["feasible"]
+    lines = [f"# Workspace `{ws.name}`", "",
+             f"File `{ws.path}`; platform `{ws.platform}`, variant `{ws.variant}`.",
+             f"{ws.n_poses} poses x {ws.n_motions} kernel evaluations ({ws.velocity_points} velocity points, "
+             f"7 acceleration probes each) in {res.tasks} Dask tasks on {res.workers} workers: "
+             f"{res.wall_s:.2f} s, {ws.n_poses / max(res.wall_s, 1e-9):,.0f} poses/s.",
+             f"Envelope: |pose_dot| <= {ws.velocity.tolist()} [m/s, rad/s], |pose_ddot| <= "
+             f"{ws.acceleration.tolist()} [m/s^2, rad/s^2].",
+             f"Feasible poses (in the stroke, |n x u| >= {sc.UJOINT_MIN_SIN}, cond <= {sc.JACOBIAN_MAX_COND:g}): "
+             f"{int(feas.sum())} of {len(feas)}.", ""]
+    if feas.any():
+        lines += ["| over the feasible poses | min | max |", "|---|---|---|"]
+        for key in ("required_force_max_N", "required_power_max_W", "stroke_use", "singularity_margin",
+                    "jacobian_cond"):
+            v = cols[key][feas]
+            lines.append(f"| `{key}` | {np.min(v):.4g} | {np.max(v):.4g} |")
+    lines += ["", "## Files", ""] + [f"* {k}: [`{p.name}`]({p.name})" for k, p in files.items()] + [""]
+    lines += [f"![{k}]({p.name})" for k, p in files.items() if p.suffix == ".png"] + [""]
+    path = out_dir / "workspace.md"
+    path.write_text("\n".join(lines))
+    return path
