@@ -110,20 +110,25 @@ def plot_factor(study: Study, rows: list[dict[str, Any]], factor: str, path: Pat
         ticks = cats
     fig, ax = plt.subplots(figsize=(8, 5), dpi=110)
     levels = np.unique(x)
-    jitter = 0.0 if numeric else 0.06
+    jitter = 0.0 if numeric else 0.1
     for i in range(N_LEGS):
         y = np.array([r[f"leg{i + 1}.peak_force_N"] for r in ok], dtype=float)
         ax.scatter(x + jitter * (i - 2.5), y, s=14, color=LEG_COLOURS[i], alpha=0.6)
         if len(levels) <= MAX_LINE_LEVELS:
             worst = [np.nanmax(y[x == lv]) for lv in levels]
-            ax.plot(levels, worst, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
+            if numeric:
+                ax.plot(levels, worst, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
+            else:   # categories: the worst case as a bar over each leg's column of points
+                ax.scatter(levels + jitter * (i - 2.5), worst, marker="_", s=300, lw=2, color=LEG_COLOURS[i],
+                           label=f"leg {i + 1}")
         else:
             ax.scatter([], [], color=LEG_COLOURS[i], label=f"leg {i + 1}")
     unit = factor_unit(factor)
     ax.set_xlabel(f"{factor} [{unit}]" if unit else factor)
     ax.set_ylabel("peak |actuator force| [N]")
     others = len(study.factors) - 1
-    what = f"; line: worst case over the other {others} factor(s)" if others and len(levels) <= MAX_LINE_LEVELS \
+    mark = "line" if numeric else "bar"
+    what = f"; {mark}: worst case over the other {others} factor(s)" if others and len(levels) <= MAX_LINE_LEVELS \
         else ""
     ax.set_title(f"{study.name}: peak actuator force per leg vs {factor}\n({len(ok)} cases{what})", fontsize=10)
     if ticks is not None:
