@@ -304,9 +304,9 @@ def record_case(case: Case, fmu_file: Path, root: Path) -> str:
     """MCAP and/or rrd of one case through the ``stewart run`` runner (same inputs, same FMU)."""
     from pipelines.runner import RunConfig, run
 
-    out = root / case.case_id
-    out.mkdir(parents=True, exist_ok=True)
-    platform_file = out / "platform.toml"
+    out = root / case.case_id                      # the runner creates it (and refuses a foreign one)
+    root.mkdir(parents=True, exist_ok=True)
+    platform_file = root / f"{case.case_id}.platform.toml"
     sc.save_params(sc.unflatten_params(case.params, name=f"case{case.index}"), platform_file)
     cfg = RunConfig(trajectory=case.traj_spec, traj_options=dict(case.traj_options), platform=str(platform_file),
                     step_size=case.step_size_s, duration=case.n_steps * case.step_size_s, out_dir=out,

@@ -104,9 +104,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     progress = not args.quiet and (args.progress or sys.stderr.isatty())
     say(f"{study.name}: {len(study.cases)} cases -> {out}")
     t0 = time.perf_counter()
-    with connect(args.scheduler, args.workers) as client:
-        run = run_cases(client, study, blob, out, fresh=args.fresh, retry_failed=args.retry_failed,
-                        progress=progress)
+    run = run_cases(lambda: connect(args.scheduler, args.workers), study, blob, out, fresh=args.fresh,
+                    retry_failed=args.retry_failed, progress=progress)
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
     note = (f"This run: {run.evaluated} cases on {run.workers} workers in {run.wall_s:.1f} s "
             f"({rate:.2f} cases/s); {run.skipped} were already done.")

@@ -165,11 +165,10 @@ def run_cases(client: Any, study: Study, blob: FmuBlob, out_dir: Path, *, fresh:
               on_row: Callable[[dict[str, Any]], None] | None = None) -> StudyRun:
     """Run the unfinished cases of ``study`` on ``client`` (see the module docstring).
 
-    Ctrl-C cancels the cases in flight and returns with ``interrupted`` set; the finished ones are
-    on disk.
+    client: a ``distributed.Client``, or a function returning a context manager that gives one
+    (e.g. ``lambda: connect(None, 2)``), entered only if some case is left to run.  Ctrl-C cancels
+    the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
     """
-    from distributed import as_completed
-
     store = CaseStore(out_dir)
     store.open(study, fresh)
     done = store.load()
@@ -179,42 +178,54 @@ def run_cases(client: Any, study: Study, blob: FmuBlob, out_dir: Path, *, fresh:
     skipped = len(study.cases) - len(pending)
     record_root = str((Path(out_dir) / "cases").resolve()) if any(c.record for c in pending) else None
     t0 = time.perf_counter()
-    evaluated = 0
-    interrupted = False
+    evaluated, interrupted = 0, False
     pbar = _progress(progress, len(pending), skipped, len(study.cases))
+    workers = 0
     if pending:
-        blob_future = client.scatter(blob, broadcast=True, hash=False)
-        by_key: dict[str, Case] = {}
-        futures = []
-        for c in pending:
-            key = f"stewart-case-{c.case_id}-{time.monotonic_ns()}"
-            by_key[key] = c
-            futures.append(client.submit(run_case, c, blob_future, record_root, key=key, pure=False))
-        try:
-            for fut in as_completed(futures):
-                case = by_key[fut.key]
-                try:
-                    row = fut.result()
-                except Exception as exc:   # KilledWorker, lost task: recorded, the study goes on
-                    row = failed_row(case, f"{type(exc).__name__}: {exc}".replace("\n", " "))
-                store.save(row)
-                done[case.case_id] = row
-                evaluated += 1
-                if on_row is not None:
-                    on_row(row)
-                if pbar is not None:
-                    pbar.update(1)
-                    if not row.get("ok"):
-                        pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
-        except KeyboardInterrupt:
-            interrupted = True
-            client.cancel(futures)
-        finally:
-            if pbar is not None:
-                pbar.close()
+        with client() if callable(client) else contextlib.nullcontext(client) as cl:
+            evaluated, interrupted = _submit(cl, pending, blob, record_root, store, done, on_row, pbar)
+            workers = worker_count(cl)
     rows = sorted(done.values(), key=lambda r: r["case"])
     return StudyRun(rows, skipped, evaluated, sum(not r.get("ok") for r in rows), interrupted,
-                    time.perf_counter() - t0, worker_count(client))
+                    time.perf_counter() - t0, workers)
+
+
+def _submit(client: Any, pending: list[Case], blob: FmuBlob, record_root: str | None, store: CaseStore,
+            done: dict[str, dict[str, Any]], on_row, pbar) -> tuple[int, bool]:
+    """Submit ``pending``, persist each row as it arrives; (cases evaluated, interrupted)."""
+    from distributed import as_completed
+
+    evaluated, interrupted = 0, False
+    blob_future = client.scatter(blob, broadcast=True, hash=False)
+    by_key: dict[str, Case] = {}
+    futures = []
+    for c in pending:
+        key = f"stewart-case-{c.case_id}-{time.monotonic_ns()}"
+        by_key[key] = c
+        futures.append(client.submit(run_case, c, blob_future, record_root, key=key, pure=False))
+    try:
+        for fut in as_completed(futures):
+            case = by_key[fut.key]
+            try:
+                row = fut.result()
+            except Exception as exc:   # KilledWorker, lost task: recorded, the study goes on
+                row = failed_row(case, f"{type(exc).__name__}: {exc}".replace("\n", " "))
+            store.save(row)
+            done[case.case_id] = row
+            evaluated += 1
+            if on_row is not None:
+                on_row(row)
+            if pbar is not None:
+                pbar.update(1)
+                if not row.get("ok"):
+                    pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
+    except KeyboardInterrupt:
+        interrupted = True
+        client.cancel(futures)
+    finally:
+        if pbar is not None:
+            pbar.close()
+    return evaluated, interrupted
 
 
 def _progress(enabled: bool, total: int, skipped: int, n: int):
