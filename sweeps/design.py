@@ -34,6 +34,7 @@ naming the file, the field and the value.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
 import json
@@ -288,8 +289,8 @@ def factor_kind(name: str, where: str) -> str:
         return "load"
     if name in _PARAM_NAMES or (name.startswith("leg[*].") and name.replace("leg[*].", "leg[1].", 1) in _PARAM_NAMES):
         return "param"
-    close = [n for n in _PARAM_NAMES if n.split(".")[-1] == name.split(".")[-1]][:3]
-    hint = f" (did you mean {', '.join(sorted(close))}?)" if close else ""
+    close = difflib.get_close_matches(name, sorted(_PARAM_NAMES), n=3)
+    hint = f" (did you mean {', '.join(close)}?)" if close else ""
     raise SweepError(f"{where}: unknown factor {name!r}: expected a flat platform parameter (e.g. platform.mass, "
                      f"leg[*].lower.mass), trajectory.<option>, variant, f_ext.x|y|z or m_ext.x|y|z{hint}")
 
@@ -421,7 +422,9 @@ def _make_case(index: int, combo: dict[str, Any], kinds: dict[str, str], base: d
     try:
         traj = make_trajectory(traj_spec, params.home_pose, options)
     except TrajectoryError as exc:
-        raise SweepError(f"{label}: {exc}") from None
+        # the message names the option; drop the prefix that points at `stewart run`'s command line
+        text = re.sub(r"^--trajectory( / --traj-opt)?: ", "", str(exc))
+        raise SweepError(f"{label}: [trajectory] {text}") from None
     duration = traj.duration_s if base["duration_s"] is None else base["duration_s"]
     h = base["step_size_s"]
     n_steps = int(round(duration / h))

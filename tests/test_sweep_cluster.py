@@ -1,0 +1,227 @@
+"""Studies on a local Dask cluster of two worker processes: the results equal the cases run one by one
+(and the kernel evaluated on the same samples), a failing case is recorded while the study goes on,
+an interrupted study resumes without re-running finished cases, and each worker extracts the FMU
+once and resets it between cases.  Also the workspace mode on the cluster and the command end to end."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import stewart_core as sc
+from sweeps import results
+from sweeps.case import FmuBlob, run_case
+from sweeps.cluster import run_cases
+from sweeps.design import Study, load_study
+
+REPO = Path(__file__).resolve().parents[1]
+
+STUDY = """
+[study]
+name = "mini"
+step_size = 0.002
+duration = 0.16
+[trajectory]
+type = "p2p"
+move = 0.16
+hold = 0.0
+[factors]
+"platform.mass" = [30.0, 80.0]
+"friction.prismatic" = [0.0, 150.0]
+"variant" = ["full", "massless_legs"]
+"""
+
+
+@pytest.fixture(scope="module")
+def client():
+    from sweeps.cluster import connect
+
+    with connect(None, workers=2) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def blob() -> FmuBlob:
+    from pipelines.runner import ensure_fmu
+
+    return FmuBlob.read(ensure_fmu(None, lambda m: None))
+
+
+@pytest.fixture
+def study(tmp_path) -> Study:
+    path = tmp_path / "mini.toml"
+    path.write_text(textwrap.dedent(STUDY))
+    return load_study(path)
+
+
+def with_failing_case(study: Study) -> tuple[Study, str]:
+    """The study plus one case the FMU rejects at initialisation (it never passed the file's checks:
+    a negative mass written straight into the case)."""
+    bad = dataclasses.replace(study.cases[0], index=len(study.cases), case_id="f" * 16,
+                              factors={**study.cases[0].factors, "platform.mass": -5.0},
+                              params={**study.cases[0].params, "platform.mass": -5.0})
+    return dataclasses.replace(study, cases=[*study.cases[:3], bad, *study.cases[3:]]), bad.case_id
+
+
+def kernel_metrics(case) -> dict[str, np.ndarray]:
+    """Peak/RMS force, peak power and length range straight from stewart_core on the case's samples."""
+    t = np.arange(case.n_steps) * case.step_size_s
+    pose, dot, ddot = case.trajectory.sample(t)
+    r = sc.inverse_dynamics_batch(sc.unflatten_params(case.params), pose, dot, ddot, variant=case.variant)
+    f, ld, length = r.actuator_force_N, r.leg_rate_m_s, r.leg_length_m
+    return {"peak_force_N": np.abs(f).max(0), "rms_force_N": np.sqrt((f ** 2).mean(0)),
+            "peak_power_W": np.abs(f * ld).max(0), "min_length_m": length.min(0), "max_length_m": length.max(0)}
+
+
+def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, tmp_path):
+    full, bad_id = with_failing_case(study)
+    run = run_cases(client, full, blob, tmp_path / "out")
+    assert run.evaluated == len(full.cases) == 9 and run.skipped == 0 and not run.interrupted
+    assert run.failed == 1
+    by_id = {r["case_id"]: r for r in run.rows}
+    bad = by_id[bad_id]
+    assert bad["ok"] is False and "platform.mass" in bad["error"] and "-5" in bad["error"]
+    assert len({r["worker"] for r in run.rows if "worker" in r}) == 2          # both workers took cases
+
+    metric_keys = [k for k in by_id[study.cases[0].case_id] if k.startswith(("leg", "peak", "rms", "stroke"))]
+    for case in study.cases:
+        row = by_id[case.case_id]
+        assert row["ok"], row["error"]
+        assert row["discarded_steps"] == 0 and row["steps"] == 80
+        direct = run_case(case, blob)                       # the same case, in this process
+        assert {k: row[k] for k in metric_keys} == {k: direct[k] for k in metric_keys}
+        ref = kernel_metrics(case)                          # independent of the FMU and of sweeps.case
+        for name, values in ref.items():
+            got = [row[f"leg{i + 1}.{name}"] for i in range(6)]
+            np.testing.assert_allclose(got, values, rtol=1e-9, atol=1e-9, err_msg=name)
+    # the factors really change the loads
+    peaks = {(r["platform.mass"], r["variant"]): r["peak_force_max_N"] for r in run.rows if r["ok"]}
+    assert peaks[(80.0, "full")] > peaks[(30.0, "full")] + 50.0
+
+    # each worker extracted the FMU once, and every later case on it was a reset (or, after the failed
+    # initialisation, a new instance from the same extraction)
+    def counts():
+        from sweeps.case import _WORKER_FMUS
+
+        return os.getpid(), [(w.instances, w.resets, w.unzip_dir) for w in _WORKER_FMUS.values()]
+
+    per_worker = [r["worker"].split(":")[1] for r in run.rows if "worker" in r]
+    for pid, fmus in client.run(counts).values():
+        assert len(fmus) == 1
+        instances, resets, _ = fmus[0]
+        assert instances + resets == per_worker.count(str(pid))
+        assert instances <= 2
+
+    # the table: one row per case, factors and metrics as columns, the failure with its error
+    files = results.write_all(full, run.rows, tmp_path / "out")
+    table = results.read_parquet(files["results table"])
+    assert [r["case_id"] for r in table] == [r["case_id"] for r in run.rows]
+    assert {"platform.mass", "friction.prismatic", "variant", "leg4.peak_force_N", "error"} <= set(table[0])
+    assert [r["leg4.peak_force_N"] for r in table if r["ok"]] == [r["leg4.peak_force_N"] for r in run.rows if r["ok"]]
+    report = files["report"].read_text()
+    assert "Failed cases" in report and "platform.mass = -5" in report
+    assert files["peak force vs variant"].stat().st_size > 10_000
+
+
+def test_interrupted_study_resumes_and_skips_finished_cases(client, blob, study, tmp_path):
+    out = tmp_path / "out"
+    seen = []
+
+    def stop_after_three(row):
+        seen.append(row["case_id"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt           # as Ctrl-C in the client's loop
+
+    first = run_cases(client, study, blob, out, on_row=stop_after_three)
+    assert first.interrupted and first.evaluated == 3 and len(first.rows) == 3
+    assert len(list((out / "cases").glob("*.json"))) == 3
+
+    second = run_cases(client, study, blob, out)
+    assert not second.interrupted
+    assert second.skipped == 3 and second.evaluated == len(study.cases) - 3
+    assert len(second.rows) == len(study.cases)
+    assert {r["case_id"] for r in second.rows} == {c.case_id for c in study.cases}
+
+    third = run_cases(client, study, blob, out)
+    assert third.evaluated == 0 and third.skipped == len(study.cases)
+
+    # an edited study (another base) must not be mixed into these results
+    edited = dataclasses.replace(study, base={**study.base, "step_size_s": 0.001})
+    from pipelines.errors import UserError
+
+    with pytest.raises(UserError, match="another study"):
+        run_cases(client, edited, blob, out)
+
+
+def test_retry_failed_runs_only_the_failed_case(client, blob, study, tmp_path):
+    full, bad_id = with_failing_case(study)
+    out = tmp_path / "out"
+    run_cases(client, full, blob, out)
+    again = run_cases(client, full, blob, out, retry_failed=True)
+    assert again.evaluated == 1 and again.skipped == len(full.cases) - 1
+
+
+def test_workspace_on_the_cluster_equals_one_batch(client, tmp_path):
+    from sweeps.workspace import evaluate_poses, load_workspace, run_workspace, velocity_set, write_workspace
+
+    path = tmp_path / "ws.toml"
+    path.write_text(textwrap.dedent("""
+        [workspace]
+        name = "mini"
+        poses_per_task = 23
+        [workspace.grid]
+        x = { from = -0.5, to = 0.5, num = 11 }
+        y = { from = -0.1, to = 0.1, num = 5 }
+        yaw = { from = "-5deg", to = "5deg", num = 2 }
+        [workspace.envelope]
+        velocity = [0.2, 0.2, 0.1, 0.3, 0.3, 0.5]
+        acceleration = [2.0, 2.0, 1.0, 4.0, 4.0, 6.0]
+        """))
+    ws = load_workspace(path)
+    res = run_workspace(client, ws)
+    assert res.tasks == -(-110 // 23) and len(res.poses) == 110
+    whole = evaluate_poses(ws.params, ws.variant, ws.poses(), velocity_set(ws.velocity, ws.velocity_points),
+                           ws.acceleration, ws.f_ext, ws.m_ext)
+    for key, value in whole.items():
+        np.testing.assert_array_equal(res.values[key], value, err_msg=key)
+    files = write_workspace(ws, res, tmp_path / "wsout")
+    assert files["workspace maps"].stat().st_size > 10_000
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(files["workspace table"])
+    assert table.num_rows == 110
+    feasible = np.array(table.column("feasible").to_pylist())
+    assert feasible.any() and not feasible.all()            # x = +-0.5 m leaves the stroke
+
+
+def test_command_end_to_end_with_recording_and_resume(tmp_path, blob):
+    """`python -m sweeps` on its own local cluster; a second run skips everything; with record the
+    runner's summary of a case agrees with the case's metrics."""
+    path = tmp_path / "rec.toml"
+    path.write_text(textwrap.dedent(STUDY).replace('"friction.prismatic" = [0.0, 150.0]\n', "")
+                    .replace('"variant" = ["full", "massless_legs"]\n', "")
+                    .replace('duration = 0.16\n', 'duration = 0.16\nrecord = ["mcap"]\n'))
+    fmu = tmp_path / "x.fmu"
+    fmu.write_bytes(blob.data)
+    cmd = [sys.executable, "-m", "sweeps", str(path), "--workers", "1", "--out", str(tmp_path / "out"),
+           "--fmu", str(fmu)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "evaluated now: 2, skipped (done before): 0" in proc.stdout
+    table = results.read_parquet(tmp_path / "out" / "results.parquet")
+    for row in table:
+        summary = json.loads((Path(row["record_dir"]) / "summary.json").read_text())
+        assert (Path(row["record_dir"]) / "run.mcap").stat().st_size > 0
+        for i, leg in enumerate(summary["legs"]):
+            assert leg["peak_abs_force_N"] == pytest.approx(row[f"leg{i + 1}.peak_force_N"], rel=1e-12)
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "evaluated now: 0, skipped (done before): 2" in proc.stdout
