@@ -1,13 +1,19 @@
-"""``stewart check``: verify a run's log files with independent readers.
+"""``stewart check``: verify a run's log files with independent readers, and that they agree.
 
 * run.mcap: read back with the mcap reader (``validate_crcs=True``): summary section and
   statistics present, every chunk zstd-compressed and indexed, every message decodable;
   then ``rerun mcap check``.
-* run.rrd: ``rerun rrd verify`` (footers included).
+* run.rrd: ``rerun rrd verify`` (footers included), then the steps it holds read back.
+* summary.json: readable and complete (:func:`pipelines.summary.read_summary`).
+* Counts: the steps in run.mcap (``/status`` messages) and run.rrd, the summary's ``steps_done``
+  and what the log writer confirmed (``steps_logged``) must all agree; an empty file, a missing
+  summary or any mismatch fails the check.  A damaged file is a problem reported in one line,
+  never a traceback.
 """
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -16,6 +22,20 @@ from pathlib import Path
 
 def check_mcap(path: Path) -> list[str]:
     """Problems found reading ``path`` back (empty list: fine)."""
+    try:
+        if path.stat().st_size == 0:
+            return ["empty file"]
+        return _check_mcap(path)
+    except Exception as exc:  # noqa: BLE001 -- a damaged file makes the mcap reader raise anything
+        return [f"damaged or unfinalised file ({type(exc).__name__}: {_first_line(exc)})"]
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def _check_mcap(path: Path) -> list[str]:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
@@ -46,32 +66,87 @@ def _tool(cmd: list[str]) -> tuple[bool, str]:
     if shutil.which(cmd[0]) is None:
         return False, f"{cmd[0]} is not on PATH"
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    out = (proc.stdout + proc.stderr).strip().splitlines()
+    out = re.sub(r"\x1b\[[0-9;]*m", "", proc.stdout + proc.stderr).strip().splitlines()
     return proc.returncode == 0, (out[-1] if out else "")
+
+
+def mcap_steps(path: Path) -> int:
+    """Steps in a finalised run.mcap: its ``/status`` message count (one per step)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    if summary is None or summary.statistics is None:
+        raise ValueError("no statistics")
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic == "/status"]
+    return sum(summary.statistics.channel_message_counts.get(cid, 0) for cid in ids)
+
+
+def rrd_steps(path: Path) -> int:
+    """Distinct steps in an .rrd (read from its ``/plots/status/flags`` column)."""
+    import numpy as np
+
+    steps, _ = read_rrd_scalars(path, "/plots/status/flags")
+    return int(np.unique(steps).size)
 
 
 def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
     """Check the files of one run directory; report through ``echo``; True if all is well."""
+    from .summary import SummaryError, read_summary
+
     ok = True
-    found = False
+    counts: dict[str, int] = {}
     mcap = run_dir / "run.mcap"
+    rrd = run_dir / "run.rrd"
+    if not mcap.exists() and not rrd.exists():
+        echo(f"{run_dir}: no run.mcap or run.rrd")
+        return False
     if mcap.exists():
-        found = True
         problems = check_mcap(mcap)
         echo(f"{mcap}: " + ("read back with CRC validation: ok" if not problems else "; ".join(problems)))
         ok &= not problems
-        good, last = _tool(["rerun", "mcap", "check", str(mcap)])
-        echo(f"{mcap}: rerun mcap check: {'ok' if good else 'FAILED'} {last}")
-        ok &= good
-    rrd = run_dir / "run.rrd"
+        if not problems:
+            good, last = _tool(["rerun", "mcap", "check", str(mcap)])
+            echo(f"{mcap}: rerun mcap check: {'ok' if good else 'FAILED'} {last}")
+            ok &= good
+            counts["mcap"] = mcap_steps(mcap)
     if rrd.exists():
-        found = True
-        good, last = _tool(["rerun", "rrd", "verify", str(rrd)])
-        echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED'} {last}")
-        ok &= good
-    if not found:
-        echo(f"{run_dir}: no run.mcap or run.rrd")
+        if rrd.stat().st_size == 0:
+            echo(f"{rrd}: empty file")
+            ok = False
+        else:
+            good, last = _tool(["rerun", "rrd", "verify", str(rrd)])
+            echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED'} {last}")
+            ok &= good
+            if good:
+                try:
+                    counts["rrd"] = rrd_steps(rrd)
+                except Exception as exc:  # noqa: BLE001 -- a damaged file makes the reader raise anything
+                    echo(f"{rrd}: cannot read the steps back ({type(exc).__name__}: {_first_line(exc)})")
+                    ok = False
+    try:
+        doc = read_summary(run_dir / "summary.json")
+    except SummaryError as exc:
+        echo(str(exc))
         return False
+    run = doc["run"]
+    done, logged = run["steps_done"], run.get("steps_logged", {})
+    for kind, held in counts.items():
+        claims = {"steps_done": done, **({f"steps_logged.{kind}": logged[kind]} if kind in logged else {})}
+        wrong = {k: v for k, v in claims.items() if v != held}
+        if wrong:
+            ok = False
+            echo(f"{run_dir / f'run.{kind}'}: holds {held} steps but summary.json says "
+                 + ", ".join(f"{k} = {v}" for k, v in wrong.items()))
+        else:
+            echo(f"{run_dir / f'run.{kind}'}: {held} steps, as summary.json says")
+        if held == 0 and done > 0:
+            ok = False
+    if doc["status"]["steps"] != done:
+        ok = False
+        echo(f"{run_dir / 'summary.json'}: status.steps = {doc['status']['steps']} but run.steps_done = {done}")
+    if run.get("failed"):
+        echo(f"{run_dir}: note: the run ended early: {run['failed']}")
     return ok
 
 

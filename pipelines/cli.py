@@ -4,8 +4,9 @@ Subcommands: ``run`` (the main job), ``build-fmu``, ``validate-fmu``, ``trajecto
 ``platforms``, ``view``, ``check`` and ``summary``; each has ``--help``.
 
 Exit codes: 0 done (also when the trajectory left the workspace: those steps are status events),
-1 the FMU or a tool failed, 2 a usage or input error (bad option, file, output directory),
-130 interrupted (Ctrl-C; the logs are finalised up to that step).
+1 the FMU or a tool failed (also: the FMU's library crashed), or ``check`` found a problem, 2 a
+usage or input error (bad option, file, output directory, full disk), 130 interrupted (Ctrl-C;
+the logs are finalised up to that step).  Errors are one line; a traceback means a bug.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -72,7 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=None, metavar="S",
                    help="simulated time [s] (default: the trajectory's own duration)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output directory (default: logs/<UTC timestamp>-<trajectory>/)")
+                   help="output directory (default: logs/<UTC timestamp>-<trajectory>/); an existing run there is "
+                        "refused unless --replace is given")
+    p.add_argument("--replace", action="store_true",
+                   help="replace the run in --out, but only once the new run has finished (the new run is written "
+                        "beside it in DIR.replacing; a failed or interrupted run leaves the old one untouched)")
     p.add_argument("--sinks", default="mcap,rrd", metavar="LIST",
                    help="comma-separated sinks to write: mcap, rrd, or none (default: %(default)s)")
     p.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")
@@ -159,7 +165,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                     variant=args.variant, estimate_derivatives=args.estimate_derivatives, f_ext=args.f_ext,
                     m_ext=args.m_ext, batch_seconds=min(args.flush_every, 1.0),
                     sink_process=False if args.in_process_sinks else None,
-                    command="stewart " + " ".join(sys.argv[1:]))
+                    command="stewart " + " ".join(sys.argv[1:]), replace=args.replace)
     result = run(cfg)
     if not args.quiet:
         print(report(result))
@@ -167,7 +173,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"note: {result.summary['status']['discarded_steps']} steps discarded by the FMU (status events in "
               f"{result.out_dir})", file=sys.stderr)
     if result.interrupted:
-        print(f"stewart: interrupted; logs finalised in {result.out_dir}", file=sys.stderr)
+        print(f"stewart: interrupted; logs finalised in {result.out_dir}"
+              + (f" ({result.note})" if result.note else ""), file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK
 
@@ -281,16 +288,113 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_summary(args: argparse.Namespace) -> int:
-    from .summary import format_table
+    from .summary import format_table, read_summary
 
     target = _latest_run(args.path)
-    path = target / "summary.json" if target.is_dir() else target
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"cannot read {path}: {exc}") from None
+    doc = read_summary(target / "summary.json" if target.is_dir() else target)
     print(json.dumps(doc, indent=2) if args.json else format_table(doc))
     return EXIT_OK
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the subcommand; the error policy: usage and input errors one line and exit 2, FMU
+    failures one line and exit 1; anything else is a bug and keeps its traceback."""
+    try:
+        return args.func(args)
+    except (UserError, sc.ParameterError) as exc:
+        print(f"stewart {args.command}: error: {_first_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except FmuError as exc:
+        print(f"stewart {args.command}: FMU error: {_first_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except MemoryError:
+        print(f"stewart {args.command}: error: out of memory (an input file or the run is too large for this "
+              "machine: use a shorter trajectory or a larger --step)", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"stewart {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_FAILED
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+#: Subcommands that load the FMU's native library: run in a child process (see :func:`_isolated`).
+ISOLATED = ("run", "validate-fmu")
+
+
+def _isolated(args: argparse.Namespace) -> int:
+    """Run the subcommand in a forked worker process, so that a crash in native code -- the FMU's
+    library dying with SIGSEGV or SIGBUS on a broken FMU file -- ends with one line and exit 1
+    instead of killing ``stewart`` with no message.
+
+    This process only waits: it forwards SIGINT/SIGTERM to the worker, and the worker gets
+    SIGTERM from the kernel if this process dies, whatever kills it (Linux ``PR_SET_PDEATHSIG``),
+    which stops the run at the next step with its logs finalised.  After a crash it removes the
+    worker's FMU extraction directory.  Without fork (or with ``STEWART_NO_ISOLATION`` set) the
+    subcommand runs in this process."""
+    if not hasattr(os, "fork") or os.environ.get("STEWART_NO_ISOLATION"):
+        return _dispatch(args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    supervisor = os.getpid()
+    pid = os.fork()
+    if pid == 0:                                  # the worker
+        code = EXIT_FAILED
+        try:
+            _die_with_parent(signal.SIGTERM)
+            if os.getppid() != supervisor:       # the supervisor died before prctl took effect
+                os.kill(os.getpid(), signal.SIGTERM)
+            code = _dispatch(args)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else EXIT_FAILED
+        except BaseException:                     # a bug: keep its traceback
+            import traceback
+
+            traceback.print_exc()
+        finally:
+            try:
+                sys.stdout.flush()
+                sys.stderr.flush()
+            finally:
+                os._exit(code)
+
+    def forward(signum, _frame):
+        try:
+            os.kill(pid, signum)
+        except ProcessLookupError:
+            pass
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, forward)
+    _, status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status):
+        sig = os.WTERMSIG(status)
+        from .fmu_session import remove_stale_extractions
+
+        remove_stale_extractions(pid)
+        name = signal.Signals(sig).name if sig in signal.Signals._value2member_map_ else str(sig)
+        print(f"stewart {args.command}: FMU error: the process stepping the FMU died from {name} (a crash in "
+              "native code, most likely the FMU's library: is the FMU file complete and built for this "
+              "machine?); the logs written so far were finalised by the log writer", file=sys.stderr)
+        return EXIT_FAILED
+    return os.WEXITSTATUS(status)
+
+
+def _die_with_parent(sig: int) -> None:
+    """Linux: ask the kernel to send ``sig`` to this process when its parent dies."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(sig), 0, 0, 0)   # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -299,19 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
-    try:
-        return args.func(args)
-    except (UserError, sc.ParameterError) as exc:
-        print(f"stewart {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except FmuError as exc:
-        print(f"stewart {args.command}: FMU error: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        print(f"stewart {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        return EXIT_FAILED
+    return _isolated(args) if args.command in ISOLATED else _dispatch(args)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ reference arrays built once and numpy buffers passed by pointer, and reads the f
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -27,6 +28,53 @@ from .errors import FmuError
 from .record import FMI_ERROR, INPUT_NAMES, OUTPUT_NAMES
 
 VARIANTS = ("full", "no_spin", "massless_legs")
+
+
+#: Prefix of the directories the FMU is extracted into, under $TMPDIR; the pid that follows lets
+#: the next run remove what a killed or crashed run left behind (:func:`remove_stale_extractions`).
+EXTRACT_PREFIX = "stewart_fmu_run_"
+
+
+def extraction_prefix(pid: int | None = None) -> str:
+    return f"{EXTRACT_PREFIX}{os.getpid() if pid is None else pid}_"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_extractions(pid: int | None = None) -> int:
+    """Remove extraction directories in $TMPDIR of processes that no longer run (a SIGKILL or a
+    crash cannot clean up after itself), or all of ``pid``'s.  Returns how many were removed."""
+    removed = 0
+    for path in Path(tempfile.gettempdir()).glob(f"{EXTRACT_PREFIX}*_*"):
+        owner = path.name[len(EXTRACT_PREFIX):].split("_", 1)[0]
+        if not owner.isdigit() or not path.is_dir():
+            continue
+        if (pid is not None and int(owner) == pid) or (pid is None and not _pid_alive(int(owner))):
+            shutil.rmtree(path, ignore_errors=True)
+            removed += 1
+    return removed
+
+
+def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
+    """fmpy's reading/extracting/loading of the FMU file ``path``; its failures (zip, XML, dlopen
+    errors, bare Exceptions) become an FmuError naming the file."""
+    try:
+        return fn(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 -- only around the one fmpy call
+        raise FmuError(f"{what} the FMU {path} failed: {_one_line(exc)}") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
 
 
 class FmuSession:
@@ -51,10 +99,8 @@ class FmuSession:
         self._initialized = False
         self._failed = False
         self._unzip_dir: str | None = None
-        try:
-            self.model_description = read_model_description(str(self.fmu_path))
-        except Exception as exc:  # fmpy raises several types for a broken archive or XML
-            raise FmuError(f"cannot read the FMU {self.fmu_path}: {exc}") from None
+        self.model_description = _fmu_call("reading", self.fmu_path, read_model_description,
+                                            str(self.fmu_path))
         md = self.model_description
         if md.coSimulation is None:
             raise FmuError(f"{self.fmu_path} is not a Co-Simulation FMU")
@@ -93,35 +139,49 @@ class FmuSession:
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
 
         try:
-            self._unzip_dir = extract(str(self.fmu_path), unzipdir=tempfile.mkdtemp(prefix="stewart_fmu_run_"))
-            slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
+            self._unzip_dir = tempfile.mkdtemp(prefix=extraction_prefix())
+            _fmu_call("extracting", self.fmu_path, extract, str(self.fmu_path), unzipdir=self._unzip_dir)
+            slave = _fmu_call("loading", self.fmu_path, FMU2Slave, guid=md.guid, unzipDirectory=self._unzip_dir,
                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
             self._slave = slave
-            slave.instantiate(callbacks=self._callbacks, loggingOn=False)
-            slave.setupExperiment(startTime=0.0, stopTime=stop_time)
+            self._call("fmi2Instantiate", slave.instantiate, callbacks=self._callbacks, loggingOn=False)
+            self._call("fmi2SetupExperiment", slave.setupExperiment, startTime=0.0, stopTime=stop_time)
             flat = sc.flatten_params(params)
             names = list(flat)
-            slave.setReal([variables[n].valueReference for n in names], [flat[n] for n in names])
-            slave.setInteger([variables["variant"].valueReference], [VARIANTS.index(variant)])
-            slave.setBoolean([variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
+            self._call("fmi2SetReal (parameters)", slave.setReal, [variables[n].valueReference for n in names],
+                       [flat[n] for n in names])
+            self._call("fmi2SetInteger (variant)", slave.setInteger, [variables["variant"].valueReference],
+                       [VARIANTS.index(variant)])
+            self._call("fmi2SetBoolean (estimate_derivatives)", slave.setBoolean,
+                       [variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
             if first_inputs is not None:
                 # inputs of t = 0 before initialization, so no evaluation ever sees the start values
                 self._in_buf[:] = first_inputs
-                slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
-            slave.enterInitializationMode()
-            slave.exitInitializationMode()
+                rc = slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
+                if rc >= FMI_ERROR:
+                    raise FmuError(f"{self.fmu_path}: fmi2SetReal (inputs at t = 0) returned fmi2Status {rc}"
+                                   f"{self._detail()}")
+            self._call("fmi2EnterInitializationMode", slave.enterInitializationMode)
+            self._call("fmi2ExitInitializationMode", slave.exitInitializationMode)
             self._initialized = True
-        except FmuError:
+        except BaseException:
             self.close()
             raise
-        except Exception as exc:
-            detail = f" (FMU says: {self.messages[-1][1]})" if self.messages else ""
-            self.close()
-            raise FmuError(f"cannot initialise the FMU {self.fmu_path}: {exc}{detail}") from None
         dll = slave.dll
         self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
         self._get_integer, self._do_step = dll.fmi2GetInteger, dll.fmi2DoStep
         self._component = slave.component
+
+    def _detail(self) -> str:
+        return f" (FMU says: {self.messages[-1][1]})" if self.messages else ""
+
+    def _call(self, what: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        """An FMI call through fmpy: its failure (fmpy raises FMICallException, or a bare Exception)
+        becomes an FmuError naming the call and the FMU's last message."""
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 -- only around the one fmpy call
+            raise FmuError(f"{self.fmu_path}: {what} failed ({_one_line(exc)}){self._detail()}") from None
 
     # ----------------------------------------------------------------------------------------
 

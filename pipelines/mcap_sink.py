@@ -82,6 +82,8 @@ class McapSink:
         self._writer: Writer | None = None
         self._next_scene_t = 0.0
         self.messages_written = 0
+        #: steps whose messages are written and flushed to the OS
+        self.steps_written = 0
 
     # ----------------------------------------------------------------------------------------
 
@@ -143,6 +145,7 @@ class McapSink:
                 add(self._ch_events, t, _log_message(t, ev), t, seq)
         self.messages_written += 4 * batch.n + len(scene_rows) + len(events)
         _flush(w, self._fh)
+        self.steps_written += batch.n
 
     def close(self, result: dict | None = None) -> None:
         """Finish the file (summary section, indexes) and close it.  Idempotent."""

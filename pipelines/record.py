@@ -9,6 +9,7 @@ the pose at t_k*: the record is time-stamped t_k, not t_k + h.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -78,11 +79,17 @@ class StepBatch:
     def n(self) -> int:
         return int(self.t.shape[0])
 
-    @property
+    @cached_property
     def valid(self) -> np.ndarray:
-        """(n,) bool: the step returned fmi2OK or fmi2Warning, so its outputs belong to its pose
-        (after fmi2Discard the FMU keeps the last valid outputs)."""
-        return self.fmi_status <= FMI_WARNING
+        """(n,) bool: the step returned fmi2OK or fmi2Warning *and* every output is finite, so its
+        outputs belong to its pose (after fmi2Discard the FMU keeps the last valid outputs).  A
+        non-finite output is never a result, whatever status came with it: such a step counts as
+        discarded everywhere (summary, status events, the logs' ``discarded`` flag)."""
+        return (self.fmi_status <= FMI_WARNING) & np.isfinite(self.outputs).all(axis=1)
+
+    def nonfinite_ok_steps(self) -> np.ndarray:
+        """Row indices of steps the FMU called fine (fmi2OK/Warning) whose outputs are not finite."""
+        return np.nonzero((self.fmi_status <= FMI_WARNING) & ~np.isfinite(self.outputs).all(axis=1))[0]
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,10 @@ WRITE_SECONDS = 10.0
 #: Steps per chunk of ``/world/legs``: its conversion (12 strips per step, a Python loop inside
 #: rerun) leaves a few MiB of heap per 1,000 steps behind, so it goes in these smaller chunks.
 LEG_ROWS = 1_000
+#: Longest wait [s] for rerun to get a flush onto the file.  rerun reports a failed write (full
+#: disk, vanished directory) only through its own log and a flush that raises or never returns,
+#: so every flush is bounded and its failure becomes an OutputError.
+FLUSH_TIMEOUT_S = 30.0
 
 
 def blueprint() -> rrb.Blueprint:
@@ -85,6 +89,8 @@ class RerunSink:
         self._pending_events: list[StatusEvent] = []
         self._pending_rows = 0
         self._pending_start: float | None = None
+        #: steps sent and flushed to the file (what the rrd holds for sure)
+        self.steps_written = 0
 
     def open(self, info: RunInfo) -> None:
         self.info = info
@@ -192,7 +198,15 @@ class RerunSink:
             r.send_columns("/events", indexes=ev_index, columns=rr.TextLog.columns(
                 text=[e.text for e in events],
                 level=["INFO" if e.status == 0 and not e.discarded else "WARN" for e in events]))
-        r.flush()
+        self._flush(r)
+        self.steps_written += n
+
+    def _flush(self, r: rr.RecordingStream) -> None:
+        try:
+            r.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:   # what rerun raises when its file writer failed or timed out
+            why = "is the disk full or the directory gone?" if self.path.parent.exists() else "the directory is gone"
+            raise OutputError(f"writing {self.path} failed: rerun: {exc} ({why})") from None
 
     def close(self, result: dict | None = None) -> None:
         """Flush and disconnect (writes the file's footer).  Idempotent."""
@@ -206,6 +220,6 @@ class RerunSink:
                 self._rec = None
             if result is not None:
                 r.send_property("result", rr.AnyValues(**{k: str(v) for k, v in result.items()}))
-            r.flush()
+            self._flush(r)
         finally:
             r.disconnect()

@@ -7,15 +7,25 @@ stepped row by row (:class:`~pipelines.fmu_session.FmuSession`), and the batch -
 goes to the sinks (MCAP, rrd), which encode and flush it as a whole, and to the summary.
 
 Ctrl-C (SIGINT) and SIGTERM only set a flag that the step loop polls, so the FMU is never
-interrupted inside a call; the run stops at the next step, and the sinks are finalised in a
-``finally`` either way.
+interrupted inside a call; the run stops at the next step, and the sinks are finalised either way.
+Further signals are ignored until the logs are finalised (a second Ctrl-C cannot lose them).
+
+The output directory is claimed through :class:`~pipelines.outdir.OutputDir`: locked against a
+second run, an earlier run refused unless ``replace``, and replaced only after this run succeeded.
+
+Error policy: bad options and files raise :class:`UserError` (exit 2), output failures
+:class:`OutputError` (exit 2), FMU failures :class:`FmuError` (exit 1); anything else is a bug and
+propagates with its traceback.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
+import os
 import shlex
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -33,8 +43,9 @@ import numpy as np
 import stewart_core as sc
 
 from . import record as rec
-from .errors import FmuError, OutputError, UserError
-from .fmu_session import FmuSession
+from .errors import FmuError, OutputError, TrajectoryError, UserError
+from .fmu_session import FmuSession, remove_stale_extractions
+from .outdir import OutputDir
 from .record import EventDetector, RunInfo, StepBatch
 from .scene import PlatformDrawing, force_scale, scene_batch
 from .sink_host import make_host
@@ -46,6 +57,8 @@ SINKS = ("mcap", "rrd")
 MAX_BATCH_SECONDS = 1.0
 #: Most steps per batch (bounds memory when the step is tiny).
 MAX_BATCH_STEPS = 20_000
+#: Most steps per run: 10^8 steps are a day of sim time at 1 kHz and ~50 GB of logs; more is a typo.
+MAX_STEPS = 100_000_000
 
 
 @dataclass
@@ -69,6 +82,7 @@ class RunConfig:
     batch_seconds: float = MAX_BATCH_SECONDS
     sink_process: bool | None = None     # sinks in a child process; None: where fork exists
     command: str = ""
+    replace: bool = False                # replace a finished run in out_dir (only once this one has finished)
 
 
 @dataclass
@@ -81,6 +95,7 @@ class RunResult:
     interrupted: bool
     steps: int
     wall_s: float
+    note: str = ""                       # e.g. where a failed replacement left its logs
 
 
 def load_platform(spec: str) -> sc.PlatformParams:
@@ -88,7 +103,20 @@ def load_platform(spec: str) -> sc.PlatformParams:
     if spec in sc.BUILTIN_PLATFORMS:
         return sc.builtin_params(spec)
     if spec.endswith(".toml") or Path(spec).exists():
-        return sc.load_params(spec)
+        path = Path(spec)
+        if path.is_dir():
+            raise UserError(f"--platform {spec}: is a directory, not a platform TOML file")
+        try:
+            return sc.load_params(path)
+        except sc.ParameterError:
+            raise
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UserError(f"--platform {spec}: cannot read the file ({exc})") from None
+        except (TypeError, KeyError, AttributeError, ValueError, RecursionError) as exc:
+            # the file's structure is wrong in a way the parameter checks did not name
+            # (e.g. ``legs = [1, 2, ...]`` instead of [[legs]] tables)
+            raise UserError(f"--platform {spec}: not a valid platform file ({type(exc).__name__}: {exc}; see "
+                            "stewart_core/platforms/reference.toml for the layout)") from None
     raise UserError(f"unknown platform {spec!r}: use one of {', '.join(sc.BUILTIN_PLATFORMS)} or a .toml file")
 
 
@@ -115,8 +143,10 @@ def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = Fals
         t0 = time.perf_counter()
         try:
             target = build.build_fmu()
-        except Exception as exc:  # the build shells out to pythonfmu and compilers; report, don't trace
-            raise FmuError(f"building the FMU failed: {exc}") from exc
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            # the build shells out to pythonfmu and compilers: report their failure in one line;
+            # anything else is a bug in the build and keeps its traceback
+            raise FmuError(f"building the FMU failed: {_one_line(exc)}") from exc
         log(f"built {target} in {time.perf_counter() - t0:.1f} s")
     return target
 
@@ -150,33 +180,24 @@ def default_out_dir(trajectory: Trajectory, now: datetime) -> Path:
     return out
 
 
-def _make_out_dir(path: Path) -> Path:
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create the output directory {path}: {exc.strerror or exc}") from None
-    probe = path / ".write-test"
-    try:
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputError(f"the output directory {path} is not writable: {exc.strerror or exc}") from None
-    return path
-
-
 class StopFlag:
-    """Set by SIGINT/SIGTERM; polled by the step loop.  A second Ctrl-C raises KeyboardInterrupt."""
+    """Set by SIGINT/SIGTERM; polled by the step loop.  Later signals are ignored: once stopping,
+    the run finalises its logs whatever else arrives (a second Ctrl-C must not lose them)."""
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        self._noted = False
 
     def __call__(self) -> bool:
         return self.signal is not None
 
     def _handle(self, signum, _frame) -> None:
-        if self.signal is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.signal = signum
+        if self.signal is None:
+            self.signal = signum
+        elif not self._noted:
+            self._noted = True
+            # os.write, not print: a handler may run in the middle of another print
+            os.write(2, b"stewart: already stopping; finalising the logs (they stay complete up to the last step)\n")
 
 
 @contextmanager
@@ -202,6 +223,43 @@ def _progress(cfg: RunConfig, total: int):
                 desc="stepping FMU")
 
 
+def plan_steps(step_size: float, duration: float) -> int:
+    """Number of steps N = round(duration / h), checked: both positive and finite, 1 <= N <=
+    :data:`MAX_STEPS`.  Raises :class:`UserError` naming the values."""
+    h = float(step_size)
+    if not (h > 0.0 and math.isfinite(h)):
+        raise UserError(f"--step must be a positive number of seconds, got {step_size}")
+    if not (duration > 0.0 and math.isfinite(duration)):
+        raise UserError(f"--duration must be a positive number of seconds, got {duration}")
+    ratio = duration / h
+    if not ratio <= MAX_STEPS:            # also catches inf (e.g. --step 5e-324)
+        raise UserError(f"{duration:g} s at --step {h:g} s would be {ratio:.3g} steps; a run has at most "
+                        f"{MAX_STEPS:,} steps (use a larger --step or a shorter --duration)")
+    n_steps = int(round(ratio))
+    if n_steps < 1:
+        raise UserError(f"--duration {duration} s is shorter than one step of {h} s")
+    return n_steps
+
+
+def _check_inputs(t: np.ndarray, inputs: np.ndarray) -> None:
+    """The trajectory's samples must be finite (an extreme option or file value can overflow)."""
+    bad = ~np.isfinite(inputs)
+    if bad.any():
+        k, j = (int(i[0]) for i in np.nonzero(bad))
+        raise TrajectoryError(f"the trajectory gives a non-finite {rec.INPUT_NAMES[j]} = {inputs[k, j]} at "
+                              f"t = {t[k]:.6g} s (are its options or samples too large?)")
+
+
+def _nonfinite_messages(batch_steps: np.ndarray, outputs: np.ndarray, rows: np.ndarray) -> list[tuple[int, str]]:
+    """Why a step the FMU called fine counts as discarded: its first non-finite output."""
+    out = []
+    for k in rows:
+        j = int(np.argmax(~np.isfinite(outputs[k])))
+        out.append((int(batch_steps[k]), f"the FMU returned fmi2OK with a non-finite output "
+                                          f"{rec.OUTPUT_NAMES[j]} = {outputs[k, j]}; step counted as discarded"))
+    return out
+
+
 def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
     """Run one simulation (see the module docstring).  Raises :class:`UserError` for bad options
     or files (before any stepping) and :class:`FmuError` if the FMU fails; in both cases every file
@@ -213,14 +271,8 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
     params = load_platform(cfg.platform)
     traj = make_trajectory(cfg.trajectory, params.home_pose, cfg.traj_options)
     h = float(cfg.step_size)
-    if not (h > 0.0 and np.isfinite(h)):
-        raise UserError(f"--step must be a positive number of seconds, got {cfg.step_size}")
     duration = traj.duration_s if cfg.duration is None else float(cfg.duration)
-    if not (duration > 0.0 and np.isfinite(duration)):
-        raise UserError(f"--duration must be a positive number of seconds, got {duration}")
-    n_steps = int(round(duration / h))
-    if n_steps < 1:
-        raise UserError(f"--duration {duration} s is shorter than one step of {h} s")
+    n_steps = plan_steps(h, duration)
     unknown = [s for s in cfg.sinks if s not in SINKS]
     if unknown:
         raise UserError(f"unknown sink {unknown[0]!r}: choose from {', '.join(SINKS)}")
@@ -230,39 +282,64 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
         raise UserError("--f-ext and --m-ext need 3 finite numbers each")
 
     now = datetime.now(UTC)
-    out_dir = _make_out_dir(Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now))
+    claim = OutputDir(Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now), cfg.replace)
+    try:
+        return _run(cfg, log, claim, params, traj, h, duration, n_steps, batch_steps, extra, now)
+    finally:
+        claim.release()
+
+
+def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: sc.PlatformParams,
+         traj: Trajectory, h: float, duration: float, n_steps: int, batch_steps: int, extra: np.ndarray,
+         now: datetime) -> RunResult:
     fmu_file = ensure_fmu(cfg.fmu_path, log)
+    remove_stale_extractions()        # of runs that were killed or crashed (they cannot clean up)
 
     def inputs_at(steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = steps * h
         pose, pose_dot, pose_ddot = traj.sample(t)
-        return t, np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
+        inputs = np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
+        _check_inputs(t, inputs)
+        return t, inputs
 
     _, first = inputs_at(np.arange(1))
     drawing = PlatformDrawing.of(params)
     scale = force_scale(params)
-    files = {kind: out_dir / f"run.{kind}" for kind in SINKS if kind in cfg.sinks}
-    # the log writer starts first: it is forked before the FMU's library is loaded
-    sinks = make_host(list(files.items()), drawing, scale, cfg.sink_process)
-    files["summary"] = out_dir / "summary.json"
-    try:
-        session = FmuSession(fmu_file, params, h, variant=cfg.variant,
-                             estimate_derivatives=cfg.estimate_derivatives, stop_time=n_steps * h,
-                             first_inputs=first[0])
-    except BaseException:
-        sinks.close(None)
-        for path in files.values():
-            path.unlink(missing_ok=True)
-        raise
+    names = {kind: f"run.{kind}" for kind in SINKS if kind in cfg.sinks}
+    names["summary"] = "summary.json"
+    written = {k: claim.write_dir / v for k, v in names.items()}    # where the files are written now
+    files = {k: claim.final / v for k, v in names.items()}          # where they are once the run is over
+    flag = StopFlag()
+    with _signals(flag):
+        # the log writer starts first: it is forked before the FMU's library is loaded
+        sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale, cfg.sink_process)
+        try:
+            session = FmuSession(fmu_file, params, h, variant=cfg.variant,
+                                 estimate_derivatives=cfg.estimate_derivatives, stop_time=n_steps * h,
+                                 first_inputs=first[0])
+        except BaseException:
+            sinks.close(None)
+            claim.abandon()
+            raise
+        return _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing,
+                             sinks, session, flag, files, written)
 
+
+def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing, sinks,
+                  session, flag, files, written) -> RunResult:
     summary = Summary((params.stroke_min_m, params.stroke_max_m))
     detector = EventDetector()
-    flag = StopFlag()
-    info = RunInfo(
-        run_id=str(uuid.uuid4()), start_ns=time.time_ns(), step_size=h, n_steps=n_steps, platform=params.name,
-        params=sc.flatten_params(params), trajectory=traj.describe(), fmu=_fmu_info(session),
-        variant=cfg.variant, estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
-        command=cfg.command or shlex.join(sys.argv))
+    try:
+        info = RunInfo(
+            run_id=str(uuid.uuid4()), start_ns=time.time_ns(), step_size=h, n_steps=n_steps, platform=params.name,
+            params=sc.flatten_params(params), trajectory=traj.describe(), fmu=_fmu_info(session),
+            variant=cfg.variant, estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
+            command=cfg.command or shlex.join(sys.argv))
+    except BaseException:
+        session.close()
+        sinks.close(None)
+        claim.abandon()
+        raise
     # per-batch buffers, reused: the step loop writes into them in place
     outputs = np.zeros((batch_steps, len(rec.OUTPUT_NAMES)))
     status = np.zeros(batch_steps, dtype=np.int32)
@@ -271,58 +348,100 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
     failure: BaseException | None = None
     pbar = None
     wall0 = time.perf_counter()
+    dir_id = _dir_identity(claim.write_dir)
     try:
         sinks.open(info)
         pbar = _progress(cfg, n_steps)
-        with _signals(flag):
-            while done < n_steps and not flag():
-                steps = np.arange(done, min(done + batch_steps, n_steps), dtype=np.int64)
-                t, inputs = inputs_at(steps)
-                n = len(steps)
-                try:
-                    k = session.step_batch(done, t, inputs, outputs[:n], status[:n], fmi_status[:n], stop=flag)
-                except FmuError as exc:
-                    failure = exc
-                    k = int(np.argmax(fmi_status[:n] >= rec.FMI_ERROR)) if n else 0
-                batch = StepBatch(steps[:k], t[:k], inputs[:k], outputs[:k].copy(), status[:k].copy(),
-                                  fmi_status[:k].copy(), session.take_messages())
-                scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
-                events = detector.detect(batch)
-                sinks.write(batch, scene, events)
-                summary.update(batch, scene, events)
-                done += k
-                if pbar is not None:
-                    pbar.update(k)
-                if failure is not None:
-                    break
+        while done < n_steps and not flag():
+            steps = np.arange(done, min(done + batch_steps, n_steps), dtype=np.int64)
+            t, inputs = inputs_at(steps)
+            n = len(steps)
+            try:
+                k = session.step_batch(done, t, inputs, outputs[:n], status[:n], fmi_status[:n], stop=flag)
+            except FmuError as exc:
+                failure = exc
+                k = int(np.argmax(fmi_status[:n] >= rec.FMI_ERROR)) if n else 0
+            messages = session.take_messages()
+            batch = StepBatch(steps[:k], t[:k], inputs[:k], outputs[:k].copy(), status[:k].copy(),
+                              fmi_status[:k].copy(), messages)
+            bad = batch.nonfinite_ok_steps()
+            if bad.size:
+                messages.extend(_nonfinite_messages(batch.step, batch.outputs, bad))
+            scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
+            events = detector.detect(batch)
+            _check_dir(claim.write_dir, dir_id)
+            sinks.write(batch, scene, events)
+            summary.update(batch, scene, events)
+            done += k
+            if pbar is not None:
+                pbar.update(k)
+            if failure is not None:
+                break
     except BaseException as exc:
         failure = failure or exc
-        raise
     finally:
         if pbar is not None:
             pbar.close()
         wall = time.perf_counter() - wall0
         session.close()
-        interrupted = flag() and done < n_steps
-        result = {"steps_done": done, "steps_planned": n_steps, "interrupted": interrupted,
-                  "failed": str(failure) if failure is not None else "", "wall_s": round(wall, 3),
-                  "discarded_steps": summary.discarded_steps}
-        close_errors = sinks.close(result)
-        run_doc = {"run_id": info.run_id, "start_time_utc": now.isoformat(), "platform": params.name,
-                   "trajectory": info.trajectory, "step_size_s": h, "duration_s": duration,
-                   "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
-                   "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
-                   "steps_per_s": round(done / wall, 1) if wall > 0 else None, **result}
-        doc = summary.as_dict(run_doc)
-        try:
-            write_json(doc, files["summary"])
-        except OSError as exc:
-            close_errors.append(f"{files['summary']}: {exc}")
-    if close_errors:
-        raise OutputError("finalising the logs failed: " + "; ".join(close_errors))
+    interrupted = flag() and done < n_steps
+    result = {"steps_done": done, "steps_planned": n_steps, "interrupted": interrupted,
+              "failed": _one_line(failure) if failure is not None else "", "wall_s": round(wall, 3),
+              "discarded_steps": summary.discarded_steps}
+    close_errors = sinks.close(result)
+    run_doc = {"run_id": info.run_id, "start_time_utc": now.isoformat(), "platform": params.name,
+               "trajectory": info.trajectory, "step_size_s": h, "duration_s": duration,
+               "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
+               "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
+               "steps_per_s": round(done / wall, 1) if wall > 0 else None, **result,
+               "steps_logged": dict(sinks.logged_steps)}
+    doc = summary.as_dict(run_doc)
+    try:
+        write_json(doc, written["summary"])
+    except OSError as exc:
+        close_errors.append(f"writing {written['summary']} failed: {exc.strerror or exc}")
+    success = failure is None and not close_errors and not interrupted
+    note = claim.commit(success)
+    if claim.write_dir != claim.final:       # a failed replacement: the files stay where they were written
+        files = dict(written)
+    if close_errors and (failure is None or isinstance(failure, OutputError)):
+        failure = OutputError(_output_failure(failure, close_errors))
     if failure is not None:
+        if note and isinstance(failure, UserError | FmuError):
+            failure = type(failure)(f"{failure} ({note})")
+        elif note:
+            print(f"stewart: {note}", file=sys.stderr)
         raise failure
-    return RunResult(doc, out_dir, files, interrupted, done, wall)
+    return RunResult(doc, claim.write_dir, files, interrupted, done, wall, note)
+
+
+def _dir_identity(path: Path) -> tuple[int, int]:
+    st = os.stat(path)
+    return st.st_dev, st.st_ino
+
+
+def _check_dir(path: Path, identity: tuple[int, int]) -> None:
+    """Stop the run if its output directory was removed or replaced: the open files would still
+    take the records (Linux keeps unlinked files alive) and all of it would be lost at the end."""
+    try:
+        same = _dir_identity(path) == identity
+    except OSError:
+        same = False
+    if not same:
+        raise OutputError(f"the output directory {path} vanished during the run (removed or replaced)")
+
+
+def _output_failure(failure: BaseException | None, close_errors: list[str]) -> str:
+    """One line for an output failure and the close errors it causes: the first cause first,
+    then what could not be finalised because of it."""
+    first = str(failure) if failure is not None else close_errors[0]
+    rest = [e for e in close_errors if e != first]
+    return first + (f"; also: {'; '.join(dict.fromkeys(rest))}" if rest else "")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
 
 
 def report(result: RunResult) -> str:

@@ -1,19 +1,29 @@
 """Where the sinks run: in a child process beside the FMU loop (default on Linux), or in-process.
 
-Why a child process: stepping the FMU is Python-bound (the FMU's slave is Python, in this
-interpreter) and so is most of the logging (protobuf rows, the mcap writer, rerun's column
-conversion, and 0.7 s of importing mcap/rerun/protobuf).  On a machine with two cores the child
-does all of that while the parent steps the FMU, so logging costs the run almost no wall time.
+Why a child process: stepping the FMU is Python-bound and so is most of the logging (protobuf rows,
+the mcap writer, rerun's column conversion, and 0.7 s of importing mcap/rerun/protobuf).  On a
+machine with two cores the child does all of that while the parent steps the FMU, so logging costs
+the run almost no wall time.
 
 Protocol over one ``multiprocessing`` pipe (parent -> child): ``("open", RunInfo)``,
 ``("batch", StepBatch, SceneBatch, events)`` per batch, ``("close", result)``; the child answers
-``("error", text)`` as soon as a sink fails and ``("closed", [errors])`` after closing.  The pipe's
-own buffer is the back-pressure: a parent that outruns the child blocks in ``send``.
+``("ack", {sink: steps})`` after each batch it has written and flushed, ``("error", text)`` as
+soon as a sink fails and ``("closed", [errors], {sink: steps})`` after closing.  The step counts
+are what each file holds for sure: the summary reports those, not what was handed over.  The
+pipe's own buffer is the back-pressure: a parent that outruns the child blocks in ``send``.
+
+Every wait is bounded, so a writer stuck in a library call (rerun on a full disk, a hung network
+filesystem) can never hang the run: a ``send`` blocked for ``SEND_TIMEOUT_S`` kills the writer,
+and ``close`` waits ``CLOSE_TIMEOUT_S`` (``FAILED_CLOSE_TIMEOUT_S`` once a sink has failed) before
+it kills the writer.
 
 Lifetime: the child is forked before the FMU is loaded and before any rerun recording exists, and
 ignores SIGINT/SIGTERM -- a Ctrl-C in the terminal reaches the whole process group, but only the
-parent decides when to stop, then sends ``close``.  If the parent dies (SIGKILL), the child reads
-EOF, finalises the files with what it has received, and exits: every batch handed over is kept.
+parent decides when to stop, then sends ``close``.  If the parent dies, whatever kills it, the
+child reads EOF, finalises the files with what it has received, and exits: every batch handed over
+is kept.  It never outlives its parent by more than ``ORPHAN_GRACE_S``: a watchdog thread learns
+of the parent's death at once (Linux: ``prctl(PR_SET_PDEATHSIG)``; elsewhere by polling
+``getppid``) and ends the process if finalising has not finished by then.
 """
 
 from __future__ import annotations
@@ -22,6 +32,8 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -30,12 +42,23 @@ from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
 from .scene import PlatformDrawing, SceneBatch
 
-#: Seconds the parent waits for the child to finalise the files after ``close``.
-CLOSE_TIMEOUT_S = 300.0
+#: Seconds a ``send`` to the writer may block before the writer is presumed stuck and killed.
+SEND_TIMEOUT_S = 20.0
+#: Seconds the parent waits for the writer to finalise the files after ``close`` ...
+CLOSE_TIMEOUT_S = 60.0
+#: ... and after a sink has already reported a failure (the files are broken anyway).
+FAILED_CLOSE_TIMEOUT_S = 5.0
+#: Seconds an orphaned writer gets to finalise the files before it ends itself.
+ORPHAN_GRACE_S = 20.0
+#: Exit code of a writer ended by its watchdog.
+ORPHAN_EXIT = 3
 
 
 def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float) -> list[Any]:
     """Sink objects for ``(kind, path)`` specs (imports the heavy modules only here)."""
+    # rerun's own log lines (ANSI-coloured, several per failure) would bury the runner's one-line
+    # error; its failures reach the runner as exceptions anyway.  RUST_LOG=warn brings them back.
+    os.environ.setdefault("RUST_LOG", "off")
     sinks: list[Any] = []
     for kind, path in specs:
         if kind == "mcap":
@@ -56,9 +79,22 @@ def _close_all(sinks: list[Any], result: dict | None) -> list[str]:
     for s in sinks:
         try:
             s.close(result)
-        except Exception as exc:  # close every sink even if one fails
-            errors.append(f"{s.path}: {exc}")
+        except (OSError, OutputError) as exc:  # close every sink even if one fails
+            text = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            errors.append(text if str(s.path) in text else f"finalising {s.path} failed: {text}")
     return errors
+
+
+def _write_all(sinks: list[Any], batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+    for s in sinks:
+        try:
+            s.write(batch, scene, events)
+        except OSError as exc:
+            raise OutputError(f"writing {s.path} failed: {exc.strerror or exc}") from None
+
+
+def _written(sinks: list[Any]) -> dict[str, int]:
+    return {s.name: int(s.steps_written) for s in sinks}
 
 
 class LocalSinks:
@@ -66,30 +102,71 @@ class LocalSinks:
 
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float):
         self.sinks = make_sinks(specs, drawing, scale)
+        self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
 
     def open(self, info: RunInfo) -> None:
         for s in self.sinks:
             s.open(info)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
-        for s in self.sinks:
-            try:
-                s.write(batch, scene, events)
-            except OSError as exc:
-                raise OutputError(f"writing {s.path} failed: {exc.strerror or exc}") from None
+        _write_all(self.sinks, batch, scene, events)
+        self.logged_steps = _written(self.sinks)
 
     def check(self) -> None:
         """Raise if a sink has failed (nothing to do in-process: failures raise directly)."""
 
     def close(self, result: dict | None) -> list[str]:
-        return _close_all(self.sinks, result)
+        errors = _close_all(self.sinks, result)
+        self.logged_steps = _written(self.sinks)
+        return errors
+
+
+# --------------------------------------------------------------------------------------------
+# the log-writer process
+
+
+def _watch_parent(parent_pid: int, done: threading.Event) -> None:
+    """Watchdog thread of the writer: end the process ``ORPHAN_GRACE_S`` after the parent died
+    unless the main thread has finished by then (it normally sees EOF and finalises at once)."""
+    use_signal = hasattr(signal, "sigtimedwait") and sys.platform.startswith("linux")
+    while not done.is_set():
+        if use_signal:
+            signal.sigtimedwait([signal.SIGUSR1], 0.5)
+        else:
+            done.wait(0.5)
+        if os.getppid() != parent_pid:
+            break
+    if not done.wait(ORPHAN_GRACE_S):
+        os._exit(ORPHAN_EXIT)
+
+
+def _die_with_parent() -> None:
+    """Linux: have the kernel send SIGUSR1 when the parent dies (blocked, so the watchdog
+    thread takes it with sigtimedwait; the main thread never sees it)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGUSR1])   # before any thread starts: all inherit it
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, int(signal.SIGUSR1), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass             # the getppid poll still catches it
 
 
 def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing,
-                scale: float) -> None:
+                scale: float, parent_pid: int) -> None:
     parent_end.close()           # so that EOF arrives when the parent dies
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _die_with_parent()
+    done = threading.Event()
+    threading.Thread(target=_watch_parent, args=(parent_pid, done), name="parent-watchdog", daemon=True).start()
+    if os.getppid() != parent_pid:
+        conn.close()             # the parent died before we got here: nothing will come
+        return
     sinks: list[Any] = []
     failed = False
     result: dict | None = {"interrupted": True, "failed": "the runner process ended without closing the logs"}
@@ -110,19 +187,21 @@ def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawi
                     for s in sinks:
                         s.open(msg[1])
                 elif msg[0] == "batch":
-                    for s in sinks:
-                        s.write(*msg[1:])
-            except Exception as exc:
+                    _write_all(sinks, *msg[1:])
+                    _send(conn, ("ack", _written(sinks)))
+            except (OSError, OutputError) as exc:
                 failed = True
-                text = (f"{exc}" if isinstance(exc, OutputError) else
-                        f"writing the logs failed: {exc.strerror if isinstance(exc, OSError) else exc}")
-                if not isinstance(exc, OSError | OutputError):
-                    traceback.print_exc(file=sys.stderr)
-                _send(conn, ("error", text))
+                _send(conn, ("error", str(exc) if isinstance(exc, OutputError) else
+                             f"writing the logs failed: {exc.strerror or exc}"))
+            except Exception as exc:   # a bug in a sink: keep its traceback, and tell the parent
+                failed = True
+                traceback.print_exc(file=sys.stderr)
+                _send(conn, ("error", f"the log writer failed: {type(exc).__name__}: {exc}"))
     finally:
         errors = _close_all(sinks, result)
-        _send(conn, ("closed", errors))
+        _send(conn, ("closed", errors, _written(sinks)))
         conn.close()
+        done.set()
 
 
 def _send(conn: Any, msg: tuple) -> None:
@@ -138,26 +217,52 @@ class ProcessSinks:
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float):
         ctx = mp.get_context("fork")
         self._conn, child_end = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_child_main, args=(child_end, self._conn, specs, drawing, scale),
+        self._proc = ctx.Process(target=_child_main,
+                                 args=(child_end, self._conn, specs, drawing, scale, os.getpid()),
                                  name="stewart-sinks", daemon=False)
         self._proc.start()
         child_end.close()
         self._error: str | None = None
         self._closed: list[str] | None = None
+        self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
         self.pid = self._proc.pid
+        # send watchdog: kills a writer that has not taken data for SEND_TIMEOUT_S
+        self._send_since: float | None = None
+        self._stop_watch = threading.Event()
+        self._watch = threading.Thread(target=self._watch_sends, name="sink-send-watchdog", daemon=True)
+        self._watch.start()
+
+    def _watch_sends(self) -> None:
+        while not self._stop_watch.wait(0.25):
+            since = self._send_since
+            if since is not None and time.monotonic() - since > SEND_TIMEOUT_S and self._proc.is_alive():
+                if self._error is None:
+                    self._error = (f"the log writer took no data for {SEND_TIMEOUT_S:.0f} s (stuck writing: is the "
+                                   "disk full or the output directory on a hung filesystem?)")
+                self._kill()
+
+    def _kill(self) -> None:
+        try:
+            self._proc.kill()
+        except (OSError, ValueError):
+            pass
+
+    def _handle(self, msg: tuple) -> None:
+        if msg[0] == "ack":
+            self.logged_steps = msg[1]
+        elif msg[0] == "error" and self._error is None:
+            self._error = msg[1]
+        elif msg[0] == "closed":
+            self._closed = msg[1]
+            self.logged_steps = msg[2]
 
     def _drain(self) -> None:
-        while self._conn.poll():
-            try:
-                msg = self._conn.recv()
-            except (EOFError, OSError):
-                if self._error is None and self._closed is None:
-                    self._error = "the log-writer process died"
-                return
-            if msg[0] == "error" and self._error is None:
-                self._error = msg[1]
-            elif msg[0] == "closed":
-                self._closed = msg[1]
+        try:
+            while self._conn.poll():
+                self._handle(self._conn.recv())
+        except (EOFError, OSError):
+            if self._error is None and self._closed is None:
+                self._error = "the log-writer process died"
 
     def check(self) -> None:
         """Raise :class:`OutputError` if the child reported a failure."""
@@ -168,11 +273,14 @@ class ProcessSinks:
             raise OutputError(f"the log-writer process died (exit code {self._proc.exitcode})")
 
     def _put(self, msg: tuple) -> None:
+        self._send_since = time.monotonic()
         try:
             self._conn.send(msg)
-        except (BrokenPipeError, ConnectionResetError, EOFError):
+        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
+            self._send_since = None
             self.check()
             raise OutputError("the log-writer process died") from None
+        self._send_since = None
 
     def open(self, info: RunInfo) -> None:
         self._put(("open", info))
@@ -182,32 +290,37 @@ class ProcessSinks:
         self._put(("batch", batch, scene, events))
 
     def close(self, result: dict | None) -> list[str]:
-        """Tell the child to finalise, wait for it; returns close errors (and an earlier failure)."""
+        """Tell the child to finalise, wait for it (bounded); returns close errors (and an earlier
+        failure)."""
+        self._drain()
+        if self._proc.is_alive():
+            try:
+                self._put(("close", result))
+            except OutputError:
+                pass
+        deadline = time.monotonic() + (FAILED_CLOSE_TIMEOUT_S if self._error else CLOSE_TIMEOUT_S)
         try:
-            self._conn.send(("close", result))
-        except (OSError, EOFError):
+            while self._closed is None:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._conn.poll(min(left, 0.5)):
+                    if left <= 0 or not self._proc.is_alive():
+                        break
+                    continue
+                self._handle(self._conn.recv())
+        except (EOFError, OSError):
             pass
         errors: list[str] = []
-        if self._conn.poll(CLOSE_TIMEOUT_S):
-            while self._closed is None:
-                try:
-                    msg = self._conn.recv()
-                except (EOFError, OSError):
-                    break
-                if msg[0] == "error" and self._error is None:
-                    self._error = msg[1]
-                elif msg[0] == "closed":
-                    self._closed = msg[1]
-        self._proc.join(timeout=30)
+        self._proc.join(timeout=max(0.0, min(5.0, deadline - time.monotonic())))
         if self._proc.is_alive():
-            errors.append("the log-writer process did not finish in time")
-            self._proc.kill()
+            errors.append("the log writer did not finish finalising the files in time and was killed")
+            self._kill()
             self._proc.join()
         elif self._closed is None:
             errors.append(f"the log-writer process died (exit code {self._proc.exitcode})")
         errors.extend(self._closed or [])
         if self._error is not None:
             errors.insert(0, self._error)
+        self._stop_watch.set()
         self._conn.close()
         return errors
 

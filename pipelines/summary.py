@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from . import record as rec
+from .errors import UserError
 from .record import StatusEvent, StepBatch
 from .scene import N_LEGS, SceneBatch
 
@@ -35,7 +36,10 @@ class Summary:
         self.peak_abs = np.full(N_LEGS, -1.0)
         self.peak_signed = np.full(N_LEGS, math.nan)
         self.peak_t = np.full(N_LEGS, math.nan)
-        self.sum_sq = np.zeros(N_LEGS)
+        # RMS without overflow for any finite force: sum of (f / scale)^2 with scale = the largest
+        # |f| so far (rescaled when it grows), RMS = scale * sqrt(sum / n)
+        self.rms_scale = np.zeros(N_LEGS)
+        self.sum_sq_scaled = np.zeros(N_LEGS)
         self.min_len = np.full(N_LEGS, math.inf)
         self.max_len = np.full(N_LEGS, -math.inf)
         self.leg_events = np.zeros(N_LEGS, dtype=np.int64)
@@ -63,7 +67,11 @@ class Summary:
             self.peak_abs = np.where(better, peak, self.peak_abs)
             self.peak_signed = np.where(better, force[k, np.arange(N_LEGS)], self.peak_signed)
             self.peak_t = np.where(better, t[k], self.peak_t)
-            self.sum_sq += np.sum(force * force, axis=0)
+            scale = np.maximum(self.rms_scale, peak)
+            safe = np.where(scale > 0.0, scale, 1.0)
+            self.sum_sq_scaled = self.sum_sq_scaled * (self.rms_scale / safe) ** 2 \
+                + np.sum((force / safe) ** 2, axis=0)
+            self.rms_scale = scale
             length = batch.outputs[valid, rec.LENGTH]
             self.min_len = np.minimum(self.min_len, length.min(axis=0))
             self.max_len = np.maximum(self.max_len, length.max(axis=0))
@@ -80,7 +88,8 @@ class Summary:
         self.events.extend(events)
 
     def legs(self) -> list[dict[str, Any]]:
-        rms = np.sqrt(self.sum_sq / self.valid_steps) if self.valid_steps else np.full(N_LEGS, math.nan)
+        rms = (self.rms_scale * np.sqrt(self.sum_sq_scaled / self.valid_steps) if self.valid_steps
+               else np.full(N_LEGS, math.nan))
         out = []
         for i in range(N_LEGS):
             have = self.valid_steps > 0
@@ -141,10 +150,76 @@ def format_table(doc: dict[str, Any]) -> str:
 
 
 def write_json(doc: dict[str, Any], path: Path) -> None:
-    """Write ``doc`` to ``path`` atomically (a reader never sees half a file)."""
+    """Write ``doc`` to ``path`` atomically (a reader never sees half a file).  A non-finite
+    number (which strict JSON cannot hold) is written as null."""
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False, default=_jsonable) + "\n")
-    tmp.replace(path)
+    try:
+        tmp.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False, default=_jsonable) + "\n")
+        tmp.replace(path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
+class SummaryError(UserError):
+    """summary.json is missing, unreadable or not a summary document."""
+
+
+#: Keys :func:`format_table` and ``stewart check`` read, with their types.
+_RUN_KEYS = {"steps_done": int, "steps_planned": int, "step_size_s": (int, float)}
+_STATUS_KEYS = {"steps": int, "valid_steps": int, "discarded_steps": int, "steps_by_flags": dict,
+                "events": list, "events_total": int}
+_LEG_KEYS = {"leg": int, "status_events": int, "status_event_steps": int}
+_LEG_NUMBERS = ("peak_force_N", "t_peak_s", "rms_force_N", "min_length_m", "max_length_m")
+
+
+def read_summary(path: Path) -> dict[str, Any]:
+    """Load and check a summary.json; raises :class:`SummaryError` with a one-line reason."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SummaryError(f"{path}: no such file (the run did not finish?)") from None
+    except IsADirectoryError:
+        raise SummaryError(f"{path}: is a directory") from None
+    except OSError as exc:
+        raise SummaryError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise SummaryError(f"{path}: not a valid JSON document ({exc})") from None
+
+    def need(obj: Any, keys: dict[str, Any], where: str) -> None:
+        if not isinstance(obj, dict):
+            raise SummaryError(f"{path}: {where} is not an object")
+        for key, typ in keys.items():
+            if not isinstance(obj.get(key), typ) or isinstance(obj.get(key), bool):
+                raise SummaryError(f"{path}: {where}.{key} is missing or not a {getattr(typ, '__name__', 'number')}")
+
+    need(doc, {"run": dict, "legs": list, "status": dict}, "the document")
+    need(doc["run"], _RUN_KEYS, "run")
+    need(doc["status"], _STATUS_KEYS, "status")
+    if len(doc["legs"]) != N_LEGS:
+        raise SummaryError(f"{path}: legs has {len(doc['legs'])} entries, expected {N_LEGS}")
+    for i, leg in enumerate(doc["legs"]):
+        need(leg, _LEG_KEYS, f"legs[{i}]")
+        for key in _LEG_NUMBERS:
+            if leg.get(key) is not None and (not isinstance(leg.get(key), int | float) or isinstance(leg[key], bool)):
+                raise SummaryError(f"{path}: legs[{i}].{key} is not a number")
+    for k, ev in enumerate(doc["status"]["events"]):
+        need(ev, {"t_s": (int, float), "step": int, "status": int, "previous": int, "discarded": bool,
+                  "message": str}, f"status.events[{k}]")
+    logged = doc["run"].get("steps_logged", {})
+    if not isinstance(logged, dict) or not all(isinstance(v, int) for v in logged.values()):
+        raise SummaryError(f"{path}: run.steps_logged is not an object of step counts")
+    return doc
 
 
 def _jsonable(x: Any) -> Any:

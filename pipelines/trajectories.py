@@ -313,6 +313,13 @@ class CsvTrajectory(Trajectory):
         self._build(pose, dot, ddot)
 
     def _build(self, pose: np.ndarray, dot: np.ndarray | None, ddot: np.ndarray | None) -> None:
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                self._interpolate(pose, dot, ddot)
+            except ValueError as exc:    # scipy refuses the non-finite values an overflow made
+                raise TrajectoryError(f"{self.path}: the samples are too large to interpolate ({exc})") from None
+
+    def _interpolate(self, pose: np.ndarray, dot: np.ndarray | None, ddot: np.ndarray | None) -> None:
         from scipy.interpolate import BPoly, CubicSpline
 
         if dot is None:
@@ -325,6 +332,9 @@ class CsvTrajectory(Trajectory):
             ys = np.stack([pose, *derivs], axis=1)              # (N, n_derivs + 1, 6)
             poly = BPoly.from_derivatives(self.t, ys)
         self._p, self._pd, self._pdd = poly, poly.derivative(1), poly.derivative(2)
+        if not all(np.isfinite(p.c).all() for p in (self._p, self._pd, self._pdd)):
+            raise TrajectoryError(f"{self.path}: the samples are too large to interpolate (the spline or its "
+                                  "derivatives overflow); use values of sensible size (metres, radians)")
         self._first, self._last = pose[0].copy(), pose[-1].copy()
 
     @property
@@ -354,6 +364,15 @@ def read_trajectory_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray 
         raise TrajectoryError(f"{path}: no such trajectory file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise TrajectoryError(f"{path}: cannot read trajectory file ({exc})") from None
+    try:
+        return _parse_trajectory_csv(path, text)
+    except MemoryError:
+        raise TrajectoryError(f"{path}: too large to load into memory ({len(text) / 1e6:.0f} MB of text); use fewer "
+                              "samples") from None
+
+
+def _parse_trajectory_csv(path: Path, text: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                                          np.ndarray | None]:
     header: list[str] | None = None
     header_line = 0
     rows: list[list[float]] = []
@@ -488,8 +507,10 @@ def _load_toml(path: Path) -> tuple[str, dict[str, Any], str]:
         raise TrajectoryError(f"{path}: no such trajectory file") from None
     except tomllib.TOMLDecodeError as exc:
         raise TrajectoryError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise TrajectoryError(f"{path}: not valid TOML (not UTF-8 text: {exc})") from None
     except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot read ({exc})") from None
+        raise TrajectoryError(f"{path}: cannot read ({exc.strerror or exc})") from None
     kind = doc.pop("type", None)
     if kind not in KINDS:
         raise TrajectoryError(f"{path}: key 'type' must be one of {', '.join(KINDS)}, got {kind!r}")
