@@ -40,7 +40,7 @@ class ClusterError(UserError):
 
 
 @contextlib.contextmanager
-def connect(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 20.0) -> Iterator[Any]:
+def connect(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 10.0) -> Iterator[Any]:
     """A ``distributed.Client`` for the study: the scheduler at ``scheduler`` (``tcp://HOST:8786``)
     or a new local cluster of ``workers`` processes (default: the cores, at most 8)."""
     from distributed import Client, LocalCluster

@@ -28,7 +28,7 @@ corners.
 The velocity enters quadratically, so it is sampled at the ``velocity_points``.
 
 Maps (per pose): ``required_force_N`` per leg (the worst case above), ``required_power_W`` (that force
-times |dl_i/dt|, worst over the velocity points), ``stroke_use`` = max_i |l_i - l_mid| / (half the
+times |dl_i/dt|, worst over the velocity points), ``stroke_excursion`` = max_i |l_i - l_mid| / (half the
 stroke) (0 at mid-stroke, 1 at an end, > 1 outside), ``singularity_margin`` = min_i |n_i x u_i| (the
 kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`), and ``jacobian_cond``, the
 1-norm condition number of the scaled Jacobian (ILL_CONDITIONED above
@@ -234,7 +234,7 @@ def evaluate_poses(flat: dict[str, float], variant: str, poses: np.ndarray, velo
     """The workspace quantities of ``poses`` (m, 6) (one Dask task): see the module docstring.
 
     Returns arrays with a leading axis m: required_force_N (m, 6), required_power_W (m, 6),
-    leg_length_m (m, 6), stroke_use, singularity_margin, jacobian_cond, status (m,).
+    leg_length_m (m, 6), stroke_excursion, singularity_margin, jacobian_cond, status (m,).
     """
     params = _params(flat)
     m, V = len(poses), len(velocity_points)
@@ -260,7 +260,7 @@ def evaluate_poses(flat: dict[str, float], variant: str, poses: np.ndarray, velo
     use = np.max(np.abs(length - 0.5 * (lo + hi)), axis=1) / (0.5 * (hi - lo))
     status = np.bitwise_or.reduce(np.asarray(r.status).reshape(m, V * P), axis=1)
     return {"required_force_N": fmax.max(axis=1), "required_power_W": (fmax * np.abs(rate)).max(axis=1),
-            "leg_length_m": length, "stroke_use": use, "singularity_margin": margin,
+            "leg_length_m": length, "stroke_excursion": use, "singularity_margin": margin,
             "jacobian_cond": np.asarray(r.jacobian_cond)[first], "status": status.astype(np.int64)}
 
 
@@ -326,7 +326,7 @@ def workspace_table(ws: Workspace, res: WorkspaceResult) -> dict[str, np.ndarray
         cols[f"leg{i + 1}.length_m"] = v["leg_length_m"][:, i]
     cols["required_force_max_N"] = v["required_force_N"].max(axis=1)
     cols["required_power_max_W"] = v["required_power_W"].max(axis=1)
-    for k in ("stroke_use", "singularity_margin", "jacobian_cond", "status"):
+    for k in ("stroke_excursion", "singularity_margin", "jacobian_cond", "status"):
         cols[k] = v[k]
     cols["feasible"] = (v["status"] & INFEASIBLE) == 0
     return cols
@@ -353,7 +353,7 @@ def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[
     map_axes = sorted(sorted(varying, key=lambda j: -shape[j])[:2])
     feasible = cols["feasible"].reshape(shape)
     quantities = [("required_force_max_N", "required actuator force, max over legs [N]", "max", "viridis"),
-                  ("stroke_use", "stroke use max_i |l_i - l_mid| / half-stroke [1]", "max", "magma"),
+                  ("stroke_excursion", "stroke excursion max_i |l_i - l_mid| / half-stroke [1]", "max", "magma"),
                   ("singularity_margin", "singularity margin min_i |n_i x u_i| [1]", "min", "viridis_r"),
                   ("jacobian_cond", "Jacobian condition number (1-norm) [1]", "max", "plasma")]
     note = ""
@@ -438,7 +438,7 @@ def _report(ws: Workspace, res: WorkspaceResult, cols: dict[str, np.ndarray], ou
              f"{int(feas.sum())} of {len(feas)}.", ""]
     if feas.any():
         lines += ["| over the feasible poses | min | max |", "|---|---|---|"]
-        for key in ("required_force_max_N", "required_power_max_W", "stroke_use", "singularity_margin",
+        for key in ("required_force_max_N", "required_power_max_W", "stroke_excursion", "singularity_margin",
                     "jacobian_cond"):
             v = cols[key][feas]
             lines.append(f"| `{key}` | {np.min(v):.4g} | {np.max(v):.4g} |")

@@ -55,7 +55,7 @@ def test_pose_maps_match_their_definitions():
     mid, half = 0.5 * (P.stroke_min_m + P.stroke_max_m), 0.5 * (P.stroke_max_m - P.stroke_min_m)
     for k, pose in enumerate(q):
         lengths, unit = sc.leg_vectors(P, pose)
-        assert got["stroke_use"][k] == pytest.approx(np.max(np.abs(lengths - mid)) / half, rel=1e-12)
+        assert got["stroke_excursion"][k] == pytest.approx(np.max(np.abs(lengths - mid)) / half, rel=1e-12)
         margin = min(np.linalg.norm(np.cross(unit[i], P.base_axes[i])) for i in range(6))
         assert got["singularity_margin"][k] == pytest.approx(margin, rel=1e-12)
         r = sc.inverse_dynamics(P, pose, np.zeros(6), np.zeros(6))
@@ -69,4 +69,4 @@ def test_infeasible_pose_is_flagged():
     got = evaluate_poses(sc.flatten_params(P), "full", far[None], velocity_set(VEL, "axes"), ACC, np.zeros(3),
                          np.zeros(3))
     assert got["status"][0] & int(sc.Status.STROKE_LIMIT)
-    assert got["stroke_use"][0] > 1.0
+    assert got["stroke_excursion"][0] > 1.0
