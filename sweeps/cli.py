@@ -161,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("stewart-sweep: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:    # output piped into `head` and closed: not an error of the study
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":
