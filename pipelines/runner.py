@@ -297,7 +297,8 @@ def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: s
 
     def inputs_at(steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = steps * h
-        pose, pose_dot, pose_ddot = traj.sample(t)
+        with np.errstate(all="ignore"):           # an overflow is caught just below, with its time and input
+            pose, pose_dot, pose_ddot = traj.sample(t)
         inputs = np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
         _check_inputs(t, inputs)
         return t, inputs

@@ -20,9 +20,11 @@ the angles, or a number with a ``deg`` suffix, e.g. ``0,0,0.8,2deg,0,10deg``).
 from __future__ import annotations
 
 import csv
+import io
 import math
 import tomllib
 from abc import ABC, abstractmethod
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -191,6 +193,11 @@ class PointToPoint(Trajectory):
             raise TrajectoryError(f"p2p: accel_fraction must be in (0, 0.5], got {accel_fraction}")
         if hold < 0.0:
             raise TrajectoryError(f"p2p: hold must be >= 0 s, got {hold}")
+        denom = accel_fraction * (1.0 - accel_fraction) * move * move
+        peak_accel = 1.0 / denom if denom > 0.0 else math.inf          # of s(t) [1/s^2]
+        if not math.isfinite(peak_accel * float(np.max(np.abs(
+                np.asarray(end, dtype=float) - np.asarray(start, dtype=float)), initial=1.0))):
+            raise TrajectoryError(f"p2p: move = {move} s is too short: the acceleration overflows")
         self.start = np.asarray(start, dtype=float)
         self.end = np.asarray(end, dtype=float)
         self.move = float(move)
@@ -375,7 +382,9 @@ def _parse_trajectory_csv(path: Path, text: str) -> tuple[np.ndarray, np.ndarray
                                                           np.ndarray | None]:
     header: list[str] | None = None
     header_line = 0
-    rows: list[list[float]] = []
+    flat = array("d")            # the samples row by row: 8 bytes a value (a list of lists takes ~5x more)
+    n_rows = 0
+    prev_t = -math.inf
     for lineno, fields in _csv_lines(text):
         if header is None:
             header = [f.strip() for f in fields]
@@ -396,17 +405,20 @@ def _parse_trajectory_csv(path: Path, text: str) -> tuple[np.ndarray, np.ndarray
                 raise TrajectoryError(f"{path}, line {lineno}, column {col} ({name}): "
                                       f"{field.strip()!r} is not a finite number")
             row.append(value)
-        if rows and row[header.index("t")] <= rows[-1][header.index("t")]:
-            raise TrajectoryError(f"{path}, line {lineno}, column {header.index('t') + 1} (t): time "
-                                  f"{row[header.index('t')]} is not after the previous sample's "
-                                  f"{rows[-1][header.index('t')]} (times must strictly increase)")
-        rows.append(row)
+        t_col = header.index("t")
+        if n_rows and row[t_col] <= prev_t:
+            raise TrajectoryError(f"{path}, line {lineno}, column {t_col + 1} (t): time "
+                                  f"{row[t_col]} is not after the previous sample's "
+                                  f"{prev_t} (times must strictly increase)")
+        flat.extend(row)
+        n_rows += 1
+        prev_t = row[t_col]
     if header is None:
         raise TrajectoryError(f"{path}: empty trajectory file (expected a header row: t, {', '.join(AXES)})")
-    if len(rows) < 2:
+    if n_rows < 2:
         raise TrajectoryError(f"{path}, line {header_line}: need at least 2 samples after the header, "
-                              f"got {len(rows)}")
-    data = np.array(rows)
+                              f"got {n_rows}")
+    data = np.frombuffer(flat, dtype=float).reshape(n_rows, len(header)).copy()
     col = {name: i for i, name in enumerate(header)}
     t = data[:, col["t"]]
     if t[0] < 0.0:
@@ -420,7 +432,7 @@ def _parse_trajectory_csv(path: Path, text: str) -> tuple[np.ndarray, np.ndarray
 
 def _csv_lines(text: str):
     """(line number, fields) of every non-blank, non-comment line."""
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
             continue
