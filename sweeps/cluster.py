@@ -84,8 +84,9 @@ class CaseStore:
         self.out_dir = Path(out_dir)
         self.dir = self.out_dir / "cases"
 
-    def open(self, study: Study, fresh: bool) -> None:
-        """Create the directory; refuse one that holds another study (unless ``fresh``)."""
+    def open(self, study: Study, fresh: bool, fmu_sha256: str = "") -> None:
+        """Create the directory; refuse one that holds another study, or results of another FMU
+        build (unless ``fresh``): finished cases are only reused for the same study and FMU."""
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -99,10 +100,15 @@ class CaseStore:
             if old.get("digest") != study.digest:
                 raise OutputError(f"{self.out_dir} holds the results of another study (or an edited sweep file: "
                                   f"{old.get('sweep_file', '?')}); use --fresh to discard them or --out elsewhere")
+            if fmu_sha256 and old.get("fmu_sha256", fmu_sha256) != fmu_sha256:
+                raise OutputError(f"{self.out_dir} holds results of another FMU build (sha256 "
+                                  f"{old['fmu_sha256'][:12]}, now {fmu_sha256[:12]}); use --fresh to run the study "
+                                  "again or --out elsewhere")
         if fresh:
             for f in self.dir.glob("*.json"):
                 f.unlink()
         self._write(meta, {"name": study.name, "sweep_file": str(study.path), "digest": study.digest,
+                           "fmu_sha256": fmu_sha256,
                            "design": study.design, "seed": study.seed, "cases": len(study.cases),
                            "factors": [f.name for f in study.factors], "base": study.base})
 
@@ -170,7 +176,7 @@ def run_cases(client: Any, study: Study, blob: FmuBlob, out_dir: Path, *, fresh:
     the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
     """
     store = CaseStore(out_dir)
-    store.open(study, fresh)
+    store.open(study, fresh, blob.sha256)
     done = store.load()
     wanted = {c.case_id for c in study.cases}
     done = {k: v for k, v in done.items() if k in wanted}

@@ -159,6 +159,10 @@ def test_interrupted_study_resumes_and_skips_finished_cases(client, blob, study,
 
     with pytest.raises(UserError, match="another study"):
         run_cases(client, edited, blob, out)
+    # nor results of another FMU build
+    rebuilt = FmuBlob(blob.name, "0" * 64, blob.data)
+    with pytest.raises(UserError, match="another FMU build"):
+        run_cases(client, study, rebuilt, out)
 
 
 def test_retry_failed_runs_only_the_failed_case(client, blob, study, tmp_path):
