@@ -229,3 +229,33 @@ def test_command_end_to_end_with_recording_and_resume(tmp_path, blob):
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "evaluated now: 0, skipped (done before): 2" in proc.stdout
+
+
+def test_discarded_steps_are_counted_and_left_out(blob, tmp_path):
+    """A move that leaves the stroke: the FMU discards those steps; the metrics cover exactly the
+    samples the kernel finds feasible."""
+    path = tmp_path / "out_of_stroke.toml"
+    path.write_text(textwrap.dedent("""
+        [study]
+        step_size = 0.002
+        [trajectory]
+        type = "p2p"
+        end = [0.0, 0.0, 1.2, 0.0, 0.0, 0.0]
+        move = 0.2
+        hold = 0.0
+        [factors]
+        "platform.mass" = [50.0]
+        """))
+    case = load_study(path).cases[0]
+    row = run_case(case, blob)
+    assert row["ok"], row["error"]
+    t = np.arange(case.n_steps) * case.step_size_s
+    pose, dot, ddot = case.trajectory.sample(t)
+    r = sc.inverse_dynamics_batch(sc.unflatten_params(case.params), pose, dot, ddot)
+    feasible = r.status == 0
+    assert 0 < feasible.sum() < case.n_steps
+    assert row["discarded_steps"] == case.n_steps - feasible.sum() and row["valid_steps"] == feasible.sum()
+    assert row["status_flags"] & int(sc.Status.STROKE_LIMIT)
+    np.testing.assert_allclose([row[f"leg{i + 1}.peak_force_N"] for i in range(6)],
+                               np.abs(r.actuator_force_N[feasible]).max(0), rtol=1e-9)
+    assert row["stroke_margin_m"] >= 0.0          # over the accepted steps only
