@@ -107,13 +107,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     run = run_cases(lambda: connect(args.scheduler, args.workers), study, blob, out, fresh=args.fresh,
                     retry_failed=args.retry_failed, progress=progress)
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
-    note = (f"This run: {run.evaluated} cases on {run.workers} workers in {run.wall_s:.1f} s "
+    note = (f"This run: {run.evaluated} cases on {_workers(run.workers)} in {run.wall_s:.1f} s "
             f"({rate:.2f} cases/s); {run.skipped} were already done.")
     files = results.write_all(study, run.rows, Path(out), note)
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
               f"{run.evaluated}, skipped (done before): {run.skipped}; {time.perf_counter() - t0:.1f} s, "
-              f"{rate:.2f} cases/s on {run.workers} workers")
+              f"{rate:.2f} cases/s on {_workers(run.workers)}")
         for label, path in files.items():
             print(f"  {label:<28} {path}")
         if run.failed:
@@ -142,10 +142,14 @@ def _workspace(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     if not args.quiet:
         print(f"{ws.n_poses} poses ({ws.n_poses * ws.n_motions} kernel evaluations) in {result.wall_s:.2f} s: "
-              f"{ws.n_poses / result.wall_s:,.0f} poses/s on {result.workers} workers ({wall:.1f} s in all)")
+              f"{ws.n_poses / result.wall_s:,.0f} poses/s on {_workers(result.workers)} ({wall:.1f} s in all)")
         for label, path in files.items():
             print(f"  {label:<28} {path}")
     return EXIT_OK
+
+
+def _workers(n: int) -> str:
+    return f"{n} worker" if n == 1 else f"{n} workers"
 
 
 def main(argv: list[str] | None = None) -> int:

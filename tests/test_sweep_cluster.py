@@ -259,3 +259,16 @@ def test_discarded_steps_are_counted_and_left_out(blob, tmp_path):
     np.testing.assert_allclose([row[f"leg{i + 1}.peak_force_N"] for i in range(6)],
                                np.abs(r.actuator_force_N[feasible]).max(0), rtol=1e-9)
     assert row["stroke_margin_m"] >= 0.0          # over the accepted steps only
+
+
+def test_workspace_command(tmp_path):
+    path = tmp_path / "ws.toml"
+    path.write_text('[workspace]\nname = "cmd"\n[workspace.grid]\nx = { from = -0.1, to = 0.1, num = 5 }\n'
+                    'y = { from = -0.1, to = 0.1, num = 4 }\n[workspace.envelope]\nvelocity = [0.1, 0, 0, 0, 0, 0]\n'
+                    'acceleration = [1.0, 1.0, 1.0, 0, 0, 0]\n')
+    proc = subprocess.run([sys.executable, "-m", "sweeps", "--workspace", str(path), "--workers", "1", "--out",
+                           str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "20 poses (" in proc.stdout and "poses/s on 1 worker " in proc.stdout
+    for name in ("workspace.parquet", "workspace_maps.png", "workspace_force_per_leg.png", "workspace.md"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
