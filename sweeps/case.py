@@ -19,6 +19,7 @@ of the metrics (the FMU then keeps its previous outputs).
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
 import os
@@ -259,15 +260,25 @@ _WORKER_FMUS: dict[str, WorkerFmu] = {}
 
 
 def worker_fmu(blob: FmuBlob) -> WorkerFmu:
-    """This process's :class:`WorkerFmu` for ``blob``, written and extracted on first use."""
+    """This process's :class:`WorkerFmu` for ``blob``, written and extracted on first use (and
+    removed when the worker process exits)."""
     fmu = _WORKER_FMUS.get(blob.sha256)
     if fmu is None:
         folder = Path(tempfile.gettempdir()) / f"stewart_sweep_{os.getpid()}"
+        if not _WORKER_FMUS:
+            atexit.register(_remove_worker_files, folder)
         folder.mkdir(exist_ok=True)
         path = folder / f"{blob.sha256[:16]}-{blob.name}"
         path.write_bytes(blob.data)
         fmu = _WORKER_FMUS[blob.sha256] = WorkerFmu(path)
     return fmu
+
+
+def _remove_worker_files(folder: Path) -> None:
+    for fmu in _WORKER_FMUS.values():
+        fmu.close()
+    _WORKER_FMUS.clear()
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ import contextlib
 import json
 import logging
 import os
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -104,9 +105,9 @@ class CaseStore:
                 raise OutputError(f"{self.out_dir} holds results of another FMU build (sha256 "
                                   f"{old['fmu_sha256'][:12]}, now {fmu_sha256[:12]}); use --fresh to run the study "
                                   "again or --out elsewhere")
-        if fresh:
-            for f in self.dir.glob("*.json"):
-                f.unlink()
+        if fresh:                  # the rows and the per-case recordings
+            shutil.rmtree(self.dir, ignore_errors=True)
+            self.dir.mkdir(parents=True, exist_ok=True)
         self._write(meta, {"name": study.name, "sweep_file": str(study.path), "digest": study.digest,
                            "fmu_sha256": fmu_sha256,
                            "design": study.design, "seed": study.seed, "cases": len(study.cases),
