@@ -369,13 +369,14 @@ def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[
             out = arr.max(axis=reduce_axes) if how == "max" else arr.min(axis=reduce_axes)
             return np.where(ok, out, np.nan)
 
-        def draw(ax, grid: np.ndarray, title: str, cmap: str, log: bool = False):
+        def draw(ax, grid: np.ndarray, title: str, cmap: str, log: bool = False, limits=(None, None)):
             from matplotlib.colors import LogNorm
 
             finite = grid[np.isfinite(grid)]
             wide = finite.size and finite.min() > 0 and finite.max() > 20 * finite.min()
             norm = LogNorm() if log and wide else None    # log only when the range spans decades
-            mesh = ax.pcolormesh(xa, ya, grid.T, shading="nearest", cmap=cmap, norm=norm)
+            vmin, vmax = (None, None) if norm is not None else limits
+            mesh = ax.pcolormesh(xa, ya, grid.T, shading="nearest", cmap=cmap, norm=norm, vmin=vmin, vmax=vmax)
             ax.set_facecolor("#d0d0d0")
             ax.set_xlabel(f"{AXES[map_axes[0]]} [{AXIS_UNITS[map_axes[0]]}]")
             ax.set_ylabel(f"{AXES[map_axes[1]]} [{AXIS_UNITS[map_axes[1]]}]")
@@ -399,8 +400,11 @@ def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[
         plt.close(fig)
         files["workspace maps"] = out_dir / "workspace_maps.png"
         fig, axs = plt.subplots(2, 3, figsize=(14, 8), dpi=100)
+        per_leg = [reduced(f"leg{i + 1}.required_force_N", "max") for i in range(N_LEGS)]
+        finite = np.concatenate([g[np.isfinite(g)] for g in per_leg])
+        limits = (float(finite.min()), float(finite.max())) if finite.size else (None, None)   # one scale
         for i, ax in enumerate(axs.ravel()):
-            draw(ax, reduced(f"leg{i + 1}.required_force_N", "max"), f"leg {i + 1}: required force [N]", "viridis")
+            draw(ax, per_leg[i], f"leg {i + 1}: required force [N]", "viridis", limits=limits)
         fig.suptitle(f"{ws.name}: required actuator force per leg ({note}envelope v = {ws.velocity.tolist()}, "
                      f"a = {ws.acceleration.tolist()})", fontsize=10)
         fig.tight_layout()
