@@ -10,7 +10,7 @@ warm-up case per worker (extracting and loading the FMU) is run first and not ti
 is the steady-state throughput: scheduling, shipping the case, stepping the FMU, returning and
 persisting the row.  ``in-process`` is the same cases run by a plain loop over
 ``sweeps.case.run_case`` (no Dask), the ceiling of one worker.  The workspace figure is
-``examples/workspace_reference.toml`` (15,129 poses, 91 kernel evaluations each) on 1 and 2 workers.
+``examples/workspace_reference.toml`` (15,129 poses, 20 kernel evaluations each) on 1 and 2 workers.
 """
 
 from __future__ import annotations
@@ -81,6 +81,7 @@ def main() -> int:
                 ws = load_workspace(REPO / "examples" / "workspace_reference.toml")
                 run_workspace(client, ws)                               # warm-up (imports, kernel)
                 res = run_workspace(client, ws)
+                out["evaluations_per_pose"] = ws.n_motions
                 out[f"workspace {n} worker(s)"] = {"poses": ws.n_poses, "wall_s": res.wall_s,
                                                    "poses_per_s": ws.n_poses / res.wall_s}
     out["scaling_2_over_1"] = out["2 worker(s)"]["cases_per_s"] / out["1 worker(s)"]["cases_per_s"]
@@ -100,8 +101,8 @@ def main() -> int:
     print(f"  scaling 2 workers / 1 worker: {out['scaling_2_over_1']:.2f}x")
     for n in (1, 2):
         r = out[f"workspace {n} worker(s)"]
-        print(f"workspace ({r['poses']} poses x 91 evaluations), {n} worker(s): {r['wall_s']:.2f} s, "
-              f"{r['poses_per_s']:,.0f} poses/s")
+        print(f"workspace ({r['poses']} poses x {out['evaluations_per_pose']} evaluations), {n} worker(s): "
+              f"{r['wall_s']:.2f} s, {r['poses_per_s']:,.0f} poses/s")
     print(f"  workspace scaling 2 / 1: {out['workspace_scaling_2_over_1']:.2f}x")
     return 0
 

@@ -19,13 +19,18 @@ A workspace file (format: ``docs/sweeps.md``)::
     acceleration = [2.0, 2.0, 2.0, 5.0, 5.0, 5.0]      # [m/s^2, rad/s^2]
     velocity_points = "axes"          # "axes": 0 and +-v_j on each axis alone; "corners": all 64 signs
 
-Per pose, what the actuators must deliver inside the envelope.  For a fixed pose and pose_dot the
-inverse dynamics are affine in pose_ddot (eqs 25-38: every acceleration enters linearly), so the
-largest |F_i| over the acceleration box |pose_ddot_j| <= a_j is exactly
-``|F_i(q, qd, 0)| + sum_j |F_i(q, qd, a_j e_j) - F_i(q, qd, 0)|`` (e_j the unit vector of axis j):
-seven kernel evaluations per velocity point (zero acceleration and one per axis) instead of 64
-corners.
-The velocity enters quadratically, so it is sampled at the ``velocity_points``.
+Per pose, what the actuators must deliver inside the envelope.  The inverse dynamics are affine in
+pose_ddot, with a coefficient that depends on the pose alone: in eqs 25-38 the accelerations (X'', the
+platform's alpha from the Euler-angle rates, L'' and the legs' angular accelerations) enter linearly,
+multiplied by masses, inertias and geometry; velocities enter only the remainder (Coriolis and
+centripetal terms, friction).  So F_i(q, qd, qdd) = F_i(q, qd, 0) + sum_j qdd_j D_ij(q), and the
+largest |F_i| over the box |pose_ddot_j| <= a_j is exactly
+
+    |F_i(q, qd, 0)| + sum_j |F_i(q, 0, a_j e_j) - F_i(q, 0, 0)|          (e_j: unit vector of axis j)
+
+-- one kernel evaluation per velocity point plus seven per pose, instead of 64 corners per velocity
+point (the tests check the bound against the 64 corners at nonzero velocities).  The velocity enters
+quadratically, so it is sampled at the ``velocity_points``.
 
 Maps (per pose): ``required_force_N`` per leg (the worst case above), ``required_power_W`` (that force
 times |dl_i/dt|, worst over the velocity points), ``stroke_excursion`` = max_i |l_i - l_mid| / (half the
@@ -86,7 +91,7 @@ class Workspace:
     @property
     def n_motions(self) -> int:
         """Kernel evaluations per pose."""
-        return len(velocity_set(self.velocity, self.velocity_points)) * (1 + N_LEGS)
+        return len(velocity_set(self.velocity, self.velocity_points)) + 1 + 6
 
     @property
     def n_tasks(self) -> int:
@@ -238,19 +243,21 @@ def evaluate_poses(flat: dict[str, float], variant: str, poses: np.ndarray, velo
     """
     params = _params(flat)
     m, V = len(poses), len(velocity_points)
-    probes = np.zeros((1 + 6, 6))
-    probes[1:] = np.diag(acceleration)                  # pose_ddot = 0, then a_j e_j
-    P = 1 + 6
-    q = np.broadcast_to(poses[:, None, None, :], (m, V, P, 6)).reshape(-1, 6)
-    qd = np.broadcast_to(velocity_points[None, :, None, :], (m, V, P, 6)).reshape(-1, 6)
-    qdd = np.broadcast_to(probes[None, None, :, :], (m, V, P, 6)).reshape(-1, 6)
+    # per pose: the V velocity points at zero acceleration, then zero velocity with pose_ddot = 0
+    # and a_j e_j (the acceleration response, which depends on the pose only)
+    S = V + 1 + 6
+    qd_rows = np.vstack([velocity_points, np.zeros((7, 6))])
+    qdd_rows = np.vstack([np.zeros((V + 1, 6)), np.diag(acceleration)])
+    q = np.repeat(poses, S, axis=0)
+    qd = np.tile(qd_rows, (m, 1))
+    qdd = np.tile(qdd_rows, (m, 1))
     r = sc.inverse_dynamics_batch(params, q, qd, qdd, f_ext, m_ext, variant=variant)
-    F = r.actuator_force_N.reshape(m, V, P, N_LEGS)
-    F0 = F[:, :, 0, :]
-    # affine in pose_ddot: max over the box |qdd_j| <= a_j of |F0 + sum_j qdd_j dF/dqdd_j|
-    fmax = np.abs(F0) + np.sum(np.abs(F[:, :, 1:, :] - F0[:, :, None, :]), axis=2)       # (m, V, legs)
-    rate = r.leg_rate_m_s.reshape(m, V, P, N_LEGS)[:, :, 0, :]
-    first = slice(0, None, V * P)                        # one sample per pose: pose-only quantities
+    F = r.actuator_force_N.reshape(m, S, N_LEGS)
+    F_v = F[:, :V, :]                                              # (m, V, legs) at pose_ddot = 0
+    dF = F[:, V + 1:, :] - F[:, V:V + 1, :]                        # (m, 6 axes, legs): a_j dF/dqdd_j
+    fmax = np.abs(F_v) + np.sum(np.abs(dF), axis=1)[:, None, :]    # max over the acceleration box
+    rate = r.leg_rate_m_s.reshape(m, S, N_LEGS)[:, :V, :]
+    first = slice(0, None, S)                            # one sample per pose: pose-only quantities
     length = r.leg_length_m[first]
     a = r.platform_joints_m[first]                       # S joints in {W}
     legs = a - params.base_joints_m
@@ -258,7 +265,7 @@ def evaluate_poses(flat: dict[str, float], variant: str, poses: np.ndarray, velo
     margin = np.min(np.linalg.norm(np.cross(n, params.base_axes), axis=-1), axis=1)
     lo, hi = params.stroke_min_m, params.stroke_max_m
     use = np.max(np.abs(length - 0.5 * (lo + hi)), axis=1) / (0.5 * (hi - lo))
-    status = np.bitwise_or.reduce(np.asarray(r.status).reshape(m, V * P), axis=1)
+    status = np.bitwise_or.reduce(np.asarray(r.status).reshape(m, S), axis=1)
     return {"required_force_N": fmax.max(axis=1), "required_power_W": (fmax * np.abs(rate)).max(axis=1),
             "leg_length_m": length, "stroke_excursion": use, "singularity_margin": margin,
             "jacobian_cond": np.asarray(r.jacobian_cond)[first], "status": status.astype(np.int64)}
@@ -433,8 +440,8 @@ def _report(ws: Workspace, res: WorkspaceResult, cols: dict[str, np.ndarray], ou
     feas = cols["feasible"]
     lines = [f"# Workspace `{ws.name}`", "",
              f"File `{ws.path}`; platform `{ws.platform}`, variant `{ws.variant}`.",
-             f"{ws.n_poses} poses x {ws.n_motions} kernel evaluations ({ws.velocity_points} velocity points, "
-             f"7 acceleration probes each) in {res.tasks} Dask tasks on {res.workers} workers: "
+             f"{ws.n_poses} poses x {ws.n_motions} kernel evaluations ({ws.velocity_points} velocity points "
+             f"and 7 acceleration probes) in {res.tasks} Dask tasks on {res.workers} workers: "
              f"{res.wall_s:.2f} s, {ws.n_poses / max(res.wall_s, 1e-9):,.0f} poses/s.",
              f"Envelope: |pose_dot| <= {ws.velocity.tolist()} [m/s, rad/s], |pose_ddot| <= "
              f"{ws.acceleration.tolist()} [m/s^2, rad/s^2].",
