@@ -544,3 +544,45 @@ def test_summary_statistics_do_not_overflow_and_skip_non_finite_outputs():
     assert legs[0]["rms_force_N"] == pytest.approx(1e308, rel=1e-12)      # sqrt(mean of 3 x (1e308)^2)
     assert legs[0]["peak_abs_force_N"] == 1e308
     assert list(batch.nonfinite_ok_steps()) == [3]
+
+
+# --------------------------------------------------------------------------------------------
+# a log writer stuck inside a library call (as rerun was on a full disk)
+
+STUCK_WRITER = ("import time\n"
+                "import pipelines.sink_host as H, pipelines.mcap_sink as M\n"
+                "H.SEND_TIMEOUT_S = H.FAILED_CLOSE_TIMEOUT_S = H.ORPHAN_GRACE_S = 2.0\n"
+                "_write = M.McapSink.write\n"
+                "def stuck(self, batch, *a):\n"
+                "    if batch.step[0] >= 2000: time.sleep(3600)\n"
+                "    return _write(self, batch, *a)\n"
+                "M.McapSink.write = stuck")
+
+
+def test_a_stuck_log_writer_is_killed_and_the_run_ends_with_one_line(tmp_path, fmu_file):
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    proc = stewart("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "60", "-q", "--sinks", "mcap",
+                   "--out", str(out), prelude=STUCK_WRITER, timeout=60)
+    assert time.monotonic() - t0 < 30
+    one_line_error(proc, 2, r"log writer took no data for 2 s")
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["run"]["steps_logged"]["mcap"] == 2000 <= stream_steps(out / "run.mcap")
+
+
+def test_an_orphaned_stuck_log_writer_ends_itself(tmp_path, fmu_file):
+    out = tmp_path / "run"
+    code = f"import sys\n{STUCK_WRITER}\nfrom pipelines.cli import main\nsys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", code, "run", "--fmu", str(fmu_file), "-t", "sine", "--duration",
+                             "60", "-q", "--sinks", "mcap", "--out", str(out)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "STEWART_NO_ISOLATION": "1"})
+    wait_for(grown(out / "run.mcap", 500_000), 60, "the run to write", proc)
+    time.sleep(0.5)                                   # the writer is now stuck in its third batch
+    family = descendants(proc.pid)
+    assert len(family) == 1                           # the log writer (no worker process here)
+    proc.kill()                                       # SIGKILL: no chance to stop the writer itself
+    proc.communicate(timeout=30)
+    # its main thread sleeps for an hour: only the watchdog (ORPHAN_GRACE_S = 2 s here) can end it
+    _, alive = psutil.wait_procs(family, timeout=15)
+    assert not alive
