@@ -10,7 +10,7 @@ warm-up case per worker (extracting and loading the FMU) is run first and not ti
 is the steady-state throughput: scheduling, shipping the case, stepping the FMU, returning and
 persisting the row.  ``in-process`` is the same cases run by a plain loop over
 ``sweeps.case.run_case`` (no Dask), the ceiling of one worker.  The workspace figure is
-``examples/workspace_reference.toml`` (15,129 poses, 20 kernel evaluations each) on 1 and 2 workers.
+``examples/workspace_reference.toml`` (93,025 poses, 20 kernel evaluations each) on 1 and 2 workers.
 """
 
 from __future__ import annotations

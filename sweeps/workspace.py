@@ -7,7 +7,7 @@ A workspace file (format: ``docs/sweeps.md``)::
     platform = "reference"            # built-in name or a platform TOML (relative to this file)
     variant = "full"
     origin = "home"                   # grid values are offsets from the home pose ("zero": absolute)
-    poses_per_task = 400              # poses per Dask task
+    poses_per_task = 2000             # poses per Dask task
 
     [workspace.grid]                  # per axis a fixed value or {from, to, num}; [m] and [rad] ("10deg" ok)
     x = { from = -0.1, to = 0.1, num = 21 }
@@ -148,7 +148,7 @@ def load_workspace(path: str | Path) -> Workspace:
     origin = table.get("origin", "home")
     if origin not in ("home", "zero"):
         raise SweepError(f"{where}.origin = {origin!r}: expected \"home\" or \"zero\"")
-    per_task = table.get("poses_per_task", 400)
+    per_task = table.get("poses_per_task", 2000)
     if isinstance(per_task, bool) or not isinstance(per_task, int) or per_task < 1:
         raise SweepError(f"{where}.poses_per_task = {per_task!r}: expected an integer >= 1")
     grid = table.get("grid", {})

@@ -129,7 +129,7 @@ def test_examples_are_valid():
     assert len(study.cases) == 36 and all(c.n_steps > 0 for c in study.cases)
     from sweeps.workspace import load_workspace
 
-    assert load_workspace(REPO / "examples" / "workspace_reference.toml").n_poses == 41 * 41 * 3 * 3
+    assert load_workspace(REPO / "examples" / "workspace_reference.toml").n_poses == 61 * 61 * 5 * 5
 
 
 def test_help_explains_the_command():
