@@ -43,10 +43,11 @@ def estimate(t0: float, q0: tuple[float, ...], history: list[tuple[float, tuple[
 
 
 def push(history: list[tuple[float, tuple[float, ...]]], t: float, q: tuple[float, ...]) -> None:
-    """Record the accepted point (t, q) in place, keeping the last two points.  A point at the time of
-    the last entry replaces it (a step repeated from the same communication point)."""
+    """Record the accepted point (t, q) in place, keeping the last three points (two for the
+    estimate, one more so that a repeated step can roll the newest back).  A point at the time of
+    the last entry replaces it."""
     if history and history[-1][0] == t:
         history[-1] = (t, q)
     else:
         history.append((t, q))
-        del history[:-2]
+        del history[:-3]

@@ -15,7 +15,11 @@ fmi2Discard by returning False.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import re
+from pathlib import Path
 
 import stewart_platform_derivatives as deriv
 import stewart_platform_interface as spi
@@ -26,14 +30,25 @@ import stewart_core as sc
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
-_FLAG_TEXT = ((sc.Status.STROKE_LIMIT, "leg length outside the stroke"),
-              (sc.Status.NEAR_SINGULAR, "universal joint near its singularity"),
-              (sc.Status.ILL_CONDITIONED, "ill-conditioned Jacobian"),
-              (sc.Status.INVALID_INPUT, "invalid input"))
+_FLAG_TEXT = spi.STATUS_FLAGS
+#: status flag of a non-finite result from finite inputs (stewart_core.Status.NON_FINITE in the kernel)
+_NON_FINITE = 16
+#: first line of a serialized state; then the GUID, the SHA-256 of the JSON body, the body
+_STATE_MAGIC = b"stewart-fmu pythonfmu state 1\n"
+#: instance modes a restored FMU state may carry
+_MODES = ("instantiated", "initialization", "stepping", "invalid", "terminated")
 
 
 #: Input value references read when the FMU estimates the derivatives: pose (0-5), f_ext, m_ext (18-23).
 _INPUTS_USED_WHEN_ESTIMATING = (*range(0, 6), *range(18, 24))
+
+
+def _fnv1a64(data: bytes) -> int:
+    """FNV-1a 64-bit hash (the status shim computes the same in C)."""
+    h = 0xCBF29CE484222325
+    for byte in data:
+        h = ((h ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
 
 
 class StewartPlatform(Fmi2Slave):
@@ -57,16 +72,19 @@ class StewartPlatform(Fmi2Slave):
         self._status_vr = len(self._spec) - 1
         self._variant_vr = next(i for i, v in enumerate(self._spec) if v.kind == "variant")
         self._estimate_vr = next(i for i, v in enumerate(self._spec) if v.kind == "estimate")
+        self._policy_vr = next(i for i, v in enumerate(self._spec) if v.kind == "policy")
         self._param_names = [(i, v.name) for i, v in enumerate(self._spec) if v.kind == "param"]
         for i in range(self._out0, self._status_vr):
             self._val[i] = math.nan                       # no valid output yet
         self._val[self._status_vr] = 0
         self._last_checked: dict[str, list] = {}   # per type: the last value-reference list that passed
-        self._is_type = {t: bytes(v.type == t or (t == "Integer" and v.type == "Enumeration")
-                                  for v in self._spec) for t in ("Real", "Integer", "Boolean")}
+        self._is_type = {t: bytes(v.type == t for v in self._spec) for t in ("Real", "Integer", "Boolean")}
         self._mode = "instantiated"    # -> initialization -> stepping | invalid -> terminated
         self._time = 0.0               # current communication point [s]
         self._history: list = []       # accepted (t, pose) points for derivative estimation
+        self._last_start = -math.inf   # start of the last accepted step [s]
+        self._last_pushed = False      # did that step add a history point?
+        self._discarded_at = None      # communication point of the last discarded step
         self._dirty = True             # outputs stale w.r.t. inputs/time
         self._params: sc.PlatformParams | None = None
         self._variant = sc.Variant.FULL
@@ -78,7 +96,7 @@ class StewartPlatform(Fmi2Slave):
     # ------------------------------------------------------------------ registration
 
     def _make_variable(self, vr: int, v: spi.Variable):
-        cls = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean}[v.type]
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
         kw = dict(causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability],
                   description=v.description)
 
@@ -143,23 +161,46 @@ class StewartPlatform(Fmi2Slave):
         if not (h > 0.0 and math.isfinite(h)):
             self._error(f"doStep rejected: communicationStepSize = {h!r} must be a finite number > 0")
             return False
-        if not math.isfinite(t) or (self._history and t <= self._history[-1][0]):
-            last = self._history[-1][0] if self._history else None
+        if not math.isfinite(t) or t < self._last_start:
+            last = self._last_start if math.isfinite(self._last_start) else None
             self._error(f"doStep rejected: currentCommunicationPoint = {t!r} does not follow the last "
                         f"accepted communication point {last!r}")
             return False
+        if t == self._last_start:
+            # the master repeats the last accepted step (another FMU discarded it): roll back
+            if self._last_pushed:
+                self._history.pop()
+            self._last_pushed = False
+            self._last_start = self._history[-1][0] if self._history else -math.inf
+            self._dirty = True
         if t != self._time:
             # A master may continue past a discarded step; the new point is where inputs apply.
             self._time = t
             self._dirty = True
         if self._dirty:
             self._evaluate()
+        estimating = self._val[self._estimate_vr]
         if not self._eval_ok:
+            # Discard, unless the master repeats a discarded step unchanged: masters that retry
+            # blindly (fmpy's simulate_fmu) would loop forever, so the repeat is accepted with a warning.
+            repeat = t == self._discarded_at
+            if self._val[self._policy_vr] == 1 or repeat:
+                again = " (repeated after a discard)" if self._val[self._policy_vr] != 1 else ""
+                self._warning(f"doStep at t = {t!r} accepted with the last valid outputs held{again}: "
+                              f"{self._eval_message}")
+                self._discarded_at = None
+                self._last_start, self._last_pushed = t, False
+                self._time = t + h
+                self._dirty = self._dirty or bool(estimating)
+                return True
             self._discard(f"doStep at t = {t!r} discarded: {self._eval_message}")
+            self._discarded_at = t
             return False
+        self._discarded_at = None
         deriv.push(self._history, t, tuple(self._val[0:6]))
+        self._last_start, self._last_pushed = t, True
         self._time = t + h
-        if self._val[self._estimate_vr]:
+        if estimating:
             self._dirty = True     # the estimates depend on the time and the history
         return True
 
@@ -170,6 +211,11 @@ class StewartPlatform(Fmi2Slave):
         if not (isinstance(variant, int) and 0 <= variant < len(spi.VARIANTS)):
             self._error(f"invalid parameter variant = {variant!r}: must be one of "
                         + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.VARIANTS)))
+            return False
+        policy = self._val[self._policy_vr]
+        if not (isinstance(policy, int) and 0 <= policy < len(spi.POLICIES)):
+            self._error(f"invalid parameter infeasible_pose_policy = {policy!r}: must be one of "
+                        + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.POLICIES)))
             return False
         flat = {name: self._val[vr] for vr, name in self._param_names}
         try:
@@ -214,6 +260,8 @@ class StewartPlatform(Fmi2Slave):
                + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
                + r.ujoint_moment_N_m.ravel().tolist())
         out.append(float(r.jacobian_cond))
+        if not math.isfinite(sum(out)):      # never OK with a non-finite output
+            return self._fail(_NON_FINITE, self._explain_non_finite(out, pose))
         val[self._out0:self._status_vr] = out
         val[self._status_vr] = 0
         self._eval_ok = True
@@ -223,9 +271,29 @@ class StewartPlatform(Fmi2Slave):
         self._val[self._status_vr] = int(flags)
         self._eval_ok = False
         self._eval_message = message
-        self._discard(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = "
-                      f"{int(flags)}")
+        # a warning with the warning policy, and for a discarded step that the master repeats
+        as_warning = self._val[self._policy_vr] == 1 or self._time == self._discarded_at
+        report = self._warning if as_warning else self._discard
+        report(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = {int(flags)}")
         return False
+
+    def _explain_non_finite(self, out, pose) -> str:
+        return f"non-finite result: {self._non_finite_part(out)} at {self._pose_text(pose)}{self._other_inputs()}"
+
+    def _non_finite_part(self, out) -> str:
+        names = [v.name for v in self._spec[self._out0:self._status_vr]]
+        bad = next((i for i, x in enumerate(out) if not math.isfinite(x)), None)
+        return "a result overflowed" if bad is None else f"{names[bad]} = {out[bad]!r} from finite inputs"
+
+    def _other_inputs(self) -> str:
+        """The non-zero inputs besides the pose (a huge one may be why a result overflowed)."""
+        return "".join(f", {self._spec[i].name} = {self._val[i]!r}" for i in range(6, spi.N_INPUTS)
+                       if self._val[i] != 0.0)
+
+    @staticmethod
+    def _pose_text(pose) -> str:
+        return ", ".join(f"pose.{k} = {x!r}" for k, x in zip(("x", "y", "z", "roll", "pitch", "yaw"), pose,
+                                                             strict=True))
 
     def _explain(self, r, pose) -> str:
         """Name the input pose and the quantity that made the pose invalid."""
@@ -244,8 +312,14 @@ class StewartPlatform(Fmi2Slave):
         if r.status & sc.Status.ILL_CONDITIONED:
             parts.append(f"jacobian_cond = {float(r.jacobian_cond):.6g} > {sc.JACOBIAN_MAX_COND:g} "
                          "(near a singular pose)")
-        flags = "; ".join(text for flag, text in _FLAG_TEXT if r.status & flag)
-        return f"{flags}: " + "; ".join(parts) + f" at {pose_text}"
+        if r.status & _NON_FINITE:
+            out = (r.actuator_force_N.tolist() + r.leg_length_m.tolist() + r.leg_rate_m_s.tolist()
+                   + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
+                   + r.ujoint_moment_N_m.ravel().tolist() + [float(r.jacobian_cond)])
+            parts.append(self._non_finite_part(out))
+        flags = "; ".join(text for flag, text in _FLAG_TEXT if int(r.status) & flag)
+        others = self._other_inputs() if r.status & _NON_FINITE else ""
+        return f"{flags}: " + "; ".join(parts) + f" at {pose_text}{others}"
 
     def _singular_leg(self, r) -> str:
         p = self._params
@@ -374,30 +448,115 @@ class StewartPlatform(Fmi2Slave):
         # Plain JSON-compatible data (pythonfmu serializes it with json); the immutable
         # PlatformParams are rebuilt from the parameter values on restore.
         try:
-            return {"val": list(self._val), "mode": self._mode, "time": self._time,
-                    "history": [[t, list(q)] for t, q in self._history], "dirty": self._dirty,
-                    "eval_ok": self._eval_ok, "eval_message": self._eval_message}
+            return {"format": "stewart-fmu state 1", "guid": self._guid(), "val": list(self._val), "mode": self._mode,
+                    "time": self._time, "history": [[t, list(q)] for t, q in self._history],
+                    "last_start": self._last_start if math.isfinite(self._last_start) else None,
+                    "last_pushed": self._last_pushed, "discarded_at": self._discarded_at, "dirty": self._dirty, "eval_ok": self._eval_ok,
+                    "eval_message": self._eval_message}
         except Exception as exc:  # noqa: BLE001
             self._error(f"fmi2GetFMUstate: unexpected {type(exc).__name__}: {exc}")
             return {}
 
+    def _checked_state(self, state) -> dict:
+        """The fields of ``state`` after checking every one; raises ValueError naming the problem.
+        Nothing of the instance is touched."""
+        if isinstance(state, dict) and state.get("format") == "rejected":
+            raise ValueError(state.get("why", "unreadable bytes"))
+        if not isinstance(state, dict) or state.get("format") != "stewart-fmu state 1":
+            raise ValueError("not a StewartPlatform FMU state (format 1)")
+        if state.get("guid") != self._guid():
+            raise ValueError(f"written by another FMU (GUID {state.get('guid')!r}, this FMU is {self._guid()!r})")
+        val = state["val"]
+        if not isinstance(val, list) or len(val) != len(self._spec):
+            raise ValueError(f"state has {len(val) if isinstance(val, list) else '?'} values, "
+                             f"expected {len(self._spec)}")
+        for v, x in zip(self._spec, val, strict=True):
+            ok = {"Real": isinstance(x, float | int) and not isinstance(x, bool),
+                  "Integer": isinstance(x, int) and not isinstance(x, bool),
+                  "Boolean": isinstance(x, bool)}[v.type]
+            if not ok:
+                raise ValueError(f"{v.name} = {x!r} is not a {v.type} value")
+        if state["mode"] not in _MODES:
+            raise ValueError(f"mode {state['mode']!r} is not one of {', '.join(_MODES)}")
+        time = float(state["time"])
+        history = [(float(t), tuple(float(c) for c in q)) for t, q in state["history"]]
+        times = [t for t, _ in history]
+        if (not math.isfinite(time) or len(history) > 3 or any(len(q) != 6 for _, q in history)
+                or any(not (a < b) for a, b in zip([*times], [*times[1:], time]))):
+            raise ValueError("inconsistent time or derivative history")
+        last = state["last_start"]
+        fields = {"val": [float(x) if v.type == "Real" else x for v, x in zip(self._spec, val, strict=True)],
+                  "mode": state["mode"], "time": time, "history": history,
+                  "last_start": -math.inf if last is None else float(last),
+                  "last_pushed": bool(state["last_pushed"]),
+                  "discarded_at": None if state["discarded_at"] is None else float(state["discarded_at"]),
+                  "dirty": bool(state["dirty"]),
+                  "eval_ok": bool(state["eval_ok"]), "eval_message": str(state["eval_message"])}
+        params = None
+        if fields["mode"] in ("stepping", "terminated"):
+            flat = {name: fields["val"][vr] for vr, name in self._param_names}
+            try:
+                params = sc.unflatten_params(flat, name="fmu")
+            except sc.ParameterError as exc:
+                raise ValueError(str(exc)) from None
+            if not (0 <= fields["val"][self._variant_vr] < len(spi.VARIANTS)
+                    and 0 <= fields["val"][self._policy_vr] < len(spi.POLICIES)):
+                raise ValueError("invalid variant or infeasible_pose_policy")
+        fields["params"] = params
+        return fields
+
+    def _guid(self) -> str:
+        """The GUID in this FMU's modelDescription.xml (resources/../), '' if unreadable."""
+        try:
+            text = (Path(self.resources).parent / "modelDescription.xml").read_text(encoding="utf-8")
+            return re.search(r'guid="([^"]*)"', text).group(1)
+        except (OSError, TypeError, AttributeError):
+            return ""
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        # pythonfmu calls this on the class: no instance here.  Layout: magic line, GUID line,
+        # FNV-1a 64 of the JSON body (16 hex digits) line, body.  The status shim checks the same
+        # header before pythonfmu parses anything (fmi2DeSerializeFMUstate -> fmi2Error).
+        body = json.dumps(state).encode("utf-8")
+        return _STATE_MAGIC + str(state.get("guid", "")).encode() + b"\n" + f"{_fnv1a64(body):016x}\n".encode() + body
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        """Parse serialized bytes; bytes that fail a check become a marker that fmi2SetFMUstate
+        rejects with fmi2Error (this static method cannot log, and must never raise into pythonfmu)."""
+        try:
+            data = bytes(data)
+            if not data.startswith(_STATE_MAGIC):
+                raise ValueError("not a StewartPlatform FMU state (bad magic or version)")
+            guid, digest, body = data[len(_STATE_MAGIC):].split(b"\n", 2)
+            if f"{_fnv1a64(body):016x}".encode() != digest:
+                raise ValueError("checksum mismatch (corrupted bytes)")
+            state = json.loads(body.decode("utf-8"))
+            if not isinstance(state, dict) or state.get("guid") != guid.decode():
+                raise ValueError("header and body disagree")
+            return state
+        except Exception as exc:  # noqa: BLE001
+            return {"format": "rejected", "why": f"{type(exc).__name__}: {exc}"}
+
     def _set_fmu_state(self, state):
         try:
-            val = list(state["val"])
-            if len(val) != len(self._spec):
-                raise ValueError(f"state has {len(val)} values, expected {len(self._spec)}")
-            self._val = val
-            self._mode = state["mode"]
-            self._time = float(state["time"])
-            self._history = [(float(t), tuple(q)) for t, q in state["history"]]
-            self._dirty = bool(state["dirty"])
-            self._eval_ok = bool(state["eval_ok"])
-            self._eval_message = str(state["eval_message"])
-            self._params = None
-            if self._mode == "stepping" and not self._build_params():
-                self._mode = "invalid"
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2SetFMUstate: invalid state ({type(exc).__name__}: {exc})")
+            fields = self._checked_state(state)
+        except Exception as exc:  # noqa: BLE001 -- any malformed state is an error, never applied
+            self._error(f"fmi2SetFMUstate: rejected FMU state ({type(exc).__name__}: {exc}); the instance "
+                        "is unchanged")
+            return
+        # every check passed: apply all at once
+        self._val = fields["val"]
+        self._mode = fields["mode"]
+        self._time = fields["time"]
+        self._history = list(fields["history"])
+        self._last_start, self._last_pushed = fields["last_start"], fields["last_pushed"]
+        self._discarded_at = fields["discarded_at"]
+        self._dirty, self._eval_ok, self._eval_message = fields["dirty"], fields["eval_ok"], fields["eval_message"]
+        self._params = fields["params"]
+        if self._params is not None:
+            self._variant = sc.Variant(spi.VARIANTS[self._val[self._variant_vr]][0])
 
     # ------------------------------------------------------------------ logging
 
@@ -407,3 +566,6 @@ class StewartPlatform(Fmi2Slave):
 
     def _discard(self, msg: str) -> None:
         self.log(msg.replace("%", "%%"), Fmi2Status.discard)
+
+    def _warning(self, msg: str) -> None:
+        self.log(msg.replace("%", "%%"), Fmi2Status.warning)

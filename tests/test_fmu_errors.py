@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from test_fmu_support import Slave, core_outputs, trajectory
+from test_fmu_support import KINDS, Slave, core_outputs, trajectory
 
 import stewart_core as sc
 
@@ -16,9 +16,12 @@ REF = sc.builtin_params("reference")
 OK, DISCARD, ERROR = 0, 2, 3
 
 
+pytestmark = pytest.mark.parametrize("kind", KINDS)
+
+
 @pytest.fixture
-def slave():
-    s = Slave()
+def slave(kind):
+    s = Slave(kind=kind)
     yield s
     s.free()
 

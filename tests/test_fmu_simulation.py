@@ -8,6 +8,7 @@ import pytest
 from fmpy import simulate_fmu
 from test_fmu_support import (
     INPUT_NAMES,
+    KINDS,
     REAL_OUTPUT_NAMES,
     Slave,
     built_fmu,
@@ -25,9 +26,12 @@ REF = sc.builtin_params("reference")
 TOL = dict(rtol=1e-12, atol=1e-12)
 
 
+pytestmark = pytest.mark.parametrize("kind", KINDS)
+
+
 @pytest.fixture
-def slave():
-    s = Slave()
+def slave(kind):
+    s = Slave(kind=kind)
     yield s
     s.free()
 
@@ -84,7 +88,7 @@ def test_other_platform_parameters_are_applied(slave):
     np.testing.assert_allclose(slave.outputs(), expected, **TOL)
 
 
-def test_simulate_fmu_with_input_signal():
+def test_simulate_fmu_with_input_signal(kind):
     times = np.linspace(0.0, 0.5, 51)
     rows = []
     for t in times:
@@ -92,7 +96,7 @@ def test_simulate_fmu_with_input_signal():
         f, m = wrench(t)
         rows.append((t, *pose, *pose_d, *pose_dd, *f, *m))
     signals = np.array(rows, dtype=[("time", float)] + [(n, float) for n in INPUT_NAMES])
-    result = simulate_fmu(str(built_fmu()), start_time=0.0, stop_time=0.5, output_interval=0.01,
+    result = simulate_fmu(str(built_fmu(kind)), start_time=0.0, stop_time=0.5, output_interval=0.01,
                           input=signals, output=REAL_OUTPUT_NAMES + ["status"])
     assert len(result) == len(times)
     # fmpy applies the inputs at t_k, calls doStep(t_k, h) and records at t_k + h: row k holds the
@@ -172,8 +176,8 @@ def test_reset_returns_to_a_fresh_instance(slave):
     np.testing.assert_allclose(slave.outputs(), expected, **TOL)
 
 
-def test_two_instances_are_independent():
-    a, b = Slave("a"), Slave("b")
+def test_two_instances_are_independent(kind):
+    a, b = Slave("a", kind=kind), Slave("b", kind=kind)
     try:
         a.init()
         b.init(**{"platform__mass": 150.0}, variant=2)

@@ -39,14 +39,14 @@ def _build_root() -> Path:
     return Path(tempfile.mkdtemp(prefix="stewart_fmu_test_"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def built_fmu(kind: str = "native") -> Path:
     """The FMU of ``kind`` (``native`` or ``pythonfmu``), built once per test session into a
     temporary folder."""
     return build_fmu(_build_root(), kind=kind)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def unzipped(kind: str = "native") -> tuple[str, object]:
     """(extracted folder, model description) of :func:`built_fmu`, shared by the slaves."""
     fmu = built_fmu(kind)

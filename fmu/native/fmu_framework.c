@@ -510,10 +510,10 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 static size_t state_bytes(void) { return SP_HEADER_SIZE + model_state_size + 8u; }
 
 static uint64_t fnv1a64(const unsigned char *p, size_t n) {
-    uint64_t h = 1469598103934665603ull;
+    uint64_t h = 0xcbf29ce484222325ull; /* FNV-1a 64 offset basis */
     for (size_t i = 0; i < n; i++) {
         h ^= p[i];
-        h *= 1099511628211ull;
+        h *= 0x100000001b3ull; /* FNV-1a 64 prime */
     }
     return h;
 }

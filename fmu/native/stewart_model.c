@@ -40,6 +40,7 @@ typedef struct {
     int32_t n_hist;
     int32_t last_pushed;           /* did the last accepted step add a history point? */
     double last_start;             /* start of the last accepted step [s], -inf if none */
+    double discarded_at;           /* communication point of the last discarded step, NaN if none */
     int32_t dirty;                 /* outputs stale w.r.t. inputs, time or parameters */
     int32_t eval_ok;               /* did the last evaluation give valid outputs? */
     int32_t eval_status;           /* fmi2Status of that evaluation */
@@ -67,6 +68,7 @@ void model_start(void *state, void *work) {
         st->values[vr] = sp_variables[vr].causality == SP_OUTPUT ? NAN : sp_variables[vr].start;
     st->values[SP_VR_STATUS] = 0.0;
     st->last_start = -INFINITY;
+    st->discarded_at = NAN;
     st->dirty = 1;
 }
 
@@ -279,7 +281,9 @@ static void explain(const sp_state *st, const sk_result *r, int32_t flags, const
 /* Record an evaluation without valid outputs: outputs keep their last valid values. */
 static fmi2Status fail(fw_instance *fw, sp_state *st, int32_t flags) {
     char b[32];
-    fmi2Status status = policy(st) == SP_POLICY_WARNING ? fmi2Warning : fmi2Discard;
+    /* a warning with the warning policy, and for a discarded step that the master repeats */
+    int as_warning = policy(st) == SP_POLICY_WARNING || st->time == st->discarded_at;
+    fmi2Status status = as_warning ? fmi2Warning : fmi2Discard;
     st->values[SP_VR_STATUS] = (double)flags;
     st->eval_ok = 0;
     st->eval_status = status;
@@ -392,12 +396,16 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
     if (st->dirty) evaluate(fw, st, w);
     int estimating = st->values[SP_VR_ESTIMATE_DERIVATIVES] != 0.0;
     if (!st->eval_ok) {
-        if (policy(st) == SP_POLICY_DISCARD) {
+        /* Discard, unless the master repeats a discarded step unchanged: masters that retry blindly
+         * (fmpy's simulate_fmu) would loop forever, so the repeat is accepted with a warning. */
+        if (policy(st) == SP_POLICY_DISCARD && !(t == st->discarded_at)) {
             fw_log(fw, fmi2Discard, NULL, "doStep at t = %s discarded: %s", fw_repr(b1, t), st->message);
+            st->discarded_at = t;
             return fmi2Discard;
         }
-        fw_log(fw, fmi2Warning, NULL, "doStep at t = %s accepted with the last valid outputs held: %s",
-               fw_repr(b1, t), st->message);
+        fw_log(fw, fmi2Warning, NULL, "doStep at t = %s accepted with the last valid outputs held%s: %s",
+               fw_repr(b1, t), policy(st) == SP_POLICY_DISCARD ? " (repeated after a discard)" : "", st->message);
+        st->discarded_at = NAN;
         st->last_start = t;
         st->last_pushed = 0; /* an invalid pose does not enter the derivative history */
         st->time = t + h;
@@ -405,6 +413,7 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
         return fmi2Warning;
     }
     push_history(st, t, &st->values[SP_VR_POSE]);
+    st->discarded_at = NAN;
     st->last_start = t;
     st->last_pushed = 1;
     st->time = t + h;
@@ -430,7 +439,7 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
         }
     }
     if (!isfinite(st->time) || st->n_hist < 0 || st->n_hist > HISTORY || (st->dirty & ~1) || (st->eval_ok & ~1) ||
-        (st->last_pushed & ~1) || isnan(st->last_start) || st->last_start == INFINITY ||
+        (st->last_pushed & ~1) || isnan(st->last_start) || st->last_start == INFINITY || isinf(st->discarded_at) ||
         memchr(st->message, '\0', MESSAGE_LEN) == NULL) {
         snprintf(why, why_len, "inconsistent time, history or flags");
         return 1;

@@ -10,15 +10,26 @@
  * fmi2GetReal when the lazily evaluated outputs are invalid, ...).
  *
  * Logging: pythonfmu only forwards messages when its debug logging is on, so the shim always turns
- * it on and filters itself: messages with status >= fmi2Discard (they explain a non-OK return
+ * it on and filters itself: messages with status >= fmi2Warning (they explain a non-OK return
  * value) always reach the host's logger, the others only with loggingOn and an enabled category.
  *
- * Compiled by fmu/shim.py with the FMI 2.0 headers that fmpy ships (fmpy/c-code).
+ * Also works around two pythonfmu defects a wrapper can fix:
+ *  - pythonfmu decodes only "%20" in fmuResourceLocation, so a host unzipping the FMU under a folder
+ *    whose name has "(", "+", "%" or a non-ASCII letter (percent-encoded in the URI) crashed it.  The
+ *    shim decodes the whole URI and hands pythonfmu "file://" + the path with only spaces encoded,
+ *    and refuses (fmi2Error, NULL instance) a location without the slave's resources instead of
+ *    letting pythonfmu crash.  A path containing the literal text "%20" remains a limit.
+ *  - pythonfmu reports fmi2Terminated = true after any fmi2Discard, which ends fmpy's and fmusim's
+ *    simulations at the first infeasible pose; the shim answers fmi2Terminated itself: false.
+ *
+ * Compiled by fmu/shim.py with the standard FMI 2.0 headers (fmu/native/fmi2).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "fmi2Functions.h"
 
@@ -34,6 +45,7 @@ typedef struct {
     size_t n_categories;         /* 0: all categories */
     char **categories;
     char *instance_name;
+    char *guid;                  /* fmuGUID given to fmi2Instantiate: serialized states must carry it */
     fmi2Status worst;            /* worst status logged since the current call started */
 } Shim;
 
@@ -85,7 +97,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     Shim *s = (Shim *)env;
     if (status > s->worst) s->worst = status;
     if (!s->host.logger) return;
-    if (status >= fmi2Discard || (s->logging_on && category_enabled(s, category)))
+    if (status >= fmi2Warning || (s->logging_on && category_enabled(s, category)))
         /* forwarded unchanged: the slave escapes '%' (the message is a printf format per FMI 2.0),
            and hosts such as fmpy display the format string without formatting it */
         s->host.logger(s->host.componentEnvironment, instance, status, category, message);
@@ -192,27 +204,96 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     return fmi2OK;
 }
 
+static int hex_value(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* "file:///a%28b/resources" or "file:/a(b/resources" -> "/a(b/resources" (malloc'd); NULL if not a
+ * file URI. */
+static char *uri_to_path(const char *uri) {
+    if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
+    const char *p = uri + 5;
+    if (strncmp(p, "///", 3) == 0) p += 2;           /* file:///path */
+    else if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    else if (strncmp(p, "//", 2) == 0) return NULL;  /* a remote host */
+    char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out) return NULL;
+    for (; *p; p++) {
+        int hi, lo;
+        if (*p == '%' && (hi = hex_value(p[1])) >= 0 && (lo = hex_value(p[2])) >= 0) {
+            *o++ = (char)(hi * 16 + lo);
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = '\0';
+    return out;
+}
+
+/* The URI pythonfmu decodes back to `path`: "file://" + path with spaces as "%20". */
+static char *pythonfmu_uri(const char *path) {
+    size_t n = strlen(path), spaces = 0;
+    for (size_t i = 0; i < n; i++) spaces += path[i] == ' ';
+    char *out = malloc(7 + n + 2 * spaces + 1), *o = out;
+    if (!out) return NULL;
+    memcpy(o, "file://", 7);
+    o += 7;
+    for (size_t i = 0; i < n; i++) {
+        if (path[i] == ' ') { memcpy(o, "%20", 3); o += 3; }
+        else *o++ = path[i];
+    }
+    *o = '\0';
+    return out;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (!load_api(functions, instanceName)) return NULL;
+    char *path = uri_to_path(fmuResourceLocation);
+    char *check = path ? malloc(strlen(path) + 32) : NULL;
+    struct stat sb;
+    if (check) sprintf(check, "%s/slavemodule.txt", path);
+    if (!check || stat(check, &sb) != 0) {
+        char msg[640];
+        snprintf(msg, sizeof msg, "fmi2Instantiate: fmuResourceLocation %.400s is not a file: URI of this FMU's "
+                 "resources folder (no slavemodule.txt there)", fmuResourceLocation ? fmuResourceLocation : "(null)");
+        host_log(functions, instanceName, fmi2Error, msg);
+        free(path);
+        free(check);
+        return NULL;
+    }
+    free(check);
+    char *uri = pythonfmu_uri(path);
+    free(path);
+    if (!uri) return NULL;
     if (fmuType != fmi2CoSimulation) {
         host_log(functions, instanceName, fmi2Error, "StewartPlatform supports co-simulation only");
+        free(uri);
         return NULL;
     }
     Shim *s = calloc(1, sizeof(Shim));
-    if (!s) return NULL;
+    if (!s) {
+        free(uri);
+        return NULL;
+    }
     if (functions) s->host = *functions;
     s->mine = s->host;
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
     s->logging_on = loggingOn;
     s->instance_name = strdup(instanceName ? instanceName : "");
+    s->guid = strdup(fmuGUID ? fmuGUID : "");
     /* debug logging always on inside: the shim needs every message to know the call's status */
-    s->inner = api.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible,
-                               fmi2True);
+    s->inner = api.Instantiate(instanceName, fmuType, fmuGUID, uri, &s->mine, visible, fmi2True);
+    free(uri);
     if (!s->inner) {
         free(s->instance_name);
+        free(s->guid);
         free(s);
         return NULL;
     }
@@ -225,6 +306,7 @@ void fmi2FreeInstance(fmi2Component c) {
     api.FreeInstance(s->inner);
     free_categories(s);
     free(s->instance_name);
+    free(s->guid);
     free(s);
 }
 
@@ -274,8 +356,38 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size) {
     FORWARD(SerializeFMUstate, FMUstate, serializedState, size);
 }
+#define STATE_MAGIC "stewart-fmu pythonfmu state 1\n"
+
+/* Check the header the slave writes (fmu/stewart_platform_fmu.py: magic line, GUID line, FNV-1a 64
+ * of the body as 16 hex digits): NULL if the bytes may be handed to pythonfmu, else why not. */
+static const char *state_problem(const Shim *s, const fmi2Byte *data, size_t size) {
+    size_t m = strlen(STATE_MAGIC), g = strlen(s->guid);
+    if (!data || size < m || memcmp(data, STATE_MAGIC, m) != 0) return "not a StewartPlatform FMU state (bad magic)";
+    if (size < m + g + 18 || memcmp(data + m, s->guid, g) != 0 || data[m + g] != '\n')
+        return "written by another FMU (GUID differs) or truncated";
+    const char *digest = data + m + g + 1;
+    if (digest[16] != '\n') return "malformed header";
+    unsigned long long h = 0xcbf29ce484222325ull;
+    for (size_t i = m + g + 18; i < size; i++) {
+        h ^= (unsigned char)data[i];
+        h *= 0x100000001b3ull;
+    }
+    char hex[17];
+    snprintf(hex, sizeof hex, "%016llx", h);
+    if (memcmp(hex, digest, 16) != 0) return "checksum mismatch (corrupted or truncated bytes)";
+    return NULL;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
+    Shim *sh = (Shim *)c;
+    const char *why = sh ? state_problem(sh, serializedState, size) : NULL;
+    if (why) {
+        char msg[256];
+        snprintf(msg, sizeof msg, "fmi2DeSerializeFMUstate: rejected FMU state: %s", why);
+        host_log(&sh->host, sh->instance_name, fmi2Error, msg);
+        return fmi2Error;
+    }
     FORWARD(DeSerializeFMUstate, serializedState, size, FMUstate);
 }
 
@@ -307,6 +419,10 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Int
     FORWARD(GetIntegerStatus, k, value);
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *value) {
+    if (c && k == fmi2Terminated && value) {
+        *value = fmi2False; /* a discarded step never ends the simulation (pythonfmu says true) */
+        return fmi2OK;
+    }
     FORWARD(GetBooleanStatus, k, value);
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *value) {

@@ -1,0 +1,258 @@
+"""Behaviour both builds must have, each found in a real importer: an infeasible pose never ends a
+simulation, a step repeated from the last accepted point is accepted, the infeasible-pose policy,
+non-finite results are never fmi2OK, and corrupted FMU states are rejected atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import struct
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
+from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, trajectory
+
+import stewart_core as sc
+
+REF = sc.builtin_params("reference")
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+FMI2_TERMINATED = 3          # fmi2StatusKind
+TOL = dict(rtol=1e-12, atol=1e-12)
+
+pytestmark = pytest.mark.parametrize("kind", KINDS)
+
+
+@pytest.fixture
+def slave(kind):
+    s = Slave(kind=kind)
+    yield s
+    s.free()
+
+
+def _status_of(call, *args) -> int:
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return OK
+
+
+def _out_of_stroke():
+    pose = list(REF.home_pose)
+    pose[2] = 1.25
+    return pose
+
+
+def test_discard_never_reports_terminated(slave):
+    slave.init()
+    slave.set_inputs(_out_of_stroke())
+    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    assert slave.fmu.getBooleanStatus(FMI2_TERMINATED) is False
+    assert slave.fmu.getRealStatus(2) == 0.0          # fmi2LastSuccessfulTime: not advanced
+
+
+def test_simulate_fmu_through_an_out_of_stroke_segment_reaches_stop_time(kind):
+    times = np.round(np.arange(0.0, 0.3 + 1e-9, 0.01), 10)
+    rows = []
+    for t in times:
+        pose = list(REF.home_pose)
+        pose[2] += 0.5 if 0.1 <= t < 0.2 else 0.02 * math.sin(5 * t)   # 0.1-0.2 s out of the stroke
+        rows.append((t, *pose))
+    names = ["pose.x", "pose.y", "pose.z", "pose.roll", "pose.pitch", "pose.yaw"]
+    signals = np.array(rows, dtype=[("time", float)] + [(n, float) for n in names])
+    result = simulate_fmu(str(built_fmu(kind)), start_time=0.0, stop_time=0.3, output_interval=0.01,
+                          input=signals, output=["actuator_force[1]", "status"], logger=lambda *a: None)
+    assert result["time"][-1] == pytest.approx(0.3)
+    assert set(result["status"]) >= {0, sc.Status.STROKE_LIMIT}
+    # after the segment the outputs are those of the core again: the last row (t = 0.3) holds the
+    # outputs of the inputs applied at 0.29 (fmpy also records a row for each discarded attempt)
+    pose = [signals[n][-2] for n in names]
+    assert result["actuator_force[1]"][-1] == pytest.approx(core_outputs(REF, pose)[0][0], rel=1e-12)
+
+
+def test_repeated_step_rolls_back_the_derivative_history(kind):
+    """A master retries doStep from the last accepted point with a smaller step (another FMU
+    discarded it): accepted, and the estimates then equal those of a run that took the small step."""
+    def run(steps):
+        s = Slave(kind=kind)
+        try:
+            s.init(estimate_derivatives=True)
+            for t, h in steps:
+                s.set_inputs(trajectory(t, REF.home_pose)[0])
+                s.outputs()
+                assert _status_of(s.fmu.doStep, t, h) == OK, s.texts(1)
+            t_end = steps[-1][0] + steps[-1][1]
+            s.set_inputs(trajectory(t_end, REF.home_pose)[0])
+            return s.outputs()
+        finally:
+            s.free()
+
+    retried = run([(0.0, 0.01), (0.01, 0.01), (0.02, 0.01), (0.02, 0.004)])
+    direct = run([(0.0, 0.01), (0.01, 0.01), (0.02, 0.004)])
+    np.testing.assert_array_equal(retried, direct)
+
+
+def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
+    slave.init(infeasible_pose_policy=1)
+    slave.set_inputs(REF.home_pose)
+    valid = slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    slave.messages.clear()
+    slave.set_inputs(_out_of_stroke())
+    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == OK          # fmpy raises only above warning
+    assert slave.fmu.getRealStatus(2) == pytest.approx(0.02)      # the step was accepted
+    assert any(s == WARNING and "outside the stroke" in m for s, _, m in slave.messages), slave.messages
+    assert not slave.texts(DISCARD)
+    np.testing.assert_array_equal(slave.outputs(), valid)
+    assert slave.status() == sc.Status.STROKE_LIMIT
+    slave.set_inputs(REF.home_pose)
+    np.testing.assert_allclose(slave.outputs(), valid, **TOL)
+    assert slave.status() == 0
+
+
+def test_invalid_policy_fails_initialization(slave):
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.enterInitializationMode()
+    slave.set(infeasible_pose_policy=5)
+    assert _status_of(slave.fmu.exitInitializationMode) == ERROR
+    assert any("infeasible_pose_policy = 5" in m for m in slave.texts(ERROR))
+
+
+@pytest.mark.parametrize("name, value", [("pose_dot.roll", 1e154), ("pose_ddot.x", 1e306), ("m_ext.y", 1e308)])
+def test_non_finite_result_from_finite_inputs_is_never_ok(slave, name, value):
+    slave.init()
+    slave.set_inputs(REF.home_pose)
+    valid = slave.outputs()
+    slave.set_named({name: value})
+    status = _status_of(slave.fmu.getReal, [slave.vr[n] for n in REAL_OUTPUT_NAMES])
+    if status == OK:         # finite after all: then every output must be finite
+        assert np.all(np.isfinite(slave.outputs()))
+        return
+    assert status == DISCARD
+    assert slave.status() & 16
+    text = " ".join(slave.texts(DISCARD))
+    assert "non-finite result" in text and f"{name} = {value!r}" in text, text
+    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    np.testing.assert_array_equal(slave.outputs(), valid)
+
+
+def test_huge_pose_rate_is_reported_as_non_finite(slave):
+    """pose_dot = 1e154 squares to inf in the centripetal terms: never OK."""
+    slave.init()
+    slave.set_inputs(REF.home_pose, pose_dot=(0.0, 0.0, 0.0, 1e154, 0.0, 0.0))
+    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert slave.status() & 16
+
+
+# ------------------------------------------------------------------ corrupted FMU states
+
+def _fnv1a64(data: bytes) -> int:
+    h = 0xCBF29CE484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def _reseal(kind: str, data: bytes) -> bytes:
+    """Recompute the checksum of edited state bytes, so only the content check can reject them."""
+    if kind == "native":
+        return data[:-8] + struct.pack("<Q", _fnv1a64(data[:-8]))
+    magic, guid, _digest, body = data.split(b"\n", 3)
+    return b"\n".join([magic, guid, f"{_fnv1a64(body):016x}".encode(), body])
+
+
+def _corruptions(kind: str, good: bytes) -> dict[str, bytes]:
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x5A
+    out = {"truncated": good[: len(good) // 3], "empty": b"", "flipped byte": bytes(flipped),
+           "one byte longer": good + b"\0"}
+    if kind == "native":
+        out["wrong version"] = _reseal(kind, good[:8] + struct.pack("<I", 99) + good[12:])
+        guid_field = good[24:64]
+        out["foreign GUID"] = _reseal(kind, good[:24] + b"{00000000-0000-0000-0000-000000000000}\0\0" + good[64:])
+        assert len(guid_field) == 40
+    else:
+        out["wrong version"] = good.replace(b"pythonfmu state 1", b"pythonfmu state 9", 1)
+        guid = good.split(b"\n")[1]
+        out["foreign GUID"] = _reseal(kind, good.replace(guid, b"{00000000-0000-0000-0000-000000000000}"))
+    return out
+
+
+def _started(slave):
+    slave.init()
+    slave.set_inputs(trajectory(0.1, REF.home_pose)[0])
+    expected = slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    return expected
+
+
+def test_corrupted_serialized_states_are_rejected_and_the_instance_still_works(slave, kind):
+    expected = _started(slave)
+    state = slave.fmu.getFMUstate()
+    good = bytes(slave.fmu.serializeFMUstate(state))
+    for what, data in _corruptions(kind, good).items():
+        slave.messages.clear()
+        assert _status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
+        assert any("rejected FMU state" in m for m in slave.texts(ERROR)), (what, slave.messages)
+        # a second corrupted state right after (this crashed pythonfmu before)
+        assert _status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
+        np.testing.assert_array_equal(slave.outputs(), expected)
+    restored = slave.fmu.deSerializeFMUstate(good)
+    slave.fmu.setFMUstate(restored)
+    slave.fmu.freeFMUstate(restored)
+    slave.fmu.freeFMUstate(state)
+    slave.set_inputs(trajectory(0.2, REF.home_pose)[0])
+    np.testing.assert_allclose(slave.outputs(), core_outputs(REF, trajectory(0.2, REF.home_pose)[0])[0], **TOL)
+    slave.fmu.doStep(0.01, 0.01)
+
+
+def _invalid_content(kind: str, good: bytes) -> bytes:
+    """A state with a valid checksum but an invalid parameter (platform.mass = -1) in stepping mode."""
+    if kind == "native":
+        offset = 72 + 8 * (24 + 150)                   # header + values[SP_VR_PARAMS + SP_P_PLATFORM_MASS]
+        assert struct.unpack("<d", good[offset:offset + 8])[0] == REF.platform_mass_kg
+        return _reseal(kind, good[:offset] + struct.pack("<d", -1.0) + good[offset + 8:])
+    magic, guid, _digest, body = good.split(b"\n", 3)
+    state = json.loads(body)
+    state["val"][24 + 150] = -1.0
+    return _reseal(kind, b"\n".join([magic, guid, b"0" * 16, json.dumps(state).encode()]))
+
+
+def test_set_fmu_state_validates_everything_before_applying_anything(slave, kind):
+    expected = _started(slave)
+    state = slave.fmu.getFMUstate()
+    bad = slave.fmu.deSerializeFMUstate(_invalid_content(kind, bytes(slave.fmu.serializeFMUstate(state)))) \
+        if kind == "pythonfmu" else None
+    if kind == "native":
+        # the native FMU checks the content already when deserializing
+        assert _status_of(slave.fmu.deSerializeFMUstate,
+                          _invalid_content(kind, bytes(slave.fmu.serializeFMUstate(state)))) == ERROR
+    else:
+        assert _status_of(slave.fmu.setFMUstate, bad) == ERROR
+    assert any("platform.mass" in m for m in slave.texts(ERROR)), slave.messages
+    # nothing was applied: same outputs, same parameters, still stepping
+    np.testing.assert_array_equal(slave.outputs(), expected)
+    assert slave.fmu.getReal([slave.vr["platform.mass"]]) == [REF.platform_mass_kg]
+    slave.fmu.doStep(0.01, 0.01)
+    slave.fmu.freeFMUstate(state)
+
+
+def test_state_with_bogus_mode_is_rejected(slave, kind):
+    _started(slave)
+    state = slave.fmu.getFMUstate()
+    good = bytes(slave.fmu.serializeFMUstate(state))
+    if kind == "native":
+        bogus = _reseal(kind, good[:64] + struct.pack("<i", 77) + good[68:])
+        assert _status_of(slave.fmu.deSerializeFMUstate, bogus) == ERROR
+    else:
+        magic, guid, _d, body = good.split(b"\n", 3)
+        st = json.loads(body)
+        st["mode"] = "bogus"
+        bogus = _reseal(kind, b"\n".join([magic, guid, b"0" * 16, json.dumps(st).encode()]))
+        assert _status_of(slave.fmu.setFMUstate, slave.fmu.deSerializeFMUstate(bogus)) == ERROR
+    assert any(re.search(r"state|mode", m) for m in slave.texts(ERROR))
+    slave.fmu.doStep(0.01, 0.01)                 # still usable
+    slave.fmu.freeFMUstate(state)
