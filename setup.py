@@ -3,7 +3,9 @@
 The C99 kernel (stewart_core/kernel/stewart_kernel.c, sk_params.c) is compiled together with its
 CPython binding (_kernelmodule.c) into the extension module ``stewart_core.kernel._kernel`` by
 ``python -m pip install -e .`` (or a wheel build).  gcc and clang get -ffp-contract=off so no
-multiply-add is fused: the results are deterministic and equal across builds of the same code.
+multiply-add is fused (deterministic results, equal across builds of the same code), and -O2
+instead of Python's -O3: the same code generation as the C timing loop of
+benchmarks/bench_core.py (gcc's -O3 vectorizer makes this kernel about 30 % slower).
 """
 
 from setuptools import Extension, setup
@@ -16,7 +18,7 @@ class BuildKernel(build_ext):
     def build_extensions(self):
         if self.compiler.compiler_type in ("unix", "mingw32", "cygwin"):
             for ext in self.extensions:
-                ext.extra_compile_args += ["-ffp-contract=off", "-fno-fast-math"]
+                ext.extra_compile_args += ["-O2", "-ffp-contract=off", "-fno-fast-math"]
         super().build_extensions()
 
 

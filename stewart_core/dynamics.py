@@ -193,8 +193,10 @@ def assemble(md: ModelData, pose, pose_dot, pose_ddot, f_ext, m_ext) -> InverseD
       kinematics and the condition number, which do not depend on the U joint, are kept;
     * ILL_CONDITIONED: !(cond <= JACOBIAN_MAX_COND); cond is +inf for a singular or non-finite
       Jacobian;
-    * NON_FINITE: finite inputs, no degenerate leg, and yet some output is inf/NaN (an overflow,
-      e.g. pose_dot = 1e154, or an exactly singular Jacobian).
+    * NON_FINITE: finite inputs, and yet an output is inf/NaN that the rules above do not explain
+      (explained: the forces of a sample with a degenerate leg; the rate, acceleration and
+      condition number of a zero-length leg): an overflow, e.g. pose_dot = 1e154 or
+      m_ext = 1e308, or an exactly singular Jacobian.
     """
     pose, pose_dot, pose_ddot, f_ext, m_ext = (np.asarray(a, dtype=float) for a in
                                                (pose, pose_dot, pose_ddot, f_ext, m_ext))
@@ -232,11 +234,17 @@ def _apply_status_rules(md: ModelData, k: LegKinematics, r: InverseDynamicsResul
     degenerate = ~np.all(k.s >= UJOINT_DEGENERATE_SIN, axis=1)
     for field in (r.actuator_force_N, r.joint_force_N, r.ujoint_moment_N_m):
         field[degenerate] = np.nan
+    # NON_FINITE: a non-finite output not explained by the rule above (explained: the forces of a
+    # degenerate sample; the rate, acceleration and condition number of a zero-length leg)
+    zero_leg = k.l == 0.0
+    unexplained = (~np.isfinite(r.leg_length_m).all(axis=1) | ~np.isfinite(r.platform_joints_m).all(axis=(1, 2))
+                   | ~(np.isfinite(r.leg_rate_m_s) & np.isfinite(r.leg_accel_m_s2) | zero_leg).all(axis=1)
+                   | ~(np.isfinite(r.jacobian_cond) | zero_leg.any(axis=1))
+                   | ~degenerate & ~(np.isfinite(r.actuator_force_N).all(axis=1)
+                                     & np.isfinite(r.joint_force_N).all(axis=(1, 2))
+                                     & np.isfinite(r.ujoint_moment_N_m).all(axis=(1, 2))))
+    status[unexplained] |= Status.NON_FINITE
     fields = r[:-1]
-    non_finite = np.zeros(len(status), dtype=bool)
-    for field in fields:
-        non_finite |= ~np.isfinite(field).reshape(len(status), -1).all(axis=1)
-    status[non_finite & ~degenerate] |= Status.NON_FINITE
     invalid = np.zeros(len(status), dtype=bool)
     for a in inputs:
         invalid |= ~np.isfinite(a).reshape(len(status), -1).all(axis=1) if a.ndim == 2 else ~np.all(np.isfinite(a))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import stewart_core as sc
-from stewart_core.kinematics import LegGeometry, angular_velocity_acceleration, leg_kinematics, platform_motion
+from stewart_core.kinematics import angular_velocity_acceleration, leg_kinematics, platform_motion
 
 H_S = 1e-4  # finite-difference step [s]
 TIMES_S = (0.0, 0.37, 1.21)
@@ -51,17 +51,11 @@ def vee(skew: np.ndarray) -> np.ndarray:
 
 
 def leg_state(params, motion, t, spin=True):
-    """The library's leg kinematics at time t, all legs at once (arrays (1, 6) per component)."""
-    cols = [np.array([[x]]) for x in motion.pose(t)]
-    cols_d = [np.array([[x]]) for x in motion.pose_dot(t)]
-    cols_dd = [np.array([[x]]) for x in motion.pose_ddot(t)]
-    mot = platform_motion(cols, cols_d, cols_dd, np.sin, np.cos)
-    g = LegGeometry.of(params)
-    return leg_kinematics(mot, g.b, g.u, g.p, spin, np.sqrt)
-
-
-def vec(components) -> np.ndarray:
-    return np.stack([np.asarray(c).reshape(-1) for c in components], axis=-1)
+    """The reference's leg kinematics at time t, all legs at once (arrays (6,) and (6, 3))."""
+    mot = platform_motion(*(np.asarray(f(t), dtype=float)[None] for f in (motion.pose, motion.pose_dot,
+                                                                         motion.pose_ddot)))
+    k = leg_kinematics(mot, params.base_joints_m, params.base_axes, params.platform_joints_m, spin)
+    return type(k)(*(np.asarray(x)[0] for x in k))
 
 
 def test_rotation_is_rz_ry_rx():
@@ -89,10 +83,11 @@ def test_platform_angular_velocity_and_acceleration_match_rotation_derivative(si
     assert np.allclose(al, fd1(omega, t), rtol=0, atol=1e-8)
 
 
+@pytest.mark.parametrize("backend", ["c", "python"])
 @pytest.mark.parametrize("t", TIMES_S)
-def test_leg_length_rate_and_acceleration(platform, sine_motion, t):
+def test_leg_length_rate_and_acceleration(platform, sine_motion, t, backend):
     m = sine_motion
-    res = sc.inverse_dynamics(platform, m.pose(t), m.pose_dot(t), m.pose_ddot(t))
+    res = sc.inverse_dynamics(platform, m.pose(t), m.pose_dot(t), m.pose_ddot(t), backend=backend)
 
     def length(s):
         return sc.leg_vectors(platform, m.pose(s))[0]
@@ -110,29 +105,29 @@ def test_leg_angular_velocity_and_acceleration_from_leg_orientation(platform, si
     T = geometric_leg_frames(platform, m.pose(t))
     T_dot = fd1(lambda s: geometric_leg_frames(platform, m.pose(s)), t)
     w_fd = vee(T_dot @ np.swapaxes(T, 1, 2))
-    w_lib = vec(k.w_leg)
+    w_lib = k.w_leg
     assert np.allclose(w_lib, w_fd, rtol=0, atol=1e-8)
     # the spin is genuinely there (otherwise this test would not distinguish the models)
-    spin = np.einsum("ij,ij->i", w_lib, vec(k.n))
+    spin = np.einsum("ij,ij->i", w_lib, k.n)
     assert np.max(np.abs(spin)) > 1e-3
 
     def omega_fd(s):
         Ts = geometric_leg_frames(platform, m.pose(s))
         return vee(fd1(lambda r: geometric_leg_frames(platform, m.pose(r)), s, h=1e-5) @ np.swapaxes(Ts, 1, 2))
 
-    assert np.allclose(vec(k.a_leg), fd1(omega_fd, t, h=1e-3), rtol=0, atol=1e-5)
+    assert np.allclose(k.a_leg, fd1(omega_fd, t, h=1e-3), rtol=0, atol=1e-5)
 
 
 @pytest.mark.parametrize("t", TIMES_S)
 def test_no_spin_variant_drops_only_the_axial_component(platform, sine_motion, t):
     k_full = leg_state(platform, sine_motion, t, spin=True)
     k_nospin = leg_state(platform, sine_motion, t, spin=False)
-    n = vec(k_full.n)
-    w_full, w_ns = vec(k_full.w_leg), vec(k_nospin.w_leg)
+    n = k_full.n
+    w_full, w_ns = k_full.w_leg, k_nospin.w_leg
     assert np.allclose(np.einsum("ij,ij->i", w_ns, n), 0, atol=1e-12)
     assert np.allclose(w_full - np.einsum("ij,ij->i", w_full, n)[:, None] * n, w_ns, atol=1e-12)
     # the full model's omega satisfies the U-joint constraint omega . c = 0, the no-spin one does not
-    c = vec(k_full.c)
+    c = k_full.c
     assert np.allclose(np.einsum("ij,ij->i", w_full, c), 0, atol=1e-12)
 
 
@@ -152,8 +147,8 @@ def test_centre_of_mass_accelerations(platform, sine_motion, t):
         length, n = sc.leg_vectors(platform, m.pose(s))
         return platform.base_joints_m + (length - e_u)[:, None] * n
 
-    ndd, nd, n = vec(k.ndd), vec(k.nd), vec(k.n)
-    l, ld, ldd = (np.asarray(x).reshape(-1) for x in (k.l, k.ld, k.ldd))
+    ndd, nd, n = k.ndd, k.nd, k.n
+    l, ld, ldd = k.l, k.ld, k.ldd
     acc_lower = e_d[:, None] * ndd
     acc_upper = (l - e_u)[:, None] * ndd + 2 * ld[:, None] * nd + ldd[:, None] * n
     assert np.allclose(acc_lower, fd2(com_lower, t), rtol=0, atol=2e-6)

@@ -20,7 +20,10 @@
  *     S-joint, U-joint) of every leg are NaN, because the platform equations couple all legs;
  *     the kinematics (lengths, rates, accelerations, joint positions) and the Jacobian's
  *     condition number do not depend on the U joint and are returned as computed;
- *   - the condition number is +inf when the Jacobian is singular or not finite.
+ *   - the condition number is +inf when the Jacobian is singular or not finite;
+ *   - SK_STATUS_NON_FINITE: finite inputs, but an output is inf/NaN that the rule above does not
+ *     explain (explained: the forces of a sample with a degenerate leg; the rate, acceleration and
+ *     condition number of a zero-length leg), i.e. an overflow or an exactly singular Jacobian.
  *
  * Floating point: plain IEEE double, no -ffast-math and no contraction into FMA (the pragma
  * below for clang; gcc builds pass -ffp-contract=off), so results are deterministic and a batch
@@ -365,12 +368,23 @@ static void forces_nan(sk_result *out) {
     fill_nan(&out->ujoint_moment_N_m[0][0], 3 * SK_N_LEGS);
 }
 
-static int result_finite(const sk_result *r) {
-    return all_finite(r->actuator_force_N, SK_N_LEGS) && all_finite(r->leg_length_m, SK_N_LEGS) &&
-           all_finite(r->leg_rate_m_s, SK_N_LEGS) && all_finite(r->leg_accel_m_s2, SK_N_LEGS) &&
-           all_finite(&r->joint_force_N[0][0], 3 * SK_N_LEGS) &&
-           all_finite(&r->ujoint_moment_N_m[0][0], 3 * SK_N_LEGS) &&
-           all_finite(&r->platform_joints_m[0][0], 3 * SK_N_LEGS) && isfinite(r->jacobian_cond);
+/* A non-finite output that the degenerate-leg rule does not explain (see the file comment):
+ * explained are the forces of a sample with a degenerate leg, and the rate and acceleration of a
+ * zero-length leg and the condition number of its (undefined) Jacobian. */
+static int unexplained_non_finite(const sk_result *r, int degenerate) {
+    int i, zero_leg = 0;
+    for (i = 0; i < SK_N_LEGS; ++i) {
+        if (r->leg_length_m[i] == 0.0)
+            zero_leg = 1;
+        else if (!isfinite(r->leg_rate_m_s[i]) || !isfinite(r->leg_accel_m_s2[i]))
+            return 1;
+    }
+    if (!all_finite(r->leg_length_m, SK_N_LEGS) || !all_finite(&r->platform_joints_m[0][0], 3 * SK_N_LEGS))
+        return 1;
+    if (!zero_leg && !isfinite(r->jacobian_cond)) return 1;
+    return !degenerate && !(all_finite(r->actuator_force_N, SK_N_LEGS) &&
+                            all_finite(&r->joint_force_N[0][0], 3 * SK_N_LEGS) &&
+                            all_finite(&r->ujoint_moment_N_m[0][0], 3 * SK_N_LEGS));
 }
 
 int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_dot[6], const double pose_ddot[6],
@@ -432,11 +446,10 @@ int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_
         /* the forces grow like 1/s^2 and are meaningless at the U-joint singularity: NaN */
         forces_nan(out);
         status |= SK_STATUS_NEAR_SINGULAR;
-    } else if (!result_finite(out)) {
-        /* finite inputs, no degenerate leg: a non-finite output is an overflow (or an exactly
-         * singular Jacobian): say so instead of returning it as if it were valid */
-        status |= SK_STATUS_NON_FINITE;
     }
+    /* finite inputs, and yet a non-finite output not explained by a degenerate leg: an overflow
+     * (or an exactly singular Jacobian); say so instead of returning it as if it were valid */
+    if (unexplained_non_finite(out, degenerate)) status |= SK_STATUS_NON_FINITE;
     out->status = status;
     return status;
 }

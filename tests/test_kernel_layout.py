@@ -1,0 +1,232 @@
+"""The C interface agrees with the Python side: generated layout, constants, result layout,
+parameter validation messages, and the build/loading of the compiled module."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import stewart_core as sc
+from stewart_core import kernel
+from stewart_core.kernel import layout
+
+HEADER = kernel.KERNEL_DIR / "stewart_kernel.h"
+SOURCES = ("stewart_kernel.c", "sk_params.c")
+
+
+def header_defines(path: Path) -> dict[str, str]:
+    return dict(re.findall(r"^#define (SK_\w+) +(\S+)", path.read_text(), flags=re.M))
+
+
+# ---------------------------------------------------------------------------------------------
+# layout and constants
+
+
+def test_committed_param_layout_header_is_up_to_date():
+    assert not layout.is_stale(), "sk_param_layout.h is stale: run `python -m stewart_core.kernel.layout`"
+
+
+def test_layout_header_names_every_parameter_in_param_specs_order():
+    text = layout.HEADER_PATH.read_text()
+    names = re.findall(r'^    "([^"]+)",$', text, flags=re.M)
+    assert names == [s.name for s in sc.PARAM_SPECS]
+    defines = header_defines(layout.HEADER_PATH)
+    assert int(defines["SK_N_PARAMS"]) == len(sc.PARAM_SPECS) == 174
+    stride = int(defines["SK_LEG_STRIDE"])
+    index = {s.name: k for k, s in enumerate(sc.PARAM_SPECS)}
+    assert index["leg[4].upper.inertia.xz"] == 3 * stride + int(defines["SK_LEG_UPPER_INERTIA_XZ"])
+    assert index["home.yaw"] == int(defines["SK_P_HOME_YAW"])
+    assert index["friction.spherical"] == int(defines["SK_P_FRICTION_SPHERICAL"])
+    assert kernel.load().PARAM_NAMES == tuple(names)   # the compiled names are those of the header
+
+
+def test_a_changed_param_order_makes_the_layout_stale(monkeypatch):
+    specs = list(sc.PARAM_SPECS)
+    specs[150], specs[151] = specs[151], specs[150]
+    monkeypatch.setattr(layout, "PARAM_SPECS", tuple(specs))
+    assert layout.is_stale()
+
+
+def test_status_variant_and_threshold_constants_match_the_header():
+    d = header_defines(HEADER)
+    for flag in sc.Status:
+        assert int(d[f"SK_STATUS_{flag.name}"]) == int(flag)
+    assert float(d["SK_UJOINT_MIN_SIN"]) == sc.UJOINT_MIN_SIN
+    assert float(d["SK_UJOINT_DEGENERATE_SIN"]) == sc.UJOINT_DEGENERATE_SIN
+    assert float(d["SK_JACOBIAN_MAX_COND"]) == sc.JACOBIAN_MAX_COND
+    text = HEADER.read_text()
+    for variant, code in sc.results.VARIANT_CODES.items():
+        assert re.search(rf"SK_VARIANT_{variant.name} = {code}\b", text)
+    assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 640
+
+
+def test_result_block_layout_matches_the_struct():
+    """Fill one sk_result through the kernel and check each field lands where single_result reads it."""
+    p = sc.builtin_params("reference")
+    block = kernel.new_result_block()
+    status = kernel.evaluate(kernel.model(p, "full"), p.home_pose, [0.0] * 6, [0.0] * 6, (0, 0, 0), (0, 0, 0), block)
+    res = kernel.single_result(block, status)
+    lengths, _ = sc.leg_vectors(p, p.home_pose)
+    np.testing.assert_allclose(res.leg_length_m, lengths, rtol=1e-15)
+    np.testing.assert_allclose(res.leg_rate_m_s, 0.0, atol=1e-15)
+    np.testing.assert_allclose(res.platform_joints_m, p.home_pose[:3] + p.platform_joints_m @
+                               sc.rotation_matrix(*p.home_pose[3:]).T, atol=1e-15)
+    assert block.view(np.int32)[158] == status == 0 and block.view(np.int32)[159] == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# parameter validation: C (sk_params.c) == Python (make_params)
+
+
+def flat_reference() -> dict[str, float]:
+    return sc.flatten_params(sc.builtin_params("reference"))
+
+
+def _set(**values):
+    return lambda flat: flat | values
+
+
+def _coincident(label):
+    def make(flat):
+        for ax in "xyz":
+            flat[f"leg[5].{label}.{ax}"] = flat[f"leg[2].{label}.{ax}"]
+        return flat
+    return make
+
+
+def _parallel_axis(flat):
+    p = sc.builtin_params("reference")
+    n = sc.leg_vectors(p, p.home_pose)[1][3]
+    for j, ax in enumerate("xyz"):
+        flat[f"leg[4].base_axis.{ax}"] = float(n[j])
+    return flat
+
+
+BAD_PARAMS = {
+    "platform mass negative": _set(**{"platform.mass": -5.0}),
+    "lower mass zero": _set(**{"leg[3].lower.mass": 0.0}),
+    "upper com negative": _set(**{"leg[2].upper.com_distance": -0.1}),
+    "nan": _set(**{"leg[6].upper.inertia.yz": math.nan}),
+    "inf": _set(**{"gravity.y": -math.inf}),
+    "axis not unit": _set(**{"leg[1].base_axis.x": 0.5}),
+    "coincident base joints": _coincident("base_joint"),
+    "coincident platform joints": _coincident("platform_joint"),
+    "inertia not positive definite": _set(**{"leg[4].lower.inertia.xx": -1.0}),
+    "triangle inequality": _set(**{"platform.inertia.xx": 1.0, "platform.inertia.yy": 1.0,
+                                   "platform.inertia.zz": 3.0, "platform.inertia.xy": 0.0,
+                                   "platform.inertia.xz": 0.0, "platform.inertia.yz": 0.0}),
+    "friction negative": _set(**{"friction.spherical": -0.25}),
+    "stroke min zero": _set(**{"stroke.min_length": 0.0}),
+    "stroke max below min": _set(**{"stroke.max_length": 0.1}),
+    "com beyond stroke": _set(**{"leg[5].lower.com_distance": 7.5}),
+    "home out of stroke": _set(**{"home.z": 3.0}),
+    "axis parallel to leg at home": _parallel_axis,
+}
+
+
+def normalized(message: str) -> str:
+    """The message with numbers replaced by # and spaces removed (numpy prints arrays its own way)."""
+    return re.sub(r"\s+", "", re.sub(r"-?(\d+\.?\d*|\.\d+)(e[+-]?\d+)?|nan|inf", "#", message))
+
+
+@pytest.mark.parametrize("case", list(BAD_PARAMS))
+def test_c_validation_names_the_same_field_with_the_same_message_as_make_params(case):
+    flat = BAD_PARAMS[case](flat_reference())
+    with pytest.raises(sc.ParameterError) as info:
+        sc.unflatten_params(flat)
+    py_message = str(info.value)
+    index, c_message = kernel.validate([flat[s.name] for s in sc.PARAM_SPECS])
+    assert index >= 0, f"C accepted what Python rejects: {py_message}"
+    c_field = re.match(r"invalid parameter (\S+) = ", c_message).group(1)
+    assert c_field == info.value.field, (c_message, py_message)
+    assert sc.PARAM_SPECS[index].name.startswith(c_field)
+    if np.ndim(info.value.value) == 0:   # scalars are printed like Python's repr: the very same text
+        assert c_message == py_message
+    else:
+        assert normalized(c_message) == normalized(py_message), (c_message, py_message)
+
+
+def test_c_validation_accepts_the_shipped_platforms_and_rejects_a_bad_variant():
+    for name in sc.BUILTIN_PLATFORMS:
+        flat = sc.flatten_params(sc.builtin_params(name))
+        assert kernel.validate([flat[s.name] for s in sc.PARAM_SPECS]) == (-1, "")
+    flat = flat_reference()
+    with pytest.raises(ValueError, match="invalid parameter variant = 3"):
+        kernel.load().Model([flat[s.name] for s in sc.PARAM_SPECS], 3)
+
+
+def test_c_prints_scalars_like_python_repr():
+    """The repr emulation of sk_params.c on awkward values (through the mass message)."""
+    flat = flat_reference()
+    for value in (-5.0, -0.1, -1e-05, -1.5e-07, -123456789.0, -1e16, -1.2345678901234567e+300, -2.5e-300, -0.0):
+        flat["platform.mass"] = value
+        _, message = kernel.validate([flat[s.name] for s in sc.PARAM_SPECS])
+        assert message == f"invalid parameter platform.mass = {value!r}: mass must be positive"
+
+
+# ---------------------------------------------------------------------------------------------
+# build and loading
+
+
+def _compile(cmd: list[str], tmp_path: Path) -> None:
+    for src in SOURCES:
+        out = subprocess.run([*cmd, "-c", str(kernel.KERNEL_DIR / src), "-o", str(tmp_path / (src + ".o"))],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0 and not out.stderr.strip(), f"{' '.join(cmd)} {src}:\n{out.stderr}"
+
+
+def test_kernel_compiles_warning_free_as_c99_with_cc(tmp_path):
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    _compile([cc, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-O2"], tmp_path)
+
+
+def test_kernel_compiles_warning_free_for_windows_with_zig(tmp_path):
+    pytest.importorskip("ziglang")
+    _compile([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-std=c99", "-Wall", "-Wextra",
+              "-O2"], tmp_path)
+
+
+def _copy_package(tmp_path: Path) -> Path:
+    dest = tmp_path / "stewart_core"
+    shutil.copytree(Path(sc.__file__).parent, dest, ignore=shutil.ignore_patterns("_kernel*.so", "_kernel*.pyd",
+                                                                                   "__pycache__"))
+    return dest
+
+
+def _run(tmp_path: Path, code: str) -> subprocess.CompletedProcess:
+    env = os.environ | {"PYTHONPATH": str(tmp_path)}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
+                          cwd=tmp_path)
+
+
+CALL = ("import stewart_core as sc; p = sc.builtin_params('reference'); print(sc.__file__); "
+        "print(sc.inverse_dynamics(p, p.home_pose, [0]*6, [0]*6, backend='python').status); "
+        "sc.inverse_dynamics(p, p.home_pose, [0]*6, [0]*6)")
+
+
+def test_missing_compiled_kernel_is_a_clear_error_naming_the_file(tmp_path):
+    pkg = _copy_package(tmp_path)
+    out = _run(tmp_path, CALL)
+    assert out.stdout.splitlines()[0].startswith(str(pkg))          # the copy, not the repository
+    assert out.stdout.splitlines()[1] == "0"                        # the reference still works
+    assert out.returncode != 0 and "KernelLoadError" in out.stderr
+    assert str(pkg / "kernel" / kernel.EXTENSION_PATH.name) in out.stderr
+    assert "pip install -e ." in out.stderr and "backend='python'" in out.stderr
+
+
+def test_broken_compiled_kernel_is_a_clear_error_naming_the_file(tmp_path):
+    pkg = _copy_package(tmp_path)
+    (pkg / "kernel" / kernel.EXTENSION_PATH.name).write_bytes(b"not a shared library")
+    out = _run(tmp_path, CALL)
+    assert out.returncode != 0 and "KernelLoadError" in out.stderr
+    assert str(pkg / "kernel" / kernel.EXTENSION_PATH.name) in out.stderr
