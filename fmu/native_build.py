@@ -63,6 +63,8 @@ class Toolchain:
         cmd = [*self.command, "-shared", *CFLAGS, "-s", "-I.", "-o", str(dest), *names, "-lm"]
         if self.platform == "linux64":
             cmd[-1:-1] = ["-fPIC", "-Wl,--no-undefined"]
+        elif self.platform == "darwin64":   # else the (temporary) output path becomes the install name
+            cmd[-1:-1] = [f"-Wl,-install_name,@rpath/{dest.name}"]
         # relative paths from inside sources/: nothing of the build machine's layout gets in
         result = subprocess.run(cmd, cwd=sources, capture_output=True, text=True, timeout=600)
         if result.returncode != 0:
@@ -153,7 +155,8 @@ def compile_binaries(sources: Path, c_files: list[str], work: Path,
     out: dict[str, bytes] = {}
     work.mkdir(parents=True, exist_ok=True)
     for tc in toolchains(use_zig):
-        dest = work / f"{tc.platform}{tc.suffix}"
+        dest = work / tc.platform / f"{MODEL_IDENTIFIER}{tc.suffix}"
+        dest.parent.mkdir(parents=True, exist_ok=True)
         tc.compile(sources, c_files, dest)
         out[f"binaries/{tc.platform}/{MODEL_IDENTIFIER}{tc.suffix}"] = dest.read_bytes()
     return out

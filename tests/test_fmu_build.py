@@ -1,4 +1,5 @@
-"""The built FMU's archive and modelDescription.xml: validity, interface, reproducibility."""
+"""The built FMUs' archives and modelDescription.xml: validity, interface, reproducibility; the
+native and pythonfmu builds declare identical variables (one interface table generates both)."""
 
 from __future__ import annotations
 
@@ -7,16 +8,21 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 from lxml import etree
-from test_fmu_support import built_fmu
+from test_fmu_support import KINDS, built_fmu
 
 import stewart_core as sc
-from fmu import build, model_description
+from fmu import build, c_header, model_description
 from fmu import stewart_platform_interface as spi
 
 
+@pytest.fixture(scope="module", params=KINDS)
+def kind(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def fmu_file():
-    return built_fmu()
+def fmu_file(kind):
+    return built_fmu(kind)
 
 
 @pytest.fixture(scope="module")
@@ -33,22 +39,37 @@ def test_model_description_validates_against_fmi2_xsd(xml):
     assert model_description.schema_problems(xml) == []
 
 
-def test_archive_layout(fmu_file):
+def test_archive_layout(fmu_file, kind, xml):
     with zipfile.ZipFile(fmu_file) as zf:
         names = set(zf.namelist())
-        assert zf.read("resources/slavemodule.txt").decode().strip() == "stewart_platform_fmu"
-    for required in ("binaries/linux64/StewartPlatform.so", "binaries/linux64/StewartPlatform_pythonfmu.so",
-                     "resources/stewart_platform_fmu.py", "resources/stewart_platform_interface.py",
-                     "resources/stewart_platform_derivatives.py", "resources/stewart_core/__init__.py",
-                     "resources/stewart_core/platforms/reference.toml"):
-        assert required in names
+        if kind == "pythonfmu":
+            assert zf.read("resources/slavemodule.txt").decode().strip() == "stewart_platform_fmu"
+    assert "documentation/index.html" in names
+    if kind == "pythonfmu":
+        required = ("binaries/linux64/StewartPlatform.so", "binaries/linux64/StewartPlatform_pythonfmu.so",
+                    "resources/stewart_platform_fmu.py", "resources/stewart_platform_interface.py",
+                    "resources/stewart_platform_derivatives.py", "resources/stewart_core/__init__.py",
+                    "resources/stewart_core/platforms/reference.toml")
+        assert not any(n.startswith("binaries/win64/") for n in names)   # stock DLL without the shim: dropped
+    else:
+        required = ("binaries/linux64/StewartPlatform.so", "sources/fmu_framework.c", "sources/stewart_model.c",
+                    "sources/stewart_kernel.c", "sources/sp_variables.h", "sources/fmi2Functions.h")
+        assert not any(n.startswith("resources/") for n in names)        # no Python anywhere
+        listed = {f.get("name") for f in etree.fromstring(xml).find("CoSimulation/SourceFiles")}
+        assert listed == {n[len("sources/"):] for n in names if n.startswith("sources/") and n.endswith(".c")}
+    for name in required:
+        assert name in names
     assert not any("__pycache__" in n for n in names)
 
 
 def test_header_and_capabilities(xml):
     root = etree.fromstring(xml)
     assert root.get("fmiVersion") == "2.0"
-    assert root.get("guid") == build.expected_guid()
+    kind = "native" if root.find("CoSimulation").get("needsExecutionTool") == "false" else "pythonfmu"
+    assert root.get("guid") == build.expected_guid(kind)
+    assert root.find("DefaultExperiment").get("stepSize") == "0.001"
+    categories = {c.get("name") for c in root.find("LogCategories")}
+    assert {"logStatusError", "logStatusDiscard", "logStatusWarning"} <= categories
     assert root.get("generationDateAndTime").endswith("Z")
     cs = root.find("CoSimulation")
     assert cs.get("modelIdentifier") == "StewartPlatform"
@@ -98,43 +119,75 @@ def test_interface_names_units_and_defaults(xml):
         assert real.get("unit") == spec.unit
         assert float(real.get("start")) == flat[spec.name]          # exact round trip
         assert sv.get("description") == spec.description
-        if spec.min is not None:
+        if spec.name.endswith(".mass") or spec.name.startswith("stroke."):
+            assert float(real.get("min")) == 5e-324       # exclusive > 0: the smallest positive double
+        elif spec.min is not None:
             assert float(real.get("min")) == spec.min
-    assert by_name["variant"].find("Enumeration").get("start") == "0"
+    assert by_name["variant"].find("Integer").get("start") == "0"        # Integer: libcosim ignores Enumerations
+    assert by_name["variant"].find("Integer").get("max") == "2"
+    assert by_name["infeasible_pose_policy"].find("Integer").get("start") == "0"
     assert by_name["estimate_derivatives"].find("Boolean").get("start") == "false"
+    assert by_name["pose.yaw"].find("Real").get("displayUnit") == "deg"
+    assert by_name["pose_dot.roll"].find("Real").get("displayUnit") == "deg/s"
+    assert by_name["pose_ddot.pitch"].find("Real").get("displayUnit") == "deg/s2"
 
 
-def test_model_structure_lists_dependencies(xml):
+def test_model_structure_lists_exact_dependencies(xml):
     root = etree.fromstring(xml)
     variables = list(root.find("ModelVariables"))
-    inputs = {str(i + 1) for i, sv in enumerate(variables) if sv.get("causality") == "input"}
-    outputs = {str(i + 1) for i, sv in enumerate(variables) if sv.get("causality") == "output"}
+    index = {sv.get("name"): str(i + 1) for i, sv in enumerate(variables)}
+    group = {g: {index[f"{g}.{k}"] for k in (("x", "y", "z", "roll", "pitch", "yaw") if g.startswith("pose")
+                                               else ("x", "y", "z"))}
+             for g in ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext")}
+    everything = set().union(*group.values())
+    expected = {"leg_length[3]": group["pose"], "jacobian_cond": group["pose"],
+                "leg_rate[2]": group["pose"] | group["pose_dot"],
+                "leg_accel[6]": group["pose"] | group["pose_dot"] | group["pose_ddot"],
+                "actuator_force[1]": everything, "joint_force[4].y": everything,
+                "ujoint_moment[5].z": everything, "status": everything}
     structure = root.find("ModelStructure")
-    listed = structure.find("Outputs")
-    assert {u.get("index") for u in listed} == outputs
-    for unknown in listed:
-        assert set(unknown.get("dependencies").split()) == inputs
-    initial = structure.find("InitialUnknowns")
-    assert {u.get("index") for u in initial} == outputs
-    for unknown in initial:
-        assert inputs <= set(unknown.get("dependencies").split())
+    outputs = {u.get("index"): set(u.get("dependencies").split()) for u in structure.find("Outputs")}
+    assert set(outputs) == {str(i + 1) for i, sv in enumerate(variables) if sv.get("causality") == "output"}
+    for name, deps in expected.items():
+        assert outputs[index[name]] == deps, name
+    params = {str(i + 1) for i, sv in enumerate(variables) if sv.get("causality") == "parameter"}
+    initial = {u.get("index"): set(u.get("dependencies").split()) for u in structure.find("InitialUnknowns")}
+    assert set(initial) == set(outputs)
+    for idx, deps in initial.items():
+        assert deps == outputs[idx] | params
 
 
-def test_build_is_reproducible_and_staleness_is_detected(tmp_path, fmu_file):
-    again = build.build_fmu(tmp_path / "again")
+def test_both_builds_declare_identical_variables_and_structure():
+    def parts(kind):
+        with zipfile.ZipFile(built_fmu(kind)) as zf:
+            root = etree.fromstring(zf.read("modelDescription.xml"))
+        return ([etree.tostring(sv) for sv in root.find("ModelVariables")],
+                etree.tostring(root.find("ModelStructure")), etree.tostring(root.find("UnitDefinitions")))
+
+    assert parts("native") == parts("pythonfmu")
+    assert build.expected_guid("native") != build.expected_guid("pythonfmu")
+
+
+def test_generated_c_header_is_fresh():
+    assert c_header.HEADER.read_text() == c_header.c_header(), "run python -m fmu.c_header"
+
+
+def test_build_is_reproducible_and_staleness_is_detected(tmp_path, fmu_file, kind):
+    again = build.build_fmu(tmp_path / "again", kind=kind)
     assert again.read_bytes() == fmu_file.read_bytes()
-    assert not build.is_stale(again)
+    assert not build.is_stale(again, kind)
+    assert build.is_stale(again, "pythonfmu" if kind == "native" else "native")
     assert build.is_stale(tmp_path / "missing.fmu")
     # an FMU built from other sources has another GUID
     with zipfile.ZipFile(again) as zf:
         entries = {n: zf.read(n) for n in zf.namelist()}
     entries["modelDescription.xml"] = entries["modelDescription.xml"].replace(
-        build.expected_guid().encode(), b"{00000000-0000-0000-0000-000000000000}")
+        build.expected_guid(kind).encode(), b"{00000000-0000-0000-0000-000000000000}")
     other = tmp_path / "other.fmu"
     with zipfile.ZipFile(other, "w") as zf:
         for name, data in entries.items():
             zf.writestr(name, data)
-    assert build.is_stale(other)
+    assert build.is_stale(other, kind)
 
 
 def test_interface_markdown_lists_every_variable():

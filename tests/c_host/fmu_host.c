@@ -3,13 +3,14 @@
  *
  * usage: fmu_host UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID VR_POSE_Z VR_POSE_ROLL VR_FORCE1 VR_STATUS N_STEPS
  *
- * Loads binaries/linux64/<MODEL_IDENTIFIER>.so with dlopen, steps N_STEPS communication steps of
+ * Loads binaries/linux64/<MODEL_IDENTIFIER>.so with dlopen, passes the resources folder as a
+ * percent-encoded file: URI (RFC 3986, as fmpy and other importers do), steps N_STEPS communication steps of
  * variable size while setting pose.z and pose.roll, and prints one CSV line per communication
  * point:  t,pose_z,pose_roll,force1..force6,status,fmi_status_of_getReal.  A final step feeds a NaN
  * input and prints the status codes of fmi2GetReal and fmi2DoStep.  The FMU's log messages go to
  * stderr.  Exit status 0 on success.
  *
- * Compiled by tests/test_fmu_c_host.py with the FMI 2.0 headers from fmpy (fmpy/c-code).
+ * Compiled by tests/test_fmu_c_host.py with the standard FMI 2.0 headers (fmu/native/fmi2).
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -31,6 +32,23 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     va_end(args);
 }
 
+/* "file://" + path with every byte but unreserved characters and '/' percent-encoded */
+static void file_uri(char *out, size_t n, const char *path) {
+    static const char hex[] = "0123456789ABCDEF";
+    size_t j = (size_t)snprintf(out, n, "file://");
+    for (const unsigned char *p = (const unsigned char *)path; *p && j + 4 < n; p++) {
+        if ((*p >= 'A' && *p <= 'Z') || (*p >= 'a' && *p <= 'z') || (*p >= '0' && *p <= '9') ||
+            strchr("-._~/", *p)) {
+            out[j++] = (char)*p;
+        } else {
+            out[j++] = '%';
+            out[j++] = hex[*p >> 4];
+            out[j++] = hex[*p & 15];
+        }
+    }
+    out[j] = '\0';
+}
+
 #define LOAD(name)                                                            \
     name##TYPE *name = (name##TYPE *)dlsym(lib, #name);                       \
     if (!name) { fprintf(stderr, "missing %s\n", #name); return 2; }
@@ -48,9 +66,10 @@ int main(int argc, char **argv) {
     fmi2ValueReference vr_status = (fmi2ValueReference)atoi(argv[7]);
     int n_steps = atoi(argv[8]);
 
-    char path[4096], uri[4096];
+    char path[4096], resources[4096], uri[12288];
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
-    snprintf(uri, sizeof uri, "file://%s/resources", dir);
+    snprintf(resources, sizeof resources, "%s/resources", dir);
+    file_uri(uri, sizeof uri, resources);
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
 
@@ -93,5 +112,6 @@ int main(int argc, char **argv) {
     printf("nan,%d,%d\n", (int)st_get, (int)st_step);
     CHECK(fmi2Terminate(c));
     fmi2FreeInstance(c);
+    dlclose(lib);
     return 0;
 }
