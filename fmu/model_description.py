@@ -100,7 +100,8 @@ def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
         "needsExecutionTool": _num(facts.needs_execution_tool),
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": _num(not facts.uses_memory_callbacks),
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": _num(not facts.uses_memory_callbacks),
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
         "providesDirectionalDerivative": "false"})
     if facts.source_files:

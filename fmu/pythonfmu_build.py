@@ -11,7 +11,6 @@ cannot return the documented statuses (use the native build on Windows and macOS
 
 from __future__ import annotations
 
-import hashlib
 import sys
 import zipfile
 from pathlib import Path

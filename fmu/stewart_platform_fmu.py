@@ -15,7 +15,6 @@ fmi2Discard by returning False.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -451,7 +450,8 @@ class StewartPlatform(Fmi2Slave):
             return {"format": "stewart-fmu state 1", "guid": self._guid(), "val": list(self._val), "mode": self._mode,
                     "time": self._time, "history": [[t, list(q)] for t, q in self._history],
                     "last_start": self._last_start if math.isfinite(self._last_start) else None,
-                    "last_pushed": self._last_pushed, "discarded_at": self._discarded_at, "dirty": self._dirty, "eval_ok": self._eval_ok,
+                    "last_pushed": self._last_pushed, "discarded_at": self._discarded_at,
+                    "dirty": self._dirty, "eval_ok": self._eval_ok,
                     "eval_message": self._eval_message}
         except Exception as exc:  # noqa: BLE001
             self._error(f"fmi2GetFMUstate: unexpected {type(exc).__name__}: {exc}")
@@ -482,7 +482,7 @@ class StewartPlatform(Fmi2Slave):
         history = [(float(t), tuple(float(c) for c in q)) for t, q in state["history"]]
         times = [t for t, _ in history]
         if (not math.isfinite(time) or len(history) > 3 or any(len(q) != 6 for _, q in history)
-                or any(not (a < b) for a, b in zip([*times], [*times[1:], time]))):
+                or any(not (a < b) for a, b in zip(times, [*times[1:], time], strict=True))):
             raise ValueError("inconsistent time or derivative history")
         last = state["last_start"]
         fields = {"val": [float(x) if v.type == "Real" else x for v, x in zip(self._spec, val, strict=True)],

@@ -1,0 +1,210 @@
+"""What only the native build promises: its binaries export just the FMI functions and need only
+libc and libm; the win64 and darwin64 binaries exist and export the FMI functions; its sources/
+compile; instantiate/free does not leak; and a libcosim co-simulation of two FMUs runs through an
+out-of-stroke segment with forces equal to the core."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+from fmpy.fmi2 import FMU2Slave
+from test_fmu_support import built_fmu, core_outputs, unzipped
+
+import stewart_core as sc
+from fmu import native_build
+
+REF = sc.builtin_params("reference")
+FMI_HEADERS = Path(__file__).resolve().parents[1] / "fmu" / "native" / "fmi2"
+POSE_SOURCE = Path(__file__).parent / "c_host" / "pose_source.c"
+#: the FMI 2.0 functions a co-simulation FMU exports (FMI 2.0 section 2.1, CS subset)
+FMI2_CS_FUNCTIONS = {
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
+    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
+    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
+    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
+    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus", "fmi2GetStringStatus"}
+
+
+def _entries() -> dict[str, bytes]:
+    with zipfile.ZipFile(built_fmu("native")) as zf:
+        return {n: zf.read(n) for n in zf.namelist()}
+
+
+def test_linux64_library_exports_only_fmi_functions_and_needs_only_libc_and_libm():
+    lib = Path(unzipped("native")[0]) / "binaries" / "linux64" / "StewartPlatform.so"
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True)
+    exported = {line.split()[-1] for line in nm.stdout.splitlines() if line.split()[1] in "TDBRW"}
+    assert exported == FMI2_CS_FUNCTIONS
+    readelf = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True, check=True).stdout
+    needed = {line.split("[")[1].rstrip("]") for line in readelf.splitlines() if "(NEEDED)" in line}
+    assert needed <= {"libc.so.6", "libm.so.6"}, needed
+    if native_build.zig_available():        # built against glibc 2.17: no newer symbol versions
+        versions = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True, check=True).stdout
+        glibc = {tok for tok in versions.split() if tok.startswith("GLIBC_")}
+        assert all(tuple(int(x) for x in v[6:].split(".")) <= (2, 17) for v in glibc), glibc
+
+
+def test_win64_and_darwin64_binaries_export_the_fmi_functions():
+    if not native_build.zig_available():
+        pytest.fail("ziglang is a dependency of the project: the win64/darwin64 binaries need it")
+    import pefile
+
+    entries = _entries()
+    pe = pefile.PE(data=entries["binaries/win64/StewartPlatform.dll"])
+    assert pe.FILE_HEADER.Machine == 0x8664 and pe.is_dll()
+    exported = {e.name.decode() for e in pe.DIRECTORY_ENTRY_EXPORT.symbols}
+    assert exported == FMI2_CS_FUNCTIONS
+    imported = {e.dll.decode().lower() for e in pe.DIRECTORY_ENTRY_IMPORT}
+    assert all(d.startswith("api-ms-win-crt") or d == "kernel32.dll" for d in imported), imported   # UCRT only
+    dylib = entries["binaries/darwin64/StewartPlatform.dylib"]
+    assert dylib[:4] == b"\xcf\xfa\xed\xfe" and int.from_bytes(dylib[4:8], "little") == 0x01000007   # x86_64
+    for name in FMI2_CS_FUNCTIONS:
+        assert b"_" + name.encode() + b"\0" in dylib
+
+
+def test_sources_compile_into_a_working_fmu(tmp_path):
+    """An importer compiles sources/ with only `-I sources`: the result steps like the shipped binary."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    sources = tmp_path / "sources"
+    sources.mkdir()
+    for name, data in _entries().items():
+        if name.startswith("sources/"):
+            (sources / name[len("sources/"):]).write_bytes(data)
+    lib = tmp_path / "rebuilt.so"
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", f"-I{sources}", "-o", str(lib),
+                    *sorted(str(p) for p in sources.glob("*.c")), "-lm"], check=True, timeout=120)
+    directory, md = unzipped("native")
+    copy = tmp_path / "fmu"
+    shutil.copytree(directory, copy)
+    shutil.copyfile(lib, copy / "binaries" / "linux64" / "StewartPlatform.so")
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(copy), modelIdentifier="StewartPlatform", instanceName="src")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    force = slave.getReal([vr[f"actuator_force[{i}]"] for i in range(1, 7)])
+    np.testing.assert_allclose(force, core_outputs(REF, REF.home_pose)[0][:6], rtol=1e-12)
+    slave.terminate()
+    slave.freeInstance()
+
+
+def test_instantiate_free_cycles_do_not_grow_memory():
+    directory, md = unzipped("native")
+    lib = ctypes.CDLL(str(Path(directory) / "binaries" / "linux64" / "StewartPlatform.so"))
+    from fmpy.fmi2 import calloc as fmpy_calloc
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.fmi2 import free as fmpy_free
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda *a: None)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy_calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy_free)
+    lib.fmi2Instantiate.restype = ctypes.c_void_p
+    lib.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p,
+                                    ctypes.POINTER(fmi2CallbackFunctions), ctypes.c_int, ctypes.c_int]
+    for name in ("fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+                 "fmi2ExitInitializationMode", "fmi2DoStep"):
+        getattr(lib, name).argtypes = [ctypes.c_void_p] + {
+            "fmi2SetupExperiment": [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double],
+            "fmi2DoStep": [ctypes.c_double, ctypes.c_double, ctypes.c_int]}.get(name, [])
+    guid = md.guid.encode()
+    pose_z_nan = (ctypes.c_uint * 1)(2)
+
+    def cycle(n):
+        for _ in range(n):
+            c = lib.fmi2Instantiate(b"cycle", 1, guid, None, ctypes.byref(cb), 0, 0)
+            assert c
+            lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+            lib.fmi2EnterInitializationMode(c)
+            lib.fmi2ExitInitializationMode(c)
+            lib.fmi2SetReal(ctypes.c_void_p(c), pose_z_nan, ctypes.c_size_t(1), (ctypes.c_double * 1)(float("nan")))
+            assert lib.fmi2DoStep(c, 0.0, 0.001, 1) == 2          # a discard with its logged message
+            lib.fmi2FreeInstance(c)
+
+    process = psutil.Process()
+    cycle(200)                                                     # warm up the allocator
+    before = process.memory_info().rss
+    cycle(1000)
+    growth = process.memory_info().rss - before
+    assert growth < 256 * 1024, f"RSS grew {growth} bytes over 1,000 instantiate/free cycles"
+
+
+# ------------------------------------------------------------------ libcosim co-simulation
+
+def _pose_source_fmu(tmp_path: Path) -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    root = tmp_path / "PoseSource"
+    (root / "binaries" / "linux64").mkdir(parents=True)
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{FMI_HEADERS}", "-o",
+                    str(root / "binaries" / "linux64" / "PoseSource.so"), str(POSE_SOURCE), "-lm"],
+                   check=True, timeout=120)
+    names = ["pose.x", "pose.y", "pose.z", "pose.roll", "pose.pitch", "pose.yaw"]
+    variables = "".join(f'<ScalarVariable name="{n}" valueReference="{i}" causality="output" '
+                        f'variability="continuous" initial="calculated"><Real/></ScalarVariable>'
+                        for i, n in enumerate(names))
+    variables += ('<ScalarVariable name="home_z" valueReference="6" causality="parameter" variability="fixed">'
+                  '<Real start="0.75"/></ScalarVariable>')
+    outputs = "".join(f'<Unknown index="{i + 1}"/>' for i in range(6))
+    (root / "modelDescription.xml").write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" modelName="PoseSource" '
+        'guid="{7e3c2a10-0000-4000-8000-000000000001}" variableNamingConvention="structured">'
+        '<CoSimulation modelIdentifier="PoseSource" canHandleVariableCommunicationStepSize="true"/>'
+        f'<ModelVariables>{variables}</ModelVariables><ModelStructure><Outputs>{outputs}</Outputs>'
+        '</ModelStructure></fmiModelDescription>\n')
+    fmu = tmp_path / "PoseSource.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for p in root.rglob("*"):
+            if p.is_file():
+                zf.write(p, p.relative_to(root).as_posix())
+    return fmu
+
+
+def test_libcosim_two_fmus_through_an_out_of_stroke_segment(tmp_path):
+    """libcosim (libcosimpy 0.0.6, fixed-step algorithm) puts the execution into ERROR on any
+    fmi2Discard, so with libcosim the FMU runs with infeasible_pose_policy = 1 (warning, outputs
+    held): the execution then runs through the segment (README, "The FMU")."""
+    policy = 1
+    from libcosimpy.CosimEnums import CosimExecutionState
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    md = unzipped("native")[1]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    execution = CosimExecution.from_step_size(step_size=int(5e6))             # 5 ms, in ns
+    src = execution.add_local_slave(CosimLocalSlave(fmu_path=str(_pose_source_fmu(tmp_path)), instance_name="src"))
+    sp = execution.add_local_slave(CosimLocalSlave(fmu_path=str(built_fmu("native")), instance_name="sp"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    execution.integer_initial_value(sp, vr["infeasible_pose_policy"], policy)
+    pose_vrs = [vr[f"pose.{k}"] for k in ("x", "y", "z", "roll", "pitch", "yaw")]
+    for i, target in enumerate(pose_vrs):
+        assert execution.connect_real_variables(src, i, sp, target) == 0     # C convention: 0 = success
+    force_vrs = [vr[f"actuator_force[{i}]"] for i in range(1, 7)]
+    statuses = []
+    for _ in range(60):                      # 0.3 s; 0.1-0.2 s out of the stroke
+        assert execution.step(), execution.status()
+        statuses.append(observer.last_integer_values(sp, [vr["status"]])[0])
+        pose = observer.last_real_values(sp, pose_vrs)
+        forces = observer.last_real_values(sp, force_vrs)
+        if statuses[-1] == 0:
+            np.testing.assert_allclose(forces, core_outputs(REF, pose)[0][:6], rtol=1e-12, atol=1e-9)
+    assert CosimExecutionState(execution.status().state) != CosimExecutionState.ERROR
+    assert execution.status().current_time == pytest.approx(0.3e9, abs=1)
+    assert sc.Status.STROKE_LIMIT in statuses and statuses[-1] == 0
