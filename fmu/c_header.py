@@ -57,6 +57,8 @@ def c_header() -> str:
         "#ifndef SP_VARIABLES_H",
         "#define SP_VARIABLES_H",
         "",
+        "#include <math.h> /* HUGE_VAL */",
+        "",
         f'#define SP_MODEL_IDENTIFIER "{spi.MODEL_IDENTIFIER}"',
         f"#define SP_N_VARIABLES {len(spec)}",
         "",

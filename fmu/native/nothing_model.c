@@ -4,6 +4,7 @@
  * measures what the FMI calls themselves cost, so the real model's step can be compared with it.
  */
 #define SP_DEFINE_VARIABLE_TABLE /* this file defines sp_variables[] (sp_variables.h) */
+#include <math.h>
 #include <string.h>
 
 #include "fmu_model.h"

@@ -4,6 +4,8 @@
 #ifndef SP_VARIABLES_H
 #define SP_VARIABLES_H
 
+#include <math.h> /* HUGE_VAL */
+
 #define SP_MODEL_IDENTIFIER "StewartPlatform"
 #define SP_N_VARIABLES 263
 
