@@ -37,7 +37,11 @@ examples:
   stewart-sweep examples/sweep_payload.toml --workers 2 --out /tmp/payload
   stewart-sweep study.toml --scheduler tcp://head:8786      an existing cluster (dask scheduler/worker)
   stewart-sweep study.toml --dry-run                        validate and list the cases, run nothing
-  stewart-sweep --workspace examples/workspace_reference.toml"""
+  stewart-sweep --workspace examples/workspace_reference.toml
+
+outputs (DIR): results.parquet, *.png, report.md, cases/<case_id>.json (one per finished case)
+exit status: 0 all cases ok; 1 finished with failed cases (see report.md) or FMU/cluster failure;
+             2 bad command line or file (nothing ran); 130 interrupted (rerun the command to resume)"""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
