@@ -1,6 +1,6 @@
 """Write an FMI cross-check folder for a reference trajectory:  ``python -m fmu.crosscheck OUTDIR``.
 
-Layout (FMI cross-check repository rules): ``OUTDIR/fmus/2.0/cs/linux64/<tool>/<version>/
+Layout (FMI cross-check repository rules): ``OUTDIR/fmus/2.0/cs/linux64/stewart-fmu/<version>/
 StewartPlatform/`` with the FMU, ``StewartPlatform_in.csv`` (inputs), ``StewartPlatform_ref.csv``
 (reference outputs from :func:`stewart_core.inverse_dynamics`, computed independently of the FMU),
 ``StewartPlatform_ref.opt`` and ``ReadMe.txt``.  The reference rows follow the cross-check
@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pythonfmu
 
 import stewart_core as sc
 
@@ -24,6 +23,8 @@ from .build import build_fmu, fmu_path, is_stale
 from .stewart_platform_interface import MODEL_IDENTIFIER, variables
 
 START, STOP, STEP = 0.0, 2.0, 0.01
+#: version of the exporting tool (this project) in the cross-check path
+TOOL_VERSION = "0.1.0"
 #: Outputs written to the reference file (a representative subset keeps the files small).
 REF_OUTPUTS = ([f"actuator_force[{i}]" for i in range(1, 7)] + [f"leg_length[{i}]" for i in range(1, 7)]
                + ["jacobian_cond"])
@@ -45,8 +46,7 @@ def write_crosscheck(out_dir: str | Path, fmu: Path | None = None) -> Path:
         fmu = fmu_path()
         if is_stale(fmu):
             fmu = build_fmu()
-    model_dir = (Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / "pythonfmu" / pythonfmu.__version__
-                 / MODEL_IDENTIFIER)
+    model_dir = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / "stewart-fmu" / TOOL_VERSION / MODEL_IDENTIFIER
     model_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(fmu, model_dir / f"{MODEL_IDENTIFIER}.fmu")
 
@@ -73,7 +73,7 @@ def write_crosscheck(out_dir: str | Path, fmu: Path | None = None) -> Path:
         "pose), zero external wrench; see StewartPlatform_in.csv.  Reference outputs computed with\n"
         "stewart_core.inverse_dynamics (not through the FMU); the FMU reproduces them to round-off.\n"
         "Outputs are direct feedthrough: the output at t belongs to the input at t.\n"
-        "Co-simulation, communication step 0.01 s; the FMU needs Python 3 with numpy (pythonfmu).\n")
+        "Co-simulation, communication step 0.01 s; native C FMU (no Python or other runtime needed).\n")
     return model_dir
 
 
