@@ -1,13 +1,15 @@
 """What only the native build promises: its binaries export just the FMI functions and need only
 libc and libm; the win64 and darwin64 binaries exist and export the FMI functions; its sources/
-compile; instantiate/free does not leak; and a libcosim co-simulation of two FMUs runs through an
-out-of-stroke segment with forces equal to the core."""
+compile; instantiate/free does not leak; a libcosim co-simulation of two FMUs runs through an
+out-of-stroke segment with forces equal to the core; and the win64 DLL steps under wine."""
 
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -208,3 +210,32 @@ def test_libcosim_two_fmus_through_an_out_of_stroke_segment(tmp_path):
     assert CosimExecutionState(execution.status().state) != CosimExecutionState.ERROR
     assert execution.status().current_time == pytest.approx(0.3e9, abs=1)
     assert sc.Status.STROKE_LIMIT in statuses and statuses[-1] == 0
+
+
+def test_win64_binary_steps_under_wine(tmp_path):
+    """The win64 DLL, loaded by a Windows host (tests/c_host/win_host.c, cross-compiled with zig)
+    under wine: outputs equal the core's.  .ci/run installs wine64."""
+    wine = shutil.which("wine")
+    if wine is None or not native_build.zig_available():
+        pytest.skip("wine or ziglang not installed (.ci/run installs both)")
+    exe = tmp_path / "win_host.exe"
+    subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-O2", "-std=c99",
+                    "-Wall", "-Werror", f"-I{FMI_HEADERS}", "-o", str(exe),
+                    str(Path(__file__).parent / "c_host" / "win_host.c")], check=True, timeout=600)
+    directory = tmp_path / "fmu (1)"
+    with zipfile.ZipFile(built_fmu("native")) as zf:
+        zf.extractall(directory)
+    md = unzipped("native")[1]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    proc = subprocess.run([wine, str(exe), "Z:" + str(directory).replace("/", "\\"), "StewartPlatform", md.guid,
+                           str(vr["pose.z"]), str(vr["actuator_force[1]"]), str(vr["status"]), "20"],
+                          capture_output=True, text=True, timeout=600, env={**os.environ, "WINEDEBUG": "-all"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = [ln for ln in proc.stdout.splitlines() if ln.count(",") == 8]
+    assert len(lines) == 20
+    for line in lines:
+        values = [float(x) for x in line.split(",")]
+        pose = list(REF.home_pose)
+        pose[2] = values[1]
+        np.testing.assert_allclose(values[2:8], core_outputs(REF, pose)[0][:6], rtol=1e-12)
+        assert values[8] == 0
