@@ -18,7 +18,7 @@ class BuildKernel(build_ext):
     def build_extensions(self):
         if self.compiler.compiler_type in ("unix", "mingw32", "cygwin"):
             for ext in self.extensions:
-                ext.extra_compile_args += ["-O2", "-ffp-contract=off", "-fno-fast-math"]
+                ext.extra_compile_args += ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden"]
         super().build_extensions()
 
 

@@ -21,11 +21,12 @@ import numpy as np
 from . import kernel
 from .dynamics import assemble, model_data
 from .params import PlatformParams
-from .results import InputError, InverseDynamicsResult, Status, Variant
+from .results import InputError, InverseDynamicsResult, Variant
 
 _POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 _ZERO3 = (0.0, 0.0, 0.0)
-_INVALID = int(Status.INVALID_INPUT)
+_kernel_model = kernel.model
+_evaluate_result = kernel.evaluate_result
 #: Samples per chunk of the Python reference's batch (bounds its temporaries).
 BATCH_CHUNK = 2048
 
@@ -119,16 +120,14 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=_Z
     True
     """
     if backend == "c":
-        model = kernel.model(params, variant)
-        block = kernel.new_result_block()
         try:
-            status = kernel.evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, block)
+            result = _evaluate_result(_kernel_model(params, variant), pose, pose_dot, pose_ddot, f_ext, m_ext)
         except (TypeError, ValueError):
             _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)  # raises the API's error for bad input
             raise
-        if status & _INVALID:
-            _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)  # raises InputError naming the input
-        return kernel.single_result(block, status)
+        if result is None:  # a NaN/inf input
+            _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)  # raises InputError naming it
+        return result
     if backend == "python":
         inputs = _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)
         md = model_data(params, Variant(variant))

@@ -12,9 +12,11 @@ Files (all shipped in the wheel and the sdist):
 
 Why a hand-written CPython extension built by setuptools: it is the only mechanism that needs
 nothing beyond gcc and setuptools at build time and nothing at all at run time, and it is the
-fastest at the call boundary (one C call reads the Python floats and writes the sk_result straight
-into a preallocated numpy array: no ctypes/cffi argument marshalling, no numpy C API, so numpy is
-not a build dependency).  The single-pose Python call is a few microseconds on top of the kernel.
+fastest at the call boundary: one C call reads the Python floats (or any float64 buffer), runs
+sk_evaluate straight into a fresh numpy block and returns the result tuple of views into it, with
+no ctypes/cffi argument marshalling and no numpy C API (numpy is not a build dependency: the
+block comes from numpy.empty and is written through the buffer protocol).  ctypes or cffi cost
+several microseconds per call in argument conversion alone, more than the kernel itself.
 
 If the compiled module is missing or fails to load, the first use of the C backend raises
 :class:`KernelLoadError` naming the file (``import stewart_core`` still works, and
@@ -93,7 +95,14 @@ def _unavailable(*_args, **_kwargs):
     load()
 
 
+if _kernel is not None:
+    _kernel.bind_result(np.empty, InverseDynamicsResult)
+#: evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> InverseDynamicsResult, or None
+#: for a NaN/inf input: the single-pose path in one C call (block, sk_evaluate, views, result).
+evaluate_result = _kernel.evaluate_result if _kernel is not None else _unavailable
+#: evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, block) -> status: one sk_result into block.
 evaluate = _kernel.evaluate if _kernel is not None else _unavailable
+#: evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, block) -> first invalid sample or -1.
 evaluate_batch = _kernel.evaluate_batch if _kernel is not None else _unavailable
 _empty = np.empty
 
@@ -123,5 +132,6 @@ def version() -> str:
     return load().version()
 
 
-__all__ = ["EXTENSION_PATH", "RESULT_DOUBLES", "KernelLoadError", "KernelParameterError", "batch_result", "evaluate",
-           "evaluate_batch", "load", "model", "new_result_block", "single_result", "validate", "version"]
+__all__ = ["EXTENSION_PATH", "RESULT_DOUBLES", "KernelLoadError", "KernelParameterError", "batch_result",
+           "evaluate", "evaluate_batch", "evaluate_result", "load", "model", "new_result_block", "single_result",
+           "validate", "version"]

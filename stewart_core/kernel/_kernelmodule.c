@@ -11,6 +11,8 @@
  *   validate(params) -> (index, msg)  sk_params_validate: (-1, "") when valid
  *   evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status
  *                                     one sample; out: writable buffer of RESULT_BYTES
+ *   evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result or None
+ *                                     the single-pose API path in one call (see bind_result)
  *   evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid
  *                                     N samples (C-contiguous doubles: (N,6) x3, (N,3) or (3,)
  *                                     x2, out N * RESULT_BYTES); returns the index of the first
@@ -22,7 +24,8 @@
 #include "stewart_kernel.h"
 
 typedef struct {
-    PyObject_HEAD sk_model model;
+    PyObject_HEAD
+    sk_model model;
 } ModelObject;
 
 static PyTypeObject ModelType;
@@ -155,7 +158,8 @@ static PyGetSetDef Model_getset[] = {
 };
 
 static PyTypeObject ModelType = {
-    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "stewart_core.kernel._kernel.Model",
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "stewart_core.kernel._kernel.Model",
     .tp_basicsize = sizeof(ModelObject),
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_doc = "Model(params, variant): the kernel's model data (sk_model) for 174 flat parameters",
@@ -198,6 +202,110 @@ static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nar
     status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)out.buf);
     PyBuffer_Release(&out);
     return PyLong_FromLong(status);
+}
+
+/* evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result or None
+ * The whole single-pose path in one call: np.empty block, sk_evaluate into it, the numpy views of
+ * every field and the result tuple (tuple.__new__(InverseDynamicsResult, ...)), built with the
+ * objects registered by bind_result().  None when an input is NaN/inf (the caller names it). */
+static PyObject *g_empty, *g_result_type, *g_block_len, *g_shape_scalars, *g_shape_vectors, *g_reshape;
+static PyObject *g_index[4], *g_slice[3];
+
+#define BLOCK_DOUBLES 84 /* >= sizeof(sk_result) / 8, a multiple of 6 and of 3 */
+
+static PyObject *k_bind_result(PyObject *mod, PyObject *args) {
+    PyObject *empty, *result_type;
+    int i;
+    (void)mod;
+    if (!PyArg_ParseTuple(args, "OO!", &empty, &PyType_Type, &result_type)) return NULL;
+    if (!PyType_IsSubtype((PyTypeObject *)result_type, &PyTuple_Type)) {
+        PyErr_SetString(PyExc_TypeError, "bind_result: the result type must be a tuple subclass");
+        return NULL;
+    }
+    Py_XSETREF(g_empty, Py_NewRef(empty));
+    Py_XSETREF(g_result_type, Py_NewRef(result_type));
+    if (g_block_len == NULL) {
+        /* scalars: block as (14, 6), rows 0-3; vectors: block as (28, 3), rows 8-14, 14-20, 20-26 */
+        g_block_len = PyLong_FromLong(BLOCK_DOUBLES);
+        g_shape_scalars = Py_BuildValue("(ii)", BLOCK_DOUBLES / 6, 6);
+        g_shape_vectors = Py_BuildValue("(ii)", BLOCK_DOUBLES / 3, 3);
+        g_reshape = PyUnicode_InternFromString("reshape");
+        for (i = 0; i < 4; ++i) g_index[i] = PyLong_FromLong(i);
+        for (i = 0; i < 3; ++i) {
+            PyObject *a = PyLong_FromLong(8 + 6 * i), *b = PyLong_FromLong(14 + 6 * i);
+            g_slice[i] = (a && b) ? PySlice_New(a, b, NULL) : NULL;
+            Py_XDECREF(a);
+            Py_XDECREF(b);
+            if (g_slice[i] == NULL) return NULL;
+        }
+        if (!g_block_len || !g_shape_scalars || !g_shape_vectors || !g_reshape) return NULL;
+        for (i = 0; i < 4; ++i)
+            if (g_index[i] == NULL) return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    double in[24], cond;
+    Py_buffer view;
+    int32_t status;
+    PyObject *block, *scalars = NULL, *vectors = NULL, *items = NULL, *packed = NULL, *res = NULL, *call[2];
+    int i;
+    (void)mod;
+    if (nargs != 6 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) after "
+                                         "bind_result(numpy.empty, result_type)");
+        return NULL;
+    }
+    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
+        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
+        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return NULL;
+    block = PyObject_CallOneArg(g_empty, g_block_len);
+    if (block == NULL) return NULL;
+    if (get_doubles(block, &view, 1, (Py_ssize_t)sizeof(sk_result), "block") < 0) goto done;
+    status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)view.buf);
+    cond = ((sk_result *)view.buf)->jacobian_cond;
+    PyBuffer_Release(&view);
+    if (status & SK_STATUS_INVALID_INPUT) {
+        res = Py_NewRef(Py_None);
+        goto done;
+    }
+    call[0] = block;
+    call[1] = g_shape_scalars;
+    scalars = PyObject_VectorcallMethod(g_reshape, call, 2, NULL);
+    call[1] = g_shape_vectors;
+    vectors = scalars ? PyObject_VectorcallMethod(g_reshape, call, 2, NULL) : NULL;
+    items = vectors ? PyTuple_New(9) : NULL;
+    if (items == NULL) goto done;
+    for (i = 0; i < 4; ++i) {
+        PyObject *x = PyObject_GetItem(scalars, g_index[i]);
+        if (x == NULL) goto done;
+        PyTuple_SET_ITEM(items, i, x);
+    }
+    for (i = 0; i < 3; ++i) {
+        PyObject *x = PyObject_GetItem(vectors, g_slice[i]);
+        if (x == NULL) goto done;
+        PyTuple_SET_ITEM(items, 4 + i, x);
+    }
+    {
+        PyObject *c = PyFloat_FromDouble(cond), *st = c ? PyLong_FromLong(status) : NULL;
+        if (st == NULL) {
+            Py_XDECREF(c);
+            goto done;
+        }
+        PyTuple_SET_ITEM(items, 7, c);
+        PyTuple_SET_ITEM(items, 8, st);
+    }
+    packed = PyTuple_Pack(1, items);
+    if (packed != NULL) res = PyTuple_Type.tp_new((PyTypeObject *)g_result_type, packed, NULL);
+done:
+    Py_XDECREF(packed);
+    Py_XDECREF(items);
+    Py_XDECREF(vectors);
+    Py_XDECREF(scalars);
+    Py_DECREF(block);
+    return res;
 }
 
 static PyObject *k_evaluate_batch(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
@@ -267,6 +375,10 @@ static PyMethodDef k_methods[] = {
      "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status (fills out with an sk_result)"},
     {"evaluate_batch", (PyCFunction)(void (*)(void))k_evaluate_batch, METH_FASTCALL,
      "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid sample or -1"},
+    {"bind_result", (PyCFunction)k_bind_result, METH_VARARGS,
+     "bind_result(numpy.empty, result_type): the objects evaluate_result builds its result with"},
+    {"evaluate_result", (PyCFunction)(void (*)(void))k_evaluate_result, METH_FASTCALL,
+     "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result_type(...) or None (NaN/inf input)"},
     {"version", (PyCFunction)k_version, METH_NOARGS, "the kernel's version string"},
     {NULL, NULL, 0, NULL},
 };
