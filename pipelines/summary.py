@@ -136,6 +136,10 @@ def format_table(doc: dict[str, Any]) -> str:
                      f"{leg['status_event_steps']:>6}")
     st = doc["status"]
     lines.append(f"steps: {st['steps']} ({st['valid_steps']} valid, {st['discarded_steps']} discarded by the FMU)")
+    short = {k: v for k, v in doc["run"].get("steps_logged", {}).items() if v != st["steps"]}
+    if short:
+        lines.append("logged: " + ", ".join(f"run.{k} holds only {v} of the {st['steps']} steps"
+                                            for k, v in short.items()))
     if st["steps_by_flags"]:
         flags = ", ".join(f"{k}: {v} steps" for k, v in st["steps_by_flags"].items())
         lines.append(f"status flags: {flags}")
