@@ -586,3 +586,16 @@ def test_an_orphaned_stuck_log_writer_ends_itself(tmp_path, fmu_file):
     # its main thread sleeps for an hour: only the watchdog (ORPHAN_GRACE_S = 2 s here) can end it
     _, alive = psutil.wait_procs(family, timeout=15)
     assert not alive
+
+
+@pytest.mark.parametrize("name", ["100%", "a#b", "café"])
+def test_an_awkward_tmpdir_never_kills_the_runner(tmp_path, fmu_file, name):
+    """The FMU is extracted under $TMPDIR: whatever the name, the run works or fails in one line."""
+    tmp = tmp_path / name
+    tmp.mkdir()
+    proc = stewart("run", "--fmu", str(fmu_file), *QUICK, "--sinks", "none", "--out", str(tmp_path / "o"),
+                   env={"TMPDIR": str(tmp)})
+    assert proc.returncode in (0, 1), proc.stderr
+    if proc.returncode:
+        one_line_error(proc, 1, r"FMU error")
+    assert list(tmp.iterdir()) == []                   # the extraction directory is gone either way
