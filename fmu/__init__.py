@@ -1,5 +1,6 @@
-"""FMI 2.0 Co-Simulation FMU of the Stewart-platform inverse dynamics (built with pythonfmu).
+"""FMI 2.0 Co-Simulation FMU of the Stewart-platform inverse dynamics.
 
-``python -m fmu.build`` writes ``fmu/build/StewartPlatform.fmu``; :mod:`fmu.stewart_platform_interface`
-defines its variables; ``python -m fmu.interface --markdown`` documents them.
+``python -m fmu.build`` writes the native C FMU ``fmu/build/StewartPlatform.fmu`` (``--pythonfmu``: the
+pythonfmu build); :mod:`fmu.stewart_platform_interface` defines the variables of both;
+``python -m fmu.interface --markdown`` documents them.
 """

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
-from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, trajectory
+from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, trajectory, unzipped
 
 import stewart_core as sc
 
@@ -256,3 +256,35 @@ def test_state_with_bogus_mode_is_rejected(slave, kind):
     assert any(re.search(r"state|mode", m) for m in slave.texts(ERROR))
     slave.fmu.doStep(0.01, 0.01)                 # still usable
     slave.fmu.freeFMUstate(state)
+
+
+@pytest.mark.parametrize("location", [b"file:///nonexistent/folder/resources", b"http://example.com/x", None])
+def test_a_resource_location_without_the_fmu_never_crashes_the_host(kind, location):
+    """In a subprocess, so that a crash is a failure: the native FMU needs no resources (any
+    location works); the pythonfmu build refuses one without its slave (NULL + fmi2Error message)
+    instead of crashing in pythonfmu."""
+    import subprocess
+    import sys
+
+    directory, md = unzipped(kind)
+    code = f"""
+import ctypes
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, calloc, free
+s = FMU2Slave(guid={md.guid!r}, unzipDirectory={str(directory)!r}, modelIdentifier="StewartPlatform", instanceName="x")
+messages = []
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append(msg))
+cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+c = s.fmi2Instantiate(b"x", 1, {md.guid.encode()!r}, {location!r}, ctypes.byref(cb), 0, 0)
+print("instance" if c else "null", b" ".join(messages).decode())
+if c:
+    s.fmi2FreeInstance(c)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    if kind == "native":
+        assert proc.stdout.startswith("instance")
+    else:
+        assert proc.stdout.startswith("null") and "fmuResourceLocation" in proc.stdout
