@@ -7,9 +7,11 @@ topic              schema                      content
 =================  ==========================  ==================================================
 ``/tf``            foxglove.FrameTransforms    every step: world->base, world->platform,
                                                base->leg<i>, leg<i>->leg<i>_rod (see scene.py)
-``/scene``         foxglove.SceneUpdate        at 0 s, then every ``scene_period`` of sim time:
-                                               base and platform plates, joints, each leg's
-                                               cylinder and rod (frame-locked, coloured by force)
+``/scene``         foxglove.SceneUpdate        at 0 s, then every ``scene_period`` of sim time
+                                               and at each step a leg's drawn parts change
+                                               (outside the stroke): base and platform plates,
+                                               joints, each leg's cylinder (coloured by force)
+                                               and rod (telescoping, see scene.py)
 ``/legs``          stewart.LegStates           every step: actuator force, length, rate, accel,
                                                joint force and U-joint moment per leg
 ``/status``        stewart.PlatformStatus      every step: FMU status flags, Jacobian condition,
@@ -50,7 +52,7 @@ from . import record as rec
 from . import schemas
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
-from .scene import N_LEGS, PlatformDrawing, SceneBatch, force_colors
+from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, SceneBatch, force_colors
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
@@ -81,6 +83,7 @@ class McapSink:
         self._fh = None
         self._writer: Writer | None = None
         self._next_scene_t = 0.0
+        self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last /scene
         self.messages_written = 0
         #: steps whose messages are written and flushed to the OS
         self.steps_written = 0
@@ -125,7 +128,7 @@ class McapSink:
         legs = pw.encode_batch(ns, lambda idx, ts: self._leg_states(idx, ts, batch.outputs))
         status = pw.encode_batch(ns, lambda idx, ts: self._status(idx, ts, batch))
         inputs = pw.encode_batch(ns, lambda idx, ts: self._inputs(idx, ts, batch.inputs))
-        scene_rows = self._scene_rows(batch)
+        scene_rows = self._scene_rows(batch, scene)
         event_at: dict[int, list[StatusEvent]] = {}
         for ev in events:
             event_at.setdefault(ev.step - int(batch.step[0]), []).append(ev)
@@ -213,13 +216,22 @@ class McapSink:
     # ----------------------------------------------------------------------------------------
     # scene (protobuf runtime: a few messages per second of sim time)
 
-    def _scene_rows(self, batch: StepBatch) -> set[int]:
-        """Rows of the batch at which a SceneUpdate is due (every ``scene_period`` of sim time)."""
+    def _scene_rows(self, batch: StepBatch, scene: SceneBatch) -> set[int]:
+        """Rows of the batch at which a SceneUpdate is due: every ``scene_period`` of sim time,
+        and at every step whose drawn part lengths or out-of-stroke marks differ from the last
+        SceneUpdate's (a leg beyond the stroke, and the step it comes back), so the telescoping
+        parts overlap at every step (scene.py)."""
+        shape = np.concatenate([scene.cylinder_length, scene.rod_length, scene.out_of_stroke.astype(float)], axis=1)
+        prev = np.vstack([shape[:1] if self._scene_shape is None else self._scene_shape[None], shape[:-1]])
+        changed = np.any(shape != prev, axis=1)
         rows = set()
         for k, t in enumerate(batch.t.tolist()):
-            if t >= self._next_scene_t - 1e-12:
+            if t >= self._next_scene_t - 1e-12 or changed[k]:
                 rows.add(k)
-                self._next_scene_t = t + self.scene_period
+                if t >= self._next_scene_t - 1e-12:
+                    self._next_scene_t = t + self.scene_period
+        if batch.n:
+            self._scene_shape = shape[-1].copy()
         return rows
 
     def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int) -> bytes:
@@ -257,16 +269,17 @@ class McapSink:
         spheres(plat, d.platform_joints, dark)
         colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0
         for i in range(N_LEGS):
-            cyl, rod = d.cylinders[i], d.rods[i]
+            cyl_len, rod_len = float(scene.cylinder_length[k, i]), float(scene.rod_length[k, i])
             e = entity(f"leg{i + 1}", f"leg{i + 1}")
-            cylinder(e, cyl.length / 2, 2 * cyl.radius, cyl.length, tuple(colors[i]))
+            cylinder(e, cyl_len / 2, 2 * d.cylinders[i].radius, cyl_len, tuple(colors[i]))
             label: TextPrimitive = e.texts.add(text=f"leg {i + 1}", billboard=True, font_size=14.0,
                                                scale_invariant=True)
-            label.pose.position.z = cyl.length
+            label.pose.position.z = cyl_len
             label.pose.orientation.w = 1.0
             label.color.CopyFrom(Color(r=1.0, g=1.0, b=1.0, a=1.0))
             r = entity(f"leg{i + 1}_rod", f"leg{i + 1}_rod")
-            cylinder(r, -rod.length / 2, 2 * rod.radius, rod.length, (0.8, 0.8, 0.82, 1.0))
+            rgba = OUT_OF_STROKE_RGBA if scene.out_of_stroke[k, i] else ROD_RGBA
+            cylinder(r, -rod_len / 2, 2 * d.rods[i].radius, rod_len, tuple(c / 255.0 for c in rgba))
         return upd.SerializeToString()
 
 

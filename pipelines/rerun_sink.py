@@ -6,8 +6,9 @@ Entities:
 
 * ``/world`` (view coordinates right-handed, z up) -- ``/world/base`` base plate and U joints
   (static); ``/world/platform`` the platform's Transform3D per step, with its plate and S joints
-  as static children; ``/world/legs`` per step 12 line strips -- each leg's cylinder (thick) and
-  rod (thin) -- coloured by actuator force (blue pulling, grey 0, red pushing).
+  as static children; ``/world/legs`` per step 12 line strips -- each leg's cylinder (thick,
+  coloured by actuator force: blue pulling, grey 0, red pushing) and rod (thin, steel grey;
+  magenta while the leg is outside the stroke), telescoping as scene.py describes.
 * ``/plots/actuator_force/leg<i>`` [N], ``/plots/leg_length/leg<i>`` [m],
   ``/plots/leg_rate/leg<i>`` [m/s] -- Scalars per step; ``/plots/status/flags`` and
   ``/plots/status/jacobian_cond``.
@@ -38,7 +39,7 @@ import rerun.blueprint as rrb
 from . import record as rec
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
-from .scene import N_LEGS, PlatformDrawing, SceneBatch, force_colors
+from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, SceneBatch, force_colors
 
 APPLICATION_ID = "stewart_platform"
 #: One colour per leg in the plots (matplotlib's tab10).
@@ -138,17 +139,18 @@ class RerunSink:
         if self._rec is None or batch.n == 0:
             return
         n, d = batch.n, self.drawing
-        # leg i: cylinder from b_i along n_i, rod back from a_i along -n_i (both 2 points)
-        cyl_len = np.array([c.length for c in d.cylinders])[None, :, None]
-        rod_len = np.array([c.length for c in d.rods])[None, :, None]
+        # leg i: cylinder from b_i along n_i, rod back from a_i along -n_i (both 2 points; the
+        # drawn lengths telescope, see scene.py)
         b = d.base_joints[None]
         strips = np.empty((n, 2 * N_LEGS, 2, 3), dtype=np.float32)   # rerun stores Vec3D as f32
         strips[:, :N_LEGS, 0] = b
-        strips[:, :N_LEGS, 1] = b + cyl_len * scene.leg_unit
-        strips[:, N_LEGS:, 0] = scene.platform_joints - rod_len * scene.leg_unit
+        strips[:, :N_LEGS, 1] = b + scene.cylinder_length[..., None] * scene.leg_unit
+        strips[:, N_LEGS:, 0] = scene.platform_joints - scene.rod_length[..., None] * scene.leg_unit
         strips[:, N_LEGS:, 1] = scene.platform_joints
-        rgba = force_colors(batch.outputs[:, rec.FORCE], self.force_scale)
-        colors = np.concatenate([rgba, rgba], axis=1).reshape(n, 2 * N_LEGS, 4)
+        # cylinders coloured by force, rods steel grey (magenta outside the stroke)
+        rod_rgba = np.where(scene.out_of_stroke[..., None], np.array(OUT_OF_STROKE_RGBA, np.uint8),
+                            np.array(ROD_RGBA, np.uint8)).astype(np.uint8)
+        colors = np.concatenate([force_colors(batch.outputs[:, rec.FORCE], self.force_scale), rod_rgba], axis=1)
         packed = (colors[..., 0].astype(np.uint32) << 24) | (colors[..., 1].astype(np.uint32) << 16) \
             | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
         scalars = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS]

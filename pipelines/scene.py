@@ -11,8 +11,22 @@ Frames (the same names in MCAP and rerun):
 * ``leg<i>_rod`` -- child of ``leg<i>`` at the S joint, translated by the leg length along z: the
   piston (upper part) is drawn in it, so it slides out of the cylinder as the leg extends.
 
-Sizes come from the parameters: each leg part is drawn as a uniform rod of length 2 x its
-``com_distance`` and radius sqrt(2 I_nn / m) (the axial inertia of a solid cylinder is m r^2 / 2).
+Legs are drawn as telescoping actuators whose two parts overlap at every length.  The drawing
+lengths are not in the platform file (its inertial data do not give them: a part's
+``com_distance`` says where its mass is, not how long it is); they follow from the stroke
+[l_min, l_max] by two documented defaults (:data:`CYLINDER_FRACTION`, :data:`OVERLAP_FRACTION`):
+
+* cylinder, from the U joint along n_i: L_c = 0.9 l_min, so it never reaches the S joint;
+* rod (piston), from the S joint back along -n_i: L_r = l_max - L_c + 0.1 l_min, so at the
+  longest leg of the stroke it still reaches 0.1 l_min into the cylinder.
+
+Inside the stroke both parts keep these lengths (the overlap L_c + L_r - l is between 0.1 l_min
+and l_max - l_min + 0.1 l_min).  Beyond it (a commanded pose the FMU flags or discards) the parts
+adapt so that they still overlap and stay between the joints -- cylinder min(L_c, 0.9 l), rod
+min(max(L_r, l - cylinder + 0.1 l_min), l) -- and the leg is marked: its rod is drawn in
+:data:`OUT_OF_STROKE_RGBA` instead of the rod grey.  Radii: sqrt(2 I_nn / m) of each part's
+inertia (the axial inertia of a solid cylinder is m r^2 / 2), clipped to [5, 100] mm, the rod at
+most 0.8 of the cylinder so it shows as the thinner part.
 """
 
 from __future__ import annotations
@@ -24,6 +38,14 @@ import numpy as np
 import stewart_core as sc
 
 N_LEGS = 6
+#: Drawn cylinder length / stroke.min_length (see the module docstring).
+CYLINDER_FRACTION = 0.9
+#: Overlap of rod and cylinder at stroke.max_length, as a fraction of stroke.min_length.
+OVERLAP_FRACTION = 0.1
+#: Colour of a rod whose leg is outside the stroke (RGBA, 0-255): magenta, not on the force map.
+OUT_OF_STROKE_RGBA = (230, 0, 200, 255)
+#: Colour of a rod inside the stroke (RGBA, 0-255): polished-steel grey.
+ROD_RGBA = (205, 205, 210, 255)
 
 
 def rotation_matrices(rpy: np.ndarray) -> np.ndarray:
@@ -77,7 +99,7 @@ class PlatformDrawing:
     base_joints: np.ndarray       # (6, 3) b_i, world
     platform_joints: np.ndarray   # (6, 3) p_i, platform frame
     base_axes: np.ndarray         # (6, 3) u_i, world
-    cylinders: tuple[PartSize, ...]
+    cylinders: tuple[PartSize, ...]   # lengths as drawn inside the stroke
     rods: tuple[PartSize, ...]
     base_radius: float
     platform_radius: float
@@ -85,16 +107,30 @@ class PlatformDrawing:
 
     @staticmethod
     def of(params: sc.PlatformParams) -> PlatformDrawing:
-        def size(part: sc.LegPart) -> PartSize:
-            radius = float(np.sqrt(2.0 * part.inertia_kg_m2[0, 0] / part.mass_kg))
-            return PartSize(2.0 * part.com_distance_m, min(max(radius, 0.005), 0.1))
+        def radius(part: sc.LegPart) -> float:
+            return min(max(float(np.sqrt(2.0 * part.inertia_kg_m2[0, 0] / part.mass_kg)), 0.005), 0.1)
 
+        lmin, lmax = params.stroke_min_m, params.stroke_max_m
+        cyl_len = CYLINDER_FRACTION * lmin
+        rod_len = lmax - cyl_len + OVERLAP_FRACTION * lmin
+        cyl = tuple(PartSize(cyl_len, radius(p)) for p in params.lower)
+        rods = tuple(PartSize(rod_len, min(radius(p), 0.8 * c.radius)) for p, c in zip(params.upper, cyl, strict=True))
         return PlatformDrawing(
-            np.array(params.base_joints_m), np.array(params.platform_joints_m), np.array(params.base_axes),
-            tuple(size(p) for p in params.lower), tuple(size(p) for p in params.upper),
+            np.array(params.base_joints_m), np.array(params.platform_joints_m), np.array(params.base_axes), cyl, rods,
             float(np.linalg.norm(params.base_joints_m[:, :2], axis=1).max()) * 1.1,
             float(np.linalg.norm(params.platform_joints_m[:, :2], axis=1).max()) * 1.1,
-            (params.stroke_min_m, params.stroke_max_m))
+            (lmin, lmax))
+
+    def part_lengths(self, length: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Drawn (cylinder, rod) lengths [m] and the out-of-stroke mark (bool) for leg lengths
+        ``length`` [m] of shape (..., 6) (see the module docstring)."""
+        lmin, lmax = self.stroke
+        cyl_nominal = np.array([c.length for c in self.cylinders])
+        rod_nominal = np.array([r.length for r in self.rods])
+        cyl = np.minimum(cyl_nominal, CYLINDER_FRACTION * length)
+        rod = np.minimum(np.maximum(rod_nominal, length - cyl + OVERLAP_FRACTION * lmin), length)
+        out = (length < lmin) | (length > lmax)
+        return cyl, rod, out
 
 
 @dataclass(frozen=True)
@@ -108,6 +144,9 @@ class SceneBatch:
     leg_length: np.ndarray            # (n, 6) |a_i - b_i| [m] (of the commanded pose)
     leg_quaternion: np.ndarray        # (n, 6, 4) orientation of frame leg<i> in base
     ujoint_sin: np.ndarray            # (n, 6) |n_i x u_i| (-> 0 at the U-joint singularity)
+    cylinder_length: np.ndarray       # (n, 6) drawn cylinder length from b_i [m]
+    rod_length: np.ndarray            # (n, 6) drawn rod length from a_i [m]
+    out_of_stroke: np.ndarray         # (n, 6) bool: leg length outside the stroke (drawing marks it)
 
 
 def scene_batch(drawing: PlatformDrawing, pose: np.ndarray) -> SceneBatch:
@@ -127,7 +166,8 @@ def scene_batch(drawing: PlatformDrawing, pose: np.ndarray) -> SceneBatch:
     v /= np.linalg.norm(v, axis=2, keepdims=True)
     x = np.cross(v, n)
     frame = np.stack([x, v, n], axis=-1)          # columns are the leg frame's axes in world
-    return SceneBatch(pose[:, :3].copy(), quaternions(R), a, n, length, quaternions(frame), s)
+    cyl, rod, out = drawing.part_lengths(length)
+    return SceneBatch(pose[:, :3].copy(), quaternions(R), a, n, length, quaternions(frame), s, cyl, rod, out)
 
 
 def force_colors(force: np.ndarray, scale: float) -> np.ndarray:

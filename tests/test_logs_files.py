@@ -1,0 +1,127 @@
+"""What the logs show, read back from both files of one short run that crosses both stroke ends:
+the legs telescope (cylinder and rod overlap at every logged step), and the time columns agree."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import stewart_core as sc
+from pipelines.checks import read_mcap_topic
+
+REPO = Path(__file__).resolve().parents[1]
+STEP_S = 0.002
+# z from 0.40 to 1.10 m around the home height 0.75 m: leg lengths 0.55 .. 1.17 m, beyond both
+# ends of the reference stroke [0.68, 1.05] m (and beyond the drawing's 0.068 m overlap margin)
+SWEEP = ("-t", "sine", "-o", "amplitude=0,0,0.35,0,0,0", "-o", "frequency.z=0.5", "-o", "phase=0,0,0,0,0,0",
+         "--duration", "2.2", "--step", str(STEP_S))
+
+
+@pytest.fixture(scope="module")
+def sweep_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("logs") / "sweep"
+    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "run", *SWEEP, "--out", str(out), "-q"],
+                          cwd=REPO, capture_output=True, text=True, timeout=180, env=dict(os.environ))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _independent_legs(inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(b, a, l): U joints (6, 3), S joints (n, 6, 3) and leg lengths (n, 6) of the logged poses,
+    with scipy's rotations (R = Rz(yaw) Ry(pitch) Rx(roll) is intrinsic z-y'-x'')."""
+    params = sc.builtin_params("reference")
+    b = np.asarray(params.base_joints_m)
+    p = np.asarray(params.platform_joints_m)
+    R = Rotation.from_euler("ZYX", inputs[:, [5, 4, 3]]).as_matrix()
+    a = inputs[:, None, :3] + np.einsum("nij,kj->nki", R, p)
+    return b, a, np.linalg.norm(a - b[None], axis=2)
+
+
+def _mcap_inputs(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    msgs = read_mcap_topic(path, "/inputs")
+    return np.array([t for t, _ in msgs]), np.array([list(m.pose) for _, m in msgs])
+
+
+def test_the_run_crosses_both_stroke_ends(sweep_run):
+    _, pose = _mcap_inputs(sweep_run / "run.mcap")
+    _, _, length = _independent_legs(pose)
+    assert length.min() < 0.68 - 0.05 and length.max() > 1.05 + 0.1
+
+
+def test_mcap_legs_telescope_at_every_step(sweep_run):
+    """Every step: the cylinder starts at the U joint, the rod ends at the S joint (its frame sits
+    at the independently computed leg length), and the two overlap by at least 1 cm."""
+    path = sweep_run / "run.mcap"
+    times, pose = _mcap_inputs(path)
+    _, _, length = _independent_legs(pose)
+    # latest transform of each leg<i>_rod and latest drawn parts at or before each step
+    rod_z: dict[str, list[tuple[int, float]]] = {}
+    for t, msg in read_mcap_topic(path, "/tf"):
+        for tf in msg.transforms:
+            if tf.child_frame_id.endswith("_rod"):
+                rod_z.setdefault(tf.child_frame_id, []).append((t, tf.translation.z))
+    scenes = read_mcap_topic(path, "/scene")
+    assert scenes[0][0] == times[0]
+    scene_t = np.array([t for t, _ in scenes])
+    checked = 0
+    for i in range(6):
+        leg, rod = f"leg{i + 1}", f"leg{i + 1}_rod"
+        tz = np.array(rod_z[rod])
+        row = np.searchsorted(tz[:, 0], times, side="right") - 1
+        assert (row >= 0).all()
+        l_tf = tz[row, 1]
+        np.testing.assert_allclose(l_tf, length[:, i], atol=1e-9)
+        parts = []
+        for _, upd in scenes:
+            ents = {e.id: e for e in upd.entities}
+            c, r = ents[leg].cylinders[0], ents[rod].cylinders[0]
+            parts.append((c.pose.position.z - c.size.z / 2, c.pose.position.z + c.size.z / 2,
+                          r.pose.position.z - r.size.z / 2, r.pose.position.z + r.size.z / 2))
+        parts = np.array(parts)[np.searchsorted(scene_t, times, side="right") - 1]
+        cyl_bottom, cyl_top = parts[:, 0], parts[:, 1]
+        rod_bottom, rod_top = l_tf + parts[:, 2], l_tf + parts[:, 3]
+        np.testing.assert_allclose(cyl_bottom, 0.0, atol=1e-12)
+        np.testing.assert_allclose(rod_top, l_tf, atol=1e-12)
+        assert (cyl_top - rod_bottom >= 0.01).all(), f"{leg}: gap {np.min(cyl_top - rod_bottom)} m"
+        assert (rod_bottom >= -1e-12).all() and (cyl_top <= l_tf + 1e-12).all()   # between the joints
+        checked += len(times)
+    assert checked == 6 * round(2.2 / STEP_S)
+
+
+def test_rrd_legs_telescope_at_every_step(sweep_run):
+    """Every step: the cylinder strip runs from b_i, the rod strip ends at a_i, both along the
+    leg, and they overlap by at least 1 cm (float32 coordinates: 1e-5 m tolerance)."""
+    from rerun.chunk import RrdReader
+
+    _, pose = _mcap_inputs(sweep_run / "run.mcap")
+    b, a, length = _independent_legs(pose)
+    steps, strips = [], []
+    for chunk in RrdReader(sweep_run / "run.rrd").stream().to_chunks():
+        if str(chunk.entity_path) != "/world/legs" or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        steps.append(np.asarray(rb.column(names.index("step")).cast("int64")))
+        strips.extend(np.array(s, dtype=float) for s in rb.column(names.index("LineStrips3D:strips")).to_pylist())
+    steps = np.concatenate(steps)
+    np.testing.assert_array_equal(np.sort(steps), np.arange(len(pose)))
+    strips = np.array(strips)[np.argsort(steps)]           # (n, 12, 2, 3)
+    n_i = (a - b[None]) / length[..., None]
+    cyl, rod = strips[:, :6], strips[:, 6:]
+    np.testing.assert_allclose(cyl[:, :, 0], np.broadcast_to(b, cyl[:, :, 0].shape), atol=1e-5)
+    np.testing.assert_allclose(rod[:, :, 1], a, atol=1e-5)
+    # every point on the leg's line: its offset from b_i is parallel to n_i
+    for pts in (cyl[:, :, 1], rod[:, :, 0]):
+        off = pts - b[None]
+        s = np.einsum("nkj,nkj->nk", off, n_i)
+        np.testing.assert_allclose(off, s[..., None] * n_i, atol=1e-5)
+    cyl_top = np.einsum("nkj,nkj->nk", cyl[:, :, 1] - b[None], n_i)
+    rod_bottom = np.einsum("nkj,nkj->nk", rod[:, :, 0] - b[None], n_i)
+    assert (cyl_top - rod_bottom >= 0.01).all(), f"gap {np.min(cyl_top - rod_bottom)} m"
+    assert (rod_bottom >= -1e-5).all() and (cyl_top <= length + 1e-5).all()
