@@ -94,27 +94,47 @@ def leg_com_accelerations(md: ModelData, k: LegKinematics):
     return L_d, L_u, L_d_dd, L_u_dd
 
 
-def leg_moment_balance(md: ModelData, m: PlatformMotion, k: LegKinematics, L_d, L_u, L_d_dd, L_u_dd) -> np.ndarray:
+def leg_euler_equation(md: ModelData, k: LegKinematics) -> np.ndarray:
+    """Euler's equation of both leg parts about their own centres of mass, in the leg frame
+    T = [n v c'] where their inertia I_leg is constant: h = I a + w x I w, with w = T^T omega_i and
+    a = T^T alpha_i (model notes: the inertia about the own centres of mass, not shifted to b_i).
+    Returns h in leg-frame components (h . n, h . v, h . c')."""
+    def to_leg(x):
+        return np.stack([dot(k.n, x), dot(k.v, x), dot(k.cp, x)], axis=-1)
+
+    def inertia_times(x):
+        return rotate_legs(md.leg_inertia, x)
+
+    w, a = to_leg(k.w_leg), to_leg(k.a_leg)
+    return inertia_times(a) + cross(w, inertia_times(w))
+
+
+def rotate_legs(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M_i x_i for per-leg 3x3 matrices M (6, 3, 3) and vectors x (N, 6, 3) (rows dotted with x)."""
+    return np.stack([dot(M[:, i, :], x) for i in range(3)], axis=-1)
+
+
+def leg_moment_balance(md: ModelData, m: PlatformMotion, k: LegKinematics, h_leg, L_d, L_u, L_d_dd, L_u_dd):
     """Eqs (27)-(30): N_i, everything in leg i's Euler equation about b_i except the joint
     reactions (L_i x F_i + m_i c_i = N_i):
-    N_i = I alpha_i + omega_i x I omega_i + m_d L_d x L_d'' + m_u L_u x L_u''
-          - (m_d L_d + m_u L_u) x G + C_u omega_i + C_s (omega_i - omega),
-    with I = T I_leg T^T the parts' inertia about their own centres of mass in world axes,
-    T = [n v c'] (model notes: not shifted to b_i)."""
-    T = np.stack([k.n, k.v, k.cp], axis=-1)                       # (N, 6, 3, 3), columns n v c'
-    inertia = T @ md.leg_inertia @ np.swapaxes(T, -1, -2)
-    h = np.einsum("...ij,...j->...i", inertia, k.a_leg) + cross(k.w_leg, np.einsum("...ij,...j->...i", inertia,
-                                                                                   k.w_leg))
+    N_i = T h + m_d L_d x L_d'' + m_u L_u x L_u'' - (m_d L_d + m_u L_u) x G + C_u omega_i + C_s (omega_i - omega),
+    with h from :func:`leg_euler_equation`.
+
+    Returns N_i and its axial component n_i . N_i = h . n + C_u n_i . omega_i + C_s n_i . (omega_i - omega),
+    taken term by term (the n x (...) terms have none): projecting the whole N_i would cancel large
+    transport terms near the U-joint singularity."""
+    h_world = h_leg[..., 0, None] * k.n + h_leg[..., 1, None] * k.v + h_leg[..., 2, None] * k.cp
     transport = md.m_d[:, None] * cross(L_d, L_d_dd) + md.m_u[:, None] * cross(L_u, L_u_dd)
     gravity = cross(md.m_d[:, None] * L_d + md.m_u[:, None] * L_u, md.g)
     friction = md.c_u * k.w_leg + md.c_s * (k.w_leg - m.w[:, None])
-    return h + transport - gravity + friction
+    N_axial = h_leg[..., 0] + (md.c_u + md.c_s) * dot(k.n, k.w_leg) - md.c_s * dot(k.n, m.w[:, None])
+    return h_world + transport - gravity + friction, N_axial
 
 
-def ujoint_moment(k: LegKinematics, N: np.ndarray) -> np.ndarray:
+def ujoint_moment(k: LegKinematics, N_axial: np.ndarray) -> np.ndarray:
     """Eq (31): the U joint carries a moment only along c_i; n_i . (L_i x F_i) = 0, so
     m_i = n_i . N_i / (n_i . c_i) = n_i . N_i / s_i."""
-    return dot(k.n, N) / k.s
+    return N_axial / k.s
 
 
 def perpendicular_joint_force(k: LegKinematics, N: np.ndarray, m_i: np.ndarray) -> np.ndarray:
@@ -204,8 +224,9 @@ def assemble(md: ModelData, pose, pose_dot, pose_ddot, f_ext, m_ext) -> InverseD
         m = platform_motion(pose, pose_dot, pose_ddot)
         k = leg_kinematics(m, md.b, md.u, md.p, md.spin)
         L_d, L_u, L_d_dd, L_u_dd = leg_com_accelerations(md, k)
-        N = leg_moment_balance(md, m, k, L_d, L_u, L_d_dd, L_u_dd)
-        m_i = ujoint_moment(k, N)
+        h_leg = leg_euler_equation(md, k)
+        N, N_axial = leg_moment_balance(md, m, k, h_leg, L_d, L_u, L_d_dd, L_u_dd)
+        m_i = ujoint_moment(k, N_axial)
         f_perp = perpendicular_joint_force(k, N, m_i)
         h = actuator_force_known_part(md, k, L_u_dd)
         force, moment = platform_wrench(md, m, f_ext, m_ext)
@@ -256,5 +277,5 @@ def _apply_status_rules(md: ModelData, k: LegKinematics, r: InverseDynamicsResul
 
 
 __all__ = ["ModelData", "actuator_force_known_part", "assemble", "jacobian_transposed", "leg_com_accelerations",
-           "leg_moment_balance", "model_data", "perpendicular_joint_force", "platform_wrench",
+           "leg_euler_equation", "leg_moment_balance", "model_data", "perpendicular_joint_force", "platform_wrench",
            "solve_axial_forces", "ujoint_moment"]

@@ -21,8 +21,10 @@ from .params import N_LEGS, PlatformParams
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a . b over the last axis."""
-    return np.einsum("...i,...i->...", a, b)
+    """a . b = a_x b_x + a_y b_y + a_z b_z over the last axis (summed in this order, like the kernel:
+    the leg direction n_i must round identically in both backends, because near the U-joint
+    singularity the results depend on it like 1/|n_i x u_i|^2)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -36,8 +38,9 @@ def norm(a: np.ndarray) -> np.ndarray:
 
 
 def rotate(R: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """R a for R (N, 3, 3) and a (N, 3) or (N, legs, 3)."""
-    return np.einsum("nij,n...j->n...i", R, a)
+    """R a for R (N, 3, 3) and a (N, 3) or (N, legs, 3) (rows of R dotted with a, see :func:`dot`)."""
+    R = R.reshape(R.shape[:1] + (1,) * (a.ndim - 2) + (3, 3))
+    return np.stack([dot(R[..., i, :], a) for i in range(3)], axis=-1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -82,8 +85,11 @@ def angular_velocity_acceleration(rpy, rpy_d, rpy_dd) -> tuple[np.ndarray, np.nd
                               -cy * pitch_d], -1),
                     np.stack([-cz * yaw_d, -sz * yaw_d, zero], -1),
                     np.stack([zero, zero, zero], -1)], -1)
-    omega = np.einsum("...ij,...j->...i", E, rpy_d)
-    alpha = np.einsum("...ij,...j->...i", E, rpy_dd) + np.einsum("...ij,...j->...i", E_d, rpy_d)
+    def times(M, x):   # M x as the sum of M's columns weighted by x (the kernel's order of operations)
+        return M[..., :, 0] * x[..., 0, None] + M[..., :, 1] * x[..., 1, None] + M[..., :, 2] * x[..., 2, None]
+
+    omega = times(E, rpy_d)
+    alpha = times(E, rpy_dd) + times(E_d, rpy_d)
     return omega, alpha
 
 

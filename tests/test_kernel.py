@@ -6,6 +6,12 @@ Agreement rule for "equal to 1e-12 relative": per sample and field, NaN and inf 
 sample, SI units); the status identical.  The max(1, .) floor handles values that are zero up to
 rounding (e.g. a rate of 1e-17 m/s at rest) without an absolute tolerance per field.
 
+Near the U-joint singularity (NEAR_SINGULAR samples, s = min |n_i x u_i| < 0.02) the problem itself
+amplifies rounding: the spin rate grows like 1/s and the forces like 1/s^2, so a difference of one
+rounding in an intermediate (the two backends sum in different orders) grows by about 1/s.  There
+the bound is 1e-12 * 0.02 / s (at most 20x, for s >= 1e-3); the leg direction n_i and the U-joint
+axis v_i, where the amplification is worst, are computed bitwise identically by both backends.
+
 Sample kinds: regular motions, near the U-joint singularity (1e-3 <= |n x u| < 0.02), exactly at it
 (u_i set to the leg's direction), a zero-length leg (a_i = b_i exactly), out of stroke, and an
 ill-conditioned Jacobian (1e3 < cond < 5e3).
@@ -35,11 +41,21 @@ KINDS = ("regular", "near_singular", "singular", "zero_length", "stroke", "ill_c
 # comparison
 
 
+def singularity_factor(params: sc.PlatformParams, poses: np.ndarray) -> np.ndarray:
+    """max(1, 0.02 / s) per sample (capped at 20), s = min_i |n_i x u_i| from plain geometry."""
+    with np.errstate(divide="ignore", invalid="ignore"):   # a zero-length leg has no direction
+        s = np.array([np.min(np.linalg.norm(np.cross(sc.leg_vectors(params, pose)[1], params.base_axes), axis=1))
+                      for pose in poses])
+        return np.clip(np.nan_to_num(sc.UJOINT_MIN_SIN / s, nan=20.0, posinf=20.0), 1.0, 20.0)
+
+
 def assert_fields_agree(a: sc.InverseDynamicsResult, b: sc.InverseDynamicsResult, rtol: float = RTOL,
-                        what: str = "") -> None:
-    """The agreement rule of the module docstring, for batch results (leading axis N)."""
+                        what: str = "", factor: np.ndarray | float = 1.0) -> None:
+    """The agreement rule of the module docstring, for batch results (leading axis N); ``factor``
+    (per sample) widens the bound near the U-joint singularity."""
     np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status), err_msg=f"{what} status")
     n = len(np.asarray(a.status))
+    factor = np.broadcast_to(np.asarray(factor, dtype=float), (n,))[:, None]
     for name in FIELDS:
         x = np.asarray(getattr(a, name), dtype=float).reshape(n, -1)
         y = np.asarray(getattr(b, name), dtype=float).reshape(n, -1)
@@ -49,7 +65,7 @@ def assert_fields_agree(a: sc.InverseDynamicsResult, b: sc.InverseDynamicsResult
         finite = np.isfinite(y)
         scale = np.maximum(1.0, np.max(np.where(finite, np.abs(y), 0.0), axis=1, keepdims=True))
         with np.errstate(invalid="ignore"):
-            err = np.where(finite, np.abs(x - y), 0.0) / scale
+            err = np.where(finite, np.abs(x - y), 0.0) / (scale * factor)
         assert np.max(err) <= rtol, f"{what} {name}: relative error {np.max(err):.3e} > {rtol:g} (sample " \
                                     f"{int(np.argmax(np.max(err, axis=1)))})"
 
@@ -148,7 +164,15 @@ def cases(draw, kind: str | None = None):
     elif kind == "zero_length":
         poses[0] = exact_zero_length_pose(params, leg)
     elif kind == "stroke":
-        poses[:, 2] += draw(st.sampled_from([-1.0, 1.0])) * draw(floats(0.5, 1.0)) * params.stroke_max_m
+        # a stroke just wider than the home pose needs: the motion leaves it (checked geometrically)
+        lengths = sc.leg_vectors(params, params.home_pose)[0]
+        try:
+            params = params.replace(stroke_min_m=0.999 * lengths.min(), stroke_max_m=1.001 * lengths.max())
+        except sc.ParameterError:
+            assume(False)
+        for pose in poses:
+            lengths = sc.leg_vectors(params, pose)[0]
+            assume(np.any((lengths < params.stroke_min_m) | (lengths > params.stroke_max_m)))
     return params, poses, dots, ddots, f_ext, m_ext, variant, kind
 
 
@@ -167,7 +191,7 @@ def both(params, poses, dots, ddots, f_ext, m_ext, variant):
 def test_kernel_matches_python_reference(case):
     params, poses, dots, ddots, f_ext, m_ext, variant, kind = case
     c, py = both(params, poses, dots, ddots, f_ext, m_ext, variant)
-    assert_fields_agree(c, py, what=f"{kind}/{variant}")
+    assert_fields_agree(c, py, what=f"{kind}/{variant}", factor=singularity_factor(params, poses))
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -177,7 +201,7 @@ def test_every_sample_kind_is_exercised_and_agrees(kind, data):
     """Each kind really produces its condition (so the comparison above covers it)."""
     params, poses, dots, ddots, f_ext, m_ext, variant, _ = data.draw(cases(kind))
     c, py = both(params, poses, dots, ddots, f_ext, m_ext, variant)
-    assert_fields_agree(c, py, what=f"{kind}/{variant}")
+    assert_fields_agree(c, py, what=f"{kind}/{variant}", factor=singularity_factor(params, poses))
     s0 = int(py.status[0])
     if kind == "near_singular":
         assert s0 & sc.Status.NEAR_SINGULAR and np.all(np.isfinite(py.actuator_force_N[0]))

@@ -143,7 +143,7 @@ static void leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, le
     L = sub(add(m->x, k->q), b);
     k->l = sqrt(dot(L, L));
     inv_l = 1.0 / k->l;
-    k->n = scale(inv_l, L);
+    k->n = v3(L.x / k->l, L.y / k->l, L.z / k->l); /* divided, as in the reference: see below */
     /* velocity and acceleration of a_i: L' = X' + w x q, L'' = X'' + alpha x q + w x (w x q) */
     wq = cross(m->w, k->q);
     Ld = add(m->xd, wq);
@@ -153,11 +153,14 @@ static void leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, le
     k->nd = scale(inv_l, sub(Ld, scale(k->ld, k->n)));
     /* eq (8), from L = l n differentiated twice: l'' = n . L'' + l |n'|^2 */
     k->ldd = dot(k->n, Ldd) + k->l * dot(k->nd, k->nd);
-    /* universal-joint frame: v = n x u / |n x u|, c = u x v, c' = n x v; n . c = |n x u| = s */
+    /* universal-joint frame: v = n x u / |n x u|, c = u x v, c' = n x v; n . c = |n x u| = s.
+     * Near the singularity the direction of n x u (of two almost parallel vectors) carries the
+     * rounding of n amplified by 1/s, and the forces scale like 1/s^2: n and v are computed with
+     * exactly the operations of the Python reference, so both backends round them identically. */
     wv = cross(k->n, u);
     k->s = sqrt(dot(wv, wv));
     inv_s = 1.0 / k->s;
-    k->v = scale(inv_s, wv);
+    k->v = v3(wv.x / k->s, wv.y / k->s, wv.z / k->s);
     k->c = cross(u, k->v);
     k->cp = cross(k->n, k->v);
     /* eq (15): the angular velocity perpendicular to the leg, n x L' / l */
@@ -208,8 +211,10 @@ static void leg_dynamics(const sk_model *md, int i, const motion *m, const leg_k
     /* eqs (27)-(30): N_i, everything in the leg's Euler equation about b_i except the joint
      * reactions (inertia, transport, Coriolis, gravity, U- and S-joint friction) */
     N = add(add(h_world, cross(k->n, t)), sub(scale(md->c_u + md->c_s, k->w), scale(md->c_s, m->w)));
-    /* eq (31): the U joint carries a moment only along c_i; n . (N - m_i c) = 0, c . n = s */
-    d->m_i = dot(N, k->n) / k->s;
+    /* eq (31): the U joint carries a moment only along c_i; n . (N - m_i c) = 0, c . n = s.
+     * n . N is taken term by term: n . h_world = h_loc.x (T orthonormal) and n . (n x t) = 0, which
+     * avoids the cancellation of projecting the large transport terms near the singularity */
+    d->m_i = (h_loc.x + (md->c_u + md->c_s) * dot(k->n, k->w) - md->c_s * dot(k->n, m->w)) / k->s;
     /* eq (32): F_perp = (N - m_i c) x n / l */
     d->f_perp = scale(1.0 / k->l, cross(sub(N, scale(d->m_i, k->c)), k->n));
     /* eq (33): F_act = -(n . F_i) + m_u n . (L_u'' - G) + C_p l', n . L_u'' = l'' - (l - e_u)|n'|^2 */
