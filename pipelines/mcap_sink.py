@@ -1,6 +1,6 @@
 """MCAP log of a run, for Foxglove: protobuf messages with Foxglove's well-known schemas.
 
-Topics (log_time = publish_time = run start [Unix ns] + sim time):
+Topics (log_time = publish_time = run start [Unix ns] + k h [integer ns] for step k; sequence = k):
 
 =================  ==========================  ==================================================
 topic              schema                      content
@@ -123,7 +123,7 @@ class McapSink:
         w = self._writer
         if w is None or batch.n == 0:
             return
-        ns = self.info.time_ns(batch.t)
+        ns = self.info.time_ns(batch.step)
         tf = pw.encode_batch(ns, lambda idx, ts: self._frame_transforms(idx, ts, scene))
         legs = pw.encode_batch(ns, lambda idx, ts: self._leg_states(idx, ts, batch.outputs))
         status = pw.encode_batch(ns, lambda idx, ts: self._status(idx, ts, batch))

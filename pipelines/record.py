@@ -158,6 +158,22 @@ class RunInfo:
     versions: dict                # package versions
     command: str                  # the command line
 
-    def time_ns(self, t: np.ndarray) -> np.ndarray:
-        """Log time [ns since the Unix epoch] of sim times ``t`` [s]."""
-        return self.start_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)
+    def sim_ns(self, step: np.ndarray) -> np.ndarray:
+        """Sim time of steps ``step`` as integer nanoseconds, from the step index (the one rule
+        both files use; never from float seconds, which truncate 1.025 s to 1024999999 ns)."""
+        return sim_ns(step, self.step_size)
+
+    def time_ns(self, step: np.ndarray) -> np.ndarray:
+        """Log time [ns since the Unix epoch] of steps ``step``: ``start_ns`` + :meth:`sim_ns`."""
+        return self.start_ns + self.sim_ns(step)
+
+
+def sim_ns(step: np.ndarray, step_size: float) -> np.ndarray:
+    """(n,) int64 sim time [ns] of step indices k at step size h [s]: k * round(h 1e9) when h is a
+    whole number of nanoseconds (to 1e-9 relative: 1e-3 is 1000000 ns), else round(k h 1e9)."""
+    k = np.asarray(step, dtype=np.int64)
+    h_ns = step_size * 1e9
+    whole = round(h_ns)
+    if whole > 0 and abs(h_ns - whole) <= 1e-9 * whole:
+        return k * np.int64(whole)
+    return np.round(k.astype(np.float64) * h_ns).astype(np.int64)

@@ -1,6 +1,7 @@
 """rerun recording (.rrd) of a run, with a default blueprint stored in the file.
 
-Timelines: ``sim_time`` (duration, seconds of simulated time) and ``step`` (sequence, step index).
+Timelines: ``sim_time`` (duration: k h in integer nanoseconds for step k, the same value as the
+MCAP's log_time minus the run's start time) and ``step`` (sequence, step index k).
 
 Entities:
 
@@ -155,7 +156,8 @@ class RerunSink:
             | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
         scalars = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS]
                                  + [batch.status.astype(np.float64)[:, None], batch.outputs[:, [rec.COND]]], axis=1)
-        self._pending.append((batch.t.copy(), batch.step.copy(), scene.platform_translation.astype(np.float32),
+        sim_ns = self.info.sim_ns(batch.step).view("timedelta64[ns]")   # exact: rerun takes ns as they are
+        self._pending.append((sim_ns, batch.step.copy(), scene.platform_translation.astype(np.float32),
                               scene.platform_quaternion.astype(np.float32), strips, packed, scalars))
         self._pending_events.extend(events)
         self._pending_rows += n
@@ -195,7 +197,8 @@ class RerunSink:
         r.send_columns("/plots/status/jacobian_cond", indexes=index,
                        columns=rr.Scalars.columns(scalars=scalars[:, col + 1]))
         if events:
-            ev_index = [rr.TimeColumn("sim_time", duration=[e.t for e in events]),
+            ev_ns = self.info.sim_ns(np.array([e.step for e in events], dtype=np.int64))
+            ev_index = [rr.TimeColumn("sim_time", duration=ev_ns.view("timedelta64[ns]")),
                         rr.TimeColumn("step", sequence=[e.step for e in events])]
             r.send_columns("/events", indexes=ev_index, columns=rr.TextLog.columns(
                 text=[e.text for e in events],

@@ -125,3 +125,60 @@ def test_rrd_legs_telescope_at_every_step(sweep_run):
     rod_bottom = np.einsum("nkj,nkj->nk", rod[:, :, 0] - b[None], n_i)
     assert (cyl_top - rod_bottom >= 0.01).all(), f"gap {np.min(cyl_top - rod_bottom)} m"
     assert (rod_bottom >= -1e-5).all() and (cyl_top <= length + 1e-5).all()
+
+
+def _mcap_start_ns(path: Path) -> int:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    return int(meta["stewart.run"]["start_time_ns"])
+
+
+def test_every_timestamp_is_the_step_index_in_integer_ns_in_both_files(sweep_run):
+    """MCAP: every message's log_time (and publish_time) is start + k h in integer ns.  rrd: every
+    row of every temporal chunk has sim_time = k h [ns] for its step k, so rows match exactly."""
+    from mcap.reader import make_reader
+    from rerun.chunk import RrdReader
+
+    h_ns = round(STEP_S * 1e9)
+    start = _mcap_start_ns(sweep_run / "run.mcap")
+    n = round(2.2 / STEP_S)
+    by_topic: dict[str, list[tuple[int, int]]] = {}
+    with open(sweep_run / "run.mcap", "rb") as fh:
+        for _s, ch, m in make_reader(fh).iter_messages():
+            assert m.log_time == m.publish_time
+            by_topic.setdefault(ch.topic, []).append((m.sequence, m.log_time))
+    for topic in ("/tf", "/legs", "/status", "/inputs"):
+        seq, log_time = np.array(by_topic[topic]).T
+        np.testing.assert_array_equal(seq, np.arange(n))
+        np.testing.assert_array_equal(log_time - start, np.arange(n) * h_ns, err_msg=topic)
+    for topic in ("/scene", "/events"):
+        seq, log_time = np.array(by_topic[topic]).T
+        np.testing.assert_array_equal(log_time - start, seq * h_ns, err_msg=topic)
+    mcap_sim_ns = dict(zip(*np.array(by_topic["/status"]).T, strict=True))
+    rows = 0
+    for chunk in RrdReader(sweep_run / "run.rrd").stream().to_chunks():
+        if chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        step = np.asarray(rb.column(names.index("step")).cast("int64"))
+        sim_ns = np.asarray(rb.column(names.index("sim_time")).cast("int64"))
+        np.testing.assert_array_equal(sim_ns, step * h_ns, err_msg=str(chunk.entity_path))
+        np.testing.assert_array_equal(sim_ns, [mcap_sim_ns[k] - start for k in step.tolist()])
+        rows += len(step)
+    assert rows > 3 * n
+
+
+def test_sim_ns_is_exact_integer_arithmetic():
+    from fractions import Fraction
+
+    from pipelines.record import sim_ns
+
+    k = np.array([0, 1, 1025, 34_567, 99_999_999], dtype=np.int64)
+    np.testing.assert_array_equal(sim_ns(k, 1e-3), [int(x) * 1_000_000 for x in k])
+    h = 1.0 / 3000.0                                 # not a whole number of ns: nearest ns of k h
+    want = [round(Fraction(h) * int(x) * 10**9) for x in k]
+    assert np.max(np.abs(sim_ns(k, h) - np.array(want))) <= 1
+    assert sim_ns(k, h).dtype == np.int64
