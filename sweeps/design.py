@@ -163,7 +163,7 @@ def load_study(path: str | Path) -> Study:
     bad = set(study) - _STUDY_KEYS
     if bad:
         raise SweepError(f"{where}: unknown key study.{sorted(bad)[0]} (keys: {', '.join(sorted(_STUDY_KEYS))})")
-    name = str(study.get("name", path.stem))
+    name = str(study.get("name", re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem)))
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise SweepError(f"{where}: study.name = {name!r}: use letters, digits, '.', '_' or '-'")
     platform_spec = resolve_platform(study.get("platform", "reference"), path.parent, f"{where}: study.platform")
