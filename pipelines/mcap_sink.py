@@ -21,7 +21,8 @@ topic              schema                      content
 =================  ==========================  ==================================================
 
 Metadata records: ``stewart.run`` (FMU GUID and version, platform parameters, trajectory, step size,
-package versions, start time) at the start and ``stewart.result`` (steps done, discards,
+package versions, start time, ``force_color_scale_N``: the force S at which the leg colours saturate,
+blue -S .. grey 0 .. red +S, see scene.run_force_scale) at the start and ``stewart.result`` (steps done, discards,
 interrupted or not) at the end.
 
 Durability: chunks are zstd-compressed with message indexes; after every batch (at most one second
@@ -52,7 +53,7 @@ from . import record as rec
 from . import schemas
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
-from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, SceneBatch, force_colors
+from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
@@ -75,10 +76,11 @@ class McapSink:
 
     name = "mcap"
 
-    def __init__(self, path: Path, drawing: PlatformDrawing, force_scale: float, scene_period: float = 0.1):
+    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales, scene_period: float = 0.1):
         self.path = Path(path)
         self.drawing = drawing
-        self.force_scale = force_scale
+        self.scales = scales
+        self.force_scale = scales.force_N
         self.scene_period = scene_period
         self._fh = None
         self._writer: Writer | None = None
@@ -115,7 +117,7 @@ class McapSink:
         self._ch_status = channel("/status", "stewart.PlatformStatus", own)
         self._ch_inputs = channel("/inputs", "stewart.PlatformInputs", own)
         self._ch_events = channel("/events", "foxglove.Log", fox[Log])
-        w.add_metadata("stewart.run", _metadata(info))
+        w.add_metadata("stewart.run", {**_metadata(info), "force_color_scale_N": repr(self.force_scale)})
         self._fh.flush()
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:

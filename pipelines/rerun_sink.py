@@ -40,7 +40,7 @@ import rerun.blueprint as rrb
 from . import record as rec
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
-from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, SceneBatch, force_colors
+from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
 
 APPLICATION_ID = "stewart_platform"
 #: One colour per leg in the plots (matplotlib's tab10).
@@ -60,21 +60,54 @@ LEG_ROWS = 1_000
 FLUSH_TIMEOUT_S = 30.0
 
 
-def blueprint() -> rrb.Blueprint:
-    """3D view of the platform beside the force, length and rate plots; events and status in tabs."""
+#: Share of each plot's height the data take (from the bottom); the legend of the six legs sits in
+#: the free top-right corner above the curves instead of over them.
+PLOT_DATA_SHARE = 0.55
+
+
+def plot_range(lo: float, hi: float) -> tuple[float, float]:
+    """y range of a plot whose data lie in [lo, hi]: the data fill the lower PLOT_DATA_SHARE."""
+    span = hi - lo if hi > lo else max(abs(hi), 1.0) * 0.02
+    return lo - 0.05 * span, lo + span / PLOT_DATA_SHARE
+
+
+def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_panels: bool = False) -> rrb.Blueprint:
+    """3D view of the platform with the colour legend, events and status flags in tabs under it;
+    beside it the force, length and rate plots, each with all six legs in its legend (top right).
+    ``ranges``: y ranges of the plots (from :class:`~pipelines.scene.RunScales`, widened by
+    :func:`plot_range` so the legend sits above the curves)."""
+    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True)
+
+    def plot(key: str, title: str) -> rrb.TimeSeriesView:
+        axis = rrb.ScalarAxis(range=ranges[key], zoom_lock=False) if ranges and key in ranges else None
+        return rrb.TimeSeriesView(name=title, origin=f"/plots/{key}", plot_legend=legend, axis_y=axis)
+
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="Platform", origin="/world"),
             rrb.Vertical(
-                *(rrb.TimeSeriesView(name=title, origin=f"/plots/{key}") for key, _, title in PLOTS),
-                rrb.Tabs(rrb.TextLogView(name="Status events", origin="/events"),
+                rrb.Spatial3DView(name="Platform", origin="/world"),
+                rrb.Tabs(rrb.TextDocumentView(name="Colours", origin="/legend"),
+                         rrb.TextLogView(name="Status events", origin="/events"),
                          rrb.TimeSeriesView(name="Status flags / Jacobian condition", origin="/plots/status")),
+                row_shares=[4, 1],
             ),
+            rrb.Vertical(*(plot(key, title) for key, _, title in PLOTS)),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="expanded", timeline="sim_time"),  # open on simulated time, not the step index
-        collapse_panels=False,
+        # the side panels start hidden, so each plot is tall enough for its six legend entries
+        # (the icons in the top bar bring them back)
+        rrb.BlueprintPanel(state="hidden"), rrb.SelectionPanel(state="hidden"),
+        rrb.TimePanel(state="collapsed", timeline="sim_time"),
+        collapse_panels=collapse_panels,
     )
+
+
+def colour_legend(scale_n: float) -> str:
+    """Markdown explaining the leg colours of a run whose scale is ``scale_n`` [N]."""
+    return (f"**Leg colours** (scale from this run, symmetric about 0): the cylinder (thick, from the U joint) "
+            f"is coloured by its actuator force on a diverging map -- blue = pulling -{scale_n:g} N, "
+            f"grey = 0 N, red = pushing +{scale_n:g} N (saturated beyond).  The rod (thin, from the S joint) "
+            "is steel grey, **magenta** while the leg is outside the stroke.")
 
 
 class RerunSink:
@@ -82,10 +115,11 @@ class RerunSink:
 
     name = "rrd"
 
-    def __init__(self, path: Path, drawing: PlatformDrawing, force_scale: float):
+    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales):
         self.path = Path(path)
         self.drawing = drawing
-        self.force_scale = force_scale
+        self.scales = scales
+        self.force_scale = scales.force_N
         self._rec: rr.RecordingStream | None = None
         self._pending: list[tuple[np.ndarray, ...]] = []
         self._pending_events: list[StatusEvent] = []
@@ -102,19 +136,22 @@ class RerunSink:
         except OSError as exc:
             raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=True)
-        r.save(str(self.path), default_blueprint=blueprint())
+        r.save(str(self.path), default_blueprint=blueprint(
+            {k: plot_range(*v) for k, v in self.scales.plot_ranges.items()}))
         self._rec = r
         r.send_recording_name(f"{info.trajectory.get('kind', 'run')} on {info.platform} ({info.run_id})")
         r.send_property("run", rr.AnyValues(
             run_id=info.run_id, start_time_ns=str(info.start_ns), command=info.command,
             fmu_guid=str(info.fmu.get("guid", "")), platform=info.platform, variant=info.variant,
-            step_size_s=info.step_size, trajectory=str(info.trajectory), versions=str(info.versions)))
+            step_size_s=info.step_size, trajectory=str(info.trajectory), versions=str(info.versions),
+            force_color_scale_N=self.force_scale))
         self._log_static()
 
     def _log_static(self) -> None:
         r, d = self._rec, self.drawing
         assert r is not None
         r.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        r.log("/legend", rr.TextDocument(colour_legend(self.force_scale), media_type="text/markdown"), static=True)
         r.log("/world/base/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.base_radius], centers=[[0, 0, -0.015]],
                                                   colors=[(140, 145, 150)]), static=True)
         labels = [f"b{i + 1}" for i in range(N_LEGS)]

@@ -47,7 +47,7 @@ from .errors import FmuError, OutputError, TrajectoryError, UserError
 from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
 from .record import EventDetector, RunInfo, StepBatch
-from .scene import PlatformDrawing, force_scale, scene_batch
+from .scene import SCALE_SAMPLES, PlatformDrawing, run_scales, scene_batch
 from .sink_host import make_host
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
@@ -305,7 +305,14 @@ def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: s
 
     _, first = inputs_at(np.arange(1))
     drawing = PlatformDrawing.of(params)
-    scale = force_scale(params)
+    # colour scale from the run itself: inverse dynamics at steps spread over the whole run (a
+    # trajectory that overflows somewhere fails at that step later, with its own message)
+    try:
+        _, scale_inputs = inputs_at(np.unique(np.linspace(0, n_steps - 1, min(n_steps, SCALE_SAMPLES))
+                                              .astype(np.int64)))
+    except TrajectoryError:
+        scale_inputs = first
+    scale = run_scales(params, scale_inputs, cfg.variant)
     names = {kind: f"run.{kind}" for kind in SINKS if kind in cfg.sinks}
     names["summary"] = "summary.json"
     written = {k: claim.write_dir / v for k, v in names.items()}    # where the files are written now

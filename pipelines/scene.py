@@ -185,9 +185,47 @@ def force_colors(force: np.ndarray, scale: float) -> np.ndarray:
     return out
 
 
-def force_scale(params: sc.PlatformParams) -> float:
-    """Colour saturation force [N]: three times the largest static actuator force at home (the
-    order of the peak forces of brisk motions), so colours mean the same in every run."""
+#: Most trajectory samples the colour-scale pre-pass evaluates (evenly spaced over the run).
+SCALE_SAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class RunScales:
+    """Scales of a run's drawing, taken from the run before it starts (:func:`run_scales`).
+
+    force_N: colour saturation force S [N] (map -S blue .. 0 grey .. +S red); plot_ranges: for
+    each plot (``actuator_force``, ``leg_length``, ``leg_rate``) the (lo, hi) the six legs span."""
+
+    force_N: float
+    plot_ranges: dict
+
+
+def run_scales(params: sc.PlatformParams, inputs: np.ndarray, variant: str = "full") -> RunScales:
+    """Scales taken from the run: stewart_core's inverse dynamics at ``inputs`` ((n, 24) rows of
+    the record's inputs -- the runner passes up to :data:`SCALE_SAMPLES` steps spread evenly over
+    the run).  S is the largest |actuator force| rounded up to two significant digits (a force
+    between samples beyond S saturates); no finite sample: :func:`home_force_scale`."""
+    try:
+        res = sc.inverse_dynamics_batch(params, inputs[:, 0:6], inputs[:, 6:12], inputs[:, 12:18],
+                                        f_ext=inputs[:, 18:21], m_ext=inputs[:, 21:24], variant=variant)
+    except (sc.InputError, sc.KernelLoadError, ValueError):
+        return RunScales(home_force_scale(params), {})
+    ranges = {}
+    for key, values in (("actuator_force", res.actuator_force_N), ("leg_length", res.leg_length_m),
+                        ("leg_rate", res.leg_rate_m_s)):
+        finite = np.asarray(values)[np.isfinite(values)]
+        if finite.size:
+            ranges[key] = (float(finite.min()), float(finite.max()))
+    peak = max(abs(ranges["actuator_force"][0]), abs(ranges["actuator_force"][1])) if "actuator_force" in ranges \
+        else 0.0
+    if not peak > 0.0:
+        return RunScales(home_force_scale(params), ranges)
+    unit = 10.0 ** (np.floor(np.log10(peak)) - 1)
+    return RunScales(float(np.ceil(peak / unit - 1e-9) * unit), ranges)
+
+
+def home_force_scale(params: sc.PlatformParams) -> float:
+    """Fallback saturation force [N]: three times the largest static actuator force at home."""
     res = sc.inverse_dynamics(params, params.home_pose, np.zeros(6), np.zeros(6))
     static = float(np.nanmax(np.abs(res.actuator_force_N)))
     return 3.0 * static if np.isfinite(static) and static > 0.0 else 1000.0

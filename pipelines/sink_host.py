@@ -40,7 +40,7 @@ from typing import Any
 
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
-from .scene import PlatformDrawing, SceneBatch
+from .scene import PlatformDrawing, RunScales, SceneBatch
 
 #: Seconds a ``send`` to the writer may block before the writer is presumed stuck and killed.
 SEND_TIMEOUT_S = 20.0
@@ -54,7 +54,7 @@ ORPHAN_GRACE_S = 20.0
 ORPHAN_EXIT = 3
 
 
-def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float) -> list[Any]:
+def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales) -> list[Any]:
     """Sink objects for ``(kind, path)`` specs (imports the heavy modules only here)."""
     # rerun's own log lines (ANSI-coloured, several per failure) would bury the runner's one-line
     # error; its failures reach the runner as exceptions anyway.  RUST_LOG=warn brings them back.
@@ -100,7 +100,7 @@ def _written(sinks: list[Any]) -> dict[str, int]:
 class LocalSinks:
     """Sinks in this process (no parallelism; for platforms without fork and for debugging)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
         self.sinks = make_sinks(specs, drawing, scale)
         self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
 
@@ -157,7 +157,7 @@ def _die_with_parent() -> None:
 
 
 def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing,
-                scale: float, parent_pid: int) -> None:
+                scale: RunScales, parent_pid: int) -> None:
     parent_end.close()           # so that EOF arrives when the parent dies
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -214,7 +214,7 @@ def _send(conn: Any, msg: tuple) -> None:
 class ProcessSinks:
     """Sinks in a forked child process (see the module docstring)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
         ctx = mp.get_context("fork")
         self._conn, child_end = ctx.Pipe(duplex=True)
         self._proc = ctx.Process(target=_child_main,
@@ -325,7 +325,7 @@ class ProcessSinks:
         return errors
 
 
-def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: float,
+def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
               use_process: bool | None = None) -> LocalSinks | ProcessSinks:
     """A :class:`ProcessSinks` where fork exists (unless ``use_process`` is False, or the
     ``STEWART_SINKS_IN_PROCESS`` environment variable is set), else :class:`LocalSinks`."""

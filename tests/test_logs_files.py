@@ -182,3 +182,36 @@ def test_sim_ns_is_exact_integer_arithmetic():
     want = [round(Fraction(h) * int(x) * 10**9) for x in k]
     assert np.max(np.abs(sim_ns(k, h) - np.array(want))) <= 1
     assert sim_ns(k, h).dtype == np.int64
+
+
+def test_leg_colours_follow_a_scale_taken_from_the_run(sweep_run):
+    """The scale S in both files is the run's peak |force| (rounded up to 2 digits, so within 10 %
+    above it); each /scene cylinder colour is the documented map at F / S: grey (190, 190, 190) at 0
+    to red (220, 40, 30) at +S, blue (40, 90, 220) at -S -- so the colours change visibly over the run."""
+    from mcap.reader import make_reader
+    from rerun.chunk import RrdReader
+
+    with open(sweep_run / "run.mcap", "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    scale = float(meta["stewart.run"]["force_color_scale_N"])
+    forces = {t: (np.array(m.actuator_force), m) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
+    status = {t: m.discarded for t, m in read_mcap_topic(sweep_run / "run.mcap", "/status")}
+    peak = max(np.abs(f).max() for t, (f, _) in forces.items() if not status[t])
+    assert peak <= scale <= 1.1 * peak
+    grey, red, blue = np.array([190, 190, 190]), np.array([220, 40, 30]), np.array([40, 90, 220])
+    spread = []
+    for t, upd in read_mcap_topic(sweep_run / "run.mcap", "/scene"):
+        f = forces[t][0]
+        ents = {e.id: e for e in upd.entities}
+        for i in range(6):
+            c = ents[f"leg{i + 1}"].cylinders[0].color
+            x = np.clip(f[i] / scale, -1, 1)
+            want = grey + abs(x) * ((red if x >= 0 else blue) - grey)
+            np.testing.assert_allclose(np.array([c.r, c.g, c.b]) * 255, want, atol=0.51)
+        spread.append(ents["leg1"].cylinders[0].color.g)
+    assert np.ptp(spread) * 255 > 40          # visibly different colours over the run
+    props = [ch for ch in RrdReader(sweep_run / "run.rrd").stream().to_chunks()
+             if str(ch.entity_path).startswith("/__properties")]
+    found = [rb.column(n).to_pylist()[0][0] for ch in props for rb in [ch.to_record_batch()]
+             for n in rb.schema.names if n.endswith("force_color_scale_N")]
+    assert found and float(found[0]) == scale

@@ -13,7 +13,7 @@ from pipelines import record as rec
 from pipelines import schemas
 from pipelines.mcap_sink import McapSink
 from pipelines.record import StepBatch
-from pipelines.scene import PlatformDrawing, quaternions, rotation_matrices, scene_batch
+from pipelines.scene import PlatformDrawing, RunScales, quaternions, rotation_matrices, scene_batch
 
 
 def _batch(n: int, rng) -> StepBatch:
@@ -40,7 +40,7 @@ def test_frame_transforms_and_leg_states_decode_exactly():
     drawing = PlatformDrawing.of(params)
     batch = _batch(50, rng)
     scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
-    sink = McapSink(Path("unused.mcap"), drawing, 500.0)   # only the encoders are used (nothing opened)
+    sink = McapSink(Path("unused.mcap"), drawing, RunScales(500.0, {}))   # only the encoders are used
     ns = 1_765_000_000_000_000_000 + np.round(batch.t * 1e9).astype(np.int64)
     tf = pw.encode_batch(ns, lambda idx, ts: sink._frame_transforms(idx, ts, scene))
     legs = pw.encode_batch(ns, lambda idx, ts: sink._leg_states(idx, ts, batch.outputs))
