@@ -82,6 +82,7 @@ def c_header() -> str:
         "#define SP_POLICY_CHOICES \"" + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.POLICIES)) + "\"",
         "#define SP_POLICY_DISCARD 0",
         "#define SP_POLICY_WARNING 1",
+        "#define SP_POLICY_HOLD 2",
         "",
         "/* outputs: actuator_force[6], leg_length[6], leg_rate[6], leg_accel[6], joint_force[6][3],",
         " * ujoint_moment[6][3], jacobian_cond, then the Integer status */",

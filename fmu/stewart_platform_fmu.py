@@ -183,10 +183,11 @@ class StewartPlatform(Fmi2Slave):
             # Discard, unless the master repeats a discarded step unchanged: masters that retry
             # blindly (fmpy's simulate_fmu) would loop forever, so the repeat is accepted with a warning.
             repeat = t == self._discarded_at
-            if self._val[self._policy_vr] == 1 or repeat:
-                again = " (repeated after a discard)" if self._val[self._policy_vr] != 1 else ""
-                self._warning(f"doStep at t = {t!r} accepted with the last valid outputs held{again}: "
-                              f"{self._eval_message}")
+            policy = self._val[self._policy_vr]
+            if policy != 0 or repeat:
+                again = " (repeated after a discard)" if policy == 0 else ""
+                report = self._held if policy == 2 else self._warning
+                report(f"doStep at t = {t!r} accepted with the last valid outputs held{again}: {self._eval_message}")
                 self._discarded_at = None
                 self._last_start, self._last_pushed = t, False
                 self._time = t + h
@@ -272,7 +273,7 @@ class StewartPlatform(Fmi2Slave):
         self._eval_message = message
         # a warning with the warning policy, and for a discarded step that the master repeats
         as_warning = self._val[self._policy_vr] == 1 or self._time == self._discarded_at
-        report = self._warning if as_warning else self._discard
+        report = self._held if self._val[self._policy_vr] == 2 else self._warning if as_warning else self._discard
         report(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = {int(flags)}")
         return False
 
@@ -569,3 +570,7 @@ class StewartPlatform(Fmi2Slave):
 
     def _warning(self, msg: str) -> None:
         self.log(msg.replace("%", "%%"), Fmi2Status.warning)
+
+    def _held(self, msg: str) -> None:
+        # infeasible_pose_policy = 2: the call returns fmi2OK; the message is a warning by category
+        self.log(msg.replace("%", "%%"), Fmi2Status.ok, "logStatusWarning")

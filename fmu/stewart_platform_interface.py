@@ -64,6 +64,9 @@ VARIANTS: tuple[tuple[str, str], ...] = (
 POLICIES: tuple[tuple[str, str], ...] = (
     ("discard", "fmi2GetReal and fmi2DoStep return fmi2Discard; the step is not accepted"),
     ("warning", "fmi2GetReal and fmi2DoStep return fmi2Warning; the step is accepted and time advances"),
+    ("hold", "fmi2GetReal and fmi2DoStep return fmi2OK; the step is accepted and time advances, and only "
+             "the status output (and, with logging on, a logStatusWarning message) tells; for hosts such as "
+             "fmusim that end a run at any status other than fmi2OK"),
 )
 
 #: Status flags of the ``status`` output (bit value, meaning), as in stewart_core.Status plus 16.

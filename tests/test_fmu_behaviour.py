@@ -113,6 +113,24 @@ def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
     assert slave.status() == 0
 
 
+def test_hold_policy_returns_ok_with_held_outputs_and_a_warning_message(slave):
+    """Policy 2 is for hosts that end a run at any status but fmi2OK (fmusim): the raw calls
+    return fmi2OK, the outputs are held, and the status output and a warning message say why."""
+    slave.init(infeasible_pose_policy=2)
+    slave.set_inputs(REF.home_pose)
+    valid = slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    slave.messages.clear()
+    slave.set_inputs(_out_of_stroke())
+    raw = slave.fmu.fmi2DoStep(slave.fmu.component, 0.01, 0.01, 1)   # the status itself, not fmpy's view
+    assert raw == OK
+    assert slave.fmu.getRealStatus(2) == pytest.approx(0.02)
+    assert any(c == "logStatusWarning" and "outside the stroke" in m for _, c, m in slave.messages), slave.messages
+    assert not slave.texts(DISCARD) and not slave.texts(WARNING)
+    np.testing.assert_array_equal(slave.outputs(), valid)
+    assert slave.status() == sc.Status.STROKE_LIMIT
+
+
 def test_invalid_policy_fails_initialization(slave):
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()

@@ -24,11 +24,12 @@
 #define SP_N_VARIANT_VALUES 3
 #define SP_VR_ESTIMATE_DERIVATIVES 199
 #define SP_VR_INFEASIBLE_POSE_POLICY 200
-#define SP_N_POLICY_VALUES 2
+#define SP_N_POLICY_VALUES 3
 #define SP_VARIANT_CHOICES "0 (full), 1 (no_spin), 2 (massless_legs)"
-#define SP_POLICY_CHOICES "0 (discard), 1 (warning)"
+#define SP_POLICY_CHOICES "0 (discard), 1 (warning), 2 (hold)"
 #define SP_POLICY_DISCARD 0
 #define SP_POLICY_WARNING 1
+#define SP_POLICY_HOLD 2
 
 /* outputs: actuator_force[6], leg_length[6], leg_rate[6], leg_accel[6], joint_force[6][3],
  * ujoint_moment[6][3], jacobian_cond, then the Integer status */
@@ -311,7 +312,7 @@ const sp_variable sp_variables[SP_N_VARIABLES] = {
     /* 197 */ {"home.yaw", SP_REAL, SP_PARAMETER, 0.0, -HUGE_VAL, HUGE_VAL},
     /* 198 */ {"variant", SP_INTEGER, SP_PARAMETER, 0.0, 0.0, 2.0},
     /* 199 */ {"estimate_derivatives", SP_BOOLEAN, SP_PARAMETER, 0.0, -HUGE_VAL, HUGE_VAL},
-    /* 200 */ {"infeasible_pose_policy", SP_INTEGER, SP_PARAMETER, 0.0, 0.0, 1.0},
+    /* 200 */ {"infeasible_pose_policy", SP_INTEGER, SP_PARAMETER, 0.0, 0.0, 2.0},
     /* 201 */ {"actuator_force[1]", SP_REAL, SP_OUTPUT, 0.0, -HUGE_VAL, HUGE_VAL},
     /* 202 */ {"actuator_force[2]", SP_REAL, SP_OUTPUT, 0.0, -HUGE_VAL, HUGE_VAL},
     /* 203 */ {"actuator_force[3]", SP_REAL, SP_OUTPUT, 0.0, -HUGE_VAL, HUGE_VAL},

@@ -7,7 +7,8 @@
  *    get of an output evaluates (also in initialization mode: outputs are initial unknowns);
  *  - an evaluation without valid outputs (non-finite input, pose outside the stroke, near-singular
  *    or ill-conditioned, non-finite result from finite inputs) keeps the last valid outputs, sets
- *    `status` and is reported per `infeasible_pose_policy`: fmi2Discard (0) or fmi2Warning (1),
+ *    `status` and is reported per `infeasible_pose_policy`: fmi2Discard (0), fmi2Warning (1) or
+ *    fmi2OK with a warning-level message (2, "hold": for hosts that stop at any non-OK status),
  *    with a message naming the inputs and the offending quantity;
  *  - `estimate_derivatives`: pose_dot/pose_ddot from the pose at the last accepted communication
  *    points (variable-step backward differences, README "Derivative estimation");
@@ -283,12 +284,14 @@ static fmi2Status fail(fw_instance *fw, sp_state *st, int32_t flags) {
     char b[32];
     /* a warning with the warning policy, and for a discarded step that the master repeats */
     int as_warning = policy(st) == SP_POLICY_WARNING || st->time == st->discarded_at;
-    fmi2Status status = as_warning ? fmi2Warning : fmi2Discard;
+    fmi2Status status = policy(st) == SP_POLICY_HOLD ? fmi2OK : as_warning ? fmi2Warning : fmi2Discard;
     st->values[SP_VR_STATUS] = (double)flags;
     st->eval_ok = 0;
     st->eval_status = status;
-    fw_log(fw, status, NULL, "t = %s: %s; outputs keep their last valid values, status = %d", fw_repr(b, st->time),
-           st->message, (int)flags);
+    /* with the hold policy the call returns fmi2OK: the message is still a warning (category) */
+    fw_log(fw, status, status == fmi2OK ? "logStatusWarning" : NULL,
+           "t = %s: %s; outputs keep their last valid values, status = %d", fw_repr(b, st->time), st->message,
+           (int)flags);
     return status;
 }
 
@@ -403,14 +406,16 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
             st->discarded_at = t;
             return fmi2Discard;
         }
-        fw_log(fw, fmi2Warning, NULL, "doStep at t = %s accepted with the last valid outputs held%s: %s",
-               fw_repr(b1, t), policy(st) == SP_POLICY_DISCARD ? " (repeated after a discard)" : "", st->message);
+        int hold = policy(st) == SP_POLICY_HOLD;
+        fw_log(fw, hold ? fmi2OK : fmi2Warning, hold ? "logStatusWarning" : NULL,
+               "doStep at t = %s accepted with the last valid outputs held%s: %s", fw_repr(b1, t),
+               policy(st) == SP_POLICY_DISCARD ? " (repeated after a discard)" : "", st->message);
         st->discarded_at = NAN;
         st->last_start = t;
         st->last_pushed = 0; /* an invalid pose does not enter the derivative history */
         st->time = t + h;
         if (estimating) st->dirty = 1;
-        return fmi2Warning;
+        return hold ? fmi2OK : fmi2Warning;
     }
     push_history(st, t, &st->values[SP_VR_POSE]);
     st->discarded_at = NAN;
