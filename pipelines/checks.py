@@ -83,10 +83,10 @@ def mcap_steps(path: Path) -> int:
 
 
 def rrd_steps(path: Path) -> int:
-    """Distinct steps in an .rrd (read from its ``/plots/status/flags`` column)."""
+    """Distinct steps in an .rrd (read from its ``/plots/status`` column)."""
     import numpy as np
 
-    steps, _ = read_rrd_scalars(path, "/plots/status/flags")
+    steps, _ = read_rrd_scalars(path, "/plots/status")
     return int(np.unique(steps).size)
 
 
@@ -165,7 +165,8 @@ def read_mcap_topic(path: Path, topic: str) -> list[tuple[int, object]]:
 
 
 def read_rrd_scalars(path: Path, entity: str) -> tuple:
-    """(step index, value) of the Scalars logged at ``entity`` of an .rrd, sorted by step."""
+    """(step index (n,), values (n, k)) of the Scalars logged at ``entity`` of an .rrd (k values
+    per row: 6 legs for the leg plots, 2 for ``/plots/status``), sorted by step."""
     import numpy as np
     from rerun.chunk import RrdReader
 
@@ -179,9 +180,9 @@ def read_rrd_scalars(path: Path, entity: str) -> tuple:
             continue
         steps.append(np.asarray(rb.column(names.index("step")).cast("int64")))
         col = rb.column(names.index("Scalars:scalars"))
-        values.append(np.asarray(col.flatten()))
+        values.append(np.array(col.to_pylist(), dtype=float).reshape(len(rb), -1))
     if not steps:
-        return np.zeros(0, np.int64), np.zeros(0)
+        return np.zeros(0, np.int64), np.zeros((0, 0))
     s, v = np.concatenate(steps), np.concatenate(values)
     order = np.argsort(s, kind="stable")
     return s[order], v[order]

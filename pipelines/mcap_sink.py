@@ -5,8 +5,9 @@ Topics (log_time = publish_time = run start [Unix ns] + k h [integer ns] for ste
 =================  ==========================  ==================================================
 topic              schema                      content
 =================  ==========================  ==================================================
-``/tf``            foxglove.FrameTransforms    every step: world->base, world->platform,
-                                               base->leg<i>, leg<i>->leg<i>_rod (see scene.py)
+``/tf``            foxglove.FrameTransforms    at step 0 once: world->base (constant); every
+                                               step: world->platform, base->leg<i>,
+                                               leg<i>->leg<i>_rod (see scene.py)
 ``/scene``         foxglove.SceneUpdate        at 0 s, then every ``scene_period`` of sim time
                                                and at each step a leg's drawn parts change
                                                (outside the stroke): base and platform plates,
@@ -138,6 +139,9 @@ class McapSink:
         ch_tf, ch_legs, ch_status, ch_inputs = self._ch_tf, self._ch_legs, self._ch_status, self._ch_inputs
         steps = batch.step.tolist()
         times = ns.tolist()
+        if batch.n and int(batch.step[0]) == 0:
+            add(ch_tf, times[0], _constant_transforms(times[0]), times[0], 0)
+            self.messages_written += 1
         for k in range(batch.n):
             t, seq = times[k], steps[k]
             add(ch_tf, t, tf[k], t, seq)
@@ -170,14 +174,13 @@ class McapSink:
 
     def _frame_transforms(self, idx: np.ndarray, ts: np.ndarray, scene: SceneBatch) -> pw.Rows:
         g = idx.size
-        zeros3, ident = np.zeros((g, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (g, 1))
+        ident = np.tile([0.0, 0.0, 0.0, 1.0], (g, 1))
 
         def transform(parent: str, child: str, trans: np.ndarray, quat: np.ndarray) -> pw.Rows:
             r = pw.Rows(g).sub(1, _ts_rows(ts)).const(pw.string_field(2, parent) + pw.string_field(3, child))
             return r.sub(4, _vec(g, trans)).sub(5, _quat(g, quat))
 
-        top = pw.Rows(g)
-        top.sub(1, transform("world", "base", zeros3, ident))
+        top = pw.Rows(g)     # world -> base never changes: sent once, see _constant_transforms
         top.sub(1, transform("world", "platform", scene.platform_translation[idx], scene.platform_quaternion[idx]))
         for i in range(N_LEGS):
             b = np.broadcast_to(self.drawing.base_joints[i], (g, 3))
@@ -293,6 +296,17 @@ def _flush(w: Writer, fh) -> None:
         w._Writer__finalize_chunk()  # noqa: SLF001
         w._Writer__flush()           # noqa: SLF001
         fh.flush()
+
+
+def _constant_transforms(t_ns: int) -> bytes:
+    """The transforms that never change (world -> base, the identity), once at the first step:
+    Foxglove keeps a frame's latest transform, so they hold for the whole run."""
+    msg = FrameTransforms()
+    tf = msg.transforms.add(parent_frame_id="world", child_frame_id="base")
+    tf.timestamp.FromNanoseconds(t_ns)
+    tf.rotation.w = 1.0
+    tf.translation.x = tf.translation.y = tf.translation.z = 0.0
+    return msg.SerializeToString()
 
 
 def _log_message(t_ns: int, ev: StatusEvent) -> bytes:

@@ -10,9 +10,10 @@ Entities:
   as static children; ``/world/legs`` per step 12 line strips -- each leg's cylinder (thick,
   coloured by actuator force: blue pulling, grey 0, red pushing) and rod (thin, steel grey;
   magenta while the leg is outside the stroke), telescoping as scene.py describes.
-* ``/plots/actuator_force/leg<i>`` [N], ``/plots/leg_length/leg<i>`` [m],
-  ``/plots/leg_rate/leg<i>`` [m/s] -- Scalars per step; ``/plots/status/flags`` and
-  ``/plots/status/jacobian_cond``.
+* ``/plots/actuator_force`` [N], ``/plots/leg_length`` [m], ``/plots/leg_rate`` [m/s] -- per
+  step one Scalars row of six values (series ``leg 1`` .. ``leg 6``); ``/plots/status`` -- two
+  values per step: FMU status flags, Jacobian condition number.
+* ``/legend`` -- static markdown: the leg colours and this run's force scale.
 * ``/events`` -- TextLog on every status change.
 
 Everything per step goes in with ``send_columns`` (one call per entity), never one ``rr.log`` per
@@ -21,10 +22,10 @@ flushes and disconnects, which writes the file's footer, so ``rerun rrd verify``
 
 Memory: the footer holds a manifest of every chunk, which the file sink keeps in memory until the
 end -- about 2 KB per chunk here, and every ``send_columns`` call is one chunk.  Sending each runner
-batch (1 s of sim time, 22 entities) added ~45 MiB per 1,000,000 steps at 1 kHz, so the sink
+batch (1 s of sim time, then 22 entities) added ~45 MiB per 1,000,000 steps at 1 kHz, so the sink
 gathers the columns of several batches (``WRITE_ROWS`` steps or ``WRITE_SECONDS`` of sim time,
 whichever comes first; the converted columns only, float32 where rerun stores float32) and sends
-and flushes them together: 21 chunks per send, plus one ``/world/legs`` chunk per ``LEG_ROWS``
+and flushes them together: 5 chunks per send, plus one ``/world/legs`` chunk per ``LEG_ROWS``
 steps.  A log writer killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP
 still flushes every batch); any other end, and the runner's death, sends the rest.
 """
@@ -62,7 +63,7 @@ FLUSH_TIMEOUT_S = 30.0
 
 #: Share of each plot's height the data take (from the bottom); the legend of the six legs sits in
 #: the free top-right corner above the curves instead of over them.
-PLOT_DATA_SHARE = 0.55
+PLOT_DATA_SHARE = 0.5
 
 
 def plot_range(lo: float, hi: float) -> tuple[float, float]:
@@ -164,13 +165,11 @@ class RerunSink:
         # constant per strip (cylinders then rods), so static: joined with every step's strips
         radii = [c.radius for c in d.cylinders] + [c.radius for c in d.rods]
         r.log("/world/legs", rr.LineStrips3D.from_fields(radii=radii), static=True)
-        for key, _, _ in PLOTS:
-            for i in range(N_LEGS):
-                r.log(f"/plots/{key}/leg{i + 1}", rr.SeriesLines(names=f"leg {i + 1}", colors=LEG_COLORS[i]),
-                      static=True)
-        r.log("/plots/status/flags", rr.SeriesLines(names="status flags", colors=(200, 60, 60)), static=True)
-        r.log("/plots/status/jacobian_cond", rr.SeriesLines(names="Jacobian condition", colors=(80, 80, 200)),
-              static=True)
+        legs = [f"leg {i + 1}" for i in range(N_LEGS)]
+        for key, _, _ in PLOTS:     # one entity per quantity, six series (one per leg)
+            r.log(f"/plots/{key}", rr.SeriesLines(names=legs, colors=LEG_COLORS), static=True)
+        r.log("/plots/status", rr.SeriesLines(names=["status flags", "Jacobian condition"],
+                                              colors=[(200, 60, 60), (80, 80, 200)]), static=True)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
         """Convert ``batch`` to rerun's columns and gather them; send once enough has gathered."""
@@ -226,13 +225,12 @@ class RerunSink:
                            .partition([2 * N_LEGS] * m))
         col = 0
         for key, _, _ in PLOTS:
-            for i in range(N_LEGS):
-                r.send_columns(f"/plots/{key}/leg{i + 1}", indexes=index,
-                               columns=rr.Scalars.columns(scalars=scalars[:, col]))
-                col += 1
-        r.send_columns("/plots/status/flags", indexes=index, columns=rr.Scalars.columns(scalars=scalars[:, col]))
-        r.send_columns("/plots/status/jacobian_cond", indexes=index,
-                       columns=rr.Scalars.columns(scalars=scalars[:, col + 1]))
+            r.send_columns(f"/plots/{key}", indexes=index,
+                           columns=rr.Scalars.columns(scalars=scalars[:, col:col + N_LEGS].reshape(-1))
+                           .partition([N_LEGS] * n))
+            col += N_LEGS
+        r.send_columns("/plots/status", indexes=index,
+                       columns=rr.Scalars.columns(scalars=scalars[:, col:col + 2].reshape(-1)).partition([2] * n))
         if events:
             ev_ns = self.info.sim_ns(np.array([e.step for e in events], dtype=np.int64))
             ev_index = [rr.TimeColumn("sim_time", duration=ev_ns.view("timedelta64[ns]")),

@@ -149,6 +149,8 @@ def test_every_timestamp_is_the_step_index_in_integer_ns_in_both_files(sweep_run
         for _s, ch, m in make_reader(fh).iter_messages():
             assert m.log_time == m.publish_time
             by_topic.setdefault(ch.topic, []).append((m.sequence, m.log_time))
+    assert by_topic["/tf"][0] == (0, start)       # the constant transforms, once at step 0
+    by_topic["/tf"] = by_topic["/tf"][1:]
     for topic in ("/tf", "/legs", "/status", "/inputs"):
         seq, log_time = np.array(by_topic[topic]).T
         np.testing.assert_array_equal(seq, np.arange(n))
@@ -215,3 +217,25 @@ def test_leg_colours_follow_a_scale_taken_from_the_run(sweep_run):
     found = [rb.column(n).to_pylist()[0][0] for ch in props for rb in [ch.to_record_batch()]
              for n in rb.schema.names if n.endswith("force_color_scale_N")]
     assert found and float(found[0]) == scale
+
+
+def test_per_step_data_is_lean(sweep_run):
+    """Constant transforms go into /tf once; the rrd has one entity per plotted quantity (six
+    series in one row per step), not one entity per leg."""
+    from rerun.chunk import RrdReader
+
+    from pipelines.checks import read_rrd_scalars
+
+    n = round(2.2 / STEP_S)
+    tfs = [m for _, m in read_mcap_topic(sweep_run / "run.mcap", "/tf")]
+    world_base = [m for m in tfs if any(f.child_frame_id == "base" for f in m.transforms)]
+    assert len(world_base) == 1 and len(tfs) == n + 1
+    assert all(len(m.transforms) == 13 for m in tfs[1:])
+    temporal = {str(ch.entity_path) for ch in RrdReader(sweep_run / "run.rrd").stream().to_chunks()
+                if not ch.is_static and not str(ch.entity_path).startswith("/__")}
+    assert temporal == {"/world/platform", "/world/legs", "/plots/actuator_force", "/plots/leg_length",
+                        "/plots/leg_rate", "/plots/status", "/events"}
+    legs = {t: np.array(m.leg_length) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
+    steps, values = read_rrd_scalars(sweep_run / "run.rrd", "/plots/leg_length")
+    np.testing.assert_array_equal(steps, np.arange(n))
+    np.testing.assert_array_equal(values, np.array([legs[t] for t in sorted(legs)]))

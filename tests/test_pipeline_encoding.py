@@ -51,15 +51,15 @@ def test_frame_transforms_and_leg_states_decode_exactly():
     for k in range(batch.n):
         msg = FrameTransforms.FromString(tf[k])
         assert [(f.parent_frame_id, f.child_frame_id) for f in msg.transforms][:3] == [
-            ("world", "base"), ("world", "platform"), ("base", "leg1")]
-        assert len(msg.transforms) == 14
-        plat = msg.transforms[1]
+            ("world", "platform"), ("base", "leg1"), ("leg1", "leg1_rod")]
+        assert len(msg.transforms) == 13          # world -> base is constant: sent once, not per step
+        plat = msg.transforms[0]
         assert plat.timestamp.ToNanoseconds() == ns[k]
         np.testing.assert_array_equal([plat.translation.x, plat.translation.y, plat.translation.z],
                                       batch.inputs[k, :3])
         q = [plat.rotation.x, plat.rotation.y, plat.rotation.z, plat.rotation.w]
         np.testing.assert_allclose(q, quaternions(rotation_matrices(batch.inputs[k:k + 1, 3:6]))[0], atol=1e-15)
-        rod = msg.transforms[3]
+        rod = msg.transforms[2]
         assert rod.child_frame_id == "leg1_rod" and rod.translation.z == scene.leg_length[k, 0]
         ls = LegStates.FromString(legs[k])
         assert ls.timestamp.ToNanoseconds() == ns[k]

@@ -107,10 +107,9 @@ def test_every_step_in_both_logs_matches_the_fmu(default_run, fmu_file):
     pose, _, pdd = traj.sample(np.arange(n) * h)
     np.testing.assert_allclose(rows[:, :6], pose, atol=1e-15)
     np.testing.assert_allclose(rows[:, 12:18], pdd, atol=1e-12)
-    for i in range(6):
-        steps, values = read_rrd_scalars(default_run / "run.rrd", f"/plots/actuator_force/leg{i + 1}")
-        np.testing.assert_array_equal(steps, np.arange(n))
-        np.testing.assert_array_equal(values, reference[:, i])
+    steps, values = read_rrd_scalars(default_run / "run.rrd", "/plots/actuator_force")
+    np.testing.assert_array_equal(steps, np.arange(n))
+    np.testing.assert_array_equal(values, reference)
     # summary table numbers come from the same data
     leg1 = summary["legs"][0]
     assert leg1["peak_abs_force_N"] == pytest.approx(np.abs(reference[:, 0]).max())
