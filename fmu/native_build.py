@@ -42,7 +42,9 @@ KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c")
 HEADERS = ("fmu_model.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
            "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
 KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h")
-CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
+# -ffp-contract=off: no fused multiply-add, so every platform's binary rounds like stewart_core's
+# extension (same flag in setup.py) and results are bitwise reproducible
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 
 #: FMI platform folder -> (zig target, library suffix).
 ZIG_TARGETS = {"linux64": ("x86_64-linux-gnu.2.17", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),

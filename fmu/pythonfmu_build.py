@@ -42,8 +42,10 @@ FACTS = model_description.BuildFacts(
 def input_files() -> list[Path]:
     """Every file whose content determines this build besides the build tooling."""
     files = [SLAVE_SCRIPT, *SLAVE_MODULES, shim.SOURCE]
+    # stewart_core is packed whole, its compiled kernel extension (.so) and kernel sources included:
+    # the slave runs stewart_core's default C backend, so they determine the FMU's behaviour too
     files += sorted(p for p in CORE_PACKAGE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
-                    and p.suffix in (".py", ".toml"))
+                    and p.suffix in (".py", ".toml", ".c", ".h", ".so"))
     return files
 
 
