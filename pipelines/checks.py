@@ -1,7 +1,8 @@
 """``stewart check``: verify a run's log files with independent readers, and that they agree.
 
 * run.mcap: read back with the mcap reader (``validate_crcs=True``): summary section and
-  statistics present, every chunk zstd-compressed and indexed, every message decodable;
+  statistics present, every chunk zstd-compressed and indexed, every message decodable, every
+  attachment present with the SHA-256 that ``stewart.run`` records;
   then ``rerun mcap check``.
 * run.rrd: ``rerun rrd verify`` (footers included), then the steps it holds read back.
 * summary.json: readable and complete (:func:`pipelines.summary.read_summary`).
@@ -57,8 +58,23 @@ def _check_mcap(path: Path) -> list[str]:
         count = 0
         for _schema, _channel, _message, _decoded in reader.iter_decoded_messages(log_time_order=False):
             count += 1
+        problems.extend(_check_attachments(reader))
         if summary.statistics is not None and count != summary.statistics.message_count:
             problems.append(f"read {count} messages, statistics say {summary.statistics.message_count}")
+    return problems
+
+
+def _check_attachments(reader) -> list[str]:
+    """Every attachment named in ``stewart.run``'s ``attachments`` is there, with that SHA-256."""
+    import hashlib
+    import json
+
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    want = json.loads(meta.get("stewart.run", {}).get("attachments", "{}"))
+    have = {a.name: hashlib.sha256(a.data).hexdigest() for a in reader.iter_attachments()}
+    problems = [f"attachment {name} is missing" for name in want if name not in have]
+    problems += [f"attachment {name} is damaged (SHA-256 {have[name][:12]}... instead of {digest[:12]}...)"
+                 for name, digest in want.items() if name in have and have[name] != digest]
     return problems
 
 

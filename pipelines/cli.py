@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -129,6 +130,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run directory or .rrd file (default: the newest run under logs/)")
     p.add_argument("--web", action="store_true", help="serve the web viewer instead (rerun --web-viewer)")
     p.add_argument("--print", action="store_true", dest="print_only", help="only print the command")
+    p.add_argument("--screenshot", type=Path, metavar="FILE.png", default=None,
+                   help="render the run's stored layout headless into FILE.png instead (no display or GPU "
+                        "needed: Mesa's CPU Vulkan driver, Debian package mesa-vulkan-drivers)")
+    p.add_argument("--at", type=float, metavar="T", default=None,
+                   help="with --screenshot: the sim time to show [s] (default: the end of the run)")
+    p.add_argument("--size", default="1600x1100", metavar="WxH",
+                   help="with --screenshot: window size in points (default: 1600x1100; the PNG has twice as "
+                        "many pixels)")
     p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("check", help="verify a run's files (MCAP CRCs and indexes, rerun mcap check, rrd verify)",
@@ -136,6 +145,16 @@ def build_parser() -> argparse.ArgumentParser:
                                    "`rerun rrd verify` on the run's files.")
     p.add_argument("path", nargs="?", type=Path, default=None, help="run directory (default: the newest under logs/)")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("replay", help="re-run a recorded run from its run.mcap alone and compare every output",
+                       description="Re-run a run from its run.mcap alone (the attached FMU, the recorded "
+                                   "parameters, step size, variant and per-step inputs), on this or any other "
+                                   "machine, and report whether every output (/legs, /status) is bit-identical. "
+                                   "Exit status: 0 identical, 1 a difference (each named with its first step), "
+                                   "2 unusable file.")
+    p.add_argument("path", nargs="?", type=Path, default=None,
+                   help="run directory or run.mcap (default: the newest run under logs/)")
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("summary", help="print the per-leg table of a finished run",
                        description="Print the per-leg table from a run's summary.json.")
@@ -265,6 +284,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     rrd = target / "run.rrd" if target.is_dir() else target
     if not rrd.exists():
         raise UserError(f"{rrd}: no such file (was the run made with --no-rrd?)")
+    if args.screenshot is not None:
+        from .screenshot import screenshot
+
+        if not re.fullmatch(r"\d+x\d+", args.size):
+            raise UserError(f"--size must look like 1600x1100, got {args.size!r}")
+        drawn = screenshot(rrd, args.screenshot, args.at, args.size)
+        print(f"{args.screenshot}: {rrd} at sim time {drawn:.3f} s")
+        return EXIT_OK
+    if args.at is not None:
+        raise UserError("--at needs --screenshot")
     cmd = ["rerun", str(rrd)] + (["--web-viewer"] if args.web else [])
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in (
         "darwin", "win32")
@@ -285,6 +314,20 @@ def cmd_check(args: argparse.Namespace) -> int:
     target = _latest_run(args.path)
     ok = check_run(target if target.is_dir() else target.parent, print)
     return EXIT_OK if ok else EXIT_FAILED
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import replay
+
+    target = _latest_run(args.path)
+    result = replay(target)
+    if result.identical:
+        print(f"{target}: replayed {result.steps} steps with the attached FMU: every output bit-identical")
+        return EXIT_OK
+    print(f"{target}: replayed {result.steps} steps: outputs DIFFER")
+    for line in result.mismatches:
+        print(f"  {line}")
+    return EXIT_FAILED
 
 
 def cmd_summary(args: argparse.Namespace) -> int:
@@ -324,7 +367,7 @@ def _first_line(exc: BaseException) -> str:
 
 
 #: Subcommands that load the FMU's native library: run in a child process (see :func:`_isolated`).
-ISOLATED = ("run", "validate-fmu")
+ISOLATED = ("run", "validate-fmu", "replay")
 
 
 def _isolated(args: argparse.Namespace) -> int:
@@ -372,6 +415,11 @@ def _isolated(args: argparse.Namespace) -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, forward)
     _, status = os.waitpid(pid, 0)
+    # the worker is done: a late Ctrl-C (the second of a double Ctrl-C that the worker's quick
+    # finalising outran) must not kill this process during its exit and turn exit 130 into death
+    # by SIGINT -- at interpreter shutdown Python's own handler is gone
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
     if os.WIFSIGNALED(status):
         sig = os.WTERMSIG(status)
         from .fmu_session import remove_stale_extractions

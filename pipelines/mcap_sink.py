@@ -21,10 +21,13 @@ topic              schema                      content
 ``/events``        foxglove.Log                on every status change (Foxglove's Log panel)
 =================  ==========================  ==================================================
 
-Metadata records: ``stewart.run`` (FMU GUID and version, platform parameters, trajectory, step size,
-package versions, start time, ``force_color_scale_N``: the force S at which the leg colours saturate,
-blue -S .. grey 0 .. red +S, see scene.run_force_scale) at the start and ``stewart.result`` (steps done, discards,
-interrupted or not) at the end.
+Metadata records: ``stewart.run`` (record.run_metadata: FMU GUID and version, platform parameters,
+trajectory, step size, package versions, the run's one start time, project revision and dirty flag,
+``force_color_scale_N``: the force S at which the leg colours saturate, blue -S .. grey 0 .. red +S,
+see scene.run_scales, and the SHA-256 of each attachment) at the start and ``stewart.result`` (steps done, discards,
+interrupted or not, failure) at the end.  Attachments (at the start): the FMU that ran
+(``StewartPlatform.fmu``), the platform file (``platform.toml``) and the trajectory source
+(``trajectory.csv`` / ``trajectory.toml``) when it is a file -- what ``stewart replay`` needs.
 
 Durability: chunks are zstd-compressed with message indexes; after every batch (at most one second
 of sim time) the open chunk is closed and written and the file object flushed to the OS
@@ -34,7 +37,7 @@ of sim time) the open chunk is closed and written and the file object flushed to
 
 from __future__ import annotations
 
-import json
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +56,7 @@ from . import pbwire as pw
 from . import record as rec
 from . import schemas
 from .errors import OutputError
-from .record import RunInfo, StatusEvent, StepBatch
+from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
 from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
@@ -118,7 +121,13 @@ class McapSink:
         self._ch_status = channel("/status", "stewart.PlatformStatus", own)
         self._ch_inputs = channel("/inputs", "stewart.PlatformInputs", own)
         self._ch_events = channel("/events", "foxglove.Log", fox[Log])
-        w.add_metadata("stewart.run", {**_metadata(info), "force_color_scale_N": repr(self.force_scale)})
+        for name, src in info.attachments.items():
+            data = Path(src).read_bytes()
+            if hashlib.sha256(data).hexdigest() != info.attachment_sha256.get(name):
+                raise OutputError(f"{src} changed after the run started; cannot attach it as {name}")
+            w.add_attachment(create_time=info.start_ns, log_time=info.start_ns, name=name,
+                             media_type=_media_type(name), data=data)
+        w.add_metadata("stewart.run", run_metadata(info))
         self._fh.flush()
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
@@ -162,7 +171,7 @@ class McapSink:
         try:
             if w is not None:
                 if result is not None:
-                    w.add_metadata("stewart.result", {k: _text(v) for k, v in result.items()})
+                    w.add_metadata("stewart.result", result_metadata(result))
                 w.finish()
         finally:
             if self._fh is not None:
@@ -316,23 +325,6 @@ def _log_message(t_ns: int, ev: StatusEvent) -> bytes:
     return msg.SerializeToString()
 
 
-def _text(value) -> str:
-    return value if isinstance(value, str) else json.dumps(value)
-
-
-def _metadata(info: RunInfo) -> dict[str, str]:
-    return {
-        "run_id": info.run_id,
-        "start_time_ns": str(info.start_ns),
-        "command": info.command,
-        "fmu_guid": str(info.fmu.get("guid", "")),
-        "fmu": json.dumps(info.fmu),
-        "platform": info.platform,
-        "parameters": json.dumps(info.params),
-        "trajectory": json.dumps(info.trajectory),
-        "step_size_s": repr(info.step_size),
-        "planned_steps": str(info.n_steps),
-        "variant": info.variant,
-        "estimate_derivatives": str(info.estimate_derivatives).lower(),
-        "versions": json.dumps(info.versions),
-    }
+def _media_type(name: str) -> str:
+    return {".fmu": "application/zip", ".toml": "application/toml", ".csv": "text/csv"}.get(
+        Path(name).suffix.lower(), "application/octet-stream")

@@ -8,7 +8,8 @@ the pose at t_k*: the record is time-stamped t_k, not t_k + h.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -157,6 +158,13 @@ class RunInfo:
     estimate_derivatives: bool
     versions: dict                # package versions
     command: str                  # the command line
+    start_utc: str = ""           # start_ns as ISO 8601 UTC (the same instant, for people)
+    project: dict = field(default_factory=dict)       # revision (git commit) and dirty flag of stewart-fmu
+    #: files kept in the MCAP as attachments, name -> path: the FMU, the platform file and the
+    #: trajectory source (CSV/TOML) when it is a file
+    attachments: dict = field(default_factory=dict)
+    attachment_sha256: dict = field(default_factory=dict)   # name -> SHA-256 (hex) of each attachment
+    force_scale_N: float = 0.0    # leg colour saturation force (scene.RunScales.force_N)
 
     def sim_ns(self, step: np.ndarray) -> np.ndarray:
         """Sim time of steps ``step`` as integer nanoseconds, from the step index (the one rule
@@ -177,3 +185,34 @@ def sim_ns(step: np.ndarray, step_size: float) -> np.ndarray:
     if whole > 0 and abs(h_ns - whole) <= 1e-9 * whole:
         return k * np.int64(whole)
     return np.round(k.astype(np.float64) * h_ns).astype(np.int64)
+
+
+def run_metadata(info: RunInfo) -> dict[str, str]:
+    """The run's description as name -> text (JSON for anything structured): the MCAP's
+    ``stewart.run`` metadata record and the rrd's ``run`` properties carry exactly these fields."""
+    return {
+        "run_id": info.run_id,
+        "start_time_ns": str(info.start_ns),
+        "start_time_utc": info.start_utc,
+        "command": info.command,
+        "project_revision": str(info.project.get("revision", "unknown")),
+        "project_dirty": json.dumps(info.project.get("dirty")),
+        "fmu_guid": str(info.fmu.get("guid", "")),
+        "fmu": json.dumps(info.fmu),
+        "platform": info.platform,
+        "parameters": json.dumps(info.params),
+        "trajectory": json.dumps(info.trajectory),
+        "step_size_s": repr(info.step_size),
+        "planned_steps": str(info.n_steps),
+        "variant": info.variant,
+        "estimate_derivatives": json.dumps(info.estimate_derivatives),
+        "versions": json.dumps(info.versions),
+        "force_color_scale_N": repr(info.force_scale_N),
+        "attachments": json.dumps(info.attachment_sha256),
+    }
+
+
+def result_metadata(result: dict) -> dict[str, str]:
+    """How the run ended, as name -> JSON text (``failed`` is ``""`` when the run did not fail): the
+    MCAP's ``stewart.result`` record and the rrd's ``result`` properties."""
+    return {k: json.dumps(v) for k, v in result.items()}

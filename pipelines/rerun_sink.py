@@ -40,7 +40,7 @@ import rerun.blueprint as rrb
 
 from . import record as rec
 from .errors import OutputError
-from .record import RunInfo, StatusEvent, StepBatch
+from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
 from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
 
 APPLICATION_ID = "stewart_platform"
@@ -72,11 +72,13 @@ def plot_range(lo: float, hi: float) -> tuple[float, float]:
     return lo - 0.05 * span, lo + span / PLOT_DATA_SHARE
 
 
-def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_panels: bool = False) -> rrb.Blueprint:
+def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_panels: bool = False,
+              play_state: str | None = None) -> rrb.Blueprint:
     """3D view of the platform with the colour legend, events and status flags in tabs under it;
     beside it the force, length and rate plots, each with all six legs in its legend (top right).
     ``ranges``: y ranges of the plots (from :class:`~pipelines.scene.RunScales`, widened by
-    :func:`plot_range` so the legend sits above the curves)."""
+    :func:`plot_range` so the legend sits above the curves); ``play_state``: e.g. ``"following"``
+    (the time cursor at the end, for screenshots)."""
     legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True)
 
     def plot(key: str, title: str) -> rrb.TimeSeriesView:
@@ -98,7 +100,7 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_pan
         # the side panels start hidden, so each plot is tall enough for its six legend entries
         # (the icons in the top bar bring them back)
         rrb.BlueprintPanel(state="hidden"), rrb.SelectionPanel(state="hidden"),
-        rrb.TimePanel(state="collapsed", timeline="sim_time"),
+        rrb.TimePanel(state="collapsed", timeline="sim_time", play_state=play_state),
         collapse_panels=collapse_panels,
     )
 
@@ -136,16 +138,15 @@ class RerunSink:
             self.path.touch()
         except OSError as exc:
             raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
-        r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=True)
+        # no automatic properties: the start time is the run's, sent below
+        r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=False)
         r.save(str(self.path), default_blueprint=blueprint(
             {k: plot_range(*v) for k, v in self.scales.plot_ranges.items()}))
         self._rec = r
         r.send_recording_name(f"{info.trajectory.get('kind', 'run')} on {info.platform} ({info.run_id})")
-        r.send_property("run", rr.AnyValues(
-            run_id=info.run_id, start_time_ns=str(info.start_ns), command=info.command,
-            fmu_guid=str(info.fmu.get("guid", "")), platform=info.platform, variant=info.variant,
-            step_size_s=info.step_size, trajectory=str(info.trajectory), versions=str(info.versions),
-            force_color_scale_N=self.force_scale))
+        r.send_recording_start_time_nanos(info.start_ns)   # the run's one start time, as in the MCAP
+        # the same fields as the MCAP's stewart.run metadata (JSON texts; no attachments here)
+        r.send_property("run", rr.AnyValues(**run_metadata(info)))
         self._log_static()
 
     def _log_static(self) -> None:
@@ -259,7 +260,7 @@ class RerunSink:
             finally:
                 self._rec = None
             if result is not None:
-                r.send_property("result", rr.AnyValues(**{k: str(v) for k, v in result.items()}))
+                r.send_property("result", rr.AnyValues(**result_metadata(result)))
             self._flush(r)
         finally:
             r.disconnect()

@@ -33,7 +33,7 @@ import uuid
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -162,9 +162,13 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _fmu_info(session: FmuSession) -> dict[str, Any]:
     md = session.model_description
-    digest = hashlib.sha256(session.fmu_path.read_bytes()).hexdigest()
+    digest = _sha256(session.fmu_path)
     return {"path": str(session.fmu_path), "sha256": digest, "guid": md.guid, "fmi_version": md.fmiVersion,
             "model_name": md.modelName, "version": md.version or "", "generation_tool": md.generationTool or "",
             "generation_date": md.generationDateAndTime or ""}
@@ -281,7 +285,7 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
     if extra.shape != (6,) or not np.all(np.isfinite(extra)):
         raise UserError("--f-ext and --m-ext need 3 finite numbers each")
 
-    now = datetime.now(UTC)
+    now = datetime.now(UTC)        # the run's one start time (summary, MCAP and rrd)
     claim = OutputDir(Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now), cfg.replace)
     try:
         return _run(cfg, log, claim, params, traj, h, duration, n_steps, batch_steps, extra, now)
@@ -330,19 +334,22 @@ def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: s
             claim.abandon()
             raise
         return _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing,
-                             sinks, session, flag, files, written)
+                             sinks, session, flag, files, written, scale.force_N)
 
 
 def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing, sinks,
-                  session, flag, files, written) -> RunResult:
+                  session, flag, files, written, scales_force) -> RunResult:
     summary = Summary((params.stroke_min_m, params.stroke_max_m))
     detector = EventDetector()
     try:
+        attached = _attachments(cfg, traj, session.fmu_path)
         info = RunInfo(
-            run_id=str(uuid.uuid4()), start_ns=time.time_ns(), step_size=h, n_steps=n_steps, platform=params.name,
+            run_id=str(uuid.uuid4()), start_ns=_epoch_ns(now), step_size=h, n_steps=n_steps, platform=params.name,
             params=sc.flatten_params(params), trajectory=traj.describe(), fmu=_fmu_info(session),
             variant=cfg.variant, estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
-            command=cfg.command or shlex.join(sys.argv))
+            command=cfg.command or shlex.join(sys.argv), start_utc=now.isoformat(), project=project_revision(),
+            attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
+            force_scale_N=scales_force)
     except BaseException:
         session.close()
         sinks.close(None)
@@ -397,7 +404,8 @@ def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, i
               "failed": _one_line(failure) if failure is not None else "", "wall_s": round(wall, 3),
               "discarded_steps": summary.discarded_steps}
     close_errors = sinks.close(result)
-    run_doc = {"run_id": info.run_id, "start_time_utc": now.isoformat(), "platform": params.name,
+    run_doc = {"run_id": info.run_id, "start_time_utc": info.start_utc, "start_time_ns": info.start_ns,
+               "project": info.project, "platform": params.name,
                "trajectory": info.trajectory, "step_size_s": h, "duration_s": duration,
                "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
                "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
@@ -421,6 +429,45 @@ def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, i
             print(f"stewart: {note}", file=sys.stderr)
         raise failure
     return RunResult(doc, claim.write_dir, files, interrupted, done, wall, note)
+
+
+def _epoch_ns(now: datetime) -> int:
+    """``now`` [aware datetime] as integer ns since the Unix epoch (exact: microsecond arithmetic)."""
+    return (now - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
+
+
+def project_revision() -> dict[str, Any]:
+    """The stewart-fmu checkout that ran: ``revision`` (git commit, or "unknown" outside a git
+    checkout) and ``dirty`` (tracked files modified; None if unknown)."""
+    repo = Path(__file__).resolve().parents[1]
+    try:
+        rev = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10)
+        if rev.returncode != 0:
+            return {"revision": "unknown", "dirty": None}
+        st = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                            capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return {"revision": "unknown", "dirty": None}
+    return {"revision": rev.stdout.strip(), "dirty": bool(st.stdout.strip()) if st.returncode == 0 else None}
+
+
+def _attachments(cfg: RunConfig, traj: Trajectory, fmu_path: Path) -> dict[str, str]:
+    """Files the MCAP keeps (name -> absolute path): the FMU, the platform file and the
+    trajectory source when it is a file (a TOML trajectory and the CSV it names both)."""
+    out = {"StewartPlatform.fmu": str(Path(fmu_path).resolve())}
+    if cfg.platform in sc.BUILTIN_PLATFORMS:
+        from importlib import resources
+
+        out["platform.toml"] = str(resources.files("stewart_core").joinpath("platforms", f"{cfg.platform}.toml"))
+    else:
+        out["platform.toml"] = str(Path(cfg.platform).resolve())
+    if cfg.trajectory.lower().endswith(".toml"):
+        out["trajectory.toml"] = str(Path(cfg.trajectory).resolve())
+    csv = traj.describe().get("path")
+    if csv:
+        out["trajectory.csv"] = str(Path(csv).resolve())
+    return out
 
 
 def _dir_identity(path: Path) -> tuple[int, int]:

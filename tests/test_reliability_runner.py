@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -82,7 +83,7 @@ def stream_steps(path: Path) -> int:
                     status_ids.add(record.id)
                 elif isinstance(record, Message) and record.channel_id in status_ids:
                     n += 1
-        except EndOfFile:
+        except (EndOfFile, struct.error):   # the file ends inside a record (cut by the full disk)
             pass
     return n
 

@@ -1,0 +1,161 @@
+"""``stewart replay RUN``: re-run a recorded run from its run.mcap alone and compare every output.
+
+Everything comes out of the MCAP, so the replay works on any machine with this package (not the
+same checkout): the FMU is the attached ``StewartPlatform.fmu`` (its SHA-256 checked against the
+``attachments`` metadata), the platform parameters are the ``parameters`` metadata (the flat
+names of stewart_core.flatten_params), step size, variant and ``estimate_derivatives`` come from
+``stewart.run``, and the inputs of step k are the logged ``/inputs`` message k (so the replay
+checks the FMU and its parameters, not the trajectory code).  Each step k is stepped at
+t_k = k h exactly as the runner does; every output -- the 60 ``/legs`` values, ``/status``'s
+flags, Jacobian condition, fmi2DoStep status and discarded flag -- must be bit-identical (NaN
+equal to NaN).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import stewart_core as sc
+
+from . import record as rec
+from .errors import FmuError, UserError
+
+FMU_ATTACHMENT = "StewartPlatform.fmu"
+#: Steps per FMU batch of the replay.
+BATCH = 10_000
+
+
+@dataclass
+class Recorded:
+    """What a run.mcap holds for a replay: metadata, attachments and per-step arrays (by step)."""
+
+    run: dict[str, str]
+    attachments: dict[str, bytes]
+    step: np.ndarray          # (n,) step indices 0..n-1
+    inputs: np.ndarray        # (n, 24) see record.INPUT_NAMES
+    outputs: np.ndarray       # (n, 61) see record.OUTPUT_NAMES (jacobian_cond from /status)
+    status: np.ndarray        # (n,) FMU status flags
+    fmi_status: np.ndarray    # (n,) fmi2DoStep status
+    discarded: np.ndarray     # (n,) bool
+
+
+@dataclass
+class ReplayResult:
+    steps: int
+    mismatches: list[str] = field(default_factory=list)   # one line per differing output (first step)
+
+    @property
+    def identical(self) -> bool:
+        return not self.mismatches
+
+
+def read_recorded(path: Path) -> Recorded:
+    """Read ``path`` (a run.mcap) for a replay.  Raises :class:`UserError` naming what is missing."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    try:
+        fh = open(path, "rb")  # noqa: SIM115 -- closed below
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    by_topic: dict[str, dict[int, object]] = {"/inputs": {}, "/legs": {}, "/status": {}}
+    with fh:
+        try:
+            reader = make_reader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
+            meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+            for _s, ch, m, msg in reader.iter_decoded_messages(topics=list(by_topic), log_time_order=False):
+                by_topic[ch.topic][m.sequence] = msg
+        except Exception as exc:  # noqa: BLE001 -- a damaged file makes the mcap reader raise anything
+            text = str(exc).strip().splitlines()
+            raise UserError(f"{path}: not a readable, finalised MCAP ({type(exc).__name__}: "
+                            f"{text[0] if text else ''}; `stewart check` says more)") from None
+    if "stewart.run" not in meta:
+        raise UserError(f"{path}: no stewart.run metadata (not a run.mcap of `stewart run`?)")
+    if FMU_ATTACHMENT not in attachments:
+        raise UserError(f"{path}: has no {FMU_ATTACHMENT} attachment (recorded before runs kept their FMU?)")
+    n = len(by_topic["/status"])
+    if not all(set(d) == set(range(n)) for d in by_topic.values()):
+        raise UserError(f"{path}: /inputs, /legs and /status do not hold the same steps 0..{n - 1}")
+    inputs = np.empty((n, len(rec.INPUT_NAMES)))
+    outputs = np.empty((n, len(rec.OUTPUT_NAMES)))
+    status = np.empty(n, dtype=np.int64)
+    fmi_status = np.empty(n, dtype=np.int64)
+    discarded = np.empty(n, dtype=bool)
+    for k in range(n):
+        i, legs, st = by_topic["/inputs"][k], by_topic["/legs"][k], by_topic["/status"][k]
+        inputs[k] = [*i.pose, *i.pose_dot, *i.pose_ddot, *i.f_ext, *i.m_ext]
+        outputs[k, rec.FORCE], outputs[k, rec.LENGTH] = legs.actuator_force, legs.leg_length
+        outputs[k, rec.RATE], outputs[k, rec.ACCEL] = legs.leg_rate, legs.leg_accel
+        outputs[k, rec.JOINT_FORCE] = np.column_stack([legs.joint_force_x, legs.joint_force_y,
+                                                       legs.joint_force_z]).ravel()
+        outputs[k, rec.UJOINT_MOMENT] = np.column_stack([legs.ujoint_moment_x, legs.ujoint_moment_y,
+                                                         legs.ujoint_moment_z]).ravel()
+        outputs[k, rec.COND] = st.jacobian_cond
+        status[k], fmi_status[k], discarded[k] = st.status, st.fmi_status, st.discarded
+    return Recorded(meta["stewart.run"], attachments, np.arange(n, dtype=np.int64), inputs, outputs, status,
+                    fmi_status, discarded)
+
+
+def compare(recorded: Recorded, outputs: np.ndarray, status: np.ndarray, fmi_status: np.ndarray) -> list[str]:
+    """One line per quantity that is not bit-identical (NaN equals NaN), naming its first step."""
+    lines = []
+    same = (outputs.view(np.uint64) == recorded.outputs.view(np.uint64)) | (np.isnan(outputs)
+                                                                            & np.isnan(recorded.outputs))
+    for j in np.nonzero(~same.all(axis=0))[0]:
+        k = int(np.argmax(~same[:, j]))
+        lines.append(f"{rec.OUTPUT_NAMES[j]} differs at step {k}: recorded {recorded.outputs[k, j]!r}, "
+                     f"replayed {outputs[k, j]!r} (in {int((~same[:, j]).sum())} steps)")
+    discarded = ~((fmi_status <= rec.FMI_WARNING) & np.isfinite(outputs).all(axis=1))
+    for name, got, want in (("status", status, recorded.status), ("fmi_status", fmi_status, recorded.fmi_status),
+                            ("discarded", discarded, recorded.discarded)):
+        bad = np.nonzero(np.asarray(got) != np.asarray(want))[0]
+        if bad.size:
+            k = int(bad[0])
+            lines.append(f"{name} differs at step {k}: recorded {want[k]}, replayed {got[k]} (in {bad.size} steps)")
+    return lines
+
+
+def replay(path: Path) -> ReplayResult:
+    """Re-run the run recorded in ``path`` (run.mcap, or a run directory) with its own FMU,
+    parameters and inputs, and compare every output (see the module docstring)."""
+    from .fmu_session import FmuSession
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "run.mcap"
+    recorded = read_recorded(path)
+    run = recorded.run
+    fmu_bytes = recorded.attachments[FMU_ATTACHMENT]
+    want = json.loads(run.get("attachments", "{}")).get(FMU_ATTACHMENT)
+    if want and hashlib.sha256(fmu_bytes).hexdigest() != want:
+        raise UserError(f"{path}: the attached FMU does not match its recorded SHA-256 {want}")
+    params = sc.unflatten_params(json.loads(run["parameters"]), name=run.get("platform", "recorded"))
+    h = float(run["step_size_s"])
+    n = len(recorded.step)
+    if n == 0:
+        return ReplayResult(0)
+    outputs = np.zeros_like(recorded.outputs)
+    status = np.zeros(n, dtype=np.int32)
+    fmi_status = np.zeros(n, dtype=np.int8)
+    with tempfile.TemporaryDirectory(prefix="stewart-replay-") as tmp:
+        fmu_file = Path(tmp) / FMU_ATTACHMENT
+        fmu_file.write_bytes(fmu_bytes)
+        with FmuSession(fmu_file, params, h, variant=run.get("variant", "full"),
+                        estimate_derivatives=json.loads(run.get("estimate_derivatives", "false")),
+                        stop_time=int(run.get("planned_steps", n)) * h, first_inputs=recorded.inputs[0]) as session:
+            for a in range(0, n, BATCH):
+                b = min(n, a + BATCH)
+                steps = recorded.step[a:b]
+                try:
+                    session.step_batch(a, steps * h, recorded.inputs[a:b], outputs[a:b], status[a:b],
+                                       fmi_status[a:b])
+                except FmuError as exc:
+                    return ReplayResult(n, [f"the replay failed: {exc}"])
+    return ReplayResult(n, compare(recorded, outputs, status.astype(np.int64), fmi_status.astype(np.int64)))
