@@ -1,0 +1,72 @@
+"""The shipped Foxglove layout for run.mcap: ``pipelines/layouts/stewart.foxglove-layout.json``.
+
+Layout (Foxglove's layout JSON: ``configById`` panel settings, ``layout`` the mosaic tree of panel
+ids): a 3D panel on the ``world`` frame with ``/scene`` and ``/tf``; beside it three plots -- actuator
+force, leg length, leg rate -- with one series per leg (``/legs.<field>[i]``, legend in the left
+sidebar so it covers no curve); under the 3D panel the event log (``/events``, foxglove.Log).
+
+Import in Foxglove: *Layouts* (top left) -> *Import from file...* -> this file, then open a run.mcap.
+Regenerate the file (it is written by this module, never by hand): ``python -m pipelines.foxglove_layout``.
+Written as plain JSON: the foxglove-sdk layout API is not a dependency of this project.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+LAYOUT_FILE = Path(__file__).with_name("layouts") / "stewart.foxglove-layout.json"
+#: matplotlib's tab10, the same leg colours as the rrd plots
+LEG_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+PLOTS = (("actuator_force", "Actuator force [N]"), ("leg_length", "Leg length [m]"), ("leg_rate", "Leg rate [m/s]"))
+
+
+def layout() -> dict:
+    config: dict[str, dict] = {
+        "3D!platform": {
+            "followTf": "world",
+            "followMode": "follow-pose",
+            "scene": {"transforms": {"showLabel": False, "axisScale": 0.3}},
+            "cameraState": {"distance": 3.0, "perspective": True, "phi": 60.0, "thetaOffset": 30.0,
+                            "targetOffset": [0.0, 0.0, 0.5], "fovy": 45.0, "near": 0.01, "far": 100.0},
+            "topics": {"/scene": {"visible": True}},
+            "transforms": {},
+        },
+        "RosOut!events": {"searchTerms": [], "minLogLevel": 1, "topicToRender": "/events"},
+    }
+    for key, title in PLOTS:
+        config[f"Plot!{key}"] = {
+            "title": title,
+            "paths": [{"value": f"/legs.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
+                       "label": f"leg {i + 1}", "color": LEG_COLORS[i]} for i in range(6)],
+            "showLegend": True,
+            "legendDisplay": "left",
+            "showPlotValuesInLegend": False,
+            "showXAxisLabels": True,
+            "showYAxisLabels": True,
+            "isSynced": True,
+            "xAxisVal": "timestamp",
+            "sidebarDimension": 130,
+        }
+    plots = {"first": "Plot!actuator_force",
+             "second": {"first": "Plot!leg_length", "second": "Plot!leg_rate", "direction": "column"},
+             "direction": "column", "splitPercentage": 33.3}
+    return {
+        "configById": config,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1.0},
+        "layout": {"first": {"first": "3D!platform", "second": "RosOut!events", "direction": "column",
+                             "splitPercentage": 75},
+                   "second": plots, "direction": "row", "splitPercentage": 55},
+    }
+
+
+def render() -> str:
+    return json.dumps(layout(), indent=2) + "\n"
+
+
+if __name__ == "__main__":
+    LAYOUT_FILE.parent.mkdir(exist_ok=True)
+    LAYOUT_FILE.write_text(render())
+    print(LAYOUT_FILE)
