@@ -42,6 +42,7 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
     chunks, last = [], 0
     recording_id = None
     for chunk in RrdReader(rrd).stream().to_chunks():
+        entity = str(chunk.entity_path)
         rb = chunk.to_record_batch()
         if not chunk.is_static and "sim_time" in rb.schema.names:
             t = rb.column("sim_time").cast(pa.int64())
@@ -50,10 +51,10 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
                 if rb.num_rows == 0:
                     continue
                 t = rb.column("sim_time").cast(pa.int64())
-                chunk = Chunk.from_record_batch(rb, index=["sim_time", "step"], entity_path=str(chunk.entity_path))
+                chunk = Chunk.from_record_batch(rb, index=["sim_time", "step"], entity_path=entity)
             last = max(last, int(pc.max(t).as_py()))
         chunks.extend(chunk if isinstance(chunk, list) else [chunk])
-        if recording_id is None and str(chunk.entity_path) == "/__properties/run":
+        if recording_id is None and entity == "/__properties/run":
             recording_id = rb.column("run_id").to_pylist()[0][0]
     if not chunks:
         raise UserError(f"{rrd}: nothing to draw")

@@ -239,3 +239,22 @@ def test_per_step_data_is_lean(sweep_run):
     steps, values = read_rrd_scalars(sweep_run / "run.rrd", "/plots/leg_length")
     np.testing.assert_array_equal(steps, np.arange(n))
     np.testing.assert_array_equal(values, np.array([legs[t] for t in sorted(legs)]))
+
+
+def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
+    """`stewart view --screenshot --at T` shows a copy of the recording that ends at T (the viewer
+    then follows its end); this checks the copy without the viewer."""
+    from rerun.chunk import RrdReader
+
+    from pipelines.screenshot import _cut_copy
+
+    copy = tmp_path / "view.rrd"
+    assert _cut_copy(sweep_run / "run.rrd", copy, 0.5) == 0.5
+    times, entities = [], set()
+    for chunk in RrdReader(copy).stream().to_chunks():
+        rb = chunk.to_record_batch()
+        if not chunk.is_static and "sim_time" in rb.schema.names:
+            times.extend(rb.column("sim_time").cast("int64").to_pylist())
+            entities.add(str(chunk.entity_path))
+    assert max(times) == 500_000_000 and len(set(times)) == 251
+    assert {"/world/legs", "/plots/actuator_force"} <= entities
