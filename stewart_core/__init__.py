@@ -1,7 +1,7 @@
 """stewart_core: inverse kinematics and Newton-Euler inverse dynamics of 6-UPS Stewart platforms.
 
 Implements S. Pedrammehr, M. Mahboubkhah, "Inverse Kinematic and Dynamic Analysis of Stewart
-Mechanism" (eqs 1-38), with the corrections listed in ``shared/reference/model-notes.md``.
+Mechanism" (eqs 1-38), with the corrections listed in ``docs/model.md``.
 
 Public API (stable; the FMU and the runner build on it):
 

@@ -10,7 +10,7 @@ along the leg (eqs 27-32); the piston's equation along the leg links that compon
 actuator force (eq 33); the platform's Newton and Euler equations (eqs 34-38) then give the six
 axial components from a 6x6 linear system whose matrix is the transposed leg Jacobian.
 
-Corrections to the printed paper (``shared/reference/model-notes.md``): Euler's equation of a
+Corrections to the printed paper (``docs/model.md``): Euler's equation of a
 part about b_i is written with the inertia about the part's own centre of mass,
 I_cm alpha + omega x I_cm omega + m L x L'' (the appendix's parallel-axis shift combined with
 eq 27's m L x L'' would count the transport term twice); eq 27 means the accelerations L'' of

@@ -4,7 +4,7 @@
  *
  * The readable reference is the Python model in stewart_core (kinematics.py, dynamics.py); this
  * file follows it block by block, with the same names, and must agree with it to 1e-12.
- * Corrections to the printed paper (shared/reference/model-notes.md) used here:
+ * Corrections to the printed paper (docs/model.md, "Corrections") used here:
  *   - eq 20: the last term of eq 17 is w_u w_v (c_i x l_i n_i), i.e. alpha_i . c_i = w_u w_v;
  *   - eq 27: the accelerations L'' (not the velocities) of eqs 25-26 enter Euler's equation;
  *   - eqs 25-26: d = lower part (fixed distance e_d from b_i), u = upper part (at l_i - e_u);
