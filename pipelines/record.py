@@ -9,6 +9,7 @@ the pose at t_k*: the record is time-stamped t_k, not t_k + h.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -93,6 +94,9 @@ class StepBatch:
         return np.nonzero((self.fmi_status <= FMI_WARNING) & ~np.isfinite(self.outputs).all(axis=1))[0]
 
 
+_LEADING_TIME = re.compile(r"^\s*t\s*=\s*[-+0-9.eE]+\s*s?\s*:\s*")
+
+
 @dataclass(frozen=True)
 class StatusEvent:
     """A change of the FMU's status between consecutive steps (including the first non-ok step).
@@ -114,7 +118,9 @@ class StatusEvent:
         if self.status == 0 and not self.discarded:
             return f"t = {self.t:.4f} s: status back to ok (was {status_text(self.previous)})"
         what = "step discarded" if self.discarded else "outputs valid"
-        detail = f": {self.message}" if self.message else ""
+        # the FMU's message starts with its own "t = 1.264: "; the event names the time once
+        message = _LEADING_TIME.sub("", self.message, count=1)
+        detail = f": {message}" if message else ""
         return f"t = {self.t:.4f} s: {status_text(self.status)} ({what}){detail}"
 
     def as_dict(self) -> dict:

@@ -258,3 +258,11 @@ def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
             entities.add(str(chunk.entity_path))
     assert max(times) == 500_000_000 and len(set(times)) == 251
     assert {"/world/legs", "/plots/actuator_force"} <= entities
+
+
+def test_event_texts_name_the_time_once(sweep_run):
+    events = read_mcap_topic(sweep_run / "run.mcap", "/events")
+    assert len(events) >= 2
+    for _t, msg in events:
+        assert msg.message.count("t = ") == 1, msg.message
+        assert "leg length outside the stroke" in msg.message or "back to ok" in msg.message
