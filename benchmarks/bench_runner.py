@@ -1,12 +1,16 @@
-"""Benchmark of the runner: steps/s of the FMU alone and with each sink.
+"""Benchmark of the runner: steps/s of the FMU alone and with each sink, measured side by side.
 
     python benchmarks/bench_runner.py             # 10,000 steps at 1 kHz: FMU only, +mcap, +rrd, both
     python benchmarks/bench_runner.py --million   # also 1,000,000 steps with both sinks: peak RSS
 
+Printed: the wall time of each case (best of --repeat), the ratio both sinks / FMU only (target
+<= 1.5x), and the log writer's CPU time per step of each case (user + system CPU of the forked
+log-writer process, from getrusage(RUSAGE_CHILDREN) around the run, divided by the steps).
+
 Each case is a full ``pipelines.runner.run`` (FMU instantiation, stepping, encoding, flushing and
 finalising the files) of the ``sine`` trajectory on the reference platform, timed wall-clock; the
-FMU is built beforehand so no case pays for a build.  The target is <= 2 s for 10,000 steps with
-both sinks.  ``--million`` samples the process's RSS (psutil) every 0.2 s during the long run; with
+FMU is built beforehand so no case pays for a build.  Target: both sinks <= 1.5x the FMU-only
+run.  ``--million`` samples the process's RSS (psutil) every 0.2 s during the long run; with
 streaming sinks it stays flat instead of growing with the run.
 """
 
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import sys
 import tempfile
 import threading
@@ -30,11 +35,15 @@ CASES = (("FMU only", ()), ("+mcap", ("mcap",)), ("+rrd", ("rrd",)), ("both", ("
 def one_run(sinks: tuple[str, ...], steps: int, out: Path, fmu: Path) -> dict:
     cfg = RunConfig(trajectory="sine", traj_options={"duration": str(steps * 1e-3)}, step_size=1e-3,
                     out_dir=out, sinks=sinks, quiet=True, progress=False, fmu_path=fmu)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     result = run(cfg)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    writer_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     assert result.steps == steps, result.steps
     return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
+            "writer_cpu_us_per_step": writer_cpu / steps * 1e6,
             "bytes": {k: p.stat().st_size for k, p in result.files.items() if p.exists()}}
 
 
@@ -76,14 +85,16 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="stewart_bench_") as tmp:
         one_run(("mcap", "rrd"), 500, Path(tmp) / "warmup", fmu)   # imports, page cache
         print(f"{args.steps} steps at 1 kHz (best of {args.repeat}):")
-        print(f"{'case':<10} {'wall [s]':>9} {'steps/s':>9}")
+        print(f"{'case':<10} {'wall [s]':>9} {'steps/s':>9} {'log writer CPU [us/step]':>25}")
         for name, sinks in CASES:
             best = min((one_run(sinks, args.steps, Path(tmp) / f"{name}-{i}", fmu) for i in range(args.repeat)),
                        key=lambda r: r["wall_s"])
             report["cases"][name] = best
-            print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f}")
-        both = report["cases"]["both"]["wall_s"]
-        print(f"target: both sinks <= 2 s for 10,000 steps -> {'PASS' if both <= 2.0 * args.steps / 1e4 else 'FAIL'}")
+            cpu = f"{best['writer_cpu_us_per_step']:.1f}" if sinks else "-"
+            print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f} {cpu:>25}")
+        ratio = report["cases"]["both"]["wall_s"] / report["cases"]["FMU only"]["wall_s"]
+        report["ratio_both_to_fmu_only"] = ratio
+        print(f"both sinks / FMU only = {ratio:.2f}x (target <= 1.5x) -> {'PASS' if ratio <= 1.5 else 'FAIL'}")
         if args.million:
             n = 1_000_000
             rss0 = psutil.Process().memory_info().rss
