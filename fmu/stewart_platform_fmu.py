@@ -181,12 +181,13 @@ class StewartPlatform(Fmi2Slave):
         estimating = self._val[self._estimate_vr]
         if not self._eval_ok:
             # Discard, unless the master repeats a discarded step unchanged: masters that retry
-            # blindly (fmpy's simulate_fmu) would loop forever, so the repeat is accepted with a warning.
+            # blindly would loop forever (fmpy's simulate_fmu) or stop at a warning (fmusim), so the
+            # repeat is accepted with fmi2OK and the outputs held; the discard before it was the report.
             repeat = t == self._discarded_at
             policy = self._val[self._policy_vr]
             if policy != 0 or repeat:
                 again = " (repeated after a discard)" if policy == 0 else ""
-                report = self._held if policy == 2 else self._warning
+                report = self._warning if policy == 1 else self._held
                 report(f"doStep at t = {t!r} accepted with the last valid outputs held{again}: {self._eval_message}")
                 self._discarded_at = None
                 self._last_start, self._last_pushed = t, False
@@ -272,8 +273,9 @@ class StewartPlatform(Fmi2Slave):
         self._eval_ok = False
         self._eval_message = message
         # a warning with the warning policy, and for a discarded step that the master repeats
-        as_warning = self._val[self._policy_vr] == 1 or self._time == self._discarded_at
-        report = self._held if self._val[self._policy_vr] == 2 else self._warning if as_warning else self._discard
+        # fmi2OK with the hold policy and for a discarded step that the master repeats unchanged
+        held = self._val[self._policy_vr] == 2 or self._time == self._discarded_at
+        report = self._held if held else self._warning if self._val[self._policy_vr] == 1 else self._discard
         report(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = {int(flags)}")
         return False
 

@@ -62,7 +62,8 @@ VARIANTS: tuple[tuple[str, str], ...] = (
 #: outputs (pose outside the stroke, near-singular or ill-conditioned, non-finite input or result)
 #: is reported.  Either way the outputs keep their last valid values and ``status`` gives the reason.
 POLICIES: tuple[tuple[str, str], ...] = (
-    ("discard", "fmi2GetReal and fmi2DoStep return fmi2Discard; the step is not accepted"),
+    ("discard", "fmi2GetReal and fmi2DoStep return fmi2Discard; the step is not accepted (the same step "
+                "repeated unchanged is then accepted with fmi2OK, outputs held)"),
     ("warning", "fmi2GetReal and fmi2DoStep return fmi2Warning; the step is accepted and time advances"),
     ("hold", "fmi2GetReal and fmi2DoStep return fmi2OK; the step is accepted and time advances, and only "
              "the status output (and, with logging on, a logStatusWarning message) tells; for hosts such as "

@@ -113,6 +113,28 @@ def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
     assert slave.status() == 0
 
 
+def test_discarded_step_repeated_unchanged_is_accepted_with_ok_and_held_outputs(slave):
+    """fmusim retries a discarded step from fmi2LastSuccessfulTime and ends the run at any status but
+    fmi2OK; fmpy retries it forever: the unchanged repeat must return fmi2OK itself (not a warning)."""
+    slave.init()
+    slave.set_inputs(REF.home_pose)
+    valid = slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    slave.set_inputs(_out_of_stroke())
+    assert _status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.01, 0.01, 1) == DISCARD
+    assert slave.fmu.getRealStatus(2) == pytest.approx(0.01)       # fmi2LastSuccessfulTime: not advanced
+    slave.messages.clear()
+    slave.set_inputs(_out_of_stroke())                              # the host applies the same inputs again
+    assert slave.fmu.fmi2DoStep(slave.fmu.component, 0.01, 0.01, 1) == OK
+    assert slave.fmu.getRealStatus(2) == pytest.approx(0.02)
+    assert not slave.texts(WARNING) and not slave.texts(DISCARD)
+    assert any(c == "logStatusWarning" and "held" in m for _, c, m in slave.messages), slave.messages
+    np.testing.assert_array_equal(slave.outputs(), valid)
+    assert slave.status() == sc.Status.STROKE_LIMIT
+    slave.set_inputs(_out_of_stroke())                              # the next infeasible point is discarded again
+    assert _status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.02, 0.01, 1) == DISCARD
+
+
 def test_hold_policy_returns_ok_with_held_outputs_and_a_warning_message(slave):
     """Policy 2 is for hosts that end a run at any status but fmi2OK (fmusim): the raw calls
     return fmi2OK, the outputs are held, and the status output and a warning message say why."""

@@ -283,8 +283,10 @@ static void explain(const sp_state *st, const sk_result *r, int32_t flags, const
 static fmi2Status fail(fw_instance *fw, sp_state *st, int32_t flags) {
     char b[32];
     /* a warning with the warning policy, and for a discarded step that the master repeats */
-    int as_warning = policy(st) == SP_POLICY_WARNING || st->time == st->discarded_at;
-    fmi2Status status = policy(st) == SP_POLICY_HOLD ? fmi2OK : as_warning ? fmi2Warning : fmi2Discard;
+    /* fmi2OK with the hold policy, and for a discarded step that the master repeats unchanged (the
+     * discard has been reported; fmusim stops at anything but fmi2OK, fmpy would retry forever) */
+    int held = policy(st) == SP_POLICY_HOLD || st->time == st->discarded_at;
+    fmi2Status status = held ? fmi2OK : policy(st) == SP_POLICY_WARNING ? fmi2Warning : fmi2Discard;
     st->values[SP_VR_STATUS] = (double)flags;
     st->eval_ok = 0;
     st->eval_status = status;
@@ -400,13 +402,14 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
     int estimating = st->values[SP_VR_ESTIMATE_DERIVATIVES] != 0.0;
     if (!st->eval_ok) {
         /* Discard, unless the master repeats a discarded step unchanged: masters that retry blindly
-         * (fmpy's simulate_fmu) would loop forever, so the repeat is accepted with a warning. */
+         * would loop forever (fmpy's simulate_fmu) or, after a warning, stop (fmusim), so the repeat
+         * is accepted with fmi2OK and the outputs held; the discard before it was the report. */
         if (policy(st) == SP_POLICY_DISCARD && !(t == st->discarded_at)) {
             fw_log(fw, fmi2Discard, NULL, "doStep at t = %s discarded: %s", fw_repr(b1, t), st->message);
             st->discarded_at = t;
             return fmi2Discard;
         }
-        int hold = policy(st) == SP_POLICY_HOLD;
+        int hold = policy(st) != SP_POLICY_WARNING;
         fw_log(fw, hold ? fmi2OK : fmi2Warning, hold ? "logStatusWarning" : NULL,
                "doStep at t = %s accepted with the last valid outputs held%s: %s", fw_repr(b1, t),
                policy(st) == SP_POLICY_DISCARD ? " (repeated after a discard)" : "", st->message);
