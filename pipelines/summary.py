@@ -204,7 +204,8 @@ def read_summary(path: Path) -> dict[str, Any]:
         if not isinstance(obj, dict):
             raise SummaryError(f"{path}: {where} is not an object")
         for key, typ in keys.items():
-            if not isinstance(obj.get(key), typ) or isinstance(obj.get(key), bool):
+            value = obj.get(key)
+            if not isinstance(value, typ) or (isinstance(value, bool) and typ is not bool):
                 raise SummaryError(f"{path}: {where}.{key} is missing or not a {getattr(typ, '__name__', 'number')}")
 
     need(doc, {"run": dict, "legs": list, "status": dict}, "the document")

@@ -266,3 +266,10 @@ def test_event_texts_name_the_time_once(sweep_run):
     for _t, msg in events:
         assert msg.message.count("t = ") == 1, msg.message
         assert "leg length outside the stroke" in msg.message or "back to ok" in msg.message
+
+
+def test_stewart_check_accepts_a_run_with_status_events(sweep_run):
+    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "check", str(sweep_run)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "steps, as summary.json says" in proc.stdout
