@@ -78,7 +78,7 @@ def c_header() -> str:
         f"#define SP_VR_ESTIMATE_DERIVATIVES {next(vr for vr, v in enumerate(spec) if v.kind == 'estimate')}",
         f"#define SP_VR_INFEASIBLE_POSE_POLICY {next(vr for vr, v in enumerate(spec) if v.kind == 'policy')}",
         f"#define SP_N_POLICY_VALUES {len(spi.POLICIES)}",
-        "#define SP_VARIANT_CHOICES \"" + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.VARIANTS)) + "\"",
+        "#define SP_VARIANT_CHOICES \"" + ", ".join(f"{v.code} ({v.name})" for v in spi.VARIANTS) + "\"",
         "#define SP_POLICY_CHOICES \"" + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.POLICIES)) + "\"",
         "#define SP_POLICY_DISCARD 0",
         "#define SP_POLICY_WARNING 1",
@@ -99,9 +99,12 @@ def c_header() -> str:
         name = spec[vr].name
         if not name.startswith("leg[") or name.startswith("leg[1]."):
             lines.append(f"#define SP_P_{_c_name(name)} {vr - p0}")
-    lines += ["", "/* status flags of the status output */"]
-    for bit, text in spi.STATUS_FLAGS:
-        lines.append(f"#define SP_STATUS_{_c_name(text)} {bit}")
+    lines += ["", "/* status flags of the status output (stewart_core.vocabulary.STATUS_FLAGS; the bits are the",
+              " * kernel's SK_STATUS_*): {bit, text} pairs in bit order, an initializer for the model's messages */",
+              f"#define SP_N_STATUS_FLAGS {len(spi.STATUS_FLAGS)}",
+              "#define SP_STATUS_FLAG_TEXTS { \\"]
+    lines += [f'    {{{f.bit}, "{f.text}"}}, \\' for f in spi.STATUS_FLAGS]
+    lines += ["}"]
     lines += [
         "",
         "typedef enum { SP_REAL = 0, SP_INTEGER = 1, SP_BOOLEAN = 2 } sp_type;",

@@ -33,8 +33,8 @@ def index_html(kind: str) -> bytes:
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in (
             vr, v.name, v.causality, v.type, v.unit or "", start, rng, v.description)) + "</tr>")
     policies = "".join(f"<li><code>{i}</code> {n}: {html.escape(t)}</li>" for i, (n, t) in enumerate(spi.POLICIES))
-    flags = "".join(f"<li><code>{b}</code> {html.escape(t)}</li>" for b, t in spi.STATUS_FLAGS)
-    variants = "".join(f"<li><code>{i}</code> {n}: {html.escape(t)}</li>" for i, (n, t) in enumerate(spi.VARIANTS))
+    flags = "".join(f"<li><code>{f.bit}</code> {html.escape(f.text)}</li>" for f in spi.STATUS_FLAGS)
+    variants = "".join(f"<li><code>{v.code}</code> {v.name}: {html.escape(v.description)}</li>" for v in spi.VARIANTS)
     text = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{spi.MODEL_IDENTIFIER} FMU</title></head>
 <body>

@@ -29,9 +29,8 @@ import stewart_core as sc
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
-_FLAG_TEXT = spi.STATUS_FLAGS
-#: status flag of a non-finite result from finite inputs (stewart_core.Status.NON_FINITE in the kernel)
-_NON_FINITE = 16
+#: status flag of a non-finite result from finite inputs
+_NON_FINITE = sc.Status.NON_FINITE
 #: first line of a serialized state; then the GUID, the SHA-256 of the JSON body, the body
 _STATE_MAGIC = b"stewart-fmu pythonfmu state 1\n"
 #: instance modes a restored FMU state may carry
@@ -211,7 +210,7 @@ class StewartPlatform(Fmi2Slave):
         variant = self._val[self._variant_vr]
         if not (isinstance(variant, int) and 0 <= variant < len(spi.VARIANTS)):
             self._error(f"invalid parameter variant = {variant!r}: must be one of "
-                        + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.VARIANTS)))
+                        + ", ".join(f"{v.code} ({v.name})" for v in spi.VARIANTS))
             return False
         policy = self._val[self._policy_vr]
         if not (isinstance(policy, int) and 0 <= policy < len(spi.POLICIES)):
@@ -224,7 +223,7 @@ class StewartPlatform(Fmi2Slave):
         except sc.ParameterError as exc:
             self._error(f"{exc} [parameter {exc.field}]")
             return False
-        self._variant = sc.Variant(spi.VARIANTS[variant][0])
+        self._variant = sc.Variant(spi.VARIANTS[variant].name)
         return True
 
     # ------------------------------------------------------------------ evaluation
@@ -294,14 +293,12 @@ class StewartPlatform(Fmi2Slave):
 
     @staticmethod
     def _pose_text(pose) -> str:
-        return ", ".join(f"pose.{k} = {x!r}" for k, x in zip(("x", "y", "z", "roll", "pitch", "yaw"), pose,
-                                                             strict=True))
+        return ", ".join(f"pose.{k} = {x!r}" for k, x in zip(spi.POSE_AXES, pose, strict=True))
 
     def _explain(self, r, pose) -> str:
         """Name the input pose and the quantity that made the pose invalid."""
         p = self._params
-        pose_text = ", ".join(f"pose.{k} = {x!r}" for k, x in zip(("x", "y", "z", "roll", "pitch", "yaw"),
-                                                                  pose, strict=True))
+        pose_text = self._pose_text(pose)
         parts = []
         if r.status & sc.Status.STROKE_LIMIT:
             for i, length in enumerate(r.leg_length_m.tolist()):
@@ -319,7 +316,7 @@ class StewartPlatform(Fmi2Slave):
                    + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
                    + r.ujoint_moment_N_m.ravel().tolist() + [float(r.jacobian_cond)])
             parts.append(self._non_finite_part(out))
-        flags = "; ".join(text for flag, text in _FLAG_TEXT if int(r.status) & flag)
+        flags = sc.vocabulary.status_text(r.status)
         others = self._other_inputs() if r.status & _NON_FINITE else ""
         return f"{flags}: " + "; ".join(parts) + f" at {pose_text}{others}"
 
@@ -559,7 +556,7 @@ class StewartPlatform(Fmi2Slave):
         self._dirty, self._eval_ok, self._eval_message = fields["dirty"], fields["eval_ok"], fields["eval_message"]
         self._params = fields["params"]
         if self._params is not None:
-            self._variant = sc.Variant(spi.VARIANTS[self._val[self._variant_vr]][0])
+            self._variant = sc.Variant(spi.VARIANTS[self._val[self._variant_vr]].name)
 
     # ------------------------------------------------------------------ logging
 

@@ -18,12 +18,10 @@ import re
 from dataclasses import dataclass
 
 import stewart_core as sc
+from stewart_core.vocabulary import POSE_AXES, STATUS_FLAGS, VARIANTS, XYZ
 
 #: Model identifier, class name of the slave and base name of the FMU file.
 MODEL_IDENTIFIER = "StewartPlatform"
-
-_POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
-_XYZ = ("x", "y", "z")
 
 #: Unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes kg, m, s, A, K, mol, cd, rad).
 UNITS: dict[str, dict[str, int]] = {
@@ -50,13 +48,11 @@ DISPLAY_UNITS: dict[str, tuple[str, float]] = {
     "rad/s2": ("deg/s2", 180.0 / math.pi),
 }
 
-#: Values of the Integer ``variant`` parameter, in order (an Integer, not an Enumeration: libcosim's
-#: FMI library ignores Enumeration variables).
-VARIANTS: tuple[tuple[str, str], ...] = (
-    ("full", "the paper's model: every term, with the leg spin implied by the universal joint"),
-    ("no_spin", "earlier literature: leg spin about its own axis neglected"),
-    ("massless_legs", "legs without mass or inertia (friction kept)"),
-)
+# The values of the Integer ``variant`` parameter are stewart_core.vocabulary.VARIANTS (code, name,
+# description; an Integer, not an Enumeration: libcosim's FMI library ignores Enumeration variables),
+# the bits of the ``status`` output are stewart_core.vocabulary.STATUS_FLAGS (plus nothing: the
+# FMU's flags are the core's).  Both are re-exported here for the slave and the generators.
+__all__ = ["POSE_AXES", "STATUS_FLAGS", "VARIANTS", "XYZ"]
 
 #: Values of the Integer ``infeasible_pose_policy`` parameter: how an evaluation that gives no valid
 #: outputs (pose outside the stroke, near-singular or ill-conditioned, non-finite input or result)
@@ -70,19 +66,9 @@ POLICIES: tuple[tuple[str, str], ...] = (
              "fmusim that end a run at any status other than fmi2OK"),
 )
 
-#: Status flags of the ``status`` output (bit value, meaning), as in stewart_core.Status plus 16.
-STATUS_FLAGS: tuple[tuple[int, str], ...] = (
-    (1, "leg length outside the stroke"),
-    (2, "universal joint near its singularity"),
-    (4, "ill-conditioned Jacobian"),
-    (8, "invalid input"),
-    (16, "non-finite result"),
-)
-
-#: Parameters whose bound is exclusive (> 0): FMI min is inclusive, so these get the smallest positive
-#: double as min (x >= 5e-324 is x > 0 for doubles).
+#: FMI min is inclusive, so a parameter whose bound is exclusive (ParamSpec.min_exclusive, min 0: masses,
+#: stroke lengths) gets the smallest positive double as min (x >= 5e-324 is x > 0 for doubles).
 _POSITIVE = 5e-324
-_POSITIVE_PARAMS = re.compile(r"(leg\[\d\]\.(lower|upper)\.mass|platform\.mass|stroke\.(min|max)_length)$")
 
 #: Input groups an output depends on (ModelStructure): names of input prefixes.
 OUTPUT_DEPENDENCIES: dict[str, tuple[str, ...]] = {
@@ -136,11 +122,11 @@ def _inputs(home: tuple[float, ...]) -> list[Variable]:
          "second time derivative of pose.{k}; ignored when estimate_derivatives is true"),
     )
     for prefix, units, starts, text in groups:
-        for key, unit, start in zip(_POSE_KEYS, units, starts, strict=True):
+        for key, unit, start in zip(POSE_AXES, units, starts, strict=True):
             out.append(Variable(f"{prefix}.{key}", "Real", "input", "continuous", text.format(k=key),
                                 unit, float(start), kind="input"))
     for prefix, unit, what in (("f_ext", "N", "external force"), ("m_ext", "N.m", "external moment")):
-        for ax in _XYZ:
+        for ax in XYZ:
             out.append(Variable(f"{prefix}.{ax}", "Real", "input", "continuous",
                                 f"{what} on the platform at its origin, {ax} in the platform frame",
                                 unit, 0.0, kind="input"))
@@ -149,10 +135,10 @@ def _inputs(home: tuple[float, ...]) -> list[Variable]:
 
 def _parameters(flat: dict[str, float]) -> list[Variable]:
     out = [Variable(s.name, "Real", "parameter", "fixed", s.description, s.unit, float(flat[s.name]),
-                    _POSITIVE if _POSITIVE_PARAMS.match(s.name) else s.min, s.max, kind="param")
+                    _POSITIVE if s.min_exclusive and s.min == 0.0 else s.min, s.max, kind="param")
            for s in sc.PARAM_SPECS]
     out.append(Variable("variant", "Integer", "parameter", "fixed",
-                        "model variant: " + ", ".join(f"{i} {n}" for i, (n, _) in enumerate(VARIANTS)),
+                        "model variant: " + ", ".join(f"{v.code} {v.name}" for v in VARIANTS),
                         start=0, min=0, max=len(VARIANTS) - 1, kind="variant"))
     out.append(Variable("estimate_derivatives", "Boolean", "parameter", "fixed",
                         "if true, ignore the pose_dot/pose_ddot inputs and estimate them from the pose "
@@ -184,7 +170,7 @@ def _outputs() -> list[Variable]:
     )
     for prefix, unit, text in per_leg_vec:
         for i in range(1, sc.N_LEGS + 1):
-            for ax in _XYZ:
+            for ax in XYZ:
                 out.append(Variable(f"{prefix}[{i}].{ax}", "Real", "output", "continuous",
                                     text.format(i=i, ax=ax), unit, kind="output"))
     out.append(Variable("jacobian_cond", "Real", "output", "continuous",
@@ -192,7 +178,7 @@ def _outputs() -> list[Variable]:
                         kind="output"))
     out.append(Variable("status", "Integer", "output", "discrete",
                         "status flags of the last evaluation (bitwise OR): 0 ok, "
-                        + ", ".join(f"{b} {t}" for b, t in STATUS_FLAGS),
+                        + ", ".join(f"{f.bit} {f.text}" for f in STATUS_FLAGS),
                         kind="status"))
     return out
 

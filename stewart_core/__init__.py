@@ -11,9 +11,12 @@ Public API (stable; the FMU and the runner build on it):
 * one pose: :func:`inverse_dynamics`; N poses: :func:`inverse_dynamics_batch`, each with
   ``backend="c"`` (the compiled C99 kernel in ``kernel/``, default) or ``backend="python"`` (the
   readable numpy reference in ``kinematics.py`` and ``dynamics.py``);
-* :class:`Variant` (model variants), :class:`Status` (per-sample flags), :class:`InputError`.
+* :class:`Variant` (model variants), :class:`Status` (per-sample flags), :class:`InputError`;
+* :mod:`stewart_core.vocabulary`: pose axis names and units, status flags with their texts, variants
+  with their codes and descriptions, thresholds (the one place each is stated).
 """
 
+from . import vocabulary
 from .api import inverse_dynamics, inverse_dynamics_batch
 from .kernel import KernelLoadError
 from .kinematics import leg_vectors, rotation_matrix
@@ -49,5 +52,5 @@ __all__ = [
     "InputError", "InverseDynamicsResult", "KernelLoadError", "LegPart", "ParamSpec", "ParameterError",
     "PlatformParams", "Status", "Variant", "builtin_params", "flatten_params", "inverse_dynamics",
     "inverse_dynamics_batch", "leg_vectors", "load_params", "make_params", "rotation_matrix", "save_params",
-    "unflatten_params",
+    "unflatten_params", "vocabulary",
 ]

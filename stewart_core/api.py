@@ -22,8 +22,8 @@ from . import kernel
 from .dynamics import assemble, model_data
 from .params import PlatformParams
 from .results import InputError, InverseDynamicsResult, Variant
+from .vocabulary import POSE_AXES as _POSE_NAMES
 
-_POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 _ZERO3 = (0.0, 0.0, 0.0)
 _kernel_model = kernel.model
 _evaluate_result = kernel.evaluate_result

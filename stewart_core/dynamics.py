@@ -32,7 +32,8 @@ import numpy as np
 
 from .kinematics import LegKinematics, PlatformMotion, cross, dot, leg_kinematics, platform_motion, rotate
 from .params import PlatformParams
-from .results import JACOBIAN_MAX_COND, UJOINT_DEGENERATE_SIN, UJOINT_MIN_SIN, InverseDynamicsResult, Status, Variant
+from .results import InverseDynamicsResult, Status, Variant
+from .vocabulary import JACOBIAN_MAX_COND, UJOINT_DEGENERATE_SIN, UJOINT_MIN_SIN
 
 
 @dataclass(frozen=True)

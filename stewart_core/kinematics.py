@@ -13,11 +13,14 @@ derivatives of those six numbers (Euler-angle rates, *not* angular velocity; see
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from .params import N_LEGS, PlatformParams
+from .vocabulary import N_LEGS
+
+if TYPE_CHECKING:  # only for annotations: params imports this module (for the home-pose check)
+    from .params import PlatformParams
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,13 +21,25 @@ All quantities are SI: m, kg, kg m^2, s, N, N m, rad.
 The model (this module) is separate from the per-call data: :class:`PlatformParams` is immutable
 and validated once; the algorithms in :mod:`stewart_core.kinematics` and
 :mod:`stewart_core.dynamics` are plain functions of (params, motion).
+
+The parameter structure is stated once, in :data:`FIELDS` (one row per field; the per-leg fields
+one row each, expanded to the six legs): the dataclass attribute, the flat name (FMU parameters,
+kernel layout, error messages), the TOML key, the unit, the description and the bound.  The flat
+form (:data:`PARAM_SPECS`, :func:`flatten_params`, :func:`unflatten_params`), the TOML form
+(:func:`params_from_dict`, :func:`params_to_dict`, :func:`save_params`) and the generic part of the
+validation (shape, finiteness, sign) all walk that table.
+
+Import graph: this module uses :func:`stewart_core.kinematics.leg_vectors` for the home-pose check;
+kinematics depends only on :mod:`stewart_core.vocabulary`, so there is no circle.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from importlib import resources
@@ -36,7 +48,8 @@ from typing import Any
 
 import numpy as np
 
-N_LEGS = 6
+from .kinematics import leg_vectors
+from .vocabulary import INERTIA_COMPONENTS, N_LEGS, POSE_AXES, POSE_UNITS, XYZ
 
 #: Triangle-inequality tolerance, relative to the trace of the inertia tensor (rounding slack).
 _TRIANGLE_RTOL = 1e-9
@@ -44,6 +57,8 @@ _TRIANGLE_RTOL = 1e-9
 _UNIT_TOL = 1e-6
 #: Two joints closer than this (m) are called coincident.
 _COINCIDENT_M = 1e-6
+#: Minimum |n_i x u_i| at the home pose (a leg along its U axis there is a design error).
+_HOME_MIN_SIN = 1e-3
 
 
 class ParameterError(ValueError):
@@ -61,7 +76,7 @@ def _fmt(value: Any) -> str:
     return repr(value)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LegPart:
     """One rigid part of a leg (lower cylinder or upper piston).
 
@@ -69,18 +84,32 @@ class LegPart:
     com_distance_m: distance of the centre of mass along the leg from the part's own joint [m]
         (lower part: from the U joint b_i; upper part: from the S joint).
     inertia_kg_m2: 3x3 inertia about the part's own centre of mass, in the leg frame [n v c'].
+
+    ``==`` compares the values (the inertia element by element); equal parts hash equal.
     """
 
     mass_kg: float
     com_distance_m: float
     inertia_kg_m2: np.ndarray
 
+    def _key(self) -> tuple:
+        return (float(self.mass_kg), float(self.com_distance_m),
+                tuple(np.asarray(self.inertia_kg_m2, dtype=float).ravel().tolist()))
 
-@dataclass(frozen=True, eq=False)  # identity hash: used as a cache key by the algorithms
+    def __eq__(self, other: object) -> bool:
+        return self._key() == other._key() if isinstance(other, LegPart) else NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+
+@dataclass(frozen=True, eq=False)
 class PlatformParams:
     """Immutable, validated parameters of one 6-UPS platform (SI units throughout).
 
     Build with :func:`make_params` (validates), :func:`load_params` or :func:`builtin_params`.
+    ``==`` compares every value (name, description and all 174 flat parameters); equal
+    parameter sets hash equal, so the algorithms' caches (keyed by params) share their entries.
     """
 
     name: str
@@ -107,11 +136,201 @@ class PlatformParams:
         columns so that its condition number is dimensionless."""
         return float(np.mean(np.linalg.norm(self.platform_joints_m, axis=1)))
 
+    @cached_property
+    def _value_key(self) -> tuple:
+        return (self.name, self.description, tuple(flatten_params(self).values()))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, PlatformParams):
+            return NotImplemented
+        return self is other or self._value_key == other._value_key
+
+    def __hash__(self) -> int:
+        return hash(self._value_key)
+
     def replace(self, **changes: Any) -> PlatformParams:
         """A validated copy with some fields changed."""
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         values.update(changes)
         return make_params(**values)
+
+
+# --------------------------------------------------------------------------------------------
+# the parameter table: the one place that states the structure
+
+#: Shape of a field's value -> its components (name suffix, index into the value).
+_COMPONENTS: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
+    "scalar": (("", ()),),
+    "xyz": tuple((f".{ax}", (j,)) for j, ax in enumerate(XYZ)),
+    "inertia": tuple((f".{key}", (a, b)) for key, a, b in INERTIA_COMPONENTS),
+    "pose": tuple((f".{ax}", (j,)) for j, ax in enumerate(POSE_AXES)),
+}
+_SHAPES = {"scalar": (), "xyz": (3,), "inertia": (3, 3), "pose": (6,)}
+#: How a component appears in the descriptions ({c}).
+_POSE_LABELS = {"roll": "roll (about x)", "pitch": "pitch (about y)", "yaw": "yaw (about z)"}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of the parameter structure (a per-leg field stands for its six copies).
+
+    attr: :class:`PlatformParams` attribute; for per-leg fields ``base_joints_m`` (row i of a (6, 3)
+        array) or ``lower.mass_kg`` (an attribute of the i-th :class:`LegPart`).
+    flat: flat name (per-leg without the ``leg[i].`` prefix); the FMU parameter names, the kernel
+        layout and the error messages use it.
+    toml: dotted key in the TOML document (per-leg: inside each ``[[legs]]`` table).
+    shape: ``scalar``, ``xyz`` (3-vector), ``inertia`` (symmetric 3x3, six components) or ``pose``.
+    unit: FMI unit name (``pose``: :data:`stewart_core.vocabulary.POSE_UNITS`).
+    description: ``{i}`` is the leg number, ``{c}`` the component.
+    min/max: bounds of each component (None: unbounded); ``min_exclusive``: the bound is ``> min``.
+    reason: error text when a component violates ``min``.
+    """
+
+    attr: str
+    flat: str
+    toml: str
+    shape: str
+    unit: str
+    description: str
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    reason: str = ""
+    per_leg: bool = False
+
+
+def _leg_fields() -> tuple[Field, ...]:
+    rows = [
+        Field("base_joints_m", "base_joint", "base_joint_m", "xyz", "m",
+              "leg {i}: universal-joint centre b_{i}, {c} in the world frame", per_leg=True),
+        Field("base_axes", "base_axis", "base_axis", "xyz", "1",
+              "leg {i}: fixed universal-joint axis u_{i} (unit), {c} in the world frame", -1.0, 1.0, per_leg=True),
+        Field("platform_joints_m", "platform_joint", "platform_joint_m", "xyz", "m",
+              "leg {i}: spherical-joint centre p_{i}, {c} in the platform frame", per_leg=True),
+    ]
+    for part, label, origin in (("lower", "lower part (cylinder)", "the universal joint"),
+                                ("upper", "upper part (piston)", "the spherical joint")):
+        rows += [
+            Field(f"{part}.mass_kg", f"{part}.mass", f"{part}.mass_kg", "scalar", "kg",
+                  f"leg {{i}}: mass of the {label}", 0.0, min_exclusive=True, reason="mass must be positive",
+                  per_leg=True),
+            Field(f"{part}.com_distance_m", f"{part}.com_distance", f"{part}.com_distance_m", "scalar", "m",
+                  f"leg {{i}}: centre of mass of the {label}, distance along the leg from {origin}", 0.0,
+                  reason="must be >= 0 (measured along the leg)", per_leg=True),
+            Field(f"{part}.inertia_kg_m2", f"{part}.inertia", f"{part}.inertia_kg_m2", "inertia", "kg.m2",
+                  f"leg {{i}}: inertia {{c}} of the {label} about its centre of mass, leg frame [n v c']",
+                  per_leg=True),
+        ]
+    return tuple(rows)
+
+
+_VISCOUS = "viscous coefficient must be >= 0"
+
+#: Every field, in the flat order (:data:`PARAM_SPECS`, the kernel's ``double[174]``): the six
+#: legs' fields leg by leg, then the platform-wide fields.
+FIELDS: tuple[Field, ...] = _leg_fields() + (
+    Field("platform_mass_kg", "platform.mass", "platform.mass_kg", "scalar", "kg",
+          "mass of the platform with its payload", 0.0, min_exclusive=True, reason="mass must be positive"),
+    Field("platform_com_m", "platform.com", "platform.com_m", "xyz", "m",
+          "platform centre of mass r_o, {c} in the platform frame"),
+    Field("platform_inertia_kg_m2", "platform.inertia", "platform.inertia_kg_m2", "inertia", "kg.m2",
+          "platform inertia {c} about its centre of mass, platform frame"),
+    Field("friction_universal_N_m_s", "friction.universal", "friction.universal_N_m_s_per_rad", "scalar",
+          "N.m.s/rad", "viscous coefficient C_u of the universal joints (torque -C_u w_i on the leg)", 0.0,
+          reason=_VISCOUS),
+    Field("friction_spherical_N_m_s", "friction.spherical", "friction.spherical_N_m_s_per_rad", "scalar",
+          "N.m.s/rad", "viscous coefficient C_s of the spherical joints (torque -C_s (w_i - w) on the leg)", 0.0,
+          reason=_VISCOUS),
+    Field("friction_prismatic_N_s_m", "friction.prismatic", "friction.prismatic_N_s_per_m", "scalar", "N.s/m",
+          "viscous coefficient C_p of the prismatic joints (force -C_p dl_i/dt on the piston)", 0.0,
+          reason=_VISCOUS),
+    Field("gravity_m_s2", "gravity", "gravity_m_s2", "xyz", "m/s2",
+          "gravitational acceleration, {c} in the world frame"),
+    Field("stroke_min_m", "stroke.min_length", "stroke.min_length_m", "scalar", "m",
+          "minimum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive"),
+    Field("stroke_max_m", "stroke.max_length", "stroke.max_length_m", "scalar", "m",
+          "maximum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive"),
+    Field("home_pose", "home", "home_pose", "pose", "",
+          "home pose, {c}; must lie within the stroke"),
+)
+
+_LEG_FIELDS = tuple(f for f in FIELDS if f.per_leg)
+_GLOBAL_FIELDS = tuple(f for f in FIELDS if not f.per_leg)
+#: The LegPart attributes, for building parts from per-leg values.
+_PART_ATTRS = tuple(f.name for f in dataclasses.fields(LegPart))
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One scalar parameter in flat form.
+
+    name: flat name (FMU parameter, kernel layout, error messages), e.g. ``leg[2].lower.inertia.xy``.
+    unit, description: as in the FMU.  min/max: bounds (None = unbounded); ``min_exclusive``: the
+    bound is ``> min`` (masses, stroke lengths).  toml: path of the value in the loaded TOML document
+    (keys and 0-based indices), e.g. ``("legs", 1, "lower", "inertia_kg_m2", 0, 1)``.
+    """
+
+    name: str
+    unit: str
+    description: str
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    toml: tuple[str | int, ...] = ()
+
+
+def _expand(f: Field, leg: int | None) -> Iterator[tuple[str, tuple[int, ...], ParamSpec]]:
+    """(flat name, index into the field's value, spec) of each component of one field (leg 0-based)."""
+    prefix = "" if leg is None else f"leg[{leg + 1}]."
+    toml_base: tuple[str | int, ...] = (() if leg is None else ("legs", leg)) + tuple(f.toml.split("."))
+    for suffix, index in _COMPONENTS[f.shape]:
+        key = suffix[1:]
+        if f.shape == "pose":
+            unit, label = POSE_UNITS[index[0]], _POSE_LABELS.get(key, key)
+        else:
+            unit, label = f.unit, key
+        name = f"{prefix}{f.flat}{suffix}"
+        desc = f.description.format(i="" if leg is None else leg + 1, c=label)
+        yield name, index, ParamSpec(name, unit, desc, f.min, f.max, f.min_exclusive, toml_base + index)
+
+
+def _walk() -> Iterator[tuple[Field, int | None]]:
+    """Every (field, leg) in flat order (leg 0-based, None for platform-wide fields)."""
+    for leg in range(N_LEGS):
+        for f in _LEG_FIELDS:
+            yield f, leg
+    for f in _GLOBAL_FIELDS:
+        yield f, None
+
+
+#: Every scalar parameter in flat form, in a fixed order (the kernel's and the FMU's).
+PARAM_SPECS: tuple[ParamSpec, ...] = tuple(spec for f, leg in _walk() for _, _, spec in _expand(f, leg))
+
+
+def _get(params: PlatformParams, f: Field, leg: int | None) -> Any:
+    """The value of one field (of one leg) in ``params``."""
+    if leg is None:
+        return getattr(params, f.attr)
+    head, _, part_attr = f.attr.partition(".")
+    value = getattr(params, head)[leg]
+    return getattr(value, part_attr) if part_attr else value
+
+
+def _structured(values: dict[tuple[str, int | None], Any]) -> dict[str, Any]:
+    """make_params keyword arguments from {(field attr, leg): value}."""
+    out: dict[str, Any] = {}
+    for f in _GLOBAL_FIELDS:
+        out[f.attr] = values[(f.attr, None)]
+    heads = dict.fromkeys(f.attr.partition(".")[0] for f in _LEG_FIELDS)
+    for head in heads:
+        rows = []
+        for leg in range(N_LEGS):
+            if head in ("lower", "upper"):
+                rows.append(LegPart(*(values[(f"{head}.{a}", leg)] for a in _PART_ATTRS)))
+            else:
+                rows.append(values[(head, leg)])
+        out[head] = rows
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -141,6 +360,19 @@ def _scalar(name: str, value: Any) -> float:
     return x
 
 
+def _coerce(f: Field, name: str, value: Any) -> Any:
+    """Shape, finiteness and sign of one field's value (the rules the table states)."""
+    if f.shape == "scalar":
+        x = _scalar(name, value)
+        if f.reason and (x <= f.min if f.min_exclusive else x < f.min):
+            raise ParameterError(name, x, f.reason)
+        return x
+    arr = _vec(name, value, _SHAPES[f.shape])
+    if f.shape == "inertia":
+        _check_inertia(name, arr)
+    return arr
+
+
 def _check_inertia(name: str, inertia: np.ndarray) -> None:
     if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-12):
         raise ParameterError(name, inertia, "inertia tensor is not symmetric")
@@ -154,43 +386,24 @@ def _check_inertia(name: str, inertia: np.ndarray) -> None:
                                             "inequality I1 + I2 >= I3 (no rigid body has them)")
 
 
-def _check_part(prefix: str, part: LegPart) -> LegPart:
-    mass = _scalar(f"{prefix}.mass", part.mass_kg)
-    if mass <= 0.0:
-        raise ParameterError(f"{prefix}.mass", mass, "mass must be positive")
-    com = _scalar(f"{prefix}.com_distance", part.com_distance_m)
-    if com < 0.0:
-        raise ParameterError(f"{prefix}.com_distance", com, "must be >= 0 (measured along the leg)")
-    inertia = _vec(f"{prefix}.inertia", part.inertia_kg_m2, (3, 3))
-    _check_inertia(f"{prefix}.inertia", inertia)
-    return LegPart(mass, com, inertia)
-
-
-def make_params(
-    *,
-    name: str,
-    base_joints_m: Any,
-    base_axes: Any,
-    platform_joints_m: Any,
-    lower: Any,
-    upper: Any,
-    platform_mass_kg: Any,
-    platform_com_m: Any,
-    platform_inertia_kg_m2: Any,
-    friction_universal_N_m_s: Any,
-    friction_spherical_N_m_s: Any,
-    friction_prismatic_N_s_m: Any,
-    gravity_m_s2: Any,
-    stroke_min_m: Any,
-    stroke_max_m: Any,
-    home_pose: Any,
-    description: str = "",
-) -> PlatformParams:
-    """Validate and build a :class:`PlatformParams`.  Raises :class:`ParameterError` naming the
-    field (in the flat names of :func:`flatten_params`) and its value."""
-    b = _vec("base_joints", base_joints_m, (N_LEGS, 3))
-    u = _vec("base_axes", base_axes, (N_LEGS, 3))
-    p = _vec("platform_joints", platform_joints_m, (N_LEGS, 3))
+def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformParams:
+    """Validate and build a :class:`PlatformParams` from its fields (the dataclass attributes:
+    ``base_joints_m``, ``lower``, ``platform_mass_kg``, ... as in :data:`FIELDS`).  Raises
+    :class:`ParameterError` naming the field (in the flat names of :func:`flatten_params`) and its
+    value."""
+    expected = {f.attr.partition(".")[0] for f in FIELDS}
+    unknown = sorted(set(fields) - expected)
+    if unknown:
+        raise TypeError(f"make_params() got unexpected keyword argument(s) {unknown}")
+    missing = sorted(expected - set(fields))
+    if missing:
+        raise TypeError(f"make_params() missing keyword argument(s) {missing}")
+    values: dict[str, Any] = {}
+    # per-leg vectors: one (6, 3) array each, named by the field's plural (e.g. "base_joints")
+    for f in _LEG_FIELDS:
+        if f.shape == "xyz":
+            values[f.attr] = _vec(f.attr.removesuffix("_m"), fields[f.attr], (N_LEGS, 3))
+    b, u, p = values["base_joints_m"], values["base_axes"], values["platform_joints_m"]
     for i in range(N_LEGS):
         norm = float(np.linalg.norm(u[i]))
         if abs(norm - 1.0) > _UNIT_TOL:
@@ -201,53 +414,33 @@ def make_params(
                 if np.linalg.norm(pts[i] - pts[j]) < _COINCIDENT_M:
                     raise ParameterError(f"leg[{i + 1}].{label}", pts[i],
                                          f"coincides with leg[{j + 1}].{label}")
-    # The six leg lines must be able to span the wrench space: no three collinear base or
-    # platform joints all lying on one point etc. is checked through the home-pose Jacobian below.
+    lower, upper = fields["lower"], fields["upper"]
     if len(lower) != N_LEGS or len(upper) != N_LEGS:
         raise ParameterError("legs", (len(lower), len(upper)), "need exactly 6 lower and 6 upper parts")
-    lower_t = tuple(_check_part(f"leg[{i + 1}].lower", part) for i, part in enumerate(lower))
-    upper_t = tuple(_check_part(f"leg[{i + 1}].upper", part) for i, part in enumerate(upper))
-    mp = _scalar("platform.mass", platform_mass_kg)
-    if mp <= 0.0:
-        raise ParameterError("platform.mass", mp, "mass must be positive")
-    r_o = _vec("platform.com", platform_com_m, (3,))
-    ip = _vec("platform.inertia", platform_inertia_kg_m2, (3, 3))
-    _check_inertia("platform.inertia", ip)
-    cu = _scalar("friction.universal", friction_universal_N_m_s)
-    cs = _scalar("friction.spherical", friction_spherical_N_m_s)
-    cp = _scalar("friction.prismatic", friction_prismatic_N_s_m)
-    for nm, val in (("friction.universal", cu), ("friction.spherical", cs), ("friction.prismatic", cp)):
-        if val < 0.0:
-            raise ParameterError(nm, val, "viscous coefficient must be >= 0")
-    g = _vec("gravity", gravity_m_s2, (3,))
-    lmin = _scalar("stroke.min_length", stroke_min_m)
-    lmax = _scalar("stroke.max_length", stroke_max_m)
-    if lmin <= 0.0:
-        raise ParameterError("stroke.min_length", lmin, "must be positive")
+    for which, parts in (("lower", lower), ("upper", upper)):
+        checked = []
+        for i, part in enumerate(parts):
+            got = [_coerce(f, f"leg[{i + 1}].{f.flat}", getattr(part, f.attr.partition(".")[2]))
+                   for f in _LEG_FIELDS if f.attr.startswith(which + ".")]
+            checked.append(LegPart(*got))
+        values[which] = tuple(checked)
+    for f in _GLOBAL_FIELDS:
+        values[f.attr] = _coerce(f, f.flat, fields[f.attr])
+    lmin, lmax = values["stroke_min_m"], values["stroke_max_m"]
     if lmax <= lmin:
         raise ParameterError("stroke.max_length", lmax, f"must exceed stroke.min_length = {lmin}")
-    for i in range(N_LEGS):
-        if lower_t[i].com_distance_m > lmax:
-            raise ParameterError(f"leg[{i + 1}].lower.com_distance", lower_t[i].com_distance_m,
-                                 f"beyond the maximum leg length {lmax}")
-        if upper_t[i].com_distance_m > lmax:
-            raise ParameterError(f"leg[{i + 1}].upper.com_distance", upper_t[i].com_distance_m,
-                                 f"beyond the maximum leg length {lmax}")
-    home = _vec("home", home_pose, (6,))
-    params = PlatformParams(
-        name=str(name), base_joints_m=b, base_axes=u, platform_joints_m=p, lower=lower_t, upper=upper_t,
-        platform_mass_kg=mp, platform_com_m=r_o, platform_inertia_kg_m2=ip,
-        friction_universal_N_m_s=cu, friction_spherical_N_m_s=cs, friction_prismatic_N_s_m=cp,
-        gravity_m_s2=g, stroke_min_m=lmin, stroke_max_m=lmax, home_pose=home, description=str(description),
-    )
+    for which in ("lower", "upper"):
+        for i, part in enumerate(values[which]):
+            if part.com_distance_m > lmax:
+                raise ParameterError(f"leg[{i + 1}].{which}.com_distance", part.com_distance_m,
+                                     f"beyond the maximum leg length {lmax}")
+    params = PlatformParams(name=str(name), description=str(description), **values)
     _check_home(params)
     return params
 
 
 def _check_home(params: PlatformParams) -> None:
-    # imported here: kinematics imports this module
-    from .kinematics import leg_vectors
-
+    """Every leg within the stroke and off its U-joint singularity at the home pose."""
     lengths, unit = leg_vectors(params, params.home_pose)
     for i, length in enumerate(lengths):
         if not (params.stroke_min_m <= length <= params.stroke_max_m):
@@ -256,80 +449,13 @@ def _check_home(params: PlatformParams) -> None:
                 f"leg {i + 1} length {length:.6g} m at the home pose is outside the stroke "
                 f"[{params.stroke_min_m}, {params.stroke_max_m}] m")
         s = float(np.linalg.norm(np.cross(unit[i], params.base_axes[i])))
-        if s < 1e-3:
+        if s < _HOME_MIN_SIN:
             raise ParameterError(f"leg[{i + 1}].base_axis", params.base_axes[i],
                                  "is parallel to the leg at the home pose (universal-joint singularity)")
 
 
 # --------------------------------------------------------------------------------------------
-# flat, structured names (used by the FMU parameters and by the TOML files' error messages)
-
-_AXES = ("x", "y", "z")
-_INERTIA_KEYS = (("xx", 0, 0), ("yy", 1, 1), ("zz", 2, 2), ("xy", 0, 1), ("xz", 0, 2), ("yz", 1, 2))
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One scalar parameter in flat form: name, unit, description, bounds (None = unbounded)."""
-
-    name: str
-    unit: str
-    description: str
-    min: float | None = None
-    max: float | None = None
-
-
-def _build_specs() -> tuple[ParamSpec, ...]:
-    specs: list[ParamSpec] = []
-    for i in range(1, N_LEGS + 1):
-        for ax in _AXES:
-            specs.append(ParamSpec(f"leg[{i}].base_joint.{ax}", "m",
-                                   f"leg {i}: universal-joint centre b_{i}, {ax} in the world frame"))
-        for ax in _AXES:
-            specs.append(ParamSpec(f"leg[{i}].base_axis.{ax}", "1",
-                                   f"leg {i}: fixed universal-joint axis u_{i} (unit), {ax} in the world frame",
-                                   -1.0, 1.0))
-        for ax in _AXES:
-            specs.append(ParamSpec(f"leg[{i}].platform_joint.{ax}", "m",
-                                   f"leg {i}: spherical-joint centre p_{i}, {ax} in the platform frame"))
-        for part, label, origin in (("lower", "lower part (cylinder)", "the universal joint"),
-                                    ("upper", "upper part (piston)", "the spherical joint")):
-            specs.append(ParamSpec(f"leg[{i}].{part}.mass", "kg", f"leg {i}: mass of the {label}", 0.0))
-            specs.append(ParamSpec(f"leg[{i}].{part}.com_distance", "m",
-                                   f"leg {i}: centre of mass of the {label}, distance along the leg "
-                                   f"from {origin}", 0.0))
-            for key, _, _ in _INERTIA_KEYS:
-                specs.append(ParamSpec(f"leg[{i}].{part}.inertia.{key}", "kg.m2",
-                                       f"leg {i}: inertia {key} of the {label} about its centre of "
-                                       "mass, leg frame [n v c']"))
-    specs.append(ParamSpec("platform.mass", "kg", "mass of the platform with its payload", 0.0))
-    for ax in _AXES:
-        specs.append(ParamSpec(f"platform.com.{ax}", "m",
-                               f"platform centre of mass r_o, {ax} in the platform frame"))
-    for key, _, _ in _INERTIA_KEYS:
-        specs.append(ParamSpec(f"platform.inertia.{key}", "kg.m2",
-                               f"platform inertia {key} about its centre of mass, platform frame"))
-    specs.append(ParamSpec("friction.universal", "N.m.s/rad",
-                           "viscous coefficient C_u of the universal joints (torque -C_u w_i on the leg)", 0.0))
-    specs.append(ParamSpec("friction.spherical", "N.m.s/rad",
-                           "viscous coefficient C_s of the spherical joints (torque -C_s (w_i - w) on the leg)",
-                           0.0))
-    specs.append(ParamSpec("friction.prismatic", "N.s/m",
-                           "viscous coefficient C_p of the prismatic joints (force -C_p dl_i/dt on the piston)",
-                           0.0))
-    for ax in _AXES:
-        specs.append(ParamSpec(f"gravity.{ax}", "m/s2", f"gravitational acceleration, {ax} in the world frame"))
-    specs.append(ParamSpec("stroke.min_length", "m", "minimum leg length (U centre to S centre)", 0.0))
-    specs.append(ParamSpec("stroke.max_length", "m", "maximum leg length (U centre to S centre)", 0.0))
-    for key, unit, what in (("x", "m", "x"), ("y", "m", "y"), ("z", "m", "z"),
-                            ("roll", "rad", "roll (about x)"), ("pitch", "rad", "pitch (about y)"),
-                            ("yaw", "rad", "yaw (about z)")):
-        specs.append(ParamSpec(f"home.{key}", unit, f"home pose, {what}; must lie within the stroke"))
-    return tuple(specs)
-
-
-#: Every scalar parameter in flat form, in a fixed order.
-PARAM_SPECS: tuple[ParamSpec, ...] = _build_specs()
+# flat form (the FMU parameters, the kernel's double[174])
 
 
 def flatten_params(params: PlatformParams) -> dict[str, float]:
@@ -340,41 +466,11 @@ def flatten_params(params: PlatformParams) -> dict[str, float]:
     True
     """
     out: dict[str, float] = {}
-    for i in range(N_LEGS):
-        k = i + 1
-        for j, ax in enumerate(_AXES):
-            out[f"leg[{k}].base_joint.{ax}"] = float(params.base_joints_m[i, j])
-        for j, ax in enumerate(_AXES):
-            out[f"leg[{k}].base_axis.{ax}"] = float(params.base_axes[i, j])
-        for j, ax in enumerate(_AXES):
-            out[f"leg[{k}].platform_joint.{ax}"] = float(params.platform_joints_m[i, j])
-        for part_name, part in (("lower", params.lower[i]), ("upper", params.upper[i])):
-            out[f"leg[{k}].{part_name}.mass"] = float(part.mass_kg)
-            out[f"leg[{k}].{part_name}.com_distance"] = float(part.com_distance_m)
-            for key, a, b in _INERTIA_KEYS:
-                out[f"leg[{k}].{part_name}.inertia.{key}"] = float(part.inertia_kg_m2[a, b])
-    out["platform.mass"] = float(params.platform_mass_kg)
-    for j, ax in enumerate(_AXES):
-        out[f"platform.com.{ax}"] = float(params.platform_com_m[j])
-    for key, a, b in _INERTIA_KEYS:
-        out[f"platform.inertia.{key}"] = float(params.platform_inertia_kg_m2[a, b])
-    out["friction.universal"] = params.friction_universal_N_m_s
-    out["friction.spherical"] = params.friction_spherical_N_m_s
-    out["friction.prismatic"] = params.friction_prismatic_N_s_m
-    for j, ax in enumerate(_AXES):
-        out[f"gravity.{ax}"] = float(params.gravity_m_s2[j])
-    out["stroke.min_length"] = params.stroke_min_m
-    out["stroke.max_length"] = params.stroke_max_m
-    for j, key in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
-        out[f"home.{key}"] = float(params.home_pose[j])
+    for f, leg in _walk():
+        value = _get(params, f, leg)
+        for name, index, _ in _expand(f, leg):
+            out[name] = float(value[index] if index else value)
     return out
-
-
-def _sym(flat: dict[str, float], prefix: str) -> np.ndarray:
-    m = np.empty((3, 3))
-    for key, a, b in _INERTIA_KEYS:
-        m[a, b] = m[b, a] = flat[f"{prefix}.{key}"]
-    return m
 
 
 def unflatten_params(flat: dict[str, float], name: str = "custom", description: str = "") -> PlatformParams:
@@ -384,38 +480,34 @@ def unflatten_params(flat: dict[str, float], name: str = "custom", description: 
         raise ParameterError(missing[0], None, f"missing ({len(missing)} parameters missing)")
     for s in PARAM_SPECS:
         _scalar(s.name, flat[s.name])
-    b = np.array([[flat[f"leg[{i}].base_joint.{ax}"] for ax in _AXES] for i in range(1, 7)])
-    u = np.array([[flat[f"leg[{i}].base_axis.{ax}"] for ax in _AXES] for i in range(1, 7)])
-    p = np.array([[flat[f"leg[{i}].platform_joint.{ax}"] for ax in _AXES] for i in range(1, 7)])
-    parts = {}
-    for part_name in ("lower", "upper"):
-        parts[part_name] = [
-            LegPart(flat[f"leg[{i}].{part_name}.mass"], flat[f"leg[{i}].{part_name}.com_distance"],
-                    _sym(flat, f"leg[{i}].{part_name}.inertia"))
-            for i in range(1, 7)
-        ]
-    return make_params(
-        name=name, description=description, base_joints_m=b, base_axes=u, platform_joints_m=p,
-        lower=parts["lower"], upper=parts["upper"], platform_mass_kg=flat["platform.mass"],
-        platform_com_m=[flat[f"platform.com.{ax}"] for ax in _AXES],
-        platform_inertia_kg_m2=_sym(flat, "platform.inertia"),
-        friction_universal_N_m_s=flat["friction.universal"],
-        friction_spherical_N_m_s=flat["friction.spherical"],
-        friction_prismatic_N_s_m=flat["friction.prismatic"],
-        gravity_m_s2=[flat[f"gravity.{ax}"] for ax in _AXES],
-        stroke_min_m=flat["stroke.min_length"], stroke_max_m=flat["stroke.max_length"],
-        home_pose=[flat[f"home.{k}"] for k in ("x", "y", "z", "roll", "pitch", "yaw")],
-    )
+    values: dict[tuple[str, int | None], Any] = {}
+    for f, leg in _walk():
+        if f.shape == "scalar":
+            values[(f.attr, leg)] = flat[next(_expand(f, leg))[0]]
+            continue
+        arr = np.zeros(_SHAPES[f.shape])
+        for cname, index, _ in _expand(f, leg):
+            arr[index] = arr[index[::-1]] = flat[cname]     # inertia: fill both triangles
+        values[(f.attr, leg)] = arr
+    return make_params(name=name, description=description, **_structured(values))
 
 
 # --------------------------------------------------------------------------------------------
-# TOML
+# TOML form
 
 
-def _require(table: dict, key: str, where: str) -> Any:
-    if key not in table:
+def _require(table: Any, key: str, where: str) -> Any:
+    if not isinstance(table, dict) or key not in table:
         raise ParameterError(f"{where}.{key}" if where else key, None, "missing")
     return table[key]
+
+
+def _lookup(table: dict, dotted: str, where: str) -> Any:
+    """``table["lower"]["mass_kg"]`` for ``lower.mass_kg``; a missing key is named (``where.lower``)."""
+    for key in dotted.split("."):
+        table = _require(table, key, where)
+        where = f"{where}.{key}" if where else key
+    return table
 
 
 def params_from_dict(doc: dict, default_name: str = "custom") -> PlatformParams:
@@ -424,62 +516,76 @@ def params_from_dict(doc: dict, default_name: str = "custom") -> PlatformParams:
     if not isinstance(legs, list) or len(legs) != N_LEGS:
         raise ParameterError("legs", legs if not isinstance(legs, list) else len(legs),
                              "need exactly 6 [[legs]] tables")
-    plat = _require(doc, "platform", "")
-    fric = _require(doc, "friction", "")
-    stroke = _require(doc, "stroke", "")
-
-    def part(leg: dict, key: str, i: int) -> LegPart:
-        t = _require(leg, key, f"leg[{i}]")
-        return LegPart(_require(t, "mass_kg", f"leg[{i}].{key}"),
-                       _require(t, "com_distance_m", f"leg[{i}].{key}"),
-                       _require(t, "inertia_kg_m2", f"leg[{i}].{key}"))
-
-    return make_params(
-        name=doc.get("name", default_name),
-        description=doc.get("description", ""),
-        base_joints_m=[_require(leg, "base_joint_m", f"leg[{i + 1}]") for i, leg in enumerate(legs)],
-        base_axes=[_require(leg, "base_axis", f"leg[{i + 1}]") for i, leg in enumerate(legs)],
-        platform_joints_m=[_require(leg, "platform_joint_m", f"leg[{i + 1}]") for i, leg in enumerate(legs)],
-        lower=[part(leg, "lower", i + 1) for i, leg in enumerate(legs)],
-        upper=[part(leg, "upper", i + 1) for i, leg in enumerate(legs)],
-        platform_mass_kg=_require(plat, "mass_kg", "platform"),
-        platform_com_m=_require(plat, "com_m", "platform"),
-        platform_inertia_kg_m2=_require(plat, "inertia_kg_m2", "platform"),
-        friction_universal_N_m_s=_require(fric, "universal_N_m_s_per_rad", "friction"),
-        friction_spherical_N_m_s=_require(fric, "spherical_N_m_s_per_rad", "friction"),
-        friction_prismatic_N_s_m=_require(fric, "prismatic_N_s_per_m", "friction"),
-        gravity_m_s2=_require(doc, "gravity_m_s2", ""),
-        stroke_min_m=_require(stroke, "min_length_m", "stroke"),
-        stroke_max_m=_require(stroke, "max_length_m", "stroke"),
-        home_pose=_require(doc, "home_pose", ""),
-    )
+    values = {(f.attr, leg): _lookup(doc, f.toml, "") if leg is None else _lookup(legs[leg], f.toml, f"leg[{leg + 1}]")
+              for f, leg in _walk()}
+    return make_params(name=doc.get("name", default_name), description=doc.get("description", ""),
+                       **_structured(values))
 
 
 def params_to_dict(params: PlatformParams) -> dict:
     """The TOML document structure of ``params`` (inverse of :func:`params_from_dict`)."""
+    doc: dict[str, Any] = {"name": params.name, "description": params.description}
+    legs: list[dict[str, Any]] = [{} for _ in range(N_LEGS)]
+    for f, leg in _walk():
+        value = _get(params, f, leg)
+        table = doc if leg is None else legs[leg]
+        *path, key = f.toml.split(".")
+        for k in path:
+            table = table.setdefault(k, {})
+        table[key] = value.tolist() if isinstance(value, np.ndarray) else float(value)
+    doc["legs"] = legs
+    return doc
 
-    def part(pt: LegPart) -> dict:
-        return {"mass_kg": pt.mass_kg, "com_distance_m": pt.com_distance_m,
-                "inertia_kg_m2": pt.inertia_kg_m2.tolist()}
 
-    return {
-        "name": params.name,
-        "description": params.description,
-        "gravity_m_s2": params.gravity_m_s2.tolist(),
-        "home_pose": params.home_pose.tolist(),
-        "stroke": {"min_length_m": params.stroke_min_m, "max_length_m": params.stroke_max_m},
-        "friction": {"universal_N_m_s_per_rad": params.friction_universal_N_m_s,
-                     "spherical_N_m_s_per_rad": params.friction_spherical_N_m_s,
-                     "prismatic_N_s_per_m": params.friction_prismatic_N_s_m},
-        "platform": {"mass_kg": params.platform_mass_kg, "com_m": params.platform_com_m.tolist(),
-                     "inertia_kg_m2": params.platform_inertia_kg_m2.tolist()},
-        "legs": [
-            {"base_joint_m": params.base_joints_m[i].tolist(), "base_axis": params.base_axes[i].tolist(),
-             "platform_joint_m": params.platform_joints_m[i].tolist(),
-             "lower": part(params.lower[i]), "upper": part(params.upper[i])}
-            for i in range(N_LEGS)
-        ],
-    }
+def _toml_value(value: Any, indent: str) -> str:
+    """Floats as repr (round-trip exact), a vector on one line, a matrix one row per line."""
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)     # a JSON string is a TOML basic string
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        rows = "".join(f"{indent}    {_toml_value(row, indent)},\n" for row in value)
+        return f"[\n{rows}{indent}]"
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(x, indent) for x in value) + "]"
+    return repr(float(value))
+
+
+def _toml_table(table: dict, header: str | None, lines: list[str]) -> None:
+    if header is not None:
+        lines += ["", header]
+    subtables = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            subtables.append((key, value))
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            subtables.append((key, value))
+        else:
+            lines.append(f"{key} = {_toml_value(value, '')}")
+    for key, value in subtables:
+        name = key if header is None else f"{header.split('#')[0].strip().strip('[]')}.{key}"
+        if isinstance(value, dict):
+            _toml_table(value, f"[{name}]", lines)
+        else:
+            for k, item in enumerate(value):     # e.g. "[[legs]]  # leg 3": which leg a table is
+                _toml_table(item, f"[[{name}]]  # {name.rstrip('s')} {k + 1}", lines)
+
+
+def params_to_toml(params: PlatformParams, comment: str = "") -> str:
+    """The TOML text :func:`save_params` writes: ``comment`` as ``#`` lines at the top, then one line
+    per scalar and per 3-vector, one line per inertia row, one ``[[legs]]`` table per leg."""
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+    lines += [""] if lines else []
+    _toml_table(params_to_dict(params), None, lines)
+    return "\n".join(lines) + "\n"
+
+
+def toml_comment(path: str | Path) -> str:
+    """The leading ``#`` comment block of a TOML file, without the ``# `` marks (for :func:`save_params`)."""
+    out = []
+    for line in Path(path).read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        out.append(line[2:] if line.startswith("# ") else line[1:])
+    return "\n".join(out)
 
 
 def load_params(path: str | Path) -> PlatformParams:
@@ -498,11 +604,10 @@ def load_params(path: str | Path) -> PlatformParams:
         raise ParameterError(exc.field, exc.value, f"{exc.args[0].split(': ', 1)[-1]} (in {path})") from None
 
 
-def save_params(params: PlatformParams, path: str | Path) -> None:
-    """Write ``params`` as TOML (round-trips exactly through :func:`load_params`)."""
-    import tomli_w
-
-    Path(path).write_text(tomli_w.dumps(params_to_dict(params)))
+def save_params(params: PlatformParams, path: str | Path, comment: str = "") -> None:
+    """Write ``params`` as TOML laid out for people (see :func:`params_to_toml`), with ``comment``
+    at the top; round-trips exactly through :func:`load_params`."""
+    Path(path).write_text(params_to_toml(params, comment))
 
 
 BUILTIN_PLATFORMS = ("reference", "irregular")

@@ -1,7 +1,7 @@
 """What an inverse-dynamics evaluation returns, shared by both backends (C kernel, Python reference).
 
-The values and thresholds here are the same numbers as in ``kernel/stewart_kernel.h`` (a test
-checks that they agree): :class:`Variant` = ``SK_VARIANT_*``, :class:`Status` = ``SK_STATUS_*``.
+:class:`Variant` and :class:`Status` are built from :mod:`stewart_core.vocabulary`, which also
+generates the kernel's ``SK_VARIANT_*`` and ``SK_STATUS_*`` constants.
 """
 
 from __future__ import annotations
@@ -11,41 +11,21 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .vocabulary import JACOBIAN_MAX_COND, STATUS_FLAGS, UJOINT_DEGENERATE_SIN, UJOINT_MIN_SIN, VARIANTS
 
-class Variant(enum.StrEnum):
-    """Model variants.  ``FULL`` is the paper's model; the others exist to quantify its claims."""
-
-    FULL = "full"                 # every term, with the leg spin implied by the U joint
-    NO_SPIN = "no_spin"           # earlier literature: omega_i . n_i = alpha_i . n_i = 0
-    MASSLESS_LEGS = "massless_legs"  # legs without mass or inertia (friction kept)
-
+#: Model variants.  ``FULL`` is the paper's model; the others exist to quantify its claims (texts and
+#: codes in :data:`stewart_core.vocabulary.VARIANTS`).
+Variant = enum.StrEnum("Variant", [(v.name.upper(), v.name) for v in VARIANTS], module=__name__)
+Variant.__doc__ = "Model variants: " + "; ".join(f"{v.name.upper()}: {v.description}" for v in VARIANTS)
 
 #: Variant -> the kernel's integer code (SK_VARIANT_*, also the FMU's ``variant`` parameter).
-VARIANT_CODES = {Variant.FULL: 0, Variant.NO_SPIN: 1, Variant.MASSLESS_LEGS: 2}
+VARIANT_CODES = {Variant(v.name): v.code for v in VARIANTS}
 
-
-class Status(enum.IntFlag):
-    """Per-sample status flags (bitwise OR); 0 is OK."""
-
-    OK = 0
-    STROKE_LIMIT = 1       # a leg length is outside [stroke_min_m, stroke_max_m]
-    NEAR_SINGULAR = 2      # a universal joint is near its singularity: |n_i x u_i| < UJOINT_MIN_SIN
-    ILL_CONDITIONED = 4    # the scaled Jacobian's 1-norm condition number exceeds JACOBIAN_MAX_COND
-    INVALID_INPUT = 8      # NaN or infinite input (only reported by callers that do not raise)
-    NON_FINITE = 16        # finite inputs but a result overflowed (or the Jacobian is exactly singular)
-
-
-#: |n_i x u_i| = sin(angle between the leg and its fixed U axis) below which a sample is flagged
-#: NEAR_SINGULAR (about 1.15 degrees).  The leg's spin rate grows like 1/sin of that angle.
-UJOINT_MIN_SIN = 0.02
-#: Below this |n_i x u_i| (or for a zero-length leg) a leg is *degenerate*: the forces, which grow
-#: like 1/|n_i x u_i|^2, are numerically meaningless and are returned as NaN (see
-#: :func:`stewart_core.dynamics.assemble` for the whole rule).
-UJOINT_DEGENERATE_SIN = 1.0e-9
-#: Condition number (1-norm) of the scaled Jacobian above which a sample is flagged ILL_CONDITIONED.
-#: The Jacobian has rows [n_i, (q_i x n_i) / L_c] with L_c = params.characteristic_length_m, so it is
-#: dimensionless; well-designed platforms stay below ~20 in their workspace.
-JACOBIAN_MAX_COND = 1.0e3
+#: Per-sample status flags (bitwise OR); 0 is OK.  Bits and texts in
+#: :data:`stewart_core.vocabulary.STATUS_FLAGS`.
+Status = enum.IntFlag("Status", [("OK", 0)] + [(f.name, f.bit) for f in STATUS_FLAGS], module=__name__)
+Status.__doc__ = "Per-sample status flags (bitwise OR); 0 is OK. " + "; ".join(
+    f"{f.name} = {f.bit}: {f.text}" for f in STATUS_FLAGS)
 
 
 class InverseDynamicsResult(NamedTuple):

@@ -56,13 +56,16 @@ def test_a_changed_param_order_makes_the_layout_stale(monkeypatch):
 
 
 def test_status_variant_and_threshold_constants_match_the_header():
-    d = header_defines(HEADER)
+    """The generated header carries the vocabulary's values (a hand-kept copy would fail here)."""
+    d = header_defines(layout.HEADER_PATH)
     for flag in sc.Status:
         assert int(d[f"SK_STATUS_{flag.name}"]) == int(flag)
     assert float(d["SK_UJOINT_MIN_SIN"]) == sc.UJOINT_MIN_SIN
     assert float(d["SK_UJOINT_DEGENERATE_SIN"]) == sc.UJOINT_DEGENERATE_SIN
     assert float(d["SK_JACOBIAN_MAX_COND"]) == sc.JACOBIAN_MAX_COND
-    text = HEADER.read_text()
+    text = layout.HEADER_PATH.read_text()
+    assert not re.search(r"#define SK_(STATUS|UJOINT|JACOBIAN)|SK_VARIANT_FULL", HEADER.read_text()), \
+        "stewart_kernel.h keeps its own copy of the vocabulary"
     for variant, code in sc.results.VARIANT_CODES.items():
         assert re.search(rf"SK_VARIANT_{variant.name} = {code}\b", text)
     assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 640
@@ -230,3 +233,16 @@ def test_broken_compiled_kernel_is_a_clear_error_naming_the_file(tmp_path):
     out = _run(tmp_path, CALL)
     assert out.returncode != 0 and "KernelLoadError" in out.stderr
     assert str(pkg / "kernel" / kernel.EXTENSION_PATH.name) in out.stderr
+
+
+def test_a_changed_vocabulary_makes_the_layout_stale(monkeypatch):
+    """Changing a status text, a variant or a threshold in vocabulary.py requires regenerating the header."""
+    from stewart_core import vocabulary
+    flags = list(vocabulary.STATUS_FLAGS)
+    flags[0] = flags[0]._replace(bit=32)
+    monkeypatch.setattr(vocabulary, "STATUS_FLAGS", tuple(flags))
+    assert layout.is_stale()
+    monkeypatch.undo()
+    assert not layout.is_stale()
+    monkeypatch.setattr(vocabulary, "C_THRESHOLDS", (("UJOINT_MIN_SIN", 0.03, "x"),) + vocabulary.C_THRESHOLDS[1:])
+    assert layout.is_stale()

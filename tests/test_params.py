@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,3 +122,96 @@ def test_missing_toml_field_is_named(tmp_path):
     doc.write_text(doc.read_text().replace("prismatic_N_s_per_m", "prismatic_typo"))
     with pytest.raises(sc.ParameterError, match=r"friction\.prismatic_N_s_per_m.*missing"):
         sc.load_params(doc)
+
+
+# ---------------------------------------------------------------------------------------------
+# value equality, the one parameter table, the TOML layout, the import graph
+
+
+def test_params_compare_by_value_and_hash_alike():
+    a, b = sc.builtin_params("reference"), sc.builtin_params("reference")
+    assert a is not b and a == b and hash(a) == hash(b)
+    assert a.lower[2] == b.lower[2] and hash(a.lower[2]) == hash(b.lower[2])
+    changed = a.replace(platform_mass_kg=a.platform_mass_kg + 1e-9)
+    assert changed != a
+    parts = list(a.upper)
+    parts[4] = dataclasses.replace(parts[4], inertia_kg_m2=parts[4].inertia_kg_m2 * (1 + 1e-12))
+    assert parts[4] != a.upper[4] and a.replace(upper=parts) != a
+    assert a != sc.builtin_params("irregular")
+    assert a.replace(name="other") != a                     # the name is a value too
+    # the caches keyed by params share one entry for equal values
+    assert sc.kernel.model(a, "full") is sc.kernel.model(b, "full")
+
+
+def test_param_specs_toml_paths_point_at_the_flat_values(platform):
+    """Each ParamSpec's TOML path, followed in the saved document, gives its flat value."""
+    doc = sc.params.params_to_dict(platform)
+    flat = sc.flatten_params(platform)
+    for spec in sc.PARAM_SPECS:
+        node = doc
+        for key in spec.toml:
+            node = node[key]
+        assert node == flat[spec.name], spec.name
+    assert sc.PARAM_SPECS[0].toml == ("legs", 0, "base_joint_m", 0)
+
+
+def test_shipped_toml_files_are_laid_out_by_save_params():
+    """The shipped files are exactly what save_params writes (compact vectors, one inertia row per line,
+    header comment kept): regenerate with save_params(p, path, toml_comment(path)) after a change."""
+    from stewart_core import params as P
+    for name in sc.BUILTIN_PLATFORMS:
+        path = Path(P.__file__).parent / "platforms" / f"{name}.toml"
+        text = path.read_text()
+        assert text == P.params_to_toml(sc.builtin_params(name), P.toml_comment(path)), name
+        assert text.startswith("# ") and "com_m = [" in text and "\n    [" in text
+        assert max(len(line) for line in text.splitlines() if not line.startswith("description")) < 100
+
+
+def test_save_params_writes_the_readable_layout_and_round_trips(tmp_path, platform):
+    path = tmp_path / "p.toml"
+    sc.save_params(platform, path, comment="my platform\nsecond line")
+    text = path.read_text()
+    assert text.startswith("# my platform\n# second line\n\nname = ")
+    assert "\ngravity_m_s2 = [" in text and text.count("[[legs]]") == 6 and "# leg 6" in text
+    loaded = sc.load_params(path)
+    assert loaded == platform
+    assert sc.params.toml_comment(path) == "my platform\nsecond line"
+
+
+def _runtime_imports(path: Path) -> set[str]:
+    """Modules of stewart_core imported by ``path`` at run time (TYPE_CHECKING blocks excluded)."""
+    import ast
+    tree = ast.parse(path.read_text())
+    out: set[str] = set()
+
+    def visit(nodes):
+        for node in nodes:
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                if node.module:
+                    out.add(node.module.split(".")[0])
+                else:
+                    out.update(a.name for a in node.names)
+            for field in ("body", "orelse", "handlers", "finalbody"):
+                visit(getattr(node, field, []) or [])
+    visit(tree.body)
+    return out
+
+
+def test_stewart_core_import_graph_has_no_circle():
+    pkg = Path(sc.__file__).parent
+    graph = {p.stem: _runtime_imports(p) for p in pkg.glob("*.py") if p.stem not in ("__init__", "__main__")}
+    assert graph["vocabulary"] == set(), "vocabulary must depend on nothing in the package"
+    assert "params" not in graph["kinematics"]
+    done: set[str] = set()
+
+    def visit(node, stack):
+        assert node not in stack, f"import circle: {' -> '.join(stack + [node])}"
+        if node in done or node not in graph:
+            return
+        for dep in graph[node]:
+            visit(dep, stack + [node])
+        done.add(node)
+    for node in graph:
+        visit(node, [])

@@ -90,12 +90,16 @@
 #define SP_P_HOME_PITCH 172
 #define SP_P_HOME_YAW 173
 
-/* status flags of the status output */
-#define SP_STATUS_LEG_LENGTH_OUTSIDE_THE_STROKE 1
-#define SP_STATUS_UNIVERSAL_JOINT_NEAR_ITS_SINGULARITY 2
-#define SP_STATUS_ILL_CONDITIONED_JACOBIAN 4
-#define SP_STATUS_INVALID_INPUT 8
-#define SP_STATUS_NON_FINITE_RESULT 16
+/* status flags of the status output (stewart_core.vocabulary.STATUS_FLAGS; the bits are the
+ * kernel's SK_STATUS_*): {bit, text} pairs in bit order, an initializer for the model's messages */
+#define SP_N_STATUS_FLAGS 5
+#define SP_STATUS_FLAG_TEXTS { \
+    {1, "leg length outside the stroke"}, \
+    {2, "universal joint near its singularity"}, \
+    {4, "ill-conditioned Jacobian"}, \
+    {8, "invalid input"}, \
+    {16, "non-finite result"}, \
+}
 
 typedef enum { SP_REAL = 0, SP_INTEGER = 1, SP_BOOLEAN = 2 } sp_type;
 typedef enum { SP_INPUT = 0, SP_PARAMETER = 1, SP_OUTPUT = 2 } sp_causality;

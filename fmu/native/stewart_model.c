@@ -224,12 +224,7 @@ static void singular_leg(const sp_state *st, const sk_result *r, char *buf, size
  * pythonfmu slave's). */
 static void explain(const sp_state *st, const sk_result *r, int32_t flags, const double *out, int first_bad_output,
                     char *buf, size_t n) {
-    static const struct { int32_t flag; const char *text; } flag_text[] = {
-        {SK_STATUS_STROKE_LIMIT, "leg length outside the stroke"},
-        {SK_STATUS_NEAR_SINGULAR, "universal joint near its singularity"},
-        {SK_STATUS_ILL_CONDITIONED, "ill-conditioned Jacobian"},
-        {SK_STATUS_INVALID_INPUT, "invalid input"},
-        {SK_STATUS_NON_FINITE, "non-finite result"}};
+    static const struct { int32_t flag; const char *text; } flag_text[SP_N_STATUS_FLAGS] = SP_STATUS_FLAG_TEXTS;
     size_t len = 0;
     buf[0] = '\0';
     int first = 1;

@@ -22,33 +22,14 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "sk_param_layout.h" /* generated from stewart_core's PARAM_SPECS: SK_N_PARAMS, SK_P_* offsets, names */
+/* generated from stewart_core's PARAM_SPECS and vocabulary.py: SK_N_PARAMS, SK_P_* offsets, names,
+ * sk_variant (SK_VARIANT_*), SK_STATUS_* flags and the thresholds SK_UJOINT_MIN_SIN,
+ * SK_UJOINT_DEGENERATE_SIN, SK_JACOBIAN_MAX_COND */
+#include "sk_param_layout.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-#define SK_N_LEGS 6
-
-/* Model variants (same order as stewart_core.Variant and the FMU's `variant` parameter). */
-typedef enum {
-    SK_VARIANT_FULL = 0,          /* the paper's model, with the leg spin implied by the U joint */
-    SK_VARIANT_NO_SPIN = 1,       /* earlier literature: omega_i . n_i = alpha_i . n_i = 0 */
-    SK_VARIANT_MASSLESS_LEGS = 2  /* legs without mass or inertia (friction kept) */
-} sk_variant;
-#define SK_N_VARIANTS 3
-
-/* Per-sample status flags (bitwise OR), same values as stewart_core.Status. */
-#define SK_STATUS_OK 0
-#define SK_STATUS_STROKE_LIMIT 1     /* a leg length outside [stroke.min_length, stroke.max_length] */
-#define SK_STATUS_NEAR_SINGULAR 2    /* |n_i x u_i| < SK_UJOINT_MIN_SIN for some leg */
-#define SK_STATUS_ILL_CONDITIONED 4  /* 1-norm condition number of the scaled Jacobian > SK_JACOBIAN_MAX_COND */
-#define SK_STATUS_INVALID_INPUT 8    /* a NaN or infinite input */
-#define SK_STATUS_NON_FINITE 16      /* finite inputs, but a result overflowed to inf/NaN */
-
-#define SK_UJOINT_MIN_SIN 0.02        /* NEAR_SINGULAR threshold on |n_i x u_i| (about 1.15 deg) */
-#define SK_UJOINT_DEGENERATE_SIN 1e-9 /* below this (or a zero-length leg) forces are returned as NaN */
-#define SK_JACOBIAN_MAX_COND 1e3      /* ILL_CONDITIONED threshold */
 
 /* Derived, per-(parameters, variant) model data, built once by sk_model_init.  Treat as opaque:
  * its fields may change; only its size is part of the interface (callers embed it, no malloc). */

@@ -1,0 +1,86 @@
+"""The project's vocabulary: every name, code, text and threshold that more than one place uses.
+
+Pose axes, status flags, model variants and the kernel's thresholds are stated here once; every
+consumer reads them from this module: :mod:`stewart_core.results` (the ``Status`` and ``Variant``
+enums), the numpy reference, the C kernel (``kernel/sk_param_layout.h`` is generated from this
+module by ``python -m stewart_core.kernel.layout``), the FMU's interface table, both FMU builds
+and their documentation.
+
+This module depends on nothing else in the package (standard library only), so anything may
+import it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+#: Number of legs of a 6-UPS platform.
+N_LEGS = 6
+
+#: The six pose coordinates, in order: platform origin in {W} [m], then R = Rz(yaw) Ry(pitch) Rx(roll) [rad].
+POSE_AXES: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
+#: SI unit of each pose coordinate (same order as :data:`POSE_AXES`).
+POSE_UNITS: tuple[str, ...] = ("m", "m", "m", "rad", "rad", "rad")
+#: Cartesian axes of a 3-vector.
+XYZ: tuple[str, ...] = ("x", "y", "z")
+#: The six independent components of a symmetric 3x3 tensor: (name, row, column).
+INERTIA_COMPONENTS: tuple[tuple[str, int, int], ...] = (
+    ("xx", 0, 0), ("yy", 1, 1), ("zz", 2, 2), ("xy", 0, 1), ("xz", 0, 2), ("yz", 1, 2))
+
+
+class StatusFlag(NamedTuple):
+    """One per-sample status flag: enum name, bit value, one-line text (used in FMU messages)."""
+
+    name: str
+    bit: int
+    text: str
+
+
+#: Per-sample status flags (bitwise OR; 0 is OK), in bit order.
+STATUS_FLAGS: tuple[StatusFlag, ...] = (
+    StatusFlag("STROKE_LIMIT", 1, "leg length outside the stroke"),
+    StatusFlag("NEAR_SINGULAR", 2, "universal joint near its singularity"),
+    StatusFlag("ILL_CONDITIONED", 4, "ill-conditioned Jacobian"),
+    StatusFlag("INVALID_INPUT", 8, "invalid input"),
+    StatusFlag("NON_FINITE", 16, "non-finite result"),
+)
+
+
+class VariantInfo(NamedTuple):
+    """One model variant: name (``Variant`` value), integer code (kernel and FMU), description."""
+
+    name: str
+    code: int
+    description: str
+
+
+#: Model variants in code order (the FMU's Integer ``variant`` parameter is the code).
+VARIANTS: tuple[VariantInfo, ...] = (
+    VariantInfo("full", 0, "the paper's model: every term, with the leg spin implied by the universal joint"),
+    VariantInfo("no_spin", 1, "earlier literature: leg spin about its own axis neglected"),
+    VariantInfo("massless_legs", 2, "legs without mass or inertia (friction kept)"),
+)
+
+#: |n_i x u_i| = sin(angle between the leg and its fixed U axis) below which a sample is flagged
+#: NEAR_SINGULAR (about 1.15 degrees).  The leg's spin rate grows like 1/sin of that angle.
+UJOINT_MIN_SIN = 0.02
+#: Below this |n_i x u_i| (or for a zero-length leg) a leg is *degenerate*: the forces, which grow
+#: like 1/|n_i x u_i|^2, are numerically meaningless and are returned as NaN (see
+#: :func:`stewart_core.dynamics.assemble` for the whole rule).
+UJOINT_DEGENERATE_SIN = 1.0e-9
+#: Condition number (1-norm) of the scaled Jacobian above which a sample is flagged ILL_CONDITIONED.
+#: The Jacobian has rows [n_i, (q_i x n_i) / L_c] with L_c = params.characteristic_length_m, so it is
+#: dimensionless; well-designed platforms stay below ~20 in their workspace.
+JACOBIAN_MAX_COND = 1.0e3
+
+#: Thresholds the C kernel needs, as (C macro suffix, value, comment) for the generated header.
+C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
+    ("UJOINT_MIN_SIN", UJOINT_MIN_SIN, "NEAR_SINGULAR threshold on |n_i x u_i|"),
+    ("UJOINT_DEGENERATE_SIN", UJOINT_DEGENERATE_SIN, "below this (or a zero-length leg) forces are NaN"),
+    ("JACOBIAN_MAX_COND", JACOBIAN_MAX_COND, "ILL_CONDITIONED threshold"),
+)
+
+
+def status_text(status: int) -> str:
+    """``"; "``-joined texts of the flags set in ``status`` (empty for 0)."""
+    return "; ".join(f.text for f in STATUS_FLAGS if int(status) & f.bit)
