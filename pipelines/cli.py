@@ -161,6 +161,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", nargs="?", type=Path, default=None, help="run directory (default: the newest under logs/)")
     p.add_argument("--json", action="store_true", help="print the JSON document instead")
     p.set_defaults(func=cmd_summary)
+
+    # the study runner lives in the sweeps package (also installed as `stewart-sweep`)
+    from sweeps.cli import DESCRIPTION as SWEEP_DESCRIPTION
+    from sweeps.cli import EPILOG as SWEEP_EPILOG
+    from sweeps.cli import add_arguments as add_sweep_arguments
+    from sweeps.cli import cmd_sweep
+
+    p = sub.add_parser("sweep", help="parameter and trajectory studies, or workspace maps, on Dask (docs/sweeps.md)",
+                       description=SWEEP_DESCRIPTION, epilog=SWEEP_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_sweep_arguments(p)
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 
