@@ -22,6 +22,7 @@ HEADER = Path(__file__).resolve().parent / "native" / "sp_variables.h"
 
 _TYPE = {"Real": "SP_REAL", "Integer": "SP_INTEGER", "Boolean": "SP_BOOLEAN"}
 _CAUSALITY = {"input": "SP_INPUT", "parameter": "SP_PARAMETER", "output": "SP_OUTPUT"}
+_SHAPE_TEXT = {"scalar": "", "leg": "[6]", "leg_xyz": "[6][3]"}
 
 
 def _c_double(x: float | int | bool | None, default: str) -> str:
@@ -84,11 +85,13 @@ def c_header() -> str:
         "#define SP_POLICY_WARNING 1",
         "#define SP_POLICY_HOLD 2",
         "",
-        "/* outputs: actuator_force[6], leg_length[6], leg_rate[6], leg_accel[6], joint_force[6][3],",
-        " * ujoint_moment[6][3], jacobian_cond, then the Integer status */",
+        "/* Real outputs, in this order (fmu/stewart_platform_interface.py OUTPUTS), then the Integer status:",
+        " *   " + ", ".join(f"{o.name}{_SHAPE_TEXT[o.shape]}" for o in spi.OUTPUTS),
+        " * SP_FOR_EACH_REAL_OUTPUT(X) calls X(field) for the sk_result field of each, in the same order. */",
         f"#define SP_VR_OUTPUTS {outputs[0]}",
         f"#define SP_N_REAL_OUTPUTS {len(outputs)}",
         f"#define SP_VR_STATUS {status_vr}",
+        "#define SP_FOR_EACH_REAL_OUTPUT(X) " + " ".join(f"X({o.field})" for o in spi.OUTPUTS),
         "",
         "/* index of each leg-1 and platform-wide parameter in the parameter vector (SP_P_LEG_STRIDE",
         " * apart for the other legs) */",

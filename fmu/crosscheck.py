@@ -20,7 +20,7 @@ import numpy as np
 import stewart_core as sc
 
 from .build import build_fmu, fmu_path, is_stale
-from .stewart_platform_interface import MODEL_IDENTIFIER, variables
+from .stewart_platform_interface import MODEL_IDENTIFIER, output_values, variables
 
 START, STOP, STEP = 0.0, 2.0, 0.01
 #: version of the exporting tool (this project) in the cross-check path
@@ -60,8 +60,7 @@ def write_crosscheck(out_dir: str | Path, fmu: Path | None = None) -> Path:
     rows = []
     for t, row in zip(times, u, strict=True):
         r = sc.inverse_dynamics(params, row[0:6], row[6:12], row[12:18], row[18:21], row[21:24])
-        flat = np.concatenate([r.actuator_force_N, r.leg_length_m, r.leg_rate_m_s, r.leg_accel_m_s2,
-                               r.joint_force_N.ravel(), r.ujoint_moment_N_m.ravel(), [r.jacobian_cond]])
+        flat = output_values(r)
         rows.append([t, *(flat[index[n]] for n in REF_OUTPUTS)])
     _write_csv(model_dir / f"{MODEL_IDENTIFIER}_ref.csv", ["time", *REF_OUTPUTS], np.array(rows))
 

@@ -256,10 +256,7 @@ class StewartPlatform(Fmi2Slave):
             return self._fail(sc.Status.INVALID_INPUT, str(exc))
         if r.status:
             return self._fail(r.status, self._explain(r, pose))
-        out = (r.actuator_force_N.tolist() + r.leg_length_m.tolist() + r.leg_rate_m_s.tolist()
-               + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
-               + r.ujoint_moment_N_m.ravel().tolist())
-        out.append(float(r.jacobian_cond))
+        out = spi.output_values(r)
         if not math.isfinite(sum(out)):      # never OK with a non-finite output
             return self._fail(_NON_FINITE, self._explain_non_finite(out, pose))
         val[self._out0:self._status_vr] = out
@@ -312,10 +309,7 @@ class StewartPlatform(Fmi2Slave):
             parts.append(f"jacobian_cond = {float(r.jacobian_cond):.6g} > {sc.JACOBIAN_MAX_COND:g} "
                          "(near a singular pose)")
         if r.status & _NON_FINITE:
-            out = (r.actuator_force_N.tolist() + r.leg_length_m.tolist() + r.leg_rate_m_s.tolist()
-                   + r.leg_accel_m_s2.tolist() + r.joint_force_N.ravel().tolist()
-                   + r.ujoint_moment_N_m.ravel().tolist() + [float(r.jacobian_cond)])
-            parts.append(self._non_finite_part(out))
+            parts.append(self._non_finite_part(spi.output_values(r)))
         flags = sc.vocabulary.status_text(r.status)
         others = self._other_inputs() if r.status & _NON_FINITE else ""
         return f"{flags}: " + "; ".join(parts) + f" at {pose_text}{others}"

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import stewart_core as sc
 from stewart_core.vocabulary import POSE_AXES, STATUS_FLAGS, VARIANTS, XYZ
@@ -70,17 +71,57 @@ POLICIES: tuple[tuple[str, str], ...] = (
 #: stroke lengths) gets the smallest positive double as min (x >= 5e-324 is x > 0 for doubles).
 _POSITIVE = 5e-324
 
+_WRENCH_DEPS = ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext")
+
+
+class Output(NamedTuple):
+    """One group of Real outputs: FMI name, the :class:`stewart_core.InverseDynamicsResult` (and C
+    ``sk_result``) field it copies, shape (``leg``: ``name[i]``; ``leg_xyz``: ``name[i].x``;
+    ``scalar``: ``name``), unit, description (``{i}`` leg, ``{ax}`` axis), the input groups it
+    depends on (ModelStructure)."""
+
+    name: str
+    field: str
+    shape: str
+    unit: str
+    description: str
+    depends_on: tuple[str, ...]
+
+
+#: The Real outputs in value-reference order (then the Integer ``status``): the one list that the
+#: variables, the slave's and the native model's output copy (``SP_FOR_EACH_REAL_OUTPUT``), the
+#: ModelStructure and the cross-check read.
+OUTPUTS: tuple[Output, ...] = (
+    Output("actuator_force", "actuator_force_N", "leg", "N",
+           "actuator force of leg {i} along the leg (positive extends the leg)", _WRENCH_DEPS),
+    Output("leg_length", "leg_length_m", "leg", "m",
+           "length of leg {i} (universal-joint centre to spherical-joint centre)", ("pose",)),
+    Output("leg_rate", "leg_rate_m_s", "leg", "m/s", "rate of change of the length of leg {i}",
+           ("pose", "pose_dot")),
+    Output("leg_accel", "leg_accel_m_s2", "leg", "m/s2", "second time derivative of the length of leg {i}",
+           ("pose", "pose_dot", "pose_ddot")),
+    Output("joint_force", "joint_force_N", "leg_xyz", "N",
+           "force of the platform on leg {i} at its spherical joint, {ax} in the world frame", _WRENCH_DEPS),
+    Output("ujoint_moment", "ujoint_moment_N_m", "leg_xyz", "N.m",
+           "reaction moment of the base on leg {i} through its universal joint, {ax} in the world frame",
+           _WRENCH_DEPS),
+    Output("jacobian_cond", "jacobian_cond", "scalar", "1",
+           "1-norm condition number of the scaled leg Jacobian (dimensionless)", ("pose",)),
+)
+
 #: Input groups an output depends on (ModelStructure): names of input prefixes.
 OUTPUT_DEPENDENCIES: dict[str, tuple[str, ...]] = {
-    "leg_length": ("pose",),
-    "jacobian_cond": ("pose",),
-    "leg_rate": ("pose", "pose_dot"),
-    "leg_accel": ("pose", "pose_dot", "pose_ddot"),
-    "actuator_force": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
-    "joint_force": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
-    "ujoint_moment": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
-    "status": ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext"),
-}
+    **{o.name: o.depends_on for o in OUTPUTS}, "status": _WRENCH_DEPS}
+
+
+def output_values(result) -> list[float]:
+    """The Real outputs of one :class:`stewart_core.InverseDynamicsResult`, in value-reference order."""
+    out: list[float] = []
+    for o in OUTPUTS:
+        value = getattr(result, o.field)
+        out += [float(value)] if o.shape == "scalar" else value.ravel().tolist()
+    return out
+
 
 #: Default communication step of the DefaultExperiment [s].
 DEFAULT_STEP_SIZE = 0.001
@@ -153,29 +194,15 @@ def _parameters(flat: dict[str, float]) -> list[Variable]:
 
 def _outputs() -> list[Variable]:
     out: list[Variable] = []
-    per_leg = (
-        ("actuator_force", "N", "actuator force of leg {i} along the leg (positive extends the leg)"),
-        ("leg_length", "m", "length of leg {i} (universal-joint centre to spherical-joint centre)"),
-        ("leg_rate", "m/s", "rate of change of the length of leg {i}"),
-        ("leg_accel", "m/s2", "second time derivative of the length of leg {i}"),
-    )
-    for prefix, unit, text in per_leg:
-        for i in range(1, sc.N_LEGS + 1):
-            out.append(Variable(f"{prefix}[{i}]", "Real", "output", "continuous", text.format(i=i), unit,
-                                kind="output"))
-    per_leg_vec = (
-        ("joint_force", "N", "force of the platform on leg {i} at its spherical joint, {ax} in the world frame"),
-        ("ujoint_moment", "N.m", "reaction moment of the base on leg {i} through its universal joint, "
-                                 "{ax} in the world frame"),
-    )
-    for prefix, unit, text in per_leg_vec:
-        for i in range(1, sc.N_LEGS + 1):
-            for ax in XYZ:
-                out.append(Variable(f"{prefix}[{i}].{ax}", "Real", "output", "continuous",
-                                    text.format(i=i, ax=ax), unit, kind="output"))
-    out.append(Variable("jacobian_cond", "Real", "output", "continuous",
-                        "1-norm condition number of the scaled leg Jacobian (dimensionless)", "1",
-                        kind="output"))
+    for o in OUTPUTS:
+        if o.shape == "scalar":
+            names = [(o.name, o.description)]
+        elif o.shape == "leg":
+            names = [(f"{o.name}[{i}]", o.description.format(i=i)) for i in range(1, sc.N_LEGS + 1)]
+        else:
+            names = [(f"{o.name}[{i}].{ax}", o.description.format(i=i, ax=ax))
+                     for i in range(1, sc.N_LEGS + 1) for ax in XYZ]
+        out += [Variable(n, "Real", "output", "continuous", d, o.unit, kind="output") for n, d in names]
     out.append(Variable("status", "Integer", "output", "discrete",
                         "status flags of the last evaluation (bitwise OR): 0 ok, "
                         + ", ".join(f"{f.bit} {f.text}" for f in STATUS_FLAGS),
@@ -193,7 +220,7 @@ def variables() -> tuple[Variable, ...]:
 #: Number of Real inputs (pose, pose_dot, pose_ddot, f_ext, m_ext).
 N_INPUTS = 24
 #: Number of Real outputs before the Integer ``status`` output (the last variable).
-N_REAL_OUTPUTS = 4 * sc.N_LEGS + 2 * 3 * sc.N_LEGS + 1
+N_REAL_OUTPUTS = sum({"scalar": 1, "leg": sc.N_LEGS, "leg_xyz": 3 * sc.N_LEGS}[o.shape] for o in OUTPUTS)
 
 
 def input_group(name: str) -> str:

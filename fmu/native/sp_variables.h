@@ -31,11 +31,13 @@
 #define SP_POLICY_WARNING 1
 #define SP_POLICY_HOLD 2
 
-/* outputs: actuator_force[6], leg_length[6], leg_rate[6], leg_accel[6], joint_force[6][3],
- * ujoint_moment[6][3], jacobian_cond, then the Integer status */
+/* Real outputs, in this order (fmu/stewart_platform_interface.py OUTPUTS), then the Integer status:
+ *   actuator_force[6], leg_length[6], leg_rate[6], leg_accel[6], joint_force[6][3], ujoint_moment[6][3], jacobian_cond
+ * SP_FOR_EACH_REAL_OUTPUT(X) calls X(field) for the sk_result field of each, in the same order. */
 #define SP_VR_OUTPUTS 201
 #define SP_N_REAL_OUTPUTS 61
 #define SP_VR_STATUS 262
+#define SP_FOR_EACH_REAL_OUTPUT(X) X(actuator_force_N) X(leg_length_m) X(leg_rate_m_s) X(leg_accel_m_s2) X(joint_force_N) X(ujoint_moment_N_m) X(jacobian_cond)
 
 /* index of each leg-1 and platform-wide parameter in the parameter vector (SP_P_LEG_STRIDE
  * apart for the other legs) */

@@ -26,6 +26,13 @@
 #include "sp_variables.h"
 #include "stewart_kernel.h"
 
+/* The outputs the interface table names are exactly the sk_result fields it lists (C99: a negative
+ * array size if the generated SP_FOR_EACH_REAL_OUTPUT and SP_N_REAL_OUTPUTS disagree). */
+#define SP_OUTPUT_BYTES(field) +sizeof(((sk_result *)0)->field)
+typedef char sp_outputs_match_the_table[(0 SP_FOR_EACH_REAL_OUTPUT(SP_OUTPUT_BYTES)) ==
+                                                SP_N_REAL_OUTPUTS * sizeof(double) ? 1 : -1];
+#undef SP_OUTPUT_BYTES
+
 #if SK_N_PARAMS != SP_N_PLATFORM_PARAMS
 #error "the kernel's parameter layout (sk_param_layout.h) and the FMU's interface table disagree"
 #endif
@@ -327,13 +334,10 @@ static fmi2Status evaluate(fw_instance *fw, sp_state *st, sp_work *w) {
     int32_t flags = sk_evaluate(&w->model, &v[SP_VR_POSE], pose_dot, pose_ddot, &v[SP_VR_F_EXT], &v[SP_VR_M_EXT], &r);
     double out[SP_N_REAL_OUTPUTS];
     double *o = out;
-    memcpy(o, r.actuator_force_N, sizeof r.actuator_force_N), o += SK_N_LEGS;
-    memcpy(o, r.leg_length_m, sizeof r.leg_length_m), o += SK_N_LEGS;
-    memcpy(o, r.leg_rate_m_s, sizeof r.leg_rate_m_s), o += SK_N_LEGS;
-    memcpy(o, r.leg_accel_m_s2, sizeof r.leg_accel_m_s2), o += SK_N_LEGS;
-    memcpy(o, r.joint_force_N, sizeof r.joint_force_N), o += 3 * SK_N_LEGS;
-    memcpy(o, r.ujoint_moment_N_m, sizeof r.ujoint_moment_N_m), o += 3 * SK_N_LEGS;
-    *o = r.jacobian_cond;
+    /* the sk_result fields in output order (generated from the interface table) */
+#define SP_COPY_OUTPUT(field) memcpy(o, &r.field, sizeof r.field), o += sizeof r.field / sizeof(double);
+    SP_FOR_EACH_REAL_OUTPUT(SP_COPY_OUTPUT)
+#undef SP_COPY_OUTPUT
     /* never OK with a non-finite output, whatever the kernel's flags say */
     int first_bad = -1;
     for (int k = 0; k < SP_N_REAL_OUTPUTS; k++)
