@@ -1,7 +1,8 @@
 """Print the FMU interface:  ``python -m fmu.interface [--markdown]``.
 
 Reads the same table (:mod:`fmu.stewart_platform_interface`) the slave registers and the build
-writes into modelDescription.xml, so the README table cannot drift from the FMU.
+writes into modelDescription.xml.  The interface table in ``docs/fmu.md`` is the output of
+``--markdown --collapse``; ``tests/test_docs.py`` fails when it is stale.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ from .stewart_platform_interface import variables
 
 
 def _collapse(vs):
-    """Merge runs of variables that differ only in a leg index or axis into one row, e.g.
-    ``leg[1..6].lower.mass``, so the README table stays readable (174 parameters)."""
+    """Merge runs of variables that differ only in a leg index into one row, e.g.
+    ``leg[1..6].lower.mass``, so the docs table stays readable (174 parameters)."""
     rows: dict[str, tuple[str, object, str]] = {}
     for v in vs:
         pattern = re.sub(r"\[\d\]", "[i]", v.name)

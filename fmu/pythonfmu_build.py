@@ -2,7 +2,7 @@
 native build, but the model is the Python slave ``fmu/stewart_platform_fmu.py`` run by pythonfmu's
 embedded CPython.
 
-pythonfmu packs the slave, its two helper modules and the ``stewart_core`` package into
+pythonfmu packs the slave, its three helper modules and the ``stewart_core`` package into
 ``resources/``; its modelDescription is replaced by the one generated from the interface table
 (after checking that pythonfmu registered the same variables); the status shim (:mod:`fmu.shim`)
 becomes the linux64 entry point.  pythonfmu's stock win64 DLL is dropped: without the shim it
@@ -23,7 +23,8 @@ FMU_DIR = Path(__file__).resolve().parent
 REPO = FMU_DIR.parent
 SLAVE_SCRIPT = FMU_DIR / "stewart_platform_fmu.py"
 #: Modules shipped next to the slave script in resources/ (top-level imports of the script).
-SLAVE_MODULES = (FMU_DIR / "stewart_platform_interface.py", FMU_DIR / "stewart_platform_derivatives.py")
+SLAVE_MODULES = (FMU_DIR / "stewart_platform_framework.py", FMU_DIR / "stewart_platform_interface.py",
+                 FMU_DIR / "stewart_platform_derivatives.py")
 CORE_PACKAGE = REPO / "stewart_core"
 CAPABILITIES = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                 "canHandleVariableCommunicationStepSize": True}

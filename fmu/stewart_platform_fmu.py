@@ -1,83 +1,54 @@
-"""pythonfmu slave of the StewartPlatform FMU: inverse dynamics of a 6-UPS Stewart platform.
+"""pythonfmu slave of the StewartPlatform FMU: the model (inverse dynamics of a 6-UPS Stewart platform).
 
-The variables (names, units, value references) come from :mod:`stewart_platform_interface`.
+The variables (names, units, value references) come from :mod:`stewart_platform_interface`; the
+FMI side (state machine, value store, type checks, FMU states, logging) is
+:class:`stewart_platform_framework.FmiSlave`, which this class completes with the model hooks, as
+the native build's ``stewart_model.c`` completes ``fmu_framework.c``.
+
 Outputs are direct feedthrough: setting an input marks the outputs stale and the next get
 recomputes them with :func:`stewart_core.inverse_dynamics`, so a master reads the outputs of the
-inputs it has just set, without a one-step lag.  ``do_step`` only checks the call, evaluates if
-needed and advances time (and the derivative-estimation history).
-
-No exception may leave a method that pythonfmu calls from C: pythonfmu turns it into fmi2Fatal and
-destroys the instance.  Every entry point therefore catches, logs through :meth:`log` with the
-status the call should have, and returns.  The FMU's binary shim (``fmu/shim``) returns the worst
-status logged during a call as the call's FMI status; without the shim, ``do_step`` still returns
-fmi2Discard by returning False.
+inputs it has just set, without a one-step lag.  ``do_step`` only checks the communication point,
+evaluates if needed and advances time (and the derivative-estimation history).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import re
-from pathlib import Path
 
 import stewart_platform_derivatives as deriv
 import stewart_platform_interface as spi
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from stewart_platform_framework import FmiSlave
 
 import stewart_core as sc
 
-_CAUSALITY = {c.name: c for c in Fmi2Causality}
-_VARIABILITY = {v.name: v for v in Fmi2Variability}
 #: status flag of a non-finite result from finite inputs
 _NON_FINITE = sc.Status.NON_FINITE
-#: first line of a serialized state; then the GUID, the SHA-256 of the JSON body, the body
-_STATE_MAGIC = b"stewart-fmu pythonfmu state 1\n"
-#: instance modes a restored FMU state may carry
-_MODES = ("instantiated", "initialization", "stepping", "invalid", "terminated")
-
-
 #: Input value references read when the FMU estimates the derivatives: pose (0-5), f_ext, m_ext (18-23).
 _INPUTS_USED_WHEN_ESTIMATING = (*range(0, 6), *range(18, 24))
 
 
-def _fnv1a64(data: bytes) -> int:
-    """FNV-1a 64-bit hash (the status shim computes the same in C)."""
-    h = 0xCBF29CE484222325
-    for byte in data:
-        h = ((h ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
-    return h
-
-
-class StewartPlatform(Fmi2Slave):
-    """FMI 2.0 co-simulation slave; see the module docstring and the FMU section of README.md."""
+class StewartPlatform(FmiSlave):
+    """FMI 2.0 co-simulation slave; see the module docstring and docs/fmu.md."""
 
     author = "stewart-fmu"
     description = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedrammehr & "
                    "Mahboubkhah): actuator forces and joint reactions for a prescribed pose trajectory")
     version = "0.1.0"
     license = "MIT"
+    model_identifier = spi.MODEL_IDENTIFIER
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(spi.variables(), spi.N_INPUTS, **kwargs)
         self.modelName = spi.MODEL_IDENTIFIER
-        self._spec = spi.variables()
-        n_in, n_out = spi.N_INPUTS, spi.N_REAL_OUTPUTS
-        # Value storage indexed by value reference (= index in the interface table).
-        self._val: list = [v.start if v.start is not None else 0.0 for v in self._spec]
-        self._first_param = n_in
-        self._out0 = len(self._spec) - 1 - n_out          # first Real output
-        self._status_vr = len(self._spec) - 1
-        self._variant_vr = next(i for i, v in enumerate(self._spec) if v.kind == "variant")
-        self._estimate_vr = next(i for i, v in enumerate(self._spec) if v.kind == "estimate")
-        self._policy_vr = next(i for i, v in enumerate(self._spec) if v.kind == "policy")
-        self._param_names = [(i, v.name) for i, v in enumerate(self._spec) if v.kind == "param"]
+        spec = self._spec
+        self._status_vr = len(spec) - 1                  # the Integer status, after the Real outputs
+        self._variant_vr = next(i for i, v in enumerate(spec) if v.kind == "variant")
+        self._estimate_vr = next(i for i, v in enumerate(spec) if v.kind == "estimate")
+        self._policy_vr = next(i for i, v in enumerate(spec) if v.kind == "policy")
+        self._param_names = [(i, v.name) for i, v in enumerate(spec) if v.kind == "param"]
         for i in range(self._out0, self._status_vr):
             self._val[i] = math.nan                       # no valid output yet
         self._val[self._status_vr] = 0
-        self._last_checked: dict[str, list] = {}   # per type: the last value-reference list that passed
-        self._is_type = {t: bytes(v.type == t for v in self._spec) for t in ("Real", "Integer", "Boolean")}
-        self._mode = "instantiated"    # -> initialization -> stepping | invalid -> terminated
         self._time = 0.0               # current communication point [s]
         self._history: list = []       # accepted (t, pose) points for derivative estimation
         self._last_start = -math.inf   # start of the last accepted step [s]
@@ -88,74 +59,39 @@ class StewartPlatform(Fmi2Slave):
         self._variant = sc.Variant.FULL
         self._eval_ok = False          # did the last evaluation succeed?
         self._eval_message = ""
-        for vr, v in enumerate(self._spec):
-            self.register_variable(self._make_variable(vr, v), nested=False)
 
-    # ------------------------------------------------------------------ registration
+    # ------------------------------------------------------------------ framework hooks
 
-    def _make_variable(self, vr: int, v: spi.Variable):
-        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
-        kw = dict(causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability],
-                  description=v.description)
+    def model_setup(self, start_time: float) -> None:
+        self._time = start_time
 
-        def getter(vr=vr):
-            return self._get_values([vr])[0]
-
-        def setter(value, vr=vr):
-            self._set_values([vr], [value], v.type)
-
-        return cls(v.name, getter=getter, setter=setter if v.causality != "output" else None, **kw)
-
-    # ------------------------------------------------------------------ FMI life cycle
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        try:
-            self._time = float(start_time)
-        except Exception as exc:  # noqa: BLE001 -- never let an exception reach pythonfmu
-            self._error(f"setupExperiment: {exc}")
-
-    def enter_initialization_mode(self):
-        if self._mode != "instantiated":
-            self._error(f"enterInitializationMode called in state '{self._mode}'")
-            return
-        self._mode = "initialization"
-
-    def exit_initialization_mode(self):
-        try:
-            if self._mode != "initialization":
-                self._error(f"exitInitializationMode called in state '{self._mode}' "
-                            "(call enterInitializationMode first)")
-                return
-            if self._build_params():
-                self._mode = "stepping"
-                # Evaluated lazily at the first get: an invalid start pose is then reported by that
-                # fmi2GetReal (fmi2Discard) instead of failing the initialization.
-                self._dirty = True
-            else:
-                self._mode = "invalid"
-        except Exception as exc:  # noqa: BLE001
-            self._mode = "invalid"
-            self._error(f"exitInitializationMode: unexpected {type(exc).__name__}: {exc}")
-
-    def do_step(self, current_time, step_size):
-        try:
-            return self._do_step(float(current_time), float(step_size))
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"doStep: unexpected {type(exc).__name__}: {exc}")
+    def model_exit_initialization(self) -> bool:
+        # Evaluated lazily at the first get: an invalid start pose is then reported by that
+        # fmi2GetReal (fmi2Discard) instead of failing the initialization.
+        if not self._build_params():
             return False
+        self._dirty = True
+        return True
 
-    def terminate(self):
-        self._mode = "terminated"
+    def model_inputs_changed(self) -> None:
+        self._dirty = True
+
+    def model_parameters_changed(self) -> None:
+        # the platform is rebuilt from the parameter values lazily
+        self._params = None
+        self._dirty = True
+
+    def model_refresh(self) -> None:
+        # In initialization mode the outputs are initial unknowns: masters (e.g. to propagate start
+        # values across connections) may read them before exitInitializationMode, so evaluate with
+        # the parameters set so far.
+        if self._dirty and self._mode in ("stepping", "initialization"):
+            if self._mode == "stepping" or self._params is not None or self._build_params():
+                self._evaluate()
 
     # ------------------------------------------------------------------ stepping
 
-    def _do_step(self, t: float, h: float) -> bool:
-        if self._mode != "stepping":
-            why = ("the parameters are invalid" if self._mode == "invalid"
-                   else f"the FMU is in state '{self._mode}'; call exitInitializationMode first")
-            self._error(f"doStep(currentCommunicationPoint={t!r}, communicationStepSize={h!r}) "
-                        f"rejected: {why}")
-            return False
+    def model_do_step(self, t: float, h: float) -> bool:
         if not (h > 0.0 and math.isfinite(h)):
             self._error(f"doStep rejected: communicationStepSize = {h!r} must be a finite number > 0")
             return False
@@ -328,150 +264,16 @@ class StewartPlatform(Fmi2Slave):
                 worst, worst_i = s, i
         return f"leg {worst_i + 1}: |n x u| = {worst:.6g}"
 
-    # ------------------------------------------------------------------ get / set
+    # ------------------------------------------------------------------ FMU state (model part)
 
-    def _get_values(self, vrs):
-        if self._dirty and self._mode in ("stepping", "initialization"):
-            out0 = self._out0
-            if any(vr >= out0 for vr in vrs):
-                # In initialization mode the outputs are initial unknowns: masters (e.g. to
-                # propagate start values across connections) may read them before
-                # exitInitializationMode, so evaluate with the parameters set so far.
-                if self._mode == "stepping" or self._params is not None or self._build_params():
-                    self._evaluate()
-        val = self._val
-        return [val[vr] for vr in vrs]
+    def model_state(self) -> dict:
+        # the immutable PlatformParams are rebuilt from the parameter values on restore
+        return {"time": self._time, "history": [[t, list(q)] for t, q in self._history],
+                "last_start": self._last_start if math.isfinite(self._last_start) else None,
+                "last_pushed": self._last_pushed, "discarded_at": self._discarded_at,
+                "dirty": self._dirty, "eval_ok": self._eval_ok, "eval_message": self._eval_message}
 
-    def _set_values(self, vrs, values, type_name: str) -> None:
-        val, spec = self._val, self._spec
-        for vr, value in zip(vrs, values, strict=True):
-            if vr < spi.N_INPUTS:
-                val[vr] = float(value)
-                self._dirty = True
-                continue
-            v = spec[vr]
-            if v.causality == "output":
-                self._error(f"cannot set output {v.name}")
-            elif self._mode not in ("instantiated", "initialization"):
-                self._error(f"cannot set parameter {v.name} = {value!r} after initialization "
-                            "(variability fixed)")
-            else:
-                self._store_parameter(vr, v, value)
-
-    def _store_parameter(self, vr: int, v, value) -> None:
-        """Store a parameter before initialization ends; the platform is rebuilt from them lazily."""
-        val = self._val
-        self._params = None
-        self._dirty = True
-        if v.type == "Boolean":
-            val[vr] = bool(value)
-        elif v.type in ("Integer", "Enumeration"):
-            val[vr] = int(value)
-        else:
-            val[vr] = float(value)
-
-    def _checked(self, vrs, type_name: str, what: str) -> bool:
-        # masters repeat the same value-reference list every step: remember the last valid one
-        if vrs == self._last_checked.get(type_name):
-            return True
-        mask = self._is_type[type_name]
-        n = len(mask)
-        bad = next((vr for vr in vrs if not (0 <= vr < n and mask[vr])), None)
-        if bad is None:
-            self._last_checked[type_name] = list(vrs)
-            return True
-        self._error(f"{what}: value reference {bad} is not a {type_name} variable of this FMU")
-        return False
-
-    def get_real(self, vrs):
-        try:
-            if self._checked(vrs, "Real", "fmi2GetReal"):
-                return [float(x) for x in self._get_values(vrs)]
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2GetReal: unexpected {type(exc).__name__}: {exc}")
-        return [math.nan] * len(vrs)
-
-    def get_integer(self, vrs):
-        try:
-            if self._checked(vrs, "Integer", "fmi2GetInteger"):
-                return [int(x) for x in self._get_values(vrs)]
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2GetInteger: unexpected {type(exc).__name__}: {exc}")
-        return [0] * len(vrs)
-
-    def get_boolean(self, vrs):
-        try:
-            if self._checked(vrs, "Boolean", "fmi2GetBoolean"):
-                return [bool(x) for x in self._get_values(vrs)]
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2GetBoolean: unexpected {type(exc).__name__}: {exc}")
-        return [False] * len(vrs)
-
-    def get_string(self, vrs):
-        self._error("fmi2GetString: this FMU has no String variables")
-        return [""] * len(vrs)
-
-    def set_real(self, vrs, values):
-        try:
-            if self._checked(vrs, "Real", "fmi2SetReal"):
-                self._set_values(vrs, values, "Real")
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2SetReal: unexpected {type(exc).__name__}: {exc}")
-
-    def set_integer(self, vrs, values):
-        try:
-            if self._checked(vrs, "Integer", "fmi2SetInteger"):
-                self._set_values(vrs, values, "Integer")
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2SetInteger: unexpected {type(exc).__name__}: {exc}")
-
-    def set_boolean(self, vrs, values):
-        try:
-            if self._checked(vrs, "Boolean", "fmi2SetBoolean"):
-                self._set_values(vrs, values, "Boolean")
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2SetBoolean: unexpected {type(exc).__name__}: {exc}")
-
-    def set_string(self, vrs, values):
-        self._error("fmi2SetString: this FMU has no String variables")
-
-    # ------------------------------------------------------------------ FMU state
-
-    def _get_fmu_state(self):
-        # Plain JSON-compatible data (pythonfmu serializes it with json); the immutable
-        # PlatformParams are rebuilt from the parameter values on restore.
-        try:
-            return {"format": "stewart-fmu state 1", "guid": self._guid(), "val": list(self._val), "mode": self._mode,
-                    "time": self._time, "history": [[t, list(q)] for t, q in self._history],
-                    "last_start": self._last_start if math.isfinite(self._last_start) else None,
-                    "last_pushed": self._last_pushed, "discarded_at": self._discarded_at,
-                    "dirty": self._dirty, "eval_ok": self._eval_ok,
-                    "eval_message": self._eval_message}
-        except Exception as exc:  # noqa: BLE001
-            self._error(f"fmi2GetFMUstate: unexpected {type(exc).__name__}: {exc}")
-            return {}
-
-    def _checked_state(self, state) -> dict:
-        """The fields of ``state`` after checking every one; raises ValueError naming the problem.
-        Nothing of the instance is touched."""
-        if isinstance(state, dict) and state.get("format") == "rejected":
-            raise ValueError(state.get("why", "unreadable bytes"))
-        if not isinstance(state, dict) or state.get("format") != "stewart-fmu state 1":
-            raise ValueError("not a StewartPlatform FMU state (format 1)")
-        if state.get("guid") != self._guid():
-            raise ValueError(f"written by another FMU (GUID {state.get('guid')!r}, this FMU is {self._guid()!r})")
-        val = state["val"]
-        if not isinstance(val, list) or len(val) != len(self._spec):
-            raise ValueError(f"state has {len(val) if isinstance(val, list) else '?'} values, "
-                             f"expected {len(self._spec)}")
-        for v, x in zip(self._spec, val, strict=True):
-            ok = {"Real": isinstance(x, float | int) and not isinstance(x, bool),
-                  "Integer": isinstance(x, int) and not isinstance(x, bool),
-                  "Boolean": isinstance(x, bool)}[v.type]
-            if not ok:
-                raise ValueError(f"{v.name} = {x!r} is not a {v.type} value")
-        if state["mode"] not in _MODES:
-            raise ValueError(f"mode {state['mode']!r} is not one of {', '.join(_MODES)}")
+    def model_checked_state(self, state: dict, fields: dict) -> dict:
         time = float(state["time"])
         history = [(float(t), tuple(float(c) for c in q)) for t, q in state["history"]]
         times = [t for t, _ in history]
@@ -479,70 +281,27 @@ class StewartPlatform(Fmi2Slave):
                 or any(not (a < b) for a, b in zip(times, [*times[1:], time], strict=True))):
             raise ValueError("inconsistent time or derivative history")
         last = state["last_start"]
-        fields = {"val": [float(x) if v.type == "Real" else x for v, x in zip(self._spec, val, strict=True)],
-                  "mode": state["mode"], "time": time, "history": history,
-                  "last_start": -math.inf if last is None else float(last),
-                  "last_pushed": bool(state["last_pushed"]),
-                  "discarded_at": None if state["discarded_at"] is None else float(state["discarded_at"]),
-                  "dirty": bool(state["dirty"]),
-                  "eval_ok": bool(state["eval_ok"]), "eval_message": str(state["eval_message"])}
+        out = {"time": time, "history": history,
+               "last_start": -math.inf if last is None else float(last),
+               "last_pushed": bool(state["last_pushed"]),
+               "discarded_at": None if state["discarded_at"] is None else float(state["discarded_at"]),
+               "dirty": bool(state["dirty"]),
+               "eval_ok": bool(state["eval_ok"]), "eval_message": str(state["eval_message"])}
         params = None
+        val = fields["val"]
         if fields["mode"] in ("stepping", "terminated"):
-            flat = {name: fields["val"][vr] for vr, name in self._param_names}
+            flat = {name: val[vr] for vr, name in self._param_names}
             try:
                 params = sc.unflatten_params(flat, name="fmu")
             except sc.ParameterError as exc:
                 raise ValueError(str(exc)) from None
-            if not (0 <= fields["val"][self._variant_vr] < len(spi.VARIANTS)
-                    and 0 <= fields["val"][self._policy_vr] < len(spi.POLICIES)):
+            if not (0 <= val[self._variant_vr] < len(spi.VARIANTS)
+                    and 0 <= val[self._policy_vr] < len(spi.POLICIES)):
                 raise ValueError("invalid variant or infeasible_pose_policy")
-        fields["params"] = params
-        return fields
+        out["params"] = params
+        return out
 
-    def _guid(self) -> str:
-        """The GUID in this FMU's modelDescription.xml (resources/../), '' if unreadable."""
-        try:
-            text = (Path(self.resources).parent / "modelDescription.xml").read_text(encoding="utf-8")
-            return re.search(r'guid="([^"]*)"', text).group(1)
-        except (OSError, TypeError, AttributeError):
-            return ""
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        # pythonfmu calls this on the class: no instance here.  Layout: magic line, GUID line,
-        # FNV-1a 64 of the JSON body (16 hex digits) line, body.  The status shim checks the same
-        # header before pythonfmu parses anything (fmi2DeSerializeFMUstate -> fmi2Error).
-        body = json.dumps(state).encode("utf-8")
-        return _STATE_MAGIC + str(state.get("guid", "")).encode() + b"\n" + f"{_fnv1a64(body):016x}\n".encode() + body
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        """Parse serialized bytes; bytes that fail a check become a marker that fmi2SetFMUstate
-        rejects with fmi2Error (this static method cannot log, and must never raise into pythonfmu)."""
-        try:
-            data = bytes(data)
-            if not data.startswith(_STATE_MAGIC):
-                raise ValueError("not a StewartPlatform FMU state (bad magic or version)")
-            guid, digest, body = data[len(_STATE_MAGIC):].split(b"\n", 2)
-            if f"{_fnv1a64(body):016x}".encode() != digest:
-                raise ValueError("checksum mismatch (corrupted bytes)")
-            state = json.loads(body.decode("utf-8"))
-            if not isinstance(state, dict) or state.get("guid") != guid.decode():
-                raise ValueError("header and body disagree")
-            return state
-        except Exception as exc:  # noqa: BLE001
-            return {"format": "rejected", "why": f"{type(exc).__name__}: {exc}"}
-
-    def _set_fmu_state(self, state):
-        try:
-            fields = self._checked_state(state)
-        except Exception as exc:  # noqa: BLE001 -- any malformed state is an error, never applied
-            self._error(f"fmi2SetFMUstate: rejected FMU state ({type(exc).__name__}: {exc}); the instance "
-                        "is unchanged")
-            return
-        # every check passed: apply all at once
-        self._val = fields["val"]
-        self._mode = fields["mode"]
+    def model_apply_state(self, fields: dict) -> None:
         self._time = fields["time"]
         self._history = list(fields["history"])
         self._last_start, self._last_pushed = fields["last_start"], fields["last_pushed"]
@@ -551,19 +310,3 @@ class StewartPlatform(Fmi2Slave):
         self._params = fields["params"]
         if self._params is not None:
             self._variant = sc.Variant(spi.VARIANTS[self._val[self._variant_vr]].name)
-
-    # ------------------------------------------------------------------ logging
-
-    def _error(self, msg: str) -> None:
-        # FMI 2.0 logger messages are printf formats: escape '%'
-        self.log(msg.replace("%", "%%"), Fmi2Status.error)
-
-    def _discard(self, msg: str) -> None:
-        self.log(msg.replace("%", "%%"), Fmi2Status.discard)
-
-    def _warning(self, msg: str) -> None:
-        self.log(msg.replace("%", "%%"), Fmi2Status.warning)
-
-    def _held(self, msg: str) -> None:
-        # infeasible_pose_policy = 2: the call returns fmi2OK; the message is a warning by category
-        self.log(msg.replace("%", "%%"), Fmi2Status.ok, "logStatusWarning")

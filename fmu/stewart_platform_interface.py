@@ -2,9 +2,11 @@
 
 This table is the single source of truth for both builds of the FMU: it generates the
 modelDescription.xml (:mod:`fmu.model_description`) and the C value-reference header of the native
-FMU (``fmu/native/sp_variables.h``, written by ``python -m fmu.interface --c-header``); the pythonfmu
-slave registers exactly these variables (the value reference of a variable is its index here); and
-``python -m fmu.interface --markdown`` prints it for the README.
+FMU (``fmu/native/sp_variables.h``, written by ``python -m fmu.c_header``); the pythonfmu slave
+registers exactly these variables (the value reference of a variable is its index here) and copies
+the outputs in :data:`OUTPUTS` order; ``python -m fmu.interface --markdown --collapse`` prints it for
+docs/fmu.md.  The parameters are :data:`stewart_core.PARAM_SPECS`; the variant codes, status bits
+and texts and the pose axis names are :mod:`stewart_core.vocabulary`'s.
 
 The module ships inside the FMU (``resources/``), next to the slave script, so it depends only on
 the standard library and ``stewart_core``.  Its module name carries the project prefix because all

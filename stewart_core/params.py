@@ -1,6 +1,6 @@
 """Parameter model of an arbitrary (non-symmetric) 6-UPS Stewart platform.
 
-Conventions (see README.md, "Conventions"):
+Conventions (see docs/model.md, "Conventions"):
 
 * World frame {W}: fixed to the base, z up for the shipped platforms (gravity is a parameter).
 * Platform frame {P}: fixed to the moving platform; its origin is the point whose position X the

@@ -48,7 +48,8 @@ def test_archive_layout(fmu_file, kind, xml):
     if kind == "pythonfmu":
         required = ("binaries/linux64/StewartPlatform.so", "binaries/linux64/StewartPlatform_pythonfmu.so",
                     "resources/stewart_platform_fmu.py", "resources/stewart_platform_interface.py",
-                    "resources/stewart_platform_derivatives.py", "resources/stewart_core/__init__.py",
+                    "resources/stewart_platform_derivatives.py", "resources/stewart_platform_framework.py",
+                    "resources/stewart_core/__init__.py", "resources/stewart_core/vocabulary.py",
                     "resources/stewart_core/platforms/reference.toml")
         assert not any(n.startswith("binaries/win64/") for n in names)   # stock DLL without the shim: dropped
     else:
