@@ -81,6 +81,7 @@ def c_header() -> str:
         f"#define SP_N_POLICY_VALUES {len(spi.POLICIES)}",
         "#define SP_VARIANT_CHOICES \"" + ", ".join(f"{v.code} ({v.name})" for v in spi.VARIANTS) + "\"",
         "#define SP_POLICY_CHOICES \"" + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.POLICIES)) + "\"",
+        "#define SP_POSE_AXES {" + ", ".join(f'"{k}"' for k in spi.POSE_AXES) + "} /* pose.<axis> names */",
         "#define SP_POLICY_DISCARD 0",
         "#define SP_POLICY_WARNING 1",
         "#define SP_POLICY_HOLD 2",

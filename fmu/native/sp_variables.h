@@ -27,6 +27,7 @@
 #define SP_N_POLICY_VALUES 3
 #define SP_VARIANT_CHOICES "0 (full), 1 (no_spin), 2 (massless_legs)"
 #define SP_POLICY_CHOICES "0 (discard), 1 (warning), 2 (hold)"
+#define SP_POSE_AXES {"x", "y", "z", "roll", "pitch", "yaw"} /* pose.<axis> names */
 #define SP_POLICY_DISCARD 0
 #define SP_POLICY_WARNING 1
 #define SP_POLICY_HOLD 2

@@ -64,7 +64,7 @@ typedef struct {
 const size_t model_state_size = sizeof(sp_state);
 const size_t model_work_size = sizeof(sp_work);
 
-static const char *const pose_keys[6] = {"x", "y", "z", "roll", "pitch", "yaw"};
+static const char *const pose_keys[6] = SP_POSE_AXES;
 
 /* ------------------------------------------------------------------ start, set */
 

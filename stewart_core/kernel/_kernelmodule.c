@@ -153,7 +153,7 @@ static PyObject *Model_get_variant(ModelObject *self, void *closure) {
 
 static PyGetSetDef Model_getset[] = {
     {"params", (getter)Model_get_params, NULL, "the validated flat parameters (PARAM_SPECS order)", NULL},
-    {"variant", (getter)Model_get_variant, NULL, "the variant (0 full, 1 no_spin, 2 massless_legs)", NULL},
+    {"variant", (getter)Model_get_variant, NULL, "the variant: " SK_VARIANT_CHOICES, NULL},
     {NULL, NULL, NULL, NULL, NULL},
 };
 

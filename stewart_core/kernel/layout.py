@@ -74,6 +74,7 @@ def render() -> str:
     out += [
         "} sk_variant;",
         f"#define SK_N_VARIANTS {len(vocabulary.VARIANTS)}",
+        "#define SK_VARIANT_CHOICES \"" + ", ".join(f"{v.code} ({v.name})" for v in vocabulary.VARIANTS) + "\"",
         "",
         "/* per-sample status flags, bitwise OR (stewart_core.Status) */",
         "#define SK_STATUS_OK 0",

@@ -22,6 +22,7 @@ typedef enum {
     SK_VARIANT_MASSLESS_LEGS = 2, /* legs without mass or inertia (friction kept) */
 } sk_variant;
 #define SK_N_VARIANTS 3
+#define SK_VARIANT_CHOICES "0 (full), 1 (no_spin), 2 (massless_legs)"
 
 /* per-sample status flags, bitwise OR (stewart_core.Status) */
 #define SK_STATUS_OK 0

@@ -312,8 +312,7 @@ int sk_model_init(sk_model *md, const double params[SK_N_PARAMS], int variant, c
     if (bad >= 0) return bad;
     if (variant < 0 || variant >= SK_N_VARIANTS) {
         if (err != NULL && err_len > 0)
-            snprintf(err, err_len, "invalid parameter variant = %d: must be 0 (full), 1 (no_spin) or 2 (massless_legs)",
-                     variant);
+            snprintf(err, err_len, "invalid parameter variant = %d: must be one of " SK_VARIANT_CHOICES, variant);
         return SK_N_PARAMS;
     }
     memset(md, 0, sizeof *md);
