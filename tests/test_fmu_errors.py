@@ -83,6 +83,9 @@ def test_pose_outside_stroke_is_discarded(slave):
     assert slave.fmu.getInteger([slave.vr["status"]])[0] & sc.Status.STROKE_LIMIT
     text = " ".join(slave.texts(DISCARD))
     assert "leg_length[1]" in text and "outside the stroke" in text and "pose.z = 1.25" in text
+    # both builds name the flag with the vocabulary's text (the native one through sp_variables.h)
+    stroke_text = next(f.text for f in sc.vocabulary.STATUS_FLAGS if f.bit == sc.Status.STROKE_LIMIT)
+    assert f"{stroke_text}: leg_length[1]" in text
     _assert_recovers(slave, 0.01)
 
 

@@ -246,3 +246,16 @@ def test_a_changed_vocabulary_makes_the_layout_stale(monkeypatch):
     assert not layout.is_stale()
     monkeypatch.setattr(vocabulary, "C_THRESHOLDS", (("UJOINT_MIN_SIN", 0.03, "x"),) + vocabulary.C_THRESHOLDS[1:])
     assert layout.is_stale()
+
+
+def test_enums_are_the_vocabulary():
+    """Status and Variant are built from vocabulary.py, and a variant's code is its index (the FMU's
+    Integer `variant` parameter and SK_VARIANT_* use the code; the slaves index VARIANTS by it)."""
+    from stewart_core import vocabulary
+    assert [(f.name, int(f)) for f in sc.Status if f] == [(f.name, f.bit) for f in vocabulary.STATUS_FLAGS]
+    assert [v.code for v in vocabulary.VARIANTS] == list(range(len(vocabulary.VARIANTS)))
+    assert [v.value for v in sc.Variant] == [v.name for v in vocabulary.VARIANTS]
+    assert {v: c for v, c in sc.results.VARIANT_CODES.items()} == {sc.Variant(v.name): v.code
+                                                                   for v in vocabulary.VARIANTS}
+    assert vocabulary.status_text(sc.Status.STROKE_LIMIT | sc.Status.NON_FINITE) == \
+        "leg length outside the stroke; non-finite result"
