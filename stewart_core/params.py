@@ -183,7 +183,8 @@ class Field:
     unit: FMI unit name (``pose``: :data:`stewart_core.vocabulary.POSE_UNITS`).
     description: ``{i}`` is the leg number, ``{c}`` the component.
     min/max: bounds of each component (None: unbounded); ``min_exclusive``: the bound is ``> min``.
-    reason: error text when a component violates ``min``.
+    reason: error text when a component violates ``min`` (empty: the bound is only the FMU's, the
+        rule is checked elsewhere in :func:`make_params`).
     """
 
     attr: str
@@ -248,8 +249,9 @@ FIELDS: tuple[Field, ...] = _leg_fields() + (
           "gravitational acceleration, {c} in the world frame"),
     Field("stroke_min_m", "stroke.min_length", "stroke.min_length_m", "scalar", "m",
           "minimum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive"),
+    # (> 0 follows from > stroke.min_length, checked below with its own message: no reason here)
     Field("stroke_max_m", "stroke.max_length", "stroke.max_length_m", "scalar", "m",
-          "maximum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive"),
+          "maximum leg length (U centre to S centre)", 0.0, min_exclusive=True),
     Field("home_pose", "home", "home_pose", "pose", "",
           "home pose, {c}; must lie within the stroke"),
 )
@@ -429,8 +431,9 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
     lmin, lmax = values["stroke_min_m"], values["stroke_max_m"]
     if lmax <= lmin:
         raise ParameterError("stroke.max_length", lmax, f"must exceed stroke.min_length = {lmin}")
-    for which in ("lower", "upper"):
-        for i, part in enumerate(values[which]):
+    for i in range(N_LEGS):
+        for which in ("lower", "upper"):
+            part = values[which][i]
             if part.com_distance_m > lmax:
                 raise ParameterError(f"leg[{i + 1}].{which}.com_distance", part.com_distance_m,
                                      f"beyond the maximum leg length {lmax}")

@@ -133,6 +133,11 @@ BAD_PARAMS = {
     "home out of stroke": _set(**{"home.z": 3.0}),
     "axis parallel to leg at home": _parallel_axis,
 }
+# every lower bound of the parameter table, on every leg: a bound added to params.FIELDS without its
+# check in sk_params.c fails here (base_axis's [-1, 1] is the unit-vector rule, tested above)
+BAD_PARAMS.update({
+    f"bound {s.name}": _set(**{s.name: s.min if s.min_exclusive else s.min - 1.0})
+    for s in sc.PARAM_SPECS if s.min is not None and ".base_axis." not in s.name})
 
 
 def normalized(message: str) -> str:
