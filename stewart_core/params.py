@@ -145,8 +145,13 @@ class PlatformParams:
             return NotImplemented
         return self is other or self._value_key == other._value_key
 
-    def __hash__(self) -> int:
+    @cached_property
+    def _value_hash(self) -> int:
+        # cached: the caches hash params on every call (hashing 176 values each time costs ~4 us)
         return hash(self._value_key)
+
+    def __hash__(self) -> int:
+        return self._value_hash
 
     def replace(self, **changes: Any) -> PlatformParams:
         """A validated copy with some fields changed."""

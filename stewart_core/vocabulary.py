@@ -29,20 +29,22 @@ INERTIA_COMPONENTS: tuple[tuple[str, int, int], ...] = (
 
 
 class StatusFlag(NamedTuple):
-    """One per-sample status flag: enum name, bit value, one-line text (used in FMU messages)."""
+    """One per-sample status flag: enum name, bit value, one-line text (FMU messages), short label
+    (plots, event lists)."""
 
     name: str
     bit: int
     text: str
+    label: str
 
 
 #: Per-sample status flags (bitwise OR; 0 is OK), in bit order.
 STATUS_FLAGS: tuple[StatusFlag, ...] = (
-    StatusFlag("STROKE_LIMIT", 1, "leg length outside the stroke"),
-    StatusFlag("NEAR_SINGULAR", 2, "universal joint near its singularity"),
-    StatusFlag("ILL_CONDITIONED", 4, "ill-conditioned Jacobian"),
-    StatusFlag("INVALID_INPUT", 8, "invalid input"),
-    StatusFlag("NON_FINITE", 16, "non-finite result"),
+    StatusFlag("STROKE_LIMIT", 1, "leg length outside the stroke", "stroke limit"),
+    StatusFlag("NEAR_SINGULAR", 2, "universal joint near its singularity", "near singular"),
+    StatusFlag("ILL_CONDITIONED", 4, "ill-conditioned Jacobian", "ill-conditioned Jacobian"),
+    StatusFlag("INVALID_INPUT", 8, "invalid input", "invalid input"),
+    StatusFlag("NON_FINITE", 16, "non-finite result", "non-finite result"),
 )
 
 
@@ -84,3 +86,8 @@ C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
 def status_text(status: int) -> str:
     """``"; "``-joined texts of the flags set in ``status`` (empty for 0)."""
     return "; ".join(f.text for f in STATUS_FLAGS if int(status) & f.bit)
+
+
+def status_labels(status: int) -> str:
+    """``" + "``-joined short labels of the flags set in ``status``, ``"ok"`` for 0."""
+    return " + ".join(f.label for f in STATUS_FLAGS if int(status) & f.bit) or "ok"

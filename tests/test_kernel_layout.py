@@ -264,3 +264,11 @@ def test_enums_are_the_vocabulary():
                                                                    for v in vocabulary.VARIANTS}
     assert vocabulary.status_text(sc.Status.STROKE_LIMIT | sc.Status.NON_FINITE) == \
         "leg length outside the stroke; non-finite result"
+
+
+def test_status_labels_name_every_flag():
+    from stewart_core import vocabulary
+    assert vocabulary.status_labels(0) == "ok"
+    assert vocabulary.status_labels(sc.Status.NEAR_SINGULAR | sc.Status.NON_FINITE) == \
+        "near singular + non-finite result"
+    assert all(vocabulary.status_labels(f.bit) == f.label for f in vocabulary.STATUS_FLAGS)
