@@ -504,8 +504,10 @@ def unflatten_params(flat: dict[str, float], name: str = "custom", description: 
 # TOML form
 
 
-def _require(table: Any, key: str, where: str) -> Any:
-    if not isinstance(table, dict) or key not in table:
+def _require(table: dict, key: str, where: str) -> Any:
+    # a non-table here (e.g. ``legs = [1, 2, ...]``) raises TypeError: the runner reports that as "not
+    # a valid platform file", a structural error rather than one named parameter
+    if key not in table:
         raise ParameterError(f"{where}.{key}" if where else key, None, "missing")
     return table[key]
 
