@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.add_argument("--fmu", type=Path, default=None, metavar="FILE",
                    help="use this FMU as it is (default: fmu/build/StewartPlatform.fmu, rebuilt when stale)")
-    p.add_argument("--variant", choices=("full", "no_spin", "massless_legs"), default="full",
+    p.add_argument("--variant", choices=tuple(v.name for v in sc.vocabulary.VARIANTS), default="full",
                    help="model variant (default: %(default)s)")
     p.add_argument("--estimate-derivatives", action="store_true",
                    help="let the FMU estimate pose_dot/pose_ddot from past poses instead of the trajectory's")

@@ -27,7 +27,8 @@ import stewart_core as sc
 from .errors import FmuError
 from .record import FMI_ERROR, INPUT_NAMES, OUTPUT_NAMES
 
-VARIANTS = ("full", "no_spin", "massless_legs")
+#: Variant names in code order (the FMU's Integer ``variant`` parameter is the code).
+VARIANTS = tuple(v.name for v in sc.vocabulary.VARIANTS)
 
 
 #: Prefix of the directories the FMU is extracted into, under $TMPDIR; the pid that follows lets

@@ -15,8 +15,10 @@ from functools import cached_property
 
 import numpy as np
 
+from stewart_core import vocabulary
+
 N_LEGS = 6
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+AXES = vocabulary.POSE_AXES
 
 #: Real inputs in the order of a row of :attr:`StepBatch.inputs`.
 INPUT_NAMES: tuple[str, ...] = (
@@ -50,14 +52,10 @@ M_EXT = slice(21, 24)
 #: fmi2Status values.
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = 0, 1, 2, 3, 4
 
-#: Names of the FMU ``status`` flag bits (stewart_core.Status).
-STATUS_FLAGS = ((1, "stroke limit"), (2, "near singular"), (4, "ill-conditioned Jacobian"), (8, "invalid input"))
-
-
 def status_text(status: int) -> str:
-    """Human-readable flags, e.g. ``"stroke limit + near singular"``; ``"ok"`` for 0."""
-    names = [name for bit, name in STATUS_FLAGS if status & bit]
-    return " + ".join(names) if names else "ok"
+    """Human-readable flags of the FMU's ``status`` output, e.g. ``"stroke limit + near singular"``; ``"ok"``
+    for 0 (the labels of stewart_core's vocabulary, the one list of the flags)."""
+    return vocabulary.status_labels(status)
 
 
 @dataclass

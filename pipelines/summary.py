@@ -16,13 +16,15 @@ from typing import Any
 
 import numpy as np
 
+from stewart_core import vocabulary
+
 from . import record as rec
 from .errors import UserError
 from .record import StatusEvent, StepBatch
 from .scene import N_LEGS, SceneBatch
 
-#: |n_i x u_i| below which a leg counts as at its U-joint singularity (stewart_core.UJOINT_MIN_SIN).
-UJOINT_MIN_SIN = 0.02
+#: |n_i x u_i| below which a leg counts as at its U-joint singularity (the kernel's NEAR_SINGULAR threshold).
+UJOINT_MIN_SIN = vocabulary.UJOINT_MIN_SIN
 
 
 class Summary:

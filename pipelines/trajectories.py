@@ -31,11 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from stewart_core import vocabulary
+
 from .errors import TrajectoryError
 
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-#: Units of the six pose components.
-AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+AXES = vocabulary.POSE_AXES
 
 Samples = tuple[np.ndarray, np.ndarray, np.ndarray]
 

@@ -57,8 +57,8 @@ from pipelines.fmu_session import VARIANTS
 
 from .design import SweepError, read_toml, resolve_platform
 
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+AXES = sc.vocabulary.POSE_AXES
+AXIS_UNITS = sc.vocabulary.POSE_UNITS
 N_LEGS = sc.N_LEGS
 #: Flags that make a pose unusable (the FMU would discard it).
 INFEASIBLE = int(sc.Status.STROKE_LIMIT | sc.Status.NEAR_SINGULAR | sc.Status.ILL_CONDITIONED | sc.Status.NON_FINITE)
