@@ -1,5 +1,10 @@
 """The main job: step the StewartPlatform FMU along a trajectory and log every step.
 
+Three roles, one function each: planning (:func:`plan_run`: the options resolved and checked into a
+:class:`RunPlan`, nothing opened), the step loop (:func:`_step_loop`: the FMU stepped batch by
+batch, each batch handed to the sinks and the summary) and finalising (:func:`_finalise`: sinks
+closed with the result, summary.json, the output directory committed, the result or the failure).
+
 :func:`run` builds the FMU if it is missing or stale, instantiates it through fmpy, and steps it at
 t_k = k h for k = 0 .. N-1 (exact multiples of h, no accumulated rounding), in batches of at most
 one second of sim time: the batch's inputs come from one vectorised trajectory call, the FMU is
@@ -264,14 +269,47 @@ def _nonfinite_messages(batch_steps: np.ndarray, outputs: np.ndarray, rows: np.n
     return out
 
 
-def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
-    """Run one simulation (see the module docstring).  Raises :class:`UserError` for bad options
-    or files (before any stepping) and :class:`FmuError` if the FMU fails; in both cases every file
-    already opened is finalised first."""
-    if log is None:
-        def log(msg: str) -> None:
-            if not cfg.quiet:
-                print(msg, file=sys.stderr)
+@dataclass(frozen=True)
+class RunPlan:
+    """What a run will do, resolved and checked from its :class:`RunConfig` before anything is
+    opened: the platform, the trajectory, the step grid, the batch size, the constant external
+    wrench, the start time and the output directory.  Building it has no side effects."""
+
+    cfg: RunConfig
+    params: sc.PlatformParams
+    traj: Trajectory
+    step_size_s: float
+    duration_s: float
+    n_steps: int
+    batch_steps: int              # steps per batch (at most one second of sim time, MAX_BATCH_STEPS)
+    wrench: np.ndarray            # (6,) f_ext [N] then m_ext [N m], platform frame, every step
+    start: datetime               # the run's one start time (summary, MCAP and rrd)
+    out_dir: Path                 # where the run's files end up
+
+    def inputs_at(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sim times t_k = k h [s] and FMU input rows (INPUT_NAMES order) of step indices ``steps``;
+        raises :class:`TrajectoryError` naming a non-finite sample."""
+        t = steps * self.step_size_s
+        with np.errstate(all="ignore"):           # an overflow is caught just below, with its time and input
+            pose, pose_dot, pose_ddot = self.traj.sample(t)
+        inputs = np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(self.wrench, (len(t), 6))])
+        _check_inputs(t, inputs)
+        return t, inputs
+
+
+@dataclass
+class LoopOutcome:
+    """How the step loop ended: steps stepped and logged, the failure that stopped it (None if it
+    ran to the end or was interrupted) and its wall-clock time [s]."""
+
+    steps_done: int
+    failure: BaseException | None
+    wall_s: float
+
+
+def plan_run(cfg: RunConfig) -> RunPlan:
+    """Planning: resolve and check every option (platform, trajectory, step grid, sinks, external
+    wrench, output directory).  Raises :class:`UserError` naming the bad value; opens nothing."""
     params = load_platform(cfg.platform)
     traj = make_trajectory(cfg.trajectory, params.home_pose, cfg.traj_options)
     h = float(cfg.step_size)
@@ -281,42 +319,47 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
     if unknown:
         raise UserError(f"unknown sink {unknown[0]!r}: choose from {', '.join(SINKS)}")
     batch_steps = int(max(1, min(MAX_BATCH_STEPS, np.floor(min(cfg.batch_seconds, MAX_BATCH_SECONDS) / h + 1e-9))))
-    extra = np.array([*cfg.f_ext, *cfg.m_ext], dtype=float)
-    if extra.shape != (6,) or not np.all(np.isfinite(extra)):
+    wrench = np.array([*cfg.f_ext, *cfg.m_ext], dtype=float)
+    if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
         raise UserError("--f-ext and --m-ext need 3 finite numbers each")
+    now = datetime.now(UTC)
+    out_dir = Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now)
+    return RunPlan(cfg, params, traj, h, duration, n_steps, batch_steps, wrench, now, out_dir)
 
-    now = datetime.now(UTC)        # the run's one start time (summary, MCAP and rrd)
-    claim = OutputDir(Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now), cfg.replace)
+
+def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
+    """Run one simulation (see the module docstring): :func:`plan_run`, then claim the output
+    directory, open the FMU and the sinks, :func:`_step_loop`, :func:`_finalise`.  Raises
+    :class:`UserError` for bad options or files (before any stepping) and :class:`FmuError` if the
+    FMU fails; in both cases every file already opened is finalised first."""
+    if log is None:
+        def log(msg: str) -> None:
+            if not cfg.quiet:
+                print(msg, file=sys.stderr)
+    plan = plan_run(cfg)
+    claim = OutputDir(plan.out_dir, cfg.replace)
     try:
-        return _run(cfg, log, claim, params, traj, h, duration, n_steps, batch_steps, extra, now)
+        return _open_and_run(plan, claim, log)
     finally:
         claim.release()
 
 
-def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: sc.PlatformParams,
-         traj: Trajectory, h: float, duration: float, n_steps: int, batch_steps: int, extra: np.ndarray,
-         now: datetime) -> RunResult:
+def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -> RunResult:
+    """Resolve (build) the FMU, compute the colour scale, start the sinks and the FMU session, then
+    step and finalise.  Whatever fails after a file is opened closes it first."""
+    cfg = plan.cfg
     fmu_file = ensure_fmu(cfg.fmu_path, log)
     remove_stale_extractions()        # of runs that were killed or crashed (they cannot clean up)
-
-    def inputs_at(steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        t = steps * h
-        with np.errstate(all="ignore"):           # an overflow is caught just below, with its time and input
-            pose, pose_dot, pose_ddot = traj.sample(t)
-        inputs = np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
-        _check_inputs(t, inputs)
-        return t, inputs
-
-    _, first = inputs_at(np.arange(1))
-    drawing = PlatformDrawing.of(params)
+    _, first = plan.inputs_at(np.arange(1))
+    drawing = PlatformDrawing.of(plan.params)
     # colour scale from the run itself: inverse dynamics at steps spread over the whole run (a
     # trajectory that overflows somewhere fails at that step later, with its own message)
     try:
-        _, scale_inputs = inputs_at(np.unique(np.linspace(0, n_steps - 1, min(n_steps, SCALE_SAMPLES))
-                                              .astype(np.int64)))
+        _, scale_inputs = plan.inputs_at(np.unique(np.linspace(0, plan.n_steps - 1,
+                                                               min(plan.n_steps, SCALE_SAMPLES)).astype(np.int64)))
     except TrajectoryError:
         scale_inputs = first
-    scale = run_scales(params, scale_inputs, cfg.variant)
+    scale = run_scales(plan.params, scale_inputs, cfg.variant)
     names = {kind: f"run.{kind}" for kind in SINKS if kind in cfg.sinks}
     names["summary"] = "summary.json"
     written = {k: claim.write_dir / v for k, v in names.items()}    # where the files are written now
@@ -326,35 +369,48 @@ def _run(cfg: RunConfig, log: Callable[[str], None], claim: OutputDir, params: s
         # the log writer starts first: it is forked before the FMU's library is loaded
         sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale, cfg.sink_process)
         try:
-            session = FmuSession(fmu_file, params, h, variant=cfg.variant,
-                                 estimate_derivatives=cfg.estimate_derivatives, stop_time=n_steps * h,
-                                 first_inputs=first[0])
+            session = FmuSession(fmu_file, plan.params, plan.step_size_s, variant=cfg.variant,
+                                 estimate_derivatives=cfg.estimate_derivatives,
+                                 stop_time=plan.n_steps * plan.step_size_s, first_inputs=first[0])
         except BaseException:
             sinks.close(None)
             claim.abandon()
             raise
-        return _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing,
-                             sinks, session, flag, files, written, scale.force_N)
+        try:
+            info = _run_info(plan, session, scale.force_N)
+        except BaseException:
+            session.close()
+            sinks.close(None)
+            claim.abandon()
+            raise
+        summary = Summary((plan.params.stroke_min_m, plan.params.stroke_max_m))
+        outcome = _step_loop(plan, info, session, sinks, drawing, summary, claim.write_dir, flag)
+        interrupted = flag() and outcome.steps_done < plan.n_steps
+        return _finalise(plan, claim, info, sinks, summary, outcome, interrupted, files, written)
 
 
-def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, inputs_at, now, drawing, sinks,
-                  session, flag, files, written, scales_force) -> RunResult:
-    summary = Summary((params.stroke_min_m, params.stroke_max_m))
+def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float) -> RunInfo:
+    """What the sinks record about the run before its first step."""
+    cfg = plan.cfg
+    attached = _attachments(cfg, plan.traj, session.fmu_path)
+    return RunInfo(
+        run_id=str(uuid.uuid4()), start_ns=_epoch_ns(plan.start), step_size=plan.step_size_s,
+        n_steps=plan.n_steps, platform=plan.params.name, params=sc.flatten_params(plan.params),
+        trajectory=plan.traj.describe(), fmu=_fmu_info(session), variant=cfg.variant,
+        estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
+        command=cfg.command or shlex.join(sys.argv), start_utc=plan.start.isoformat(), project=project_revision(),
+        attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
+        force_scale_N=force_scale_N)
+
+
+def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing: PlatformDrawing,
+               summary: Summary, write_dir: Path, flag: StopFlag) -> LoopOutcome:
+    """The step loop: open the sinks, then batch by batch sample the inputs, step the FMU, and hand
+    the batch (with its scene and status events) to the sinks and the summary, until the last
+    step, a stop signal or a failure.  Never raises: the failure is returned; the FMU session is
+    closed on the way out."""
+    n_steps, batch_steps = plan.n_steps, plan.batch_steps
     detector = EventDetector()
-    try:
-        attached = _attachments(cfg, traj, session.fmu_path)
-        info = RunInfo(
-            run_id=str(uuid.uuid4()), start_ns=_epoch_ns(now), step_size=h, n_steps=n_steps, platform=params.name,
-            params=sc.flatten_params(params), trajectory=traj.describe(), fmu=_fmu_info(session),
-            variant=cfg.variant, estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
-            command=cfg.command or shlex.join(sys.argv), start_utc=now.isoformat(), project=project_revision(),
-            attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
-            force_scale_N=scales_force)
-    except BaseException:
-        session.close()
-        sinks.close(None)
-        claim.abandon()
-        raise
     # per-batch buffers, reused: the step loop writes into them in place
     outputs = np.zeros((batch_steps, len(rec.OUTPUT_NAMES)))
     status = np.zeros(batch_steps, dtype=np.int32)
@@ -363,13 +419,13 @@ def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, i
     failure: BaseException | None = None
     pbar = None
     wall0 = time.perf_counter()
-    dir_id = _dir_identity(claim.write_dir)
+    dir_id = _dir_identity(write_dir)
     try:
         sinks.open(info)
-        pbar = _progress(cfg, n_steps)
+        pbar = _progress(plan.cfg, n_steps)
         while done < n_steps and not flag():
             steps = np.arange(done, min(done + batch_steps, n_steps), dtype=np.int64)
-            t, inputs = inputs_at(steps)
+            t, inputs = plan.inputs_at(steps)
             n = len(steps)
             try:
                 k = session.step_batch(done, t, inputs, outputs[:n], status[:n], fmi_status[:n], stop=flag)
@@ -384,7 +440,7 @@ def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, i
                 messages.extend(_nonfinite_messages(batch.step, batch.outputs, bad))
             scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
             events = detector.detect(batch)
-            _check_dir(claim.write_dir, dir_id)
+            _check_dir(write_dir, dir_id)
             sinks.write(batch, scene, events)
             summary.update(batch, scene, events)
             done += k
@@ -399,14 +455,23 @@ def _step_and_log(cfg, claim, params, traj, h, duration, n_steps, batch_steps, i
             pbar.close()
         wall = time.perf_counter() - wall0
         session.close()
-    interrupted = flag() and done < n_steps
-    result = {"steps_done": done, "steps_planned": n_steps, "interrupted": interrupted,
+    return LoopOutcome(done, failure, wall)
+
+
+def _finalise(plan: RunPlan, claim: OutputDir, info: RunInfo, sinks, summary: Summary, outcome: LoopOutcome,
+              interrupted: bool, files: dict[str, Path], written: dict[str, Path]) -> RunResult:
+    """Finalising: close the sinks with the run's result, write summary.json, commit (or abandon)
+    the output directory, then return the :class:`RunResult` or raise the run's failure (an
+    output failure joined with the close errors it caused)."""
+    cfg, h = plan.cfg, plan.step_size_s
+    done, failure, wall = outcome.steps_done, outcome.failure, outcome.wall_s
+    result = {"steps_done": done, "steps_planned": plan.n_steps, "interrupted": interrupted,
               "failed": _one_line(failure) if failure is not None else "", "wall_s": round(wall, 3),
               "discarded_steps": summary.discarded_steps}
     close_errors = sinks.close(result)
     run_doc = {"run_id": info.run_id, "start_time_utc": info.start_utc, "start_time_ns": info.start_ns,
-               "project": info.project, "platform": params.name,
-               "trajectory": info.trajectory, "step_size_s": h, "duration_s": duration,
+               "project": info.project, "platform": plan.params.name,
+               "trajectory": info.trajectory, "step_size_s": h, "duration_s": plan.duration_s,
                "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
                "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
                "steps_per_s": round(done / wall, 1) if wall > 0 else None, **result,
