@@ -1,5 +1,8 @@
 """The per-step record: which FMU variables the runner sets and reads, and a batch of steps.
 
+The variable names and their columns are read from the one interface table,
+:mod:`fmu.stewart_platform_interface` (an output added there appears here with no edit).
+
 Every step k at communication point t_k = k * h [s] stores the inputs set before
 ``fmi2DoStep(t_k, h)`` and the outputs read right after it.  The FMU is algebraic (inverse
 dynamics of the pose it is given), so those outputs are the actuator forces and joint loads *of
@@ -15,39 +18,80 @@ from functools import cached_property
 
 import numpy as np
 
+from fmu import stewart_platform_interface as interface
 from stewart_core import vocabulary
 
 N_LEGS = 6
 AXES = vocabulary.POSE_AXES
 
-#: Real inputs in the order of a row of :attr:`StepBatch.inputs`.
-INPUT_NAMES: tuple[str, ...] = (
-    tuple(f"{g}.{a}" for g in ("pose", "pose_dot", "pose_ddot") for a in AXES)
-    + tuple(f"{g}.{a}" for g in ("f_ext", "m_ext") for a in "xyz")
-)
+_VARIABLES = interface.variables()
 
-#: Real outputs in the order of a row of :attr:`StepBatch.outputs`.
-OUTPUT_NAMES: tuple[str, ...] = (
-    tuple(f"{q}[{i}]" for q in ("actuator_force", "leg_length", "leg_rate", "leg_accel") for i in range(1, 7))
-    + tuple(f"{q}[{i}].{a}" for q in ("joint_force", "ujoint_moment") for i in range(1, 7) for a in "xyz")
-    + ("jacobian_cond",)
-)
+#: Real inputs in the order of a row of :attr:`StepBatch.inputs` (the interface's input variables,
+#: in value-reference order).
+INPUT_NAMES: tuple[str, ...] = tuple(v.name for v in _VARIABLES if v.causality == "input")
 
-# column slices of StepBatch.outputs
-FORCE = slice(0, 6)           # actuator_force [N], positive extends the leg
-LENGTH = slice(6, 12)         # leg_length [m]
-RATE = slice(12, 18)          # leg_rate [m/s]
-ACCEL = slice(18, 24)         # leg_accel [m/s^2]
-JOINT_FORCE = slice(24, 42)   # joint_force[i].x|y|z [N], world frame, leg-major
-UJOINT_MOMENT = slice(42, 60)  # ujoint_moment[i].x|y|z [N m], world frame, leg-major
-COND = 60                     # jacobian_cond [1]
+#: Real outputs in the order of a row of :attr:`StepBatch.outputs` (the interface's Real output
+#: variables, in value-reference order: the groups of ``interface.OUTPUTS``).
+OUTPUT_NAMES: tuple[str, ...] = tuple(v.name for v in _VARIABLES if v.causality == "output" and v.type == "Real")
 
-# column slices of StepBatch.inputs
-POSE = slice(0, 6)
-POSE_DOT = slice(6, 12)
-POSE_DDOT = slice(12, 18)
-F_EXT = slice(18, 21)
-M_EXT = slice(21, 24)
+
+def _group_columns(names: tuple[str, ...]) -> dict[str, slice]:
+    """Group name (``pose_dot``, ``joint_force``) -> its columns in ``names`` (each group is contiguous)."""
+    cols: dict[str, slice] = {}
+    for j, name in enumerate(names):
+        group = interface.input_group(name)
+        start = cols[group].start if group in cols else j
+        if group in cols and cols[group].stop != j:
+            raise AssertionError(f"the variables of {group} are not contiguous in the interface table")
+        cols[group] = slice(start, j + 1)
+    return cols
+
+
+#: Input group -> its columns of StepBatch.inputs.
+INPUT_COLUMNS: dict[str, slice] = _group_columns(INPUT_NAMES)
+#: Output name (``interface.OUTPUTS``) -> its columns of StepBatch.outputs: a slice for a per-leg
+#: output (``leg``: leg 1..6; ``leg_xyz``: leg-major x, y, z of leg 1..6), an int for a scalar one.
+OUTPUT_COLUMNS: dict[str, slice | int] = {
+    name: (cols.start if o.shape == "scalar" else cols)
+    for (name, cols), o in zip(_group_columns(OUTPUT_NAMES).items(), interface.OUTPUTS, strict=True)}
+
+
+def _leg_columns() -> tuple[tuple[str, slice], ...]:
+    out: list[tuple[str, slice]] = []
+    for o in interface.OUTPUTS:
+        cols = OUTPUT_COLUMNS[o.name]
+        if o.shape == "leg":
+            out.append((o.name, cols))
+        elif o.shape == "leg_xyz":
+            out += [(f"{o.name}_{ax}", slice(cols.start + j, cols.stop, 3)) for j, ax in enumerate(interface.XYZ)]
+    return tuple(out)
+
+
+#: Per-leg output fields, (field name, columns of StepBatch.outputs giving legs 1..6): ``name`` for a
+#: ``leg`` output, ``name_x``/``_y``/``_z`` for a ``leg_xyz`` one, in interface order.  These are the
+#: fields of the MCAP's stewart.LegStates message.
+LEG_COLUMNS: tuple[tuple[str, slice], ...] = _leg_columns()
+
+# the columns the pipelines use by name
+FORCE = OUTPUT_COLUMNS["actuator_force"]          # [N], positive extends the leg
+LENGTH = OUTPUT_COLUMNS["leg_length"]             # [m]
+RATE = OUTPUT_COLUMNS["leg_rate"]                 # [m/s]
+ACCEL = OUTPUT_COLUMNS["leg_accel"]               # [m/s^2]
+JOINT_FORCE = OUTPUT_COLUMNS["joint_force"]       # joint_force[i].x|y|z [N], world frame, leg-major
+UJOINT_MOMENT = OUTPUT_COLUMNS["ujoint_moment"]   # ujoint_moment[i].x|y|z [N m], world frame, leg-major
+COND = OUTPUT_COLUMNS["jacobian_cond"]            # jacobian_cond [1]
+
+#: The per-leg outputs the viewers plot (run.rrd's blueprint and the Foxglove layout), top to bottom,
+#: as (output name, plot title "<Name> [<unit>]" from the interface table).
+PLOTS: tuple[tuple[str, str], ...] = tuple(
+    (o.name, f"{o.name.replace('_', ' ').capitalize()} [{o.unit}]")
+    for name in ("actuator_force", "leg_length", "leg_rate") for o in interface.OUTPUTS if o.name == name)
+
+POSE = INPUT_COLUMNS["pose"]
+POSE_DOT = INPUT_COLUMNS["pose_dot"]
+POSE_DDOT = INPUT_COLUMNS["pose_ddot"]
+F_EXT = INPUT_COLUMNS["f_ext"]
+M_EXT = INPUT_COLUMNS["m_ext"]
 
 #: fmi2Status values.
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = 0, 1, 2, 3, 4
@@ -63,8 +107,9 @@ class StepBatch:
     """``n`` consecutive steps, as numpy arrays (the unit the sinks and the summary consume).
 
     step: (n,) int64 step index k; t: (n,) sim time t_k [s]; inputs: (n, 24) see INPUT_NAMES;
-    outputs: (n, 61) see OUTPUT_NAMES; status: (n,) int32 FMU status flags; fmi_status: (n,) int8
-    return value of fmi2DoStep; messages: FMU log messages of the batch as (step index, text).
+    outputs: (n, 61) see OUTPUT_NAMES (both widths are the interface's); status: (n,) int32 FMU status
+    flags; fmi_status: (n,) int8 return value of fmi2DoStep; messages: FMU log messages of the batch
+    as (step index, text).
     """
 
     step: np.ndarray
