@@ -15,10 +15,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from . import record as rec
+
 LAYOUT_FILE = Path(__file__).with_name("layouts") / "stewart.foxglove-layout.json"
 #: matplotlib's tab10, the same leg colours as the rrd plots
 LEG_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
-PLOTS = (("actuator_force", "Actuator force [N]"), ("leg_length", "Leg length [m]"), ("leg_rate", "Leg rate [m/s]"))
+#: (output name, title) of each plot, top to bottom (the list the rrd blueprint plots too)
+PLOTS = rec.PLOTS
 
 
 def layout() -> dict:
@@ -48,9 +51,7 @@ def layout() -> dict:
             "xAxisVal": "timestamp",
             "sidebarDimension": 130,
         }
-    plots = {"first": "Plot!actuator_force",
-             "second": {"first": "Plot!leg_length", "second": "Plot!leg_rate", "direction": "column"},
-             "direction": "column", "splitPercentage": 33.3}
+    plots = _column([f"Plot!{key}" for key, _ in PLOTS])
     return {
         "configById": config,
         "globalVariables": {},
@@ -60,6 +61,17 @@ def layout() -> dict:
                              "splitPercentage": 75},
                    "second": plots, "direction": "row", "splitPercentage": 55},
     }
+
+
+def _column(panels: list[str]) -> str | dict:
+    """Mosaic tree stacking ``panels`` top to bottom in equal heights (Foxglove splits in two:
+    the first panel takes 1/n of the height, the rest share the remainder)."""
+    if len(panels) == 1:
+        return panels[0]
+    node: dict = {"first": panels[0], "second": _column(panels[1:]), "direction": "column"}
+    if len(panels) > 2:
+        node["splitPercentage"] = round(100.0 / len(panels), 1)
+    return node
 
 
 def render() -> str:

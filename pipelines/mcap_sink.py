@@ -203,14 +203,8 @@ class McapSink:
     def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray) -> pw.Rows:
         out = outputs[idx]
         r = pw.Rows(idx.size).sub(1, _ts_rows(ts))
-        for field, sl in ((2, rec.FORCE), (3, rec.LENGTH), (4, rec.RATE), (5, rec.ACCEL)):
-            r.packed_doubles(field, out[:, sl])
-        jf = out[:, rec.JOINT_FORCE].reshape(-1, N_LEGS, 3)
-        um = out[:, rec.UJOINT_MOMENT].reshape(-1, N_LEGS, 3)
-        for j in range(3):
-            r.packed_doubles(6 + j, jf[:, :, j])
-        for j in range(3):
-            r.packed_doubles(9 + j, um[:, :, j])
+        for field, (_, cols) in enumerate(rec.LEG_COLUMNS, start=2):     # schemas.LEG_STATES_FIELDS
+            r.packed_doubles(field, out[:, cols])
         return r
 
     @staticmethod
@@ -223,8 +217,8 @@ class McapSink:
     def _inputs(idx: np.ndarray, ts: np.ndarray, inputs: np.ndarray) -> pw.Rows:
         x = inputs[idx]
         r = pw.Rows(idx.size).sub(1, _ts_rows(ts))
-        for field, sl in ((2, rec.POSE), (3, rec.POSE_DOT), (4, rec.POSE_DDOT), (5, rec.F_EXT), (6, rec.M_EXT)):
-            r.packed_doubles(field, x[:, sl])
+        for field, cols in enumerate(rec.INPUT_COLUMNS.values(), start=2):   # schemas.INPUT_FIELDS
+            r.packed_doubles(field, x[:, cols])
         return r
 
     # ----------------------------------------------------------------------------------------

@@ -90,13 +90,10 @@ def read_recorded(path: Path) -> Recorded:
     discarded = np.empty(n, dtype=bool)
     for k in range(n):
         i, legs, st = by_topic["/inputs"][k], by_topic["/legs"][k], by_topic["/status"][k]
-        inputs[k] = [*i.pose, *i.pose_dot, *i.pose_ddot, *i.f_ext, *i.m_ext]
-        outputs[k, rec.FORCE], outputs[k, rec.LENGTH] = legs.actuator_force, legs.leg_length
-        outputs[k, rec.RATE], outputs[k, rec.ACCEL] = legs.leg_rate, legs.leg_accel
-        outputs[k, rec.JOINT_FORCE] = np.column_stack([legs.joint_force_x, legs.joint_force_y,
-                                                       legs.joint_force_z]).ravel()
-        outputs[k, rec.UJOINT_MOMENT] = np.column_stack([legs.ujoint_moment_x, legs.ujoint_moment_y,
-                                                         legs.ujoint_moment_z]).ravel()
+        for group, cols in rec.INPUT_COLUMNS.items():
+            inputs[k, cols] = getattr(i, group)
+        for name, cols in rec.LEG_COLUMNS:
+            outputs[k, cols] = getattr(legs, name)
         outputs[k, rec.COND] = st.jacobian_cond
         status[k], fmi_status[k], discarded[k] = st.status, st.fmi_status, st.discarded
     return Recorded(meta["stewart.run"], attachments, np.arange(n, dtype=np.int64), inputs, outputs, status,

@@ -46,8 +46,8 @@ from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunSca
 APPLICATION_ID = "stewart_platform"
 #: One colour per leg in the plots (matplotlib's tab10).
 LEG_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75))
-PLOTS = (("actuator_force", rec.FORCE, "Actuator force [N]"), ("leg_length", rec.LENGTH, "Leg length [m]"),
-         ("leg_rate", rec.RATE, "Leg rate [m/s]"))
+#: (output name, its columns, title) of each plot (the list is record.PLOTS)
+PLOTS = tuple((name, rec.OUTPUT_COLUMNS[name], title) for name, title in rec.PLOTS)
 #: The sink sends what it has gathered once it holds this many steps ...
 WRITE_ROWS = 10_000
 #: ... or this much sim time [s] (bounds the chunks per second and what a killed writer loses).

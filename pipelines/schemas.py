@@ -48,13 +48,16 @@ from functools import cache
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2
 
+from . import record as rec
+
 PACKAGE = "stewart"
 FILE_NAME = "stewart/stewart.proto"
 
 _F = descriptor_pb2.FieldDescriptorProto
-LEG_STATES_FIELDS = ("actuator_force", "leg_length", "leg_rate", "leg_accel", "joint_force_x", "joint_force_y",
-                     "joint_force_z", "ujoint_moment_x", "ujoint_moment_y", "ujoint_moment_z")
-INPUT_FIELDS = ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext")
+#: LegStates fields 2.. in order: the per-leg outputs of the interface table (record.LEG_COLUMNS)
+LEG_STATES_FIELDS = tuple(name for name, _ in rec.LEG_COLUMNS)
+#: PlatformInputs fields 2.. in order: the input groups of the interface table
+INPUT_FIELDS = tuple(rec.INPUT_COLUMNS)
 
 
 def _file_proto() -> descriptor_pb2.FileDescriptorProto:
