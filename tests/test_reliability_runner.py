@@ -272,7 +272,9 @@ def test_a_killed_log_writer_ends_the_run_and_the_summary_claims_only_what_was_w
     out = tmp_path / "run"
     proc = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "120", "-q", "--sinks", "mcap",
                  "--out", str(out))
-    wait_for(grown(out / "run.mcap", 1_000_000), 60, "the run to write", proc)
+    # several batches written and acknowledged (a first megabyte can be reached inside the first batch,
+    # before the writer has confirmed anything, and then 0 steps confirmed is the right answer)
+    wait_for(grown(out / "run.mcap", 4_000_000), 60, "the run to write", proc)
     writers = [p for p in descendants(proc.pid) if p.ppid() != proc.pid]   # the worker's child
     assert len(writers) == 1
     writers[0].kill()
