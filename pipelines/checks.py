@@ -123,7 +123,8 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
         ok &= not problems
         if not problems:
             good, last = _tool(["rerun", "mcap", "check", str(mcap)])
-            echo(f"{mcap}: rerun mcap check: {'ok' if good else 'FAILED'} {last}")
+            # the tool's last line explains a failure; on success it is a row of its table, so say ok
+            echo(f"{mcap}: rerun mcap check: {'ok' if good else 'FAILED: ' + last}")
             ok &= good
             counts["mcap"] = mcap_steps(mcap)
     if rrd.exists():
@@ -132,7 +133,7 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
             ok = False
         else:
             good, last = _tool(["rerun", "rrd", "verify", str(rrd)])
-            echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED'} {last}")
+            echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED: ' + last}")
             ok &= good
             if good:
                 try:
