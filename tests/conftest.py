@@ -1,4 +1,4 @@
-"""Shared fixtures: the shipped platforms and a smooth analytic test trajectory."""
+"""Shared fixtures: the shipped platforms, a smooth analytic test trajectory, an instantiated FMU."""
 
 from __future__ import annotations
 
@@ -36,3 +36,13 @@ class SineMotion:
 def sine_motion(platform) -> SineMotion:
     return SineMotion(platform.home_pose, [0.03, -0.02, 0.04, 0.08, -0.06, 0.25],
                       [2.1, 1.7, 3.3, 2.9, 1.3, 4.1], [0.3, 1.1, -0.4, 0.8, 2.0, -1.2])
+
+
+@pytest.fixture
+def slave(kind):
+    """An instantiated FMU of build ``kind`` (the test module parametrizes ``kind``), freed afterwards."""
+    from test_fmu_support import Slave
+
+    s = Slave(kind=kind)
+    yield s
+    s.free()

@@ -12,8 +12,7 @@ import struct
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi1 import FMICallException
-from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, trajectory, unzipped
+from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, status_of, trajectory, unzipped
 
 import stewart_core as sc
 
@@ -25,21 +24,6 @@ TOL = dict(rtol=1e-12, atol=1e-12)
 pytestmark = pytest.mark.parametrize("kind", KINDS)
 
 
-@pytest.fixture
-def slave(kind):
-    s = Slave(kind=kind)
-    yield s
-    s.free()
-
-
-def _status_of(call, *args) -> int:
-    try:
-        call(*args)
-    except FMICallException as exc:
-        return exc.status
-    return OK
-
-
 def _out_of_stroke():
     pose = list(REF.home_pose)
     pose[2] = 1.25
@@ -49,7 +33,7 @@ def _out_of_stroke():
 def test_discard_never_reports_terminated(slave):
     slave.init()
     slave.set_inputs(_out_of_stroke())
-    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     assert slave.fmu.getBooleanStatus(FMI2_TERMINATED) is False
     assert slave.fmu.getRealStatus(2) == 0.0          # fmi2LastSuccessfulTime: not advanced
 
@@ -83,7 +67,7 @@ def test_repeated_step_rolls_back_the_derivative_history(kind):
             for t, h in steps:
                 s.set_inputs(trajectory(t, REF.home_pose)[0])
                 s.outputs()
-                assert _status_of(s.fmu.doStep, t, h) == OK, s.texts(1)
+                assert status_of(s.fmu.doStep, t, h) == OK, s.texts(1)
             t_end = steps[-1][0] + steps[-1][1]
             s.set_inputs(trajectory(t_end, REF.home_pose)[0])
             return s.outputs()
@@ -102,7 +86,7 @@ def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
     slave.fmu.doStep(0.0, 0.01)
     slave.messages.clear()
     slave.set_inputs(_out_of_stroke())
-    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == OK          # fmpy raises only above warning
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == OK          # fmpy raises only above warning
     assert slave.fmu.getRealStatus(2) == pytest.approx(0.02)      # the step was accepted
     assert any(s == WARNING and "outside the stroke" in m for s, _, m in slave.messages), slave.messages
     assert not slave.texts(DISCARD)
@@ -121,7 +105,7 @@ def test_discarded_step_repeated_unchanged_is_accepted_with_ok_and_held_outputs(
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
     slave.set_inputs(_out_of_stroke())
-    assert _status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.01, 0.01, 1) == DISCARD
+    assert status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.01, 0.01, 1) == DISCARD
     assert slave.fmu.getRealStatus(2) == pytest.approx(0.01)       # fmi2LastSuccessfulTime: not advanced
     slave.messages.clear()
     slave.set_inputs(_out_of_stroke())                              # the host applies the same inputs again
@@ -132,7 +116,7 @@ def test_discarded_step_repeated_unchanged_is_accepted_with_ok_and_held_outputs(
     np.testing.assert_array_equal(slave.outputs(), valid)
     assert slave.status() == sc.Status.STROKE_LIMIT
     slave.set_inputs(_out_of_stroke())                              # the next infeasible point is discarded again
-    assert _status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.02, 0.01, 1) == DISCARD
+    assert status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.02, 0.01, 1) == DISCARD
 
 
 def test_hold_policy_returns_ok_with_held_outputs_and_a_warning_message(slave):
@@ -157,7 +141,7 @@ def test_invalid_policy_fails_initialization(slave):
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()
     slave.set(infeasible_pose_policy=5)
-    assert _status_of(slave.fmu.exitInitializationMode) == ERROR
+    assert status_of(slave.fmu.exitInitializationMode) == ERROR
     assert any("infeasible_pose_policy = 5" in m for m in slave.texts(ERROR))
 
 
@@ -167,7 +151,7 @@ def test_non_finite_result_from_finite_inputs_is_never_ok(slave, name, value):
     slave.set_inputs(REF.home_pose)
     valid = slave.outputs()
     slave.set_named({name: value})
-    status = _status_of(slave.fmu.getReal, [slave.vr[n] for n in REAL_OUTPUT_NAMES])
+    status = status_of(slave.fmu.getReal, [slave.vr[n] for n in REAL_OUTPUT_NAMES])
     if status == OK:         # finite after all: then every output must be finite
         assert np.all(np.isfinite(slave.outputs()))
         return
@@ -175,7 +159,7 @@ def test_non_finite_result_from_finite_inputs_is_never_ok(slave, name, value):
     assert slave.status() & 16
     text = " ".join(slave.texts(DISCARD))
     assert "non-finite result" in text and f"{name} = {value!r}" in text, text
-    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     np.testing.assert_array_equal(slave.outputs(), valid)
 
 
@@ -183,7 +167,7 @@ def test_huge_pose_rate_is_reported_as_non_finite(slave):
     """pose_dot = 1e154 squares to inf in the centripetal terms: never OK."""
     slave.init()
     slave.set_inputs(REF.home_pose, pose_dot=(0.0, 0.0, 0.0, 1e154, 0.0, 0.0))
-    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
     assert slave.status() & 16
 
 
@@ -235,10 +219,10 @@ def test_corrupted_serialized_states_are_rejected_and_the_instance_still_works(s
     good = bytes(slave.fmu.serializeFMUstate(state))
     for what, data in _corruptions(kind, good).items():
         slave.messages.clear()
-        assert _status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
+        assert status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
         assert any("rejected FMU state" in m for m in slave.texts(ERROR)), (what, slave.messages)
         # a second corrupted state right after (this crashed pythonfmu before)
-        assert _status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
+        assert status_of(slave.fmu.deSerializeFMUstate, data) == ERROR, what
         np.testing.assert_array_equal(slave.outputs(), expected)
     restored = slave.fmu.deSerializeFMUstate(good)
     slave.fmu.setFMUstate(restored)
@@ -268,10 +252,10 @@ def test_set_fmu_state_validates_everything_before_applying_anything(slave, kind
         if kind == "pythonfmu" else None
     if kind == "native":
         # the native FMU checks the content already when deserializing
-        assert _status_of(slave.fmu.deSerializeFMUstate,
+        assert status_of(slave.fmu.deSerializeFMUstate,
                           _invalid_content(kind, bytes(slave.fmu.serializeFMUstate(state)))) == ERROR
     else:
-        assert _status_of(slave.fmu.setFMUstate, bad) == ERROR
+        assert status_of(slave.fmu.setFMUstate, bad) == ERROR
     assert any("platform.mass" in m for m in slave.texts(ERROR)), slave.messages
     # nothing was applied: same outputs, same parameters, still stepping
     np.testing.assert_array_equal(slave.outputs(), expected)
@@ -286,13 +270,13 @@ def test_state_with_bogus_mode_is_rejected(slave, kind):
     good = bytes(slave.fmu.serializeFMUstate(state))
     if kind == "native":
         bogus = _reseal(kind, good[:64] + struct.pack("<i", 77) + good[68:])
-        assert _status_of(slave.fmu.deSerializeFMUstate, bogus) == ERROR
+        assert status_of(slave.fmu.deSerializeFMUstate, bogus) == ERROR
     else:
         magic, guid, _d, body = good.split(b"\n", 3)
         st = json.loads(body)
         st["mode"] = "bogus"
         bogus = _reseal(kind, b"\n".join([magic, guid, b"0" * 16, json.dumps(st).encode()]))
-        assert _status_of(slave.fmu.setFMUstate, slave.fmu.deSerializeFMUstate(bogus)) == ERROR
+        assert status_of(slave.fmu.setFMUstate, slave.fmu.deSerializeFMUstate(bogus)) == ERROR
     assert any(re.search(r"state|mode", m) for m in slave.texts(ERROR))
     slave.fmu.doStep(0.01, 0.01)                 # still usable
     slave.fmu.freeFMUstate(state)

@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
-from test_fmu_support import KINDS, Slave, core_outputs, trajectory
+from test_fmu_support import KINDS, core_outputs, status_of, trajectory
 
 import stewart_core as sc
 
@@ -17,21 +16,6 @@ OK, DISCARD, ERROR = 0, 2, 3
 
 
 pytestmark = pytest.mark.parametrize("kind", KINDS)
-
-
-@pytest.fixture
-def slave(kind):
-    s = Slave(kind=kind)
-    yield s
-    s.free()
-
-
-def _status_of(call, *args) -> int:
-    try:
-        call(*args)
-    except FMICallException as exc:
-        return exc.status
-    return OK
 
 
 def _started(slave) -> np.ndarray:
@@ -57,9 +41,9 @@ def _assert_recovers(slave, t: float) -> None:
 def test_non_finite_input_is_discarded_with_message(slave, name, value):
     _started(slave)
     slave.set_named({name: value})
-    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
     assert any(name in m and repr(value) in m for m in slave.texts(DISCARD)), slave.messages
-    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
     assert any("doStep" in m and name in m for m in slave.texts(DISCARD))
     assert slave.fmu.getInteger([slave.vr["status"]])[0] == sc.Status.INVALID_INPUT
     _assert_recovers(slave, 0.02)
@@ -69,7 +53,7 @@ def test_outputs_keep_last_valid_values_after_discard(slave):
     valid = _started(slave)
     slave.set_named({"pose.z": math.nan})
     vrs = [slave.vr["actuator_force[1]"], slave.vr["leg_length[6]"]]
-    assert _status_of(slave.fmu.getReal, vrs) == DISCARD      # fmpy drops the values on discard
+    assert status_of(slave.fmu.getReal, vrs) == DISCARD      # fmpy drops the values on discard
     # the failed evaluation is not repeated until an input changes: this get returns fmi2OK
     assert slave.fmu.getReal(vrs) == [valid[0], valid[11]]
 
@@ -79,7 +63,7 @@ def test_pose_outside_stroke_is_discarded(slave):
     pose = list(REF.home_pose)
     pose[2] = 1.25
     slave.set_inputs(pose)
-    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
     assert slave.fmu.getInteger([slave.vr["status"]])[0] & sc.Status.STROKE_LIMIT
     text = " ".join(slave.texts(DISCARD))
     assert "leg_length[1]" in text and "outside the stroke" in text and "pose.z = 1.25" in text
@@ -117,7 +101,7 @@ def test_near_singular_pose_is_discarded(slave):
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
     slave.set_inputs(pose)
-    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
     assert slave.fmu.getInteger([slave.vr["status"]])[0] & sc.Status.NEAR_SINGULAR
     text = " ".join(slave.texts(DISCARD))
     assert "leg 1: |n x u|" in text and "singularity" in text
@@ -136,11 +120,11 @@ def test_invalid_parameter_fails_exit_initialization(slave, name, value, fragmen
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()
     slave.set_named({name: value})
-    assert _status_of(slave.fmu.exitInitializationMode) == ERROR
+    assert status_of(slave.fmu.exitInitializationMode) == ERROR
     errors = slave.texts(ERROR)
     assert any(fragment in m and "invalid parameter" in m for m in errors), slave.messages
     # the instance is alive: further calls are rejected with a message, not a crash
-    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == ERROR
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == ERROR
     assert any("parameters are invalid" in m for m in slave.texts(ERROR))
     slave.fmu.reset()
     slave.init()
@@ -151,12 +135,12 @@ def test_invalid_variant_fails_exit_initialization(slave):
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()
     slave.fmu.setInteger([slave.vr["variant"]], [7])
-    assert _status_of(slave.fmu.exitInitializationMode) == ERROR
+    assert status_of(slave.fmu.exitInitializationMode) == ERROR
     assert any("variant = 7" in m for m in slave.texts(ERROR))
 
 
 def test_do_step_before_initialization_is_rejected(slave):
-    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == ERROR
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == ERROR
     assert any("doStep" in m and "exitInitializationMode" in m for m in slave.texts(ERROR))
     slave.init()
     slave.fmu.doStep(0.0, 0.01)
@@ -165,24 +149,24 @@ def test_do_step_before_initialization_is_rejected(slave):
 @pytest.mark.parametrize("h", [-0.01, 0.0, math.nan])
 def test_bad_step_size_is_rejected(slave, h):
     _started(slave)
-    assert _status_of(slave.fmu.doStep, 0.01, h) == ERROR
+    assert status_of(slave.fmu.doStep, 0.01, h) == ERROR
     assert any("communicationStepSize" in m and repr(h) in m for m in slave.texts(ERROR))
     _assert_recovers(slave, 0.01)
 
 
 def test_time_going_backwards_is_rejected(slave):
     _started(slave)
-    assert _status_of(slave.fmu.doStep, -1.0, 0.01) == ERROR
+    assert status_of(slave.fmu.doStep, -1.0, 0.01) == ERROR
     assert any("currentCommunicationPoint = -1.0" in m for m in slave.texts(ERROR))
     _assert_recovers(slave, 0.01)
 
 
 def test_setting_parameters_after_initialization_or_outputs_is_rejected(slave):
     _started(slave)
-    assert _status_of(slave.fmu.setReal, [slave.vr["platform.mass"]], [1.0]) == ERROR
-    assert _status_of(slave.fmu.setReal, [slave.vr["actuator_force[2]"]], [1.0]) == ERROR
-    assert _status_of(slave.fmu.getReal, [slave.vr["status"]]) == ERROR
-    assert _status_of(slave.fmu.getReal, [99999]) == ERROR
+    assert status_of(slave.fmu.setReal, [slave.vr["platform.mass"]], [1.0]) == ERROR
+    assert status_of(slave.fmu.setReal, [slave.vr["actuator_force[2]"]], [1.0]) == ERROR
+    assert status_of(slave.fmu.getReal, [slave.vr["status"]]) == ERROR
+    assert status_of(slave.fmu.getReal, [99999]) == ERROR
     text = " ".join(slave.texts(ERROR))
     assert "platform.mass" in text and "actuator_force[2]" in text and "99999" in text
     _assert_recovers(slave, 0.01)
@@ -207,7 +191,7 @@ def test_ill_conditioned_pose_is_discarded(slave):
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
     slave.set_inputs(pose)
-    assert _status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
     assert slave.status() == sc.Status.ILL_CONDITIONED
     text = " ".join(slave.texts(DISCARD))
     assert "jacobian_cond" in text and "ill-conditioned" in text and f"pose.yaw = {float(pose[5])!r}" in text
@@ -221,10 +205,10 @@ def test_invalid_parameter_is_reported_by_a_get_in_initialization_mode(slave):
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()
     slave.set(platform__mass=-3.0)
-    assert _status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == ERROR
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == ERROR
     assert any("platform.mass" in m and "-3.0" in m for m in slave.texts(ERROR)), slave.messages
     slave.set(platform__mass=50.0)                     # corrected before leaving initialization
-    assert _status_of(slave.fmu.exitInitializationMode) == OK
+    assert status_of(slave.fmu.exitInitializationMode) == OK
     expected, _ = core_outputs(REF.replace(platform_mass_kg=50.0), REF.home_pose)
     np.testing.assert_allclose(slave.outputs(), expected, rtol=1e-12, atol=1e-12)
 
@@ -237,5 +221,5 @@ def test_nan_in_ignored_derivative_inputs_is_accepted_when_estimating(slave):
     np.testing.assert_allclose(slave.outputs(), core_outputs(REF, REF.home_pose)[0], rtol=1e-12, atol=1e-12)
     assert slave.status() == 0
     slave.set_named({"pose.x": math.nan})
-    assert _status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     assert any("pose.x" in m for m in slave.texts(DISCARD))

@@ -29,13 +29,6 @@ TOL = dict(rtol=1e-12, atol=1e-12)
 pytestmark = pytest.mark.parametrize("kind", KINDS)
 
 
-@pytest.fixture
-def slave(kind):
-    s = Slave(kind=kind)
-    yield s
-    s.free()
-
-
 def test_outputs_valid_right_after_initialization(slave):
     slave.init()
     expected, status = core_outputs(REF, REF.home_pose)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -146,3 +147,13 @@ def wrench(t: float) -> tuple[np.ndarray, np.ndarray]:
 def variable_steps(n: int, seed: int = 1) -> np.ndarray:
     """n communication step sizes between 0.5 ms and 20 ms [s]."""
     return np.random.default_rng(seed).uniform(5e-4, 2e-2, n)
+
+
+def status_of(call, *args) -> int:
+    """The fmi2Status of an fmpy call: fmpy raises for statuses above fmi2Warning, so the raw
+    function (``fmu.fmi2DoStep``) is needed to tell fmi2OK from fmi2Warning."""
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return 0
