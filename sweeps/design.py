@@ -146,6 +146,8 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         raise SweepError(f"{path}: no such {what} file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML (not UTF-8 text: {exc})") from None
     except OSError as exc:
         raise SweepError(f"{path}: cannot read ({exc.strerror or exc})") from None
 

@@ -124,6 +124,15 @@ def test_bad_workspace_file_and_missing_file_are_one_line(tmp_path):
         assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr, proc.stderr
 
 
+def test_sweep_file_that_is_not_utf8_is_one_line(tmp_path):
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(b'[study]\nname = "\xff\xfe"\n')
+    proc = subprocess.run([sys.executable, "-m", "sweeps", str(bad), "--dry-run"], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "not UTF-8" in proc.stderr, proc.stderr
+
+
 def test_examples_are_valid():
     study = load_study(REPO / "examples" / "sweep_payload.toml")
     assert len(study.cases) == 36 and all(c.n_steps > 0 for c in study.cases)
