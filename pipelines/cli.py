@@ -23,10 +23,8 @@ from pathlib import Path
 
 import stewart_core as sc
 
-from .errors import FmuError, UserError
+from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UserError, run_command
 from .trajectories import DEFAULT_TRAJECTORY, parse_overrides, trajectory_help
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -165,6 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     # the study runner lives in the sweeps package (also installed as `stewart-sweep`)
     from sweeps.cli import DESCRIPTION as SWEEP_DESCRIPTION
     from sweeps.cli import EPILOG as SWEEP_EPILOG
+    from sweeps.cli import TOO_LARGE as SWEEP_TOO_LARGE
     from sweeps.cli import add_arguments as add_sweep_arguments
     from sweeps.cli import cmd_sweep
 
@@ -172,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description=SWEEP_DESCRIPTION, epilog=SWEEP_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_sweep_arguments(p)
-    p.set_defaults(func=cmd_sweep)
+    p.set_defaults(func=cmd_sweep, too_large=SWEEP_TOO_LARGE)
     return parser
 
 
@@ -352,30 +351,15 @@ def cmd_summary(args: argparse.Namespace) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
-    """Run the subcommand; the error policy: usage and input errors one line and exit 2, FMU
-    failures one line and exit 1; anything else is a bug and keeps its traceback."""
-    try:
-        return args.func(args)
-    except (UserError, sc.ParameterError) as exc:
-        print(f"stewart {args.command}: error: {_first_line(exc)}", file=sys.stderr)
-        return EXIT_USAGE
-    except FmuError as exc:
-        print(f"stewart {args.command}: FMU error: {_first_line(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except MemoryError:
-        print(f"stewart {args.command}: error: out of memory (an input file or the run is too large for this "
-              "machine: use a shorter trajectory or a larger --step)", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"stewart {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        return EXIT_FAILED
+    """Run the subcommand under the commands' error policy (:func:`pipelines.errors.run_command`):
+    usage and input errors one line and exit 2, FMU failures one line and exit 1; anything else is
+    a bug and keeps its traceback."""
+    return run_command(f"stewart {args.command}", lambda: args.func(args),
+                       too_large=getattr(args, "too_large", TOO_LARGE))
 
 
-def _first_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0] if lines else type(exc).__name__
+#: What ``out of memory`` means for a run (the sweep subcommand has its own: sweeps.cli.TOO_LARGE).
+TOO_LARGE = "an input file or the run is too large for this machine: use a shorter trajectory or a larger --step"
 
 
 #: Subcommands that load the FMU's native library: run in a child process (see :func:`_isolated`).

@@ -1,10 +1,18 @@
-"""Exceptions the runner raises for conditions a user can fix or must know about.
-
-The CLI prints these as one-line messages (no traceback); anything else is a bug and keeps its
-traceback.
+"""The error policy of the commands (``stewart`` and ``stewart-sweep``): the exceptions for
+conditions a user can fix or must know about, the exit codes, and :func:`run_command`, the one
+place that turns them into a one-line message and an exit code.  Anything else is a bug and keeps
+its traceback.
 """
 
 from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+import stewart_core as sc
+
+#: Exit codes of every command: done; the FMU or a tool failed; bad usage or input; interrupted.
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class UserError(Exception):
@@ -24,3 +32,37 @@ class OutputError(UserError):
 
 class FmuError(Exception):
     """The FMU cannot be built, loaded or stepped (exit code 1)."""
+
+
+def run_command(prog: str, command: Callable[[], int], *, too_large: str) -> int:
+    """Run ``command()`` and return its exit code, under the error policy.
+
+    :class:`UserError` and :class:`stewart_core.ParameterError` (bad usage or input): one line
+    ``PROG: error: ...`` on stderr, exit 2.  :class:`FmuError`: ``PROG: FMU error: ...``, exit 1.
+    MemoryError: ``PROG: error: out of memory (TOO_LARGE)``, exit 2 -- ``too_large`` says what was
+    too large and what to try.  Ctrl-C: ``PROG: interrupted``, exit 130.  A closed output pipe
+    (``| head``): exit 1 and no message.  Any other exception is a bug: it propagates with its
+    traceback.
+    """
+    try:
+        return command()
+    except (UserError, sc.ParameterError) as exc:
+        print(f"{prog}: error: {first_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except FmuError as exc:
+        print(f"{prog}: FMU error: {first_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except MemoryError:
+        print(f"{prog}: error: out of memory ({too_large})", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:    # output piped into `head` and closed: not an error of the command
+        return EXIT_FAILED
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (an error message is one line), or its type name."""
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__

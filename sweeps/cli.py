@@ -12,10 +12,10 @@ import sys
 import time
 from pathlib import Path
 
-import stewart_core as sc
-from pipelines.errors import FmuError, UserError
+from pipelines.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, run_command
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: What ``out of memory`` means for a study (the error policy: :func:`pipelines.errors.run_command`).
+TOO_LARGE = "the study is too large for this machine: fewer or shorter cases, or a larger step_size"
 
 DESCRIPTION = """\
 Run a parameter/trajectory study of the StewartPlatform FMU on Dask: every case of the sweep file is
@@ -157,20 +157,11 @@ def _workers(n: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``stewart-sweep``: the same error policy as ``stewart`` (one implementation,
+    :func:`pipelines.errors.run_command`): bad input one line and exit 2, FMU failure exit 1, a bug
+    keeps its traceback."""
     args = build_parser().parse_args(argv)
-    try:
-        return cmd_sweep(args)
-    except (UserError, sc.ParameterError) as exc:
-        print(f"stewart-sweep: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except FmuError as exc:
-        print(f"stewart-sweep: FMU error: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("stewart-sweep: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except BrokenPipeError:    # output piped into `head` and closed: not an error of the study
-        return EXIT_FAILED
+    return run_command("stewart-sweep", lambda: cmd_sweep(args), too_large=TOO_LARGE)
 
 
 if __name__ == "__main__":
