@@ -22,7 +22,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import tomllib
 from abc import ABC, abstractmethod
 from array import array
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ import numpy as np
 from stewart_core import vocabulary
 
 from .errors import TrajectoryError
+from .tomlfile import read_toml
 
 AXES = vocabulary.POSE_AXES
 
@@ -512,17 +512,7 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
 
 
 def _load_toml(path: Path) -> tuple[str, dict[str, Any], str]:
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise TrajectoryError(f"{path}: no such trajectory file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise TrajectoryError(f"{path}: not valid TOML ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise TrajectoryError(f"{path}: not valid TOML (not UTF-8 text: {exc})") from None
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    doc = read_toml(path, "trajectory", TrajectoryError)
     kind = doc.pop("type", None)
     if kind not in KINDS:
         raise TrajectoryError(f"{path}: key 'type' must be one of {', '.join(KINDS)}, got {kind!r}")

@@ -40,7 +40,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +47,7 @@ from typing import Any
 import numpy as np
 
 import stewart_core as sc
+from pipelines import tomlfile
 from pipelines.errors import TrajectoryError, UserError
 from pipelines.fmu_session import VARIANTS
 from pipelines.runner import load_platform
@@ -138,18 +138,9 @@ class Study:
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """A TOML document, with one-line errors for a missing or malformed file."""
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such {what} file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML (not UTF-8 text: {exc})") from None
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    """A sweep or workspace file's TOML document (:func:`pipelines.tomlfile.read_toml`: one-line
+    :class:`SweepError` for a missing, unreadable, non-UTF-8 or malformed file)."""
+    return tomlfile.read_toml(path, what, SweepError)
 
 
 def load_study(path: str | Path) -> Study:
