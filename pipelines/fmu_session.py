@@ -2,7 +2,9 @@
 
 :class:`FmuSession` does the FMI life cycle -- instantiate, set parameters, setupExperiment,
 enter/exit initialization, doStep per communication point, terminate, freeInstance -- and steps a
-whole :class:`~pipelines.record.StepBatch` worth of inputs in one call.
+whole :class:`~pipelines.record.StepBatch` worth of inputs in one call.  :meth:`FmuSession.reset`
+starts the next simulation on the same instance (fmi2Reset and a new setup): ``stewart run`` and
+``stewart replay`` run one simulation per session, a sweep worker one per case.
 
 Why the raw ctypes functions: fmpy's ``FMU2Slave.setReal``/``getReal`` build two ctypes arrays
 from Python lists on every call, and ``doStep`` raises on fmi2Discard.  The runner instead calls
@@ -17,6 +19,7 @@ import ctypes
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +28,7 @@ import numpy as np
 import stewart_core as sc
 
 from .errors import FmuError
-from .record import FMI_ERROR, INPUT_NAMES, OUTPUT_NAMES
+from .record import FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
 
 #: Variant names in code order (the FMU's Integer ``variant`` parameter is the code).
 VARIANTS = tuple(v.name for v in sc.vocabulary.VARIANTS)
@@ -81,21 +84,45 @@ def _one_line(exc: BaseException) -> str:
 class FmuSession:
     """A running FMU instance.  Use as a context manager; :meth:`close` is idempotent.
 
-    fmu_path: the .fmu file; params: platform parameters written to the FMU's parameters;
-    step_size: communication step h [s]; variant: ``full`` | ``no_spin`` | ``massless_legs``;
-    estimate_derivatives: let the FMU estimate pose_dot/pose_ddot from past poses.
+    fmu_path: the .fmu file; params: platform parameters written to the FMU's parameters (a
+    :class:`~stewart_core.PlatformParams`, or its flat form ``{name: value}``, written as it is: the
+    FMU validates them); step_size: communication step h [s]; variant: ``full`` | ``no_spin`` |
+    ``massless_legs``; estimate_derivatives: let the FMU estimate pose_dot/pose_ddot from past poses;
+    stop_time [s] for setupExperiment; first_inputs: the inputs of t = 0 (see INPUT_NAMES).
+
+    One instance serves many simulations: :meth:`reset` ends the current one and initialises the
+    next (fmi2Reset, or a fresh instance from the same extracted files after a failure), so a study
+    pays for the unzip and the library load once.  :meth:`instantiated` gives an instance with no
+    simulation set up yet.  ``instances`` and ``resets`` count both ways of starting over.
     """
 
-    def __init__(self, fmu_path: Path, params: sc.PlatformParams, step_size: float, *, variant: str = "full",
-                 estimate_derivatives: bool = False, stop_time: float | None = None,
+    def __init__(self, fmu_path: Path, params: sc.PlatformParams | Mapping[str, float], step_size: float, *,
+                 variant: str = "full", estimate_derivatives: bool = False, stop_time: float | None = None,
                  first_inputs: np.ndarray | None = None):
+        self._open(fmu_path)
+        try:
+            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs)
+        except BaseException:
+            self.close()
+            raise
+
+    @classmethod
+    def instantiated(cls, fmu_path: Path) -> FmuSession:
+        """The FMU extracted, loaded and instantiated, nothing set up: call :meth:`reset` before stepping."""
+        self = cls.__new__(cls)
+        self._open(fmu_path)
+        return self
+
+    def _open(self, fmu_path: Path) -> None:
+        """Read the model description, extract the FMU, load its library and instantiate it."""
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real
 
         self.fmu_path = Path(fmu_path)
-        self.step_size = float(step_size)
+        self.step_size = 0.0
         self.messages: list[tuple[int, str]] = []
         self.current_step = 0
+        self.instances = self.resets = 0
         self._slave: Any = None
         self._initialized = False
         self._failed = False
@@ -106,14 +133,12 @@ class FmuSession:
         if md.coSimulation is None:
             raise FmuError(f"{self.fmu_path} is not a Co-Simulation FMU")
         self.guid = md.guid
-        variables = {v.name: v for v in md.modelVariables}
+        self._variables = variables = {v.name: v for v in md.modelVariables}
         missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
                                *(s.name for s in sc.PARAM_SPECS)) if n not in variables]
         if missing:
             raise FmuError(f"{self.fmu_path} lacks {len(missing)} expected variables, e.g. {missing[:3]} "
                            "(rebuild it with `stewart build-fmu`)")
-        if variant not in VARIANTS:
-            raise FmuError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
 
         def vrs(names) -> Any:
             return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))
@@ -121,6 +146,8 @@ class FmuSession:
         self._in_vr, self._n_in = vrs(INPUT_NAMES), len(INPUT_NAMES)
         self._out_vr, self._n_out = vrs(OUTPUT_NAMES), len(OUTPUT_NAMES)
         self._status_vr = vrs(["status"])
+        self._param_names = [s.name for s in sc.PARAM_SPECS]
+        self._param_vr = [variables[n].valueReference for n in self._param_names]
         self._in_buf = np.zeros(self._n_in)
         self._out_buf = np.zeros(self._n_out)
         self._status_buf = (ctypes.c_int * 1)()
@@ -142,36 +169,95 @@ class FmuSession:
         try:
             self._unzip_dir = tempfile.mkdtemp(prefix=extraction_prefix())
             _fmu_call("extracting", self.fmu_path, extract, str(self.fmu_path), unzipdir=self._unzip_dir)
-            slave = _fmu_call("loading", self.fmu_path, FMU2Slave, guid=md.guid, unzipDirectory=self._unzip_dir,
-                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
-            self._slave = slave
-            self._call("fmi2Instantiate", slave.instantiate, callbacks=self._callbacks, loggingOn=False)
-            self._call("fmi2SetupExperiment", slave.setupExperiment, startTime=0.0, stopTime=stop_time)
-            flat = sc.flatten_params(params)
-            names = list(flat)
-            self._call("fmi2SetReal (parameters)", slave.setReal, [variables[n].valueReference for n in names],
-                       [flat[n] for n in names])
-            self._call("fmi2SetInteger (variant)", slave.setInteger, [variables["variant"].valueReference],
-                       [VARIANTS.index(variant)])
-            self._call("fmi2SetBoolean (estimate_derivatives)", slave.setBoolean,
-                       [variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
-            if first_inputs is not None:
-                # inputs of t = 0 before initialization, so no evaluation ever sees the start values
-                self._in_buf[:] = first_inputs
-                rc = slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
-                if rc >= FMI_ERROR:
-                    raise FmuError(f"{self.fmu_path}: fmi2SetReal (inputs at t = 0) returned fmi2Status {rc}"
-                                   f"{self._detail()}")
-            self._call("fmi2EnterInitializationMode", slave.enterInitializationMode)
-            self._call("fmi2ExitInitializationMode", slave.exitInitializationMode)
-            self._initialized = True
+            self._new_slave = lambda: _fmu_call(
+                "loading", self.fmu_path, FMU2Slave, guid=md.guid, unzipDirectory=self._unzip_dir,
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
+            self._instantiate()
         except BaseException:
             self.close()
             raise
+
+    def _instantiate(self) -> None:
+        """A new instance (fmi2Instantiate) from the extracted files."""
+        self._slave = slave = self._new_slave()
+        self.instances += 1
+        self._initialized = self._failed = False
+        self._call("fmi2Instantiate", slave.instantiate, callbacks=self._callbacks, loggingOn=False)
         dll = slave.dll
         self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
         self._get_integer, self._do_step = dll.fmi2GetInteger, dll.fmi2DoStep
         self._component = slave.component
+
+    def _free_instance(self) -> None:
+        slave, self._slave = self._slave, None
+        if slave is None:
+            return
+        try:
+            if self._initialized and not self._failed:
+                slave.terminate()
+        except Exception:  # the instance is freed below either way
+            pass
+        try:
+            slave.freeInstance()
+        except Exception:  # an FMU that failed may refuse; the instance is gone either way
+            pass
+
+    def _setup(self, params: sc.PlatformParams | Mapping[str, float], step_size: float, variant: str,
+               estimate_derivatives: bool, stop_time: float | None, first_inputs: np.ndarray | None) -> None:
+        """setupExperiment, the parameters, the inputs of t = 0 and enter/exit initialization."""
+        if variant not in VARIANTS:
+            raise FmuError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
+        slave, variables = self._slave, self._variables
+        self.step_size = float(step_size)
+        self.current_step = 0
+        flat = params if isinstance(params, Mapping) else sc.flatten_params(params)
+        self._call("fmi2SetupExperiment", slave.setupExperiment, startTime=0.0, stopTime=stop_time)
+        self._call("fmi2SetReal (parameters)", slave.setReal, self._param_vr, [flat[n] for n in self._param_names])
+        self._call("fmi2SetInteger (variant)", slave.setInteger, [variables["variant"].valueReference],
+                   [VARIANTS.index(variant)])
+        self._call("fmi2SetBoolean (estimate_derivatives)", slave.setBoolean,
+                   [variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
+        if first_inputs is not None:
+            # inputs of t = 0 before initialization, so no evaluation ever sees the start values
+            self._in_buf[:] = first_inputs
+            rc = slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
+            if rc >= FMI_ERROR:
+                raise FmuError(f"{self.fmu_path}: fmi2SetReal (inputs at t = 0) returned fmi2Status {rc}"
+                               f"{self._detail()}")
+        self._call("fmi2EnterInitializationMode", slave.enterInitializationMode)
+        self._call("fmi2ExitInitializationMode", slave.exitInitializationMode)
+        self._initialized = True
+
+    def reset(self, params: sc.PlatformParams | Mapping[str, float], step_size: float, *, variant: str = "full",
+              estimate_derivatives: bool = False, stop_time: float | None = None,
+              first_inputs: np.ndarray | None = None) -> None:
+        """End the current simulation and set up the next one on the same instance (the arguments
+        as for the constructor): fmi2Terminate + fmi2Reset, or -- after an fmi2Error/fmi2Fatal, or
+        if fmi2Reset fails -- freeInstance and a new instance from the same extracted files.  The
+        log messages and the step count start again.  Raises :class:`FmuError` if the FMU rejects
+        the setup (the next reset then starts from a new instance)."""
+        if self._unzip_dir is None:
+            raise FmuError(f"{self.fmu_path}: the session is closed")
+        if self._slave is None or self._failed:
+            self._free_instance()
+            self._instantiate()
+        elif self._initialized:
+            slave = self._slave
+            try:
+                slave.terminate()
+            except Exception:  # noqa: BLE001 -- fmi2Reset below starts over either way
+                pass
+            self._initialized = False
+            self.resets += 1
+            if slave.fmi2Reset(slave.component) > FMI_WARNING:
+                self._free_instance()
+                self._instantiate()
+        self.messages.clear()
+        try:
+            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs)
+        except BaseException:
+            self._failed = True
+            raise
 
     def _detail(self) -> str:
         return f" (FMU says: {self.messages[-1][1]})" if self.messages else ""
@@ -229,17 +315,7 @@ class FmuSession:
 
     def close(self) -> None:
         """terminate (if initialised and not failed) and freeInstance; remove the unzipped FMU."""
-        slave, self._slave = self._slave, None
-        if slave is not None:
-            try:
-                if self._initialized and not self._failed:
-                    slave.terminate()
-            except Exception:  # the instance is freed below either way
-                pass
-            try:
-                slave.freeInstance()
-            except Exception:
-                pass
+        self._free_instance()
         if self._unzip_dir is not None:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             self._unzip_dir = None

@@ -1,12 +1,13 @@
 """One case of a study = one co-simulation of the StewartPlatform FMU through fmpy, and its metrics.
 
 Each Dask worker process keeps one :class:`WorkerFmu`: the FMU is written from the bytes the client
-broadcast (:class:`FmuBlob`, so remote machines need no copy of it), extracted once
-(``fmpy.extract``) and instantiated once; between cases the instance is reset (``fmi2Reset``) and
-gets the case's parameters, so a case costs its steps and not an unzip and a library load.  After
-an fmi2Error/fmi2Fatal the instance is freed and a fresh one made from the same extracted files.
+broadcast (:class:`FmuBlob`, so remote machines need no copy of it), extracted and instantiated once
+as a :class:`pipelines.fmu_session.FmuSession`; each case resets it (:meth:`FmuSession.reset
+<pipelines.fmu_session.FmuSession.reset>`: fmi2Reset, then the case's parameters), so a case costs
+its steps and not an unzip and a library load.  After an fmi2Error/fmi2Fatal the next reset makes a
+fresh instance from the same extracted files.
 
-The FMU life cycle per case is the runner's (:mod:`pipelines.fmu_session`): setupExperiment,
+The FMU life cycle and the stepping are the runner's (the same FmuSession): setupExperiment,
 parameters, the inputs of t = 0, enter/exit initialization, then at t_k = k h set the inputs
 (:data:`pipelines.record.INPUT_NAMES`), ``fmi2DoStep(t_k, h)``, read the outputs
 (:data:`pipelines.record.OUTPUT_NAMES`) -- the loads of the pose at t_k -- and ``status``.  A step
@@ -20,7 +21,6 @@ of the metrics (the FMU then keeps its previous outputs).
 from __future__ import annotations
 
 import atexit
-import ctypes
 import hashlib
 import os
 import shutil
@@ -36,7 +36,8 @@ import numpy as np
 
 import stewart_core as sc
 from pipelines import record as rec
-from pipelines.fmu_session import VARIANTS
+from pipelines.errors import FmuError
+from pipelines.fmu_session import FmuSession
 
 from .design import Case
 
@@ -117,133 +118,58 @@ def result_columns() -> list[str]:
 
 
 class WorkerFmu:
-    """One extracted FMU and one reusable instance (see the module docstring)."""
+    """One extracted FMU and one reusable instance (see the module docstring): a
+    :class:`~pipelines.fmu_session.FmuSession` that every case of this worker resets."""
 
     def __init__(self, fmu_file: Path):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-
         self.fmu_file = Path(fmu_file)
-        self.md = read_model_description(str(self.fmu_file))
-        self.unzip_dir = extract(str(self.fmu_file), unzipdir=tempfile.mkdtemp(prefix="stewart_sweep_fmu_"))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        missing = [n for n in (*rec.INPUT_NAMES, *rec.OUTPUT_NAMES, "status", "variant", "estimate_derivatives")
-                   if n not in self.vr]
-        if missing:
-            raise RuntimeError(f"{self.fmu_file} lacks the variables {missing[:3]} (not a StewartPlatform FMU?)")
-        self.param_names = [s.name for s in sc.PARAM_SPECS]
-        self.messages: list[str] = []
+        self.session = FmuSession.instantiated(self.fmu_file)
 
-        def log(_env, _instance, _status, _category, message):
-            self.messages.append(message.decode("utf-8", "replace") if message else "")
+    @property
+    def instances(self) -> int:
+        """How many times the FMU was instantiated (once per worker, again after a failed case)."""
+        return self.session.instances
 
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._slave_cls = FMU2Slave
-        self.slave: Any = None
-        self.fresh = False            # instantiated and not used since: no reset needed
-        self.instances = 0            # how many times instantiated (tests: once per worker)
-        self.resets = 0
-        self._new_instance()
-        c_uint = ctypes.c_uint
-        self._in_vr = (c_uint * len(rec.INPUT_NAMES))(*(self.vr[n] for n in rec.INPUT_NAMES))
-        self._out_vr = (c_uint * len(rec.OUTPUT_NAMES))(*(self.vr[n] for n in rec.OUTPUT_NAMES))
-        self._status_vr = (c_uint * 1)(self.vr["status"])
-        self._param_vr = [self.vr[n] for n in self.param_names]
+    @property
+    def resets(self) -> int:
+        return self.session.resets
 
-    def _new_instance(self) -> None:
-        self.slave = self._slave_cls(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                                     modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="sweep")
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=False)
-        self.instances += 1
-        self.fresh = True
-
-    def _free_instance(self) -> None:
-        if self.slave is not None:
-            try:
-                self.slave.freeInstance()
-            except Exception:   # an FMU that failed may refuse; the instance is gone either way
-                pass
-            self.slave = None
-
-    def _prepare(self) -> None:
-        """A clean instance: reset the used one, or make a new one if reset fails."""
-        if self.slave is None:
-            self._new_instance()
-        elif not self.fresh:
-            rc = self.slave.fmi2Reset(self.slave.component)
-            self.resets += 1
-            if rc > rec.FMI_WARNING:
-                self._free_instance()
-                self._new_instance()
-        self.fresh = False
-        self.messages.clear()
-
-    def _why(self) -> str:
-        bad = [m for m in self.messages if m]
-        return f" (FMU says: {bad[-1]})" if bad else ""
+    @property
+    def unzip_dir(self) -> str | None:
+        return self.session._unzip_dir
 
     def simulate(self, case: Case) -> dict[str, Any]:
-        """Run one case; returns the metrics.  Raises RuntimeError with the FMU's message on failure."""
-        from fmpy.fmi2 import fmi2Real
-
-        self._prepare()
-        slave = self.slave
+        """Run one case; returns the metrics.  Raises FmuError with the FMU's message on failure."""
+        session = self.session
         h, n = case.step_size_s, case.n_steps
         extra = np.array([*case.f_ext_N, *case.m_ext_N_m], dtype=float)
 
         def inputs(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
             t = np.arange(k0, k1) * h         # t_k = k h exactly, as the runner does
             pose, pose_dot, pose_ddot = case.trajectory.sample(t)
-            return t, np.ascontiguousarray(np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))]))
+            return t, np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
 
+        _, first = inputs(0, 1)
         try:
-            slave.setupExperiment(startTime=0.0, stopTime=n * h)
-            slave.setReal(self._param_vr, [case.params[name] for name in self.param_names])
-            slave.setInteger([self.vr["variant"]], [VARIANTS.index(case.variant)])
-            slave.setBoolean([self.vr["estimate_derivatives"]], [case.estimate_derivatives])
-            _, first = inputs(0, 1)
-            slave.setReal(list(self._in_vr), list(first[0]))
-            slave.enterInitializationMode()
-            slave.exitInitializationMode()
-        except Exception as exc:
-            self._free_instance()
-            raise RuntimeError(f"initialisation failed: {exc}{self._why()}") from None
-
-        dll, comp = slave.dll, slave.component
-        set_real, get_real, get_integer, do_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2GetInteger, dll.fmi2DoStep
-        n_in, n_out = len(rec.INPUT_NAMES), len(rec.OUTPUT_NAMES)
-        in_vr, out_vr, st_vr = self._in_vr, self._out_vr, self._status_vr
-        out_buf = np.zeros(n_out)
-        out_ptr = out_buf.ctypes.data_as(ctypes.POINTER(fmi2Real))
-        st_buf = (ctypes.c_int * 1)()
-        outputs = np.zeros((n, n_out))
-        valid = np.zeros(n, dtype=bool)
-        flags = 0
+            # the case's parameters in their flat form, written as they are: the FMU validates them
+            session.reset(case.params, h, variant=case.variant, estimate_derivatives=case.estimate_derivatives,
+                          stop_time=n * h, first_inputs=first[0])
+        except FmuError as exc:   # the worker's copy of the FMU is no news in the results table
+            raise FmuError(str(exc).removeprefix(f"{self.fmu_file}: ")) from None
+        outputs = np.zeros((n, len(rec.OUTPUT_NAMES)))
+        status = np.zeros(n, dtype=np.int32)
+        fmi_status = np.zeros(n, dtype=np.int8)
         for k0 in range(0, n, CHUNK_STEPS):
             k1 = min(n, k0 + CHUNK_STEPS)
             t, inp = inputs(k0, k1)
-            for j in range(k1 - k0):
-                row = inp[j]
-                rc = set_real(comp, in_vr, n_in, row.ctypes.data_as(ctypes.POINTER(fmi2Real)))
-                if rc < rec.FMI_ERROR:
-                    rc = max(rc, do_step(comp, float(t[j]), h, 1))
-                if rc >= rec.FMI_ERROR:
-                    self._free_instance()
-                    raise RuntimeError(f"the FMU failed at t = {t[j]:.6g} s (fmi2Status {rc}){self._why()}")
-                get_real(comp, out_vr, n_out, out_ptr)
-                get_integer(comp, st_vr, 1, st_buf)
-                outputs[k0 + j] = out_buf
-                valid[k0 + j] = rc <= rec.FMI_WARNING
-                flags |= int(st_buf[0])
-        slave.terminate()
+            session.step_batch(k0, t, inp, outputs[k0:k1], status[k0:k1], fmi_status[k0:k1])
+            session.take_messages()           # why steps were discarded: not kept by a study
+        valid = fmi_status <= rec.FMI_WARNING
         ok = outputs[valid]
         lo, hi = case.params["stroke.min_length"], case.params["stroke.max_length"]
         metrics = leg_metrics(ok[:, rec.FORCE], ok[:, rec.LENGTH], ok[:, rec.RATE], (lo, hi))
         metrics["jacobian_cond_max"] = float(np.max(ok[:, rec.COND])) if len(ok) else float("nan")
-        metrics["status_flags"] = flags
+        metrics["status_flags"] = int(np.bitwise_or.reduce(status)) if n else 0
         metrics["steps"] = n
         metrics["valid_steps"] = int(valid.sum())
         metrics["discarded_steps"] = int(n - valid.sum())
@@ -251,8 +177,7 @@ class WorkerFmu:
         return metrics
 
     def close(self) -> None:
-        self._free_instance()
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+        self.session.close()
 
 
 #: The worker process's FMUs by SHA-256 (module state survives between the tasks of one worker).
@@ -303,7 +228,7 @@ def run_case(case: Case, blob: FmuBlob, record_root: str | None = None) -> dict[
             row["record_dir"] = record_case(case, fmu.fmu_file, Path(record_root))
     except Exception as exc:   # recorded with the case; the study goes on
         detail = str(exc) or type(exc).__name__
-        if not isinstance(exc, RuntimeError):
+        if not isinstance(exc, (FmuError, RuntimeError)):
             detail = f"{type(exc).__name__}: {detail} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
         row["error"] = detail.replace("\n", " ")
         row["ok"] = False
