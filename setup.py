@@ -26,7 +26,7 @@ setup(
     ext_modules=[Extension(
         "stewart_core.kernel._kernel",
         sources=[f"{KERNEL}/_kernelmodule.c", f"{KERNEL}/stewart_kernel.c", f"{KERNEL}/sk_params.c"],
-        depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h"],
+        depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h", f"{KERNEL}/sk_result_layout.h"],
         include_dirs=[KERNEL],
     )],
     cmdclass={"build_ext": BuildKernel},

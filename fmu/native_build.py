@@ -41,7 +41,7 @@ FRAMEWORK_SOURCES = ("fmu_framework.c",)
 KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c")
 HEADERS = ("fmu_model.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
            "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
-KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h")
+KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h", "sk_result_layout.h")
 # -ffp-contract=off: no fused multiply-add, so every platform's binary rounds like stewart_core's
 # extension (same flag in setup.py) and results are bitwise reproducible
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")

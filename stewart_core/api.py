@@ -21,7 +21,7 @@ import numpy as np
 from . import kernel
 from .dynamics import assemble, model_data
 from .params import PlatformParams
-from .results import InputError, InverseDynamicsResult, Variant
+from .results import InputError, InverseDynamicsResult, Variant, first_sample
 from .vocabulary import POSE_AXES as _POSE_NAMES
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -131,9 +131,7 @@ def inverse_dynamics(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=_Z
     if backend == "python":
         inputs = _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)
         md = model_data(params, Variant(variant))
-        r = assemble(md, *(np.array(a)[None] for a in inputs))
-        return InverseDynamicsResult(*(np.asarray(f)[0] for f in r[:-2]), float(r.jacobian_cond[0]),
-                                     int(r.status[0]))
+        return first_sample(assemble(md, *(np.array(a)[None] for a in inputs)))
     raise _backend_error(backend)
 
 

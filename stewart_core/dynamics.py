@@ -32,7 +32,7 @@ import numpy as np
 
 from .kinematics import LegKinematics, PlatformMotion, cross, dot, leg_kinematics, platform_motion, rotate
 from .params import PlatformParams
-from .results import InverseDynamicsResult, Status, Variant
+from .results import RESULT_FIELDS, InverseDynamicsResult, Status, Variant
 from .vocabulary import JACOBIAN_MAX_COND, UJOINT_DEGENERATE_SIN, UJOINT_MIN_SIN
 
 
@@ -266,7 +266,7 @@ def _apply_status_rules(md: ModelData, k: LegKinematics, r: InverseDynamicsResul
                                      & np.isfinite(r.joint_force_N).all(axis=(1, 2))
                                      & np.isfinite(r.ujoint_moment_N_m).all(axis=(1, 2))))
     status[unexplained] |= Status.NON_FINITE
-    fields = r[:-1]
+    fields = [v for f, v in zip(RESULT_FIELDS, r, strict=True) if f.dtype == "float64"]  # all but the status
     invalid = np.zeros(len(status), dtype=bool)
     for a in inputs:
         invalid |= ~np.isfinite(a).reshape(len(status), -1).all(axis=1) if a.ndim == 2 else ~np.all(np.isfinite(a))

@@ -376,7 +376,8 @@ def test_kernel_reports_invalid_input_itself():
     block = kernel.new_result_block()
     status = kernel.evaluate(m, p.home_pose, [0.0] * 6, [0, 0, math.nan, 0, 0, 0], (0, 0, 0), (0, 0, 0), block)
     assert status == sc.Status.INVALID_INPUT
-    res = kernel.single_result(block, status)
+    res = kernel.single_result(block)
+    assert res.status == status
     assert all(np.all(np.isnan(f)) for f in res[:-1])
 
 

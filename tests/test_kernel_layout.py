@@ -30,8 +30,10 @@ def header_defines(path: Path) -> dict[str, str]:
 # layout and constants
 
 
-def test_committed_param_layout_header_is_up_to_date():
-    assert not layout.is_stale(), "sk_param_layout.h is stale: run `python -m stewart_core.kernel.layout`"
+def test_committed_generated_headers_are_up_to_date():
+    assert set(layout.HEADERS) == {"sk_param_layout.h", "sk_result_layout.h"}
+    assert layout.stale_headers() == [], "stale: run `python -m stewart_core.kernel.layout`"
+    assert not layout.is_stale() and not layout.is_stale(layout.RESULT_HEADER_PATH)
 
 
 def test_layout_header_names_every_parameter_in_param_specs_order():
@@ -68,21 +70,24 @@ def test_status_variant_and_threshold_constants_match_the_header():
         "stewart_kernel.h keeps its own copy of the vocabulary"
     for variant, code in sc.results.VARIANT_CODES.items():
         assert re.search(rf"SK_VARIANT_{variant.name} = {code}\b", text)
-    assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 640
+    # 7 arrays of 6 or 6 x 3 doubles, the condition number, the int32 status and 4 bytes of padding
+    assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 8 * (4 * 6 + 3 * 18 + 1) + 4 + 4 == 640
 
 
 def test_result_block_layout_matches_the_struct():
-    """Fill one sk_result through the kernel and check each field lands where single_result reads it."""
+    """Fill one sk_result through the kernel and check some fields land where single_result reads
+    them (field-by-field against the reference: tests/test_results_layout.py)."""
     p = sc.builtin_params("reference")
     block = kernel.new_result_block()
+    block[:] = 7.0   # the padding must be written (zeroed) by the kernel
     status = kernel.evaluate(kernel.model(p, "full"), p.home_pose, [0.0] * 6, [0.0] * 6, (0, 0, 0), (0, 0, 0), block)
-    res = kernel.single_result(block, status)
+    res = kernel.single_result(block)
     lengths, _ = sc.leg_vectors(p, p.home_pose)
     np.testing.assert_allclose(res.leg_length_m, lengths, rtol=1e-15)
     np.testing.assert_allclose(res.leg_rate_m_s, 0.0, atol=1e-15)
     np.testing.assert_allclose(res.platform_joints_m, p.home_pose[:3] + p.platform_joints_m @
                                sc.rotation_matrix(*p.home_pose[3:]).T, atol=1e-15)
-    assert block.view(np.int32)[158] == status == 0 and block.view(np.int32)[159] == 0
+    assert block.view(np.int32)[158] == status == res.status == 0 and block.view(np.int32)[159] == 0
 
 
 # ---------------------------------------------------------------------------------------------

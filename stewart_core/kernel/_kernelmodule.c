@@ -204,53 +204,140 @@ static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nar
     return PyLong_FromLong(status);
 }
 
+/* ------------------------------------------------------------------------------------------ */
+/* the result fields, as the compiled sk_result has them (from the generated sk_result_layout.h;
+ * exported as RESULT_FIELDS so that Python checks at import that it slices the buffer alike) */
+
+typedef struct {
+    const char *name;
+    Py_ssize_t offset; /* bytes from the start of sk_result */
+    int is_real;       /* double, else int32_t */
+    int rank;          /* 0 scalar, 1 (rows,), 2 (rows, cols) */
+    Py_ssize_t rows, cols;
+} result_field;
+
+#define RESULT_FIELD(name, is_real, rank, rows, cols) {#name, (Py_ssize_t)offsetof(sk_result, name), is_real, rank, rows, cols},
+static const result_field result_fields[] = {SK_FOR_EACH_RESULT_FIELD(RESULT_FIELD)};
+#undef RESULT_FIELD
+#define N_RESULT_FIELDS ((int)(sizeof result_fields / sizeof result_fields[0]))
+
+/* (name, offset, "float64" | "int32", shape) for every field */
+static PyObject *result_fields_tuple(void) {
+    PyObject *t = PyTuple_New(N_RESULT_FIELDS);
+    int k;
+    if (t == NULL) return NULL;
+    for (k = 0; k < N_RESULT_FIELDS; ++k) {
+        const result_field *f = &result_fields[k];
+        PyObject *shape = f->rank == 0   ? PyTuple_New(0)
+                          : f->rank == 1 ? Py_BuildValue("(n)", f->rows)
+                                         : Py_BuildValue("(nn)", f->rows, f->cols);
+        PyObject *item = shape ? Py_BuildValue("(snsN)", f->name, f->offset, f->is_real ? "float64" : "int32", shape)
+                               : NULL;
+        if (item == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, k, item);
+    }
+    return t;
+}
+
 /* evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result or None
  * The whole single-pose path in one call: np.empty block, sk_evaluate into it, the numpy views of
  * every field and the result tuple (tuple.__new__(InverseDynamicsResult, ...)), built with the
- * objects registered by bind_result().  None when an input is NaN/inf (the caller names it). */
-static PyObject *g_empty, *g_result_type, *g_block_len, *g_shape_scalars, *g_shape_vectors, *g_reshape;
-static PyObject *g_index[4], *g_slice[3];
+ * objects registered by bind_result().  None when an input is NaN/inf (the caller names it).
+ *
+ * Each array field is ONE numpy call on the block: a field of rank 1 is the slice
+ * block[offset/8 : offset/8 + rows]; a field of rank 2 is a slice of whole rows of the block
+ * reshaped to (-1, cols) (the layout puts such a field at a multiple of cols doubles; the block
+ * is a little longer than one sk_result so that every reshape divides it). */
+static PyObject *g_empty, *g_result_type, *g_block_len;
+static PyObject *g_shape[N_RESULT_FIELDS + 1]; /* g_shape[j]: (block / cols, cols) of view j >= 1 */
+static int g_n_views = 1;                       /* view 0: the flat block */
+static int g_view[N_RESULT_FIELDS];             /* which view field k is sliced from */
+static PyObject *g_key[N_RESULT_FIELDS];        /* that slice (NULL for a scalar) */
+static PyObject *g_reshape;
 
-#define BLOCK_DOUBLES 84 /* >= sizeof(sk_result) / 8, a multiple of 6 and of 3 */
+static int bind_layout(void) {
+    Py_ssize_t block = (Py_ssize_t)((sizeof(sk_result) + sizeof(double) - 1) / sizeof(double)), cols[N_RESULT_FIELDS + 1];
+    int k, j;
+    for (k = 0; k < N_RESULT_FIELDS; ++k) /* the block: a multiple of every row length */
+        while (result_fields[k].rank == 2 && block % result_fields[k].cols) ++block;
+    for (k = 0; k < N_RESULT_FIELDS; ++k) {
+        const result_field *f = &result_fields[k];
+        const Py_ssize_t row = f->rank == 2 ? f->cols : 1, start = f->offset / (Py_ssize_t)sizeof(double);
+        PyObject *a, *b;
+        if (f->rank == 0) continue;
+        if (!f->is_real || f->offset % (Py_ssize_t)(row * sizeof(double))) {
+            PyErr_Format(PyExc_RuntimeError, "result field %s: not a double array on whole rows of %zd", f->name, row);
+            return -1;
+        }
+        for (j = 1; j < g_n_views && cols[j] != row; ++j) {}
+        if (row > 1 && j == g_n_views) {
+            cols[j] = row;
+            g_shape[j] = Py_BuildValue("(nn)", block / row, row);
+            if (g_shape[j] == NULL) return -1;
+            ++g_n_views;
+        }
+        g_view[k] = row > 1 ? j : 0;
+        a = PyLong_FromSsize_t(start / row);
+        b = PyLong_FromSsize_t(start / row + f->rows);
+        g_key[k] = (a && b) ? PySlice_New(a, b, NULL) : NULL;
+        Py_XDECREF(a);
+        Py_XDECREF(b);
+        if (g_key[k] == NULL) return -1;
+    }
+    g_block_len = PyLong_FromSsize_t(block);
+    g_reshape = PyUnicode_InternFromString("reshape");
+    return g_block_len && g_reshape ? 0 : -1;
+}
 
 static PyObject *k_bind_result(PyObject *mod, PyObject *args) {
-    PyObject *empty, *result_type;
-    int i;
+    PyObject *empty, *result_type, *fields, *names;
+    int k, same;
     (void)mod;
     if (!PyArg_ParseTuple(args, "OO!", &empty, &PyType_Type, &result_type)) return NULL;
     if (!PyType_IsSubtype((PyTypeObject *)result_type, &PyTuple_Type)) {
         PyErr_SetString(PyExc_TypeError, "bind_result: the result type must be a tuple subclass");
         return NULL;
     }
+    /* the result type's fields must be sk_result's, in order (a tuple built from another table
+     * would put every value under a wrong name) */
+    fields = PyObject_GetAttrString(result_type, "_fields");
+    names = fields ? PyTuple_New(N_RESULT_FIELDS) : NULL;
+    if (names == NULL) {
+        Py_XDECREF(fields);
+        return NULL;
+    }
+    for (k = 0; k < N_RESULT_FIELDS; ++k) {
+        PyObject *s = PyUnicode_FromString(result_fields[k].name);
+        if (s == NULL) {
+            Py_DECREF(names);
+            Py_DECREF(fields);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(names, k, s);
+    }
+    same = PyObject_RichCompareBool(fields, names, Py_EQ);
+    Py_DECREF(names);
+    Py_DECREF(fields);
+    if (same <= 0) {
+        if (same == 0)
+            PyErr_SetString(PyExc_TypeError, "bind_result: the result type's _fields are not sk_result's fields");
+        return NULL;
+    }
+    if (g_block_len == NULL && bind_layout() < 0) return NULL;
     Py_XSETREF(g_empty, Py_NewRef(empty));
     Py_XSETREF(g_result_type, Py_NewRef(result_type));
-    if (g_block_len == NULL) {
-        /* scalars: block as (14, 6), rows 0-3; vectors: block as (28, 3), rows 8-14, 14-20, 20-26 */
-        g_block_len = PyLong_FromLong(BLOCK_DOUBLES);
-        g_shape_scalars = Py_BuildValue("(ii)", BLOCK_DOUBLES / 6, 6);
-        g_shape_vectors = Py_BuildValue("(ii)", BLOCK_DOUBLES / 3, 3);
-        g_reshape = PyUnicode_InternFromString("reshape");
-        for (i = 0; i < 4; ++i) g_index[i] = PyLong_FromLong(i);
-        for (i = 0; i < 3; ++i) {
-            PyObject *a = PyLong_FromLong(8 + 6 * i), *b = PyLong_FromLong(14 + 6 * i);
-            g_slice[i] = (a && b) ? PySlice_New(a, b, NULL) : NULL;
-            Py_XDECREF(a);
-            Py_XDECREF(b);
-            if (g_slice[i] == NULL) return NULL;
-        }
-        if (!g_block_len || !g_shape_scalars || !g_shape_vectors || !g_reshape) return NULL;
-        for (i = 0; i < 4; ++i)
-            if (g_index[i] == NULL) return NULL;
-    }
     Py_RETURN_NONE;
 }
 
 static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    double in[24], cond;
+    double in[24];
     Py_buffer view;
     int32_t status;
-    PyObject *block, *scalars = NULL, *vectors = NULL, *items = NULL, *packed = NULL, *res = NULL, *call[2];
-    int i;
+    PyObject *block, *views[N_RESULT_FIELDS + 1] = {NULL}, *items = NULL, *packed = NULL, *res = NULL, *call[2];
+    int k, held = 0;
     (void)mod;
     if (nargs != 6 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
         PyErr_SetString(PyExc_TypeError, "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) after "
@@ -264,46 +351,41 @@ static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssiz
     block = PyObject_CallOneArg(g_empty, g_block_len);
     if (block == NULL) return NULL;
     if (get_doubles(block, &view, 1, (Py_ssize_t)sizeof(sk_result), "block") < 0) goto done;
+    held = 1;
     status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)view.buf);
-    cond = ((sk_result *)view.buf)->jacobian_cond;
-    PyBuffer_Release(&view);
     if (status & SK_STATUS_INVALID_INPUT) {
         res = Py_NewRef(Py_None);
         goto done;
     }
+    views[0] = Py_NewRef(block);
     call[0] = block;
-    call[1] = g_shape_scalars;
-    scalars = PyObject_VectorcallMethod(g_reshape, call, 2, NULL);
-    call[1] = g_shape_vectors;
-    vectors = scalars ? PyObject_VectorcallMethod(g_reshape, call, 2, NULL) : NULL;
-    items = vectors ? PyTuple_New(9) : NULL;
+    for (k = 1; k < g_n_views; ++k) {
+        call[1] = g_shape[k];
+        views[k] = PyObject_VectorcallMethod(g_reshape, call, 2, NULL);
+        if (views[k] == NULL) goto done;
+    }
+    items = PyTuple_New(N_RESULT_FIELDS);
     if (items == NULL) goto done;
-    for (i = 0; i < 4; ++i) {
-        PyObject *x = PyObject_GetItem(scalars, g_index[i]);
+    for (k = 0; k < N_RESULT_FIELDS; ++k) {
+        const result_field *f = &result_fields[k];
+        const char *at = (const char *)view.buf + f->offset;
+        PyObject *x;
+        if (f->rank > 0)
+            x = PyObject_GetItem(views[g_view[k]], g_key[k]);
+        else if (f->is_real)
+            x = PyFloat_FromDouble(*(const double *)at);
+        else
+            x = PyLong_FromLong(*(const int32_t *)at);
         if (x == NULL) goto done;
-        PyTuple_SET_ITEM(items, i, x);
-    }
-    for (i = 0; i < 3; ++i) {
-        PyObject *x = PyObject_GetItem(vectors, g_slice[i]);
-        if (x == NULL) goto done;
-        PyTuple_SET_ITEM(items, 4 + i, x);
-    }
-    {
-        PyObject *c = PyFloat_FromDouble(cond), *st = c ? PyLong_FromLong(status) : NULL;
-        if (st == NULL) {
-            Py_XDECREF(c);
-            goto done;
-        }
-        PyTuple_SET_ITEM(items, 7, c);
-        PyTuple_SET_ITEM(items, 8, st);
+        PyTuple_SET_ITEM(items, k, x);
     }
     packed = PyTuple_Pack(1, items);
     if (packed != NULL) res = PyTuple_Type.tp_new((PyTypeObject *)g_result_type, packed, NULL);
 done:
+    if (held) PyBuffer_Release(&view);
     Py_XDECREF(packed);
     Py_XDECREF(items);
-    Py_XDECREF(vectors);
-    Py_XDECREF(scalars);
+    for (k = 0; k < g_n_views; ++k) Py_XDECREF(views[k]);
     Py_DECREF(block);
     return res;
 }
@@ -407,6 +489,11 @@ PyMODINIT_FUNC PyInit__kernel(void) {
         PyTuple_SET_ITEM(names, k, s);
     }
     if (PyModule_AddObject(m, "PARAM_NAMES", names) < 0) goto fail;
+    names = result_fields_tuple();
+    if (names == NULL || PyModule_AddObject(m, "RESULT_FIELDS", names) < 0) {
+        Py_XDECREF(names);
+        goto fail;
+    }
     if (PyModule_AddIntConstant(m, "N_PARAMS", SK_N_PARAMS) < 0 ||
         PyModule_AddIntConstant(m, "RESULT_BYTES", (long)sizeof(sk_result)) < 0)
         goto fail;

@@ -1,4 +1,6 @@
-"""Generator of ``sk_param_layout.h``: the flat parameter layout and the vocabulary of the C kernel.
+"""Generator of the kernel's two generated headers, from the Python tables.
+
+``sk_param_layout.h``: the flat parameter layout and the vocabulary of the C kernel.
 
 The C kernel (``stewart_kernel.c``, ``sk_params.c``) and the native FMU read the 174 flat
 parameters as one ``double[SK_N_PARAMS]`` in :data:`stewart_core.PARAM_SPECS` order.  This module
@@ -8,21 +10,31 @@ when the committed header is stale).  The same header carries the variant codes,
 thresholds of :mod:`stewart_core.vocabulary` (``SK_VARIANT_*``, ``SK_STATUS_*``, ``SK_UJOINT_*``,
 ``SK_JACOBIAN_MAX_COND``), so the C code has no hand-kept copy of them::
 
-    python -m stewart_core.kernel.layout          # rewrite stewart_core/kernel/sk_param_layout.h
-    python -m stewart_core.kernel.layout --check  # exit status 1 if the committed header is stale
+``sk_result_layout.h``: the struct ``sk_result`` (every output of one sample), member by member
+from :data:`stewart_core.results.RESULT_FIELDS`, and the X-macros with which the C code walks its
+fields.  :data:`RESULT_LAYOUT` is the same layout seen from Python (byte offset of each field): the
+kernel package slices the kernel's output buffer with it, and checks at import that the compiled
+extension was built from the same layout (``_kernel.RESULT_FIELDS``, from ``offsetof``)::
+
+    python -m stewart_core.kernel.layout          # rewrite both headers in stewart_core/kernel/
+    python -m stewart_core.kernel.layout --check  # exit status 1 if a committed header is stale
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 from .. import vocabulary
 from ..params import N_LEGS, PARAM_SPECS
+from ..results import RESULT_FIELDS, ResultField
 
 HEADER_PATH = Path(__file__).with_name("sk_param_layout.h")
+RESULT_HEADER_PATH = Path(__file__).with_name("sk_result_layout.h")
 
 
 def _macro(name: str) -> str:
@@ -102,20 +114,147 @@ def render() -> str:
     return "\n".join(out)
 
 
+# ---------------------------------------------------------------------------------------------
+# the result struct
+
+#: C type and size [bytes] of each ResultField dtype.
+_C_TYPES = {"float64": ("double", 8), "int32": ("int32_t", 4)}
+
+
+class ResultMember(NamedTuple):
+    """One field of ``sk_result`` where the compiled struct has it (``field`` None: padding)."""
+
+    name: str
+    field: ResultField | None
+    ctype: str
+    count: int        # elements (doubles or int32s)
+    offset: int       # bytes from the start of the struct
+
+
+def _result_members(fields: tuple[ResultField, ...]) -> tuple[tuple[ResultMember, ...], int]:
+    """The members in table order with explicit padding, and sizeof(sk_result).
+
+    Every member lies at a multiple of its element size (so no compiler adds padding of its own);
+    a field of 3-vectors also at a multiple of one row (3 doubles) from the start, so that the C
+    binding views it as whole rows of the buffer reshaped to (-1, 3) (one numpy call per field,
+    see _kernelmodule.c).  The padding members are named ``padding<k>_`` and are always 0 (the
+    kernel zeroes them: SK_RESULT_ZERO_PADDING), so that a result's bytes are reproducible."""
+    members: list[ResultMember] = []
+    offset = 0
+
+    def pad_to(multiple: int) -> None:
+        nonlocal offset
+        gap = -offset % multiple
+        if gap:
+            members.append(ResultMember(f"padding{sum(m.field is None for m in members)}_", None, "int32_t",
+                                        gap // 4, offset))
+            offset += gap
+
+    for f in fields:
+        if f.dtype not in _C_TYPES:
+            raise ValueError(f"result field {f.name}: dtype must be one of {sorted(_C_TYPES)}, got {f.dtype!r}")
+        if f.dtype != "float64" and f.shape:
+            raise ValueError(f"result field {f.name}: an {f.dtype} field must be a scalar (the kernel's buffer "
+                             "is read as float64 rows)")
+        ctype, size = _C_TYPES[f.dtype]
+        pad_to(size * (f.components if f.per_leg else 1))
+        members.append(ResultMember(f.name, f, ctype, math.prod(f.shape), offset))
+        offset += size * math.prod(f.shape)
+    pad_to(8)  # the struct's alignment (doubles): sk_result arrays are back to back
+    return tuple(members), offset
+
+
+RESULT_MEMBERS, RESULT_BYTES = _result_members(RESULT_FIELDS)
+#: name -> (byte offset, dtype, shape for one pose) of every result field.
+RESULT_LAYOUT: dict[str, tuple[int, str, tuple[int, ...]]] = {
+    m.name: (m.offset, m.field.dtype, m.field.shape) for m in RESULT_MEMBERS if m.field is not None}
+
+
+def _c_dims(f: ResultField) -> str:
+    return ("[SK_N_LEGS]" if f.per_leg else "") + (f"[{f.components}]" if f.components > 1 else "")
+
+
+def render_result() -> str:
+    members, size = _result_members(RESULT_FIELDS)
+    fields = [m for m in members if m.field is not None]
+    pads = [m for m in members if m.field is None]
+    out = [
+        "/* sk_result_layout.h: GENERATED by `python -m stewart_core.kernel.layout` from",
+        " * stewart_core.results.RESULT_FIELDS. Do not edit; regenerate (tests/test_kernel_layout.py checks it).",
+        " *",
+        " * sk_result is every output of one sample: the fields of stewart_core.InverseDynamicsResult, in",
+        " * the same order, SI units, vectors in {W}.  Python reads arrays of it as float64 rows of",
+        " * SK_RESULT_BYTES / 8 (stewart_core.kernel.layout.RESULT_LAYOUT gives the offsets); the",
+        " * padding members are always 0. */",
+        "#ifndef SK_RESULT_LAYOUT_H",
+        "#define SK_RESULT_LAYOUT_H",
+        "",
+        "#include <stdint.h>",
+        "",
+        "#include \"sk_param_layout.h\" /* SK_N_LEGS */",
+        "",
+        "typedef struct sk_result {",
+    ]
+    for m in members:
+        if m.field is None:
+            decl, text = f"int32_t {m.name}[{m.count}];" if m.count > 1 else f"int32_t {m.name};", "padding, always 0"
+        else:
+            f = m.field
+            decl = f"{m.ctype} {f.name}{_c_dims(f)};"
+            text = f"{f'[{f.unit}] ' if f.unit else ''}{f.description}{f', {f.equation}' if f.equation else ''}"
+        out.append(f"    {decl:<40} /* {text} */")
+    out += [
+        "} sk_result;",
+        "",
+        f"#define SK_RESULT_BYTES {size} /* sizeof(sk_result) */",
+        "",
+        "/* SK_FOR_EACH_RESULT_FIELD(X): X(name, is_real, rank, rows, cols) for every field in order;",
+        " * is_real 1: double, 0: int32_t; rank 0: a scalar, 1: (rows,), 2: (rows, cols) */",
+        "#define SK_FOR_EACH_RESULT_FIELD(X) \\",
+    ]
+    for k, m in enumerate(fields):
+        shape = m.field.shape
+        rows = "SK_N_LEGS" if m.field.per_leg else (str(shape[0]) if shape else "1")
+        cols = str(shape[1]) if len(shape) == 2 else "1"
+        is_real = int(m.ctype == "double")
+        out.append(f"    X({m.name}, {is_real}, {len(shape)}, {rows}, {cols})" + (" \\" if k < len(fields) - 1 else ""))
+    out += ["", "/* SK_FOR_EACH_RESULT_REAL(X): X(name) for every double field (scalar or array) */",
+            "#define SK_FOR_EACH_RESULT_REAL(X) " + " ".join(f"X({m.name})" for m in fields if m.ctype == "double"),
+            "", "/* zero every padding member of *(r) */"]
+    zero = ", ".join(f"(r)->{m.name}[{j}] = 0" if m.count > 1 else f"(r)->{m.name} = 0"
+                     for m in pads for j in range(m.count))
+    out += [f"#define SK_RESULT_ZERO_PADDING(r) ({zero or '(void)(r)'})", "",
+            "#endif /* SK_RESULT_LAYOUT_H */", ""]
+    return "\n".join(out)
+
+
+#: Each generated header and the function that renders it.
+HEADERS = {HEADER_PATH.name: render, RESULT_HEADER_PATH.name: render_result}
+
+
+def stale_headers(directory: Path = HEADER_PATH.parent) -> list[Path]:
+    """The generated headers in ``directory`` that are missing or differ from what the tables give."""
+    return [directory / name for name, make in HEADERS.items()
+            if not (directory / name).is_file() or (directory / name).read_text() != make()]
+
+
 def is_stale(path: Path = HEADER_PATH) -> bool:
-    return not path.is_file() or path.read_text() != render()
+    """Is the generated header ``path`` (one of :data:`HEADERS`) missing or out of date?"""
+    return not path.is_file() or path.read_text() != HEADERS[path.name]()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m stewart_core.kernel.layout", description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="only check the committed header (exit 1 if stale)")
+    ap.add_argument("--check", action="store_true", help="only check the committed headers (exit 1 if one is stale)")
     args = ap.parse_args(argv)
     if args.check:
-        stale = is_stale()
-        print(f"{HEADER_PATH}: {'stale' if stale else 'up to date'}")
+        stale = stale_headers()
+        for name in HEADERS:
+            print(f"{HEADER_PATH.parent / name}: {'stale' if HEADER_PATH.parent / name in stale else 'up to date'}")
         return 1 if stale else 0
-    HEADER_PATH.write_text(render())
-    print(f"wrote {HEADER_PATH}")
+    for name, make in HEADERS.items():
+        (HEADER_PATH.parent / name).write_text(make())
+        print(f"wrote {HEADER_PATH.parent / name}")
     return 0
 
 

@@ -402,15 +402,13 @@ int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_
     int32_t status = SK_STATUS_OK;
     const int spin = md->variant != SK_VARIANT_NO_SPIN;
 
-    out->reserved_ = 0;
+    SK_RESULT_ZERO_PADDING(out);
     if (!(all_finite(pose, 6) && all_finite(pose_dot, 6) && all_finite(pose_ddot, 6) && all_finite(f_ext, 3) &&
           all_finite(m_ext, 3))) {
-        forces_nan(out);
-        fill_nan(out->leg_length_m, SK_N_LEGS);
-        fill_nan(out->leg_rate_m_s, SK_N_LEGS);
-        fill_nan(out->leg_accel_m_s2, SK_N_LEGS);
-        fill_nan(&out->platform_joints_m[0][0], 3 * SK_N_LEGS);
-        out->jacobian_cond = NAN;
+        /* every real output NaN (the list of fields is generated: a new field is covered too) */
+#define SK_FILL_NAN(field) fill_nan((double *)&out->field, (int)(sizeof out->field / sizeof(double)));
+        SK_FOR_EACH_RESULT_REAL(SK_FILL_NAN)
+#undef SK_FILL_NAN
         out->status = SK_STATUS_INVALID_INPUT;
         return out->status;
     }

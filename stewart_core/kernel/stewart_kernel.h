@@ -46,19 +46,10 @@ typedef struct sk_model {
     double l_min, l_max;
 } sk_model;
 
-/* Every output of one sample (the fields of stewart_core.InverseDynamicsResult).  Vectors in {W}. */
-typedef struct sk_result {
-    double actuator_force_N[SK_N_LEGS];      /* along n_i, positive extends the leg       eq (33) */
-    double leg_length_m[SK_N_LEGS];          /*                                            eq (3)  */
-    double leg_rate_m_s[SK_N_LEGS];          /*                                            eq (7)  */
-    double leg_accel_m_s2[SK_N_LEGS];        /*                                            eq (8)  */
-    double joint_force_N[SK_N_LEGS][3];      /* force of the platform on leg i (S joint)  eq (32) */
-    double ujoint_moment_N_m[SK_N_LEGS][3];  /* U-joint reaction moment m_i c_i on leg i  eqs (28), (31) */
-    double platform_joints_m[SK_N_LEGS][3];  /* S-joint centres a_i in {W}                eq (2)  */
-    double jacobian_cond;                    /* 1-norm condition number of the scaled Jacobian */
-    int32_t status;                          /* SK_STATUS_* flags */
-    int32_t reserved_;                       /* padding, always 0 */
-} sk_result;
+/* sk_result, every output of one sample (the fields of stewart_core.InverseDynamicsResult, vectors
+ * in {W}), is generated from stewart_core.results.RESULT_FIELDS into sk_result_layout.h, with the
+ * X-macros SK_FOR_EACH_RESULT_FIELD / SK_FOR_EACH_RESULT_REAL that walk its fields. */
+#include "sk_result_layout.h"
 
 /* Validate `params` (SK_N_PARAMS values in PARAM_SPECS order, see sk_param_layout.h) and the
  * variant, and build `model`.  Returns -1 on success; otherwise the index of the offending
