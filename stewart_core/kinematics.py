@@ -4,23 +4,22 @@ This is the readable reference of the C kernel (``kernel/stewart_kernel.c``, sam
 order): plain vector algebra with numpy, one function per equation group.  Every array has a
 leading sample axis N; per-leg quantities have shape (N, 6) (scalars) or (N, 6, 3) (vectors).
 
-Pose convention: ``pose = (x, y, z, roll, pitch, yaw)`` [m, rad]: the platform origin X in {W}
-and R = Rz(yaw) Ry(pitch) Rx(roll).  ``pose_dot`` and ``pose_ddot`` are the plain time
+Pose convention (stated in :mod:`stewart_core.geometry`, with the rotation and the legs at one pose):
+``pose = (x, y, z, roll, pitch, yaw)`` [m, rad]: the platform origin X in {W} and
+R = Rz(yaw) Ry(pitch) Rx(roll).  ``pose_dot`` and ``pose_ddot`` are the plain time
 derivatives of those six numbers (Euler-angle rates, *not* angular velocity; see
 :func:`angular_velocity_acceleration`).
 """
 
 from __future__ import annotations
 
-import math
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
+from .geometry import legs_at_pose, rotation_components, rotation_matrix
+from .params import PlatformParams
 from .vocabulary import N_LEGS
-
-if TYPE_CHECKING:  # only for annotations: params imports this module (for the home-pose check)
-    from .params import PlatformParams
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,25 +47,6 @@ def rotate(R: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------
 # the platform: appendix
-
-
-def rotation_components(roll: Any, pitch: Any, yaw: Any, sin=math.sin, cos=math.cos) -> tuple:
-    """R = Rz(yaw) Ry(pitch) Rx(roll) (paper, appendix), row-major 9-tuple (floats or arrays)."""
-    cx, sx = cos(roll), sin(roll)
-    cy, sy = cos(pitch), sin(pitch)
-    cz, sz = cos(yaw), sin(yaw)
-    return (cz * cy, -sz * cx + cz * sy * sx, sz * sx + cz * sy * cx,
-            sz * cy, cz * cx + sz * sy * sx, -cz * sx + sz * sy * cx,
-            -sy, cy * sx, cy * cx)
-
-
-def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """3x3 rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll).
-
-    >>> np.allclose(rotation_matrix(0, 0, np.pi / 2) @ [1, 0, 0], [0, 1, 0])
-    True
-    """
-    return np.array(rotation_components(roll, pitch, yaw)).reshape(3, 3)
 
 
 def angular_velocity_acceleration(rpy, rpy_d, rpy_dd) -> tuple[np.ndarray, np.ndarray]:
@@ -212,11 +192,7 @@ def leg_vectors(params: PlatformParams, pose) -> tuple[np.ndarray, np.ndarray]:
     >>> bool(np.all((lengths > p.stroke_min_m) & (lengths < p.stroke_max_m)))
     True
     """
-    pose = np.asarray(pose, dtype=float)
-    R = rotation_matrix(*pose[3:6])
-    L = pose[:3] + params.platform_joints_m @ R.T - params.base_joints_m
-    lengths = np.linalg.norm(L, axis=1)
-    return lengths, L / lengths[:, None]
+    return legs_at_pose(params.base_joints_m, params.platform_joints_m, pose)
 
 
 __all__ = ["N_LEGS", "LegKinematics", "PlatformMotion", "angular_velocity_acceleration", "cross", "dot",

@@ -29,8 +29,10 @@ form (:data:`PARAM_SPECS`, :func:`flatten_params`, :func:`unflatten_params`), th
 (:func:`params_from_dict`, :func:`params_to_dict`, :func:`save_params`) and the generic part of the
 validation (shape, finiteness, sign) all walk that table.
 
-Import graph: this module uses :func:`stewart_core.kinematics.leg_vectors` for the home-pose check;
-kinematics depends only on :mod:`stewart_core.vocabulary`, so there is no circle.
+Import graph: this module depends only on :mod:`stewart_core.vocabulary` and
+:mod:`stewart_core.geometry` (the pose convention and the legs at one pose, eqs 1-4), which the
+home-pose check needs to know what the home pose means; kinematics and dynamics build on this
+module, never the other way round (no circle, no formula kept twice).
 """
 
 from __future__ import annotations
@@ -48,17 +50,18 @@ from typing import Any
 
 import numpy as np
 
-from .kinematics import leg_vectors
-from .vocabulary import INERTIA_COMPONENTS, N_LEGS, POSE_AXES, POSE_UNITS, XYZ
-
-#: Triangle-inequality tolerance, relative to the trace of the inertia tensor (rounding slack).
-_TRIANGLE_RTOL = 1e-9
-#: Tolerance on |u_i| = 1.
-_UNIT_TOL = 1e-6
-#: Two joints closer than this (m) are called coincident.
-_COINCIDENT_M = 1e-6
-#: Minimum |n_i x u_i| at the home pose (a leg along its U axis there is a design error).
-_HOME_MIN_SIN = 1e-3
+from .geometry import legs_at_pose
+from .vocabulary import (
+    COINCIDENT_M,
+    HOME_MIN_SIN,
+    INERTIA_COMPONENTS,
+    N_LEGS,
+    POSE_AXES,
+    POSE_UNITS,
+    TRIANGLE_RTOL,
+    UNIT_TOL,
+    XYZ,
+)
 
 
 class ParameterError(ValueError):
@@ -387,7 +390,7 @@ def _check_inertia(name: str, inertia: np.ndarray) -> None:
     if eig[0] <= 0.0:
         raise ParameterError(name, inertia, f"inertia tensor is not positive definite "
                                             f"(principal moments {eig.tolist()})")
-    tol = _TRIANGLE_RTOL * float(np.sum(eig))
+    tol = TRIANGLE_RTOL * float(np.sum(eig))
     if eig[0] + eig[1] < eig[2] - tol:
         raise ParameterError(name, inertia, f"principal moments {eig.tolist()} violate the triangle "
                                             "inequality I1 + I2 >= I3 (no rigid body has them)")
@@ -413,12 +416,12 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
     b, u, p = values["base_joints_m"], values["base_axes"], values["platform_joints_m"]
     for i in range(N_LEGS):
         norm = float(np.linalg.norm(u[i]))
-        if abs(norm - 1.0) > _UNIT_TOL:
+        if abs(norm - 1.0) > UNIT_TOL:
             raise ParameterError(f"leg[{i + 1}].base_axis", u[i], f"must be a unit vector (norm {norm:.9g})")
     for pts, label in ((b, "base_joint"), (p, "platform_joint")):
         for i in range(N_LEGS):
             for j in range(i):
-                if np.linalg.norm(pts[i] - pts[j]) < _COINCIDENT_M:
+                if np.linalg.norm(pts[i] - pts[j]) < COINCIDENT_M:
                     raise ParameterError(f"leg[{i + 1}].{label}", pts[i],
                                          f"coincides with leg[{j + 1}].{label}")
     lower, upper = fields["lower"], fields["upper"]
@@ -448,8 +451,9 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
 
 
 def _check_home(params: PlatformParams) -> None:
-    """Every leg within the stroke and off its U-joint singularity at the home pose."""
-    lengths, unit = leg_vectors(params, params.home_pose)
+    """Every leg within the stroke and off its U-joint singularity at the home pose (the same rule
+    in sk_params.c)."""
+    lengths, unit = legs_at_pose(params.base_joints_m, params.platform_joints_m, params.home_pose)
     for i, length in enumerate(lengths):
         if not (params.stroke_min_m <= length <= params.stroke_max_m):
             raise ParameterError(
@@ -457,7 +461,7 @@ def _check_home(params: PlatformParams) -> None:
                 f"leg {i + 1} length {length:.6g} m at the home pose is outside the stroke "
                 f"[{params.stroke_min_m}, {params.stroke_max_m}] m")
         s = float(np.linalg.norm(np.cross(unit[i], params.base_axes[i])))
-        if s < _HOME_MIN_SIN:
+        if s < HOME_MIN_SIN:
             raise ParameterError(f"leg[{i + 1}].base_axis", params.base_axes[i],
                                  "is parallel to the leg at the home pose (universal-joint singularity)")
 

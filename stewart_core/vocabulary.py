@@ -75,11 +75,26 @@ UJOINT_DEGENERATE_SIN = 1.0e-9
 #: dimensionless; well-designed platforms stay below ~20 in their workspace.
 JACOBIAN_MAX_COND = 1.0e3
 
+# tolerances of the parameter checks (make_params and the kernel's sk_params.c)
+#: |n_i x u_i| at the home pose below which a parameter set is rejected: a leg (nearly) along its
+#: fixed U axis there is a design error.
+HOME_MIN_SIN = 1.0e-3
+#: Triangle-inequality tolerance of an inertia tensor, relative to its trace (rounding slack).
+TRIANGLE_RTOL = 1.0e-9
+#: Tolerance on |u_i| = 1 for a U-joint axis.
+UNIT_TOL = 1.0e-6
+#: Two joints closer than this [m] are called coincident.
+COINCIDENT_M = 1.0e-6
+
 #: Thresholds the C kernel needs, as (C macro suffix, value, comment) for the generated header.
 C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
     ("UJOINT_MIN_SIN", UJOINT_MIN_SIN, "NEAR_SINGULAR threshold on |n_i x u_i|"),
     ("UJOINT_DEGENERATE_SIN", UJOINT_DEGENERATE_SIN, "below this (or a zero-length leg) forces are NaN"),
     ("JACOBIAN_MAX_COND", JACOBIAN_MAX_COND, "ILL_CONDITIONED threshold"),
+    ("HOME_MIN_SIN", HOME_MIN_SIN, "parameter check: minimum |n_i x u_i| at the home pose"),
+    ("TRIANGLE_RTOL", TRIANGLE_RTOL, "parameter check: inertia triangle inequality, relative to the trace"),
+    ("UNIT_TOL", UNIT_TOL, "parameter check: | |u_i| - 1 |"),
+    ("COINCIDENT_M", COINCIDENT_M, "parameter check: two joints closer than this [m] are coincident"),
 )
 
 

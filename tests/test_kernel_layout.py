@@ -65,6 +65,11 @@ def test_status_variant_and_threshold_constants_match_the_header():
     assert float(d["SK_UJOINT_MIN_SIN"]) == sc.UJOINT_MIN_SIN
     assert float(d["SK_UJOINT_DEGENERATE_SIN"]) == sc.UJOINT_DEGENERATE_SIN
     assert float(d["SK_JACOBIAN_MAX_COND"]) == sc.JACOBIAN_MAX_COND
+    from stewart_core import vocabulary
+    for name, value, _ in vocabulary.C_THRESHOLDS:   # the parameter checks' tolerances too
+        assert float(d[f"SK_{name}"]) == value == getattr(vocabulary, name)
+    assert not re.search(r"#define \w*(TOL|RTOL|_M|_SIN)\b", (kernel.KERNEL_DIR / "sk_params.c").read_text()), \
+        "sk_params.c keeps its own copy of a tolerance"
     text = layout.HEADER_PATH.read_text()
     assert not re.search(r"#define SK_(STATUS|UJOINT|JACOBIAN)|SK_VARIANT_FULL", HEADER.read_text()), \
         "stewart_kernel.h keeps its own copy of the vocabulary"

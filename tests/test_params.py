@@ -203,7 +203,11 @@ def test_stewart_core_import_graph_has_no_circle():
     pkg = Path(sc.__file__).parent
     graph = {p.stem: _runtime_imports(p) for p in pkg.glob("*.py") if p.stem not in ("__init__", "__main__")}
     assert graph["vocabulary"] == set(), "vocabulary must depend on nothing in the package"
-    assert "params" not in graph["kinematics"]
+    assert graph["geometry"] == set(), "geometry (the pose convention, eqs 1-4) must depend on nothing in the package"
+    # the parameter model imports no physics: only the vocabulary and the pose geometry it validates
+    # the home pose with (kinematics and dynamics build on params, not the other way round)
+    assert graph["params"] == {"geometry", "vocabulary"}
+    assert "params" in graph["kinematics"] and "kinematics" in graph["dynamics"]
     done: set[str] = set()
 
     def visit(node, stack):

@@ -15,7 +15,7 @@ import pytest
 
 import stewart_core as sc
 from stewart_core import kernel
-from stewart_core.kernel import layout
+from stewart_core.kernel import layout, result_struct
 from stewart_core.results import RESULT_FIELDS, ResultField
 
 NAMES = [f.name for f in RESULT_FIELDS]
@@ -88,11 +88,11 @@ def test_the_compiled_struct_is_the_tables_layout():
     """offsetof/sizeof of the compiled sk_result (exported by the extension) == the Python layout."""
     mod = kernel.load()
     assert [name for name, *_ in mod.RESULT_FIELDS] == NAMES
-    assert {n: (o, d, tuple(s)) for n, o, d, s in mod.RESULT_FIELDS} == layout.RESULT_LAYOUT
+    assert {n: (o, d, tuple(s)) for n, o, d, s in mod.RESULT_FIELDS} == result_struct.RESULT_LAYOUT
     assert kernel.layout_mismatch(mod) is None
     # independently: four (6,) arrays, three (6, 3), then the condition number and the status
-    assert layout.RESULT_LAYOUT["joint_force_N"][0] == 4 * 6 * 8
-    assert layout.RESULT_LAYOUT["status"][0] == (4 * 6 + 3 * 18 + 1) * 8
+    assert result_struct.RESULT_LAYOUT["joint_force_N"][0] == 4 * 6 * 8
+    assert result_struct.RESULT_LAYOUT["status"][0] == (4 * 6 + 3 * 18 + 1) * 8
 
 
 def test_an_extension_built_for_another_layout_is_refused_naming_the_field():
@@ -100,7 +100,7 @@ def test_an_extension_built_for_another_layout_is_refused_naming_the_field():
     k = NAMES.index("leg_rate_m_s")
     name, offset, dtype, shape = fields[k]
     fields[k] = (name, offset + 8, dtype, shape)
-    stale = type("StaleModule", (), {"RESULT_FIELDS": tuple(fields), "RESULT_BYTES": layout.RESULT_BYTES})
+    stale = type("StaleModule", (), {"RESULT_FIELDS": tuple(fields), "RESULT_BYTES": result_struct.RESULT_BYTES})
     message = kernel.layout_mismatch(stale)
     assert message is not None and "fields that differ: leg_rate_m_s)" in message and "rebuild" in message
 
@@ -127,7 +127,7 @@ def test_a_changed_result_table_makes_the_result_header_stale(monkeypatch):
 
 def test_the_generator_rejects_an_integer_array():
     with pytest.raises(ValueError, match="leg_flags: an int32 field must be a scalar"):
-        layout._result_members((ResultField("leg_flags", True, 1, "", "", "x", dtype="int32"),))
+        result_struct.result_members((ResultField("leg_flags", True, 1, "", "", "x", dtype="int32"),))
 
 
 #: A table in an awkward order: a (3,) vector, the int32 status, then a per-leg vector (must start
@@ -149,7 +149,7 @@ def test_the_generated_struct_has_the_python_offsets_in_c(table, tmp_path, monke
     if cc is None:
         pytest.skip("no C compiler")
     monkeypatch.setattr(layout, "RESULT_FIELDS", table)
-    members, size = layout._result_members(table)
+    members, size = result_struct.result_members(table)
     shutil.copyfile(layout.HEADER_PATH, tmp_path / layout.HEADER_PATH.name)
     (tmp_path / "sk_result_layout.h").write_text(layout.render_result())
     prints = "".join(f'    printf("{m.name} %zu %zu\\n", offsetof(sk_result, {m.name}), sizeof r.{m.name});\n'

@@ -12,9 +12,8 @@ thresholds of :mod:`stewart_core.vocabulary` (``SK_VARIANT_*``, ``SK_STATUS_*``,
 
 ``sk_result_layout.h``: the struct ``sk_result`` (every output of one sample), member by member
 from :data:`stewart_core.results.RESULT_FIELDS`, and the X-macros with which the C code walks its
-fields.  :data:`RESULT_LAYOUT` is the same layout seen from Python (byte offset of each field): the
-kernel package slices the kernel's output buffer with it, and checks at import that the compiled
-extension was built from the same layout (``_kernel.RESULT_FIELDS``, from ``offsetof``)::
+fields, as :mod:`.result_struct` lays them out (the same layout seen from Python: the kernel
+package slices the kernel's output buffer with it)::
 
     python -m stewart_core.kernel.layout          # rewrite both headers in stewart_core/kernel/
     python -m stewart_core.kernel.layout --check  # exit status 1 if a committed header is stale
@@ -23,15 +22,14 @@ extension was built from the same layout (``_kernel.RESULT_FIELDS``, from ``offs
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 from pathlib import Path
-from typing import NamedTuple
 
 from .. import vocabulary
 from ..params import N_LEGS, PARAM_SPECS
 from ..results import RESULT_FIELDS, ResultField
+from .result_struct import result_members
 
 HEADER_PATH = Path(__file__).with_name("sk_param_layout.h")
 RESULT_HEADER_PATH = Path(__file__).with_name("sk_result_layout.h")
@@ -117,65 +115,12 @@ def render() -> str:
 # ---------------------------------------------------------------------------------------------
 # the result struct
 
-#: C type and size [bytes] of each ResultField dtype.
-_C_TYPES = {"float64": ("double", 8), "int32": ("int32_t", 4)}
-
-
-class ResultMember(NamedTuple):
-    """One field of ``sk_result`` where the compiled struct has it (``field`` None: padding)."""
-
-    name: str
-    field: ResultField | None
-    ctype: str
-    count: int        # elements (doubles or int32s)
-    offset: int       # bytes from the start of the struct
-
-
-def _result_members(fields: tuple[ResultField, ...]) -> tuple[tuple[ResultMember, ...], int]:
-    """The members in table order with explicit padding, and sizeof(sk_result).
-
-    Every member lies at a multiple of its element size (so no compiler adds padding of its own);
-    a field of 3-vectors also at a multiple of one row (3 doubles) from the start, so that the C
-    binding views it as whole rows of the buffer reshaped to (-1, 3) (one numpy call per field,
-    see _kernelmodule.c).  The padding members are named ``padding<k>_`` and are always 0 (the
-    kernel zeroes them: SK_RESULT_ZERO_PADDING), so that a result's bytes are reproducible."""
-    members: list[ResultMember] = []
-    offset = 0
-
-    def pad_to(multiple: int) -> None:
-        nonlocal offset
-        gap = -offset % multiple
-        if gap:
-            members.append(ResultMember(f"padding{sum(m.field is None for m in members)}_", None, "int32_t",
-                                        gap // 4, offset))
-            offset += gap
-
-    for f in fields:
-        if f.dtype not in _C_TYPES:
-            raise ValueError(f"result field {f.name}: dtype must be one of {sorted(_C_TYPES)}, got {f.dtype!r}")
-        if f.dtype != "float64" and f.shape:
-            raise ValueError(f"result field {f.name}: an {f.dtype} field must be a scalar (the kernel's buffer "
-                             "is read as float64 rows)")
-        ctype, size = _C_TYPES[f.dtype]
-        pad_to(size * (f.components if f.per_leg else 1))
-        members.append(ResultMember(f.name, f, ctype, math.prod(f.shape), offset))
-        offset += size * math.prod(f.shape)
-    pad_to(8)  # the struct's alignment (doubles): sk_result arrays are back to back
-    return tuple(members), offset
-
-
-RESULT_MEMBERS, RESULT_BYTES = _result_members(RESULT_FIELDS)
-#: name -> (byte offset, dtype, shape for one pose) of every result field.
-RESULT_LAYOUT: dict[str, tuple[int, str, tuple[int, ...]]] = {
-    m.name: (m.offset, m.field.dtype, m.field.shape) for m in RESULT_MEMBERS if m.field is not None}
-
-
 def _c_dims(f: ResultField) -> str:
     return ("[SK_N_LEGS]" if f.per_leg else "") + (f"[{f.components}]" if f.components > 1 else "")
 
 
 def render_result() -> str:
-    members, size = _result_members(RESULT_FIELDS)
+    members, size = result_members(RESULT_FIELDS)
     fields = [m for m in members if m.field is not None]
     pads = [m for m in members if m.field is None]
     out = [
@@ -184,7 +129,7 @@ def render_result() -> str:
         " *",
         " * sk_result is every output of one sample: the fields of stewart_core.InverseDynamicsResult, in",
         " * the same order, SI units, vectors in {W}.  Python reads arrays of it as float64 rows of",
-        " * SK_RESULT_BYTES / 8 (stewart_core.kernel.layout.RESULT_LAYOUT gives the offsets); the",
+        " * SK_RESULT_BYTES / 8 (stewart_core.kernel.result_struct gives the offsets); the",
         " * padding members are always 0. */",
         "#ifndef SK_RESULT_LAYOUT_H",
         "#define SK_RESULT_LAYOUT_H",

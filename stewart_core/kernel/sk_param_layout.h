@@ -36,6 +36,10 @@ typedef enum {
 #define SK_UJOINT_MIN_SIN 0.02 /* NEAR_SINGULAR threshold on |n_i x u_i| */
 #define SK_UJOINT_DEGENERATE_SIN 1e-09 /* below this (or a zero-length leg) forces are NaN */
 #define SK_JACOBIAN_MAX_COND 1000.0 /* ILL_CONDITIONED threshold */
+#define SK_HOME_MIN_SIN 0.001 /* parameter check: minimum |n_i x u_i| at the home pose */
+#define SK_TRIANGLE_RTOL 1e-09 /* parameter check: inertia triangle inequality, relative to the trace */
+#define SK_UNIT_TOL 1e-06 /* parameter check: | |u_i| - 1 | */
+#define SK_COINCIDENT_M 1e-06 /* parameter check: two joints closer than this [m] are coincident */
 
 #define SK_N_LEGS 6
 #define SK_N_PARAMS 174

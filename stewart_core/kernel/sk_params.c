@@ -15,11 +15,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* the tolerances of stewart_core/params.py */
-#define TRIANGLE_RTOL 1e-9    /* triangle inequality, relative to the trace of the inertia */
-#define UNIT_TOL 1e-6         /* | |u_i| - 1 | */
-#define COINCIDENT_M 1e-6     /* two joints closer than this are coincident */
-#define HOME_PARALLEL_SIN 1e-3 /* |n_i x u_i| at the home pose below which u_i counts as parallel */
+/* the tolerances SK_TRIANGLE_RTOL, SK_UNIT_TOL, SK_COINCIDENT_M, SK_HOME_MIN_SIN are those of
+ * stewart_core/vocabulary.py (generated into sk_param_layout.h) */
 
 /* Python's repr(float): the shortest digits that round-trip, fixed notation for exponents in
  * [-4, 16) (with ".0" when there is no fraction), otherwise d.ddde+XX. */
@@ -166,7 +163,7 @@ static int check_inertia(int index, const char *field, const double *i6, char *e
     double eig[3];
     char value[400], moments[128];
     sym_eigenvalues(i6, eig);
-    if (eig[0] > 0.0 && !(eig[0] + eig[1] < eig[2] - TRIANGLE_RTOL * (eig[0] + eig[1] + eig[2]))) return -1;
+    if (eig[0] > 0.0 && !(eig[0] + eig[1] < eig[2] - SK_TRIANGLE_RTOL * (eig[0] + eig[1] + eig[2]))) return -1;
     fmt_tensor(i6, value, sizeof value);
     fmt_list(eig, 3, moments, sizeof moments);
     if (!(eig[0] > 0.0))
@@ -193,7 +190,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
     for (i = 0; i < SK_N_LEGS; ++i) {
         const double *u = prm + SK_P_LEG(i, SK_LEG_BASE_AXIS_X);
         const double norm = norm3(u);
-        if (fabs(norm - 1.0) > UNIT_TOL) {
+        if (fabs(norm - 1.0) > SK_UNIT_TOL) {
             snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
             fmt_list(u, 3, value, sizeof value);
             return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value,
@@ -208,7 +205,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             for (j = 0; j < i; ++j) {
                 const double *a = prm + SK_P_LEG(i, off), *b = prm + SK_P_LEG(j, off);
                 const double d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-                if (norm3(d) < COINCIDENT_M) {
+                if (norm3(d) < SK_COINCIDENT_M) {
                     snprintf(field, sizeof field, "leg[%d].%s", i + 1, label);
                     snprintf(other, sizeof other, "leg[%d].%s", j + 1, label);
                     fmt_list(a, 3, value, sizeof value);
@@ -301,7 +298,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             c[0] = n[1] * u[2] - n[2] * u[1];
             c[1] = n[2] * u[0] - n[0] * u[2];
             c[2] = n[0] * u[1] - n[1] * u[0];
-            if (norm3(c) < HOME_PARALLEL_SIN) {
+            if (norm3(c) < SK_HOME_MIN_SIN) {
                 snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
                 fmt_list(u, 3, value, sizeof value);
                 return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value,

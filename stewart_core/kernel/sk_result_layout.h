@@ -3,7 +3,7 @@
  *
  * sk_result is every output of one sample: the fields of stewart_core.InverseDynamicsResult, in
  * the same order, SI units, vectors in {W}.  Python reads arrays of it as float64 rows of
- * SK_RESULT_BYTES / 8 (stewart_core.kernel.layout.RESULT_LAYOUT gives the offsets); the
+ * SK_RESULT_BYTES / 8 (stewart_core.kernel.result_struct gives the offsets); the
  * padding members are always 0. */
 #ifndef SK_RESULT_LAYOUT_H
 #define SK_RESULT_LAYOUT_H
