@@ -76,6 +76,7 @@ def test_status_variant_and_threshold_constants_match_the_header():
     for variant, code in sc.results.VARIANT_CODES.items():
         assert re.search(rf"SK_VARIANT_{variant.name} = {code}\b", text)
     # 7 arrays of 6 or 6 x 3 doubles, the condition number, the int32 status and 4 bytes of padding
+    # (an independent count: a row added to results.RESULT_FIELDS updates it)
     assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 8 * (4 * 6 + 3 * 18 + 1) + 4 + 4 == 640
 
 

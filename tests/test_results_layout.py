@@ -91,6 +91,7 @@ def test_the_compiled_struct_is_the_tables_layout():
     assert {n: (o, d, tuple(s)) for n, o, d, s in mod.RESULT_FIELDS} == result_struct.RESULT_LAYOUT
     assert kernel.layout_mismatch(mod) is None
     # independently: four (6,) arrays, three (6, 3), then the condition number and the status
+    # (a row added to RESULT_FIELDS updates these counts)
     assert result_struct.RESULT_LAYOUT["joint_force_N"][0] == 4 * 6 * 8
     assert result_struct.RESULT_LAYOUT["status"][0] == (4 * 6 + 3 * 18 + 1) * 8
 

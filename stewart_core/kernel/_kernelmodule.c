@@ -17,6 +17,12 @@
  *                                     N samples (C-contiguous doubles: (N,6) x3, (N,3) or (3,)
  *                                     x2, out N * RESULT_BYTES); returns the index of the first
  *                                     sample with a NaN/inf input, or -1; releases the GIL
+ *   RESULT_FIELDS, RESULT_BYTES      (name, offsetof, "float64" | "int32", shape) of every
+ *                                     sk_result field and sizeof(sk_result), as compiled: Python
+ *                                     checks them against its layout (kernel/result_struct.py)
+ *
+ * Nothing here knows the result's fields by hand: they come from the generated
+ * SK_FOR_EACH_RESULT_FIELD (sk_result_layout.h, from stewart_core.results.RESULT_FIELDS).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -216,7 +222,8 @@ typedef struct {
     Py_ssize_t rows, cols;
 } result_field;
 
-#define RESULT_FIELD(name, is_real, rank, rows, cols) {#name, (Py_ssize_t)offsetof(sk_result, name), is_real, rank, rows, cols},
+#define RESULT_FIELD(name, is_real, rank, rows, cols) \
+    {#name, (Py_ssize_t)offsetof(sk_result, name), is_real, rank, rows, cols},
 static const result_field result_fields[] = {SK_FOR_EACH_RESULT_FIELD(RESULT_FIELD)};
 #undef RESULT_FIELD
 #define N_RESULT_FIELDS ((int)(sizeof result_fields / sizeof result_fields[0]))
@@ -259,7 +266,8 @@ static PyObject *g_key[N_RESULT_FIELDS];        /* that slice (NULL for a scalar
 static PyObject *g_reshape;
 
 static int bind_layout(void) {
-    Py_ssize_t block = (Py_ssize_t)((sizeof(sk_result) + sizeof(double) - 1) / sizeof(double)), cols[N_RESULT_FIELDS + 1];
+    Py_ssize_t block = (Py_ssize_t)((sizeof(sk_result) + sizeof(double) - 1) / sizeof(double));
+    Py_ssize_t cols[N_RESULT_FIELDS + 1]; /* cols[j]: the row length of view j >= 1 */
     int k, j;
     for (k = 0; k < N_RESULT_FIELDS; ++k) /* the block: a multiple of every row length */
         while (result_fields[k].rank == 2 && block % result_fields[k].cols) ++block;

@@ -164,7 +164,8 @@ def render_result() -> str:
         is_real = int(m.ctype == "double")
         out.append(f"    X({m.name}, {is_real}, {len(shape)}, {rows}, {cols})" + (" \\" if k < len(fields) - 1 else ""))
     out += ["", "/* SK_FOR_EACH_RESULT_REAL(X): X(name) for every double field (scalar or array) */",
-            "#define SK_FOR_EACH_RESULT_REAL(X) " + " ".join(f"X({m.name})" for m in fields if m.ctype == "double"),
+            "#define SK_FOR_EACH_RESULT_REAL(X) \\",
+            " \\\n".join(f"    X({m.name})" for m in fields if m.ctype == "double"),
             "", "/* zero every padding member of *(r) */"]
     zero = ", ".join(f"(r)->{m.name}[{j}] = 0" if m.count > 1 else f"(r)->{m.name} = 0"
                      for m in pads for j in range(m.count))

@@ -41,7 +41,15 @@ typedef struct sk_result {
     X(status, 0, 0, 1, 1)
 
 /* SK_FOR_EACH_RESULT_REAL(X): X(name) for every double field (scalar or array) */
-#define SK_FOR_EACH_RESULT_REAL(X) X(actuator_force_N) X(leg_length_m) X(leg_rate_m_s) X(leg_accel_m_s2) X(joint_force_N) X(ujoint_moment_N_m) X(platform_joints_m) X(jacobian_cond)
+#define SK_FOR_EACH_RESULT_REAL(X) \
+    X(actuator_force_N) \
+    X(leg_length_m) \
+    X(leg_rate_m_s) \
+    X(leg_accel_m_s2) \
+    X(joint_force_N) \
+    X(ujoint_moment_N_m) \
+    X(platform_joints_m) \
+    X(jacobian_cond)
 
 /* zero every padding member of *(r) */
 #define SK_RESULT_ZERO_PADDING(r) ((r)->padding0_ = 0)
