@@ -1,6 +1,7 @@
 """MCAP log of a run, for Foxglove: protobuf messages with Foxglove's well-known schemas.
 
-Topics (log_time = publish_time = run start [Unix ns] + k h [integer ns] for step k; sequence = k):
+Topics (log_time = publish_time = run start [Unix ns] + k h [integer ns] for step k, so the step
+index of a message is (log_time - start_time_ns) / h; sequence: the channel's message count, 1, 2, ...):
 
 =================  ==========================  ==================================================
 topic              schema                      content
@@ -18,7 +19,8 @@ topic              schema                      content
 ``/status``        stewart.PlatformStatus      every step: FMU status flags, Jacobian condition,
                                                fmi2DoStep status, discarded
 ``/inputs``        stewart.PlatformInputs      every step: pose, pose_dot, pose_ddot, f_ext, m_ext
-``/events``        foxglove.Log                on every status change (Foxglove's Log panel)
+``/events``        foxglove.Log                on every status change (Foxglove's Log panel);
+                                               no channel in a run whose status never changed
 =================  ==========================  ==================================================
 
 Metadata records: ``stewart.run`` (record.run_metadata: FMU GUID and version, platform parameters,
@@ -29,10 +31,17 @@ interrupted or not, failure) at the end.  Attachments (at the start): the FMU th
 (``StewartPlatform.fmu``), the platform file (``platform.toml``) and the trajectory source
 (``trajectory.csv`` / ``trajectory.toml``) when it is a file -- what ``stewart replay`` needs.
 
+Writer: foxglove-sdk's MCAP writer (Rust, the ``mcap`` crate): one call per message instead of
+the pure-Python ``mcap`` writer's ~15 us of record building per message, which made the MCAP the
+slowest part of a run (benchmarks/bench_runner.py; docs/performance.md).  The messages themselves
+are encoded here (pbwire: a batch at a time with numpy; the protobuf runtime only for the few
+SceneUpdates), and the schemas are the official descriptors, so what the file holds does not
+depend on the writer.
+
 Durability: chunks are zstd-compressed with message indexes; after every batch (at most one second
-of sim time) the open chunk is closed and written and the file object flushed to the OS
-(``Writer.flush``), so a killed process leaves every earlier chunk complete for a stream reader.
-:meth:`McapSink.close` (called from the runner's ``finally``) writes the summary section.
+of sim time) the open chunk is closed and written and the file flushed to the OS
+(``MCAPWriter.flush``), so a killed process leaves every earlier chunk complete for a stream
+reader.  :meth:`McapSink.close` (called from the runner's ``finally``) writes the summary section.
 """
 
 from __future__ import annotations
@@ -40,7 +49,13 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import foxglove
 import numpy as np
+from foxglove import Context, Schema
+from foxglove import open_mcap as _open_mcap
+from foxglove._foxglove_py import BaseChannel
+from foxglove.channel import Channel
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
@@ -49,7 +64,7 @@ from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
-from mcap.writer import CompressionType, IndexType, Writer
+from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from . import pbwire as pw
@@ -61,6 +76,9 @@ from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunSca
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
+#: zstd level of the chunks: 1 compresses these messages to about the same size as the default 3
+#: (they are mostly doubles) at about half the CPU (docs/performance.md).
+ZSTD_LEVEL = 1
 
 
 def _ts_rows(ts: np.ndarray) -> pw.Rows:
@@ -75,6 +93,11 @@ def _quat(n: int, q: np.ndarray) -> pw.Rows:
     return pw.Rows(n).double(1, q[:, 0]).double(2, q[:, 1]).double(3, q[:, 2]).double(4, q[:, 3])
 
 
+def _const_rows(n: int, one: pw.Rows) -> pw.Rows:
+    """``n`` rows that all hold the one row of ``one`` (a field whose value never changes)."""
+    return pw.Rows(n).const(one.messages()[0])
+
+
 class McapSink:
     """Writes one run to ``path``.  ``scene_period``: sim time between SceneUpdates [s]."""
 
@@ -86,11 +109,11 @@ class McapSink:
         self.scales = scales
         self.force_scale = scales.force_N
         self.scene_period = scene_period
-        self._fh = None
-        self._writer: Writer | None = None
+        self._context: Context | None = None
+        self._plates: tuple[bytes, bytes] | None = None
+        self._writer = None
         self._next_scene_t = 0.0
         self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last /scene
-        self.messages_written = 0
         #: steps whose messages are written and flushed to the OS
         self.steps_written = 0
 
@@ -98,19 +121,28 @@ class McapSink:
 
     def open(self, info: RunInfo) -> None:
         self.info = info
+        opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_level=ZSTD_LEVEL,
+                                compression_threads=0,     # the writer process has one core to itself
+                                chunk_size=CHUNK_SIZE, profile="",
+                                # each chunk built in memory and written whole at a flush: a killed
+                                # writer leaves whole chunks, never one with a placeholder length
+                                disable_seeking=True)
+        # The writer reports a failed write (full disk, vanished directory) by raising from
+        # flush/close, and also by a log line per message after it: keep those out of the
+        # runner's one-line error (FOXGLOVE_LOG_LEVEL=warn brings them back).
+        foxglove.set_log_level("CRITICAL")
+        self._context = Context()      # this file's own channels: never shared with another sink
         try:
-            self._fh = open(self.path, "wb")  # noqa: SIM115 -- closed in close(), which the runner always calls
+            w = _open_mcap(self.path, allow_overwrite=True, context=self._context, writer_options=opts)
         except OSError as exc:
             raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
-        w = Writer(self._fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD, index_types=IndexType.ALL,
-                   repeat_channels=True, repeat_schemas=True, use_chunking=True, use_statistics=True,
-                   use_summary_offsets=True)
         self._writer = w
-        w.start(profile="", library=f"stewart-fmu pipelines {info.versions.get('stewart-fmu', '?')}")
 
-        def channel(topic: str, schema_name: str, data: bytes) -> int:
-            sid = w.register_schema(name=schema_name, encoding="protobuf", data=data)
-            return w.register_channel(topic=topic, message_encoding="protobuf", schema_id=sid)
+        def channel(topic: str, schema_name: str, data: bytes) -> BaseChannel:
+            # the channel's compiled core: its log(bytes, log_time) skips the Python wrapper's
+            # type dispatch (~0.7 us per message, 4 messages per step)
+            return Channel(topic, message_encoding="protobuf", context=self._context,
+                           schema=Schema(name=schema_name, encoding="protobuf", data=data)).base
 
         fox = {cls: build_file_descriptor_set(cls).SerializeToString()
                for cls in (FrameTransforms, SceneUpdate, Log)}
@@ -125,10 +157,10 @@ class McapSink:
             data = Path(src).read_bytes()
             if hashlib.sha256(data).hexdigest() != info.attachment_sha256.get(name):
                 raise OutputError(f"{src} changed after the run started; cannot attach it as {name}")
-            w.add_attachment(create_time=info.start_ns, log_time=info.start_ns, name=name,
-                             media_type=_media_type(name), data=data)
-        w.add_metadata("stewart.run", run_metadata(info))
-        self._fh.flush()
+            w.attach(create_time=info.start_ns, log_time=info.start_ns, name=name,
+                     media_type=_media_type(name), data=data)
+        w.write_metadata("stewart.run", run_metadata(info))
+        self._flush()
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
         """Append every step of ``batch``, then close the chunk and flush the file."""
@@ -136,67 +168,79 @@ class McapSink:
         if w is None or batch.n == 0:
             return
         ns = self.info.time_ns(batch.step)
-        tf = pw.encode_batch(ns, lambda idx, ts: self._frame_transforms(idx, ts, scene))
-        legs = pw.encode_batch(ns, lambda idx, ts: self._leg_states(idx, ts, batch.outputs))
-        status = pw.encode_batch(ns, lambda idx, ts: self._status(idx, ts, batch))
-        inputs = pw.encode_batch(ns, lambda idx, ts: self._inputs(idx, ts, batch.inputs))
+        groups = pw.timestamp_groups(ns)
+        tf = pw.encode_batch(groups, lambda idx, ts: self._frame_transforms(idx, ts, scene))
+        legs = pw.encode_batch(groups, lambda idx, ts: self._leg_states(idx, ts, batch.outputs))
+        status = pw.encode_batch(groups, lambda idx, ts: self._status(idx, ts, batch))
+        inputs = pw.encode_batch(groups, lambda idx, ts: self._inputs(idx, ts, batch.inputs))
         scene_rows = self._scene_rows(batch, scene)
         event_at: dict[int, list[StatusEvent]] = {}
         for ev in events:
             event_at.setdefault(ev.step - int(batch.step[0]), []).append(ev)
-        add = w.add_message
-        ch_tf, ch_legs, ch_status, ch_inputs = self._ch_tf, self._ch_legs, self._ch_status, self._ch_inputs
-        steps = batch.step.tolist()
+        tf_log, legs_log = self._ch_tf.log, self._ch_legs.log
+        status_log, inputs_log = self._ch_status.log, self._ch_inputs.log
         times = ns.tolist()
-        if batch.n and int(batch.step[0]) == 0:
-            add(ch_tf, times[0], _constant_transforms(times[0]), times[0], 0)
-            self.messages_written += 1
+        if int(batch.step[0]) == 0:
+            tf_log(_constant_transforms(times[0]), times[0])
         for k in range(batch.n):
-            t, seq = times[k], steps[k]
-            add(ch_tf, t, tf[k], t, seq)
+            t = times[k]
+            tf_log(tf[k], t)
             if k in scene_rows:
-                add(self._ch_scene, t, self._scene_update(t, batch, scene, k), t, seq)
-            add(ch_legs, t, legs[k], t, seq)
-            add(ch_status, t, status[k], t, seq)
-            add(ch_inputs, t, inputs[k], t, seq)
+                self._ch_scene.log(self._scene_update(t, batch, scene, k), t)
+            legs_log(legs[k], t)
+            status_log(status[k], t)
+            inputs_log(inputs[k], t)
             for ev in event_at.get(k, ()):
-                add(self._ch_events, t, _log_message(t, ev), t, seq)
-        self.messages_written += 4 * batch.n + len(scene_rows) + len(events)
-        _flush(w, self._fh)
+                self._ch_events.log(_log_message(t, ev), t)
+        self._flush()
         self.steps_written += batch.n
+
+    def _flush(self) -> None:
+        """Close the open chunk, write it and its message indexes, and flush the file to the OS."""
+        try:
+            self._writer.flush()
+        except RuntimeError as exc:   # what foxglove-sdk raises when a write failed
+            raise self._write_error(exc) from None
+
+    def _write_error(self, exc: Exception) -> OutputError:
+        why = "is the disk full or the directory gone?" if self.path.parent.exists() else "the directory is gone"
+        return OutputError(f"writing {self.path} failed: {exc} ({why})")
 
     def close(self, result: dict | None = None) -> None:
         """Finish the file (summary section, indexes) and close it.  Idempotent."""
         w, self._writer = self._writer, None
+        if w is None:
+            return
         try:
-            if w is not None:
+            try:
                 if result is not None:
-                    w.add_metadata("stewart.result", result_metadata(result))
-                w.finish()
-        finally:
-            if self._fh is not None:
-                self._fh.close()
-                self._fh = None
+                    w.write_metadata("stewart.result", result_metadata(result))
+            finally:
+                w.close()
+        except RuntimeError as exc:
+            raise self._write_error(exc) from None
 
     # ----------------------------------------------------------------------------------------
     # per-step messages, vectorised (pbwire)
 
     def _frame_transforms(self, idx: np.ndarray, ts: np.ndarray, scene: SceneBatch) -> pw.Rows:
         g = idx.size
-        ident = np.tile([0.0, 0.0, 0.0, 1.0], (g, 1))
+        identity = _const_rows(g, _quat(1, np.array([[0.0, 0.0, 0.0, 1.0]])))
 
-        def transform(parent: str, child: str, trans: np.ndarray, quat: np.ndarray) -> pw.Rows:
+        def transform(parent: str, child: str, trans: pw.Rows, quat: pw.Rows) -> pw.Rows:
             r = pw.Rows(g).sub(1, _ts_rows(ts)).const(pw.string_field(2, parent) + pw.string_field(3, child))
-            return r.sub(4, _vec(g, trans)).sub(5, _quat(g, quat))
+            return r.sub(4, trans).sub(5, quat)
 
         top = pw.Rows(g)     # world -> base never changes: sent once, see _constant_transforms
-        top.sub(1, transform("world", "platform", scene.platform_translation[idx], scene.platform_quaternion[idx]))
+        top.sub(1, transform("world", "platform", _vec(g, scene.platform_translation[idx]),
+                             _quat(g, scene.platform_quaternion[idx])))
         for i in range(N_LEGS):
-            b = np.broadcast_to(self.drawing.base_joints[i], (g, 3))
-            top.sub(1, transform("base", f"leg{i + 1}", b, scene.leg_quaternion[idx, i]))
-            rod = np.zeros((g, 3))
-            rod[:, 2] = scene.leg_length[idx, i]
-            top.sub(1, transform(f"leg{i + 1}", f"leg{i + 1}_rod", rod, ident))
+            base_joint = _const_rows(g, _vec(1, self.drawing.base_joints[i][None]))
+            top.sub(1, transform("base", f"leg{i + 1}", base_joint, _quat(g, scene.leg_quaternion[idx, i])))
+            # the rod frame sits at the S joint, the leg's length up the leg's z axis
+            rod = _const_rows(g, pw.Rows(1).double(1, np.zeros(1)).double(2, np.zeros(1))).double(
+                3, scene.leg_length[idx, i])
+            top.sub(1, transform(f"leg{i + 1}", f"leg{i + 1}_rod", rod, identity))
         return top
 
     @staticmethod
@@ -243,62 +287,75 @@ class McapSink:
         return rows
 
     def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int) -> bytes:
-        d = self.drawing
+        """The SceneUpdate at row ``k``: the plates and joints (the same in every update, so
+        serialised once, see :meth:`_plate_entities`) and each leg's cylinder and rod."""
+        stamp = Timestamp()
+        stamp.FromNanoseconds(t_ns)
+        stamp_field = pw.tag(1, pw.WIRE_LEN) + pw.varint(stamp.ByteSize()) + stamp.SerializeToString()
+        # SceneUpdate.entities is field 2; SceneEntity.timestamp is field 1, so the timestamp put
+        # before the rest of an entity is that entity serialised in field order
+        plates = b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
         upd = SceneUpdate()
-        grey, dark = (0.55, 0.57, 0.6, 1.0), (0.25, 0.27, 0.3, 1.0)
-
-        def entity(eid: str, frame: str) -> SceneEntity:
-            e = upd.entities.add(id=eid, frame_id=frame, frame_locked=True)
-            e.timestamp.FromNanoseconds(t_ns)
-            return e
-
-        def cylinder(e: SceneEntity, z: float, diameter: float, height: float, rgba) -> CylinderPrimitive:
-            c = e.cylinders.add(bottom_scale=1.0, top_scale=1.0)
-            c.pose.position.z = z
-            c.pose.orientation.w = 1.0
-            c.size.x = c.size.y = diameter
-            c.size.z = height
-            c.color.CopyFrom(Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
-            return c
-
-        def spheres(e: SceneEntity, points: np.ndarray, rgba) -> None:
-            for p in points:
-                s: SpherePrimitive = e.spheres.add()
-                s.pose.position.x, s.pose.position.y, s.pose.position.z = (float(v) for v in p)
-                s.pose.orientation.w = 1.0
-                s.size.x = s.size.y = s.size.z = 0.05
-                s.color.CopyFrom(Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
-
-        base = entity("base", "base")
-        cylinder(base, -0.015, 2 * d.base_radius, 0.03, grey)
-        spheres(base, d.base_joints, dark)
-        plat = entity("platform", "platform")
-        cylinder(plat, 0.0, 2 * d.platform_radius, 0.03, (0.35, 0.55, 0.8, 0.9))
-        spheres(plat, d.platform_joints, dark)
+        d = self.drawing
         colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0
         for i in range(N_LEGS):
             cyl_len, rod_len = float(scene.cylinder_length[k, i]), float(scene.rod_length[k, i])
-            e = entity(f"leg{i + 1}", f"leg{i + 1}")
-            cylinder(e, cyl_len / 2, 2 * d.cylinders[i].radius, cyl_len, tuple(colors[i]))
+            e = _entity(upd, f"leg{i + 1}", f"leg{i + 1}", stamp)
+            _cylinder(e, cyl_len / 2, 2 * d.cylinders[i].radius, cyl_len, tuple(colors[i]))
             label: TextPrimitive = e.texts.add(text=f"leg {i + 1}", billboard=True, font_size=14.0,
                                                scale_invariant=True)
             label.pose.position.z = cyl_len
             label.pose.orientation.w = 1.0
             label.color.CopyFrom(Color(r=1.0, g=1.0, b=1.0, a=1.0))
-            r = entity(f"leg{i + 1}_rod", f"leg{i + 1}_rod")
+            r = _entity(upd, f"leg{i + 1}_rod", f"leg{i + 1}_rod", stamp)
             rgba = OUT_OF_STROKE_RGBA if scene.out_of_stroke[k, i] else ROD_RGBA
-            cylinder(r, -rod_len / 2, 2 * d.rods[i].radius, rod_len, tuple(c / 255.0 for c in rgba))
-        return upd.SerializeToString()
+            _cylinder(r, -rod_len / 2, 2 * d.rods[i].radius, rod_len, tuple(c / 255.0 for c in rgba))
+        return plates + upd.SerializeToString()
+
+    def _plate_entities(self) -> tuple[bytes, bytes]:
+        """The base and platform entities (plate and joints) serialised without their timestamp."""
+        if self._plates is None:
+            d = self.drawing
+            upd = SceneUpdate()
+            grey, dark = (0.55, 0.57, 0.6, 1.0), (0.25, 0.27, 0.3, 1.0)
+            base = _entity(upd, "base", "base", None)
+            _cylinder(base, -0.015, 2 * d.base_radius, 0.03, grey)
+            _spheres(base, d.base_joints, dark)
+            plat = _entity(upd, "platform", "platform", None)
+            _cylinder(plat, 0.0, 2 * d.platform_radius, 0.03, (0.35, 0.55, 0.8, 0.9))
+            _spheres(plat, d.platform_joints, dark)
+            self._plates = (base.SerializeToString(), plat.SerializeToString())
+        return self._plates
 
 
-def _flush(w: Writer, fh) -> None:
-    """Close the open chunk, write it and its message indexes, and flush the file to the OS."""
-    if hasattr(w, "flush"):          # mcap >= 1.3
-        w.flush()
-    else:                            # older mcap: the same steps through the writer's private API
-        w._Writer__finalize_chunk()  # noqa: SLF001
-        w._Writer__flush()           # noqa: SLF001
-        fh.flush()
+def _len_field(field: int, data: bytes) -> bytes:
+    return pw.tag(field, pw.WIRE_LEN) + pw.varint(len(data)) + data
+
+
+def _entity(upd: SceneUpdate, eid: str, frame: str, stamp: Timestamp | None) -> SceneEntity:
+    e = upd.entities.add(id=eid, frame_id=frame, frame_locked=True)
+    if stamp is not None:
+        e.timestamp.CopyFrom(stamp)
+    return e
+
+
+def _cylinder(e: SceneEntity, z: float, diameter: float, height: float, rgba) -> CylinderPrimitive:
+    c = e.cylinders.add(bottom_scale=1.0, top_scale=1.0)
+    c.pose.position.z = z
+    c.pose.orientation.w = 1.0
+    c.size.x = c.size.y = diameter
+    c.size.z = height
+    c.color.CopyFrom(Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
+    return c
+
+
+def _spheres(e: SceneEntity, points: np.ndarray, rgba) -> None:
+    for p in points:
+        s: SpherePrimitive = e.spheres.add()
+        s.pose.position.x, s.pose.position.y, s.pose.position.z = (float(v) for v in p)
+        s.pose.orientation.w = 1.0
+        s.size.x = s.size.y = s.size.z = 0.05
+        s.color.CopyFrom(Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
 
 
 def _constant_transforms(t_ns: int) -> bytes:

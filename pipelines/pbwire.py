@@ -49,81 +49,93 @@ def _varint_array(values: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+#: Smallest value needing 2, 3, ..., 10 varint bytes.
+_VARINT_LIMITS = np.array([1 << (7 * j) for j in range(1, 10)], dtype=np.uint64)
+
+
 def _varint_width(values: np.ndarray) -> np.ndarray:
     """Bytes each value needs as a varint (>= 1)."""
-    v = values.astype(np.uint64)
-    width = np.ones(v.shape, dtype=np.int64)
-    for j in range(1, 10):
-        width += v >= np.uint64(1 << (7 * j))
-    return width
+    return 1 + np.searchsorted(_VARINT_LIMITS, values.astype(np.uint64), side="right")
 
 
 class Rows:
-    """Builder of one group of ``n`` rows: append column blocks, then :meth:`messages`."""
+    """Builder of one group of ``n`` rows: append fields, then :meth:`messages`.
+
+    The parts are kept as they come -- ``bytes`` that are the same in every row (keys, lengths,
+    constant fields; adjacent ones merged) and (n, w) uint8 views of per-row values -- and copied
+    once into the (n, width) matrix at the end: one numpy assignment per part, whatever ``n``.
+    """
 
     def __init__(self, n: int):
         self.n = n
-        self.blocks: list[np.ndarray] = []
+        self.parts: list[bytes | np.ndarray] = []
 
     @property
     def width(self) -> int:
-        return sum(b.shape[1] for b in self.blocks)
+        return sum(len(p) if isinstance(p, bytes) else p.shape[1] for p in self.parts)
 
     def const(self, data: bytes) -> Rows:
+        """Append bytes that are the same in every row."""
         if data:
-            self.blocks.append(np.broadcast_to(np.frombuffer(data, dtype=np.uint8), (self.n, len(data))))
+            if self.parts and isinstance(self.parts[-1], bytes):
+                self.parts[-1] += data
+            else:
+                self.parts.append(bytes(data))
         return self
 
     def raw(self, block: np.ndarray) -> Rows:
         """Append a (n, w) uint8 block verbatim."""
-        self.blocks.append(block)
+        if block.shape[0] != self.n or block.dtype != np.uint8:
+            raise ValueError(f"raw block of shape {block.shape} and dtype {block.dtype} for {self.n} uint8 rows")
+        self.parts.append(block)
         return self
+
+    def _doubles(self, values: np.ndarray, k: int) -> np.ndarray:
+        return np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(self.n, 8 * k)
 
     def double(self, field: int, values: np.ndarray) -> Rows:
         """``double`` field (wire type I64) with one value per row."""
-        key = tag(field, WIRE_I64)
-        block = np.empty((self.n, len(key) + 8), dtype=np.uint8)
-        block[:, :len(key)] = np.frombuffer(key, dtype=np.uint8)
-        block[:, len(key):] = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(self.n, 8)
-        self.blocks.append(block)
-        return self
+        return self.const(tag(field, WIRE_I64)).raw(self._doubles(values, 1))
 
     def packed_doubles(self, field: int, values: np.ndarray) -> Rows:
         """``repeated double`` field (packed) with ``values.shape[1]`` values per row."""
         k = values.shape[1]
-        head = tag(field, WIRE_LEN) + varint(8 * k)
-        block = np.empty((self.n, len(head) + 8 * k), dtype=np.uint8)
-        block[:, :len(head)] = np.frombuffer(head, dtype=np.uint8)
-        block[:, len(head):] = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(self.n, 8 * k)
-        self.blocks.append(block)
-        return self
+        return self.const(tag(field, WIRE_LEN) + varint(8 * k)).raw(self._doubles(values, k))
 
     def small_uint(self, field: int, values: np.ndarray) -> Rows:
         """Varint field whose values are all in [0, 127] (one byte): enums, flags, bools."""
         vals = np.asarray(values)
         if vals.size and (vals.min() < 0 or vals.max() > 127):
             raise ValueError(f"field {field}: values outside [0, 127]")
-        key = tag(field, WIRE_VARINT)
-        block = np.empty((self.n, len(key) + 1), dtype=np.uint8)
-        block[:, :len(key)] = np.frombuffer(key, dtype=np.uint8)
-        block[:, len(key)] = vals.astype(np.uint8)
-        self.blocks.append(block)
-        return self
+        return self.const(tag(field, WIRE_VARINT)).raw(vals.astype(np.uint8).reshape(self.n, 1))
 
     def sub(self, field: int, inner: Rows) -> Rows:
         """Length-delimited sub-message field whose rows all have the same width."""
         self.const(tag(field, WIRE_LEN) + varint(inner.width))
-        self.blocks.extend(inner.blocks)
+        for part in inner.parts:
+            if isinstance(part, bytes):
+                self.const(part)
+            else:
+                self.parts.append(part)
         return self
 
     def matrix(self) -> np.ndarray:
-        return np.concatenate(self.blocks, axis=1) if self.blocks else np.empty((self.n, 0), np.uint8)
+        """The (n, width) uint8 rows."""
+        mat = np.empty((self.n, self.width), dtype=np.uint8)
+        col = 0
+        for part in self.parts:
+            if isinstance(part, bytes):
+                mat[:, col:col + len(part)] = np.frombuffer(part, dtype=np.uint8)
+                col += len(part)
+            else:
+                mat[:, col:col + part.shape[1]] = part
+                col += part.shape[1]
+        return mat
 
     def messages(self) -> list[bytes]:
         """One ``bytes`` per row."""
-        mat = np.ascontiguousarray(self.matrix())
-        width = mat.shape[1]
-        flat = mat.tobytes()
+        width = self.width
+        flat = self.matrix().tobytes()
         return [flat[i * width:(i + 1) * width] for i in range(self.n)]
 
 
@@ -157,14 +169,18 @@ def timestamp_groups(ns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     return groups
 
 
-def encode_batch(ns: np.ndarray, build: Callable[[np.ndarray, np.ndarray], Rows]) -> list[bytes]:
+def encode_batch(ns: np.ndarray | list[tuple[np.ndarray, np.ndarray]],
+                 build: Callable[[np.ndarray, np.ndarray], Rows]) -> list[bytes]:
     """Encode one message per row of a batch.
 
-    ``build(idx, ts)`` gets the row indices of a group and their (g, w) Timestamp bodies and returns
-    the :class:`Rows` of those messages; the results are put back in row order.
+    ``ns``: the rows' nanosecond times, or their :func:`timestamp_groups` (computed once when
+    several topics of one batch are encoded).  ``build(idx, ts)`` gets the row indices of a group
+    and their (g, w) Timestamp bodies and returns the :class:`Rows` of those messages; the results
+    are put back in row order.
     """
-    out: list[bytes] = [b""] * len(ns)
-    for idx, ts in timestamp_groups(ns):
+    groups = timestamp_groups(ns) if isinstance(ns, np.ndarray) else ns
+    out: list[bytes] = [b""] * sum(idx.size for idx, _ in groups)
+    for idx, ts in groups:
         for i, msg in zip(idx.tolist(), build(idx, ts).messages(), strict=True):
             out[i] = msg
     return out

@@ -71,7 +71,7 @@ def read_recorded(path: Path) -> Recorded:
             meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
             for _s, ch, m, msg in reader.iter_decoded_messages(topics=list(by_topic), log_time_order=False):
-                by_topic[ch.topic][m.sequence] = msg
+                by_topic[ch.topic][m.log_time] = msg      # the step is in the time: start + k h
         except Exception as exc:  # noqa: BLE001 -- a damaged file makes the mcap reader raise anything
             text = str(exc).strip().splitlines()
             raise UserError(f"{path}: not a readable, finalised MCAP ({type(exc).__name__}: "
@@ -81,8 +81,14 @@ def read_recorded(path: Path) -> Recorded:
     if FMU_ATTACHMENT not in attachments:
         raise UserError(f"{path}: has no {FMU_ATTACHMENT} attachment (recorded before runs kept their FMU?)")
     n = len(by_topic["/status"])
-    if not all(set(d) == set(range(n)) for d in by_topic.values()):
+    run = meta["stewart.run"]
+    try:
+        times = int(run["start_time_ns"]) + rec.sim_ns(np.arange(n), float(run["step_size_s"]))
+    except (KeyError, ValueError) as exc:
+        raise UserError(f"{path}: stewart.run metadata lacks a valid start time or step size ({exc})") from None
+    if not all(set(d) == set(times.tolist()) for d in by_topic.values()):
         raise UserError(f"{path}: /inputs, /legs and /status do not hold the same steps 0..{n - 1}")
+    by_topic = {topic: {k: d[t] for k, t in enumerate(times.tolist())} for topic, d in by_topic.items()}
     inputs = np.empty((n, len(rec.INPUT_NAMES)))
     outputs = np.empty((n, len(rec.OUTPUT_NAMES)))
     status = np.empty(n, dtype=np.int64)

@@ -149,16 +149,19 @@ def test_every_timestamp_is_the_step_index_in_integer_ns_in_both_files(sweep_run
         for _s, ch, m in make_reader(fh).iter_messages():
             assert m.log_time == m.publish_time
             by_topic.setdefault(ch.topic, []).append((m.sequence, m.log_time))
-    assert by_topic["/tf"][0] == (0, start)       # the constant transforms, once at step 0
+    # sequence: each channel's message count 1, 2, ... (foxglove-sdk's writer); the step is in log_time
+    for topic, rows in by_topic.items():
+        np.testing.assert_array_equal([seq for seq, _ in rows], np.arange(1, len(rows) + 1), err_msg=topic)
+    assert by_topic["/tf"][0][1] == start       # the constant transforms, once at step 0
     by_topic["/tf"] = by_topic["/tf"][1:]
     for topic in ("/tf", "/legs", "/status", "/inputs"):
-        seq, log_time = np.array(by_topic[topic]).T
-        np.testing.assert_array_equal(seq, np.arange(n))
+        log_time = np.array([t for _, t in by_topic[topic]])
         np.testing.assert_array_equal(log_time - start, np.arange(n) * h_ns, err_msg=topic)
     for topic in ("/scene", "/events"):
-        seq, log_time = np.array(by_topic[topic]).T
-        np.testing.assert_array_equal(log_time - start, seq * h_ns, err_msg=topic)
-    mcap_sim_ns = dict(zip(*np.array(by_topic["/status"]).T, strict=True))
+        log_time = np.array([t for _, t in by_topic[topic]])
+        assert np.all((log_time - start) % h_ns == 0), topic
+        assert np.all(np.diff(log_time) >= 0), topic
+    mcap_sim_ns = {k: t for k, (_, t) in enumerate(by_topic["/status"])}
     rows = 0
     for chunk in RrdReader(sweep_run / "run.rrd").stream().to_chunks():
         if chunk.is_static:

@@ -125,7 +125,9 @@ def test_mcap_has_foxglove_schemas_metadata_and_scene(default_run):
         schemas = {ch.topic: summ.schemas[ch.schema_id].name for ch in summ.channels.values()}
         assert schemas["/tf"] == "foxglove.FrameTransforms"
         assert schemas["/scene"] == "foxglove.SceneUpdate"
-        assert schemas["/events"] == "foxglove.Log"
+        # /events has a channel only once a message is on it (the writer declares channels lazily);
+        # the default run never changes status, test_events_* cover a run that does
+        assert "/events" not in schemas
         assert {schemas[t] for t in ("/legs", "/status", "/inputs")} == {
             "stewart.LegStates", "stewart.PlatformStatus", "stewart.PlatformInputs"}
         assert all(ci.compression == "zstd" and ci.message_index_offsets for ci in summ.chunk_indexes)
