@@ -35,6 +35,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -111,6 +112,21 @@ def colour_legend(scale_n: float) -> str:
             f"is coloured by its actuator force on a diverging map -- blue = pulling -{scale_n:g} N, "
             f"grey = 0 N, red = pushing +{scale_n:g} N (saturated beyond).  The rod (thin, from the S joint) "
             "is steel grey, **magenta** while the leg is outside the stroke.")
+
+
+def _two_point_strips(points: np.ndarray) -> pa.Array:
+    """rerun's LineStrip3D column of (..., 2, 3) float32 points, one two-point strip each, built
+    as the Arrow list array rerun stores: rerun's own conversion of a numpy array computes the
+    list offsets in a Python loop over the strips (12 per step)."""
+    flat = np.ascontiguousarray(points, dtype=np.float32).reshape(-1)
+    n_strips = flat.size // 6
+    offsets = pa.array(np.arange(0, 2 * n_strips + 1, 2, dtype=np.int32))
+    xyz = pa.FixedSizeListArray.from_arrays(pa.array(flat), type=_LINE_STRIP_TYPE.value_type)
+    return pa.ListArray.from_arrays(offsets, xyz, type=_LINE_STRIP_TYPE)
+
+
+#: The Arrow type of rerun's LineStrip3D component (list of fixed-size lists of 3 float32).
+_LINE_STRIP_TYPE = rr.components.LineStrip3DBatch([]).as_arrow_array().type
 
 
 class RerunSink:
@@ -221,7 +237,7 @@ class RerunSink:
             m = min(n, a + LEG_ROWS) - a
             r.send_columns("/world/legs", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + m]),
                                                    rr.TimeColumn("step", sequence=step[a:a + m])],
-                           columns=rr.LineStrips3D.columns(strips=strips[a:a + m].reshape(m * 2 * N_LEGS, 2, 3),
+                           columns=rr.LineStrips3D.columns(strips=_two_point_strips(strips[a:a + m]),
                                                            colors=packed[a:a + m].reshape(-1))
                            .partition([2 * N_LEGS] * m))
         col = 0

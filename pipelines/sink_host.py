@@ -1,33 +1,39 @@
-"""Where the sinks run: in a child process beside the FMU loop (default on Linux), or in-process.
+"""Where the sinks run: in a log-writer process beside the FMU loop (default on Linux), or in-process.
 
-Why a child process: stepping the FMU is Python-bound and so is most of the logging (protobuf rows,
-the mcap writer, rerun's column conversion, and 0.7 s of importing mcap/rerun/protobuf).  On a
-machine with two cores the child does all of that while the parent steps the FMU, so logging costs
-the run almost no wall time.
+Why a child process: stepping the FMU is Python-bound and so is part of the logging (encoding the
+messages, rerun's column conversion, and ~0.5 s of importing rerun, foxglove and protobuf).  On a
+machine with two cores the writer does all of that while the parent steps the FMU, so logging costs
+the run little wall time (benchmarks/bench_runner.py).
 
-Protocol over one ``multiprocessing`` pipe (parent -> child): ``("open", RunInfo)``,
-``("batch", StepBatch, SceneBatch, events)`` per batch, ``("close", result)``; the child answers
-``("ack", {sink: steps})`` after each batch it has written and flushed, ``("error", text)`` as
-soon as a sink fails and ``("closed", [errors], {sink: steps})`` after closing.  The step counts
-are what each file holds for sure: the summary reports those, not what was handed over.  The
-pipe's own buffer is the back-pressure: a parent that outruns the child blocks in ``send``.
+Protocol over one ``multiprocessing`` pipe (parent -> writer): ``("run", specs, drawing, scale)``
+starts a run, then ``("open", RunInfo)``, ``("batch", StepBatch, SceneBatch, events)`` per batch,
+``("close", result)``; the writer answers ``("ack", {sink: steps})`` after each batch it has written
+and flushed, ``("error", text)`` as soon as a sink fails and ``("closed", [errors], {sink: steps})``
+after closing.  The step counts are what each file holds for sure: the summary reports those, not
+what was handed over.  The pipe's own buffer is the back-pressure: a parent that outruns the
+writer blocks in ``send``.
 
 Every wait is bounded, so a writer stuck in a library call (rerun on a full disk, a hung network
 filesystem) can never hang the run: a ``send`` blocked for ``SEND_TIMEOUT_S`` kills the writer,
 and ``close`` waits ``CLOSE_TIMEOUT_S`` (``FAILED_CLOSE_TIMEOUT_S`` once a sink has failed) before
 it kills the writer.
 
-Lifetime: the child is forked before the FMU is loaded and before any rerun recording exists, and
-ignores SIGINT/SIGTERM -- a Ctrl-C in the terminal reaches the whole process group, but only the
-parent decides when to stop, then sends ``close``.  If the parent dies, whatever kills it, the
-child reads EOF, finalises the files with what it has received, and exits: every batch handed over
-is kept.  It never outlives its parent by more than ``ORPHAN_GRACE_S``: a watchdog thread learns
-of the parent's death at once (Linux: ``prctl(PR_SET_PDEATHSIG)``; elsewhere by polling
-``getppid``) and ends the process if finalising has not finished by then.
+Lifetime: the writer is forked before the first run's FMU is loaded and before any rerun recording
+exists (:func:`prestart_writer`, at the start of ``runner.run``, so that its imports overlap with
+the run's planning), and serves the runs of its parent one after another: after a run that closed
+cleanly it waits for the next ``run``; after any failure it ends and the next run forks a fresh
+one.  It ignores SIGINT/SIGTERM -- a Ctrl-C in the terminal reaches the whole process group, but
+only the parent decides when to stop, then sends ``close``.  If the parent dies, whatever kills it,
+the writer reads EOF, finalises the files of the current run with what it has received, and exits:
+every batch handed over is kept.  An idle writer reads EOF when its parent exits (an exit handler
+closes the pipe) and ends at once.  It never outlives its parent by more than ``ORPHAN_GRACE_S``:
+a watchdog thread learns of the parent's death at once (Linux: ``prctl(PR_SET_PDEATHSIG)``;
+elsewhere by polling ``getppid``) and ends the process if finalising has not finished by then.
 """
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing as mp
 import os
 import signal
@@ -54,11 +60,16 @@ ORPHAN_GRACE_S = 20.0
 ORPHAN_EXIT = 3
 
 
+def _quiet_libraries() -> None:
+    """Before rerun is imported: rerun's own log lines (ANSI-coloured, several per failure) would
+    bury the runner's one-line error; its failures reach the runner as exceptions anyway.
+    RUST_LOG=warn brings them back."""
+    os.environ.setdefault("RUST_LOG", "off")
+
+
 def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales) -> list[Any]:
     """Sink objects for ``(kind, path)`` specs (imports the heavy modules only here)."""
-    # rerun's own log lines (ANSI-coloured, several per failure) would bury the runner's one-line
-    # error; its failures reach the runner as exceptions anyway.  RUST_LOG=warn brings them back.
-    os.environ.setdefault("RUST_LOG", "off")
+    _quiet_libraries()
     sinks: list[Any] = []
     for kind, path in specs:
         if kind == "mcap":
@@ -156,19 +167,45 @@ def _die_with_parent() -> None:
         pass             # the getppid poll still catches it
 
 
-def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing,
-                scale: RunScales, parent_pid: int) -> None:
+def _child_main(conn: Any, parent_end: Any, parent_pid: int) -> None:
+    """The log-writer process: serves runs one after another until the parent closes the pipe."""
     parent_end.close()           # so that EOF arrives when the parent dies
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _die_with_parent()
     done = threading.Event()
     threading.Thread(target=_watch_parent, args=(parent_pid, done), name="parent-watchdog", daemon=True).start()
-    if os.getppid() != parent_pid:
-        conn.close()             # the parent died before we got here: nothing will come
-        return
+    try:
+        if os.getppid() != parent_pid:
+            return               # the parent died before we got here: nothing will come
+        _preload()
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                return           # the parent is done with us (or gone) between runs
+            if msg[0] != "run" or _serve_run(conn, *msg[1:]):
+                return
+    finally:
+        conn.close()
+        done.set()
+
+
+def _preload() -> None:
+    """Import the sinks' libraries (rerun, foxglove, protobuf: ~0.5 s) at once, while the parent is
+    still planning its first run; never in the parent, because rerun starts threads on import."""
+    _quiet_libraries()
+    try:
+        from . import mcap_sink, rerun_sink  # noqa: F401
+    except ImportError:
+        pass                     # make_sinks reports it for the run that needs the sink
+
+
+def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales) -> bool:
+    """One run: open, batches, close.  Returns True when this process should end: the parent is
+    gone, or a sink failed (a writer that failed once is not trusted with another run)."""
     sinks: list[Any] = []
-    failed = False
+    failed = gone = False
     result: dict | None = {"interrupted": True, "failed": "the runner process ended without closing the logs"}
     try:
         sinks = make_sinks(specs, drawing, scale)
@@ -176,6 +213,7 @@ def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawi
             try:
                 msg = conn.recv()
             except (EOFError, OSError):
+                gone = True
                 break            # parent gone: finalise with what we have
             if msg[0] == "close":
                 result = msg[1]
@@ -197,11 +235,14 @@ def _child_main(conn: Any, parent_end: Any, specs: list[tuple[str, Path]], drawi
                 failed = True
                 traceback.print_exc(file=sys.stderr)
                 _send(conn, ("error", f"the log writer failed: {type(exc).__name__}: {exc}"))
+    except Exception as exc:           # make_sinks failed (a missing library): say so, end the process
+        failed = True
+        traceback.print_exc(file=sys.stderr)
+        _send(conn, ("error", f"the log writer failed: {type(exc).__name__}: {exc}"))
     finally:
         errors = _close_all(sinks, result)
         _send(conn, ("closed", errors, _written(sinks)))
-        conn.close()
-        done.set()
+    return gone or failed or bool(errors)
 
 
 def _send(conn: Any, msg: tuple) -> None:
@@ -211,26 +252,93 @@ def _send(conn: Any, msg: tuple) -> None:
         pass
 
 
+class _WriterProcess:
+    """One forked log-writer process and the parent's end of its pipe."""
+
+    def __init__(self) -> None:
+        ctx = mp.get_context("fork")
+        self.conn, child_end = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid()),
+                                name="stewart-sinks", daemon=False)
+        self.proc.start()
+        child_end.close()
+
+    def idle_and_alive(self) -> bool:
+        """Alive and with nothing unread on the pipe (nothing left over from an earlier run)."""
+        try:
+            return self.proc.is_alive() and not self.conn.poll()
+        except (OSError, EOFError, ValueError):
+            return False
+
+    def retire(self, timeout: float = 5.0) -> None:
+        """Close the pipe (an idle writer then exits), wait ``timeout`` s, then kill."""
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+        self.proc.join(timeout)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+
+
+#: The idle log writer of this process, ready for the next run.  Why one is kept: forking a fresh
+#: writer costs every run the ~0.5 s of importing rerun and foxglove in it (rerun starts threads
+#: on import, so the parent cannot import them for the child); a process that does several runs (a
+#: notebook, a benchmark, a study) pays that once.  A writer is handed back only after a run that
+#: closed cleanly; after any failure it is retired and the next run forks a fresh one.
+_idle_writer: _WriterProcess | None = None
+
+
+def _take_writer() -> _WriterProcess:
+    global _idle_writer
+    writer, _idle_writer = _idle_writer, None
+    if writer is not None:
+        if writer.idle_and_alive():
+            return writer
+        writer.retire(timeout=0.0)
+    writer = _WriterProcess()
+    if not _retire_at_exit.registered:
+        # registered after multiprocessing's own exit handler (which starting a process has
+        # registered by now), so it runs before it: that one would wait for the idle writer forever
+        atexit.register(_retire_at_exit)
+        _retire_at_exit.registered = True
+    return writer
+
+
+def _retire_at_exit() -> None:
+    global _idle_writer
+    writer, _idle_writer = _idle_writer, None
+    if writer is not None:
+        writer.retire()
+
+
+_retire_at_exit.registered = False
+
+
+def prestart_writer() -> None:
+    """Fork the log writer now (if none is idle), so that its imports overlap with what the parent
+    does before the first batch.  Call before loading an FMU."""
+    global _idle_writer
+    if _idle_writer is None or not _idle_writer.idle_and_alive():
+        _idle_writer = _take_writer()
+
+
 class ProcessSinks:
-    """Sinks in a forked child process (see the module docstring)."""
+    """Sinks in a forked log-writer process (see the module docstring)."""
 
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
-        ctx = mp.get_context("fork")
-        self._conn, child_end = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_child_main,
-                                 args=(child_end, self._conn, specs, drawing, scale, os.getpid()),
-                                 name="stewart-sinks", daemon=False)
-        self._proc.start()
-        child_end.close()
+        self._writer = _take_writer()
+        self._conn, self._proc = self._writer.conn, self._writer.proc
         self._error: str | None = None
         self._closed: list[str] | None = None
         self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
-        self.pid = self._proc.pid
         # send watchdog: kills a writer that has not taken data for SEND_TIMEOUT_S
         self._send_since: float | None = None
         self._stop_watch = threading.Event()
         self._watch = threading.Thread(target=self._watch_sends, name="sink-send-watchdog", daemon=True)
         self._watch.start()
+        self._put(("run", specs, drawing, scale))
 
     def _watch_sends(self) -> None:
         while not self._stop_watch.wait(0.25):
@@ -310,28 +418,43 @@ class ProcessSinks:
         except (EOFError, OSError):
             pass
         errors: list[str] = []
-        self._proc.join(timeout=max(0.0, min(5.0, deadline - time.monotonic())))
-        if self._proc.is_alive():
-            errors.append("the log writer did not finish finalising the files in time and was killed")
-            self._kill()
-            self._proc.join()
-        elif self._closed is None:
-            errors.append(f"the log-writer process died (exit code {self._proc.exitcode})")
+        if self._closed is not None and not self._closed and self._error is None:
+            _give_back(self._writer)     # a clean run: the writer serves the next one
+        else:
+            self._proc.join(timeout=max(0.0, min(5.0, deadline - time.monotonic())))
+            if self._proc.is_alive():
+                if self._closed is None:
+                    errors.append("the log writer did not finish finalising the files in time and was killed")
+                self._kill()
+                self._proc.join()
+            elif self._closed is None:
+                errors.append(f"the log-writer process died (exit code {self._proc.exitcode})")
+            self._conn.close()
         errors.extend(self._closed or [])
         if self._error is not None:
             errors.insert(0, self._error)
         self._stop_watch.set()
-        self._conn.close()
         return errors
+
+
+def _give_back(writer: _WriterProcess) -> None:
+    global _idle_writer
+    if _idle_writer is not None:
+        _idle_writer.retire(timeout=0.0)
+    _idle_writer = writer
+
+
+def uses_process(kinds: list[str] | tuple[str, ...], use_process: bool | None = None) -> bool:
+    """Whether sinks of ``kinds`` run in a log-writer process: where fork exists, unless
+    ``use_process`` is False or the ``STEWART_SINKS_IN_PROCESS`` environment variable is set."""
+    if use_process is None:
+        return not os.environ.get("STEWART_SINKS_IN_PROCESS") and "fork" in mp.get_all_start_methods() and bool(kinds)
+    return use_process
 
 
 def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
               use_process: bool | None = None) -> LocalSinks | ProcessSinks:
-    """A :class:`ProcessSinks` where fork exists (unless ``use_process`` is False, or the
-    ``STEWART_SINKS_IN_PROCESS`` environment variable is set), else :class:`LocalSinks`."""
-    if use_process is None:
-        use_process = (not os.environ.get("STEWART_SINKS_IN_PROCESS")
-                       and "fork" in mp.get_all_start_methods() and bool(specs))
-    if use_process:
+    """A :class:`ProcessSinks` when :func:`uses_process`, else :class:`LocalSinks`."""
+    if uses_process([kind for kind, _ in specs], use_process):
         return ProcessSinks(specs, drawing, scale)
     return LocalSinks(specs, drawing, scale)
