@@ -32,15 +32,28 @@ from pipelines.runner import RunConfig, ensure_fmu, run
 CASES = (("FMU only", ()), ("+mcap", ("mcap",)), ("+rrd", ("rrd",)), ("both", ("mcap", "rrd")))
 
 
+def children_cpu_s() -> float:
+    """User + system CPU [s] of this process's children: the ones that ended (getrusage) and the
+    live ones (the log writer, which serves one run after another, psutil)."""
+    ended = resource.getrusage(resource.RUSAGE_CHILDREN)
+    live = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            t = child.cpu_times()
+            live += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return ended.ru_utime + ended.ru_stime + live
+
+
 def one_run(sinks: tuple[str, ...], steps: int, out: Path, fmu: Path) -> dict:
     cfg = RunConfig(trajectory="sine", traj_options={"duration": str(steps * 1e-3)}, step_size=1e-3,
                     out_dir=out, sinks=sinks, quiet=True, progress=False, fmu_path=fmu)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    before = children_cpu_s()
     t0 = time.perf_counter()
     result = run(cfg)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    writer_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    writer_cpu = children_cpu_s() - before
     assert result.steps == steps, result.steps
     return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
             "writer_cpu_us_per_step": writer_cpu / steps * 1e6,

@@ -41,12 +41,15 @@ def tag(field: int, wire: int) -> bytes:
 
 def _varint_array(values: np.ndarray, width: int) -> np.ndarray:
     """(n, width) uint8 varints of ``values`` (all of which need exactly ``width`` bytes)."""
-    v = values.astype(np.uint64)
-    out = np.empty((v.shape[0], width), dtype=np.uint8)
-    for j in range(width):
-        byte = (v >> np.uint64(7 * j)) & np.uint64(0x7F)
-        out[:, j] = byte | (np.uint64(0x80) if j < width - 1 else np.uint64(0))
-    return out
+    # int64: the values here (times in ns, counts) are < 2**63, and numpy shifts int64 faster
+    groups = (values.astype(np.int64)[:, None] >> _VARINT_SHIFTS[None, :width]) & 0x7F
+    return (groups | _CONTINUATION[width]).astype(np.uint8)
+
+
+#: The shifts of the 7-bit groups of a varint of up to 63 bits, and the continuation bits of a
+#: varint of each width (0x80 on every byte but the last).
+_VARINT_SHIFTS = np.arange(0, 63, 7, dtype=np.int64)
+_CONTINUATION = [np.array([0x80] * (w - 1) + [0], dtype=np.int64) for w in range(10)]
 
 
 #: Smallest value needing 2, 3, ..., 10 varint bytes.
@@ -157,9 +160,9 @@ def timestamp_groups(ns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     ws, wn = _varint_width(sec), _varint_width(nanos)
     key = ws * 16 + wn
     groups = []
-    for k in np.unique(key):
-        idx = np.nonzero(key == k)[0]
-        w_s, w_n = int(k) // 16, int(k) % 16
+    for k in np.flatnonzero(np.bincount(key)).tolist():     # the few distinct widths (np.unique sorts)
+        idx = np.flatnonzero(key == k)
+        w_s, w_n = k // 16, k % 16
         body = np.empty((idx.size, 2 + w_s + w_n), dtype=np.uint8)
         body[:, 0] = tag(1, WIRE_VARINT)[0]
         body[:, 1:1 + w_s] = _varint_array(sec[idx], w_s)
