@@ -76,8 +76,9 @@ from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunSca
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
-#: zstd level of the chunks: 1 compresses these messages to about the same size as the default 3
-#: (they are mostly doubles) at about half the CPU (docs/performance.md).
+#: zstd level of the chunks: level 1 makes these chunks 4% larger than the usual level 3 (948
+#: instead of 914 bytes per step) at half the CPU (3.7 instead of 7.2 us per step), measured by
+#: recompressing the chunks of a 10,000-step sine run with zstandard.
 ZSTD_LEVEL = 1
 
 
