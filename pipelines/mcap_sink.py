@@ -254,9 +254,12 @@ class McapSink:
 
     @staticmethod
     def _status(idx: np.ndarray, ts: np.ndarray, batch: StepBatch) -> pw.Rows:
-        return (pw.Rows(idx.size).sub(1, _ts_rows(ts)).small_uint(2, batch.status[idx])
-                .double(3, batch.outputs[idx, rec.COND]).small_uint(4, batch.fmi_status[idx])
-                .small_uint(5, (~batch.valid[idx]).astype(np.uint8)))
+        field = {name: number for number, name in enumerate(schemas.STATUS_FIELDS, start=2)}
+        r = pw.Rows(idx.size).sub(1, _ts_rows(ts)).small_uint(field["status"], batch.status[idx])
+        for name, col in rec.SCALAR_COLUMNS:
+            r.double(field[name], batch.outputs[idx, col])
+        return (r.small_uint(field["fmi_status"], batch.fmi_status[idx])
+                .small_uint(field["discarded"], (~batch.valid[idx]).astype(np.uint8)))
 
     @staticmethod
     def _inputs(idx: np.ndarray, ts: np.ndarray, inputs: np.ndarray) -> pw.Rows:

@@ -72,6 +72,11 @@ def _leg_columns() -> tuple[tuple[str, slice], ...]:
 #: fields of the MCAP's stewart.LegStates message.
 LEG_COLUMNS: tuple[tuple[str, slice], ...] = _leg_columns()
 
+#: Scalar Real outputs, (name, column of StepBatch.outputs), in interface order: the fields of the
+#: MCAP's stewart.PlatformStatus after ``status`` (schemas.STATUS_FIELDS).
+SCALAR_COLUMNS: tuple[tuple[str, int], ...] = tuple(
+    (o.name, OUTPUT_COLUMNS[o.name]) for o in interface.OUTPUTS if o.shape == "scalar")
+
 # the columns the pipelines use by name
 FORCE = OUTPUT_COLUMNS["actuator_force"]          # [N], positive extends the leg
 LENGTH = OUTPUT_COLUMNS["leg_length"]             # [m]

@@ -39,7 +39,7 @@ class Recorded:
     attachments: dict[str, bytes]
     step: np.ndarray          # (n,) step indices 0..n-1
     inputs: np.ndarray        # (n, 24) see record.INPUT_NAMES
-    outputs: np.ndarray       # (n, 61) see record.OUTPUT_NAMES (jacobian_cond from /status)
+    outputs: np.ndarray       # (n, 61) see record.OUTPUT_NAMES (the scalar outputs from /status)
     status: np.ndarray        # (n,) FMU status flags
     fmi_status: np.ndarray    # (n,) fmi2DoStep status
     discarded: np.ndarray     # (n,) bool
@@ -100,7 +100,8 @@ def read_recorded(path: Path) -> Recorded:
             inputs[k, cols] = getattr(i, group)
         for name, cols in rec.LEG_COLUMNS:
             outputs[k, cols] = getattr(legs, name)
-        outputs[k, rec.COND] = st.jacobian_cond
+        for name, col in rec.SCALAR_COLUMNS:
+            outputs[k, col] = getattr(st, name)
         status[k], fmi_status[k], discarded[k] = st.status, st.fmi_status, st.discarded
     return Recorded(meta["stewart.run"], attachments, np.arange(n, dtype=np.int64), inputs, outputs, status,
                     fmi_status, discarded)

@@ -292,7 +292,12 @@ class RunPlan:
         t = steps * self.step_size_s
         with np.errstate(all="ignore"):           # an overflow is caught just below, with its time and input
             pose, pose_dot, pose_ddot = self.traj.sample(t)
-        inputs = np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(self.wrench, (len(t), 6))])
+        # each input group of the interface table from its source (a new input needs a source here)
+        source = {"pose": pose, "pose_dot": pose_dot, "pose_ddot": pose_ddot,
+                  "f_ext": self.wrench[:3], "m_ext": self.wrench[3:]}
+        inputs = np.empty((len(t), len(rec.INPUT_NAMES)))
+        for group, cols in rec.INPUT_COLUMNS.items():
+            inputs[:, cols] = source[group]
         _check_inputs(t, inputs)
         return t, inputs
 

@@ -4,42 +4,10 @@ Why in code and not a .proto file: no protoc at build or run time; the descripto
 single definition, serialised into the MCAP file as a FileDescriptorSet (what Foxglove and
 mcap-protobuf-support decode with) and turned into Python classes for tests and tools.
 
-Equivalent .proto::
-
-    syntax = "proto3";
-    package stewart;
-    import "google/protobuf/timestamp.proto";
-    // Per-leg FMU outputs of one step (leg i at index i-1).  SI units.
-    message LegStates {
-      google.protobuf.Timestamp timestamp = 1;
-      repeated double actuator_force = 2;   // [N], positive extends the leg
-      repeated double leg_length = 3;       // [m]
-      repeated double leg_rate = 4;         // [m/s]
-      repeated double leg_accel = 5;        // [m/s^2]
-      repeated double joint_force_x = 6;    // [N] platform on leg at the S joint, world frame
-      repeated double joint_force_y = 7;
-      repeated double joint_force_z = 8;
-      repeated double ujoint_moment_x = 9;  // [N m] base on leg through the U joint, world frame
-      repeated double ujoint_moment_y = 10;
-      repeated double ujoint_moment_z = 11;
-    }
-    // FMU status of one step.
-    message PlatformStatus {
-      google.protobuf.Timestamp timestamp = 1;
-      uint32 status = 2;         // flags: 1 stroke limit, 2 near singular, 4 ill-conditioned, 8 invalid input
-      double jacobian_cond = 3;  // 1-norm condition number of the scaled leg Jacobian [1]
-      uint32 fmi_status = 4;     // fmi2DoStep return: 0 ok, 1 warning, 2 discard
-      bool discarded = 5;        // outputs of this step are the last valid ones, not this pose's
-    }
-    // Inputs set at one communication point.
-    message PlatformInputs {
-      google.protobuf.Timestamp timestamp = 1;
-      repeated double pose = 2;       // x, y, z [m], roll, pitch, yaw [rad]
-      repeated double pose_dot = 3;   // [m/s, rad/s]
-      repeated double pose_ddot = 4;  // [m/s^2, rad/s^2]
-      repeated double f_ext = 5;      // [N], platform frame
-      repeated double m_ext = 6;      // [N m], platform frame
-    }
+The messages as .proto text (rendered from the descriptor, with each field's unit and meaning
+from the interface table): ``python -m pipelines.schemas``.  Field numbers follow the interface
+table's order, so a new output is a new field with no edit here; a reader decodes every file with
+the schema stored in it.
 """
 
 from __future__ import annotations
@@ -47,6 +15,9 @@ from __future__ import annotations
 from functools import cache
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2
+
+from fmu import stewart_platform_interface as interface
+from stewart_core import vocabulary
 
 from . import record as rec
 
@@ -58,29 +29,75 @@ _F = descriptor_pb2.FieldDescriptorProto
 LEG_STATES_FIELDS = tuple(name for name, _ in rec.LEG_COLUMNS)
 #: PlatformInputs fields 2.. in order: the input groups of the interface table
 INPUT_FIELDS = tuple(rec.INPUT_COLUMNS)
+#: PlatformStatus fields 2.. in order: the FMU's status flags, the scalar Real outputs of the
+#: interface table (record.SCALAR_COLUMNS), the fmi2DoStep status and whether the step was discarded
+STATUS_FIELDS = ("status", *(name for name, _ in rec.SCALAR_COLUMNS), "fmi_status", "discarded")
+
+#: Comments of the fields that are not FMU variables.
+_NOTES = {
+    "timestamp": "log time: run start + k h",
+    "status": "FMU status flags: " + ", ".join(f"{f.bit} {f.label}" for f in vocabulary.STATUS_FLAGS),
+    "fmi_status": "fmi2DoStep return: 0 ok, 1 warning, 2 discard",
+    "discarded": "outputs of this step are the last valid ones, not this pose's",
+}
+
+#: The messages: name -> (what one message is, its fields in number order from 1)
+MESSAGES = {
+    "LegStates": ("per-leg FMU outputs of one step (leg i at index i-1)", ("timestamp", *LEG_STATES_FIELDS)),
+    "PlatformStatus": ("FMU status of one step", ("timestamp", *STATUS_FIELDS)),
+    "PlatformInputs": ("inputs set at one communication point", ("timestamp", *INPUT_FIELDS)),
+}
+
+
+def _type_of(message: str, name: str) -> tuple[int, int]:
+    """(type, label) of a field."""
+    if name == "timestamp":
+        return _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL
+    if message == "PlatformStatus":
+        return {"status": _F.TYPE_UINT32, "fmi_status": _F.TYPE_UINT32,
+                "discarded": _F.TYPE_BOOL}.get(name, _F.TYPE_DOUBLE), _F.LABEL_OPTIONAL
+    return _F.TYPE_DOUBLE, _F.LABEL_REPEATED
 
 
 def _file_proto() -> descriptor_pb2.FileDescriptorProto:
     fp = descriptor_pb2.FileDescriptorProto(name=FILE_NAME, package=PACKAGE, syntax="proto3",
                                             dependency=["google/protobuf/timestamp.proto"])
-
-    def message(name: str, fields: list[tuple[str, int, int, int]]) -> None:
-        msg = fp.message_type.add(name=name)
-        for fname, number, ftype, label in fields:
+    for mname, (_, fields) in MESSAGES.items():
+        msg = fp.message_type.add(name=mname)
+        for number, fname in enumerate(fields, start=1):
+            ftype, label = _type_of(mname, fname)
             f = msg.field.add(name=fname, number=number, type=ftype, label=label)
             if ftype == _F.TYPE_MESSAGE:
                 f.type_name = ".google.protobuf.Timestamp"
-
-    ts = ("timestamp", 1, _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL)
-    message("LegStates", [ts] + [(n, i + 2, _F.TYPE_DOUBLE, _F.LABEL_REPEATED)
-                                 for i, n in enumerate(LEG_STATES_FIELDS)])
-    message("PlatformStatus", [ts, ("status", 2, _F.TYPE_UINT32, _F.LABEL_OPTIONAL),
-                               ("jacobian_cond", 3, _F.TYPE_DOUBLE, _F.LABEL_OPTIONAL),
-                               ("fmi_status", 4, _F.TYPE_UINT32, _F.LABEL_OPTIONAL),
-                               ("discarded", 5, _F.TYPE_BOOL, _F.LABEL_OPTIONAL)])
-    message("PlatformInputs", [ts] + [(n, i + 2, _F.TYPE_DOUBLE, _F.LABEL_REPEATED)
-                                      for i, n in enumerate(INPUT_FIELDS)])
     return fp
+
+
+def _field_note(name: str) -> str:
+    """Unit and meaning of a field, from the interface table (``joint_force_x`` is ``joint_force``'s x)."""
+    if name in _NOTES:
+        return _NOTES[name]
+    base, axis = (name[:-2], name[-1]) if name[-2:] in ("_x", "_y", "_z") else (name, "")
+    for o in interface.OUTPUTS:
+        if o.name == base:
+            return f"[{o.unit}] " + o.description.format(i="i", ax=axis)
+    inputs = [v for v in interface.variables() if v.causality == "input" and interface.input_group(v.name) == base]
+    return (", ".join(v.name.split(".", 1)[1] for v in inputs) + " [" + ", ".join(v.unit for v in inputs) + "]"
+            + (", platform frame" if base in ("f_ext", "m_ext") else ""))
+
+
+def proto_source() -> str:
+    """The messages as .proto text, rendered from the descriptor that the MCAP files carry."""
+    names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool",
+             _F.TYPE_MESSAGE: "google.protobuf.Timestamp"}
+    lines = ['syntax = "proto3";', f"package {PACKAGE};", 'import "google/protobuf/timestamp.proto";', ""]
+    for msg in _file_proto().message_type:
+        lines.append(f"// {MESSAGES[msg.name][0]}")
+        lines.append(f"message {msg.name} {{")
+        for f in msg.field:
+            rep = "repeated " if f.label == _F.LABEL_REPEATED else ""
+            lines.append(f"  {rep}{names[f.type]} {f.name} = {f.number};  // {_field_note(f.name)}")
+        lines.append("}")
+    return "\n".join(lines) + "\n"
 
 
 @cache
@@ -102,3 +119,7 @@ def message_class(name: str) -> type:
     for f in fds.file:
         pool.Add(f)
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
+
+
+if __name__ == "__main__":
+    print(proto_source(), end="")

@@ -87,3 +87,26 @@ def test_quaternions_match_rotation_matrices():
     np.testing.assert_allclose(back, R, atol=1e-12)
     for k in (0, 57, 199):
         np.testing.assert_allclose(R[k], sc.rotation_matrix(*rpy[k]), atol=1e-15)
+
+
+def test_proto_source_renders_the_descriptor_the_files_carry():
+    """The .proto text (python -m pipelines.schemas) lists every field of the stored descriptor with
+    its number, type and the unit of its FMU variable."""
+    from google.protobuf import descriptor_pb2
+
+    from pipelines import schemas
+
+    text = schemas.proto_source()
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schemas.file_descriptor_set())
+    own = [f for f in fds.file if f.package == "stewart"][0]
+    assert [m.name for m in own.message_type] == ["LegStates", "PlatformStatus", "PlatformInputs"]
+    for msg in own.message_type:
+        block = text.split(f"message {msg.name} {{", 1)[1].split("}", 1)[0]
+        assert len(block.strip().splitlines()) == len(msg.field), msg.name
+        for f in msg.field:
+            assert f" {f.name} = {f.number};" in block, (msg.name, f.name)
+    assert "repeated double actuator_force = 2;  // [N] actuator force of leg i" in text
+    assert "repeated double ujoint_moment_z = 11;  // [N.m]" in text
+    assert "double jacobian_cond = 3;  // [1]" in text
+    assert "uint32 fmi_status = 4;" in text and "bool discarded = 5;" in text
+    assert "repeated double pose = 2;  // x, y, z, roll, pitch, yaw [m, m, m, rad, rad, rad]" in text
