@@ -7,7 +7,11 @@ sidebar so it covers no curve); under the 3D panel the event log (``/events``, f
 
 Import in Foxglove: *Layouts* (top left) -> *Import from file...* -> this file, then open a run.mcap.
 Regenerate the file (it is written by this module, never by hand): ``python -m pipelines.foxglove_layout``.
-Written as plain JSON: the foxglove-sdk layout API is not a dependency of this project.
+Written as plain JSON in the layout format that Foxglove's *Import from file* reads (``configById`` +
+``layout``).  foxglove-sdk (a dependency since it writes the MCAP) has a layout API,
+``foxglove.layouts``, but it writes a newer format (``{"version": 1, "content": ...}``, made for
+notebooks and the SDK's live server); whether the app imports that from a file could not be
+checked here (no Foxglove app and no network), so the shipped file keeps the format known to import.
 """
 
 from __future__ import annotations
