@@ -94,9 +94,18 @@ def _quat(n: int, q: np.ndarray) -> pw.Rows:
     return pw.Rows(n).double(1, q[:, 0]).double(2, q[:, 1]).double(3, q[:, 2]).double(4, q[:, 3])
 
 
-def _const_rows(n: int, one: pw.Rows) -> pw.Rows:
-    """``n`` rows that all hold the one row of ``one`` (a field whose value never changes)."""
-    return pw.Rows(n).const(one.messages()[0])
+def _const_rows(n: int, data: bytes) -> pw.Rows:
+    """``n`` rows that all hold ``data`` (a field whose value never changes)."""
+    return pw.Rows(n).const(data)
+
+
+def _transform(ts: pw.Rows, frames: pw.Rows, translation: pw.Rows, rotation: pw.Rows) -> pw.Rows:
+    """foxglove.FrameTransform rows: timestamp 1, parent/child frame ids 2 and 3 (``frames``, both
+    fields), translation 4, rotation 5."""
+    return pw.Rows(ts.n).sub(1, ts).sub_parts(frames).sub(4, translation).sub(5, rotation)
+
+
+_IDENTITY_QUATERNION = _quat(1, np.array([[0.0, 0.0, 0.0, 1.0]])).messages()[0]
 
 
 class McapSink:
@@ -112,6 +121,7 @@ class McapSink:
         self.scene_period = scene_period
         self._context: Context | None = None
         self._plates: tuple[bytes, bytes] | None = None
+        self._leg_field_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._writer = None
         self._next_scene_t = 0.0
         self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last /scene
@@ -225,24 +235,42 @@ class McapSink:
     # per-step messages, vectorised (pbwire)
 
     def _frame_transforms(self, idx: np.ndarray, ts: np.ndarray, scene: SceneBatch) -> pw.Rows:
+        """FrameTransforms of the steps ``idx``: world -> platform, then per leg i base -> leg<i>
+        and leg<i> -> leg<i>_rod.  The twelve leg transforms of a step are built as six rows of
+        one (base -> leg, leg -> rod) pair -- the same layout for every leg, as the frame names
+        have the same length -- so a batch costs a few numpy operations, not one set per leg."""
         g = idx.size
-        identity = _const_rows(g, _quat(1, np.array([[0.0, 0.0, 0.0, 1.0]])))
-
-        def transform(parent: str, child: str, trans: pw.Rows, quat: pw.Rows) -> pw.Rows:
-            r = pw.Rows(g).sub(1, _ts_rows(ts)).const(pw.string_field(2, parent) + pw.string_field(3, child))
-            return r.sub(4, trans).sub(5, quat)
-
         top = pw.Rows(g)     # world -> base never changes: sent once, see _constant_transforms
-        top.sub(1, transform("world", "platform", _vec(g, scene.platform_translation[idx]),
-                             _quat(g, scene.platform_quaternion[idx])))
-        for i in range(N_LEGS):
-            base_joint = _const_rows(g, _vec(1, self.drawing.base_joints[i][None]))
-            top.sub(1, transform("base", f"leg{i + 1}", base_joint, _quat(g, scene.leg_quaternion[idx, i])))
-            # the rod frame sits at the S joint, the leg's length up the leg's z axis
-            rod = _const_rows(g, pw.Rows(1).double(1, np.zeros(1)).double(2, np.zeros(1))).double(
-                3, scene.leg_length[idx, i])
-            top.sub(1, transform(f"leg{i + 1}", f"leg{i + 1}_rod", rod, identity))
-        return top
+        world_platform = _const_rows(g, pw.string_field(2, "world") + pw.string_field(3, "platform"))
+        top.sub(1, _transform(_ts_rows(ts), world_platform, _vec(g, scene.platform_translation[idx]),
+                              _quat(g, scene.platform_quaternion[idx])))
+        m = g * N_LEGS       # rows (step, leg), step-major: reshaped to one row per step below
+        ts_legs = _ts_rows(np.repeat(ts, N_LEGS, axis=0))
+        base_leg, leg_rod, base_joint = self._leg_fields()
+        pair = pw.Rows(m)
+        pair.sub(1, _transform(ts_legs, pw.Rows(m).raw(np.tile(base_leg, (g, 1))),
+                               pw.Rows(m).raw(np.tile(base_joint, (g, 1))),
+                               _quat(m, scene.leg_quaternion[idx].reshape(m, 4))))
+        # the rod frame sits at the S joint, the leg's length up the leg's z axis
+        rod = _const_rows(m, pw.Rows(1).double(1, np.zeros(1)).double(2, np.zeros(1)).messages()[0]).double(
+            3, scene.leg_length[idx].reshape(m))
+        pair.sub(1, _transform(ts_legs, pw.Rows(m).raw(np.tile(leg_rod, (g, 1))), rod,
+                               _const_rows(m, _IDENTITY_QUATERNION)))
+        return top.raw(pair.matrix().reshape(g, -1))
+
+    def _leg_fields(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(6, w) uint8, a row per leg: the parent/child frame fields of base -> leg<i>, those of
+        leg<i> -> leg<i>_rod, and the Vector3 of the U joint b_i (the base -> leg<i> translation)."""
+        if self._leg_field_rows is None:
+            def rows(parts: list[bytes]) -> np.ndarray:
+                return np.stack([np.frombuffer(p, dtype=np.uint8) for p in parts])
+
+            names = [f"leg{i + 1}" for i in range(N_LEGS)]
+            self._leg_field_rows = (
+                rows([pw.string_field(2, "base") + pw.string_field(3, n) for n in names]),
+                rows([pw.string_field(2, n) + pw.string_field(3, f"{n}_rod") for n in names]),
+                rows([_vec(1, b[None]).messages()[0] for b in self.drawing.base_joints]))
+        return self._leg_field_rows
 
     @staticmethod
     def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray) -> pw.Rows:

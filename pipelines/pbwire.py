@@ -115,6 +115,12 @@ class Rows:
     def sub(self, field: int, inner: Rows) -> Rows:
         """Length-delimited sub-message field whose rows all have the same width."""
         self.const(tag(field, WIRE_LEN) + varint(inner.width))
+        return self.sub_parts(inner)
+
+    def sub_parts(self, inner: Rows) -> Rows:
+        """Append the fields of ``inner`` (already encoded fields of this message) as they are."""
+        if inner.n != self.n:
+            raise ValueError(f"{inner.n} rows appended to {self.n}")
         for part in inner.parts:
             if isinstance(part, bytes):
                 self.const(part)
