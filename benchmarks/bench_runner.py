@@ -50,13 +50,15 @@ def one_run(sinks: tuple[str, ...], steps: int, out: Path, fmu: Path) -> dict:
     cfg = RunConfig(trajectory="sine", traj_options={"duration": str(steps * 1e-3)}, step_size=1e-3,
                     out_dir=out, sinks=sinks, quiet=True, progress=False, fmu_path=fmu)
     before = children_cpu_s()
+    self_before = time.process_time()
     t0 = time.perf_counter()
     result = run(cfg)
     wall = time.perf_counter() - t0
+    runner_cpu = time.process_time() - self_before
     writer_cpu = children_cpu_s() - before
     assert result.steps == steps, result.steps
     return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall,
-            "writer_cpu_us_per_step": writer_cpu / steps * 1e6,
+            "writer_cpu_us_per_step": writer_cpu / steps * 1e6, "runner_cpu_us_per_step": runner_cpu / steps * 1e6,
             "bytes": {k: p.stat().st_size for k, p in result.files.items() if p.exists()}}
 
 
@@ -89,7 +91,7 @@ def peak_rss_during(fn) -> tuple[object, int, list[int]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000)
-    ap.add_argument("--repeat", type=int, default=3, help="runs per case; the best is reported")
+    ap.add_argument("--repeat", type=int, default=5, help="runs per case (in turns); the best is reported")
     ap.add_argument("--million", action="store_true", help="also run 1,000,000 steps and report peak RSS")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this file")
     args = ap.parse_args()
@@ -98,13 +100,20 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="stewart_bench_") as tmp:
         one_run(("mcap", "rrd"), 500, Path(tmp) / "warmup", fmu)   # imports, page cache
         print(f"{args.steps} steps at 1 kHz (best of {args.repeat}):")
-        print(f"{'case':<10} {'wall [s]':>9} {'steps/s':>9} {'log writer CPU [us/step]':>25}")
+        print(f"{'case':<10} {'wall [s]':>9} {'steps/s':>9} {'runner CPU [us/step]':>21} "
+              f"{'log writers CPU [us/step]':>26}")
+        # the cases take turns (round after round), so a machine that slows down or speeds up
+        # during the benchmark affects every case alike
+        runs: dict[str, list[dict]] = {name: [] for name, _ in CASES}
+        for i in range(args.repeat):
+            for name, sinks in CASES:
+                runs[name].append(one_run(sinks, args.steps, Path(tmp) / f"{name}-{i}", fmu))
         for name, sinks in CASES:
-            best = min((one_run(sinks, args.steps, Path(tmp) / f"{name}-{i}", fmu) for i in range(args.repeat)),
-                       key=lambda r: r["wall_s"])
+            best = min(runs[name], key=lambda r: r["wall_s"])
             report["cases"][name] = best
             cpu = f"{best['writer_cpu_us_per_step']:.1f}" if sinks else "-"
-            print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f} {cpu:>25}")
+            print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f} "
+                  f"{best['runner_cpu_us_per_step']:>21.1f} {cpu:>26}")
         ratio = report["cases"]["both"]["wall_s"] / report["cases"]["FMU only"]["wall_s"]
         report["ratio_both_to_fmu_only"] = ratio
         print(f"both sinks / FMU only = {ratio:.2f}x (target <= 1.5x) -> {'PASS' if ratio <= 1.5 else 'FAIL'}")

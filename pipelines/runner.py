@@ -53,7 +53,7 @@ from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
 from .record import EventDetector, RunInfo, StepBatch
 from .scene import SCALE_SAMPLES, PlatformDrawing, run_scales, scene_batch
-from .sink_host import make_host, prestart_writer, uses_process
+from .sink_host import make_host, prestart_writers, uses_process
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
 
@@ -342,7 +342,7 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
             if not cfg.quiet:
                 print(msg, file=sys.stderr)
     if uses_process(cfg.sinks, cfg.sink_process):
-        prestart_writer()     # its imports overlap with the planning and the FMU check below
+        prestart_writers(cfg.sinks)   # their imports overlap with the planning and the FMU check below
     plan = plan_run(cfg)
     claim = OutputDir(plan.out_dir, cfg.replace)
     try:

@@ -19,7 +19,7 @@ and ``close`` waits ``CLOSE_TIMEOUT_S`` (``FAILED_CLOSE_TIMEOUT_S`` once a sink 
 it kills the writer.
 
 Lifetime: the writer is forked before the first run's FMU is loaded and before any rerun recording
-exists (:func:`prestart_writer`, at the start of ``runner.run``, so that its imports overlap with
+exists (:func:`prestart_writers`, at the start of ``runner.run``, so that its imports overlap with
 the run's planning), and serves the runs of its parent one after another: after a run that closed
 cleanly it waits for the next ``run``; after any failure it ends and the next run forks a fresh
 one.  It ignores SIGINT/SIGTERM -- a Ctrl-C in the terminal reaches the whole process group, but
@@ -41,6 +41,7 @@ import sys
 import threading
 import time
 import traceback
+from multiprocessing.reduction import ForkingPickler as _ForkingPickler
 from pathlib import Path
 from typing import Any
 
@@ -167,7 +168,7 @@ def _die_with_parent() -> None:
         pass             # the getppid poll still catches it
 
 
-def _child_main(conn: Any, parent_end: Any, parent_pid: int) -> None:
+def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, ...]) -> None:
     """The log-writer process: serves runs one after another until the parent closes the pipe."""
     parent_end.close()           # so that EOF arrives when the parent dies
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -178,7 +179,7 @@ def _child_main(conn: Any, parent_end: Any, parent_pid: int) -> None:
     try:
         if os.getppid() != parent_pid:
             return               # the parent died before we got here: nothing will come
-        _preload()
+        _preload(kinds)
         while True:
             try:
                 msg = conn.recv()
@@ -191,12 +192,16 @@ def _child_main(conn: Any, parent_end: Any, parent_pid: int) -> None:
         done.set()
 
 
-def _preload() -> None:
-    """Import the sinks' libraries (rerun, foxglove, protobuf: ~0.5 s) at once, while the parent is
-    still planning its first run; never in the parent, because rerun starts threads on import."""
+def _preload(kinds: tuple[str, ...]) -> None:
+    """Import the libraries of the sinks ``kinds`` (rerun ~0.4 s; foxglove and protobuf ~0.2 s) at
+    once, while the parent is still planning its first run; never in the parent, because rerun
+    starts threads on import."""
     _quiet_libraries()
     try:
-        from . import mcap_sink, rerun_sink  # noqa: F401
+        if "mcap" in kinds:
+            from . import mcap_sink  # noqa: F401
+        if "rrd" in kinds:
+            from . import rerun_sink  # noqa: F401
     except ImportError:
         pass                     # make_sinks reports it for the run that needs the sink
 
@@ -253,13 +258,14 @@ def _send(conn: Any, msg: tuple) -> None:
 
 
 class _WriterProcess:
-    """One forked log-writer process and the parent's end of its pipe."""
+    """One forked log-writer process for the sinks ``kinds`` and the parent's end of its pipe."""
 
-    def __init__(self) -> None:
+    def __init__(self, kinds: tuple[str, ...]) -> None:
+        self.kinds = kinds
         ctx = mp.get_context("fork")
         self.conn, child_end = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid()),
-                                name="stewart-sinks", daemon=False)
+        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid(), kinds),
+                                name=f"stewart-sinks-{'-'.join(kinds)}", daemon=False)
         self.proc.start()
         child_end.close()
 
@@ -282,53 +288,64 @@ class _WriterProcess:
             self.proc.join()
 
 
-#: The idle log writer of this process, ready for the next run.  Why one is kept: forking a fresh
-#: writer costs every run the ~0.5 s of importing rerun and foxglove in it (rerun starts threads
-#: on import, so the parent cannot import them for the child); a process that does several runs (a
-#: notebook, a benchmark, a study) pays that once.  A writer is handed back only after a run that
-#: closed cleanly; after any failure it is retired and the next run forks a fresh one.
-_idle_writer: _WriterProcess | None = None
+#: The idle log writers of this process, by the sinks they write, ready for the next run.  Why
+#: they are kept: forking a fresh writer costs every run the ~0.5 s of importing rerun and foxglove
+#: in it (rerun starts threads on import, so the parent cannot import them for the child); a
+#: process that does several runs (a notebook, a benchmark, a study) pays that once.  A writer is
+#: handed back only after a run that closed cleanly; after any failure it is retired and the next
+#: run forks a fresh one.
+_idle_writers: dict[tuple[str, ...], _WriterProcess] = {}
 
 
-def _take_writer() -> _WriterProcess:
-    global _idle_writer
-    writer, _idle_writer = _idle_writer, None
+def _take_writer(kinds: tuple[str, ...]) -> _WriterProcess:
+    writer = _idle_writers.pop(kinds, None)
     if writer is not None:
         if writer.idle_and_alive():
             return writer
         writer.retire(timeout=0.0)
-    writer = _WriterProcess()
+    writer = _WriterProcess(kinds)
     if not _retire_at_exit.registered:
         # registered after multiprocessing's own exit handler (which starting a process has
-        # registered by now), so it runs before it: that one would wait for the idle writer forever
+        # registered by now), so it runs before it: that one would wait for the idle writers forever
         atexit.register(_retire_at_exit)
         _retire_at_exit.registered = True
     return writer
 
 
+def _give_back(writer: _WriterProcess) -> None:
+    old = _idle_writers.pop(writer.kinds, None)
+    if old is not None:
+        old.retire(timeout=0.0)
+    _idle_writers[writer.kinds] = writer
+
+
 def _retire_at_exit() -> None:
-    global _idle_writer
-    writer, _idle_writer = _idle_writer, None
-    if writer is not None:
-        writer.retire()
+    while _idle_writers:
+        _idle_writers.popitem()[1].retire()
 
 
 _retire_at_exit.registered = False
 
 
-def prestart_writer() -> None:
-    """Fork the log writer now (if none is idle), so that its imports overlap with what the parent
-    does before the first batch.  Call before loading an FMU."""
-    global _idle_writer
-    if _idle_writer is None or not _idle_writer.idle_and_alive():
-        _idle_writer = _take_writer()
+def prestart_writers(kinds: tuple[str, ...] | list[str]) -> None:
+    """Fork the log writer of each sink kind now (unless one is idle), so that their imports
+    overlap with what the parent does before the first batch.  Call before loading an FMU."""
+    for kind in kinds:
+        writer = _idle_writers.get((kind,))
+        if writer is None or not writer.idle_and_alive():
+            _give_back(_take_writer((kind,)))
+
+
+def idle_writer_pids() -> dict[str, int]:
+    """Sink kinds -> pid of their idle log writer (for tests and benchmarks)."""
+    return {"+".join(kinds): w.proc.pid for kinds, w in _idle_writers.items()}
 
 
 class ProcessSinks:
     """Sinks in a forked log-writer process (see the module docstring)."""
 
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
-        self._writer = _take_writer()
+        self._writer = _take_writer(tuple(kind for kind, _ in specs))
         self._conn, self._proc = self._writer.conn, self._writer.proc
         self._error: str | None = None
         self._closed: list[str] | None = None
@@ -381,9 +398,13 @@ class ProcessSinks:
             raise OutputError(f"the log-writer process died (exit code {self._proc.exitcode})")
 
     def _put(self, msg: tuple) -> None:
+        self._put_pickled(_ForkingPickler.dumps(msg))
+
+    def _put_pickled(self, data: bytes) -> None:
+        """Send a message pickled by the caller (what ``Connection.send`` would send)."""
         self._send_since = time.monotonic()
         try:
-            self._conn.send(msg)
+            self._conn.send_bytes(data)
         except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
             self._send_since = None
             self.check()
@@ -437,11 +458,42 @@ class ProcessSinks:
         return errors
 
 
-def _give_back(writer: _WriterProcess) -> None:
-    global _idle_writer
-    if _idle_writer is not None:
-        _idle_writer.retire(timeout=0.0)
-    _idle_writer = writer
+class SplitProcessSinks:
+    """One log-writer process per sink (:class:`ProcessSinks` each), fed the same batches.
+
+    Why not one writer for both: the MCAP and the rrd writer then queue behind each other on one
+    core while the parent, stepping the FMU, leaves part of the other idle; as two processes the
+    three share both cores (benchmarks/bench_runner.py).  Each batch is pickled once for all."""
+
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
+        self.hosts: list[ProcessSinks] = []
+        try:
+            for spec in specs:
+                self.hosts.append(ProcessSinks([spec], drawing, scale))
+        except BaseException:
+            self.close(None)
+            raise
+
+    @property
+    def logged_steps(self) -> dict[str, int]:
+        return {kind: n for h in self.hosts for kind, n in h.logged_steps.items()}
+
+    def open(self, info: RunInfo) -> None:
+        for h in self.hosts:
+            h.open(info)
+
+    def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+        self.check()
+        data = _ForkingPickler.dumps(("batch", batch, scene, events))
+        for h in self.hosts:
+            h._put_pickled(data)
+
+    def check(self) -> None:
+        for h in self.hosts:
+            h.check()
+
+    def close(self, result: dict | None) -> list[str]:
+        return [err for h in self.hosts for err in h.close(result)]
 
 
 def uses_process(kinds: list[str] | tuple[str, ...], use_process: bool | None = None) -> bool:
@@ -453,8 +505,8 @@ def uses_process(kinds: list[str] | tuple[str, ...], use_process: bool | None = 
 
 
 def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
-              use_process: bool | None = None) -> LocalSinks | ProcessSinks:
-    """A :class:`ProcessSinks` when :func:`uses_process`, else :class:`LocalSinks`."""
+              use_process: bool | None = None) -> LocalSinks | SplitProcessSinks:
+    """A :class:`SplitProcessSinks` when :func:`uses_process`, else :class:`LocalSinks`."""
     if uses_process([kind for kind, _ in specs], use_process):
-        return ProcessSinks(specs, drawing, scale)
+        return SplitProcessSinks(specs, drawing, scale)
     return LocalSinks(specs, drawing, scale)

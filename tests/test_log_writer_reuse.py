@@ -1,6 +1,6 @@
-"""The log-writer process is kept for the next run of the same process (pipelines/sink_host.py):
-runs share it, a dead one is replaced, a failed one is never reused, and the process still exits
-at once when it is done."""
+"""The log-writer processes (one per sink) are kept for the next run of the same process
+(pipelines/sink_host.py): runs share them, a dead one is replaced, a failed one is never reused,
+and the process still exits at once when it is done."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from pipelines.checks import check_mcap
 REPO = Path(__file__).resolve().parents[1]
 
 #: Runs three 0.3 s runs in one process; between runs 2 and 3 it does what argv[3] says to the idle
-#: writer ("keep" or "kill"); prints the writer pid seen after each run.
+#: MCAP writer ("keep" or "kill"); prints the MCAP and rrd writer pids seen after each run.
 THREE_RUNS = """
 import os, signal, sys
 from pathlib import Path
@@ -29,12 +29,13 @@ out, fmu, between = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 pids = []
 for i in range(3):
     if i == 2 and between == "kill":
-        os.kill(sink_host._idle_writer.proc.pid, signal.SIGKILL)
-        sink_host._idle_writer.proc.join()
+        os.kill(sink_host.idle_writer_pids()["mcap"], signal.SIGKILL)
+        sink_host._idle_writers[("mcap",)].proc.join()
     run(RunConfig(trajectory="sine", traj_options={"duration": "0.3"}, out_dir=out / f"r{i}", quiet=True,
                   progress=False, fmu_path=fmu))
-    pids.append(sink_host._idle_writer.proc.pid)
-print(*pids)
+    w = sink_host.idle_writer_pids()
+    pids.append((w["mcap"], w["rrd"]))
+print(*(f"{m},{r}" for m, r in pids))
 """
 
 
@@ -45,13 +46,13 @@ def fmu_file() -> Path:
     return ensure_fmu(None, lambda m: None)
 
 
-def three_runs(tmp_path: Path, fmu_file: Path, between: str) -> list[int]:
+def three_runs(tmp_path: Path, fmu_file: Path, between: str) -> list[tuple[int, int]]:
     proc = subprocess.run([sys.executable, "-c", THREE_RUNS, str(tmp_path), str(fmu_file), between], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     for i in range(3):
         assert check_mcap(tmp_path / f"r{i}" / "run.mcap") == [], i
-    return [int(p) for p in proc.stdout.split()]
+    return [tuple(int(p) for p in run.split(",")) for run in proc.stdout.split()]
 
 
 def gone(pid: int) -> bool:
@@ -63,15 +64,17 @@ def gone(pid: int) -> bool:
 
 def test_runs_of_one_process_share_one_writer_and_the_process_exits_at_once(tmp_path, fmu_file):
     pids = three_runs(tmp_path, fmu_file, "keep")
-    assert len(set(pids)) == 1, pids
-    # the process exited (subprocess.run returned well inside its timeout) and took its writer along
-    psutil.wait_procs([p for p in psutil.process_iter() if p.pid == pids[0]], timeout=10)
-    assert gone(pids[0])
+    assert len(set(pids)) == 1 and pids[0][0] != pids[0][1], pids     # two writers, the same in every run
+    # the process exited (subprocess.run returned well inside its timeout) and took its writers along
+    psutil.wait_procs([p for p in psutil.process_iter() if p.pid in pids[0]], timeout=10)
+    assert gone(pids[0][0]) and gone(pids[0][1])
 
 
 def test_a_dead_idle_writer_is_replaced_by_a_fresh_one(tmp_path, fmu_file):
     pids = three_runs(tmp_path, fmu_file, "kill")
-    assert pids[0] == pids[1] != pids[2], pids
+    mcap, rrd = zip(*pids, strict=True)
+    assert mcap[0] == mcap[1] != mcap[2], pids       # a fresh MCAP writer after the kill
+    assert rrd[0] == rrd[1] == rrd[2], pids          # the rrd writer was not touched
 
 
 def test_a_writer_whose_sink_failed_is_not_reused(tmp_path, fmu_file):
@@ -94,8 +97,7 @@ try:
     print("run 1 did not fail")
 except Exception as exc:
     print("run 1 failed:", type(exc).__name__, exc, file=sys.stderr)
-first = sink_host._idle_writer
-print("idle after failure:", first is not None and first.proc.is_alive())
+print("idle after failure:", "mcap" in sink_host.idle_writer_pids())
 mcap_sink.McapSink.write = orig         # the next writer must be a fresh fork to see this
 run(RunConfig(trajectory="sine", traj_options={"duration": "0.3"}, out_dir=out / "r1", quiet=True,
               progress=False, fmu_path=fmu))
@@ -120,7 +122,7 @@ from pipelines import sink_host
 from pipelines.runner import RunConfig, run
 run(RunConfig(trajectory="sine", traj_options={"duration": "0.2"}, out_dir=Path(sys.argv[1]) / "r0", quiet=True,
               progress=False, fmu_path=Path(sys.argv[2])))
-print(sink_host._idle_writer.proc.pid, flush=True)
+print(sink_host.idle_writer_pids()["mcap"], flush=True)
 time.sleep(60)
 """
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path), str(fmu_file)], cwd=REPO,
