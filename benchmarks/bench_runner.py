@@ -4,8 +4,11 @@
     python benchmarks/bench_runner.py --million   # also 1,000,000 steps with both sinks: peak RSS
 
 Printed: the wall time of each case (best of --repeat), the ratio both sinks / FMU only (target
-<= 1.5x), and the log writer's CPU time per step of each case (user + system CPU of the forked
-log-writer process, from getrusage(RUSAGE_CHILDREN) around the run, divided by the steps).
+<= 1.5x), the runner's own CPU time per step, and the log writers' CPU time per step of each case
+(user + system CPU of the forked log-writer processes, one per sink, which serve one run after
+another: psutil on the live ones plus getrusage(RUSAGE_CHILDREN) for ended ones, around the run,
+divided by the steps).  The cases take turns, and a warm-up run first forks the writers and
+imports their libraries (~0.5 s, once per process), as any process doing more than one run has.
 
 Each case is a full ``pipelines.runner.run`` (FMU instantiation, stepping, encoding, flushing and
 finalising the files) of the ``sine`` trajectory on the reference platform, timed wall-clock; the
@@ -34,7 +37,7 @@ CASES = (("FMU only", ()), ("+mcap", ("mcap",)), ("+rrd", ("rrd",)), ("both", ("
 
 def children_cpu_s() -> float:
     """User + system CPU [s] of this process's children: the ones that ended (getrusage) and the
-    live ones (the log writer, which serves one run after another, psutil)."""
+    live ones (the log writers, which serve one run after another, psutil)."""
     ended = resource.getrusage(resource.RUSAGE_CHILDREN)
     live = 0.0
     for child in psutil.Process().children(recursive=True):
@@ -70,7 +73,7 @@ def peak_rss_during(fn) -> tuple[object, int, list[int]]:
     def sample() -> None:
         while not done.is_set():
             rss = proc.memory_info().rss
-            for child in proc.children(recursive=True):   # the log-writer process
+            for child in proc.children(recursive=True):   # the log-writer processes
                 try:
                     rss += child.memory_info().rss
                 except psutil.NoSuchProcess:
@@ -125,7 +128,7 @@ def main() -> int:
             report["million"] = {**res, "rss_before_MiB": rss0 / 2**20, "peak_rss_MiB": peak / 2**20,
                                  "peak_rss_first_10pct_MiB": early / 2**20}
             print(f"1,000,000 steps, both sinks: {res['wall_s']:.1f} s ({res['steps_per_s']:.0f} steps/s); "
-                  f"RSS (runner + log writer) before {rss0 / 2**20:.0f} MiB, "
+                  f"RSS (runner + log writers) before {rss0 / 2**20:.0f} MiB, "
                   f"peak in the first 10% {early / 2**20:.0f} MiB, "
                   f"peak overall {peak / 2**20:.0f} MiB; files "
                   + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in res["bytes"].items()))
