@@ -168,9 +168,11 @@ def _die_with_parent() -> None:
         pass             # the getppid poll still catches it
 
 
-def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, ...]) -> None:
+def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, ...], others: list[Any]) -> None:
     """The log-writer process: serves runs one after another until the parent closes the pipe."""
-    parent_end.close()           # so that EOF arrives when the parent dies
+    parent_end.close()           # so that EOF arrives when the parent dies ...
+    for other in others:         # ... or closes the pipe, also for the writers forked before this one
+        other.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _die_with_parent()
@@ -257,6 +259,10 @@ def _send(conn: Any, msg: tuple) -> None:
         pass
 
 
+#: The parent's ends of the pipes of the writers that are alive (see _WriterProcess).
+_PARENT_ENDS: list[Any] = []
+
+
 class _WriterProcess:
     """One forked log-writer process for the sinks ``kinds`` and the parent's end of its pipe."""
 
@@ -264,10 +270,22 @@ class _WriterProcess:
         self.kinds = kinds
         ctx = mp.get_context("fork")
         self.conn, child_end = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid(), kinds),
+        # the child also inherits the parent's ends of the earlier writers' pipes: it closes them,
+        # or an earlier writer would not see EOF while this one lives
+        others = [c for c in _PARENT_ENDS if not c.closed]
+        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid(), kinds, others),
                                 name=f"stewart-sinks-{'-'.join(kinds)}", daemon=False)
         self.proc.start()
         child_end.close()
+        _PARENT_ENDS.append(self.conn)
+
+    def close_pipe(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+        if self.conn in _PARENT_ENDS:
+            _PARENT_ENDS.remove(self.conn)
 
     def idle_and_alive(self) -> bool:
         """Alive and with nothing unread on the pipe (nothing left over from an earlier run)."""
@@ -278,10 +296,7 @@ class _WriterProcess:
 
     def retire(self, timeout: float = 5.0) -> None:
         """Close the pipe (an idle writer then exits), wait ``timeout`` s, then kill."""
-        try:
-            self.conn.close()
-        except OSError:
-            pass
+        self.close_pipe()
         self.proc.join(timeout)
         if self.proc.is_alive():
             self.proc.kill()
@@ -450,7 +465,7 @@ class ProcessSinks:
                 self._proc.join()
             elif self._closed is None:
                 errors.append(f"the log-writer process died (exit code {self._proc.exitcode})")
-            self._conn.close()
+            self._writer.close_pipe()
         errors.extend(self._closed or [])
         if self._error is not None:
             errors.insert(0, self._error)

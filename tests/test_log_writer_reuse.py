@@ -137,3 +137,25 @@ time.sleep(60)
         assert not alive
     finally:
         proc.kill()
+
+
+def test_each_writer_ends_when_its_own_pipe_closes_whatever_the_order(tmp_path, fmu_file):
+    """A writer forked later inherits the parent's end of the earlier writers' pipes; unless it
+    closes them, the earlier writer sees no EOF while the later one lives and has to be killed.
+    Retiring the first-forked writer first must end it by itself (exit code 0, not SIGKILL)."""
+    code = """
+import sys
+from pathlib import Path
+from pipelines import sink_host
+from pipelines.runner import RunConfig, run
+run(RunConfig(trajectory="sine", traj_options={"duration": "0.2"}, out_dir=Path(sys.argv[1]) / "r0", quiet=True,
+              progress=False, fmu_path=Path(sys.argv[2])))
+writers = [sink_host._idle_writers.pop(("mcap",)), sink_host._idle_writers.pop(("rrd",))]   # in fork order
+for w in writers:
+    w.retire(timeout=10.0)
+    print(w.kinds[0], w.proc.exitcode)
+"""
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path), str(fmu_file)], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["mcap", "0", "rrd", "0"], proc.stdout
