@@ -94,7 +94,7 @@ def peak_rss_during(fn) -> tuple[object, int, list[int]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000)
-    ap.add_argument("--repeat", type=int, default=5, help="runs per case (in turns); the best is reported")
+    ap.add_argument("--repeat", type=int, default=9, help="runs per case (in turns); the best is reported")
     ap.add_argument("--million", action="store_true", help="also run 1,000,000 steps and report peak RSS")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this file")
     args = ap.parse_args()

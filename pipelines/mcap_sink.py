@@ -133,7 +133,8 @@ class McapSink:
     def open(self, info: RunInfo) -> None:
         self.info = info
         opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_level=ZSTD_LEVEL,
-                                compression_threads=0,     # the writer process has one core to itself
+                                # zstd in the writer thread: a worker thread gave no gain on 2 cores
+                                compression_threads=0,
                                 chunk_size=CHUNK_SIZE, profile="",
                                 # each chunk built in memory and written whole at a flush: a killed
                                 # writer leaves whole chunks, never one with a placeholder length

@@ -156,8 +156,11 @@ class RerunSink:
             raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         # no automatic properties: the start time is the run's, sent below
         r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=False)
-        r.save(str(self.path), default_blueprint=blueprint(
-            {k: plot_range(*v) for k, v in self.scales.plot_ranges.items()}))
+        try:
+            r.save(str(self.path), default_blueprint=blueprint(
+                {k: plot_range(*v) for k, v in self.scales.plot_ranges.items()}))
+        except RuntimeError as exc:   # what rerun raises when it cannot write the file's start
+            raise OutputError(f"cannot write {self.path}: rerun: {exc}") from None
         self._rec = r
         r.send_recording_name(f"{info.trajectory.get('kind', 'run')} on {info.platform} ({info.run_id})")
         r.send_recording_start_time_nanos(info.start_ns)   # the run's one start time, as in the MCAP

@@ -1,24 +1,27 @@
-"""Where the sinks run: in a log-writer process beside the FMU loop (default on Linux), or in-process.
+"""Where the sinks run: in log-writer processes beside the FMU loop (default on Linux), or in-process.
 
-Why a child process: stepping the FMU is Python-bound and so is part of the logging (encoding the
-messages, rerun's column conversion, and ~0.5 s of importing rerun, foxglove and protobuf).  On a
-machine with two cores the writer does all of that while the parent steps the FMU, so logging costs
-the run little wall time (benchmarks/bench_runner.py).
+Why child processes: stepping the FMU is Python-bound and so is part of the logging (encoding the
+messages, rerun's column conversion, and ~0.5 s of importing rerun, foxglove and protobuf).  Each
+sink has its own writer process (:class:`SplitProcessSinks`), so the runner and the two writers
+share the machine's cores and logging costs the run little wall time (benchmarks/bench_runner.py).
 
-Protocol over one ``multiprocessing`` pipe (parent -> writer): ``("run", specs, drawing, scale)``
-starts a run, then ``("open", RunInfo)``, ``("batch", StepBatch, SceneBatch, events)`` per batch,
-``("close", result)``; the writer answers ``("ack", {sink: steps})`` after each batch it has written
-and flushed, ``("error", text)`` as soon as a sink fails and ``("closed", [errors], {sink: steps})``
-after closing.  The step counts are what each file holds for sure: the summary reports those, not
-what was handed over.  The pipe's own buffer is the back-pressure: a parent that outruns the
-writer blocks in ``send``.
+Protocol over one ``multiprocessing`` pipe per writer (parent -> writer): ``("run", specs, drawing,
+scale)`` starts a run, then ``("open", RunInfo)``, per batch ``("batch_shm", layout, messages,
+events)`` (the arrays are in the shared ring of batch_ring.py; a batch too large for a slot goes as
+``("batch", StepBatch, SceneBatch, events)``), then ``("close", result)``; the writer answers
+``("ack", {sink: steps})`` after each batch it has written and flushed, ``("error", text)`` as
+soon as a sink fails and ``("closed", [errors], {sink: steps})`` after closing.  The step counts
+are what each file holds for sure: the summary reports those, not what was handed over.  The ring
+is the back-pressure: before reusing a slot the parent waits until every writer has acknowledged
+the batch that used it (so it is at most ``batch_ring.SLOTS`` batches ahead).
 
 Every wait is bounded, so a writer stuck in a library call (rerun on a full disk, a hung network
-filesystem) can never hang the run: a ``send`` blocked for ``SEND_TIMEOUT_S`` kills the writer,
+filesystem) can never hang the run: a ``send``, or a wait for a free slot, blocked for
+``SEND_TIMEOUT_S`` kills the writer,
 and ``close`` waits ``CLOSE_TIMEOUT_S`` (``FAILED_CLOSE_TIMEOUT_S`` once a sink has failed) before
 it kills the writer.
 
-Lifetime: the writer is forked before the first run's FMU is loaded and before any rerun recording
+Lifetime: a writer is forked before the first run's FMU is loaded and before any rerun recording
 exists (:func:`prestart_writers`, at the start of ``runner.run``, so that its imports overlap with
 the run's planning), and serves the runs of its parent one after another: after a run that closed
 cleanly it waits for the next ``run``; after any failure it ends and the next run forks a fresh
@@ -45,6 +48,7 @@ from multiprocessing.reduction import ForkingPickler as _ForkingPickler
 from pathlib import Path
 from typing import Any
 
+from .batch_ring import BatchRing
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch
 from .scene import PlatformDrawing, RunScales, SceneBatch
@@ -234,6 +238,11 @@ def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawin
                 elif msg[0] == "batch":
                     _write_all(sinks, *msg[1:])
                     _send(conn, ("ack", _written(sinks)))
+                elif msg[0] == "batch_shm":          # (layout, messages, events): the arrays in the ring
+                    batch, scene = _RING.take(msg[1], msg[2])
+                    _write_all(sinks, batch, scene, msg[3])
+                    del batch, scene                  # views of a slot the runner will reuse
+                    _send(conn, ("ack", _written(sinks)))
             except (OSError, OutputError) as exc:
                 failed = True
                 _send(conn, ("error", str(exc) if isinstance(exc, OutputError) else
@@ -261,12 +270,18 @@ def _send(conn: Any, msg: tuple) -> None:
 
 #: The parent's ends of the pipes of the writers that are alive (see _WriterProcess).
 _PARENT_ENDS: list[Any] = []
+#: The shared memory the batches go through (batch_ring.py), created before the first writer is
+#: forked so that every writer shares it.
+_RING: BatchRing | None = None
 
 
 class _WriterProcess:
     """One forked log-writer process for the sinks ``kinds`` and the parent's end of its pipe."""
 
     def __init__(self, kinds: tuple[str, ...]) -> None:
+        global _RING
+        if _RING is None:
+            _RING = BatchRing()
         self.kinds = kinds
         ctx = mp.get_context("fork")
         self.conn, child_end = ctx.Pipe(duplex=True)
@@ -365,6 +380,7 @@ class ProcessSinks:
         self._error: str | None = None
         self._closed: list[str] | None = None
         self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
+        self.acked = 0                   # batches the writer has written and acknowledged
         # send watchdog: kills a writer that has not taken data for SEND_TIMEOUT_S
         self._send_since: float | None = None
         self._stop_watch = threading.Event()
@@ -390,6 +406,7 @@ class ProcessSinks:
     def _handle(self, msg: tuple) -> None:
         if msg[0] == "ack":
             self.logged_steps = msg[1]
+            self.acked += 1
         elif msg[0] == "error" and self._error is None:
             self._error = msg[1]
         elif msg[0] == "closed":
@@ -429,9 +446,20 @@ class ProcessSinks:
     def open(self, info: RunInfo) -> None:
         self._put(("open", info))
 
-    def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
-        self.check()
-        self._put(("batch", batch, scene, events))
+    def wait_acked(self, n: int) -> None:
+        """Wait until the writer has acknowledged ``n`` batches (so their slots are free); bounded
+        like a send: a writer that takes no data for SEND_TIMEOUT_S is killed by the watchdog."""
+        self._send_since = time.monotonic()
+        try:
+            while self.acked < n:
+                self.check()
+                if self._conn.poll(0.25):
+                    self._handle(self._conn.recv())
+        except (EOFError, OSError):
+            self.check()
+            raise OutputError("the log-writer process died") from None
+        finally:
+            self._send_since = None
 
     def close(self, result: dict | None) -> list[str]:
         """Tell the child to finalise, wait for it (bounded); returns close errors (and an earlier
@@ -482,12 +510,14 @@ class SplitProcessSinks:
 
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
         self.hosts: list[ProcessSinks] = []
+        self._handed = 0                 # batches handed to the writers
         try:
             for spec in specs:
                 self.hosts.append(ProcessSinks([spec], drawing, scale))
         except BaseException:
             self.close(None)
             raise
+        self._slot_batch = [-1] * _RING.slots   # the batch last put in each ring slot (the ring exists now)
 
     @property
     def logged_steps(self) -> dict[str, int]:
@@ -498,10 +528,22 @@ class SplitProcessSinks:
             h.open(info)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+        """Hand ``batch`` to every writer: its arrays through a slot of the shared ring when they fit
+        (once every writer is done with the batch that used the slot before), else pickled."""
         self.check()
-        data = _ForkingPickler.dumps(("batch", batch, scene, events))
+        slot = self._handed % _RING.slots
+        if self._slot_batch[slot] >= 0:
+            for h in self.hosts:
+                h.wait_acked(self._slot_batch[slot] + 1)
+        layout = _RING.put(slot, batch, scene)
+        if layout is None:
+            data = _ForkingPickler.dumps(("batch", batch, scene, events))
+        else:
+            data = _ForkingPickler.dumps(("batch_shm", layout, batch.messages, events))
+            self._slot_batch[slot] = self._handed
         for h in self.hosts:
             h._put_pickled(data)
+        self._handed += 1
 
     def check(self) -> None:
         for h in self.hosts:
