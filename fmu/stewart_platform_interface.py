@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import stewart_core as sc
+from stewart_core.results import RESULT_FIELDS
 from stewart_core.vocabulary import POSE_AXES, STATUS_FLAGS, VARIANTS, XYZ
 
 #: Model identifier, class name of the slave and base name of the FMU file.
@@ -76,38 +77,49 @@ _POSITIVE = 5e-324
 _WRENCH_DEPS = ("pose", "pose_dot", "pose_ddot", "f_ext", "m_ext")
 
 
+#: The result fields the outputs copy, by name (their shape and unit are stated there, once).
+_RESULT_FIELDS = {f.name: f for f in RESULT_FIELDS}
+
+
 class Output(NamedTuple):
     """One group of Real outputs: FMI name, the :class:`stewart_core.InverseDynamicsResult` (and C
-    ``sk_result``) field it copies, shape (``leg``: ``name[i]``; ``leg_xyz``: ``name[i].x``;
-    ``scalar``: ``name``), unit, description (``{i}`` leg, ``{ax}`` axis), the input groups it
-    depends on (ModelStructure)."""
+    ``sk_result``) field it copies, description (``{i}`` leg, ``{ax}`` axis), the input groups it
+    depends on (ModelStructure).  Shape and unit are the result field's (``stewart_core.results.RESULT_FIELDS``)."""
 
     name: str
     field: str
-    shape: str
-    unit: str
     description: str
     depends_on: tuple[str, ...]
+
+    @property
+    def shape(self) -> str:
+        """``leg``: ``name[i]``; ``leg_xyz``: ``name[i].x``; ``scalar``: ``name``."""
+        f = _RESULT_FIELDS[self.field]
+        return ("leg_xyz" if f.components == 3 else "leg") if f.per_leg else "scalar"
+
+    @property
+    def unit(self) -> str:
+        """The result field's SI unit in FMI's spelling (``N.m``: a product is written with a dot)."""
+        return _RESULT_FIELDS[self.field].unit.replace(" ", ".")
 
 
 #: The Real outputs in value-reference order (then the Integer ``status``): the one list that the
 #: variables, the slave's and the native model's output copy (``SP_FOR_EACH_REAL_OUTPUT``), the
 #: ModelStructure and the cross-check read.
 OUTPUTS: tuple[Output, ...] = (
-    Output("actuator_force", "actuator_force_N", "leg", "N",
+    Output("actuator_force", "actuator_force_N",
            "actuator force of leg {i} along the leg (positive extends the leg)", _WRENCH_DEPS),
-    Output("leg_length", "leg_length_m", "leg", "m",
+    Output("leg_length", "leg_length_m",
            "length of leg {i} (universal-joint centre to spherical-joint centre)", ("pose",)),
-    Output("leg_rate", "leg_rate_m_s", "leg", "m/s", "rate of change of the length of leg {i}",
-           ("pose", "pose_dot")),
-    Output("leg_accel", "leg_accel_m_s2", "leg", "m/s2", "second time derivative of the length of leg {i}",
+    Output("leg_rate", "leg_rate_m_s", "rate of change of the length of leg {i}", ("pose", "pose_dot")),
+    Output("leg_accel", "leg_accel_m_s2", "second time derivative of the length of leg {i}",
            ("pose", "pose_dot", "pose_ddot")),
-    Output("joint_force", "joint_force_N", "leg_xyz", "N",
+    Output("joint_force", "joint_force_N",
            "force of the platform on leg {i} at its spherical joint, {ax} in the world frame", _WRENCH_DEPS),
-    Output("ujoint_moment", "ujoint_moment_N_m", "leg_xyz", "N.m",
+    Output("ujoint_moment", "ujoint_moment_N_m",
            "reaction moment of the base on leg {i} through its universal joint, {ax} in the world frame",
            _WRENCH_DEPS),
-    Output("jacobian_cond", "jacobian_cond", "scalar", "1",
+    Output("jacobian_cond", "jacobian_cond",
            "1-norm condition number of the scaled leg Jacobian (dimensionless)", ("pose",)),
 )
 
