@@ -20,6 +20,8 @@ import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
+from .errors import described
+
 
 def check_mcap(path: Path) -> list[str]:
     """Problems found reading ``path`` back (empty list: fine)."""
@@ -28,12 +30,7 @@ def check_mcap(path: Path) -> list[str]:
             return ["empty file"]
         return _check_mcap(path)
     except Exception as exc:  # noqa: BLE001 -- a damaged file makes the mcap reader raise anything
-        return [f"damaged or unfinalised file ({type(exc).__name__}: {_first_line(exc)})"]
-
-
-def _first_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0] if lines else ""
+        return [f"damaged or unfinalised file ({described(exc)})"]
 
 
 def _check_mcap(path: Path) -> list[str]:
@@ -139,7 +136,7 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
                 try:
                     counts["rrd"] = rrd_steps(rrd)
                 except Exception as exc:  # noqa: BLE001 -- a damaged file makes the reader raise anything
-                    echo(f"{rrd}: cannot read the steps back ({type(exc).__name__}: {_first_line(exc)})")
+                    echo(f"{rrd}: cannot read the steps back ({described(exc)})")
                     ok = False
     try:
         doc = read_summary(run_dir / "summary.json")

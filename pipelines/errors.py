@@ -66,3 +66,10 @@ def first_line(exc: BaseException) -> str:
     """The first line of an exception's message (an error message is one line), or its type name."""
     lines = str(exc).strip().splitlines()
     return lines[0] if lines else type(exc).__name__
+
+
+def described(exc: BaseException) -> str:
+    """``Type: first line of the message`` (just ``Type`` for an empty message): an exception from a
+    library, named in one line."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__

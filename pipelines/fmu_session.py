@@ -27,7 +27,7 @@ import numpy as np
 
 import stewart_core as sc
 
-from .errors import FmuError
+from .errors import FmuError, described
 from .record import FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
 
 #: Variant names in code order (the FMU's Integer ``variant`` parameter is the code).
@@ -73,12 +73,7 @@ def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
     try:
         return fn(*args, **kwargs)
     except Exception as exc:  # noqa: BLE001 -- only around the one fmpy call
-        raise FmuError(f"{what} the FMU {path} failed: {_one_line(exc)}") from None
-
-
-def _one_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+        raise FmuError(f"{what} the FMU {path} failed: {described(exc)}") from None
 
 
 class FmuSession:
@@ -268,7 +263,7 @@ class FmuSession:
         try:
             return fn(*args, **kwargs)
         except Exception as exc:  # noqa: BLE001 -- only around the one fmpy call
-            raise FmuError(f"{self.fmu_path}: {what} failed ({_one_line(exc)}){self._detail()}") from None
+            raise FmuError(f"{self.fmu_path}: {what} failed ({described(exc)}){self._detail()}") from None
 
     # ----------------------------------------------------------------------------------------
 

@@ -48,7 +48,7 @@ import numpy as np
 import stewart_core as sc
 
 from . import record as rec
-from .errors import FmuError, OutputError, TrajectoryError, UserError
+from .errors import FmuError, OutputError, TrajectoryError, UserError, first_line
 from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
 from .record import EventDetector, RunInfo, StepBatch
@@ -151,7 +151,7 @@ def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = Fals
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
             # the build shells out to pythonfmu and compilers: report their failure in one line;
             # anything else is a bug in the build and keeps its traceback
-            raise FmuError(f"building the FMU failed: {_one_line(exc)}") from exc
+            raise FmuError(f"building the FMU failed: {first_line(exc)}") from exc
         log(f"built {target} in {time.perf_counter() - t0:.1f} s")
     return target
 
@@ -473,7 +473,7 @@ def _finalise(plan: RunPlan, claim: OutputDir, info: RunInfo, sinks, summary: Su
     cfg, h = plan.cfg, plan.step_size_s
     done, failure, wall = outcome.steps_done, outcome.failure, outcome.wall_s
     result = {"steps_done": done, "steps_planned": plan.n_steps, "interrupted": interrupted,
-              "failed": _one_line(failure) if failure is not None else "", "wall_s": round(wall, 3),
+              "failed": first_line(failure) if failure is not None else "", "wall_s": round(wall, 3),
               "discarded_steps": summary.discarded_steps}
     close_errors = sinks.close(result)
     run_doc = {"run_id": info.run_id, "start_time_utc": info.start_utc, "start_time_ns": info.start_ns,
@@ -564,11 +564,6 @@ def _output_failure(failure: BaseException | None, close_errors: list[str]) -> s
     first = str(failure) if failure is not None else close_errors[0]
     rest = [e for e in close_errors if e != first]
     return first + (f"; also: {'; '.join(dict.fromkeys(rest))}" if rest else "")
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
 def report(result: RunResult) -> str:
