@@ -242,15 +242,15 @@ class RerunSink:
                                                    rr.TimeColumn("step", sequence=step[a:a + m])],
                            columns=rr.LineStrips3D.columns(strips=_two_point_strips(strips[a:a + m]),
                                                            colors=packed[a:a + m].reshape(-1))
-                           .partition([2 * N_LEGS] * m))
+                           .partition(np.full(m, 2 * N_LEGS)))
         col = 0
         for key, _, _ in PLOTS:
             r.send_columns(f"/plots/{key}", indexes=index,
                            columns=rr.Scalars.columns(scalars=scalars[:, col:col + N_LEGS].reshape(-1))
-                           .partition([N_LEGS] * n))
+                           .partition(np.full(n, N_LEGS)))
             col += N_LEGS
         r.send_columns("/plots/status", indexes=index,
-                       columns=rr.Scalars.columns(scalars=scalars[:, col:col + 2].reshape(-1)).partition([2] * n))
+                       columns=rr.Scalars.columns(scalars=scalars[:, col:col + 2].reshape(-1)).partition(np.full(n, 2)))
         if events:
             ev_ns = self.info.sim_ns(np.array([e.step for e in events], dtype=np.int64))
             ev_index = [rr.TimeColumn("sim_time", duration=ev_ns.view("timedelta64[ns]")),
