@@ -128,9 +128,6 @@ class LocalSinks:
         _write_all(self.sinks, batch, scene, events)
         self.logged_steps = _written(self.sinks)
 
-    def check(self) -> None:
-        """Raise if a sink has failed (nothing to do in-process: failures raise directly)."""
-
     def close(self, result: dict | None) -> list[str]:
         errors = _close_all(self.sinks, result)
         self.logged_steps = _written(self.sinks)
