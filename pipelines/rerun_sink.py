@@ -73,13 +73,12 @@ def plot_range(lo: float, hi: float) -> tuple[float, float]:
     return lo - 0.05 * span, lo + span / PLOT_DATA_SHARE
 
 
-def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_panels: bool = False,
-              play_state: str | None = None) -> rrb.Blueprint:
+def blueprint(ranges: dict[str, tuple[float, float]] | None = None,
+              collapse_panels: bool = False) -> rrb.Blueprint:
     """3D view of the platform with the colour legend, events and status flags in tabs under it;
     beside it the force, length and rate plots, each with all six legs in its legend (top right).
     ``ranges``: y ranges of the plots (from :class:`~pipelines.scene.RunScales`, widened by
-    :func:`plot_range` so the legend sits above the curves); ``play_state``: e.g. ``"following"``
-    (the time cursor at the end, for screenshots)."""
+    :func:`plot_range` so the legend sits above the curves)."""
     legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True)
 
     def plot(key: str, title: str) -> rrb.TimeSeriesView:
@@ -101,7 +100,7 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None, collapse_pan
         # the side panels start hidden, so each plot is tall enough for its six legend entries
         # (the icons in the top bar bring them back)
         rrb.BlueprintPanel(state="hidden"), rrb.SelectionPanel(state="hidden"),
-        rrb.TimePanel(state="collapsed", timeline="sim_time", play_state=play_state),
+        rrb.TimePanel(state="collapsed", timeline="sim_time"),
         collapse_panels=collapse_panels,
     )
 

@@ -65,7 +65,7 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
         if finite.size:
             ranges[key] = plot_range(float(finite.min()), float(finite.max()))
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
-    rec.save(str(out), default_blueprint=blueprint(ranges, play_state="following"))
+    rec.save(str(out), default_blueprint=blueprint(ranges))
     rec.send_chunks(chunks)
     rec.flush()
     rec.disconnect()
