@@ -2,8 +2,12 @@
 
 How: a temporary copy of the recording, cut after sim time T (every chunk's rows with ``sim_time``
 <= T; static data and properties kept), with the run's blueprint (rerun_sink.blueprint, the plot
-ranges read back from the recording) set to follow the end of the data, so the time cursor sits
-at T; then ``rerun COPY --headless --screenshot-to FILE.png --window-size WxH``.
+ranges read back from the recording); a headless rerun viewer (``rerun --headless --port P``) of
+our own, driven through rerun's viewer-control API (``rerun.Viewer``): open the copy, turn the
+notification toasts off, put the time cursor at T (paused), take the screenshot, quit.  (rerun 0.47
+dropped the blueprint's ``play_state``, and ``--screenshot-to`` starts playing from the beginning,
+so the cursor cannot be placed without that API.)  The viewer runs with a temporary HOME: the
+settings it saves stay out of the user's own.
 
 Software rendering (no GPU, no display): rerun's headless viewer draws through wgpu, which finds
 Mesa's CPU Vulkan driver (lavapipe/llvmpipe) -- on Debian ``apt-get install -y mesa-vulkan-drivers``;
@@ -12,24 +16,30 @@ no X server is needed.  It warns "Software rasterizer detected", which is expect
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import socket
 import subprocess
 import tempfile
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from .errors import UserError
 
-#: Longest a headless screenshot may take [s] (software rendering of a 1600x1100 window: ~5-10 s).
+#: Longest a headless screenshot may take [s] (software rendering of a 1600x1100 window: ~1-5 s).
 TIMEOUT_S = 180.0
+#: Longest the headless viewer may take to answer its first request [s].
+START_TIMEOUT_S = 30.0
 DEFAULT_SIZE = "1600x1100"
 
 
 def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
     """Write to ``out`` the recording of ``rrd`` up to sim time ``at_s`` [s] (None: all) with the
-    blueprint following its end.  Returns the sim time [s] of the last row kept."""
+    run's blueprint.  Returns the sim time [ns] of the last row kept."""
     import pyarrow as pa
     import pyarrow.compute as pc
     import rerun as rr
@@ -69,12 +79,66 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
     rec.send_chunks(chunks)
     rec.flush()
     rec.disconnect()
-    return last / 1e9
+    return last
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@contextlib.contextmanager
+def _headless_viewer(exe: str, size: str, home: Path) -> Iterator[object]:
+    """A headless rerun viewer of our own on a free local port, with ``home`` as its HOME (its
+    saved settings land there); always ended on the way out."""
+    import rerun as rr
+
+    port = _free_port()
+    env = {**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home), "XDG_DATA_HOME": str(home),
+           "XDG_CACHE_HOME": str(home), "XDG_RUNTIME_DIR": str(home), "RUST_LOG": "error"}
+    log = home / "viewer.log"   # a file, not a pipe: a full pipe would stall the viewer
+    with log.open("w") as out:
+        proc = subprocess.Popen([exe, "--headless", "--port", str(port), "--hide-welcome-screen",
+                                 "--window-size", size], env=env, stdin=subprocess.DEVNULL,
+                                stdout=out, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            if proc.poll() is not None:
+                lines = [ln for ln in log.read_text(errors="replace").splitlines() if "rror" in ln or "panic" in ln]
+                raise UserError(f"the headless rerun viewer ended at start (exit {proc.returncode}): "
+                                f"{lines[-1] if lines else 'no message'}; without a GPU install Mesa's CPU "
+                                "Vulkan driver (Debian: apt-get install -y mesa-vulkan-drivers)")
+            try:
+                viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/relay")
+                viewer.get_state()
+                break
+            except Exception:  # noqa: BLE001 -- not listening yet: rerun raises its own error types
+                if time.monotonic() > deadline:
+                    raise UserError(f"the headless rerun viewer did not answer within {START_TIMEOUT_S:.0f} s") \
+                        from None
+                time.sleep(0.1)
+        yield viewer
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _wait_loaded(viewer, last_ns: int) -> None:
+    """Wait until the viewer holds the copy's rows up to ``last_ns`` on ``sim_time``."""
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        for rec in viewer.get_state().recordings:
+            if any(t.name == "sim_time" and t.end is not None and t.end >= last_ns for t in rec.timelines):
+                return
+        time.sleep(0.1)
+    raise UserError(f"the headless rerun viewer did not load the recording within {TIMEOUT_S:.0f} s")
 
 
 def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFAULT_SIZE) -> float:
-    """Render ``rrd`` at sim time ``at_s`` (None: the end) into ``png``; returns the time drawn [s].
-    Raises :class:`UserError` with the reason if rerun cannot render here."""
+    """Render ``rrd`` at sim time ``at_s`` (None: the end) into ``png``, ``size`` pixels ("WxH");
+    returns the time drawn [s].  Raises :class:`UserError` with the reason if rerun cannot render here."""
     exe = shutil.which("rerun")
     if exe is None:
         raise UserError("the rerun viewer is not on PATH (pip install rerun-sdk)")
@@ -82,16 +146,22 @@ def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFA
     png.unlink(missing_ok=True)
     with tempfile.TemporaryDirectory(prefix="stewart-shot-") as tmp:
         copy = Path(tmp) / "view.rrd"
-        drawn = _cut_copy(Path(rrd), copy, at_s)
-        env = {**os.environ, "XDG_RUNTIME_DIR": os.environ.get("XDG_RUNTIME_DIR", tmp), "RUST_LOG": "warn"}
-        try:
-            proc = subprocess.run([exe, str(copy), "--headless", "--screenshot-to", str(png), "--window-size", size],
-                                  capture_output=True, text=True, timeout=TIMEOUT_S, env=env)
-        except subprocess.TimeoutExpired:
-            raise UserError(f"rerun did not finish the screenshot within {TIMEOUT_S:.0f} s") from None
-    if proc.returncode != 0 or not png.exists():
-        lines = [ln for ln in (proc.stderr + proc.stdout).splitlines() if "ERROR" in ln or "error" in ln]
-        raise UserError(f"rerun could not render the screenshot (exit {proc.returncode}): "
-                        f"{lines[-1] if lines else 'no message'}; without a GPU install Mesa's CPU Vulkan driver "
-                        "(Debian: apt-get install -y mesa-vulkan-drivers)")
-    return drawn
+        last_ns = _cut_copy(Path(rrd), copy, at_s)
+        home = Path(tmp) / "home"
+        home.mkdir()
+        with _headless_viewer(exe, size, home) as viewer:
+            try:
+                viewer.set_settings({"show_notification_toasts": False, "check_for_updates_on_startup": False})
+                viewer.open(str(copy))
+                _wait_loaded(viewer, last_ns)
+                viewer.set_time("sim_time", duration=np.timedelta64(last_ns, "ns"), play_state="paused")
+                image = viewer.take_screenshot()
+            except UserError:
+                raise
+            except Exception as exc:  # noqa: BLE001 -- rerun's viewer-control errors have no public type
+                text = str(exc).splitlines()[0] if str(exc) else ""
+                raise UserError(f"rerun could not render the screenshot: {type(exc).__name__}: {text}") from None
+    if not image.startswith(b"\x89PNG"):
+        raise UserError("rerun could not render the screenshot: the viewer returned no PNG")
+    png.write_bytes(image)
+    return last_ns / 1e9

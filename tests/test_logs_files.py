@@ -245,14 +245,14 @@ def test_per_step_data_is_lean(sweep_run):
 
 
 def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
-    """`stewart view --screenshot --at T` shows a copy of the recording that ends at T (the viewer
-    then follows its end); this checks the copy without the viewer."""
+    """`stewart view --screenshot --at T` shows a copy of the recording that ends at T; this checks
+    the copy without the viewer."""
     from rerun.chunk import RrdReader
 
     from pipelines.screenshot import _cut_copy
 
     copy = tmp_path / "view.rrd"
-    assert _cut_copy(sweep_run / "run.rrd", copy, 0.5) == 0.5
+    assert _cut_copy(sweep_run / "run.rrd", copy, 0.5) == 500_000_000
     times, entities = [], set()
     for chunk in RrdReader(copy).stream().to_chunks():
         rb = chunk.to_record_batch()
@@ -261,6 +261,33 @@ def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
             entities.add(str(chunk.entity_path))
     assert max(times) == 500_000_000 and len(set(times)) == 251
     assert {"/world/legs", "/plots/actuator_force"} <= entities
+
+
+def _magenta_pixels(png: Path) -> int:
+    """Pixels of the out-of-stroke rod colour (scene.OUT_OF_STROKE_RGBA, 230/0/200, under the
+    viewer's shading): red and blue high, green low."""
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return int(((r > 120) & (b > 100) & (g < 60) & (r - g > 100)).sum())
+
+
+def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path):
+    """The headless picture is taken with the time cursor at T: at 0.5 s the run is beyond the
+    upper stroke end (magenta rods), at 1.0 s inside the stroke (none).  A viewer that shows
+    another time (rerun 0.47's --screenshot-to plays from the start) fails one of the two.
+    Needs Mesa's CPU Vulkan driver (.ci/run installs mesa-vulkan-drivers)."""
+    from PIL import Image
+
+    from pipelines.screenshot import screenshot
+
+    out_of_stroke, inside = tmp_path / "at-0.5.png", tmp_path / "at-1.0.png"
+    assert screenshot(sweep_run / "run.rrd", out_of_stroke, 0.5, "800x550") == 0.5
+    assert screenshot(sweep_run / "run.rrd", inside, 1.0, "800x550") == 1.0
+    assert Image.open(out_of_stroke).size == (800, 550)
+    assert _magenta_pixels(out_of_stroke) > 200, _magenta_pixels(out_of_stroke)
+    assert _magenta_pixels(inside) < 20, _magenta_pixels(inside)
 
 
 def test_event_texts_name_the_time_once(sweep_run):
