@@ -134,8 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--at", type=float, metavar="T", default=None,
                    help="with --screenshot: the sim time to show [s] (default: the end of the run)")
     p.add_argument("--size", default="1600x1100", metavar="WxH",
-                   help="with --screenshot: window size in points (default: 1600x1100; the PNG has twice as "
-                        "many pixels)")
+                   help="with --screenshot: window and PNG size in pixels (default: 1600x1100)")
     p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("check", help="verify a run's files (MCAP CRCs and indexes, rerun mcap check, rrd verify)",

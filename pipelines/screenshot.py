@@ -48,8 +48,10 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
     from .checks import read_rrd_scalars
     from .rerun_sink import APPLICATION_ID, PLOTS, blueprint, plot_range
 
+    if at_s is not None and not (np.isfinite(at_s) and at_s >= 0):
+        raise UserError(f"--at must be a sim time >= 0 [s], got {at_s}")
     limit = None if at_s is None else round(at_s * 1e9)
-    chunks, last = [], 0
+    chunks, last, timed = [], 0, False
     recording_id = None
     for chunk in RrdReader(rrd).stream().to_chunks():
         entity = str(chunk.entity_path)
@@ -62,12 +64,12 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
                     continue
                 t = rb.column("sim_time").cast(pa.int64())
                 chunk = Chunk.from_record_batch(rb, index=["sim_time", "step"], entity_path=entity)
-            last = max(last, int(pc.max(t).as_py()))
+            last, timed = max(last, int(pc.max(t).as_py())), True
         chunks.extend(chunk if isinstance(chunk, list) else [chunk])
         if recording_id is None and entity == "/__properties/run":
             recording_id = rb.column("run_id").to_pylist()[0][0]
-    if not chunks:
-        raise UserError(f"{rrd}: nothing to draw")
+    if not timed:
+        raise UserError(f"{rrd}: no step logged" + ("" if at_s is None else f" up to sim time {at_s} s"))
     ranges = {}
     for key, _, _ in PLOTS:
         steps, values = read_rrd_scalars(rrd, f"/plots/{key}")

@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 
 import stewart_core as sc
 from pipelines.checks import read_mcap_topic
+from pipelines.errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
 STEP_S = 0.002
@@ -261,6 +262,8 @@ def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
             entities.add(str(chunk.entity_path))
     assert max(times) == 500_000_000 and len(set(times)) == 251
     assert {"/world/legs", "/plots/actuator_force"} <= entities
+    with pytest.raises(UserError, match=r"--at must be a sim time >= 0 \[s\], got -0.1"):
+        _cut_copy(sweep_run / "run.rrd", copy, -0.1)   # once hung the viewer waiting for rows
 
 
 def _magenta_pixels(png: Path) -> int:
