@@ -121,6 +121,7 @@ class McapSink:
         self.scene_period = scene_period
         self._context: Context | None = None
         self._plates: tuple[bytes, bytes] | None = None
+        self._legs_update: tuple[SceneUpdate, list[tuple]] | None = None
         self._leg_field_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._writer = None
         self._next_scene_t = 0.0
@@ -322,28 +323,44 @@ class McapSink:
     def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int) -> bytes:
         """The SceneUpdate at row ``k``: the plates and joints (the same in every update, so
         serialised once, see :meth:`_plate_entities`) and each leg's cylinder and rod."""
-        stamp = Timestamp()
-        stamp.FromNanoseconds(t_ns)
-        stamp_field = pw.tag(1, pw.WIRE_LEN) + pw.varint(stamp.ByteSize()) + stamp.SerializeToString()
+        sec, nanos = divmod(t_ns, 1_000_000_000)
+        stamp_body = pw.tag(1, pw.WIRE_VARINT) + pw.varint(sec) + pw.tag(2, pw.WIRE_VARINT) + pw.varint(nanos)
         # SceneUpdate.entities is field 2; SceneEntity.timestamp is field 1, so the timestamp put
         # before the rest of an entity is that entity serialised in field order
+        stamp_field = _len_field(1, stamp_body)
         plates = b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
-        upd = SceneUpdate()
-        d = self.drawing
+        upd, legs = self._leg_entities()
         colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0
-        for i in range(N_LEGS):
+        for i, (entities, cyl, label_position, rod, rod_color) in enumerate(legs):
+            for e in entities:
+                e.timestamp.seconds, e.timestamp.nanos = sec, nanos
             cyl_len, rod_len = float(scene.cylinder_length[k, i]), float(scene.rod_length[k, i])
-            e = _entity(upd, f"leg{i + 1}", f"leg{i + 1}", stamp)
-            _cylinder(e, cyl_len / 2, 2 * d.cylinders[i].radius, cyl_len, tuple(colors[i]))
-            label: TextPrimitive = e.texts.add(text=f"leg {i + 1}", billboard=True, font_size=14.0,
-                                               scale_invariant=True)
-            label.pose.position.z = cyl_len
-            label.pose.orientation.w = 1.0
-            label.color.CopyFrom(Color(r=1.0, g=1.0, b=1.0, a=1.0))
-            r = _entity(upd, f"leg{i + 1}_rod", f"leg{i + 1}_rod", stamp)
+            cyl.pose.position.z, cyl.size.z = cyl_len / 2, cyl_len
+            cyl.color.r, cyl.color.g, cyl.color.b = (float(c) for c in colors[i, :3])
+            label_position.z = cyl_len
+            rod.pose.position.z, rod.size.z = -rod_len / 2, rod_len
             rgba = OUT_OF_STROKE_RGBA if scene.out_of_stroke[k, i] else ROD_RGBA
-            _cylinder(r, -rod_len / 2, 2 * d.rods[i].radius, rod_len, tuple(c / 255.0 for c in rgba))
+            rod_color.r, rod_color.g, rod_color.b, rod_color.a = (c / 255.0 for c in rgba)
         return plates + upd.SerializeToString()
+
+    def _leg_entities(self) -> tuple[SceneUpdate, list[tuple]]:
+        """The SceneUpdate of the legs, built once and then only updated in place (building it
+        anew, 12 entities, cost ~150 us an update): per leg (its two entities, the cylinder,
+        the label's position, the rod cylinder, the rod's colour)."""
+        if self._legs_update is None:
+            upd, legs, d = SceneUpdate(), [], self.drawing
+            for i in range(N_LEGS):
+                e = _entity(upd, f"leg{i + 1}", f"leg{i + 1}", Timestamp())
+                cyl = _cylinder(e, 0.0, 2 * d.cylinders[i].radius, 0.0, (0.5, 0.5, 0.5, 1.0))
+                label: TextPrimitive = e.texts.add(text=f"leg {i + 1}", billboard=True, font_size=14.0,
+                                                   scale_invariant=True)
+                label.pose.orientation.w = 1.0
+                label.color.CopyFrom(Color(r=1.0, g=1.0, b=1.0, a=1.0))
+                r = _entity(upd, f"leg{i + 1}_rod", f"leg{i + 1}_rod", Timestamp())
+                rod = _cylinder(r, 0.0, 2 * d.rods[i].radius, 0.0, (0.5, 0.5, 0.5, 1.0))
+                legs.append(((e, r), cyl, label.pose.position, rod, rod.color))
+            self._legs_update = (upd, legs)
+        return self._legs_update
 
     def _plate_entities(self) -> tuple[bytes, bytes]:
         """The base and platform entities (plate and joints) serialised without their timestamp."""
