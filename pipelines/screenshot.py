@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
@@ -101,9 +102,11 @@ def _headless_viewer(exe: str, size: str, home: Path) -> Iterator[object]:
            "XDG_CACHE_HOME": str(home), "XDG_RUNTIME_DIR": str(home), "RUST_LOG": "error"}
     log = home / "viewer.log"   # a file, not a pipe: a full pipe would stall the viewer
     with log.open("w") as out:
+        # its own process group: ``rerun`` on PATH is pip's wrapper script, which runs the viewer
+        # binary as its child; ending only the wrapper would leave the viewer running
         proc = subprocess.Popen([exe, "--headless", "--port", str(port), "--hide-welcome-screen",
                                  "--window-size", size], env=env, stdin=subprocess.DEVNULL,
-                                stdout=out, stderr=subprocess.STDOUT)
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
         while True:
@@ -123,7 +126,11 @@ def _headless_viewer(exe: str, size: str, home: Path) -> Iterator[object]:
                 time.sleep(0.1)
         yield viewer
     finally:
-        proc.kill()
+        if hasattr(os, "killpg"):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)   # the wrapper and the viewer
+        else:
+            proc.kill()
         proc.wait()
 
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 from scipy.spatial.transform import Rotation
 
@@ -285,9 +286,16 @@ def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path
 
     from pipelines.screenshot import screenshot
 
+    def viewers() -> set[int]:
+        """Headless rerun viewers of this test's window size (ours: no one else uses 800x550)."""
+        return {p.pid for p in psutil.process_iter(["cmdline"])
+                if "--headless" in (p.info["cmdline"] or []) and "800x550" in (p.info["cmdline"] or [])}
+
+    before = viewers()
     out_of_stroke, inside = tmp_path / "at-0.5.png", tmp_path / "at-1.0.png"
     assert screenshot(sweep_run / "run.rrd", out_of_stroke, 0.5, "800x550") == 0.5
     assert screenshot(sweep_run / "run.rrd", inside, 1.0, "800x550") == 1.0
+    assert viewers() - before == set(), "a headless viewer was left running"
     assert Image.open(out_of_stroke).size == (800, 550)
     assert _magenta_pixels(out_of_stroke) > 200, _magenta_pixels(out_of_stroke)
     assert _magenta_pixels(inside) < 20, _magenta_pixels(inside)
