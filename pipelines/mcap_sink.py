@@ -105,7 +105,9 @@ def _transform(ts: pw.Rows, frames: pw.Rows, translation: pw.Rows, rotation: pw.
     return pw.Rows(ts.n).sub(1, ts).sub_parts(frames).sub(4, translation).sub(5, rotation)
 
 
-_IDENTITY_QUATERNION = _quat(1, np.array([[0.0, 0.0, 0.0, 1.0]])).messages()[0]
+#: The identity rotation as proto3 writes it: only w = 1 (fields 1-3, x y z = 0, left out, as
+#: the official serialiser leaves out every zero scalar; a reader takes a missing double as 0).
+_IDENTITY_QUATERNION = pw.Rows(1).double(4, np.ones(1)).messages()[0]
 
 
 class McapSink:
@@ -131,8 +133,8 @@ class McapSink:
 
     # ----------------------------------------------------------------------------------------
 
-    def open(self, info: RunInfo) -> None:
-        self.info = info
+    def prepare(self) -> None:
+        """Create the file and its channels (what needs no run info)."""
         opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_level=ZSTD_LEVEL,
                                 # zstd in the writer thread: a worker thread gave no gain on 2 cores
                                 compression_threads=0,
@@ -166,6 +168,13 @@ class McapSink:
         self._ch_status = channel("/status", "stewart.PlatformStatus", own)
         self._ch_inputs = channel("/inputs", "stewart.PlatformInputs", own)
         self._ch_events = channel("/events", "foxglove.Log", fox[Log])
+
+    def open(self, info: RunInfo) -> None:
+        """The run's attachments and metadata (after :meth:`prepare`)."""
+        self.info = info
+        w = self._writer
+        if w is None:
+            raise OutputError(f"{self.path}: not prepared")
         for name, src in info.attachments.items():
             data = Path(src).read_bytes()
             if hashlib.sha256(data).hexdigest() != info.attachment_sha256.get(name):
@@ -253,9 +262,9 @@ class McapSink:
         pair.sub(1, _transform(ts_legs, pw.Rows(m).raw(np.tile(base_leg, (g, 1))),
                                pw.Rows(m).raw(np.tile(base_joint, (g, 1))),
                                _quat(m, scene.leg_quaternion[idx].reshape(m, 4))))
-        # the rod frame sits at the S joint, the leg's length up the leg's z axis
-        rod = _const_rows(m, pw.Rows(1).double(1, np.zeros(1)).double(2, np.zeros(1)).messages()[0]).double(
-            3, scene.leg_length[idx].reshape(m))
+        # the rod frame sits at the S joint, the leg's length up the leg's z axis (x = y = 0 left
+        # out, as proto3 does: 270 bytes a step less to encode and compress)
+        rod = pw.Rows(m).double(3, scene.leg_length[idx].reshape(m))
         pair.sub(1, _transform(ts_legs, pw.Rows(m).raw(np.tile(leg_rod, (g, 1))), rod,
                                _const_rows(m, _IDENTITY_QUATERNION)))
         return top.raw(pair.matrix().reshape(g, -1))

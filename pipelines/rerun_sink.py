@@ -133,8 +133,9 @@ class RerunSink:
 
     name = "rrd"
 
-    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales):
+    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales, run_id: str):
         self.path = Path(path)
+        self.run_id = run_id
         self.drawing = drawing
         self.scales = scales
         self.force_scale = scales.force_N
@@ -146,26 +147,34 @@ class RerunSink:
         #: steps sent and flushed to the file (what the rrd holds for sure)
         self.steps_written = 0
 
-    def open(self, info: RunInfo) -> None:
-        self.info = info
+    def prepare(self) -> None:
+        """Create the file and write what needs no run info: the blueprint and the static scene
+        (~8 ms, done while the runner loads the FMU)."""
         try:
             # fail early and clearly: rerun's file sink reports an unwritable path only in its log
             self.path.touch()
         except OSError as exc:
             raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
-        # no automatic properties: the start time is the run's, sent below
-        r = rr.RecordingStream(APPLICATION_ID, recording_id=info.run_id, send_properties=False)
+        # no automatic properties: the start time is the run's, sent in open
+        r = rr.RecordingStream(APPLICATION_ID, recording_id=self.run_id, send_properties=False)
         try:
             r.save(str(self.path), default_blueprint=blueprint(
                 {k: plot_range(*v) for k, v in self.scales.plot_ranges.items()}))
         except RuntimeError as exc:   # what rerun raises when it cannot write the file's start
             raise OutputError(f"cannot write {self.path}: rerun: {exc}") from None
         self._rec = r
+        self._log_static()
+
+    def open(self, info: RunInfo) -> None:
+        """The run's name, start time and metadata (after :meth:`prepare`)."""
+        self.info = info
+        r = self._rec
+        if r is None:
+            raise OutputError(f"{self.path}: not prepared")
         r.send_recording_name(f"{info.trajectory.get('kind', 'run')} on {info.platform} ({info.run_id})")
         r.send_recording_start_time_nanos(info.start_ns)   # the run's one start time, as in the MCAP
         # the same fields as the MCAP's stewart.run metadata (JSON texts; no attachments here)
         r.send_property("run", rr.AnyValues(**run_metadata(info)))
-        self._log_static()
 
     def _log_static(self) -> None:
         r, d = self._rec, self.drawing

@@ -373,8 +373,11 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
     files = {k: claim.final / v for k, v in names.items()}          # where they are once the run is over
     flag = StopFlag()
     with _signals(flag):
-        # the log writer starts first: it is forked before the FMU's library is loaded
-        sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale, cfg.sink_process)
+        # the log writers start first (they were forked before the FMU's library is loaded) and
+        # prepare their files while the FMU loads
+        run_id = str(uuid.uuid4())
+        sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale, run_id,
+                          cfg.sink_process)
         try:
             session = FmuSession(fmu_file, plan.params, plan.step_size_s, variant=cfg.variant,
                                  estimate_derivatives=cfg.estimate_derivatives,
@@ -384,7 +387,7 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
             claim.abandon()
             raise
         try:
-            info = _run_info(plan, session, scale.force_N)
+            info = _run_info(plan, session, scale.force_N, run_id)
         except BaseException:
             session.close()
             sinks.close(None)
@@ -396,12 +399,12 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
         return _finalise(plan, claim, info, sinks, summary, outcome, interrupted, files, written)
 
 
-def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float) -> RunInfo:
+def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: str) -> RunInfo:
     """What the sinks record about the run before its first step."""
     cfg = plan.cfg
     attached = _attachments(cfg, plan.traj, session.fmu_path)
     return RunInfo(
-        run_id=str(uuid.uuid4()), start_ns=_epoch_ns(plan.start), step_size=plan.step_size_s,
+        run_id=run_id, start_ns=_epoch_ns(plan.start), step_size=plan.step_size_s,
         n_steps=plan.n_steps, platform=plan.params.name, params=sc.flatten_params(plan.params),
         trajectory=plan.traj.describe(), fmu=_fmu_info(session), variant=cfg.variant,
         estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),

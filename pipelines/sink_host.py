@@ -6,7 +6,9 @@ sink has its own writer process (:class:`SplitProcessSinks`), so the runner and 
 share the machine's cores and logging costs the run little wall time (benchmarks/bench_runner.py).
 
 Protocol over one ``multiprocessing`` pipe per writer (parent -> writer): ``("run", specs, drawing,
-scale)`` starts a run, then ``("open", RunInfo)``, per batch ``("batch_shm", layout, messages,
+scale, run_id)`` starts a run -- the writer makes its sinks and prepares them at once (creates the
+files and writes what needs no run info, while the parent is still loading the FMU) -- then
+``("open", RunInfo)``, per batch ``("batch_shm", layout, messages,
 events)`` (the arrays are in the shared ring of batch_ring.py; a batch too large for a slot goes as
 ``("batch", StepBatch, SceneBatch, events)``), then ``("close", result)``; the writer answers
 ``("ack", {sink: steps})`` after each batch it has written and flushed, ``("error", text)`` as
@@ -72,8 +74,10 @@ def _quiet_libraries() -> None:
     os.environ.setdefault("RUST_LOG", "off")
 
 
-def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales) -> list[Any]:
-    """Sink objects for ``(kind, path)`` specs (imports the heavy modules only here)."""
+def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str) -> list[Any]:
+    """Sink objects for ``(kind, path)`` specs of the run ``run_id`` (imports the heavy modules
+    only here).  A sink's life: ``prepare()`` (file and content that need no run info),
+    ``open(RunInfo)``, ``write(...)`` per batch, ``close(result)``."""
     _quiet_libraries()
     sinks: list[Any] = []
     for kind, path in specs:
@@ -84,7 +88,7 @@ def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: R
         elif kind == "rrd":
             from .rerun_sink import RerunSink
 
-            sinks.append(RerunSink(path, drawing, scale))
+            sinks.append(RerunSink(path, drawing, scale, run_id))
         else:
             raise ValueError(f"unknown sink {kind!r}")
     return sinks
@@ -116,12 +120,13 @@ def _written(sinks: list[Any]) -> dict[str, int]:
 class LocalSinks:
     """Sinks in this process (no parallelism; for platforms without fork and for debugging)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
-        self.sinks = make_sinks(specs, drawing, scale)
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
+        self.sinks = make_sinks(specs, drawing, scale, run_id)
         self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
 
     def open(self, info: RunInfo) -> None:
         for s in self.sinks:
+            s.prepare()
             s.open(info)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
@@ -209,14 +214,22 @@ def _preload(kinds: tuple[str, ...]) -> None:
         pass                     # make_sinks reports it for the run that needs the sink
 
 
-def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales) -> bool:
+def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
+               run_id: str) -> bool:
     """One run: open, batches, close.  Returns True when this process should end: the parent is
     gone, or a sink failed (a writer that failed once is not trusted with another run)."""
     sinks: list[Any] = []
     failed = gone = False
     result: dict | None = {"interrupted": True, "failed": "the runner process ended without closing the logs"}
     try:
-        sinks = make_sinks(specs, drawing, scale)
+        sinks = make_sinks(specs, drawing, scale, run_id)
+        try:
+            for s in sinks:
+                s.prepare()      # overlaps with the parent loading the FMU
+        except (OSError, OutputError) as exc:
+            failed = True
+            _send(conn, ("error", str(exc) if isinstance(exc, OutputError) else
+                         f"writing the logs failed: {exc.strerror or exc}"))
         while True:
             try:
                 msg = conn.recv()
@@ -371,7 +384,7 @@ def idle_writer_pids() -> dict[str, int]:
 class ProcessSinks:
     """Sinks in a forked log-writer process (see the module docstring)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
         self._writer = _take_writer(tuple(kind for kind, _ in specs))
         self._conn, self._proc = self._writer.conn, self._writer.proc
         self._error: str | None = None
@@ -383,7 +396,7 @@ class ProcessSinks:
         self._stop_watch = threading.Event()
         self._watch = threading.Thread(target=self._watch_sends, name="sink-send-watchdog", daemon=True)
         self._watch.start()
-        self._put(("run", specs, drawing, scale))
+        self._put(("run", specs, drawing, scale, run_id))
 
     def _watch_sends(self) -> None:
         while not self._stop_watch.wait(0.25):
@@ -505,12 +518,12 @@ class SplitProcessSinks:
     core while the parent, stepping the FMU, leaves part of the other idle; as two processes the
     three share both cores (benchmarks/bench_runner.py).  Each batch is pickled once for all."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
         self.hosts: list[ProcessSinks] = []
         self._handed = 0                 # batches handed to the writers
         try:
             for spec in specs:
-                self.hosts.append(ProcessSinks([spec], drawing, scale))
+                self.hosts.append(ProcessSinks([spec], drawing, scale, run_id))
         except BaseException:
             self.close(None)
             raise
@@ -558,9 +571,9 @@ def uses_process(kinds: list[str] | tuple[str, ...], use_process: bool | None = 
     return use_process
 
 
-def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
+def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str,
               use_process: bool | None = None) -> LocalSinks | SplitProcessSinks:
     """A :class:`SplitProcessSinks` when :func:`uses_process`, else :class:`LocalSinks`."""
     if uses_process([kind for kind, _ in specs], use_process):
-        return SplitProcessSinks(specs, drawing, scale)
-    return LocalSinks(specs, drawing, scale)
+        return SplitProcessSinks(specs, drawing, scale, run_id)
+    return LocalSinks(specs, drawing, scale, run_id)
