@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import described
+from .record import MCAP_COMPRESSIONS
 
 
 def check_mcap(path: Path) -> list[str]:
@@ -48,8 +49,9 @@ def _check_mcap(path: Path) -> list[str]:
         if not summary.chunk_indexes:
             problems.append("no chunk indexes")
         for ci in summary.chunk_indexes:
-            if ci.compression != "zstd":
-                problems.append(f"chunk at {ci.chunk_start_offset} is not zstd-compressed ({ci.compression!r})")
+            if ci.compression not in MCAP_COMPRESSIONS:
+                problems.append(f"chunk at {ci.chunk_start_offset} is not compressed with lz4 or zstd "
+                                f"({ci.compression!r})")
             if not ci.message_index_offsets:
                 problems.append(f"chunk at {ci.chunk_start_offset} has no message indexes")
         count = 0

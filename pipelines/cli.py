@@ -24,6 +24,7 @@ from pathlib import Path
 import stewart_core as sc
 
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UserError, run_command
+from .record import MCAP_COMPRESSIONS
 from .trajectories import DEFAULT_TRAJECTORY, parse_overrides, trajectory_help
 
 
@@ -80,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "beside it in DIR.replacing; a failed or interrupted run leaves the old one untouched)")
     p.add_argument("--sinks", default="mcap,rrd", metavar="LIST",
                    help="comma-separated sinks to write: mcap, rrd, or none (default: %(default)s)")
+    p.add_argument("--mcap-compression", choices=MCAP_COMPRESSIONS, default=MCAP_COMPRESSIONS[0],
+                   help="compression of run.mcap's chunks: lz4 (default: about a quarter less log-writer CPU) or "
+                        "zstd (about a fifth smaller files); every MCAP reader reads both")
     p.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")
     p.add_argument("--no-rrd", action="store_true", help="do not write run.rrd")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table (errors only)")
@@ -190,6 +194,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         sinks.remove("rrd")
     cfg = RunConfig(trajectory=args.trajectory, traj_options=parse_overrides(args.traj_opt), platform=args.platform,
                     step_size=args.step, duration=args.duration, out_dir=args.out, sinks=tuple(sinks),
+                    mcap_compression=args.mcap_compression,
                     quiet=args.quiet, progress=True if args.progress else None, fmu_path=args.fmu,
                     variant=args.variant, estimate_derivatives=args.estimate_derivatives, f_ext=args.f_ext,
                     m_ext=args.m_ext, batch_seconds=min(args.flush_every, 1.0),

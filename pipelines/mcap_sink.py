@@ -38,7 +38,8 @@ are encoded here (pbwire: a batch at a time with numpy; the protobuf runtime onl
 SceneUpdates), and the schemas are the official descriptors, so what the file holds does not
 depend on the writer.
 
-Durability: chunks are zstd-compressed with message indexes; after every batch (at most one second
+Durability: chunks are compressed (lz4 by default, zstd with ``--mcap-compression zstd``) with
+message indexes; after every batch (at most one second
 of sim time) the open chunk is closed and written and the file flushed to the OS
 (``MCAPWriter.flush``), so a killed process leaves every earlier chunk complete for a stream
 reader.  :meth:`McapSink.close` (called from the runner's ``finally``) writes the summary section.
@@ -76,10 +77,12 @@ from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunSca
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
-#: zstd level of the chunks: level 1 makes these chunks 4% larger than the usual level 3 (948
-#: instead of 914 bytes per step) at half the CPU (3.7 instead of 7.2 us per step), measured by
-#: recompressing the chunks of a 10,000-step sine run with zstandard.
+#: zstd level of the chunks, with ``compression="zstd"``: level 1 makes these chunks 4% larger than
+#: the usual level 3 (948 instead of 914 bytes per step) at half the CPU (3.7 instead of 7.2 us per
+#: step), measured by recompressing the chunks of a 10,000-step sine run with zstandard.
 ZSTD_LEVEL = 1
+#: The chunk compressions, by the names of record.MCAP_COMPRESSIONS.
+_COMPRESSION = {"lz4": MCAPCompression.Lz4, "zstd": MCAPCompression.Zstd}
 
 
 def _ts_rows(ts: np.ndarray) -> pw.Rows:
@@ -111,12 +114,17 @@ _IDENTITY_QUATERNION = pw.Rows(1).double(4, np.ones(1)).messages()[0]
 
 
 class McapSink:
-    """Writes one run to ``path``.  ``scene_period``: sim time between SceneUpdates [s]."""
+    """Writes one run to ``path``.  ``scene_period``: sim time between SceneUpdates [s];
+    ``compression``: of the chunks, "lz4" or "zstd" (level :data:`ZSTD_LEVEL`)."""
 
     name = "mcap"
 
-    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales, scene_period: float = 0.1):
+    def __init__(self, path: Path, drawing: PlatformDrawing, scales: RunScales, scene_period: float = 0.1,
+                 compression: str = rec.MCAP_COMPRESSIONS[0]):
+        if compression not in _COMPRESSION:
+            raise ValueError(f"unknown MCAP compression {compression!r}")
         self.path = Path(path)
+        self.compression = compression
         self.drawing = drawing
         self.scales = scales
         self.force_scale = scales.force_N
@@ -135,8 +143,9 @@ class McapSink:
 
     def prepare(self) -> None:
         """Create the file and its channels (what needs no run info)."""
-        opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_level=ZSTD_LEVEL,
-                                # zstd in the writer thread: a worker thread gave no gain on 2 cores
+        level = {"compression_level": ZSTD_LEVEL} if self.compression == "zstd" else {}
+        opts = MCAPWriteOptions(compression=_COMPRESSION[self.compression], **level,
+                                # compression in the writer thread: a worker thread gave no gain on 2 cores
                                 compression_threads=0,
                                 chunk_size=CHUNK_SIZE, profile="",
                                 # each chunk built in memory and written whole at a flush: a killed

@@ -21,6 +21,11 @@ import numpy as np
 from fmu import stewart_platform_interface as interface
 from stewart_core import vocabulary
 
+#: Compressions of run.mcap's chunks (``stewart run --mcap-compression``), the default first: lz4
+#: costs the MCAP writer about a quarter less CPU than zstd level 1, for about a fifth more bytes
+#: (docs/performance.md, docs/logs.md).
+MCAP_COMPRESSIONS = ("lz4", "zstd")
+
 N_LEGS = 6
 AXES = vocabulary.POSE_AXES
 

@@ -26,8 +26,10 @@ batch (1 s of sim time, then 22 entities) added ~45 MiB per 1,000,000 steps at 1
 gathers the columns of several batches (``WRITE_ROWS`` steps or ``WRITE_SECONDS`` of sim time,
 whichever comes first; the converted columns only, float32 where rerun stores float32) and sends
 and flushes them together: 5 chunks per send, plus one ``/world/legs`` chunk per ``LEG_ROWS``
-steps.  A log writer killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP
-still flushes every batch); any other end, and the runner's death, sends the rest.
+steps, sent (without a flush) as soon as it fills, so rerun encodes the largest entity while the run
+goes on rather than all of it at the end, where it would be the run's last work.  A log writer
+killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP still flushes every
+batch); any other end, and the runner's death, sends the rest.
 """
 
 from __future__ import annotations
@@ -144,6 +146,9 @@ class RerunSink:
         self._pending_events: list[StatusEvent] = []
         self._pending_rows = 0
         self._pending_start: float | None = None
+        # /world/legs gathered apart: sent in chunks of LEG_ROWS as soon as they fill (see write)
+        self._legs_pending: list[tuple[np.ndarray, ...]] = []
+        self._legs_rows = 0
         #: steps sent and flushed to the file (what the rrd holds for sure)
         self.steps_written = 0
 
@@ -222,7 +227,13 @@ class RerunSink:
                                  + [batch.status.astype(np.float64)[:, None], batch.outputs[:, [rec.COND]]], axis=1)
         sim_ns = self.info.sim_ns(batch.step).view("timedelta64[ns]")   # exact: rerun takes ns as they are
         self._pending.append((sim_ns, batch.step.copy(), scene.platform_translation.astype(np.float32),
-                              scene.platform_quaternion.astype(np.float32), strips, packed, scalars))
+                              scene.platform_quaternion.astype(np.float32), scalars))
+        self._legs_pending.append((sim_ns, batch.step.copy(), strips, packed))
+        self._legs_rows += n
+        if self._legs_rows >= LEG_ROWS:
+            # the legs are most of the rrd's bytes: sent as each chunk fills, without a flush, so
+            # rerun encodes them while the run goes on instead of all at its end (no more chunks)
+            self._send_legs(whole_chunks_only=True)
         self._pending_events.extend(events)
         self._pending_rows += n
         if self._pending_start is None:
@@ -237,20 +248,14 @@ class RerunSink:
         self._pending, self._pending_events, self._pending_rows, self._pending_start = [], [], 0, None
         if r is None or not pending:
             return
-        t, step, translation, quaternion, strips, packed, scalars = (
+        t, step, translation, quaternion, scalars = (
             np.concatenate(cols) if len(pending) > 1 else cols[0] for cols in zip(*pending, strict=True))
         del pending
         n = t.shape[0]
         index = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("step", sequence=step)]
         r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
             translation=translation, quaternion=quaternion))
-        for a in range(0, n, LEG_ROWS):     # the strips in smaller chunks: rerun converts them row by row
-            m = min(n, a + LEG_ROWS) - a
-            r.send_columns("/world/legs", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + m]),
-                                                   rr.TimeColumn("step", sequence=step[a:a + m])],
-                           columns=rr.LineStrips3D.columns(strips=_two_point_strips(strips[a:a + m]),
-                                                           colors=packed[a:a + m].reshape(-1))
-                           .partition(np.full(m, 2 * N_LEGS)))
+        self._send_legs(whole_chunks_only=False)
         col = 0
         for key, _, _ in PLOTS:
             r.send_columns(f"/plots/{key}", indexes=index,
@@ -268,6 +273,27 @@ class RerunSink:
                 level=["INFO" if e.status == 0 and not e.discarded else "WARN" for e in events]))
         self._flush(r)
         self.steps_written += n
+
+    def _send_legs(self, whole_chunks_only: bool) -> None:
+        """Send the gathered /world/legs rows in chunks of LEG_ROWS (the strips in smaller chunks:
+        their conversion leaves heap behind, see LEG_ROWS); with ``whole_chunks_only`` a last
+        partial chunk stays gathered.  The flush is :meth:`_send`'s."""
+        r = self._rec
+        if r is None or not self._legs_pending:
+            return
+        t, step, strips, packed = (np.concatenate(cols) if len(self._legs_pending) > 1 else cols[0]
+                                   for cols in zip(*self._legs_pending, strict=True))
+        n = t.shape[0]
+        end = n - n % LEG_ROWS if whole_chunks_only else n
+        for a in range(0, end, LEG_ROWS):
+            m = min(end, a + LEG_ROWS) - a
+            r.send_columns("/world/legs", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + m]),
+                                                   rr.TimeColumn("step", sequence=step[a:a + m])],
+                           columns=rr.LineStrips3D.columns(strips=_two_point_strips(strips[a:a + m]),
+                                                           colors=packed[a:a + m].reshape(-1))
+                           .partition(np.full(m, 2 * N_LEGS)))
+        self._legs_pending = [] if end == n else [(t[end:], step[end:], strips[end:], packed[end:])]
+        self._legs_rows = n - end
 
     def _flush(self, r: rr.RecordingStream) -> None:
         try:

@@ -51,9 +51,9 @@ from . import record as rec
 from .errors import FmuError, OutputError, TrajectoryError, UserError, first_line
 from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
-from .record import EventDetector, RunInfo, StepBatch
+from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch
 from .scene import SCALE_SAMPLES, PlatformDrawing, run_scales, scene_batch
-from .sink_host import make_host, prestart_writers, uses_process
+from .sink_host import SinkSetup, make_host, prestart_writers, uses_process
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
 
@@ -77,6 +77,7 @@ class RunConfig:
     duration: float | None = None        # [s]; None: the trajectory's natural duration
     out_dir: Path | None = None          # None: logs/<UTC timestamp>-<trajectory>/
     sinks: tuple[str, ...] = SINKS
+    mcap_compression: str = MCAP_COMPRESSIONS[0]
     quiet: bool = False
     progress: bool | None = None         # None: when stderr is a terminal and not quiet
     fmu_path: Path | None = None         # None: fmu/build/StewartPlatform.fmu, built when missing or stale
@@ -323,6 +324,9 @@ def plan_run(cfg: RunConfig) -> RunPlan:
     unknown = [s for s in cfg.sinks if s not in SINKS]
     if unknown:
         raise UserError(f"unknown sink {unknown[0]!r}: choose from {', '.join(SINKS)}")
+    if cfg.mcap_compression not in MCAP_COMPRESSIONS:
+        raise UserError(f"unknown MCAP compression {cfg.mcap_compression!r}: choose from "
+                        f"{', '.join(MCAP_COMPRESSIONS)}")
     batch_steps = int(max(1, min(MAX_BATCH_STEPS, np.floor(min(cfg.batch_seconds, MAX_BATCH_SECONDS) / h + 1e-9))))
     wrench = np.array([*cfg.f_ext, *cfg.m_ext], dtype=float)
     if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
@@ -376,8 +380,8 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
         # the log writers start first (they were forked before the FMU's library is loaded) and
         # prepare their files while the FMU loads
         run_id = str(uuid.uuid4())
-        sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale, run_id,
-                          cfg.sink_process)
+        sinks = make_host([(k, p) for k, p in written.items() if k != "summary"], drawing, scale,
+                          SinkSetup(run_id, cfg.mcap_compression), cfg.sink_process)
         try:
             session = FmuSession(fmu_file, plan.params, plan.step_size_s, variant=cfg.variant,
                                  estimate_derivatives=cfg.estimate_derivatives,

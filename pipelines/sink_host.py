@@ -6,7 +6,7 @@ sink has its own writer process (:class:`SplitProcessSinks`), so the runner and 
 share the machine's cores and logging costs the run little wall time (benchmarks/bench_runner.py).
 
 Protocol over one ``multiprocessing`` pipe per writer (parent -> writer): ``("run", specs, drawing,
-scale, run_id)`` starts a run -- the writer makes its sinks and prepares them at once (creates the
+scale, SinkSetup)`` starts a run -- the writer makes its sinks and prepares them at once (creates the
 files and writes what needs no run info, while the parent is still loading the FMU) -- then
 ``("open", RunInfo)``, per batch ``("batch_shm", layout, messages,
 events)`` (the arrays are in the shared ring of batch_ring.py; a batch too large for a slot goes as
@@ -46,13 +46,14 @@ import sys
 import threading
 import time
 import traceback
+from dataclasses import dataclass
 from multiprocessing.reduction import ForkingPickler as _ForkingPickler
 from pathlib import Path
 from typing import Any
 
 from .batch_ring import BatchRing
 from .errors import OutputError
-from .record import RunInfo, StatusEvent, StepBatch
+from .record import MCAP_COMPRESSIONS, RunInfo, StatusEvent, StepBatch
 from .scene import PlatformDrawing, RunScales, SceneBatch
 
 #: Seconds a ``send`` to the writer may block before the writer is presumed stuck and killed.
@@ -67,6 +68,15 @@ ORPHAN_GRACE_S = 20.0
 ORPHAN_EXIT = 3
 
 
+@dataclass(frozen=True)
+class SinkSetup:
+    """What the sinks of one run need before its RunInfo exists: the run id (the rrd's recording
+    id) and the MCAP chunk compression (a name of ``runner.MCAP_COMPRESSIONS``)."""
+
+    run_id: str
+    mcap_compression: str = MCAP_COMPRESSIONS[0]
+
+
 def _quiet_libraries() -> None:
     """Before rerun is imported: rerun's own log lines (ANSI-coloured, several per failure) would
     bury the runner's one-line error; its failures reach the runner as exceptions anyway.
@@ -74,21 +84,22 @@ def _quiet_libraries() -> None:
     os.environ.setdefault("RUST_LOG", "off")
 
 
-def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str) -> list[Any]:
-    """Sink objects for ``(kind, path)`` specs of the run ``run_id`` (imports the heavy modules
-    only here).  A sink's life: ``prepare()`` (file and content that need no run info),
-    ``open(RunInfo)``, ``write(...)`` per batch, ``close(result)``."""
+def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
+               setup: SinkSetup) -> list[Any]:
+    """Sink objects for ``(kind, path)`` specs of a run (imports the heavy modules only here).
+    A sink's life: ``prepare()`` (file and content that need no run info), ``open(RunInfo)``,
+    ``write(...)`` per batch, ``close(result)``."""
     _quiet_libraries()
     sinks: list[Any] = []
     for kind, path in specs:
         if kind == "mcap":
             from .mcap_sink import McapSink
 
-            sinks.append(McapSink(path, drawing, scale))
+            sinks.append(McapSink(path, drawing, scale, compression=setup.mcap_compression))
         elif kind == "rrd":
             from .rerun_sink import RerunSink
 
-            sinks.append(RerunSink(path, drawing, scale, run_id))
+            sinks.append(RerunSink(path, drawing, scale, setup.run_id))
         else:
             raise ValueError(f"unknown sink {kind!r}")
     return sinks
@@ -120,8 +131,8 @@ def _written(sinks: list[Any]) -> dict[str, int]:
 class LocalSinks:
     """Sinks in this process (no parallelism; for platforms without fork and for debugging)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
-        self.sinks = make_sinks(specs, drawing, scale, run_id)
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, setup: SinkSetup):
+        self.sinks = make_sinks(specs, drawing, scale, setup)
         self.logged_steps: dict[str, int] = {kind: 0 for kind, _ in specs}
 
     def open(self, info: RunInfo) -> None:
@@ -215,14 +226,14 @@ def _preload(kinds: tuple[str, ...]) -> None:
 
 
 def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
-               run_id: str) -> bool:
+               setup: SinkSetup) -> bool:
     """One run: open, batches, close.  Returns True when this process should end: the parent is
     gone, or a sink failed (a writer that failed once is not trusted with another run)."""
     sinks: list[Any] = []
     failed = gone = False
     result: dict | None = {"interrupted": True, "failed": "the runner process ended without closing the logs"}
     try:
-        sinks = make_sinks(specs, drawing, scale, run_id)
+        sinks = make_sinks(specs, drawing, scale, setup)
         try:
             for s in sinks:
                 s.prepare()      # overlaps with the parent loading the FMU
@@ -384,7 +395,7 @@ def idle_writer_pids() -> dict[str, int]:
 class ProcessSinks:
     """Sinks in a forked log-writer process (see the module docstring)."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, setup: SinkSetup):
         self._writer = _take_writer(tuple(kind for kind, _ in specs))
         self._conn, self._proc = self._writer.conn, self._writer.proc
         self._error: str | None = None
@@ -396,7 +407,7 @@ class ProcessSinks:
         self._stop_watch = threading.Event()
         self._watch = threading.Thread(target=self._watch_sends, name="sink-send-watchdog", daemon=True)
         self._watch.start()
-        self._put(("run", specs, drawing, scale, run_id))
+        self._put(("run", specs, drawing, scale, setup))
 
     def _watch_sends(self) -> None:
         while not self._stop_watch.wait(0.25):
@@ -518,12 +529,12 @@ class SplitProcessSinks:
     core while the parent, stepping the FMU, leaves part of the other idle; as two processes the
     three share both cores (benchmarks/bench_runner.py).  Each batch is pickled once for all."""
 
-    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str):
+    def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, setup: SinkSetup):
         self.hosts: list[ProcessSinks] = []
         self._handed = 0                 # batches handed to the writers
         try:
             for spec in specs:
-                self.hosts.append(ProcessSinks([spec], drawing, scale, run_id))
+                self.hosts.append(ProcessSinks([spec], drawing, scale, setup))
         except BaseException:
             self.close(None)
             raise
@@ -571,9 +582,9 @@ def uses_process(kinds: list[str] | tuple[str, ...], use_process: bool | None = 
     return use_process
 
 
-def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, run_id: str,
+def make_host(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, setup: SinkSetup,
               use_process: bool | None = None) -> LocalSinks | SplitProcessSinks:
     """A :class:`SplitProcessSinks` when :func:`uses_process`, else :class:`LocalSinks`."""
     if uses_process([kind for kind, _ in specs], use_process):
-        return SplitProcessSinks(specs, drawing, scale, run_id)
-    return LocalSinks(specs, drawing, scale, run_id)
+        return SplitProcessSinks(specs, drawing, scale, setup)
+    return LocalSinks(specs, drawing, scale, setup)

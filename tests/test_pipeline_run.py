@@ -130,7 +130,7 @@ def test_mcap_has_foxglove_schemas_metadata_and_scene(default_run):
         assert "/events" not in schemas
         assert {schemas[t] for t in ("/legs", "/status", "/inputs")} == {
             "stewart.LegStates", "stewart.PlatformStatus", "stewart.PlatformInputs"}
-        assert all(ci.compression == "zstd" and ci.message_index_offsets for ci in summ.chunk_indexes)
+        assert all(ci.compression == "lz4" and ci.message_index_offsets for ci in summ.chunk_indexes)   # the default
         assert len(summ.chunk_indexes) >= 3                 # one per second of sim time at least
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
     run = meta["stewart.run"]
@@ -145,6 +145,39 @@ def test_mcap_has_foxglove_schemas_metadata_and_scene(default_run):
 
 
 @pytest.mark.skipif(RERUN is None, reason="rerun CLI not on PATH")
+def test_zstd_compression_keeps_every_message(tmp_path, fmu_file):
+    """`--mcap-compression zstd` changes only how the chunks are compressed: the same messages on
+    every topic at the same times after the start, the same leg states and inputs, and `stewart
+    check` accepts both files (the messages' own stamps differ by the runs' start times)."""
+    from mcap.reader import make_reader
+
+    def read(path: Path) -> tuple[set[str], list[tuple[str, int]]]:
+        with open(path, "rb") as fh:
+            reader = make_reader(fh, validate_crcs=True)
+            kinds = {ci.compression for ci in reader.get_summary().chunk_indexes}
+            msgs = [(ch.topic, m.log_time) for _, ch, m in reader.iter_messages(log_time_order=True)]
+        return kinds, [(topic, t - msgs[0][1]) for topic, t in msgs]
+
+    files = {}
+    for kind in ("lz4", "zstd"):
+        out = tmp_path / kind
+        proc = stewart("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "0.5", "-q", "--sinks", "mcap",
+                       "--mcap-compression", kind, "--out", str(out))
+        assert proc.returncode == 0, proc.stderr
+        assert check_mcap(out / "run.mcap") == []
+        files[kind] = out / "run.mcap"
+    (lz4_kinds, lz4), (zstd_kinds, zstd) = read(files["lz4"]), read(files["zstd"])
+    assert lz4_kinds == {"lz4"} and zstd_kinds == {"zstd"}
+    assert len(lz4) > 4 * 500 and lz4 == zstd
+    for topic in ("/legs", "/inputs"):
+        a, b = read_mcap_topic(files["lz4"], topic), read_mcap_topic(files["zstd"], topic)
+        assert len(a) == len(b) == 500
+        for (_, ma), (_, mb) in zip(a, b, strict=True):   # classes of two files' schemas: compare the bytes
+            ma.ClearField("timestamp")
+            mb.ClearField("timestamp")
+            assert ma.SerializeToString() == mb.SerializeToString()
+
+
 def test_rerun_cli_checks_pass(default_run):
     proc = subprocess.run([RERUN, "mcap", "check", str(default_run / "run.mcap")], capture_output=True, text=True,
                           timeout=120)
@@ -283,6 +316,7 @@ def test_trajectory_leaving_the_workspace_is_logged_and_the_run_continues(tmp_pa
     (["--out", "{tmp}/afile/sub"], "cannot create the output directory"),
     (["--step", "0"], "must be > 0"),
     (["--sinks", "csv"], "unknown sink"),
+    (["--mcap-compression", "gzip"], "invalid choice: 'gzip'"),
 ])
 def test_user_mistakes_give_a_clear_message_and_exit_2(tmp_path, args, expected):
     (tmp_path / "bad.csv").write_text("t,x,y,z,roll,pitch,yaw\n0,0,0,0.75,0,0,0\n0.1,0,0,oops,0,0,0\n")
