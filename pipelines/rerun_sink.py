@@ -149,6 +149,7 @@ class RerunSink:
         # /world/legs gathered apart: sent in chunks of LEG_ROWS as soon as they fill (see write)
         self._legs_pending: list[tuple[np.ndarray, ...]] = []
         self._legs_rows = 0
+        self._unflushed = 0      # steps sent but not yet flushed
         #: steps sent and flushed to the file (what the rrd holds for sure)
         self.steps_written = 0
 
@@ -240,9 +241,14 @@ class RerunSink:
             self._pending_start = float(batch.t[0])
         if self._pending_rows >= WRITE_ROWS or float(batch.t[-1]) - self._pending_start >= WRITE_SECONDS - 1e-9:
             self._send()
+        elif self.info.n_steps - int(batch.step[-1]) - 1 <= n:
+            # one batch to go: send what has gathered now (no flush), so that rerun encodes it
+            # while the runner steps the last batch; the end of the run then sends only that one
+            self._send(flush=False)
 
-    def _send(self) -> None:
-        """Send the gathered columns (one chunk per entity) and flush the stream to the file."""
+    def _send(self, flush: bool = True) -> None:
+        """Send the gathered columns (one chunk per entity) and, with ``flush``, flush the stream
+        to the file."""
         r = self._rec
         pending, events = self._pending, self._pending_events
         self._pending, self._pending_events, self._pending_rows, self._pending_start = [], [], 0, None
@@ -271,8 +277,11 @@ class RerunSink:
             r.send_columns("/events", indexes=ev_index, columns=rr.TextLog.columns(
                 text=[e.text for e in events],
                 level=["INFO" if e.status == 0 and not e.discarded else "WARN" for e in events]))
-        self._flush(r)
-        self.steps_written += n
+        self._unflushed += n
+        if flush:
+            self._flush(r)
+            self.steps_written += self._unflushed
+            self._unflushed = 0
 
     def _send_legs(self, whole_chunks_only: bool) -> None:
         """Send the gathered /world/legs rows in chunks of LEG_ROWS (the strips in smaller chunks:
@@ -315,5 +324,7 @@ class RerunSink:
             if result is not None:
                 r.send_property("result", rr.AnyValues(**result_metadata(result)))
             self._flush(r)
+            self.steps_written += self._unflushed    # sent early, with nothing gathered after
+            self._unflushed = 0
         finally:
             r.disconnect()

@@ -62,6 +62,9 @@ SINKS = ("mcap", "rrd")
 MAX_BATCH_SECONDS = 1.0
 #: Most steps per batch (bounds memory when the step is tiny).
 MAX_BATCH_STEPS = 20_000
+#: The last batch's worth of steps goes in this many smaller batches: the log writers are a batch
+#: behind the FMU, so their work after the last step (the run's tail) is one of these.
+TAIL_SPLIT = 4
 #: Most steps per run: 10^8 steps are a day of sim time at 1 kHz and ~50 GB of logs; more is a typo.
 MAX_STEPS = 100_000_000
 
@@ -437,8 +440,11 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
     try:
         sinks.open(info)
         pbar = _progress(plan.cfg, n_steps)
+        tail_steps = -(-batch_steps // TAIL_SPLIT)
         while done < n_steps and not flag():
-            steps = np.arange(done, min(done + batch_steps, n_steps), dtype=np.int64)
+            left = n_steps - done
+            steps = np.arange(done, done + (min(left, tail_steps) if left <= batch_steps else batch_steps),
+                              dtype=np.int64)
             t, inputs = plan.inputs_at(steps)
             n = len(steps)
             try:
