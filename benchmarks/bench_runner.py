@@ -3,12 +3,13 @@
     python benchmarks/bench_runner.py             # 10,000 steps at 1 kHz: FMU only, +mcap, +rrd, both
     python benchmarks/bench_runner.py --million   # also 1,000,000 steps with both sinks: peak RSS
 
-Printed: the wall time of each case (best of --repeat), the ratio both sinks / FMU only (target
-<= 1.5x), the runner's own CPU time per step, and the log writers' CPU time per step of each case
-(user + system CPU of the forked log-writer processes, one per sink, which serve one run after
-another: psutil on the live ones plus getrusage(RUSAGE_CHILDREN) for ended ones, around the run,
-divided by the steps).  The cases take turns, and a warm-up run first forks the writers and
-imports their libraries (~0.5 s, once per process), as any process doing more than one run has.
+Printed: the wall time of each case (best of --repeat), the ratio both sinks / FMU only of the
+best runs and the median of that ratio round by round (target: both <= 1.5x), the runner's own
+CPU time per step, and the log writers' CPU time per step of each case (user + system CPU of the
+forked log-writer processes, one per sink, which serve one run after another: psutil on the live
+ones plus getrusage(RUSAGE_CHILDREN) for ended ones, around the run, divided by the steps).  The
+cases take turns, and a warm-up run first forks the writers and imports their libraries (~0.5 s,
+once per process), as any process doing more than one run has.
 
 Each case is a full ``pipelines.runner.run`` (FMU instantiation, stepping, encoding, flushing and
 finalising the files) of the ``sine`` trajectory on the reference platform, timed wall-clock; the
@@ -94,7 +95,7 @@ def peak_rss_during(fn) -> tuple[object, int, list[int]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000)
-    ap.add_argument("--repeat", type=int, default=9, help="runs per case (in turns); the best is reported")
+    ap.add_argument("--repeat", type=int, default=15, help="runs per case (in turns); the best is reported")
     ap.add_argument("--million", action="store_true", help="also run 1,000,000 steps and report peak RSS")
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this file")
     args = ap.parse_args()
@@ -118,8 +119,16 @@ def main() -> int:
             print(f"{name:<10} {best['wall_s']:>9.3f} {best['steps_per_s']:>9.0f} "
                   f"{best['runner_cpu_us_per_step']:>21.1f} {cpu:>26}")
         ratio = report["cases"]["both"]["wall_s"] / report["cases"]["FMU only"]["wall_s"]
+        # the same ratio round by round (the two runs of a round are seconds apart): its median
+        # does not depend on one lucky run of either case
+        per_round = sorted(b["wall_s"] / f["wall_s"] for b, f in zip(runs["both"], runs["FMU only"], strict=True))
+        median = per_round[len(per_round) // 2] if len(per_round) % 2 else \
+            (per_round[len(per_round) // 2 - 1] + per_round[len(per_round) // 2]) / 2
         report["ratio_both_to_fmu_only"] = ratio
-        print(f"both sinks / FMU only = {ratio:.2f}x (target <= 1.5x) -> {'PASS' if ratio <= 1.5 else 'FAIL'}")
+        report["ratio_per_round"] = {"median": median, "min": per_round[0], "max": per_round[-1]}
+        ok = ratio <= 1.5 and median <= 1.5
+        print(f"both sinks / FMU only = {ratio:.2f}x of the best runs, {median:.2f}x median of the rounds "
+              f"({per_round[0]:.2f}-{per_round[-1]:.2f}x) (target <= 1.5x, both) -> {'PASS' if ok else 'FAIL'}")
         if args.million:
             n = 1_000_000
             rss0 = psutil.Process().memory_info().rss
