@@ -72,14 +72,16 @@ class Rows:
     def __init__(self, n: int):
         self.n = n
         self.parts: list[bytes | np.ndarray] = []
+        self._width = 0          # kept as parts come: sub() asks an inner message's width
 
     @property
     def width(self) -> int:
-        return sum(len(p) if isinstance(p, bytes) else p.shape[1] for p in self.parts)
+        return self._width
 
     def const(self, data: bytes) -> Rows:
         """Append bytes that are the same in every row."""
         if data:
+            self._width += len(data)
             if self.parts and isinstance(self.parts[-1], bytes):
                 self.parts[-1] += data
             else:
@@ -91,6 +93,7 @@ class Rows:
         if block.shape[0] != self.n or block.dtype != np.uint8:
             raise ValueError(f"raw block of shape {block.shape} and dtype {block.dtype} for {self.n} uint8 rows")
         self.parts.append(block)
+        self._width += block.shape[1]
         return self
 
     def _doubles(self, values: np.ndarray, k: int) -> np.ndarray:
@@ -126,6 +129,7 @@ class Rows:
                 self.const(part)
             else:
                 self.parts.append(part)
+                self._width += part.shape[1]
         return self
 
     def matrix(self) -> np.ndarray:
