@@ -71,7 +71,7 @@ ORPHAN_EXIT = 3
 @dataclass(frozen=True)
 class SinkSetup:
     """What the sinks of one run need before its RunInfo exists: the run id (the rrd's recording
-    id) and the MCAP chunk compression (a name of ``runner.MCAP_COMPRESSIONS``)."""
+    id) and the MCAP chunk compression (a name of ``record.MCAP_COMPRESSIONS``)."""
 
     run_id: str
     mcap_compression: str = MCAP_COMPRESSIONS[0]
