@@ -327,13 +327,15 @@ class McapSink:
         parts overlap at every step (scene.py)."""
         shape = np.concatenate([scene.cylinder_length, scene.rod_length, scene.out_of_stroke.astype(float)], axis=1)
         prev = np.vstack([shape[:1] if self._scene_shape is None else self._scene_shape[None], shape[:-1]])
-        changed = np.any(shape != prev, axis=1)
-        rows = set()
-        for k, t in enumerate(batch.t.tolist()):
-            if t >= self._next_scene_t - 1e-12 or changed[k]:
-                rows.add(k)
-                if t >= self._next_scene_t - 1e-12:
-                    self._next_scene_t = t + self.scene_period
+        rows = set(np.flatnonzero(np.any(shape != prev, axis=1)).tolist())
+        # the periodic ones: the first step at or after each due time (a search per update, not
+        # a test per step)
+        t = batch.t
+        k = int(np.searchsorted(t, self._next_scene_t - 1e-12, side="left"))
+        while k < t.size:
+            rows.add(k)
+            self._next_scene_t = float(t[k]) + self.scene_period
+            k = int(np.searchsorted(t, self._next_scene_t - 1e-12, side="left"))
         if batch.n:
             self._scene_shape = shape[-1].copy()
         return rows

@@ -174,15 +174,17 @@ def force_colors(force: np.ndarray, scale: float) -> np.ndarray:
     """(..., 4) RGBA uint8 colours of actuator forces [N] on a diverging map: blue = pulling
     (negative), grey = 0, red = pushing (positive), saturated at |force| = ``scale``."""
     x = np.clip(np.asarray(force, dtype=float) / max(scale, 1e-9), -1.0, 1.0)
-    grey = np.array([190.0, 190.0, 190.0])
-    red = np.array([220.0, 40.0, 30.0])
-    blue = np.array([40.0, 90.0, 220.0])
     w = np.abs(x)[..., None]
-    rgb = np.where((x >= 0.0)[..., None], grey + w * (red - grey), grey + w * (blue - grey))
+    # grey + w (end - grey), with the end chosen per value (one product, not one per end)
+    rgb = _GREY + w * np.where((x >= 0.0)[..., None], _RED - _GREY, _BLUE - _GREY)
     out = np.empty((*x.shape, 4), dtype=np.uint8)
-    out[..., :3] = np.round(rgb).astype(np.uint8)
+    out[..., :3] = np.rint(rgb, out=rgb)
     out[..., 3] = 255
     return out
+
+
+#: The ends and the middle of the force colour map (RGB, 0-255).
+_GREY, _RED, _BLUE = np.array([190.0, 190.0, 190.0]), np.array([220.0, 40.0, 30.0]), np.array([40.0, 90.0, 220.0])
 
 
 #: Most trajectory samples the colour-scale pre-pass evaluates (evenly spaced over the run).
