@@ -90,11 +90,11 @@ def _ts_rows(ts: np.ndarray) -> pw.Rows:
 
 
 def _vec(n: int, xyz: np.ndarray) -> pw.Rows:
-    return pw.Rows(n).double(1, xyz[:, 0]).double(2, xyz[:, 1]).double(3, xyz[:, 2])
+    return pw.Rows(n).doubles(1, xyz)          # foxglove.Vector3: x 1, y 2, z 3
 
 
 def _quat(n: int, q: np.ndarray) -> pw.Rows:
-    return pw.Rows(n).double(1, q[:, 0]).double(2, q[:, 1]).double(3, q[:, 2]).double(4, q[:, 3])
+    return pw.Rows(n).doubles(1, q)            # foxglove.Quaternion: x 1, y 2, z 3, w 4
 
 
 def _const_rows(n: int, data: bytes) -> pw.Rows:

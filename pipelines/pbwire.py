@@ -103,6 +103,20 @@ class Rows:
         """``double`` field (wire type I64) with one value per row."""
         return self.const(tag(field, WIRE_I64)).raw(self._doubles(values, 1))
 
+    def doubles(self, first_field: int, values: np.ndarray) -> Rows:
+        """``double`` fields ``first_field``, ``first_field + 1``, ... (< 16: one-byte keys), one
+        per column of the (n, k) ``values``: the same bytes as k :meth:`double` calls, built as
+        one block (a Vector3 or Quaternion is one part, not six or eight)."""
+        n, k = values.shape
+        if first_field + k > 16:
+            raise ValueError(f"fields {first_field}..{first_field + k - 1}: keys of more than one byte")
+        block = np.empty((n, 9 * k), dtype=np.uint8)
+        block.reshape(n, k, 9)[:, :, 0] = [tag(first_field + j, WIRE_I64)[0] for j in range(k)]
+        if n:
+            dst = np.ndarray((n, k), dtype="V8", buffer=block, offset=1, strides=(9 * k, 9))
+            dst[...] = np.ascontiguousarray(values, dtype="<f8").view("V8")
+        return self.raw(block)
+
     def packed_doubles(self, field: int, values: np.ndarray) -> Rows:
         """``repeated double`` field (packed) with ``values.shape[1]`` values per row."""
         k = values.shape[1]
