@@ -118,9 +118,7 @@ def load_platform(spec: str) -> sc.PlatformParams:
         try:
             return sc.load_params(path)
         except sc.ParameterError:
-            raise
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UserError(f"--platform {spec}: cannot read the file ({exc})") from None
+            raise        # names the file and what is wrong (also an unreadable or non-UTF-8 file)
         except (TypeError, KeyError, AttributeError, ValueError, RecursionError) as exc:
             # the file's structure is wrong in a way the parameter checks did not name
             # (e.g. ``legs = [1, 2, ...]`` instead of [[legs]] tables)

@@ -612,6 +612,10 @@ def load_params(path: str | Path) -> PlatformParams:
         raise ParameterError("file", str(path), "no such parameter file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError("file", str(path), f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:    # tomllib decodes UTF-8 itself and lets this through
+        raise ParameterError("file", str(path), f"not a UTF-8 text file (byte {exc.start})") from None
+    except OSError as exc:               # a directory, no permission, an I/O error
+        raise ParameterError("file", str(path), f"cannot read it: {exc.strerror or exc}") from None
     try:
         return params_from_dict(doc, default_name=path.stem)
     except ParameterError as exc:

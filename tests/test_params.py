@@ -106,6 +106,13 @@ def test_load_errors_name_the_file(tmp_path):
         sc.load_params(bad)
     with pytest.raises(sc.ParameterError, match="no such parameter file"):
         sc.load_params(tmp_path / "missing.toml")
+    # not text, or not a file: a ParameterError naming the file, not a UnicodeDecodeError or an OSError
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"name = 'x'\n\xd0\x00\xff")
+    with pytest.raises(sc.ParameterError, match=r"binary.toml.*not a UTF-8 text file \(byte 11\)"):
+        sc.load_params(binary)
+    with pytest.raises(sc.ParameterError, match=r"cannot read it: Is a directory"):
+        sc.load_params(tmp_path)
     # a valid document with one wrong value: the message names field, value and file
     good = tmp_path / "good.toml"
     sc.save_params(sc.builtin_params("reference"), good)

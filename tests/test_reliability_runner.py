@@ -373,7 +373,7 @@ def _reference_toml_with(tmp: Path, name: str, **changes) -> Path:
     (["-t", "sine", "-o", "frequency=1e200,0,0,0,0,0", "-o", "amplitude=1e200,0,0,0,0,0"],
      r"non-finite pose_dot.x = inf at t = 0 s"),
     (["-t", "{tmp}/utf8.toml"], r"utf8.toml: not valid TOML \(not UTF-8"),
-    (["-p", "{tmp}/utf8.toml"], r"utf8.toml: cannot read the file"),
+    (["-p", "{tmp}/utf8.toml"], r"utf8.toml.*not a UTF-8 text file \(byte 21\)"),
     (["-p", "{tmp}/legs.toml"], r"legs.toml: not a valid platform file"),
     (["-p", "{tmp}"], r"is a directory"),
     (["-t", "{tmp}/big.csv"], r"big.csv: the samples are too large to interpolate"),
