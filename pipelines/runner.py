@@ -120,8 +120,8 @@ def load_platform(spec: str) -> sc.PlatformParams:
         except sc.ParameterError:
             raise        # names the file and what is wrong (also an unreadable or non-UTF-8 file)
         except (TypeError, KeyError, AttributeError, ValueError, RecursionError) as exc:
-            # the file's structure is wrong in a way the parameter checks did not name
-            # (e.g. ``legs = [1, 2, ...]`` instead of [[legs]] tables)
+            # a safety net: a structure the parameter checks do not name (they name a non-table
+            # where a table belongs, a missing key, a value that is not a number)
             raise UserError(f"--platform {spec}: not a valid platform file ({type(exc).__name__}: {exc}; see "
                             "stewart_core/platforms/reference.toml for the layout)") from None
     raise UserError(f"unknown platform {spec!r}: use one of {', '.join(sc.BUILTIN_PLATFORMS)} or a .toml file")

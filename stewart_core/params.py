@@ -509,8 +509,8 @@ def unflatten_params(flat: dict[str, float], name: str = "custom", description: 
 
 
 def _require(table: dict, key: str, where: str) -> Any:
-    # a non-table here (e.g. ``legs = [1, 2, ...]``) raises TypeError: the runner reports that as "not
-    # a valid platform file", a structural error rather than one named parameter
+    if not isinstance(table, dict):      # e.g. ``legs = [1, 2, ...]`` instead of [[legs]] tables
+        raise ParameterError(where or "document", table, f"must be a table holding {key!r}")
     if key not in table:
         raise ParameterError(f"{where}.{key}" if where else key, None, "missing")
     return table[key]

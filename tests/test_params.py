@@ -113,6 +113,12 @@ def test_load_errors_name_the_file(tmp_path):
         sc.load_params(binary)
     with pytest.raises(sc.ParameterError, match=r"cannot read it: Is a directory"):
         sc.load_params(tmp_path)
+    # a value where a table belongs: named where it is, not a TypeError
+    flat = tmp_path / "flat.toml"
+    reference = (Path(sc.__file__).parent / "platforms" / "reference.toml").read_text()
+    flat.write_text(reference.replace("[platform]", "platform = 5\n[x]", 1))   # top-level key, then a table
+    with pytest.raises(sc.ParameterError, match=r"platform = 5: must be a table holding 'mass_kg' \(in .*flat.toml\)"):
+        sc.load_params(flat)
     # a valid document with one wrong value: the message names field, value and file
     good = tmp_path / "good.toml"
     sc.save_params(sc.builtin_params("reference"), good)

@@ -374,7 +374,7 @@ def _reference_toml_with(tmp: Path, name: str, **changes) -> Path:
      r"non-finite pose_dot.x = inf at t = 0 s"),
     (["-t", "{tmp}/utf8.toml"], r"utf8.toml: not valid TOML \(not UTF-8"),
     (["-p", "{tmp}/utf8.toml"], r"utf8.toml.*not a UTF-8 text file \(byte 21\)"),
-    (["-p", "{tmp}/legs.toml"], r"legs.toml: not a valid platform file"),
+    (["-p", "{tmp}/legs.toml"], r"leg\[1\] = 1: must be a table holding 'base_joint_m' \(in .*legs.toml\)"),
     (["-p", "{tmp}"], r"is a directory"),
     (["-t", "{tmp}/big.csv"], r"big.csv: the samples are too large to interpolate"),
     (["-t", "{tmp}/missing.toml"], r"no such trajectory file"),
