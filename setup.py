@@ -1,4 +1,6 @@
-"""Build of the compiled kernel (the rest of the project metadata is in pyproject.toml).
+"""Build of the compiled kernel and of pbwire's packing module (the rest of the project metadata is
+in pyproject.toml).  ``pipelines._pbpack`` (pipelines/_pbpack.c) writes the MCAP messages of a batch
+into their bytes objects; the flags below apply to it too.
 
 The C99 kernel (stewart_core/kernel/stewart_kernel.c, sk_params.c) is compiled together with its
 CPython binding (_kernelmodule.c) into the extension module ``stewart_core.kernel._kernel`` by
@@ -23,11 +25,15 @@ class BuildKernel(build_ext):
 
 
 setup(
-    ext_modules=[Extension(
-        "stewart_core.kernel._kernel",
-        sources=[f"{KERNEL}/_kernelmodule.c", f"{KERNEL}/stewart_kernel.c", f"{KERNEL}/sk_params.c"],
-        depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h", f"{KERNEL}/sk_result_layout.h"],
-        include_dirs=[KERNEL],
-    )],
+    ext_modules=[
+        Extension(
+            "stewart_core.kernel._kernel",
+            sources=[f"{KERNEL}/_kernelmodule.c", f"{KERNEL}/stewart_kernel.c", f"{KERNEL}/sk_params.c"],
+            depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h", f"{KERNEL}/sk_result_layout.h"],
+            include_dirs=[KERNEL],
+        ),
+        # the log writers' message packing (pipelines/pbwire.py)
+        Extension("pipelines._pbpack", sources=["pipelines/_pbpack.c"]),
+    ],
     cmdclass={"build_ext": BuildKernel},
 )

@@ -18,6 +18,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+try:
+    from . import _pbpack
+except ImportError as exc:     # not built: say how to get it instead of a bare ImportError
+    raise ImportError(f"pipelines._pbpack, pbwire's compiled part, cannot be loaded ({exc}); build it with "
+                      "`python -m pip install -e .` (needs a C compiler)") from exc
+
 WIRE_VARINT, WIRE_I64, WIRE_LEN = 0, 1, 2
 
 
@@ -146,39 +152,45 @@ class Rows:
                 self._width += part.shape[1]
         return self
 
-    def matrix(self) -> np.ndarray:
-        """The (n, width) uint8 rows.
+    def layout(self) -> tuple[bytes, list[tuple[int, int, np.ndarray]]]:
+        """The template row (the constant parts in place, zeros where values go) and the blocks of
+        per-row values as (offset, width, (n, width) C-contiguous uint8)."""
+        template = bytearray(self.width)
+        blocks, col = [], 0
+        for part in self.parts:
+            if isinstance(part, bytes):
+                template[col:col + len(part)] = part
+                col += len(part)
+            else:
+                w = part.shape[1]
+                blocks.append((col, w, np.ascontiguousarray(part)))
+                col += w
+        return bytes(template), blocks
 
-        The constant parts go into one template row, broadcast to all rows at once; each block
-        of per-row values is then copied as ``n`` opaque items of its width (numpy dtype
-        ``V<w>``: one small memcpy a row) -- 2.5x faster than a (n, w) uint8 copy, which numpy
-        does byte by byte, and a FrameTransforms row has ~40 such blocks."""
+    def matrix(self) -> np.ndarray:
+        """The (n, width) uint8 rows (for a message nested in another, and the reference for
+        :meth:`messages`).
+
+        The template row is broadcast to all rows at once; each block of per-row values is then
+        copied as ``n`` opaque items of its width (numpy dtype ``V<w>``: one small memcpy a row) --
+        2.5x faster than a (n, w) uint8 copy, which numpy does byte by byte."""
         n, width = self.n, self.width
         mat = np.empty((n, width), dtype=np.uint8)
         if n == 0 or width == 0:
             return mat
-        template = np.zeros(width, dtype=np.uint8)
-        blocks, col = [], 0
-        for part in self.parts:
-            if isinstance(part, bytes):
-                template[col:col + len(part)] = np.frombuffer(part, dtype=np.uint8)
-                col += len(part)
-            else:
-                blocks.append((col, part))
-                col += part.shape[1]
-        mat[...] = template
-        for col, part in blocks:
-            w = part.shape[1]
+        template, blocks = self.layout()
+        mat[...] = np.frombuffer(template, dtype=np.uint8)
+        for col, w, block in blocks:
             if w:
                 rows = np.ndarray((n,), dtype=f"V{w}", buffer=mat, offset=col, strides=(width,))
-                rows[...] = np.ascontiguousarray(part).view(f"V{w}").reshape(n)
+                rows[...] = block.view(f"V{w}").reshape(n)
         return mat
 
     def messages(self) -> list[bytes]:
-        """One ``bytes`` per row."""
-        width = self.width
-        flat = self.matrix().tobytes()
-        return [flat[i * width:(i + 1) * width] for i in range(self.n)]
+        """One ``bytes`` per row, each written directly by the compiled :mod:`pipelines._pbpack`
+        (the same bytes as the rows of :meth:`matrix`, in half the time of matrix + slicing)."""
+        template, blocks = self.layout()
+        return _pbpack.pack(template, self.n, blocks)
 
 
 def string_field(field: int, text: str) -> bytes:

@@ -110,3 +110,44 @@ def test_proto_source_renders_the_descriptor_the_files_carry():
     assert "double jacobian_cond = 3;  // [1]" in text
     assert "uint32 fmi_status = 4;" in text and "bool discarded = 5;" in text
     assert "repeated double pose = 2;  // x, y, z, roll, pitch, yaw [m, m, m, rad, rad, rad]" in text
+
+
+def test_compiled_packing_gives_the_rows_of_the_numpy_matrix():
+    """pbwire's messages come from the compiled pipelines._pbpack; each must be the matching row of
+    the numpy matrix, for layouts of every shape (no blocks, empty blocks, adjacent blocks, blocks
+    from strided views) and row counts down to 0."""
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 2, 7, 300):
+        rows = pw.Rows(n)
+        assert rows.messages() == [b""] * n
+        rows.const(b"\x0a\x03abc")
+        for _ in range(12):
+            kind = rng.integers(0, 4)
+            if kind == 0:
+                rows.double(int(rng.integers(1, 15)), rng.normal(size=n))
+            elif kind == 1:
+                rows.packed_doubles(int(rng.integers(1, 15)), rng.normal(size=(n, 3)))
+            elif kind == 2:
+                wide = rng.integers(0, 256, (n, 11), dtype=np.uint8)
+                rows.raw(wide[:, ::2])              # a strided view: packed from a contiguous copy
+            else:
+                rows.raw(np.zeros((n, 0), dtype=np.uint8)).const(bytes([int(rng.integers(0, 256))]))
+        mat = rows.matrix()
+        assert rows.messages() == [row.tobytes() for row in mat]
+
+
+def test_compiled_packing_refuses_blocks_that_do_not_fit():
+    from pipelines import _pbpack
+
+    block = np.zeros((3, 4), dtype=np.uint8)
+    assert _pbpack.pack(b"\x01" * 6, 3, [(2, 4, block)]) == [b"\x01\x01\x00\x00\x00\x00"] * 3
+    import pytest
+
+    with pytest.raises(ValueError, match="block 0 at offset 3, width 4, outside a row of 6 bytes"):
+        _pbpack.pack(b"\x01" * 6, 3, [(3, 4, block)])
+    with pytest.raises(ValueError, match="block 0 holds 12 bytes, not 2 rows of 4"):
+        _pbpack.pack(b"\x01" * 6, 2, [(0, 4, block)])
+    with pytest.raises(ValueError, match="n = -1 rows"):
+        _pbpack.pack(b"", -1, [])
+    with pytest.raises(TypeError):
+        _pbpack.pack(b"", 1, [(0, 1)])
