@@ -6,7 +6,10 @@ each (14 transforms, ~170 field assignments); the runner's budget for *everythin
 doubles (fixed 64-bit on the wire), small enums and a ``google.protobuf.Timestamp`` -- so a batch
 of them is a 2-D uint8 array: one row per message, one column block per field.  Only the
 timestamp's varints change length from row to row, so rows are grouped by timestamp length and
-each group is assembled with a few numpy operations.
+each group is assembled with a few numpy operations: a template row and blocks of per-row values
+(:meth:`Rows.layout`), which the compiled ``pipelines._pbpack`` writes into one bytes object per
+message (:meth:`Rows.messages`; :meth:`Rows.matrix` is the numpy equivalent, for nested messages
+and as the tests' reference).
 
 The output is standard protobuf (fields in number order, lengths exact); the tests decode it with
 the official generated classes (foxglove-schemas-protobuf) and compare field by field.
