@@ -76,6 +76,24 @@ def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
         raise FmuError(f"{what} the FMU {path} failed: {described(exc)}") from None
 
 
+def checked_model_description(fmu_path: Path) -> Any:
+    """fmpy's model description of the FMU at ``fmu_path``, once it is known to be a Co-Simulation
+    FMU with every variable the runner sets and reads.  Raises :class:`FmuError` naming the file
+    (a file that is no FMU, another model, an FMU of an older interface)."""
+    from fmpy import read_model_description
+
+    md = _fmu_call("reading", Path(fmu_path), read_model_description, str(fmu_path))
+    if md.coSimulation is None:
+        raise FmuError(f"{fmu_path} is not a Co-Simulation FMU")
+    names = {v.name for v in md.modelVariables}
+    missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
+                           *(s.name for s in sc.PARAM_SPECS)) if n not in names]
+    if missing:
+        raise FmuError(f"{fmu_path} lacks {len(missing)} expected variables, e.g. {missing[:3]} "
+                       "(rebuild it with `stewart build-fmu`)")
+    return md
+
+
 class FmuSession:
     """A running FMU instance.  Use as a context manager; :meth:`close` is idempotent.
 
@@ -110,7 +128,7 @@ class FmuSession:
 
     def _open(self, fmu_path: Path) -> None:
         """Read the model description, extract the FMU, load its library and instantiate it."""
-        from fmpy import extract, read_model_description
+        from fmpy import extract
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real
 
         self.fmu_path = Path(fmu_path)
@@ -122,18 +140,9 @@ class FmuSession:
         self._initialized = False
         self._failed = False
         self._unzip_dir: str | None = None
-        self.model_description = _fmu_call("reading", self.fmu_path, read_model_description,
-                                            str(self.fmu_path))
-        md = self.model_description
-        if md.coSimulation is None:
-            raise FmuError(f"{self.fmu_path} is not a Co-Simulation FMU")
+        self.model_description = md = checked_model_description(self.fmu_path)
         self.guid = md.guid
         self._variables = variables = {v.name: v for v in md.modelVariables}
-        missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
-                               *(s.name for s in sc.PARAM_SPECS)) if n not in variables]
-        if missing:
-            raise FmuError(f"{self.fmu_path} lacks {len(missing)} expected variables, e.g. {missing[:3]} "
-                           "(rebuild it with `stewart build-fmu`)")
 
         def vrs(names) -> Any:
             return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))

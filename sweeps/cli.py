@@ -96,6 +96,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(f"  {c.index:>5} {c.case_id}  " + ", ".join(f"{k} = {v!r}" for k, v in c.factors.items())
                   + f"  ({c.n_steps} steps of {c.step_size_s:g} s, {c.variant})")
         return EXIT_OK
+    from pipelines.fmu_session import checked_model_description
     from pipelines.runner import ensure_fmu
 
     from . import results
@@ -104,6 +105,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     out = args.out or Path("logs") / f"sweep-{study.name}"
     fmu_file = ensure_fmu(args.fmu, say)
+    checked_model_description(fmu_file)   # a file that is no (or another) FMU: one error now, not one per case
     blob = FmuBlob.read(fmu_file)
     progress = not args.quiet and (args.progress or sys.stderr.isatty())
     say(f"{study.name}: {len(study.cases)} cases -> {out}")

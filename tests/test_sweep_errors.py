@@ -57,9 +57,9 @@ def test_a_bug_keeps_its_traceback(tmp_path, command):
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_an_fmu_failure_is_one_line_and_exit_1(tmp_path, command):
-    prelude = ("import sweeps.case as C\nfrom pipelines.errors import FmuError\n"
+    prelude = ("import pipelines.fmu_session as F\nfrom pipelines.errors import FmuError\n"
                "def broken(*a, **k): raise FmuError('injected: cannot load\\nsecond line')\n"
-               "C.FmuBlob.read = staticmethod(broken)")
+               "F.checked_model_description = broken")
     line = one_line(run(command, str(REPO / "examples" / "sweep_payload.toml"), "--out", str(tmp_path / "o"),
                         "--fmu", str(REPO / "pyproject.toml"), prelude=prelude), 1)
     assert line == f"{command}: FMU error: injected: cannot load"

@@ -29,3 +29,15 @@ def test_stewart_sweep_bad_file_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "platform.nope" in lines[0], r.stderr
+
+
+def test_a_file_that_is_no_fmu_fails_the_sweep_before_any_case(tmp_path):
+    """A junk --fmu is one error, exit 1, before the study starts (it used to fail every case)."""
+    junk = tmp_path / "junk.fmu"
+    junk.write_bytes(b"not a zip archive")
+    out = tmp_path / "study"
+    r = _stewart("sweep", "examples/sweep_payload.toml", "--fmu", str(junk), "--out", str(out), "-q")
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "junk.fmu failed: BadZipFile" in lines[0], r.stderr
+    assert not out.exists()
