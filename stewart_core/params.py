@@ -532,8 +532,11 @@ def params_from_dict(doc: dict, default_name: str = "custom") -> PlatformParams:
                              "need exactly 6 [[legs]] tables")
     values = {(f.attr, leg): _lookup(doc, f.toml, "") if leg is None else _lookup(legs[leg], f.toml, f"leg[{leg + 1}]")
               for f, leg in _walk()}
-    return make_params(name=doc.get("name", default_name), description=doc.get("description", ""),
-                       **_structured(values))
+    texts = {"name": doc.get("name", default_name), "description": doc.get("description", "")}
+    for key, text in texts.items():
+        if not isinstance(text, str):
+            raise ParameterError(key, text, "must be a text (a TOML string)")
+    return make_params(**texts, **_structured(values))
 
 
 def params_to_dict(params: PlatformParams) -> dict:

@@ -119,6 +119,10 @@ def test_load_errors_name_the_file(tmp_path):
     flat.write_text(reference.replace("[platform]", "platform = 5\n[x]", 1))   # top-level key, then a table
     with pytest.raises(sc.ParameterError, match=r"platform = 5: must be a table holding 'mass_kg' \(in .*flat.toml\)"):
         sc.load_params(flat)
+    numbered = tmp_path / "numbered.toml"
+    numbered.write_text(reference.replace('name = "reference"', "name = 5", 1))
+    with pytest.raises(sc.ParameterError, match=r"name = 5: must be a text \(a TOML string\) \(in .*numbered.toml\)"):
+        sc.load_params(numbered)
     # a valid document with one wrong value: the message names field, value and file
     good = tmp_path / "good.toml"
     sc.save_params(sc.builtin_params("reference"), good)
