@@ -119,14 +119,19 @@ def ill_conditioned_platform(params: sc.PlatformParams, jitter: np.ndarray) -> s
     axes = np.column_stack([-top[:, 1], top[:, 0], np.zeros(6)])
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)        # horizontal, far from the vertical legs
     eps = 1e-3
-    for _ in range(4):
+    for _ in range(20):
         base = top + eps * jitter
         base[:, 2] = 0.0
         L = home[:3] + top - base
         n = L / np.linalg.norm(L, axis=1, keepdims=True)
         A = np.concatenate([n, np.cross(top, n) / params.characteristic_length_m], axis=1).T
-        eps *= np.linalg.cond(A, 1) / 2000.0
-        assume(np.isfinite(eps))            # a jitter that leaves the legs exactly singular
+        cond = np.linalg.cond(A, 1)
+        assume(np.isfinite(cond))           # a jitter that leaves the legs exactly singular
+        if 1600.0 < cond < 2500.0:          # the base above is the one measured: stop here
+            break
+        eps *= cond / 2000.0
+    else:
+        assume(False)                       # a jitter for which cond does not follow 1/eps
     try:
         return params.replace(base_joints_m=base, base_axes=axes, home_pose=home)
     except sc.ParameterError:
