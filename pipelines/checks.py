@@ -50,8 +50,8 @@ def _check_mcap(path: Path) -> list[str]:
             problems.append("no chunk indexes")
         for ci in summary.chunk_indexes:
             if ci.compression not in MCAP_COMPRESSIONS:
-                problems.append(f"chunk at {ci.chunk_start_offset} is not compressed with lz4 or zstd "
-                                f"({ci.compression!r})")
+                problems.append(f"chunk at {ci.chunk_start_offset} is not compressed with "
+                                f"{' or '.join(MCAP_COMPRESSIONS)} ({ci.compression!r})")
             if not ci.message_index_offsets:
                 problems.append(f"chunk at {ci.chunk_start_offset} has no message indexes")
         count = 0

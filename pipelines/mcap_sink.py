@@ -344,10 +344,9 @@ class McapSink:
         """The SceneUpdate at row ``k``: the plates and joints (the same in every update, so
         serialised once, see :meth:`_plate_entities`) and each leg's cylinder and rod."""
         sec, nanos = divmod(t_ns, 1_000_000_000)
-        stamp_body = pw.tag(1, pw.WIRE_VARINT) + pw.varint(sec) + pw.tag(2, pw.WIRE_VARINT) + pw.varint(nanos)
         # SceneUpdate.entities is field 2; SceneEntity.timestamp is field 1, so the timestamp put
         # before the rest of an entity is that entity serialised in field order
-        stamp_field = _len_field(1, stamp_body)
+        stamp_field = _len_field(1, pw.timestamp_body(t_ns))
         plates = b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
         upd, legs = self._leg_entities()
         colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0

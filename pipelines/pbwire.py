@@ -201,6 +201,15 @@ def string_field(field: int, text: str) -> bytes:
     return tag(field, WIRE_LEN) + varint(len(data)) + data
 
 
+def timestamp_body(ns: int) -> bytes:
+    """One ``google.protobuf.Timestamp`` message body of ``ns`` nanoseconds, both fields present
+    (as in :func:`timestamp_groups`)."""
+    sec, nanos = divmod(int(ns), 1_000_000_000)
+    if sec < 0:
+        raise ValueError("negative timestamps are not supported")
+    return tag(1, WIRE_VARINT) + varint(sec) + tag(2, WIRE_VARINT) + varint(nanos)
+
+
 def timestamp_groups(ns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """Split nanosecond times into groups of equal ``google.protobuf.Timestamp`` encoding width.
 

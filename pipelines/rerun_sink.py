@@ -280,8 +280,6 @@ class RerunSink:
         self._unflushed += n
         if flush:
             self._flush(r)
-            self.steps_written += self._unflushed
-            self._unflushed = 0
 
     def _send_legs(self, whole_chunks_only: bool) -> None:
         """Send the gathered /world/legs rows in chunks of LEG_ROWS (the strips in smaller chunks:
@@ -305,11 +303,14 @@ class RerunSink:
         self._legs_rows = n - end
 
     def _flush(self, r: rr.RecordingStream) -> None:
+        """Flush the stream to the file; the steps sent so far then count as written."""
         try:
             r.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except RuntimeError as exc:   # what rerun raises when its file writer failed or timed out
             why = "is the disk full or the directory gone?" if self.path.parent.exists() else "the directory is gone"
             raise OutputError(f"writing {self.path} failed: rerun: {exc} ({why})") from None
+        self.steps_written += self._unflushed
+        self._unflushed = 0
 
     def close(self, result: dict | None = None) -> None:
         """Flush and disconnect (writes the file's footer).  Idempotent."""
@@ -324,7 +325,5 @@ class RerunSink:
             if result is not None:
                 r.send_property("result", rr.AnyValues(**result_metadata(result)))
             self._flush(r)
-            self.steps_written += self._unflushed    # sent early, with nothing gathered after
-            self._unflushed = 0
         finally:
             r.disconnect()

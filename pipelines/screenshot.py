@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
+from .errors import UserError, described
 
 #: Longest a headless screenshot may take [s] (software rendering of a 1600x1100 window: ~1-5 s).
 TIMEOUT_S = 180.0
@@ -38,7 +38,7 @@ START_TIMEOUT_S = 30.0
 DEFAULT_SIZE = "1600x1100"
 
 
-def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> float:
+def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
     """Write to ``out`` the recording of ``rrd`` up to sim time ``at_s`` [s] (None: all) with the
     run's blueprint.  Returns the sim time [ns] of the last row kept."""
     import pyarrow as pa
@@ -168,8 +168,7 @@ def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFA
             except UserError:
                 raise
             except Exception as exc:  # noqa: BLE001 -- rerun's viewer-control errors have no public type
-                text = str(exc).splitlines()[0] if str(exc) else ""
-                raise UserError(f"rerun could not render the screenshot: {type(exc).__name__}: {text}") from None
+                raise UserError(f"rerun could not render the screenshot: {described(exc)}") from None
     if not image.startswith(b"\x89PNG"):
         raise UserError("rerun could not render the screenshot: the viewer returned no PNG")
     png.write_bytes(image)

@@ -225,6 +225,11 @@ def _preload(kinds: tuple[str, ...]) -> None:
         pass                     # make_sinks reports it for the run that needs the sink
 
 
+def _output_failure(exc: OSError | OutputError) -> str:
+    """The one-line report of a sink that could not write."""
+    return str(exc) if isinstance(exc, OutputError) else f"writing the logs failed: {exc.strerror or exc}"
+
+
 def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
                setup: SinkSetup) -> bool:
     """One run: open, batches, close.  Returns True when this process should end: the parent is
@@ -239,8 +244,7 @@ def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawin
                 s.prepare()      # overlaps with the parent loading the FMU
         except (OSError, OutputError) as exc:
             failed = True
-            _send(conn, ("error", str(exc) if isinstance(exc, OutputError) else
-                         f"writing the logs failed: {exc.strerror or exc}"))
+            _send(conn, ("error", _output_failure(exc)))
         while True:
             try:
                 msg = conn.recv()
@@ -266,8 +270,7 @@ def _serve_run(conn: Any, specs: list[tuple[str, Path]], drawing: PlatformDrawin
                     _send(conn, ("ack", _written(sinks)))
             except (OSError, OutputError) as exc:
                 failed = True
-                _send(conn, ("error", str(exc) if isinstance(exc, OutputError) else
-                             f"writing the logs failed: {exc.strerror or exc}"))
+                _send(conn, ("error", _output_failure(exc)))
             except Exception as exc:   # a bug in a sink: keep its traceback, and tell the parent
                 failed = True
                 traceback.print_exc(file=sys.stderr)
