@@ -118,6 +118,7 @@ def c_header() -> str:
         "    const char *name;",
         "    unsigned char type;      /* sp_type */",
         "    unsigned char causality; /* sp_causality */",
+        "    unsigned char tunable;   /* 1: a parameter that may be set while stepping (variability tunable) */",
         "    double start;            /* start value (0 for outputs: they start invalid) */",
         "    double min, max;         /* accepted range where FMI can express it (else -/+HUGE_VAL) */",
         "} sp_variable;",
@@ -129,7 +130,8 @@ def c_header() -> str:
     ]
     for vr, v in enumerate(spec):
         start = _c_double(v.start if v.start is not None else 0.0, "0.0")
-        lines.append(f'    /* {vr:3d} */ {{"{v.name}", {_TYPE[v.type]}, {_CAUSALITY[v.causality]}, {start}, '
+        lines.append(f'    /* {vr:3d} */ {{"{v.name}", {_TYPE[v.type]}, {_CAUSALITY[v.causality]}, '
+                     f'{int(v.variability == "tunable")}, {start}, '
                      f"{_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}},")
     lines += ["};", "#endif", "", "#endif /* SP_VARIABLES_H */", ""]
     return "\n".join(lines)

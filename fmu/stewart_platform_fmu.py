@@ -53,7 +53,10 @@ class StewartPlatform(FmiSlave):
         self._history: list = []       # accepted (t, pose) points for derivative estimation
         self._last_start = -math.inf   # start of the last accepted step [s]
         self._last_pushed = False      # did that step add a history point?
-        self._discarded_at = None      # communication point of the last discarded step
+        self._discarded_at = None      # point of the last discarded step, None if none or changed since
+        self._segment_start = None     # point where the current run of held steps began
+        self._segment_steps = 0        # steps accepted with held outputs since then
+        self._have_valid = False       # do the outputs hold a valid evaluation (else the home solution)?
         self._dirty = True             # outputs stale w.r.t. inputs/time
         self._params: sc.PlatformParams | None = None
         self._variant = sc.Variant.FULL
@@ -66,8 +69,8 @@ class StewartPlatform(FmiSlave):
         self._time = start_time
 
     def model_exit_initialization(self) -> bool:
-        # Evaluated lazily at the first get: an invalid start pose is then reported by that
-        # fmi2GetReal (fmi2Discard) instead of failing the initialization.
+        # Evaluated lazily at the first get: an invalid start pose gives held outputs (the home
+        # solution) and status, reported by the first doStep, instead of failing the initialization.
         if not self._build_params():
             return False
         self._dirty = True
@@ -81,12 +84,19 @@ class StewartPlatform(FmiSlave):
         self._params = None
         self._dirty = True
 
+    def model_values_changed(self) -> None:
+        # new values at a discarded point are evaluated and reported anew
+        self._discarded_at = None
+
+    def model_tune(self) -> bool:
+        return self._build_params("tunable parameter change rejected, the parameters keep their values: ")
+
     def model_refresh(self) -> None:
         # In initialization mode the outputs are initial unknowns: masters (e.g. to propagate start
         # values across connections) may read them before exitInitializationMode, so evaluate with
         # the parameters set so far.
-        if self._dirty and self._mode in ("stepping", "initialization"):
-            if self._mode == "stepping" or self._params is not None or self._build_params():
+        if self._dirty and self._mode in ("stepping", "initialization", "terminated"):
+            if self._mode != "initialization" or self._params is not None or self._build_params():
                 self._evaluate()
 
     # ------------------------------------------------------------------ stepping
@@ -115,23 +125,36 @@ class StewartPlatform(FmiSlave):
             self._evaluate()
         estimating = self._val[self._estimate_vr]
         if not self._eval_ok:
-            # Discard, unless the master repeats a discarded step unchanged: masters that retry
-            # blindly would loop forever (fmpy's simulate_fmu) or stop at a warning (fmusim), so the
-            # repeat is accepted with fmi2OK and the outputs held; the discard before it was the report.
+            # Discard, unless the master repeats a step this FMU discarded with nothing changed:
+            # masters that retry blindly would loop forever (fmpy's simulate_fmu) or stop at a
+            # warning (fmusim), so that repeat is accepted with fmi2OK and the outputs held; the
+            # discard was the report.
             repeat = t == self._discarded_at
             policy = self._val[self._policy_vr]
-            if policy != 0 or repeat:
-                again = " (repeated after a discard)" if policy == 0 else ""
-                report = self._warning if policy == 1 else self._held
-                report(f"doStep at t = {t!r} accepted with the last valid outputs held{again}: {self._eval_message}")
-                self._discarded_at = None
-                self._last_start, self._last_pushed = t, False
-                self._time = t + h
-                self._dirty = self._dirty or bool(estimating)
-                return True
-            self._discard(f"doStep at t = {t!r} discarded: {self._eval_message}")
-            self._discarded_at = t
-            return False
+            if policy == 0 and not repeat:
+                self._discard(f"doStep at t = {t!r} discarded: {self._eval_message}")
+                self._discarded_at = t
+                return False
+            if policy == 1:      # every non-OK return carries its message
+                self._warning(f"doStep at t = {t!r} accepted with the last valid outputs held: {self._eval_message}")
+            elif self._segment_start is None:    # hold: one message where a segment begins
+                again = " (the step was repeated after its discard)" if repeat else ""
+                self._notice(f"t = {t!r}: infeasible from here, the outputs hold their last valid values and "
+                             f"status = {int(self._val[self._status_vr])} until a feasible pose{again}: "
+                             f"{self._eval_message}")
+            if self._segment_start is None:
+                self._segment_start, self._segment_steps = t, 0
+            self._segment_steps += 1
+            self._discarded_at = None
+            self._last_start, self._last_pushed = t, False
+            self._time = t + h
+            self._dirty = self._dirty or bool(estimating)
+            return True
+        if self._segment_start is not None:
+            n = self._segment_steps
+            self._notice(f"t = {t!r}: feasible again after {n} held step{'' if n == 1 else 's'} from "
+                         f"t = {self._segment_start!r}")
+            self._segment_start, self._segment_steps = None, 0
         self._discarded_at = None
         deriv.push(self._history, t, tuple(self._val[0:6]))
         self._last_start, self._last_pushed = t, True
@@ -142,22 +165,22 @@ class StewartPlatform(FmiSlave):
 
     # ------------------------------------------------------------------ parameters
 
-    def _build_params(self) -> bool:
+    def _build_params(self, context: str = "") -> bool:
         variant = self._val[self._variant_vr]
         if not (isinstance(variant, int) and 0 <= variant < len(spi.VARIANTS)):
-            self._error(f"invalid parameter variant = {variant!r}: must be one of "
+            self._error(f"{context}invalid parameter variant = {variant!r}: must be one of "
                         + ", ".join(f"{v.code} ({v.name})" for v in spi.VARIANTS))
             return False
         policy = self._val[self._policy_vr]
         if not (isinstance(policy, int) and 0 <= policy < len(spi.POLICIES)):
-            self._error(f"invalid parameter infeasible_pose_policy = {policy!r}: must be one of "
+            self._error(f"{context}invalid parameter infeasible_pose_policy = {policy!r}: must be one of "
                         + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(spi.POLICIES)))
             return False
         flat = {name: self._val[vr] for vr, name in self._param_names}
         try:
             self._params = sc.unflatten_params(flat, name="fmu")
         except sc.ParameterError as exc:
-            self._error(f"{exc} [parameter {exc.field}]")
+            self._error(f"{context}{exc} [parameter {exc.field}]")
             return False
         self._variant = sc.Variant(spi.VARIANTS[variant].name)
         return True
@@ -197,19 +220,25 @@ class StewartPlatform(FmiSlave):
             return self._fail(_NON_FINITE, self._explain_non_finite(out, pose))
         val[self._out0:self._status_vr] = out
         val[self._status_vr] = 0
-        self._eval_ok = True
+        self._eval_ok = self._have_valid = True
         return True
 
     def _fail(self, flags: int, message: str) -> bool:
+        """No valid outputs: they keep their last valid values (before any, the home solution),
+        ``status`` says why; the getters return fmi2OK and doStep reports it per policy."""
         self._val[self._status_vr] = int(flags)
         self._eval_ok = False
         self._eval_message = message
-        # a warning with the warning policy, and for a discarded step that the master repeats
-        # fmi2OK with the hold policy and for a discarded step that the master repeats unchanged
-        held = self._val[self._policy_vr] == 2 or self._time == self._discarded_at
-        report = self._held if held else self._warning if self._val[self._policy_vr] == 1 else self._discard
-        report(f"t = {self._time!r}: {message}; outputs keep their last valid values, status = {int(flags)}")
+        if not self._have_valid:
+            self._hold_home_solution()
         return False
+
+    def _hold_home_solution(self) -> None:
+        """The static solution at the home pose (zero rates, no external wrench); a component that
+        is not finite there holds 0.  Never NaN: a getter returns fmi2OK."""
+        r = sc.inverse_dynamics(self._params, self._params.home_pose, (0.0,) * 6, (0.0,) * 6, (0.0,) * 3,
+                                (0.0,) * 3, self._variant)
+        self._val[self._out0:self._status_vr] = [x if math.isfinite(x) else 0.0 for x in spi.output_values(r)]
 
     def _explain_non_finite(self, out, pose) -> str:
         return f"non-finite result: {self._non_finite_part(out)} at {self._pose_text(pose)}{self._other_inputs()}"
@@ -271,24 +300,41 @@ class StewartPlatform(FmiSlave):
         return {"time": self._time, "history": [[t, list(q)] for t, q in self._history],
                 "last_start": self._last_start if math.isfinite(self._last_start) else None,
                 "last_pushed": self._last_pushed, "discarded_at": self._discarded_at,
+                "segment_start": self._segment_start, "segment_steps": self._segment_steps,
+                "have_valid": self._have_valid,
                 "dirty": self._dirty, "eval_ok": self._eval_ok, "eval_message": self._eval_message}
 
     def model_checked_state(self, state: dict, fields: dict) -> dict:
         time = float(state["time"])
         history = [(float(t), tuple(float(c) for c in q)) for t, q in state["history"]]
-        times = [t for t, _ in history]
+        points = [*(t for t, _ in history), time]      # increasing, the current time last
         if (not math.isfinite(time) or len(history) > 3 or any(len(q) != 6 for _, q in history)
-                or any(not (a < b) for a, b in zip(times, [*times[1:], time], strict=True))):
+                or any(not (a < b) for a, b in zip(points, points[1:]))):
             raise ValueError("inconsistent time or derivative history")
         last = state["last_start"]
+        segment_start = None if state["segment_start"] is None else float(state["segment_start"])
+        segment_steps = state["segment_steps"]
+        have_valid, eval_ok, dirty = bool(state["have_valid"]), bool(state["eval_ok"]), bool(state["dirty"])
+        if (not isinstance(segment_steps, int) or segment_steps < 0 or (segment_start is None) != (segment_steps == 0)
+                or (segment_start is not None and not math.isfinite(segment_start)) or (eval_ok and not have_valid)):
+            raise ValueError("inconsistent held-segment fields")
+        val = fields["val"]
+        outputs = val[self._out0:self._status_vr]
+        # outputs are returned as they are unless stale and never valid: never fmi2OK with NaN
+        if (not dirty or have_valid) and not all(math.isfinite(x) for x in outputs):
+            bad = next(i for i, x in enumerate(outputs) if not math.isfinite(x))
+            raise ValueError(f"output {self._spec[self._out0 + bad].name} = {outputs[bad]!r} is not a finite number")
+        all_flags = sum(f.bit for f in spi.STATUS_FLAGS)
+        status = val[self._status_vr]
+        if not (0 <= status <= all_flags and status & ~all_flags == 0) or (eval_ok and not dirty and status != 0):
+            raise ValueError(f"status = {status!r} is not a valid combination of status flags for these outputs")
         out = {"time": time, "history": history,
                "last_start": -math.inf if last is None else float(last),
                "last_pushed": bool(state["last_pushed"]),
                "discarded_at": None if state["discarded_at"] is None else float(state["discarded_at"]),
-               "dirty": bool(state["dirty"]),
-               "eval_ok": bool(state["eval_ok"]), "eval_message": str(state["eval_message"])}
+               "dirty": dirty, "segment_start": segment_start, "segment_steps": segment_steps,
+               "have_valid": have_valid, "eval_ok": eval_ok, "eval_message": str(state["eval_message"])}
         params = None
-        val = fields["val"]
         if fields["mode"] in ("stepping", "terminated"):
             flat = {name: val[vr] for vr, name in self._param_names}
             try:
@@ -306,6 +352,8 @@ class StewartPlatform(FmiSlave):
         self._history = list(fields["history"])
         self._last_start, self._last_pushed = fields["last_start"], fields["last_pushed"]
         self._discarded_at = fields["discarded_at"]
+        self._segment_start, self._segment_steps = fields["segment_start"], fields["segment_steps"]
+        self._have_valid = fields["have_valid"]
         self._dirty, self._eval_ok, self._eval_message = fields["dirty"], fields["eval_ok"], fields["eval_message"]
         self._params = fields["params"]
         if self._params is not None:

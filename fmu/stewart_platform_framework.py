@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,7 @@ _VARIABLE_CLASS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 #: of the JSON body, the body
 STATE_MAGIC = b"stewart-fmu pythonfmu state 1\n"
 #: ``format`` field of a state dictionary
-STATE_FORMAT = "stewart-fmu state 1"
+STATE_FORMAT = "stewart-fmu state 2"
 #: instance modes a restored FMU state may carry
 MODES = ("instantiated", "initialization", "stepping", "invalid", "terminated")
 
@@ -59,6 +60,8 @@ class FmiSlave(Fmi2Slave):
     * :meth:`model_setup` (start time), :meth:`model_exit_initialization` (validate the parameters;
       False rejects them, after logging why), :meth:`model_do_step` (stepping mode only),
     * :meth:`model_inputs_changed`, :meth:`model_parameters_changed` (a set stored a value),
+      :meth:`model_values_changed` (a set stored a value other than the one before, bitwise),
+      :meth:`model_tune` (tunable parameters were set while stepping: validate them),
       :meth:`model_refresh` (before a get that includes outputs),
     * :meth:`model_state`, :meth:`model_checked_state`, :meth:`model_apply_state` (FMU states).
     """
@@ -99,7 +102,15 @@ class FmiSlave(Fmi2Slave):
         """An input was set."""
 
     def model_parameters_changed(self) -> None:
-        """A parameter was set (before the end of initialization)."""
+        """A parameter was set."""
+
+    def model_values_changed(self) -> None:
+        """A set stored a value other than the one before (bitwise)."""
+
+    def model_tune(self) -> bool:
+        """Tunable parameters were set while stepping: validate them and rebuild derived data; log
+        and return False to reject them (the framework then restores the values from before)."""
+        return True
 
     def model_refresh(self) -> None:
         """Make the outputs current before a get that reads outputs."""
@@ -162,26 +173,58 @@ class FmiSlave(Fmi2Slave):
 
     def _get_values(self, vrs):
         if any(vr >= self._out0 for vr in vrs):
+            if self._mode == "invalid":
+                # no model to evaluate: an output would be NaN or stale, never returned as fmi2OK
+                self._error("outputs are not available, the parameters are invalid (fmi2Reset to start over)")
+                return [math.nan if vr < len(self._spec) - 1 else 0 for vr in vrs]
             self.model_refresh()
         val = self._val
         return [val[vr] for vr in vrs]
 
+    @staticmethod
+    def _same(a, b) -> bool:
+        """Bitwise equality of two stored values (-0.0 differs from 0.0, a NaN equals its own bits)."""
+        return (a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))) or (
+            a != a and b != b and struct.pack("d", a) == struct.pack("d", b))
+
     def _set_values(self, vrs, values) -> None:
         val, spec, n_inputs = self._val, self._spec, self._n_inputs
+        vrs, values = list(vrs), list(values)
+        # check every value first: a rejected call changes nothing
+        tuning = False
         for vr, value in zip(vrs, values, strict=True):
             if vr < n_inputs:
-                val[vr] = float(value)
-                self.model_inputs_changed()
                 continue
             v = spec[vr]
             if v.causality == "output":
                 self._error(f"cannot set output {v.name}")
-            elif self._mode not in ("instantiated", "initialization"):
-                self._error(f"cannot set parameter {v.name} = {value!r} after initialization "
-                            "(variability fixed)")
+                return
+            if self._mode not in ("instantiated", "initialization"):
+                if v.variability != "tunable":
+                    self._error(f"cannot set parameter {v.name} = {value!r} after initialization "
+                                "(variability fixed; only tunable parameters may change during a run)")
+                    return
+                tuning = True
+        before = [val[vr] for vr in vrs] if tuning else None
+        changed = False
+        for vr, value in zip(vrs, values, strict=True):
+            v = spec[vr]
+            x = bool(value) if v.type == "Boolean" else int(value) if v.type == "Integer" else float(value)
+            if not self._same(x, val[vr]):
+                changed = True
+            val[vr] = x
+            if vr < n_inputs:
+                self.model_inputs_changed()
             else:
-                val[vr] = bool(value) if v.type == "Boolean" else int(value) if v.type == "Integer" else float(value)
                 self.model_parameters_changed()
+        if tuning and not self.model_tune():
+            for vr, x in zip(vrs, before, strict=True):   # rejected: the values from before
+                val[vr] = x
+            self.model_parameters_changed()
+            self.model_tune()
+            return
+        if changed:
+            self.model_values_changed()
 
     def _checked(self, vrs, type_name: str, what: str) -> bool:
         # masters repeat the same value-reference list every step: remember the last valid one
@@ -253,7 +296,7 @@ class FmiSlave(Fmi2Slave):
         if isinstance(state, dict) and state.get("format") == "rejected":
             raise ValueError(state.get("why", "unreadable bytes"))
         if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            raise ValueError(f"not a {self.model_identifier} FMU state (format 1)")
+            raise ValueError(f"not a {self.model_identifier} FMU state (format 2)")
         if state.get("guid") != self._guid():
             raise ValueError(f"written by another FMU (GUID {state.get('guid')!r}, this FMU is {self._guid()!r})")
         val = state["val"]
@@ -331,6 +374,7 @@ class FmiSlave(Fmi2Slave):
     def _warning(self, msg: str) -> None:
         self.log(msg.replace("%", "%%"), Fmi2Status.warning)
 
-    def _held(self, msg: str) -> None:
-        # infeasible_pose_policy = 2: the call returns fmi2OK; the message is a warning by category
+    def _notice(self, msg: str) -> None:
+        # the call returns fmi2OK; the message (start and end of a run of held steps) is a warning by
+        # category, as the native build's fw_notice
         self.log(msg.replace("%", "%%"), Fmi2Status.ok, "logStatusWarning")

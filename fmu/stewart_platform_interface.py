@@ -60,15 +60,24 @@ __all__ = ["POSE_AXES", "STATUS_FLAGS", "VARIANTS", "XYZ"]
 
 #: Values of the Integer ``infeasible_pose_policy`` parameter: how an evaluation that gives no valid
 #: outputs (pose outside the stroke, near-singular or ill-conditioned, non-finite input or result)
-#: is reported.  Either way the outputs keep their last valid values and ``status`` gives the reason.
+#: is reported.  Either way the outputs keep their last valid values (before any valid evaluation:
+#: the static solution at the home pose), ``status`` gives the reason, and the getters return
+#: fmi2OK (FMI 2.0 allows fmi2Discard in Co-Simulation only from fmi2DoStep, the setters and the
+#: status getters).
 POLICIES: tuple[tuple[str, str], ...] = (
-    ("discard", "fmi2GetReal and fmi2DoStep return fmi2Discard; the step is not accepted (the same step "
-                "repeated unchanged is then accepted with fmi2OK, outputs held)"),
-    ("warning", "fmi2GetReal and fmi2DoStep return fmi2Warning; the step is accepted and time advances"),
-    ("hold", "fmi2GetReal and fmi2DoStep return fmi2OK; the step is accepted and time advances, and only "
-             "the status output (and, with logging on, a logStatusWarning message) tells; for hosts such as "
-             "fmusim that end a run at any status other than fmi2OK"),
+    ("discard", "fmi2DoStep returns fmi2Discard and the step is not accepted, for masters that retry or "
+                "reduce the step; a doStep repeated unchanged from the point it discarded is then accepted "
+                "with fmi2OK, outputs held"),
+    ("warning", "fmi2DoStep returns fmi2Warning; the step is accepted and time advances"),
+    ("hold", "every call returns fmi2OK; the step is accepted and time advances, and the status output "
+             "(and a logStatusWarning message at the start and end of each infeasible segment) tells; the "
+             "default, for hosts that end a run at any status other than fmi2OK (OMSimulator, libcosim, "
+             "fmusim, the FMU Compliance Checker)"),
 )
+
+#: The default ``infeasible_pose_policy``: ``hold`` reaches the stop time in every host of
+#: docs/compatibility.md, while ``status`` marks every held step.
+DEFAULT_POLICY = 2
 
 #: FMI min is inclusive, so a parameter whose bound is exclusive (ParamSpec.min_exclusive, min 0: masses,
 #: stroke lengths) gets the smallest positive double as min (x >= 5e-324 is x > 0 for doubles).
@@ -146,11 +155,12 @@ class Variable:
     """One FMI scalar variable.
 
     type: ``Real``, ``Integer`` or ``Boolean``.
-    causality/variability: FMI 2.0 attribute values.  unit: FMI unit name (Real only); its display
-    unit, if any, is in :data:`DISPLAY_UNITS`.  start: start value (inputs and parameters), None
-    for outputs.  min/max: the accepted range where FMI can express it.  kind: which part of the
-    slave owns the value (``input``, ``param``, ``variant``, ``estimate``, ``policy``, ``output``,
-    ``status``).
+    causality/variability: FMI 2.0 attribute values (a ``tunable`` parameter may be set between
+    communication points during a run; it applies from the next evaluation, as an input does).
+    unit: FMI unit name (Real only); its display unit, if any, is in :data:`DISPLAY_UNITS`.
+    start: start value (inputs and parameters), None for outputs.  min/max: the accepted range
+    where FMI can express it.  kind: which part of the slave owns the value (``input``, ``param``,
+    ``variant``, ``estimate``, ``policy``, ``output``, ``status``).
     """
 
     name: str
@@ -189,20 +199,22 @@ def _inputs(home: tuple[float, ...]) -> list[Variable]:
 
 
 def _parameters(flat: dict[str, float]) -> list[Variable]:
-    out = [Variable(s.name, "Real", "parameter", "fixed", s.description, s.unit, float(flat[s.name]),
-                    _POSITIVE if s.min_exclusive and s.min == 0.0 else s.min, s.max, kind="param")
+    out = [Variable(s.name, "Real", "parameter", "tunable" if s.tunable else "fixed", s.description, s.unit,
+                    float(flat[s.name]), _POSITIVE if s.min_exclusive and s.min == 0.0 else s.min, s.max, kind="param")
            for s in sc.PARAM_SPECS]
-    out.append(Variable("variant", "Integer", "parameter", "fixed",
+    out.append(Variable("variant", "Integer", "parameter", "tunable",
                         "model variant: " + ", ".join(f"{v.code} {v.name}" for v in VARIANTS),
                         start=0, min=0, max=len(VARIANTS) - 1, kind="variant"))
+    # fixed: switching the derivative source mid-run would make pose_dot and pose_ddot jump
     out.append(Variable("estimate_derivatives", "Boolean", "parameter", "fixed",
                         "if true, ignore the pose_dot/pose_ddot inputs and estimate them from the pose "
                         "at the last three communication points (backward differences, variable step)",
                         start=False, kind="estimate"))
-    out.append(Variable("infeasible_pose_policy", "Integer", "parameter", "fixed",
+    out.append(Variable("infeasible_pose_policy", "Integer", "parameter", "tunable",
                         "how an evaluation without valid outputs (infeasible pose, non-finite input or "
-                        "result) is reported: " + "; ".join(f"{i} {n}: {t}" for i, (n, t) in enumerate(POLICIES)),
-                        start=0, min=0, max=len(POLICIES) - 1, kind="policy"))
+                        "result) is reported; the getters always return fmi2OK with the last valid outputs: "
+                        + "; ".join(f"{i} {n}: {t}" for i, (n, t) in enumerate(POLICIES)),
+                        start=DEFAULT_POLICY, min=0, max=len(POLICIES) - 1, kind="policy"))
     return out
 
 

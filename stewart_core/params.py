@@ -193,6 +193,10 @@ class Field:
     min/max: bounds of each component (None: unbounded); ``min_exclusive``: the bound is ``> min``.
     reason: error text when a component violates ``min`` (empty: the bound is only the FMU's, the
         rule is checked elsewhere in :func:`make_params`).
+    tunable: the value may change during a run (the FMU parameter is ``variability="tunable"``): a
+        change means the same as a new run with the new value (payload, friction, gravity, stroke
+        limits, the legs' mass properties).  Not tunable: the geometry (joint positions and axes: a
+        platform does not change its joints mid-run) and the home pose (where the run starts).
     """
 
     attr: str
@@ -206,6 +210,7 @@ class Field:
     min_exclusive: bool = False
     reason: str = ""
     per_leg: bool = False
+    tunable: bool = False
 
 
 def _leg_fields() -> tuple[Field, ...]:
@@ -222,13 +227,13 @@ def _leg_fields() -> tuple[Field, ...]:
         rows += [
             Field(f"{part}.mass_kg", f"{part}.mass", f"{part}.mass_kg", "scalar", "kg",
                   f"leg {{i}}: mass of the {label}", 0.0, min_exclusive=True, reason="mass must be positive",
-                  per_leg=True),
+                  per_leg=True, tunable=True),
             Field(f"{part}.com_distance_m", f"{part}.com_distance", f"{part}.com_distance_m", "scalar", "m",
                   f"leg {{i}}: centre of mass of the {label}, distance along the leg from {origin}", 0.0,
-                  reason="must be >= 0 (measured along the leg)", per_leg=True),
+                  reason="must be >= 0 (measured along the leg)", per_leg=True, tunable=True),
             Field(f"{part}.inertia_kg_m2", f"{part}.inertia", f"{part}.inertia_kg_m2", "inertia", "kg.m2",
                   f"leg {{i}}: inertia {{c}} of the {label} about its centre of mass, leg frame [n v c']",
-                  per_leg=True),
+                  per_leg=True, tunable=True),
         ]
     return tuple(rows)
 
@@ -239,27 +244,29 @@ _VISCOUS = "viscous coefficient must be >= 0"
 #: legs' fields leg by leg, then the platform-wide fields.
 FIELDS: tuple[Field, ...] = _leg_fields() + (
     Field("platform_mass_kg", "platform.mass", "platform.mass_kg", "scalar", "kg",
-          "mass of the platform with its payload", 0.0, min_exclusive=True, reason="mass must be positive"),
+          "mass of the platform with its payload", 0.0, min_exclusive=True, reason="mass must be positive",
+          tunable=True),
     Field("platform_com_m", "platform.com", "platform.com_m", "xyz", "m",
-          "platform centre of mass r_o, {c} in the platform frame"),
+          "platform centre of mass r_o, {c} in the platform frame", tunable=True),
     Field("platform_inertia_kg_m2", "platform.inertia", "platform.inertia_kg_m2", "inertia", "kg.m2",
-          "platform inertia {c} about its centre of mass, platform frame"),
+          "platform inertia {c} about its centre of mass, platform frame", tunable=True),
     Field("friction_universal_N_m_s", "friction.universal", "friction.universal_N_m_s_per_rad", "scalar",
           "N.m.s/rad", "viscous coefficient C_u of the universal joints (torque -C_u w_i on the leg)", 0.0,
-          reason=_VISCOUS),
+          reason=_VISCOUS, tunable=True),
     Field("friction_spherical_N_m_s", "friction.spherical", "friction.spherical_N_m_s_per_rad", "scalar",
           "N.m.s/rad", "viscous coefficient C_s of the spherical joints (torque -C_s (w_i - w) on the leg)", 0.0,
-          reason=_VISCOUS),
+          reason=_VISCOUS, tunable=True),
     Field("friction_prismatic_N_s_m", "friction.prismatic", "friction.prismatic_N_s_per_m", "scalar", "N.s/m",
           "viscous coefficient C_p of the prismatic joints (force -C_p dl_i/dt on the piston)", 0.0,
-          reason=_VISCOUS),
+          reason=_VISCOUS, tunable=True),
     Field("gravity_m_s2", "gravity", "gravity_m_s2", "xyz", "m/s2",
-          "gravitational acceleration, {c} in the world frame"),
+          "gravitational acceleration, {c} in the world frame", tunable=True),
     Field("stroke_min_m", "stroke.min_length", "stroke.min_length_m", "scalar", "m",
-          "minimum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive"),
+          "minimum leg length (U centre to S centre)", 0.0, min_exclusive=True, reason="must be positive",
+          tunable=True),
     # (> 0 follows from > stroke.min_length, checked below with its own message: no reason here)
     Field("stroke_max_m", "stroke.max_length", "stroke.max_length_m", "scalar", "m",
-          "maximum leg length (U centre to S centre)", 0.0, min_exclusive=True),
+          "maximum leg length (U centre to S centre)", 0.0, min_exclusive=True, tunable=True),
     Field("home_pose", "home", "home_pose", "pose", "",
           "home pose, {c}; must lie within the stroke"),
 )
@@ -277,7 +284,8 @@ class ParamSpec:
     name: flat name (FMU parameter, kernel layout, error messages), e.g. ``leg[2].lower.inertia.xy``.
     unit, description: as in the FMU.  min/max: bounds (None = unbounded); ``min_exclusive``: the
     bound is ``> min`` (masses, stroke lengths).  toml: path of the value in the loaded TOML document
-    (keys and 0-based indices), e.g. ``("legs", 1, "lower", "inertia_kg_m2", 0, 1)``.
+    (keys and 0-based indices), e.g. ``("legs", 1, "lower", "inertia_kg_m2", 0, 1)``.  tunable: may
+    change during a run (:attr:`Field.tunable`).
     """
 
     name: str
@@ -287,6 +295,7 @@ class ParamSpec:
     max: float | None = None
     min_exclusive: bool = False
     toml: tuple[str | int, ...] = ()
+    tunable: bool = False
 
 
 def _expand(f: Field, leg: int | None) -> Iterator[tuple[str, tuple[int, ...], ParamSpec]]:
@@ -301,7 +310,7 @@ def _expand(f: Field, leg: int | None) -> Iterator[tuple[str, tuple[int, ...], P
             unit, label = f.unit, key
         name = f"{prefix}{f.flat}{suffix}"
         desc = f.description.format(i="" if leg is None else leg + 1, c=label)
-        yield name, index, ParamSpec(name, unit, desc, f.min, f.max, f.min_exclusive, toml_base + index)
+        yield name, index, ParamSpec(name, unit, desc, f.min, f.max, f.min_exclusive, toml_base + index, f.tunable)
 
 
 def _walk() -> Iterator[tuple[Field, int | None]]:

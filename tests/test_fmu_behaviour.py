@@ -30,8 +30,11 @@ def _out_of_stroke():
     return pose
 
 
+DISCARD_POLICY, WARNING_POLICY, HOLD_POLICY = 0, 1, 2
+
+
 def test_discard_never_reports_terminated(slave):
-    slave.init()
+    slave.init(infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(_out_of_stroke())
     assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     assert slave.fmu.getBooleanStatus(FMI2_TERMINATED) is False
@@ -80,7 +83,7 @@ def test_repeated_step_rolls_back_the_derivative_history(kind):
 
 
 def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
-    slave.init(infeasible_pose_policy=1)
+    slave.init(infeasible_pose_policy=WARNING_POLICY)
     slave.set_inputs(REF.home_pose)
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
@@ -100,7 +103,7 @@ def test_warning_policy_holds_last_valid_outputs_and_advances(slave):
 def test_discarded_step_repeated_unchanged_is_accepted_with_ok_and_held_outputs(slave):
     """fmusim retries a discarded step from fmi2LastSuccessfulTime and ends the run at any status but
     fmi2OK; fmpy retries it forever: the unchanged repeat must return fmi2OK itself (not a warning)."""
-    slave.init()
+    slave.init(infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(REF.home_pose)
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
@@ -112,17 +115,44 @@ def test_discarded_step_repeated_unchanged_is_accepted_with_ok_and_held_outputs(
     assert slave.fmu.fmi2DoStep(slave.fmu.component, 0.01, 0.01, 1) == OK
     assert slave.fmu.getRealStatus(2) == pytest.approx(0.02)
     assert not slave.texts(WARNING) and not slave.texts(DISCARD)
-    assert any(c == "logStatusWarning" and "held" in m for _, c, m in slave.messages), slave.messages
+    assert any(c == "logStatusWarning" and "repeated after its discard" in m for _, c, m in slave.messages), \
+        slave.messages
     np.testing.assert_array_equal(slave.outputs(), valid)
     assert slave.status() == sc.Status.STROKE_LIMIT
     slave.set_inputs(_out_of_stroke())                              # the next infeasible point is discarded again
     assert status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.02, 0.01, 1) == DISCARD
 
 
+@pytest.mark.parametrize("change", ["another infeasible pose", "a parameter"])
+def test_discarded_step_repeated_with_new_values_is_evaluated_anew(slave, change):
+    """OK only for a step repeated with unchanged inputs: a master that tries other values at the
+    point just discarded is told whether they are feasible, not that they are."""
+    slave.init(infeasible_pose_policy=DISCARD_POLICY)
+    slave.set_inputs(REF.home_pose)
+    slave.outputs()
+    slave.fmu.doStep(0.0, 0.01)
+    slave.set_inputs(_out_of_stroke())
+    assert status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.01, 0.01, 1) == DISCARD
+    slave.messages.clear()
+    if change == "a parameter":
+        slave.set(platform__mass=90.0)
+        slave.set_inputs(_out_of_stroke())
+    else:
+        pose = _out_of_stroke()
+        pose[2] = 1.3
+        slave.set_inputs(pose)
+    assert status_of(slave.fmu.fmi2DoStep, slave.fmu.component, 0.01, 0.01, 1) == DISCARD
+    assert any("discarded" in m and "outside the stroke" in m for m in slave.texts(DISCARD)), slave.messages
+    assert slave.fmu.getRealStatus(2) == pytest.approx(0.01)       # still not advanced
+    slave.set_inputs(REF.home_pose)                                 # a feasible retry is accepted
+    assert slave.fmu.fmi2DoStep(slave.fmu.component, 0.01, 0.01, 1) == OK
+    assert slave.status() == 0
+
+
 def test_hold_policy_returns_ok_with_held_outputs_and_a_warning_message(slave):
     """Policy 2 is for hosts that end a run at any status but fmi2OK (fmusim): the raw calls
     return fmi2OK, the outputs are held, and the status output and a warning message say why."""
-    slave.init(infeasible_pose_policy=2)
+    slave.init(infeasible_pose_policy=HOLD_POLICY)
     slave.set_inputs(REF.home_pose)
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
@@ -137,6 +167,58 @@ def test_hold_policy_returns_ok_with_held_outputs_and_a_warning_message(slave):
     assert slave.status() == sc.Status.STROKE_LIMIT
 
 
+def test_default_policy_holds_through_a_segment_with_one_message_at_each_end(kind):
+    """The default (hold) reaches the stop time in hosts that end a run at any status but fmi2OK:
+    every call returns fmi2OK, ``status`` marks each held step, and even with logging off the
+    logger hears once where the segment begins (the leg, its length, the pose) and once where it ends."""
+    s = Slave(kind=kind, logging_on=False)
+    try:
+        s.init()
+        held, statuses = [], []
+        for k in range(30):
+            t = k * 0.01
+            pose = list(REF.home_pose)
+            pose[2] += 0.5 if 10 <= k < 20 else 0.002 * k         # steps 10-19 out of the stroke
+            s.set_inputs(pose)
+            values = s.outputs()
+            statuses.append(s.status())
+            assert np.all(np.isfinite(values))
+            if 10 <= k < 20:
+                held.append(values)
+            assert s.fmu.fmi2DoStep(s.fmu.component, t, 0.01, 1) == OK
+        assert s.fmu.getRealStatus(2) == pytest.approx(0.3)
+        assert statuses == [0] * 10 + [sc.Status.STROKE_LIMIT] * 10 + [0] * 10
+        assert all(np.array_equal(h, held[0]) for h in held)     # the outputs of step 9, held
+        texts = [m for _, c, m in s.messages if c == "logStatusWarning"]
+        assert len(s.messages) == len(texts) == 2, s.messages
+        assert "t = 0.1: infeasible from here" in texts[0] and "leg_length[1] = " in texts[0]
+        assert "outside the stroke [0.68, 1.05] m" in texts[0] and "pose.z = 1.25" in texts[0]
+        assert texts[1] == "t = 0.2: feasible again after 10 held steps from t = 0.1"
+    finally:
+        s.free()
+
+
+def test_outputs_before_any_valid_evaluation_are_the_home_solution(slave):
+    """An infeasible start pose: no last valid outputs exist, so the getter holds the static
+    solution at the home pose (fmi2OK, never NaN) and ``status`` says why."""
+    slave.init()
+    slave.set_inputs(_out_of_stroke())
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == OK
+    np.testing.assert_allclose(slave.outputs(), core_outputs(REF, REF.home_pose)[0], **TOL)
+    assert slave.status() == sc.Status.STROKE_LIMIT
+
+
+def test_outputs_of_an_instance_with_invalid_parameters_are_an_error(slave):
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.enterInitializationMode()
+    slave.set(platform__mass=-1.0)
+    assert status_of(slave.fmu.exitInitializationMode) == ERROR
+    slave.messages.clear()
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == ERROR
+    assert any("outputs are not available" in m for m in slave.texts(ERROR)), slave.messages
+    assert slave.fmu.getReal([slave.vr["platform.mass"]]) == [-1.0]     # parameters still readable
+
+
 def test_invalid_policy_fails_initialization(slave):
     slave.fmu.setupExperiment(startTime=0.0)
     slave.fmu.enterInitializationMode()
@@ -147,19 +229,20 @@ def test_invalid_policy_fails_initialization(slave):
 
 @pytest.mark.parametrize("name, value", [("pose_dot.roll", 1e154), ("pose_ddot.x", 1e306), ("m_ext.y", 1e308)])
 def test_non_finite_result_from_finite_inputs_is_never_ok(slave, name, value):
-    slave.init()
+    slave.init(infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(REF.home_pose)
     valid = slave.outputs()
     slave.set_named({name: value})
-    status = status_of(slave.fmu.getReal, [slave.vr[n] for n in REAL_OUTPUT_NAMES])
-    if status == OK:         # finite after all: then every output must be finite
-        assert np.all(np.isfinite(slave.outputs()))
+    assert status_of(slave.fmu.getReal, [slave.vr[n] for n in REAL_OUTPUT_NAMES]) == OK
+    outputs = slave.outputs()
+    assert np.all(np.isfinite(outputs))                 # fmi2OK: never a non-finite value
+    if slave.status() == 0:                             # finite after all
         return
-    assert status == DISCARD
     assert slave.status() & 16
+    np.testing.assert_array_equal(outputs, valid)       # held
+    assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     text = " ".join(slave.texts(DISCARD))
     assert "non-finite result" in text and f"{name} = {value!r}" in text, text
-    assert status_of(slave.fmu.doStep, 0.0, 0.01) == DISCARD
     np.testing.assert_array_equal(slave.outputs(), valid)
 
 
@@ -167,8 +250,9 @@ def test_huge_pose_rate_is_reported_as_non_finite(slave):
     """pose_dot = 1e154 squares to inf in the centripetal terms: never OK."""
     slave.init()
     slave.set_inputs(REF.home_pose, pose_dot=(0.0, 0.0, 0.0, 1e154, 0.0, 0.0))
-    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == OK
     assert slave.status() & 16
+    assert np.all(np.isfinite(slave.outputs()))
 
 
 # ------------------------------------------------------------------ corrupted FMU states
@@ -261,6 +345,30 @@ def test_set_fmu_state_validates_everything_before_applying_anything(slave, kind
     np.testing.assert_array_equal(slave.outputs(), expected)
     assert slave.fmu.getReal([slave.vr["platform.mass"]]) == [REF.platform_mass_kg]
     slave.fmu.doStep(0.01, 0.01)
+    slave.fmu.freeFMUstate(state)
+
+
+def test_state_whose_outputs_are_nan_but_marked_valid_is_rejected(slave, kind):
+    """A restored state is checked whole, outputs included: one that would make fmi2GetReal answer
+    fmi2OK with NaN never gets in."""
+    expected = _started(slave)
+    state = slave.fmu.getFMUstate()
+    good = bytes(slave.fmu.serializeFMUstate(state))
+    first_output = next(i for i, v in enumerate(unzipped(kind)[1].modelVariables) if v.causality == "output")
+    if kind == "native":
+        offset = 72 + 8 * first_output
+        assert struct.unpack("<d", good[offset:offset + 8])[0] == expected[0]
+        crafted = _reseal(kind, good[:offset] + struct.pack("<d", math.nan) + good[offset + 8:])
+        assert status_of(slave.fmu.deSerializeFMUstate, crafted) == ERROR
+    else:
+        magic, guid, _d, body = good.split(b"\n", 3)
+        st = json.loads(body)
+        assert st["val"][first_output] == expected[0] and st["have_valid"]
+        st["val"][first_output] = math.nan
+        crafted = _reseal(kind, b"\n".join([magic, guid, b"0" * 16, json.dumps(st).encode()]))
+        assert status_of(slave.fmu.setFMUstate, slave.fmu.deSerializeFMUstate(crafted)) == ERROR
+    assert any("actuator_force[1] = nan is not a finite number" in m for m in slave.texts(ERROR)), slave.messages
+    np.testing.assert_array_equal(slave.outputs(), expected)
     slave.fmu.freeFMUstate(state)
 
 

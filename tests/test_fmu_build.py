@@ -3,6 +3,7 @@ native and pythonfmu builds declare identical variables (one interface table gen
 
 from __future__ import annotations
 
+import re
 import zipfile
 
 import pytest
@@ -115,7 +116,10 @@ def test_interface_names_units_and_defaults(xml):
     flat = sc.flatten_params(ref)
     for spec in sc.PARAM_SPECS:
         sv = by_name[spec.name]
-        assert sv.get("causality") == "parameter" and sv.get("variability") == "fixed"
+        # the geometry and the home pose are fixed (a platform does not move its joints mid-run);
+        # payload, leg mass properties, friction, gravity and stroke may change during a run
+        fixed = re.search(r"\.(base_joint|base_axis|platform_joint)\.|^home\.", spec.name) is not None
+        assert sv.get("causality") == "parameter" and sv.get("variability") == ("fixed" if fixed else "tunable")
         real = sv.find("Real")
         assert real.get("unit") == spec.unit
         assert float(real.get("start")) == flat[spec.name]          # exact round trip
@@ -126,7 +130,9 @@ def test_interface_names_units_and_defaults(xml):
             assert float(real.get("min")) == spec.min
     assert by_name["variant"].find("Integer").get("start") == "0"        # Integer: libcosim ignores Enumerations
     assert by_name["variant"].find("Integer").get("max") == "2"
-    assert by_name["infeasible_pose_policy"].find("Integer").get("start") == "0"
+    assert by_name["infeasible_pose_policy"].find("Integer").get("start") == "2"     # hold: every host reaches the end
+    assert [by_name[n].get("variability") for n in ("variant", "infeasible_pose_policy", "estimate_derivatives")] == [
+        "tunable", "tunable", "fixed"]
     assert by_name["estimate_derivatives"].find("Boolean").get("start") == "false"
     assert by_name["pose.yaw"].find("Real").get("displayUnit") == "deg"
     assert by_name["pose_dot.roll"].find("Real").get("displayUnit") == "deg/s"

@@ -73,8 +73,10 @@ def _check_output(proc, allowed_rc=(0,)) -> None:
         expected, status = core_outputs(REF, pose)
         np.testing.assert_allclose(values[3:9], expected[:6], rtol=1e-12, atol=1e-12)
         assert values[9] == status == 0 and values[10] == 0
-    assert lines[-1] == "nan,2,2"        # fmi2Discard from fmi2GetReal and fmi2DoStep
-    assert "pose.z = nan" in proc.stderr
+    # a NaN input: fmi2GetReal holds the last valid outputs (fmi2OK), the default policy (hold)
+    # accepts the step (fmi2OK), and the notice that opens the held segment names the input
+    assert lines[-1] == "nan,0,0"
+    assert "pose.z = nan" in proc.stderr and "infeasible from here" in proc.stderr
 
 
 def _unzip_under(kind: str, root: Path, name: str) -> Path:

@@ -1,5 +1,9 @@
 """Error handling of the built FMU: the returned FMI status, the logged message (naming the
-variable and its value), the ``status`` output, and that the instance stays usable."""
+variable and its value), the ``status`` output, and that the instance stays usable.
+
+Infeasible inputs are reported by fmi2DoStep (these tests choose the discard policy, 0, to see the
+report as fmi2Discard); the getters answer fmi2OK with the last valid outputs (FMI 2.0 allows
+fmi2Discard in Co-Simulation only from fmi2DoStep, the setters and the status getters)."""
 
 from __future__ import annotations
 
@@ -18,9 +22,13 @@ OK, DISCARD, ERROR = 0, 2, 3
 pytestmark = pytest.mark.parametrize("kind", KINDS)
 
 
+DISCARD_POLICY = 0
+
+
 def _started(slave) -> np.ndarray:
-    """Initialize, evaluate one valid pose and step once; returns the valid outputs."""
-    slave.init()
+    """Initialize with the discard policy, evaluate one valid pose and step once; returns the valid
+    outputs."""
+    slave.init(infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(trajectory(0.0, REF.home_pose)[0])
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
@@ -38,12 +46,13 @@ def _assert_recovers(slave, t: float) -> None:
 
 @pytest.mark.parametrize("name, value", [("pose.z", math.nan), ("pose_ddot.roll", math.inf),
                                          ("f_ext.y", -math.inf), ("m_ext.x", math.nan)])
-def test_non_finite_input_is_discarded_with_message(slave, name, value):
-    _started(slave)
+def test_non_finite_input_is_held_by_get_and_discarded_by_do_step_with_message(slave, name, value):
+    valid = _started(slave)
     slave.set_named({name: value})
-    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
-    assert any(name in m and repr(value) in m for m in slave.texts(DISCARD)), slave.messages
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == OK
+    np.testing.assert_array_equal(slave.outputs(), valid)
     assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
+    assert any(name in m and repr(value) in m for m in slave.texts(DISCARD)), slave.messages
     assert any("doStep" in m and name in m for m in slave.texts(DISCARD))
     assert slave.fmu.getInteger([slave.vr["status"]])[0] == sc.Status.INVALID_INPUT
     _assert_recovers(slave, 0.02)
@@ -53,8 +62,8 @@ def test_outputs_keep_last_valid_values_after_discard(slave):
     valid = _started(slave)
     slave.set_named({"pose.z": math.nan})
     vrs = [slave.vr["actuator_force[1]"], slave.vr["leg_length[6]"]]
-    assert status_of(slave.fmu.getReal, vrs) == DISCARD      # fmpy drops the values on discard
-    # the failed evaluation is not repeated until an input changes: this get returns fmi2OK
+    assert slave.fmu.getReal(vrs) == [valid[0], valid[11]]
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
     assert slave.fmu.getReal(vrs) == [valid[0], valid[11]]
 
 
@@ -95,14 +104,16 @@ def _near_singular_setup():
 
 def test_near_singular_pose_is_discarded(slave):
     params, pose = _near_singular_setup()
-    slave.init(**{f"leg[1].base_axis.{a}".replace(".", "__"): float(x)
+    slave.init(infeasible_pose_policy=DISCARD_POLICY,
+               **{f"leg[1].base_axis.{a}".replace(".", "__"): float(x)
                   for a, x in zip("xyz", params.base_axes[0], strict=True)})
     slave.set_inputs(params.home_pose)
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
     slave.set_inputs(pose)
-    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == DISCARD
+    assert status_of(slave.fmu.getReal, [slave.vr["actuator_force[1]"]]) == OK
     assert slave.fmu.getInteger([slave.vr["status"]])[0] & sc.Status.NEAR_SINGULAR
+    assert status_of(slave.fmu.doStep, 0.01, 0.01) == DISCARD
     text = " ".join(slave.texts(DISCARD))
     assert "leg 1: |n x u|" in text and "singularity" in text
     slave.set_inputs(params.home_pose)
@@ -161,14 +172,16 @@ def test_time_going_backwards_is_rejected(slave):
     _assert_recovers(slave, 0.01)
 
 
-def test_setting_parameters_after_initialization_or_outputs_is_rejected(slave):
+def test_setting_fixed_parameters_after_initialization_or_outputs_is_rejected(slave):
     _started(slave)
-    assert status_of(slave.fmu.setReal, [slave.vr["platform.mass"]], [1.0]) == ERROR
+    assert status_of(slave.fmu.setReal, [slave.vr["leg[2].base_joint.x"]], [1.0]) == ERROR
+    assert status_of(slave.fmu.setBoolean, [slave.vr["estimate_derivatives"]], [True]) == ERROR
     assert status_of(slave.fmu.setReal, [slave.vr["actuator_force[2]"]], [1.0]) == ERROR
     assert status_of(slave.fmu.getReal, [slave.vr["status"]]) == ERROR
     assert status_of(slave.fmu.getReal, [99999]) == ERROR
     text = " ".join(slave.texts(ERROR))
-    assert "platform.mass" in text and "actuator_force[2]" in text and "99999" in text
+    assert "leg[2].base_joint.x = 1.0" in text and "variability fixed" in text and "estimate_derivatives" in text
+    assert "actuator_force[2]" in text and "99999" in text
     _assert_recovers(slave, 0.01)
 
 
@@ -186,7 +199,7 @@ def _ill_conditioned_setup():
 
 def test_ill_conditioned_pose_is_discarded(slave):
     params, pose = _ill_conditioned_setup()
-    slave.init(stroke__max_length=params.stroke_max_m)
+    slave.init(stroke__max_length=params.stroke_max_m, infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(params.home_pose)
     valid = slave.outputs()
     slave.fmu.doStep(0.0, 0.01)
@@ -216,7 +229,7 @@ def test_invalid_parameter_is_reported_by_a_get_in_initialization_mode(slave):
 def test_nan_in_ignored_derivative_inputs_is_accepted_when_estimating(slave):
     """With estimate_derivatives the pose_dot/pose_ddot inputs are unused: NaN there is harmless,
     while NaN in the pose is still refused."""
-    slave.init(estimate_derivatives=True)
+    slave.init(estimate_derivatives=True, infeasible_pose_policy=DISCARD_POLICY)
     slave.set_inputs(REF.home_pose, pose_dot=(math.nan,) * 6, pose_ddot=(math.inf,) * 6)
     np.testing.assert_allclose(slave.outputs(), core_outputs(REF, REF.home_pose)[0], rtol=1e-12, atol=1e-12)
     assert slave.status() == 0

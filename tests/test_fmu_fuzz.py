@@ -1,6 +1,7 @@
-"""Hypothesis fuzz of the FMU's inputs and parameters, both builds: no crash, no fmi2Fatal, and
-never fmi2OK with a non-finite output (huge finite inputs such as pose_dot = 1e154 or a platform
-mass of 1e308 overflow: they must be reported, not returned as valid)."""
+"""Hypothesis fuzz of the FMU's inputs and parameters, both builds: no crash, no fmi2Fatal, the
+getters always fmi2OK and never with a non-finite output (huge finite inputs such as pose_dot =
+1e154 or a platform mass of 1e308 overflow: the outputs are then held and ``status`` says so), and
+the outputs with ``status`` 0 are stewart_core's."""
 
 from __future__ import annotations
 
@@ -61,12 +62,13 @@ def test_fuzzed_inputs_and_parameters(kind, slaves, offsets, which, values, mass
         u[i] = x
     s.set_named(dict(zip(INPUT_NAMES, u, strict=True)))
     status = _status(s.fmu.getReal, [s.vr[n] for n in REAL_OUTPUT_NAMES])
-    assert status != FATAL
-    if status == 0:
-        outputs = s.outputs()
-        assert np.all(np.isfinite(outputs)), (u, outputs)
-        assert s.status() == 0
-    else:
-        assert status == 2 and s.status() != 0          # discard with the reason in status
+    assert status == 0                                   # a getter never discards (FMI 2.0 2.1.3)
+    outputs = s.outputs()
+    assert np.all(np.isfinite(outputs)), (u, outputs)
+    if s.status() == 0:
+        params = REF.replace(platform_mass_kg=mass, gravity_m_s2=(0.0, 0.0, gravity_z))
+        r = sc.inverse_dynamics(params, u[0:6], u[6:12], u[12:18], u[18:21], u[21:24])
+        assert r.status == 0
+        np.testing.assert_allclose(outputs[:6], r.actuator_force_N, rtol=1e-12, atol=1e-9)
     step = _status(s.fmu.doStep, 0.0, 1e-3)
-    assert step in (0, 2) and (step == 0) == (status == 0)
+    assert step == 0                                     # the default policy (hold) accepts every step

@@ -34,7 +34,7 @@
 #include "fmu_model.h"
 
 #define SP_STATE_MAGIC "SPFMUST"
-#define SP_STATE_VERSION 1u
+#define SP_STATE_VERSION 2u /* 2: held-segment fields, tunable parameters */
 #define SP_STATE_BOM 0x01020304u
 #define SP_HEADER_SIZE 72u
 #define SP_GUID_FIELD 40u
@@ -116,9 +116,11 @@ static int status_category(fmi2Status status) {
     }
 }
 
-static void vlog(const fw_instance *fw, fmi2Status status, int category, const char *fmt, va_list ap) {
+static void vlog(const fw_instance *fw, fmi2Status status, int category, int notice, const char *fmt, va_list ap) {
     if (!fw || !fw->cb.logger) return;
-    if (status < fmi2Warning && !(fw->logging_on && fw->category_on[category])) return;
+    if (notice ? !fw->category_on[category]
+               : status < fmi2Warning && !(fw->logging_on && fw->category_on[category]))
+        return;
     char text[FW_MESSAGE_LEN], escaped[2 * FW_MESSAGE_LEN];
     vsnprintf(text, sizeof text, fmt, ap);
     /* the logger's message is a printf format (FMI 2.0): escape '%' */
@@ -138,7 +140,14 @@ void fw_log(const fw_instance *fw, fmi2Status status, const char *category, cons
             if (strcmp(category, category_names[i]) == 0) cat = i;
     va_list ap;
     va_start(ap, fmt);
-    vlog(fw, status, cat, fmt, ap);
+    vlog(fw, status, cat, 0, fmt, ap);
+    va_end(ap);
+}
+
+void fw_notice(const fw_instance *fw, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(fw, fmi2OK, CAT_WARNING, 1, fmt, ap);
     va_end(ap);
 }
 
@@ -332,8 +341,13 @@ static fmi2Status get_values(fmi2Component c, const char *call, const fmi2ValueR
         return fmi2Error;
     }
     fmi2Status st = fmi2OK;
-    if (any_output && (fw->mode == FW_INITIALIZATION || fw->mode == FW_STEPPING))
-        st = model_refresh(fw, fw->state, fw->work, fw->mode);
+    if (any_output && fw->mode == FW_INVALID) {
+        /* no model to evaluate: an output would be NaN or stale, never returned as fmi2OK */
+        fw_log(fw, fmi2Error, NULL, "%s: outputs are not available, the parameters are invalid (fmi2Reset to "
+               "start over)", call);
+        return fmi2Error;
+    }
+    if (any_output) st = model_refresh(fw, fw->state, fw->work, fw->mode);
     const double *values = (const double *)fw->state;
     for (size_t i = 0; i < nvr; i++) {
         double x = values[vr[i]];
@@ -362,10 +376,16 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2Error;
 }
 
+static double value_at(int type, const void *in, size_t i) {
+    return type == SP_REAL ? ((const fmi2Real *)in)[i]
+         : type == SP_INTEGER ? (double)((const fmi2Integer *)in)[i]
+                              : (double)(((const fmi2Boolean *)in)[i] != fmi2False);
+}
+
 static fmi2Status set_values(fmi2Component c, const char *call, const fmi2ValueReference vr[], size_t nvr,
                              int type, const void *in) {
     ENTER(call, M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
-    int any_output;
+    int any_output, any_parameter = 0;
     if (!check_vrs(fw, call, vr, nvr, type, &any_output)) return fmi2Error;
     if (nvr > 0 && !in) {
         fw_log(fw, fmi2Error, NULL, "%s: value is NULL", call);
@@ -375,25 +395,32 @@ static fmi2Status set_values(fmi2Component c, const char *call, const fmi2ValueR
     for (size_t i = 0; i < nvr; i++) {
         const sp_variable *v = &sp_variables[vr[i]];
         char b[32];
-        double x = type == SP_REAL ? ((const fmi2Real *)in)[i]
-                 : type == SP_INTEGER ? (double)((const fmi2Integer *)in)[i]
-                                      : (double)(((const fmi2Boolean *)in)[i] != fmi2False);
         if (v->causality == SP_OUTPUT) {
             fw_log(fw, fmi2Error, NULL, "%s: cannot set output %s", call, v->name);
             return fmi2Error;
         }
         if (v->causality == SP_PARAMETER && fw->mode == FW_STEPPING) {
-            fw_log(fw, fmi2Error, NULL, "%s: cannot set parameter %s = %s after initialization (variability fixed)",
-                   call, v->name, fw_repr(b, x));
-            return fmi2Error;
+            if (!v->tunable) {
+                fw_log(fw, fmi2Error, NULL,
+                       "%s: cannot set parameter %s = %s after initialization (variability fixed; only tunable "
+                       "parameters may change during a run)", call, v->name, fw_repr(b, value_at(type, in, i)));
+                return fmi2Error;
+            }
+            any_parameter = 1;
         }
     }
-    for (size_t i = 0; i < nvr; i++) {
-        double x = type == SP_REAL ? ((const fmi2Real *)in)[i]
-                 : type == SP_INTEGER ? (double)((const fmi2Integer *)in)[i]
-                                      : (double)(((const fmi2Boolean *)in)[i] != fmi2False);
-        model_set(fw->state, fw->work, vr[i], x);
+    if (!any_parameter) {
+        for (size_t i = 0; i < nvr; i++) model_set(fw->state, fw->work, vr[i], value_at(type, in, i));
+        return fmi2OK;
     }
+    /* tunable parameters while stepping: applied to a copy that the model validates whole; only a
+     * valid set replaces the live state, so a rejected value changes nothing */
+    memcpy(fw->scratch_state, fw->state, model_state_size);
+    memcpy(fw->scratch_work, fw->work, model_work_size);
+    for (size_t i = 0; i < nvr; i++) model_set(fw->scratch_state, fw->scratch_work, vr[i], value_at(type, in, i));
+    if (model_tune(fw, fw->scratch_state, fw->scratch_work) != fmi2OK) return fmi2Error;
+    memcpy(fw->state, fw->scratch_state, model_state_size);
+    memcpy(fw->work, fw->scratch_work, model_work_size);
     return fmi2OK;
 }
 

@@ -48,6 +48,15 @@ void fw_log(const fw_instance *fw, fmi2Status status, const char *category, cons
 #endif
     ;
 
+/* A notice: a message with status fmi2OK in category logStatusWarning that reaches the logger also
+ * with logging off (unless the host switched that category off with fmi2SetDebugLogging), for what
+ * a user must see although the call succeeds: the start and the end of a run of held steps. */
+void fw_notice(const fw_instance *fw, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
 /* The shortest text that reads back as the same double, as Python's repr prints it ("0.01",
  * "-1.0", "1e-05", "nan", "inf"), so both builds name values alike.  buf: >= 32 chars. */
 const char *fw_repr(char *buf, double x);
@@ -67,13 +76,21 @@ void model_setup(void *state, double start_time);
  * Integer/Boolean values arrive as exact doubles. */
 void model_set(void *state, void *work, fmi2ValueReference vr, double value);
 
-/* Make the outputs current for a get of outputs (lazy evaluation after input changes).  Returns
- * the status of that evaluation (fmi2OK if nothing needed recomputing). */
+/* Make the outputs current for a get of outputs (lazy evaluation after input changes), in
+ * initialization, stepping or terminated mode.  fmi2OK, also when the evaluation gives no valid
+ * outputs (the outputs then hold finite values and `status` says why: FMI 2.0 allows fmi2Discard in
+ * Co-Simulation only from fmi2DoStep, the setters and the status getters); fmi2Error when there is
+ * no model to evaluate (invalid parameters in initialization mode). */
 fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode);
 
 /* fmi2ExitInitializationMode: validate the parameters and build derived data; fmi2OK or fmi2Error
  * (with a message naming the parameter and its value). */
 fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work);
+
+/* Tunable parameters were set while stepping (into a copy of the state, after model_set): validate
+ * the parameters and rebuild `work`.  fmi2OK, or fmi2Error with a message naming the parameter and
+ * its value (the framework then keeps the state from before the call). */
+fmi2Status model_tune(fw_instance *fw, void *state, void *work);
 
 /* fmi2DoStep in FW_STEPPING: check the communication point, evaluate, advance time. */
 fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, double h);

@@ -44,6 +44,11 @@ fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work) {
     return fmi2OK;
 }
 
+fmi2Status model_tune(fw_instance *fw, void *state, void *work) {
+    (void)fw; (void)state; (void)work;
+    return fmi2OK;
+}
+
 fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
     (void)fw; (void)work;
     ((nothing_state *)state)->time = t + h;

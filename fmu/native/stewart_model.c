@@ -6,14 +6,22 @@
  *  - direct feedthrough with lazy evaluation: setting an input marks the outputs stale; the next
  *    get of an output evaluates (also in initialization mode: outputs are initial unknowns);
  *  - an evaluation without valid outputs (non-finite input, pose outside the stroke, near-singular
- *    or ill-conditioned, non-finite result from finite inputs) keeps the last valid outputs, sets
- *    `status` and is reported per `infeasible_pose_policy`: fmi2Discard (0), fmi2Warning (1) or
- *    fmi2OK with a warning-level message (2, "hold": for hosts that stop at any non-OK status),
- *    with a message naming the inputs and the offending quantity;
+ *    or ill-conditioned, non-finite result from finite inputs) keeps the last valid outputs (before
+ *    any valid evaluation: the static solution at the home pose) and sets `status`; the getters
+ *    return fmi2OK (FMI 2.0 allows fmi2Discard in Co-Simulation only from fmi2DoStep, the setters
+ *    and the status getters); fmi2DoStep reports it per `infeasible_pose_policy`: fmi2Discard (0),
+ *    fmi2Warning (1) or fmi2OK (2, "hold", the default: for hosts that stop at any non-OK status,
+ *    with one message at the start and one at the end of each infeasible segment), naming the
+ *    inputs and the offending quantity;
+ *  - tunable parameters (payload, friction, gravity, stroke, variant, policy) may change while
+ *    stepping: model_tune validates the new set before the framework applies it;
  *  - `estimate_derivatives`: pose_dot/pose_ddot from the pose at the last accepted communication
  *    points (variable-step backward differences, README "Derivative estimation");
  *  - a doStep repeated from the last accepted communication point (a master retrying a step that
- *    another FMU discarded) is accepted: the derivative history is rolled back one point.
+ *    another FMU discarded) is accepted: the derivative history is rolled back one point;
+ *  - a doStep repeated from a point this FMU discarded is accepted with the outputs held only if no
+ *    input or parameter changed since the discard (the discard was the report); new values are
+ *    evaluated and reported anew.
  */
 #define SP_DEFINE_VARIABLE_TABLE /* this file defines sp_variables[] (sp_variables.h) */
 #include <math.h>
@@ -48,11 +56,13 @@ typedef struct {
     int32_t n_hist;
     int32_t last_pushed;           /* did the last accepted step add a history point? */
     double last_start;             /* start of the last accepted step [s], -inf if none */
-    double discarded_at;           /* communication point of the last discarded step, NaN if none */
+    double discarded_at;           /* point of the last discarded step, NaN if none or if an input or
+                                      parameter changed since (then a repeat is evaluated anew) */
+    double segment_start;          /* point where the current run of held steps began, NaN if none */
+    int32_t segment_steps;         /* steps accepted with held outputs since segment_start */
     int32_t dirty;                 /* outputs stale w.r.t. inputs, time or parameters */
     int32_t eval_ok;               /* did the last evaluation give valid outputs? */
-    int32_t eval_status;           /* fmi2Status of that evaluation */
-    int32_t reserved_;
+    int32_t have_valid;            /* do the outputs hold a valid evaluation (else the home solution)? */
     char message[MESSAGE_LEN];     /* why the last evaluation failed */
 } sp_state;
 
@@ -77,6 +87,7 @@ void model_start(void *state, void *work) {
     st->values[SP_VR_STATUS] = 0.0;
     st->last_start = -INFINITY;
     st->discarded_at = NAN;
+    st->segment_start = NAN;
     st->dirty = 1;
 }
 
@@ -86,6 +97,9 @@ double model_time(const void *state) { return ((const sp_state *)state)->time; }
 
 void model_set(void *state, void *work, fmi2ValueReference vr, double value) {
     sp_state *st = (sp_state *)state;
+    /* a master that sets the same values again and repeats a discarded step gets it accepted; any
+     * new value (bitwise) is evaluated and reported anew */
+    if (memcmp(&st->values[vr], &value, sizeof value) != 0) st->discarded_at = NAN;
     st->values[vr] = value;
     st->dirty = 1;
     if (sp_variables[vr].causality == SP_PARAMETER) ((sp_work *)work)->built = 0;
@@ -129,6 +143,17 @@ static int ensure_model(fw_instance *fw, const sp_state *st, sp_work *w) {
     if (build_model(st, w, err, sizeof err)) return 1;
     fw_log(fw, fmi2Error, NULL, "%s", err);
     return 0;
+}
+
+fmi2Status model_tune(fw_instance *fw, void *state, void *work) {
+    sp_state *st = (sp_state *)state;
+    char err[768];
+    if (!build_model(st, (sp_work *)work, err, sizeof err)) {
+        fw_log(fw, fmi2Error, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
+        return fmi2Error;
+    }
+    st->dirty = 1;
+    return fmi2OK;
 }
 
 fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work) {
@@ -281,25 +306,30 @@ static void explain(const sp_state *st, const sk_result *r, int32_t flags, const
             }
 }
 
-/* Record an evaluation without valid outputs: outputs keep their last valid values. */
-static fmi2Status fail(fw_instance *fw, sp_state *st, int32_t flags) {
-    char b[32];
-    /* a warning with the warning policy, and for a discarded step that the master repeats */
-    /* fmi2OK with the hold policy, and for a discarded step that the master repeats unchanged (the
-     * discard has been reported; fmusim stops at anything but fmi2OK, fmpy would retry forever) */
-    int held = policy(st) == SP_POLICY_HOLD || st->time == st->discarded_at;
-    fmi2Status status = held ? fmi2OK : policy(st) == SP_POLICY_WARNING ? fmi2Warning : fmi2Discard;
-    st->values[SP_VR_STATUS] = (double)flags;
-    st->eval_ok = 0;
-    st->eval_status = status;
-    /* with the hold policy the call returns fmi2OK: the message is still a warning (category) */
-    fw_log(fw, status, status == fmi2OK ? "logStatusWarning" : NULL,
-           "t = %s: %s; outputs keep their last valid values, status = %d", fw_repr(b, st->time), st->message,
-           (int)flags);
-    return status;
+/* The outputs to hold before any valid evaluation: the static solution at the home pose (zero
+ * rates, no external wrench), which the parameter validation keeps inside the stroke; a component
+ * that is not finite there (a singular home pose) holds 0.  Never NaN: a getter returns fmi2OK. */
+static void hold_home_solution(sp_state *st, const sp_work *w) {
+    static const double zeros[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    sk_result r;
+    double out[SP_N_REAL_OUTPUTS];
+    double *o = out;
+    sk_evaluate(&w->model, &st->values[SP_VR_PARAMS + SP_P_HOME_X], zeros, zeros, zeros, zeros, &r);
+#define SP_COPY_OUTPUT(field) memcpy(o, &r.field, sizeof r.field), o += sizeof r.field / sizeof(double);
+    SP_FOR_EACH_REAL_OUTPUT(SP_COPY_OUTPUT)
+#undef SP_COPY_OUTPUT
+    for (int k = 0; k < SP_N_REAL_OUTPUTS; k++) st->values[SP_VR_OUTPUTS + k] = isfinite(out[k]) ? out[k] : 0.0;
 }
 
-static fmi2Status evaluate(fw_instance *fw, sp_state *st, sp_work *w) {
+/* Record an evaluation without valid outputs: outputs keep their last valid values, `status` says
+ * why; fmi2DoStep reports it (st->message) per policy. */
+static void fail(sp_state *st, const sp_work *w, int32_t flags) {
+    st->values[SP_VR_STATUS] = (double)flags;
+    st->eval_ok = 0;
+    if (!st->have_valid) hold_home_solution(st, w);
+}
+
+static void evaluate(sp_state *st, const sp_work *w) {
     double *v = st->values;
     char b[32];
     st->dirty = 0;
@@ -310,7 +340,7 @@ static fmi2Status evaluate(fw_instance *fw, sp_state *st, sp_work *w) {
         if (!isfinite(v[vr])) {
             snprintf(st->message, MESSAGE_LEN, "input %s = %s is not a finite number", sp_variables[vr].name,
                      fw_repr(b, v[vr]));
-            return fail(fw, st, SK_STATUS_INVALID_INPUT);
+            return fail(st, w, SK_STATUS_INVALID_INPUT);
         }
     }
     double pose_dot[6], pose_ddot[6];
@@ -323,7 +353,7 @@ static fmi2Status evaluate(fw_instance *fw, sp_state *st, sp_work *w) {
                                               "estimated %s.%s = %s is not a finite number",
                                               k < 6 ? "pose_dot" : "pose_ddot", pose_keys[k % 6], fw_repr(b, x));
                 append_pose(st->message, MESSAGE_LEN, &len, &v[SP_VR_POSE]);
-                return fail(fw, st, SK_STATUS_INVALID_INPUT);
+                return fail(st, w, SK_STATUS_INVALID_INPUT);
             }
         }
     } else {
@@ -348,13 +378,13 @@ static fmi2Status evaluate(fw_instance *fw, sp_state *st, sp_work *w) {
     if (first_bad >= 0 && flags == 0) flags = SK_STATUS_NON_FINITE;
     if (flags) {
         explain(st, &r, flags, out, first_bad, st->message, MESSAGE_LEN);
-        return fail(fw, st, flags);
+        fail(st, w, flags);
+        return;
     }
     memcpy(&v[SP_VR_OUTPUTS], out, sizeof out);
     v[SP_VR_STATUS] = 0.0;
     st->eval_ok = 1;
-    st->eval_status = fmi2OK;
-    return fmi2OK;
+    st->have_valid = 1;
 }
 
 fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
@@ -364,7 +394,8 @@ fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode)
     if (!st->dirty) return fmi2OK; /* a failed evaluation is reported once, until an input changes */
     /* in initialization mode, with the parameters set so far */
     if (!ensure_model(fw, st, w)) return fmi2Error;
-    return evaluate(fw, st, w);
+    evaluate(st, w);
+    return fmi2OK; /* also without valid outputs: see fmu_model.h */
 }
 
 /* ------------------------------------------------------------------ stepping */
@@ -397,27 +428,45 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
         st->dirty = 1;
     }
     if (!ensure_model(fw, st, w)) return fmi2Error;
-    if (st->dirty) evaluate(fw, st, w);
+    if (st->dirty) evaluate(st, w);
     int estimating = st->values[SP_VR_ESTIMATE_DERIVATIVES] != 0.0;
     if (!st->eval_ok) {
-        /* Discard, unless the master repeats a discarded step unchanged: masters that retry blindly
-         * would loop forever (fmpy's simulate_fmu) or, after a warning, stop (fmusim), so the repeat
-         * is accepted with fmi2OK and the outputs held; the discard before it was the report. */
-        if (policy(st) == SP_POLICY_DISCARD && !(t == st->discarded_at)) {
+        int pol = policy(st);
+        /* Discard, unless the master repeats a step this FMU discarded with nothing changed: masters
+         * that retry blindly would loop forever (fmpy's simulate_fmu) or, after a warning, stop
+         * (fmusim), so that repeat is accepted with fmi2OK and the outputs held; the discard was the
+         * report. */
+        int repeat = t == st->discarded_at;
+        if (pol == SP_POLICY_DISCARD && !repeat) {
             fw_log(fw, fmi2Discard, NULL, "doStep at t = %s discarded: %s", fw_repr(b1, t), st->message);
             st->discarded_at = t;
             return fmi2Discard;
         }
-        int hold = policy(st) != SP_POLICY_WARNING;
-        fw_log(fw, hold ? fmi2OK : fmi2Warning, hold ? "logStatusWarning" : NULL,
-               "doStep at t = %s accepted with the last valid outputs held%s: %s", fw_repr(b1, t),
-               policy(st) == SP_POLICY_DISCARD ? " (repeated after a discard)" : "", st->message);
+        fmi2Status status = pol == SP_POLICY_WARNING ? fmi2Warning : fmi2OK;
+        if (status == fmi2Warning) /* every non-OK return carries its message */
+            fw_log(fw, fmi2Warning, NULL, "doStep at t = %s accepted with the last valid outputs held: %s",
+                   fw_repr(b1, t), st->message);
+        else if (isnan(st->segment_start)) /* hold: one message where a segment begins */
+            fw_notice(fw, "t = %s: infeasible from here, the outputs hold their last valid values and status = "
+                      "%d until a feasible pose%s: %s", fw_repr(b1, t), (int)st->values[SP_VR_STATUS],
+                      repeat ? " (the step was repeated after its discard)" : "", st->message);
+        if (isnan(st->segment_start)) {
+            st->segment_start = t;
+            st->segment_steps = 0;
+        }
+        st->segment_steps++;
         st->discarded_at = NAN;
         st->last_start = t;
         st->last_pushed = 0; /* an invalid pose does not enter the derivative history */
         st->time = t + h;
         if (estimating) st->dirty = 1;
-        return hold ? fmi2OK : fmi2Warning;
+        return status;
+    }
+    if (!isnan(st->segment_start)) {
+        fw_notice(fw, "t = %s: feasible again after %d held step%s from t = %s", fw_repr(b1, t),
+                  (int)st->segment_steps, st->segment_steps == 1 ? "" : "s", fw_repr(b2, st->segment_start));
+        st->segment_start = NAN;
+        st->segment_steps = 0;
     }
     push_history(st, t, &st->values[SP_VR_POSE]);
     st->discarded_at = NAN;
@@ -446,10 +495,35 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
         }
     }
     if (!isfinite(st->time) || st->n_hist < 0 || st->n_hist > HISTORY || (st->dirty & ~1) || (st->eval_ok & ~1) ||
-        (st->last_pushed & ~1) || isnan(st->last_start) || st->last_start == INFINITY || isinf(st->discarded_at) ||
+        (st->have_valid & ~1) || (st->last_pushed & ~1) || isnan(st->last_start) || st->last_start == INFINITY ||
+        isinf(st->discarded_at) || isinf(st->segment_start) || st->segment_steps < 0 ||
+        (isnan(st->segment_start) != (st->segment_steps == 0)) || (st->eval_ok && !st->have_valid) ||
         memchr(st->message, '\0', MESSAGE_LEN) == NULL) {
         snprintf(why, why_len, "inconsistent time, history or flags");
         return 1;
+    }
+    /* the outputs are returned as they are unless they are stale (dirty) and never valid (then an
+     * evaluation replaces them): a getter must never answer fmi2OK with a non-finite value */
+    if (!st->dirty || st->have_valid)
+        for (int k = 0; k < SP_N_REAL_OUTPUTS; k++)
+            if (!isfinite(st->values[SP_VR_OUTPUTS + k])) {
+                char b[32];
+                snprintf(why, why_len, "output %s = %s is not a finite number", sp_variables[SP_VR_OUTPUTS + k].name,
+                         fw_repr(b, st->values[SP_VR_OUTPUTS + k]));
+                return 1;
+            }
+    {
+        double status = st->values[SP_VR_STATUS];
+        int32_t all_flags = 0;
+        static const struct { int32_t flag; const char *text; } flag_text[SP_N_STATUS_FLAGS] = SP_STATUS_FLAG_TEXTS;
+        for (int k = 0; k < SP_N_STATUS_FLAGS; k++) all_flags |= flag_text[k].flag;
+        if (!(status >= 0 && status <= all_flags && ((int32_t)status & ~all_flags) == 0) ||
+            (st->eval_ok && !st->dirty && status != 0.0)) {
+            char b[32];
+            snprintf(why, why_len, "status = %s is not a valid combination of status flags for these outputs",
+                     fw_repr(b, status));
+            return 1;
+        }
     }
     for (int k = 0; k < st->n_hist; k++)
         if (!isfinite(st->hist_t[k]) || (k > 0 && !(st->hist_t[k] > st->hist_t[k - 1])) ||

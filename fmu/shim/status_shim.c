@@ -7,11 +7,12 @@
  * (a Python exception, which also destroys the Python instance).  The slave therefore never raises;
  * it logs fmi2Error / fmi2Discard messages instead, and this shim turns them into the call's
  * return value (fmi2Error from fmi2ExitInitializationMode for invalid parameters, fmi2Discard from
- * fmi2GetReal when the lazily evaluated outputs are invalid, ...).
+ * fmi2DoStep for an infeasible pose under the discard policy, ...).
  *
  * Logging: pythonfmu only forwards messages when its debug logging is on, so the shim always turns
  * it on and filters itself: messages with status >= fmi2Warning (they explain a non-OK return
- * value) always reach the host's logger, the others only with loggingOn and an enabled category.
+ * value) and notices (fmi2OK in category logStatusWarning: where a run of held steps begins and
+ * ends) always reach the host's logger, the others only with loggingOn and an enabled category.
  *
  * Also works around two pythonfmu defects a wrapper can fix:
  *  - pythonfmu decodes only "%20" in fmuResourceLocation, so a host unzipping the FMU under a folder
@@ -97,7 +98,10 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     Shim *s = (Shim *)env;
     if (status > s->worst) s->worst = status;
     if (!s->host.logger) return;
-    if (status >= fmi2Warning || (s->logging_on && category_enabled(s, category)))
+    /* a notice (fmi2OK in logStatusWarning: a run of held steps begins or ends) reaches the host
+     * also with logging off, as the native build's fw_notice */
+    int notice = status == fmi2OK && category && strcmp(category, "logStatusWarning") == 0;
+    if (status >= fmi2Warning || ((s->logging_on || notice) && category_enabled(s, category)))
         /* forwarded unchanged: the slave escapes '%' (the message is a printf format per FMI 2.0),
            and hosts such as fmpy display the format string without formatting it */
         s->host.logger(s->host.componentEnvironment, instance, status, category, message);
