@@ -26,6 +26,7 @@ import stewart_core as sc
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UserError, run_command
 from .record import MCAP_COMPRESSIONS
 from .trajectories import DEFAULT_TRAJECTORY, parse_overrides, trajectory_help
+from .tuning import DEFAULT_POLICY, POLICY_NAMES
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -94,6 +95,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="model variant (default: %(default)s)")
     p.add_argument("--estimate-derivatives", action="store_true",
                    help="let the FMU estimate pose_dot/pose_ddot from past poses instead of the trajectory's")
+    p.add_argument("--policy", choices=POLICY_NAMES, default=None,
+                   help="the FMU's infeasible_pose_policy: what a step without valid outputs (pose outside the "
+                        "stroke, near-singular, ...) returns -- discard: fmi2Discard (the runner repeats the step, "
+                        "which the FMU accepts with its outputs held), warning: fmi2Warning, hold: fmi2OK with "
+                        f"the status output set (default: the FMU's, {POLICY_NAMES[DEFAULT_POLICY]})")
+    p.add_argument("--set", action="append", default=[], metavar="TIME:NAME=VALUE", dest="set_changes",
+                   help="change a tunable FMU parameter during the run, repeatable: from the first communication "
+                        "point at or after TIME [s of sim time], e.g. 0.5:platform.mass=120, 1:friction.prismatic=50,"
+                        " 2:variant=no_spin, 2:infeasible_pose_policy=discard (see docs/runner.md)")
     p.add_argument("--f-ext", type=_triple, default=(0.0, 0.0, 0.0), metavar="FX,FY,FZ",
                    help="constant external force on the platform [N], platform frame")
     p.add_argument("--m-ext", type=_triple, default=(0.0, 0.0, 0.0), metavar="MX,MY,MZ",
@@ -149,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("replay", help="re-run a recorded run from its run.mcap alone and compare every output",
                        description="Re-run a run from its run.mcap alone (the attached FMU, the recorded "
-                                   "parameters, step size, variant and per-step inputs), on this or any other "
+                                   "parameters, step size, variant, infeasible-pose policy, parameter changes and "
+                                   "per-step inputs), on this or any other "
                                    "machine, and report whether every output (/legs, /status) is bit-identical. "
                                    "Exit status: 0 identical, 1 a difference (each named with its first step), "
                                    "2 unusable file.")
@@ -196,7 +207,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                     step_size=args.step, duration=args.duration, out_dir=args.out, sinks=tuple(sinks),
                     mcap_compression=args.mcap_compression,
                     quiet=args.quiet, progress=True if args.progress else None, fmu_path=args.fmu,
-                    variant=args.variant, estimate_derivatives=args.estimate_derivatives, f_ext=args.f_ext,
+                    variant=args.variant, estimate_derivatives=args.estimate_derivatives, policy=args.policy,
+                    changes=tuple(args.set_changes), f_ext=args.f_ext,
                     m_ext=args.m_ext, batch_seconds=min(args.flush_every, 1.0),
                     sink_process=False if args.in_process_sinks else None,
                     command="stewart " + " ".join(sys.argv[1:]), replace=args.replace)
@@ -204,8 +216,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(report(result))
     elif result.summary["status"]["discarded_steps"]:
-        print(f"note: {result.summary['status']['discarded_steps']} steps discarded by the FMU (status events in "
-              f"{result.out_dir})", file=sys.stderr)
+        print(f"note: {result.summary['status']['discarded_steps']} steps without valid outputs, discarded or held "
+              f"by the FMU (status events in {result.out_dir})", file=sys.stderr)
     if result.interrupted:
         print(f"stewart: interrupted; logs finalised in {result.out_dir}"
               + (f" ({result.note})" if result.note else ""), file=sys.stderr)

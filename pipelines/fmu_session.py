@@ -11,6 +11,14 @@ from Python lists on every call, and ``doStep`` raises on fmi2Discard.  The runn
 the same C functions fmpy has loaded and typed (``slave.dll.fmi2DoStep`` etc.) with value
 reference arrays built once and numpy buffers passed by pointer, and reads the fmi2Status that
 ``fmi2DoStep`` returns, so a discarded step is data (a status event), not an exception.
+
+The infeasible-pose policy (the FMU's ``infeasible_pose_policy``) decides what an infeasible step
+returns: ``hold`` fmi2OK, ``warning`` fmi2Warning, ``discard`` fmi2Discard with the step not
+accepted.  After an fmi2Discard, :meth:`FmuSession.step_batch` repeats that doStep once,
+unchanged (same inputs, same communication point), which the FMU accepts with its outputs held:
+so every communication point is accepted, none is lost and none is retried more than once.  The
+step keeps the fmi2Discard as its ``fmi_status``.  Tunable parameters change between steps
+through :meth:`FmuSession.set_parameters`.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ import numpy as np
 import stewart_core as sc
 
 from .errors import FmuError, described
-from .record import FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
+from .record import FMI_DISCARD, FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
 
 #: Variant names in code order (the FMU's Integer ``variant`` parameter is the code).
 VARIANTS = tuple(v.name for v in sc.vocabulary.VARIANTS)
@@ -87,7 +95,7 @@ def checked_model_description(fmu_path: Path) -> Any:
         raise FmuError(f"{fmu_path} is not a Co-Simulation FMU")
     names = {v.name for v in md.modelVariables}
     missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
-                           *(s.name for s in sc.PARAM_SPECS)) if n not in names]
+                           "infeasible_pose_policy", *(s.name for s in sc.PARAM_SPECS)) if n not in names]
     if missing:
         raise FmuError(f"{fmu_path} lacks {len(missing)} expected variables, e.g. {missing[:3]} "
                        "(rebuild it with `stewart build-fmu`)")
@@ -111,10 +119,10 @@ class FmuSession:
 
     def __init__(self, fmu_path: Path, params: sc.PlatformParams | Mapping[str, float], step_size: float, *,
                  variant: str = "full", estimate_derivatives: bool = False, stop_time: float | None = None,
-                 first_inputs: np.ndarray | None = None):
+                 first_inputs: np.ndarray | None = None, policy: int | None = None):
         self._open(fmu_path)
         try:
-            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs)
+            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs, policy)
         except BaseException:
             self.close()
             raise
@@ -143,6 +151,9 @@ class FmuSession:
         self.model_description = md = checked_model_description(self.fmu_path)
         self.guid = md.guid
         self._variables = variables = {v.name: v for v in md.modelVariables}
+        #: the FMU's default infeasible_pose_policy (its start value) and the one in effect
+        self.default_policy = int(variables["infeasible_pose_policy"].start)
+        self.policy = self.default_policy
 
         def vrs(names) -> Any:
             return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))
@@ -207,7 +218,8 @@ class FmuSession:
             pass
 
     def _setup(self, params: sc.PlatformParams | Mapping[str, float], step_size: float, variant: str,
-               estimate_derivatives: bool, stop_time: float | None, first_inputs: np.ndarray | None) -> None:
+               estimate_derivatives: bool, stop_time: float | None, first_inputs: np.ndarray | None,
+               policy: int | None = None) -> None:
         """setupExperiment, the parameters, the inputs of t = 0 and enter/exit initialization."""
         if variant not in VARIANTS:
             raise FmuError(f"unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
@@ -221,6 +233,9 @@ class FmuSession:
                    [VARIANTS.index(variant)])
         self._call("fmi2SetBoolean (estimate_derivatives)", slave.setBoolean,
                    [variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
+        self.policy = self.default_policy if policy is None else int(policy)
+        self._call("fmi2SetInteger (infeasible_pose_policy)", slave.setInteger,
+                   [variables["infeasible_pose_policy"].valueReference], [self.policy])
         if first_inputs is not None:
             # inputs of t = 0 before initialization, so no evaluation ever sees the start values
             self._in_buf[:] = first_inputs
@@ -234,7 +249,7 @@ class FmuSession:
 
     def reset(self, params: sc.PlatformParams | Mapping[str, float], step_size: float, *, variant: str = "full",
               estimate_derivatives: bool = False, stop_time: float | None = None,
-              first_inputs: np.ndarray | None = None) -> None:
+              first_inputs: np.ndarray | None = None, policy: int | None = None) -> None:
         """End the current simulation and set up the next one on the same instance (the arguments
         as for the constructor): fmi2Terminate + fmi2Reset, or -- after an fmi2Error/fmi2Fatal, or
         if fmi2Reset fails -- freeInstance and a new instance from the same extracted files.  The
@@ -258,7 +273,7 @@ class FmuSession:
                 self._instantiate()
         self.messages.clear()
         try:
-            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs)
+            self._setup(params, step_size, variant, estimate_derivatives, stop_time, first_inputs, policy)
         except BaseException:
             self._failed = True
             raise
@@ -280,10 +295,12 @@ class FmuSession:
                    status: np.ndarray, fmi_status: np.ndarray, stop: Any = None) -> int:
         """Step the FMU over ``len(t)`` communication points.
 
-        For each row k: set ``inputs[k]`` (see INPUT_NAMES), ``fmi2DoStep(t[k], h)``, read the
-        outputs into ``outputs[k]`` and ``status[k]``, store the doStep status in ``fmi_status[k]``.
-        ``stop()`` is polled each step (Ctrl-C); returns the number of rows done.  Raises
-        :class:`FmuError` if a step returns fmi2Error or fmi2Fatal (rows before it are filled).
+        For each row k: set ``inputs[k]`` (see INPUT_NAMES), ``fmi2DoStep(t[k], h)`` -- once more,
+        unchanged, if it returned fmi2Discard (the FMU accepts the repeat with its outputs held; see
+        the module docstring) -- read the outputs into ``outputs[k]`` and ``status[k]``, store the
+        doStep status (the first one) in ``fmi_status[k]``.  ``stop()`` is polled each step
+        (Ctrl-C); returns the number of rows done.  Raises :class:`FmuError` if a step returns
+        fmi2Error or fmi2Fatal (rows before it are filled).
         """
         # local names: this loop is the runner's hot path (about 10 us of Python per step)
         set_real, get_real, get_integer, do_step = self._set_real, self._get_real, self._get_integer, self._do_step
@@ -299,6 +316,12 @@ class FmuSession:
             rc = set_real(comp, in_vr, n_in, in_ptr)
             if rc < FMI_ERROR:
                 rc = max(rc, do_step(comp, float(t[k]), h, 1))
+                if rc == FMI_DISCARD:
+                    # the discard policy: the step is not accepted; the repeat is (outputs held),
+                    # so the FMU's time advances with the run's and no point is lost or retried again
+                    again = do_step(comp, float(t[k]), h, 1)
+                    if again >= FMI_ERROR:
+                        rc = again
             if rc >= FMI_ERROR:
                 fmi_status[k] = rc
                 self._failed = True
@@ -311,6 +334,26 @@ class FmuSession:
             status[k] = st_buf[0]
             fmi_status[k] = rc
         return len(t)
+
+    def set_parameters(self, changes: Any) -> None:
+        """Set tunable parameters between two steps: ``changes`` are
+        :class:`~pipelines.tuning.ParamChange` s (``name``, ``new``, ``is_integer``), the Real ones
+        in one fmi2SetReal call and the Integer ones in one fmi2SetInteger call, so the FMU
+        validates each group as a whole.  Raises :class:`FmuError` with the FMU's message if it
+        refuses them (it then keeps the values it had)."""
+        slave = self._slave
+        for integer in (False, True):
+            group = [c for c in changes if c.is_integer == integer]
+            if not group:
+                continue
+            vrs = [self._variables[c.name].valueReference for c in group]
+            what = ", ".join(f"{c.name} = {c.new!r}" for c in group)
+            if integer:
+                self._call(f"fmi2SetInteger ({what})", slave.setInteger, vrs, [int(c.new) for c in group])
+            else:
+                self._call(f"fmi2SetReal ({what})", slave.setReal, vrs, [float(c.new) for c in group])
+            if any(c.name == "infeasible_pose_policy" for c in group):
+                self.policy = int(next(c.new for c in group if c.name == "infeasible_pose_policy"))
 
     def take_messages(self) -> list[tuple[int, str]]:
         """FMU log messages since the last call, as (step index, text)."""

@@ -19,12 +19,15 @@ topic              schema                      content
 ``/status``        stewart.PlatformStatus      every step: FMU status flags, Jacobian condition,
                                                fmi2DoStep status, discarded
 ``/inputs``        stewart.PlatformInputs      every step: pose, pose_dot, pose_ddot, f_ext, m_ext
-``/events``        foxglove.Log                on every status change (Foxglove's Log panel);
-                                               no channel in a run whose status never changed
+``/events``        foxglove.Log                on every status change (name ``stewart.fmu``) and
+                                               parameter change (``stewart.parameters``), for
+                                               Foxglove's Log panel; no channel in a run with
+                                               neither
 =================  ==========================  ==================================================
 
 Metadata records: ``stewart.run`` (record.run_metadata: FMU GUID and version, platform parameters,
-trajectory, step size, package versions, the run's one start time, project revision and dirty flag,
+trajectory, step size, infeasible-pose policy, planned parameter changes, package versions, the
+run's one start time, project revision and dirty flag,
 ``force_color_scale_N``: the force S at which the leg colours saturate, blue -S .. grey 0 .. red +S,
 see scene.run_scales, and the SHA-256 of each attachment) at the start and ``stewart.result`` (steps done, discards,
 interrupted or not, failure) at the end.  Attachments (at the start): the FMU that ran
@@ -74,6 +77,7 @@ from . import schemas
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
 from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
+from .tuning import ParamChange
 
 #: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
 CHUNK_SIZE = 16 * 1024 * 1024
@@ -438,9 +442,9 @@ def _constant_transforms(t_ns: int) -> bytes:
     return msg.SerializeToString()
 
 
-def _log_message(t_ns: int, ev: StatusEvent) -> bytes:
-    msg = Log(level=Log.INFO if ev.status == 0 and not ev.discarded else Log.WARNING, message=ev.text,
-              name="stewart.fmu", file="", line=0)
+def _log_message(t_ns: int, ev: StatusEvent | ParamChange) -> bytes:
+    msg = Log(level=Log.INFO if ev.level == "INFO" else Log.WARNING, message=ev.text, name=ev.origin, file="",
+              line=0)
     msg.timestamp.FromNanoseconds(t_ns)
     return msg.SerializeToString()
 

@@ -136,15 +136,22 @@ class StepBatch:
 
     @cached_property
     def valid(self) -> np.ndarray:
-        """(n,) bool: the step returned fmi2OK or fmi2Warning *and* every output is finite, so its
-        outputs belong to its pose (after fmi2Discard the FMU keeps the last valid outputs).  A
-        non-finite output is never a result, whatever status came with it: such a step counts as
-        discarded everywhere (summary, status events, the logs' ``discarded`` flag)."""
-        return (self.fmi_status <= FMI_WARNING) & np.isfinite(self.outputs).all(axis=1)
+        """(n,) bool: the step's outputs belong to its pose (:func:`valid_steps`)."""
+        return valid_steps(self.fmi_status, self.status, self.outputs)
 
     def nonfinite_ok_steps(self) -> np.ndarray:
         """Row indices of steps the FMU called fine (fmi2OK/Warning) whose outputs are not finite."""
         return np.nonzero((self.fmi_status <= FMI_WARNING) & ~np.isfinite(self.outputs).all(axis=1))[0]
+
+
+def valid_steps(fmi_status: np.ndarray, status: np.ndarray, outputs: np.ndarray) -> np.ndarray:
+    """(n,) bool: which steps have outputs of their own pose -- fmi2DoStep returned fmi2OK or
+    fmi2Warning, the ``status`` output is 0 and every output is finite.  Otherwise the FMU kept its
+    last valid outputs, whatever the infeasible-pose policy (``discard``: fmi2Discard; ``warning``:
+    fmi2Warning; ``hold``: fmi2OK, only ``status`` tells).  A non-finite output is never a result,
+    whatever status came with it.  Such a step counts as *discarded* everywhere (summary, status
+    events, the logs' ``discarded`` flag, a study's metrics): its outputs are not this pose's."""
+    return (fmi_status <= FMI_WARNING) & (status == 0) & np.isfinite(outputs).all(axis=1)
 
 
 _LEADING_TIME = re.compile(r"^\s*t\s*=\s*[-+0-9.eE]+\s*s?\s*:\s*")
@@ -166,11 +173,19 @@ class StatusEvent:
     discarded: bool
     message: str
 
+    #: the Log message's ``name`` in run.mcap's /events
+    origin = "stewart.fmu"
+
+    @property
+    def level(self) -> str:
+        """Log level of the event: INFO for a return to ok, WARN otherwise."""
+        return "INFO" if self.status == 0 and not self.discarded else "WARN"
+
     @property
     def text(self) -> str:
         if self.status == 0 and not self.discarded:
             return f"t = {self.t:.4f} s: status back to ok (was {status_text(self.previous)})"
-        what = "step discarded" if self.discarded else "outputs valid"
+        what = "no valid outputs, the last valid ones held" if self.discarded else "outputs valid"
         # the FMU's message starts with its own "t = 1.264: "; the event names the time once
         message = _LEADING_TIME.sub("", self.message, count=1)
         detail = f": {message}" if message else ""
@@ -224,6 +239,9 @@ class RunInfo:
     attachments: dict = field(default_factory=dict)
     attachment_sha256: dict = field(default_factory=dict)   # name -> SHA-256 (hex) of each attachment
     force_scale_N: float = 0.0    # leg colour saturation force (scene.RunScales.force_N)
+    policy: str = ""              # infeasible_pose_policy at the start, by name (tuning.POLICY_NAMES)
+    #: the planned parameter changes (tuning.ParamChange.as_dict), in step order
+    changes: list = field(default_factory=list)
 
     def sim_ns(self, step: np.ndarray) -> np.ndarray:
         """Sim time of steps ``step`` as integer nanoseconds, from the step index (the one rule
@@ -264,6 +282,8 @@ def run_metadata(info: RunInfo) -> dict[str, str]:
         "step_size_s": repr(info.step_size),
         "planned_steps": str(info.n_steps),
         "variant": info.variant,
+        "infeasible_pose_policy": info.policy,
+        "parameter_changes": json.dumps(info.changes),
         "estimate_derivatives": json.dumps(info.estimate_derivatives),
         "versions": json.dumps(info.versions),
         "force_color_scale_N": repr(info.force_scale_N),

@@ -3,9 +3,11 @@
 Everything comes out of the MCAP, so the replay works on any machine with this package (not the
 same checkout): the FMU is the attached ``StewartPlatform.fmu`` (its SHA-256 checked against the
 ``attachments`` metadata), the platform parameters are the ``parameters`` metadata (the flat
-names of stewart_core.flatten_params), step size, variant and ``estimate_derivatives`` come from
-``stewart.run``, and the inputs of step k are the logged ``/inputs`` message k (so the replay
-checks the FMU and its parameters, not the trajectory code).  Each step k is stepped at
+names of stewart_core.flatten_params), step size, variant, ``estimate_derivatives``, the
+``infeasible_pose_policy`` and the ``parameter_changes`` (each set again before its step, as the
+runner did) come from ``stewart.run``, and the inputs of step k are the logged ``/inputs`` message
+k (so the replay checks the FMU and its parameters, not the trajectory code).  A recording made
+before runs named their policy replays with the attached FMU's own default.  Each step k is stepped at
 t_k = k h exactly as the runner does; every output -- the 60 ``/legs`` values, ``/status``'s
 flags, Jacobian condition, fmi2DoStep status and discarded flag -- must be bit-identical (NaN
 equal to NaN).
@@ -25,6 +27,7 @@ import stewart_core as sc
 
 from . import record as rec
 from .errors import FmuError, UserError
+from .tuning import ParamChange, ParameterChangeError, policy_code
 
 FMU_ATTACHMENT = "StewartPlatform.fmu"
 #: Steps per FMU batch of the replay.
@@ -116,7 +119,7 @@ def compare(recorded: Recorded, outputs: np.ndarray, status: np.ndarray, fmi_sta
         k = int(np.argmax(~same[:, j]))
         lines.append(f"{rec.OUTPUT_NAMES[j]} differs at step {k}: recorded {recorded.outputs[k, j]!r}, "
                      f"replayed {outputs[k, j]!r} (in {int((~same[:, j]).sum())} steps)")
-    discarded = ~((fmi_status <= rec.FMI_WARNING) & np.isfinite(outputs).all(axis=1))
+    discarded = ~rec.valid_steps(fmi_status, status, outputs)
     for name, got, want in (("status", status, recorded.status), ("fmi_status", fmi_status, recorded.fmi_status),
                             ("discarded", discarded, recorded.discarded)):
         bad = np.nonzero(np.asarray(got) != np.asarray(want))[0]
@@ -124,6 +127,18 @@ def compare(recorded: Recorded, outputs: np.ndarray, status: np.ndarray, fmi_sta
             k = int(bad[0])
             lines.append(f"{name} differs at step {k}: recorded {want[k]}, replayed {got[k]} (in {bad.size} steps)")
     return lines
+
+
+def _recorded_policy_and_changes(path: Path, run: dict[str, str]) -> tuple[int | None, list[ParamChange]]:
+    """The policy code the run started with (None if the recording predates it: the FMU's own
+    default then) and its parameter changes, from ``stewart.run``; raises UserError if malformed."""
+    try:
+        policy = policy_code(run["infeasible_pose_policy"], "infeasible_pose_policy") \
+            if run.get("infeasible_pose_policy") else None
+        changes = [ParamChange.from_dict(d) for d in json.loads(run.get("parameter_changes", "[]"))]
+    except (ParameterChangeError, KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"{path}: stewart.run holds an unusable policy or parameter change ({exc})") from None
+    return policy, changes
 
 
 def replay(path: Path) -> ReplayResult:
@@ -141,6 +156,7 @@ def replay(path: Path) -> ReplayResult:
     if want and hashlib.sha256(fmu_bytes).hexdigest() != want:
         raise UserError(f"{path}: the attached FMU does not match its recorded SHA-256 {want}")
     params = sc.unflatten_params(json.loads(run["parameters"]), name=run.get("platform", "recorded"))
+    policy, changes = _recorded_policy_and_changes(path, run)
     h = float(run["step_size_s"])
     n = len(recorded.step)
     if n == 0:
@@ -153,13 +169,20 @@ def replay(path: Path) -> ReplayResult:
         fmu_file.write_bytes(fmu_bytes)
         with FmuSession(fmu_file, params, h, variant=run.get("variant", "full"),
                         estimate_derivatives=json.loads(run.get("estimate_derivatives", "false")),
-                        stop_time=int(run.get("planned_steps", n)) * h, first_inputs=recorded.inputs[0]) as session:
-            for a in range(0, n, BATCH):
-                b = min(n, a + BATCH)
+                        stop_time=int(run.get("planned_steps", n)) * h, first_inputs=recorded.inputs[0],
+                        policy=policy) as session:
+            a = 0
+            while a < n:
+                # a batch ends where the next parameter change is set, as in the runner
+                b = min([n, a + BATCH, *(c.step for c in changes if c.step > a)])
                 steps = recorded.step[a:b]
                 try:
+                    due = [c for c in changes if c.step == a]
+                    if due:
+                        session.set_parameters(due)
                     session.step_batch(a, steps * h, recorded.inputs[a:b], outputs[a:b], status[a:b],
                                        fmi_status[a:b])
                 except FmuError as exc:
                     return ReplayResult(n, [f"the replay failed: {exc}"])
+                a = b
     return ReplayResult(n, compare(recorded, outputs, status.astype(np.int64), fmi_status.astype(np.int64)))

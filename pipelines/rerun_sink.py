@@ -14,7 +14,7 @@ Entities:
   step one Scalars row of six values (series ``leg 1`` .. ``leg 6``); ``/plots/status`` -- two
   values per step: FMU status flags, Jacobian condition number.
 * ``/legend`` -- static markdown: the leg colours and this run's force scale.
-* ``/events`` -- TextLog on every status change.
+* ``/events`` -- TextLog on every status change and every parameter change.
 
 Everything per step goes in with ``send_columns`` (one call per entity), never one ``rr.log`` per
 step.  The recording streams into the file (``RecordingStream.save``); :meth:`RerunSink.close`
@@ -92,7 +92,7 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None,
             rrb.Vertical(
                 rrb.Spatial3DView(name="Platform", origin="/world"),
                 rrb.Tabs(rrb.TextDocumentView(name="Colours", origin="/legend"),
-                         rrb.TextLogView(name="Status events", origin="/events"),
+                         rrb.TextLogView(name="Events", origin="/events"),
                          rrb.TimeSeriesView(name="Status flags / Jacobian condition", origin="/plots/status")),
                 row_shares=[4, 1],
             ),
@@ -276,7 +276,7 @@ class RerunSink:
                         rr.TimeColumn("step", sequence=[e.step for e in events])]
             r.send_columns("/events", indexes=ev_index, columns=rr.TextLog.columns(
                 text=[e.text for e in events],
-                level=["INFO" if e.status == 0 and not e.discarded else "WARN" for e in events]))
+                level=[e.level for e in events]))
         self._unflushed += n
         if flush:
             self._flush(r)

@@ -52,10 +52,11 @@ from .errors import FmuError, OutputError, TrajectoryError, UserError, first_lin
 from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
 from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch
-from .scene import SCALE_SAMPLES, PlatformDrawing, run_scales, scene_batch
+from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
 from .sink_host import SinkSetup, make_host, prestart_writers, uses_process
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
+from .tuning import DEFAULT_POLICY, POLICY_NAMES, VARIANT_NAMES, Schedule, parse_set_option, plan_changes, policy_code
 
 SINKS = ("mcap", "rrd")
 #: Longest batch [s of sim time]: the sinks flush once per batch, so this bounds what a crash loses.
@@ -86,6 +87,8 @@ class RunConfig:
     fmu_path: Path | None = None         # None: fmu/build/StewartPlatform.fmu, built when missing or stale
     variant: str = "full"
     estimate_derivatives: bool = False
+    policy: str | None = None            # infeasible_pose_policy by name; None: the FMU's default (hold)
+    changes: tuple[str, ...] = ()        # --set TIME:NAME=VALUE, applied with the trajectory file's [[set]]
     f_ext: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [N], platform frame
     m_ext: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [N m], platform frame
     batch_seconds: float = MAX_BATCH_SECONDS
@@ -287,6 +290,8 @@ class RunPlan:
     wrench: np.ndarray            # (6,) f_ext [N] then m_ext [N m], platform frame, every step
     start: datetime               # the run's one start time (summary, MCAP and rrd)
     out_dir: Path                 # where the run's files end up
+    policy: int = DEFAULT_POLICY   # infeasible_pose_policy at the start (code)
+    schedule: Schedule = Schedule()          # the parameter changes, checked (tuning.plan_changes)
 
     def inputs_at(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sim times t_k = k h [s] and FMU input rows (INPUT_NAMES order) of step indices ``steps``;
@@ -314,6 +319,13 @@ class LoopOutcome:
     wall_s: float
 
 
+def resolve_policy(name: str | None) -> int:
+    """The infeasible_pose_policy code of ``--policy NAME``.  None: the FMU's default (the start
+    value of the interface table, hold), which the runner still sets explicitly, so that the logs
+    name the policy that ran whatever FMU file it is."""
+    return DEFAULT_POLICY if name is None else policy_code(name, "--policy")
+
+
 def plan_run(cfg: RunConfig) -> RunPlan:
     """Planning: resolve and check every option (platform, trajectory, step grid, sinks, external
     wrench, output directory).  Raises :class:`UserError` naming the bad value; opens nothing."""
@@ -332,9 +344,14 @@ def plan_run(cfg: RunConfig) -> RunPlan:
     wrench = np.array([*cfg.f_ext, *cfg.m_ext], dtype=float)
     if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
         raise UserError("--f-ext and --m-ext need 3 finite numbers each")
+    if cfg.variant not in VARIANT_NAMES:
+        raise UserError(f"unknown variant {cfg.variant!r}: choose from {', '.join(VARIANT_NAMES)}")
+    policy = resolve_policy(cfg.policy)
+    requests = [*traj.set_requests, *(parse_set_option(text) for text in cfg.changes)]
+    schedule = plan_changes(requests, sc.flatten_params(params), cfg.variant, policy, h, n_steps)
     now = datetime.now(UTC)
     out_dir = Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now)
-    return RunPlan(cfg, params, traj, h, duration, n_steps, batch_steps, wrench, now, out_dir)
+    return RunPlan(cfg, params, traj, h, duration, n_steps, batch_steps, wrench, now, out_dir, policy, schedule)
 
 
 def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
@@ -366,12 +383,12 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
     drawing = PlatformDrawing.of(plan.params)
     # colour scale from the run itself: inverse dynamics at steps spread over the whole run (a
     # trajectory that overflows somewhere fails at that step later, with its own message)
+    scale_steps = np.unique(np.linspace(0, plan.n_steps - 1, min(plan.n_steps, SCALE_SAMPLES)).astype(np.int64))
     try:
-        _, scale_inputs = plan.inputs_at(np.unique(np.linspace(0, plan.n_steps - 1,
-                                                               min(plan.n_steps, SCALE_SAMPLES)).astype(np.int64)))
+        _, scale_inputs = plan.inputs_at(scale_steps)
     except TrajectoryError:
-        scale_inputs = first
-    scale = run_scales(plan.params, scale_inputs, cfg.variant)
+        scale_steps, scale_inputs = np.zeros(1, dtype=np.int64), first
+    scale = _scales(plan, scale_steps, scale_inputs)
     names = {kind: f"run.{kind}" for kind in SINKS if kind in cfg.sinks}
     names["summary"] = "summary.json"
     written = {k: claim.write_dir / v for k, v in names.items()}    # where the files are written now
@@ -386,7 +403,8 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
         try:
             session = FmuSession(fmu_file, plan.params, plan.step_size_s, variant=cfg.variant,
                                  estimate_derivatives=cfg.estimate_derivatives,
-                                 stop_time=plan.n_steps * plan.step_size_s, first_inputs=first[0])
+                                 stop_time=plan.n_steps * plan.step_size_s, first_inputs=first[0],
+                                 policy=plan.policy)
         except BaseException:
             sinks.close(None)
             claim.abandon()
@@ -404,6 +422,26 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
         return _finalise(plan, claim, info, sinks, summary, outcome, interrupted, files, written)
 
 
+def _scales(plan: RunPlan, steps: np.ndarray, inputs: np.ndarray) -> RunScales:
+    """The drawing's scales (:func:`~pipelines.scene.run_scales`) over the run's sample ``steps``
+    and their ``inputs``, each span between parameter changes with the parameters and variant in
+    effect there (a heavier payload after a change needs its forces on the scale too)."""
+    parts = []
+    for a, b, point in plan.schedule.spans(plan.n_steps):
+        sel = (steps >= a) & (steps < b)
+        if sel.any():
+            params = plan.params if point is None else sc.unflatten_params(point.flat, name=plan.params.name)
+            parts.append(run_scales(params, inputs[sel], plan.cfg.variant if point is None else point.variant))
+    if len(parts) == 1:
+        return parts[0]
+    ranges: dict[str, tuple[float, float]] = {}
+    for part in parts:
+        for key, (lo, hi) in part.plot_ranges.items():
+            old = ranges.get(key, (lo, hi))
+            ranges[key] = (min(old[0], lo), max(old[1], hi))
+    return RunScales(max(p.force_N for p in parts), ranges)
+
+
 def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: str) -> RunInfo:
     """What the sinks record about the run before its first step."""
     cfg = plan.cfg
@@ -415,15 +453,16 @@ def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: 
         estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
         command=cfg.command or shlex.join(sys.argv), start_utc=plan.start.isoformat(), project=project_revision(),
         attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
-        force_scale_N=force_scale_N)
+        force_scale_N=force_scale_N, policy=POLICY_NAMES[session.policy], changes=plan.schedule.as_list())
 
 
 def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing: PlatformDrawing,
                summary: Summary, write_dir: Path, flag: StopFlag) -> LoopOutcome:
     """The step loop: open the sinks, then batch by batch sample the inputs, step the FMU, and hand
-    the batch (with its scene and status events) to the sinks and the summary, until the last
-    step, a stop signal or a failure.  Never raises: the failure is returned; the FMU session is
-    closed on the way out."""
+    the batch (with its scene, status events and parameter changes) to the sinks and the summary,
+    until the last step, a stop signal or a failure.  A batch never spans a parameter change: the
+    change point's changes are set just before the batch that starts there.  Never raises: the
+    failure is returned; the FMU session is closed on the way out."""
     n_steps, batch_steps = plan.n_steps, plan.batch_steps
     detector = EventDetector()
     # per-batch buffers, reused: the step loop writes into them in place
@@ -441,14 +480,25 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
         tail_steps = -(-batch_steps // TAIL_SPLIT)
         while done < n_steps and not flag():
             left = n_steps - done
-            steps = np.arange(done, done + (min(left, tail_steps) if left <= batch_steps else batch_steps),
-                              dtype=np.int64)
+            size = min(left, tail_steps) if left <= batch_steps else batch_steps
+            following = plan.schedule.next_step(done)
+            if following is not None:
+                size = min(size, following - done)
+            steps = np.arange(done, done + size, dtype=np.int64)
             t, inputs = plan.inputs_at(steps)
             n = len(steps)
+            point = plan.schedule.at(done)
+            changes: list = []
             try:
+                if point is not None:
+                    session.set_parameters(point.changes)   # checked by plan_changes: the FMU accepts them
+                    changes = list(point.changes)
+                    summary.stroke = (point.flat["stroke.min_length"], point.flat["stroke.max_length"])
                 k = session.step_batch(done, t, inputs, outputs[:n], status[:n], fmi_status[:n], stop=flag)
             except FmuError as exc:
                 failure = exc
+                # the rows before the failing step (none if the FMU refused the changes: the
+                # buffer holds no fmi2Error then)
                 k = int(np.argmax(fmi_status[:n] >= rec.FMI_ERROR)) if n else 0
             messages = session.take_messages()
             batch = StepBatch(steps[:k], t[:k], inputs[:k], outputs[:k].copy(), status[:k].copy(),
@@ -457,7 +507,7 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
             if bad.size:
                 messages.extend(_nonfinite_messages(batch.step, batch.outputs, bad))
             scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
-            events = detector.detect(batch)
+            events = [*changes, *detector.detect(batch)]
             _check_dir(write_dir, dir_id)
             sinks.write(batch, scene, events)
             summary.update(batch, scene, events)
@@ -491,6 +541,8 @@ def _finalise(plan: RunPlan, claim: OutputDir, info: RunInfo, sinks, summary: Su
                "project": info.project, "platform": plan.params.name,
                "trajectory": info.trajectory, "step_size_s": h, "duration_s": plan.duration_s,
                "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
+               "infeasible_pose_policy": info.policy,
+               "parameter_changes": [c.as_dict() for c in summary.changes],
                "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
                "steps_per_s": round(done / wall, 1) if wall > 0 else None, **result,
                "steps_logged": dict(sinks.logged_steps)}
@@ -583,8 +635,15 @@ def report(result: RunResult) -> str:
     lines = [format_table(doc)]
     st = doc["status"]
     if st["discarded_steps"]:
-        lines.append(f"note: the trajectory left the FMU's valid range: {st['discarded_steps']} steps were "
-                     "discarded by the FMU (logged as status events); the run continued.")
+        policy = doc["run"].get("infeasible_pose_policy", "")
+        how = {"discard": "returned fmi2Discard, and the runner repeated each such step, which the FMU accepted "
+                          "with its last valid outputs held",
+               "warning": "returned fmi2Warning with its last valid outputs held",
+               "hold": "held its last valid outputs (fmi2OK; the status output flags them)"}.get(
+                   policy, "discarded them or held its last valid outputs")
+        lines.append(f"note: the trajectory left the FMU's valid range: {st['discarded_steps']} steps without valid "
+                     f"outputs -- the FMU (infeasible_pose_policy {policy or 'unknown'}) {how}; they are logged as "
+                     "status events and left out of the statistics; the run continued.")
     if result.interrupted:
         lines.append(f"interrupted after {result.steps} of {doc['run']['steps_planned']} steps "
                      f"(t = {result.steps * doc['run']['step_size_s']:.3f} s); the logs are complete up to there.")

@@ -1,10 +1,12 @@
 """End-of-run summary: per-leg statistics accumulated batch by batch, printed and saved as JSON.
 
 Per leg: peak |actuator force| [N] with its sign and time [s], RMS actuator force [N], min/max leg
-length [m] -- over the steps whose outputs are valid (fmi2OK; a discarded step keeps the previous
-outputs, which would count twice) -- and the leg's status events: how many times the *commanded*
-pose took that leg out of its stroke or to its U-joint singularity (|n x u| < 0.02), with the
-number of steps it stayed there.  The run-level part lists every status change of the FMU.
+length [m] -- over the steps whose outputs are valid (record.valid_steps; a discarded or held step
+keeps the previous outputs, which would count twice) -- and the leg's status events: how many times
+the *commanded* pose took that leg out of its stroke (the stroke in effect at that step: a stroke
+change mid-run moves the limits) or to its U-joint singularity (|n x u| < 0.02), with the number
+of steps it stayed there.  The run-level part lists every status change of the FMU; the parameter
+changes applied are collected in :attr:`Summary.changes` (the runner writes them into ``run``).
 """
 
 from __future__ import annotations
@@ -49,9 +51,14 @@ class Summary:
         self._leg_out = np.zeros(N_LEGS, dtype=bool)
         self.status_steps: dict[str, int] = {}
         self.events: list[StatusEvent] = []
+        #: the parameter changes applied (tuning.ParamChange), in step order
+        self.changes: list[Any] = []
         self.t_end = 0.0
 
-    def update(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
+    def update(self, batch: StepBatch, scene: SceneBatch, events: list) -> None:
+        """Add a batch; ``events``: its status events and parameter changes (tuning.ParamChange)."""
+        self.changes.extend(e for e in events if not isinstance(e, StatusEvent))
+        events = [e for e in events if isinstance(e, StatusEvent)]
         if batch.n == 0:
             return
         self.steps += batch.n
@@ -137,7 +144,18 @@ def format_table(doc: dict[str, Any]) -> str:
                      f"{num(leg['max_length_m'], '9.4f')} {leg['status_events']:>6} "
                      f"{leg['status_event_steps']:>6}")
     st = doc["status"]
-    lines.append(f"steps: {st['steps']} ({st['valid_steps']} valid, {st['discarded_steps']} discarded by the FMU)")
+    run = doc["run"]
+    policy = f", policy {run['infeasible_pose_policy']}" if run.get("infeasible_pose_policy") else ""
+    lines.append(f"steps: {st['steps']} ({st['valid_steps']} valid, {st['discarded_steps']} without valid outputs: "
+                 f"discarded or held by the FMU{policy})")
+    changes = run.get("parameter_changes") or []
+    if changes:
+        lines.append(f"parameter changes: {len(changes)}")
+        for c in changes[:10]:
+            unit = f" {c['unit']}" if c.get("unit") else ""
+            lines.append(f"  t = {c['t_s']:.4f} s: {c['name']} {c['old']} -> {c['new']}{unit}")
+        if len(changes) > 10:
+            lines.append(f"  ... {len(changes) - 10} more in summary.json")
     short = {k: v for k, v in doc["run"].get("steps_logged", {}).items() if v != st["steps"]}
     if short:
         lines.append("logged: " + ", ".join(f"run.{k} holds only {v} of the {st['steps']} steps"
@@ -223,6 +241,8 @@ def read_summary(path: Path) -> dict[str, Any]:
     for k, ev in enumerate(doc["status"]["events"]):
         need(ev, {"t_s": (int, float), "step": int, "status": int, "previous": int, "discarded": bool,
                   "message": str}, f"status.events[{k}]")
+    for k, c in enumerate(doc["run"].get("parameter_changes", [])):
+        need(c, {"t_s": (int, float), "step": int, "name": str, "unit": str}, f"run.parameter_changes[{k}]")
     logged = doc["run"].get("steps_logged", {})
     if not isinstance(logged, dict) or not all(isinstance(v, int) for v in logged.values()):
         raise SummaryError(f"{path}: run.steps_logged is not an object of step counts")

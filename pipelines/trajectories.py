@@ -34,6 +34,7 @@ from stewart_core import vocabulary
 
 from .errors import TrajectoryError
 from .tomlfile import read_toml
+from .tuning import set_requests_from_table
 
 AXES = vocabulary.POSE_AXES
 
@@ -44,6 +45,8 @@ class Trajectory(ABC):
     """A pose trajectory.  Subclasses give pose, pose_dot, pose_ddot analytically."""
 
     kind: str = ""
+    #: parameter changes during the run (tuning.SetRequest), from a TOML trajectory's [[set]] tables
+    set_requests: tuple = ()
 
     @property
     @abstractmethod
@@ -480,6 +483,7 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
     raw: dict[str, Any] = {}
     where = "--trajectory"
     base_dir = Path.cwd()
+    requests: tuple = ()
     if spec in KINDS:
         kind = spec
     elif spec.startswith("csv:"):
@@ -487,7 +491,7 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
     elif spec.lower().endswith(".csv"):
         kind, raw["path"] = "csv", spec
     elif spec.lower().endswith(".toml"):
-        kind, raw, where = _load_toml(Path(spec))
+        kind, raw, where, requests = _load_toml(Path(spec))
         base_dir = Path(spec).parent
     else:
         raise TrajectoryError(f"unknown trajectory {spec!r}: use one of {', '.join(KINDS)}, csv:PATH, "
@@ -498,7 +502,12 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
     # --traj-opt wins over the TOML file; per-axis keys apply after whole-pose keys
     opts = _parse_options(kind, cls.OPTIONS, {**raw, **overrides}, where if not overrides else
                           f"{where} / --traj-opt")
-    home = np.asarray(home_pose, dtype=float)
+    traj = _build(cls, opts, np.asarray(home_pose, dtype=float), where)
+    traj.set_requests = requests
+    return traj
+
+
+def _build(cls: type[Trajectory], opts: dict[str, Any], home: np.ndarray, where: str) -> Trajectory:
     if cls is PointToPoint:
         start = home if opts["start"] is None else opts["start"]
         end = home + DEFAULT_P2P_OFFSET if opts["end"] is None else opts["end"]
@@ -511,8 +520,11 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
     return CsvTrajectory(Path(opts["path"]), opts["spline"], opts["angles"])
 
 
-def _load_toml(path: Path) -> tuple[str, dict[str, Any], str]:
+def _load_toml(path: Path) -> tuple[str, dict[str, Any], str, tuple]:
+    """(kind, flat options, where, parameter changes) of a TOML trajectory; its ``[[set]]`` tables
+    are parameter changes during the run (``t`` [s], ``name``, ``value``: tuning.SetRequest)."""
     doc = read_toml(path, "trajectory", TrajectoryError)
+    requests = tuple(set_requests_from_table(doc.pop("set"), str(path))) if "set" in doc else ()
     kind = doc.pop("type", None)
     if kind not in KINDS:
         raise TrajectoryError(f"{path}: key 'type' must be one of {', '.join(KINDS)}, got {kind!r}")
@@ -523,7 +535,7 @@ def _load_toml(path: Path) -> tuple[str, dict[str, Any], str]:
                 flat[f"{key}.{sub}"] = v
         else:
             flat[key] = value
-    return kind, flat, str(path)
+    return kind, flat, str(path), requests
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, str]:
@@ -555,7 +567,9 @@ def trajectory_help() -> str:
         "Select with --trajectory p2p | sine | csv:PATH | PATH.csv | PATH.toml and override options with",
         "--traj-opt KEY=VALUE (repeatable).  Poses are 6 comma-separated values x,y,z [m],roll,pitch,yaw [rad];",
         "a 'deg' suffix gives degrees (e.g. end=0.05,0,0.83,0,0,10deg); per-axis keys work too (amplitude.z=0.04).",
-        "A TOML file holds type = \"p2p\" | \"sine\" | \"csv\" and the same options (lists for poses).",
+        "A TOML file holds type = \"p2p\" | \"sine\" | \"csv\" and the same options (lists for poses), and may",
+        "change tunable FMU parameters during the run: [[set]] tables with t = TIME [s], name = \"platform.mass\",",
+        "value = 120 (as stewart run --set TIME:NAME=VALUE).",
         "CSV: header row with t,x,y,z,roll,pitch,yaw [s, m, rad] and optionally all six *_dot and *_ddot;",
         "without derivative columns a cubic spline gives pose_dot and pose_ddot.",
     ]

@@ -11,8 +11,10 @@ The FMU life cycle and the stepping are the runner's (the same FmuSession): setu
 parameters, the inputs of t = 0, enter/exit initialization, then at t_k = k h set the inputs
 (:data:`pipelines.record.INPUT_NAMES`), ``fmi2DoStep(t_k, h)``, read the outputs
 (:data:`pipelines.record.OUTPUT_NAMES`) -- the loads of the pose at t_k -- and ``status``.  A step
-the FMU discards (fmi2Discard: pose outside the stroke, near-singular, ...) is counted and left out
-of the metrics (the FMU then keeps its previous outputs).
+the FMU gives no valid outputs for (pose outside the stroke, near-singular, ...: fmi2Discard, or
+fmi2Warning/fmi2OK with the outputs held and ``status`` set, per the study's
+``infeasible_pose_policy``) is counted as discarded and left out of the metrics
+(:func:`pipelines.record.valid_steps`).
 
 :func:`run_case` never raises: an invalid case, an FMU error or a bug is returned as a result with
 ``error`` set, so the study goes on.
@@ -38,6 +40,7 @@ import stewart_core as sc
 from pipelines import record as rec
 from pipelines.errors import FmuError
 from pipelines.fmu_session import FmuSession
+from pipelines.tuning import POLICY_NAMES
 
 from .design import Case
 
@@ -109,8 +112,8 @@ def leg_metrics(force_N: np.ndarray, length_m: np.ndarray, rate_m_s: np.ndarray,
 #: Columns every case result has (besides its factors), in table order.
 def result_columns() -> list[str]:
     metrics = list(leg_metrics(np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6)), (0.0, 1.0)))
-    return ["case", "case_id", "ok", "error", *metrics, "jacobian_cond_max", "status_flags", "steps",
-            "valid_steps", "discarded_steps", "sim_time_s", "wall_s", "worker", "record_dir"]
+    return ["case", "case_id", "ok", "error", *metrics, "jacobian_cond_max", "status_flags", "infeasible_pose_policy",
+            "steps", "valid_steps", "discarded_steps", "sim_time_s", "wall_s", "worker", "record_dir"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -153,7 +156,7 @@ class WorkerFmu:
         try:
             # the case's parameters in their flat form, written as they are: the FMU validates them
             session.reset(case.params, h, variant=case.variant, estimate_derivatives=case.estimate_derivatives,
-                          stop_time=n * h, first_inputs=first[0])
+                          stop_time=n * h, first_inputs=first[0], policy=case.policy)
         except FmuError as exc:   # the worker's copy of the FMU is no news in the results table
             raise FmuError(str(exc).removeprefix(f"{self.fmu_file}: ")) from None
         outputs = np.zeros((n, len(rec.OUTPUT_NAMES)))
@@ -164,7 +167,7 @@ class WorkerFmu:
             t, inp = inputs(k0, k1)
             session.step_batch(k0, t, inp, outputs[k0:k1], status[k0:k1], fmi_status[k0:k1])
             session.take_messages()           # why steps were discarded: not kept by a study
-        valid = fmi_status <= rec.FMI_WARNING
+        valid = rec.valid_steps(fmi_status, status, outputs)   # discarded or held steps left out
         ok = outputs[valid]
         lo, hi = case.params["stroke.min_length"], case.params["stroke.max_length"]
         metrics = leg_metrics(ok[:, rec.FORCE], ok[:, rec.LENGTH], ok[:, rec.RATE], (lo, hi))
@@ -219,7 +222,7 @@ def run_case(case: Case, blob: FmuBlob, record_root: str | None = None) -> dict[
     t0 = time.perf_counter()
     row: dict[str, Any] = {"case": case.index, "case_id": case.case_id, **case.factors,
                            "ok": False, "error": "", "worker": f"{socket.gethostname()}:{os.getpid()}",
-                           "record_dir": ""}
+                           "record_dir": "", "infeasible_pose_policy": POLICY_NAMES[case.policy]}
     try:
         fmu = worker_fmu(blob)
         row.update(fmu.simulate(case))
@@ -247,7 +250,8 @@ def record_case(case: Case, fmu_file: Path, root: Path) -> str:
     cfg = RunConfig(trajectory=case.traj_spec, traj_options=dict(case.traj_options), platform=str(platform_file),
                     step_size=case.step_size_s, duration=case.n_steps * case.step_size_s, out_dir=out,
                     sinks=tuple(case.record), quiet=True, progress=False, fmu_path=fmu_file, variant=case.variant,
-                    estimate_derivatives=case.estimate_derivatives, f_ext=case.f_ext_N, m_ext=case.m_ext_N_m,
+                    estimate_derivatives=case.estimate_derivatives, policy=POLICY_NAMES[case.policy],
+                    f_ext=case.f_ext_N, m_ext=case.m_ext_N_m,
                     sink_process=False, command=f"stewart sweep (case {case.index})")
     run(cfg, log=lambda _msg: None)
     return str(out)

@@ -10,6 +10,7 @@ A sweep file is TOML (format and every key: ``docs/sweeps.md``)::
     step_size = 0.002                # communication step h [s]
     duration = 1.0                   # [s]; default: the trajectory's natural duration
     variant = "full"                 # full | no_spin | massless_legs
+    infeasible_pose_policy = "hold"  # discard | warning | hold (default: the FMU's, hold)
     f_ext = [0, 0, 0]                # [N], platform frame;  m_ext [N m] likewise
 
     [trajectory]                     # a pipelines.trajectories spec and its options
@@ -52,6 +53,7 @@ from pipelines.errors import TrajectoryError, UserError
 from pipelines.fmu_session import VARIANTS
 from pipelines.runner import load_platform
 from pipelines.trajectories import Trajectory, make_trajectory
+from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
 
 DESIGNS = ("full_factorial", "sampled")
 #: Random distributions of a factor: name -> the two numbers it takes.
@@ -61,7 +63,7 @@ MAX_CASES = 100_000
 
 _PARAM_NAMES = {s.name for s in sc.PARAM_SPECS}
 _STUDY_KEYS = {"name", "platform", "design", "samples", "seed", "step_size", "duration", "variant", "f_ext",
-               "m_ext", "estimate_derivatives", "record"}
+               "m_ext", "estimate_derivatives", "record", "infeasible_pose_policy"}
 _RECORD_SINKS = ("mcap", "rrd")
 
 
@@ -111,6 +113,7 @@ class Case:
     m_ext_N_m: tuple[float, float, float]
     estimate_derivatives: bool
     record: tuple[str, ...] = ()
+    policy: int = DEFAULT_POLICY          # the FMU's infeasible_pose_policy (code)
 
 
 @dataclass
@@ -169,6 +172,11 @@ def load_study(path: str | Path) -> Study:
     if duration is not None:
         duration = _positive(duration, f"{where}: study.duration")
     variant = _variant(study.get("variant", "full"), f"{where}: study.variant")
+    try:
+        policy = policy_code(study.get("infeasible_pose_policy", POLICY_NAMES[DEFAULT_POLICY]),
+                             f"{where}: study.infeasible_pose_policy")
+    except UserError as exc:
+        raise SweepError(str(exc)) from None
     f_ext = _triple(study.get("f_ext", [0.0, 0.0, 0.0]), f"{where}: study.f_ext")
     m_ext = _triple(study.get("m_ext", [0.0, 0.0, 0.0]), f"{where}: study.m_ext")
     estimate = study.get("estimate_derivatives", False)
@@ -208,7 +216,7 @@ def load_study(path: str | Path) -> Study:
                 combo[f.name] = value
     base = {"platform": platform_spec, "params": base_params, "trajectory": [traj_spec, _jsonable(traj_options)],
             "step_size_s": step, "duration_s": duration, "variant": variant, "f_ext_N": f_ext, "m_ext_N_m": m_ext,
-            "estimate_derivatives": estimate}
+            "estimate_derivatives": estimate, "infeasible_pose_policy": POLICY_NAMES[policy]}
     base_digest = _digest(base)
     kinds = {f.name: f.kind for f in factors}
     cases = [_make_case(i, combo, kinds, base, base_digest, traj_spec, traj_options, tuple(record), where)
@@ -418,6 +426,9 @@ def _make_case(index: int, combo: dict[str, Any], kinds: dict[str, str], base: d
         # the message names the option; drop the prefix that points at `stewart run`'s command line
         text = re.sub(r"^--trajectory( / --traj-opt)?: ", "", str(exc))
         raise SweepError(f"{label}: [trajectory] {text}") from None
+    if traj.set_requests:
+        raise SweepError(f"{label}: [trajectory] {traj.set_requests[0].source}: parameter changes during a run "
+                         "([[set]]) are for `stewart run`; a study varies parameters per case with [factors]")
     duration = traj.duration_s if base["duration_s"] is None else base["duration_s"]
     h = base["step_size_s"]
     n_steps = int(round(duration / h))
@@ -425,7 +436,8 @@ def _make_case(index: int, combo: dict[str, Any], kinds: dict[str, str], base: d
         raise SweepError(f"{label}: the duration {duration} s is shorter than one step of {h} s")
     case_id = _digest({"base": base_digest, "factors": _jsonable(combo)})[:16]
     return Case(index, case_id, dict(combo), flat, traj, traj_spec, options, variant, h, n_steps,
-                tuple(loads["f_ext"]), tuple(loads["m_ext"]), base["estimate_derivatives"], record)
+                tuple(loads["f_ext"]), tuple(loads["m_ext"]), base["estimate_derivatives"], record,
+                POLICY_NAMES.index(base["infeasible_pose_policy"]))
 
 
 def _describe(combo: dict[str, Any]) -> str:

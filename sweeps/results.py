@@ -63,7 +63,8 @@ def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
     for c in ("status_flags", "steps", "valid_steps", "discarded_steps"):
         data[c] = pa.array(data[c], type=pa.int64())
     table = pa.table({c: data[c] for c in columns})
-    meta = {b"stewart_sweep": f"{study.name}; design {study.design}; seed {study.seed}; file {study.path}".encode()}
+    meta = {b"stewart_sweep": f"{study.name}; design {study.design}; seed {study.seed}; infeasible_pose_policy "
+                              f"{study.base['infeasible_pose_policy']}; file {study.path}".encode()}
     table = table.replace_schema_metadata(meta)
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(table, tmp)
@@ -207,7 +208,8 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
     failed = [r for r in rows if not r.get("ok")]
     req = requirements(rows)
     lines = [f"# Study `{study.name}`", "",
-             f"Sweep file `{study.path}`; design `{study.design}`, seed {study.seed}; platform `{study.platform}`.",
+             f"Sweep file `{study.path}`; design `{study.design}`, seed {study.seed}; platform `{study.platform}`; "
+             f"infeasible_pose_policy `{study.base['infeasible_pose_policy']}`.",
              f"{len(rows)} of {len(study.cases)} cases finished: {len(ok)} ok, {len(failed)} failed. "
              f"{run_note}".rstrip(),
              "", "## Factors", "", "| factor | levels |", "|---|---|"]
@@ -233,9 +235,9 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
     discarded = sum(int(r.get("discarded_steps") or 0) for r in ok)
     if discarded:
         n = sum(1 for r in ok if r.get("discarded_steps"))
-        lines += ["", f"{n} cases had steps discarded by the FMU (pose outside the stroke, near-singular or "
-                      f"ill-conditioned; {discarded} steps in all): their metrics cover the valid steps only "
-                      "(column `discarded_steps`)."]
+        lines += ["", f"{n} cases had steps without valid outputs, discarded or held by the FMU (pose outside the "
+                      f"stroke, near-singular or ill-conditioned; {discarded} steps in all): their metrics cover the "
+                      "valid steps only (column `discarded_steps`)."]
     if failed:
         lines += ["", "## Failed cases", "", "| case | factors | error |", "|---|---|---|"]
         for r in failed[:50]:
