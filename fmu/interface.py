@@ -26,8 +26,8 @@ def _collapse(vs):
 
 
 def markdown_table(collapse: bool = False) -> str:
-    """The interface as a markdown table: name, causality, type, unit, start, meaning."""
-    lines = ["| name | causality | type | unit | start | meaning |", "|---|---|---|---|---|---|"]
+    """The interface as a markdown table: name, causality, variability, type, unit, start, meaning."""
+    lines = ["| name | causality | variability | type | unit | start | meaning |", "|---|---|---|---|---|---|---|"]
     vs = variables()
     rows = _collapse(vs) if collapse else [(v.name, v, v.description) for v in vs]
     for name, v, desc in rows:
@@ -36,7 +36,7 @@ def markdown_table(collapse: bool = False) -> str:
             name = name.replace("[i]", "[1..6]")
             start = "" if v.causality != "input" else start
             start = "per leg" if v.causality == "parameter" else start
-        lines.append(f"| `{name}` | {v.causality} | {v.type} | {v.unit or ''} | {start} | {desc} |")
+        lines.append(f"| `{name}` | {v.causality} | {v.variability} | {v.type} | {v.unit or ''} | {start} | {desc} |")
     return "\n".join(lines) + "\n"
 
 
@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(markdown_table(collapse=args.collapse))
     else:
         for vr, v in enumerate(variables()):
-            print(f"{vr:4d} {v.name:40s} {v.causality:9s} {v.type:11s} {v.unit or '':10s} {v.description}")
+            print(f"{vr:4d} {v.name:40s} {v.causality:9s} {v.variability:10s} {v.type:11s} {v.unit or '':10s} "
+                  f"{v.description}")
     return 0
 
 
