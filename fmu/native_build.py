@@ -4,7 +4,8 @@ Toolchains, chosen once per build:
 
 * linux64: ``python -m ziglang cc -target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17) when the
   ``ziglang`` package is importable, else the host's ``cc`` (``$CC`` if set);
-* win64 (``x86_64-windows-gnu``), darwin64 (``x86_64-macos``): zig only; without zig the FMU has
+* win64 (``x86_64-windows-gnu``), darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0``,
+  joined into one universal dylib by :mod:`fmu.macho_fat`): zig only; without zig the FMU has
   linux64 only (and its ``sources/``, from which any importer can compile it).
 
 Every binary is built from the staged ``sources/`` folder that goes into the FMU, so what ships
@@ -26,6 +27,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import macho_fat
 from .c_header import c_header
 
 FMU_DIR = Path(__file__).resolve().parent
@@ -46,9 +48,12 @@ KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h", "sk_result_layout.h")
 # extension (same flag in setup.py) and results are bitwise reproducible
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 
-#: FMI platform folder -> (zig target, library suffix).
-ZIG_TARGETS = {"linux64": ("x86_64-linux-gnu.2.17", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
-               "darwin64": ("x86_64-macos", ".dylib")}
+#: FMI platform folder -> (zig target of each image, library suffix).  darwin64 is one universal
+#: dylib: FMI 2.0 has one folder for both Mac CPUs, and a host on Apple silicon loads it into an
+#: arm64 process.  macOS 11.0 is the first release on arm64; zig's linker signs the arm64 image
+#: ad hoc (LC_CODE_SIGNATURE, also with -s), without which Apple silicon refuses to map its code.
+ZIG_TARGETS = {"linux64": (("x86_64-linux-gnu.2.17",), ".so"), "win64": (("x86_64-windows-gnu",), ".dll"),
+               "darwin64": (("x86_64-macos.11.0", "aarch64-macos.11.0"), ".dylib")}
 
 
 @dataclass(frozen=True)
@@ -60,9 +65,24 @@ class Toolchain:
     command: tuple[str, ...]
     identity: str
     suffix: str
+    #: ``-target`` of each image; several = one Mach-O universal binary; () = the compiler's own
+    targets: tuple[str, ...] = ()
 
     def compile(self, sources: Path, names: list[str], dest: Path) -> None:
-        cmd = [*self.command, "-shared", *CFLAGS, "-s", "-I.", "-o", str(dest), *names, "-lm"]
+        if len(self.targets) <= 1:
+            self._compile_image(sources, names, dest, self.targets)
+            return
+        images = []
+        for target in self.targets:   # same file name in its own folder: the signature names the file
+            image = dest.parent / target / dest.name
+            image.parent.mkdir(parents=True, exist_ok=True)
+            self._compile_image(sources, names, image, (target,))
+            images.append(image.read_bytes())
+        dest.write_bytes(macho_fat.universal_binary(images))
+
+    def _compile_image(self, sources: Path, names: list[str], dest: Path, target: tuple[str, ...]) -> None:
+        target_args = ["-target", *target] if target else []
+        cmd = [*self.command, *target_args, "-shared", *CFLAGS, "-s", "-I.", "-o", str(dest), *names, "-lm"]
         if self.platform == "linux64":
             cmd[-1:-1] = ["-fPIC", "-Wl,--no-undefined"]
         elif self.platform == "darwin64":   # else the (temporary) output path becomes the install name
@@ -104,8 +124,8 @@ def toolchains(use_zig: bool | None = None) -> tuple[Toolchain, ...]:
     if zig:
         base = [sys.executable, "-m", "ziglang", "cc"]
         version = "zig " + _version([sys.executable, "-m", "ziglang", "version"])
-        return tuple(Toolchain(plat, (*base, "-target", target), f"{version} -target {target}", suffix)
-                     for plat, (target, suffix) in ZIG_TARGETS.items())
+        return tuple(Toolchain(plat, tuple(base), f"{version} -target {' + '.join(targets)}", suffix, targets)
+                     for plat, (targets, suffix) in ZIG_TARGETS.items())
     cc = _host_cc()
     return (Toolchain("linux64", tuple(cc), _version([*cc, "--version"]), ".so"),)
 

@@ -1,6 +1,5 @@
-"""What only the native build promises: its binaries export just the FMI functions and need only
-libc and libm; the win64 and darwin64 binaries exist and export the FMI functions; its sources/
-compile; instantiate/free does not leak; a libcosim co-simulation of two FMUs runs through an
+"""What only the native build promises (its binaries' exports and dependencies: test_fmu_binaries.py):
+its sources/ compile; instantiate/free does not leak; a libcosim co-simulation of two FMUs runs through an
 out-of-stroke segment with forces equal to the core; and the win64 DLL steps under wine."""
 
 from __future__ import annotations
@@ -25,53 +24,9 @@ from fmu import native_build
 REF = sc.builtin_params("reference")
 FMI_HEADERS = Path(__file__).resolve().parents[1] / "fmu" / "native" / "fmi2"
 POSE_SOURCE = Path(__file__).parent / "c_host" / "pose_source.c"
-#: the FMI 2.0 functions a co-simulation FMU exports (FMI 2.0 section 2.1, CS subset)
-FMI2_CS_FUNCTIONS = {
-    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
-    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
-    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
-    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
-    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
-    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
-    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-    "fmi2GetBooleanStatus", "fmi2GetStringStatus"}
-
-
 def _entries() -> dict[str, bytes]:
     with zipfile.ZipFile(built_fmu("native")) as zf:
         return {n: zf.read(n) for n in zf.namelist()}
-
-
-def test_linux64_library_exports_only_fmi_functions_and_needs_only_libc_and_libm():
-    lib = Path(unzipped("native")[0]) / "binaries" / "linux64" / "StewartPlatform.so"
-    nm = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True)
-    exported = {line.split()[-1] for line in nm.stdout.splitlines() if line.split()[1] in "TDBRW"}
-    assert exported == FMI2_CS_FUNCTIONS
-    readelf = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True, check=True).stdout
-    needed = {line.split("[")[1].rstrip("]") for line in readelf.splitlines() if "(NEEDED)" in line}
-    assert needed <= {"libc.so.6", "libm.so.6"}, needed
-    if native_build.zig_available():        # built against glibc 2.17: no newer symbol versions
-        versions = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True, check=True).stdout
-        glibc = {tok for tok in versions.split() if tok.startswith("GLIBC_")}
-        assert all(tuple(int(x) for x in v[6:].split(".")) <= (2, 17) for v in glibc), glibc
-
-
-def test_win64_and_darwin64_binaries_export_the_fmi_functions():
-    if not native_build.zig_available():
-        pytest.fail("ziglang is a dependency of the project: the win64/darwin64 binaries need it")
-    import pefile
-
-    entries = _entries()
-    pe = pefile.PE(data=entries["binaries/win64/StewartPlatform.dll"])
-    assert pe.FILE_HEADER.Machine == 0x8664 and pe.is_dll()
-    exported = {e.name.decode() for e in pe.DIRECTORY_ENTRY_EXPORT.symbols}
-    assert exported == FMI2_CS_FUNCTIONS
-    imported = {e.dll.decode().lower() for e in pe.DIRECTORY_ENTRY_IMPORT}
-    assert all(d.startswith("api-ms-win-crt") or d == "kernel32.dll" for d in imported), imported   # UCRT only
-    dylib = entries["binaries/darwin64/StewartPlatform.dylib"]
-    assert dylib[:4] == b"\xcf\xfa\xed\xfe" and int.from_bytes(dylib[4:8], "little") == 0x01000007   # x86_64
-    for name in FMI2_CS_FUNCTIONS:
-        assert b"_" + name.encode() + b"\0" in dylib
 
 
 def test_sources_compile_into_a_working_fmu(tmp_path):
