@@ -10,14 +10,17 @@ Public API (stable; the FMU and the runner build on it):
   :class:`ParameterError`;
 * one pose: :func:`inverse_dynamics`; N poses: :func:`inverse_dynamics_batch`, each with
   ``backend="c"`` (the compiled C99 kernel in ``kernel/``, default) or ``backend="python"`` (the
-  readable numpy reference in ``kinematics.py`` and ``dynamics.py``);
+  readable numpy reference in ``kinematics.py`` and ``dynamics.py``); one pose with the exact
+  Jacobian of its outputs w.r.t. the 24 inputs: :func:`inverse_dynamics_jacobian` (the kernel's
+  forward-mode derivatives; rows and columns named in :mod:`stewart_core.jacobian`);
 * :class:`Variant` (model variants), :class:`Status` (per-sample flags), :class:`InputError`;
 * :mod:`stewart_core.vocabulary`: pose axis names and units, status flags with their texts, variants
   with their codes and descriptions, thresholds (the one place each is stated).
 """
 
 from . import vocabulary
-from .api import inverse_dynamics, inverse_dynamics_batch
+from .api import inverse_dynamics, inverse_dynamics_batch, inverse_dynamics_jacobian
+from .jacobian import Jacobian, JacobianResult
 from .kernel import KernelLoadError
 from .kinematics import leg_vectors, rotation_matrix
 from .params import (
@@ -49,8 +52,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BUILTIN_PLATFORMS", "JACOBIAN_MAX_COND", "N_LEGS", "PARAM_SPECS", "UJOINT_DEGENERATE_SIN", "UJOINT_MIN_SIN",
-    "InputError", "InverseDynamicsResult", "KernelLoadError", "LegPart", "ParamSpec", "ParameterError",
-    "PlatformParams", "Status", "Variant", "builtin_params", "flatten_params", "inverse_dynamics",
-    "inverse_dynamics_batch", "leg_vectors", "load_params", "make_params", "rotation_matrix", "save_params",
-    "unflatten_params", "vocabulary",
+    "InputError", "InverseDynamicsResult", "Jacobian", "JacobianResult", "KernelLoadError", "LegPart", "ParamSpec",
+    "ParameterError", "PlatformParams", "Status", "Variant", "builtin_params", "flatten_params", "inverse_dynamics",
+    "inverse_dynamics_batch", "inverse_dynamics_jacobian", "leg_vectors", "load_params", "make_params",
+    "rotation_matrix", "save_params", "unflatten_params", "vocabulary",
 ]

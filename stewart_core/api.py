@@ -1,4 +1,5 @@
-"""The public entry points :func:`inverse_dynamics` and :func:`inverse_dynamics_batch`.
+"""The public entry points :func:`inverse_dynamics`, :func:`inverse_dynamics_batch` and
+:func:`inverse_dynamics_jacobian`.
 
 Two backends compute the same outputs (tests hold them to 1e-12 relative and the same status):
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from . import kernel
 from .dynamics import assemble, model_data
+from .jacobian import COLS, ROWS, Jacobian, JacobianResult
 from .params import PlatformParams
 from .results import InputError, InverseDynamicsResult, Variant, first_sample
 from .vocabulary import POSE_AXES as _POSE_NAMES
@@ -172,4 +174,41 @@ def inverse_dynamics_batch(params: PlatformParams, poses, pose_dots, pose_ddots,
     return InverseDynamicsResult(*(np.concatenate([p[f] for p in parts]) for f in range(len(parts[0]))))
 
 
-__all__ = ["BATCH_CHUNK", "inverse_dynamics", "inverse_dynamics_batch"]
+# ---------------------------------------------------------------------------------------------
+# one pose and its Jacobian
+
+
+def inverse_dynamics_jacobian(params: PlatformParams, pose, pose_dot, pose_ddot, f_ext=_ZERO3, m_ext=_ZERO3,
+                              variant: Variant | str = Variant.FULL) -> JacobianResult:
+    """:func:`inverse_dynamics` (backend "c") and the exact Jacobian of every real output w.r.t.
+    the 24 inputs, from the kernel's ``sk_evaluate_jacobian`` (forward mode, not differences).
+
+    Returns ``JacobianResult(result, jacobian)``: ``result`` is bitwise what
+    :func:`inverse_dynamics` returns; ``jacobian.matrix`` is (79, 24), rows
+    :data:`stewart_core.jacobian.ROWS` (the result's real fields flattened: ``actuator_force_N[1]``
+    ... ``jacobian_cond``), columns :data:`stewart_core.jacobian.COLS` (``pose.x`` ... ``m_ext.z``),
+    each entry in the row's SI unit over the column's (N/m, N/rad, N s/m, kg, 1/m, ...); use
+    ``jacobian.entry(row, col)`` or ``jacobian.block(field, input_group)``.  Entries outside an
+    output's dependencies are exactly 0.0; rows of non-finite outputs (the forces at a degenerate
+    leg) are NaN; check ``result.status`` before using the derivative (as the result itself).
+    Raises :class:`InputError` for NaN/inf inputs and ValueError for a wrong number of components.
+
+    >>> from stewart_core import builtin_params
+    >>> p = builtin_params("reference")
+    >>> res, jac = inverse_dynamics_jacobian(p, p.home_pose, [0] * 6, [0] * 6)
+    >>> jac.matrix.shape, jac.entry("leg_length_m[1]", "pose_dot.x")
+    ((79, 24), 0.0)
+    """
+    matrix = np.empty((len(ROWS), len(COLS)))
+    try:
+        result = kernel.evaluate_jacobian_result(_kernel_model(params, variant), pose, pose_dot, pose_ddot, f_ext,
+                                                 m_ext, matrix)
+    except (TypeError, ValueError):
+        _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)  # raises the API's error for bad input
+        raise
+    if result is None:  # a NaN/inf input
+        _single_inputs(pose, pose_dot, pose_ddot, f_ext, m_ext)  # raises InputError naming it
+    return JacobianResult(result, Jacobian(matrix))
+
+
+__all__ = ["BATCH_CHUNK", "inverse_dynamics", "inverse_dynamics_batch", "inverse_dynamics_jacobian"]

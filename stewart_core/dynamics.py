@@ -30,7 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .kinematics import LegKinematics, PlatformMotion, cross, dot, leg_kinematics, platform_motion, rotate
+from .kinematics import LegKinematics, PlatformMotion, cross, dot, float_array, leg_kinematics, platform_motion, rotate
 from .params import PlatformParams
 from .results import RESULT_FIELDS, InverseDynamicsResult, Status, Variant
 from .vocabulary import JACOBIAN_MAX_COND, UJOINT_DEGENERATE_SIN, UJOINT_MIN_SIN
@@ -181,7 +181,7 @@ def jacobian_transposed(md: ModelData, k: LegKinematics) -> np.ndarray:
 def solve_axial_forces(A: np.ndarray, wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eqs (37), (38): sum_i f_i [n_i; q_i x n_i / L_c] = wrench for f_i = n_i . F_i, and the 1-norm
     condition number ||A||_1 ||A^-1||_1 (+inf when A is singular or not finite; f is then NaN)."""
-    f = np.full(wrench.shape, np.nan)
+    f = np.full(wrench.shape, np.nan, dtype=np.result_type(A, wrench))  # complex for a complex step
     cond = np.full(len(A), np.inf)
     for s in range(len(A)):  # per sample: a singular matrix must not spoil the others
         try:
@@ -219,8 +219,7 @@ def assemble(md: ModelData, pose, pose_dot, pose_ddot, f_ext, m_ext) -> InverseD
       condition number of a zero-length leg): an overflow, e.g. pose_dot = 1e154 or
       m_ext = 1e308, or an exactly singular Jacobian.
     """
-    pose, pose_dot, pose_ddot, f_ext, m_ext = (np.asarray(a, dtype=float) for a in
-                                               (pose, pose_dot, pose_ddot, f_ext, m_ext))
+    pose, pose_dot, pose_ddot, f_ext, m_ext = (float_array(a) for a in (pose, pose_dot, pose_ddot, f_ext, m_ext))
     with np.errstate(all="ignore"):  # non-finite values are reported through the status
         m = platform_motion(pose, pose_dot, pose_ddot)
         k = leg_kinematics(m, md.b, md.u, md.p, md.spin)
@@ -250,10 +249,11 @@ def assemble(md: ModelData, pose, pose_dot, pose_ddot, f_ext, m_ext) -> InverseD
 def _apply_status_rules(md: ModelData, k: LegKinematics, r: InverseDynamicsResult, *inputs) -> InverseDynamicsResult:
     """The status rules of :func:`assemble` (in place on r's arrays)."""
     status = r.status
-    status[np.any((k.l < md.l_min) | (k.l > md.l_max), axis=1)] |= Status.STROKE_LIMIT
-    status[~np.all(k.s >= UJOINT_MIN_SIN, axis=1)] |= Status.NEAR_SINGULAR
+    l, s = k.l.real, k.s.real  # (the values themselves for real inputs; complex ones are a complex step)
+    status[np.any((l < md.l_min) | (l > md.l_max), axis=1)] |= Status.STROKE_LIMIT
+    status[~np.all(s >= UJOINT_MIN_SIN, axis=1)] |= Status.NEAR_SINGULAR
     status[~(r.jacobian_cond <= JACOBIAN_MAX_COND)] |= Status.ILL_CONDITIONED
-    degenerate = ~np.all(k.s >= UJOINT_DEGENERATE_SIN, axis=1)
+    degenerate = ~np.all(s >= UJOINT_DEGENERATE_SIN, axis=1)
     for field in (r.actuator_force_N, r.joint_force_N, r.ujoint_moment_N_m):
         field[degenerate] = np.nan
     # NON_FINITE: a non-finite output not explained by the rule above (explained: the forces of a

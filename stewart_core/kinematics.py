@@ -29,6 +29,14 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
+def float_array(a) -> np.ndarray:
+    """``a`` as a float64 array, or as complex128 if it is complex: the reference also evaluates at
+    complex inputs x + i h dx, whose imaginary part / h is the exact derivative (complex step; the
+    tests check the kernel's Jacobian with it).  Real inputs give the same arrays as dtype=float."""
+    a = np.asarray(a)
+    return a.astype(complex if np.iscomplexobj(a) else float, copy=False)
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (broadcasting)."""
     a, b = np.broadcast_arrays(a, b)
@@ -56,7 +64,7 @@ def angular_velocity_acceleration(rpy, rpy_d, rpy_dd) -> tuple[np.ndarray, np.nd
     For R = Rz(yaw) Ry(pitch) Rx(roll): omega = E [roll', pitch', yaw'] where the columns of E are
     Rz Ry e_x, Rz e_y, e_z; alpha = E [roll'', pitch'', yaw''] + E' [roll', pitch', yaw'].
     """
-    rpy, rpy_d, rpy_dd = (np.asarray(a, dtype=float) for a in (rpy, rpy_d, rpy_dd))
+    rpy, rpy_d, rpy_dd = (float_array(a) for a in (rpy, rpy_d, rpy_dd))
     pitch, yaw = rpy[..., 1], rpy[..., 2]
     pitch_d, yaw_d = rpy_d[..., 1], rpy_d[..., 2]
     cy, sy, cz, sz = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)

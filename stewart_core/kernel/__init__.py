@@ -3,7 +3,8 @@
 Files (all shipped in the wheel and the sdist):
 
 * ``stewart_kernel.h`` / ``stewart_kernel.c``: the kernel (libm only, no Python, no allocation);
-  the native FMU compiles the same files;
+  the native FMU compiles the same files; ``sk_jacobian.c``: the same sample with its exact
+  Jacobian (forward mode); ``sk_internal.h``: what those two files share;
 * ``sk_params.c``: parameter validation with the messages of :func:`stewart_core.make_params`;
 * ``sk_param_layout.h``: the flat parameter layout, generated from PARAM_SPECS by
   ``python -m stewart_core.kernel.layout``; ``sk_result_layout.h``: the result struct
@@ -44,6 +45,9 @@ KERNEL_DIR = Path(__file__).resolve().parent
 EXTENSION_PATH = KERNEL_DIR / ("_kernel" + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
 #: sizeof(sk_result) / sizeof(double): one result is a row of this many float64.
 RESULT_DOUBLES = RESULT_BYTES // 8
+#: sk_evaluate_jacobian's rows (every double of sk_result) and columns (the 24 inputs).
+JAC_ROWS = sum(math.prod(shape) for _, dtype, shape in RESULT_LAYOUT.values() if dtype == "float64")
+JAC_COLS = 24
 
 
 def layout_mismatch(module) -> str | None:
@@ -52,6 +56,9 @@ def layout_mismatch(module) -> str | None:
     result table changed would have its fields read at wrong offsets."""
     compiled = {name: (offset, dtype, tuple(shape)) for name, offset, dtype, shape in module.RESULT_FIELDS}
     if compiled == RESULT_LAYOUT and module.RESULT_BYTES == RESULT_BYTES:
+        if (getattr(module, "JAC_ROWS", JAC_ROWS), getattr(module, "JAC_COLS", JAC_COLS)) != (JAC_ROWS, JAC_COLS):
+            return (f"its Jacobian is {module.JAC_ROWS} x {module.JAC_COLS}, not {JAC_ROWS} x {JAC_COLS} (one row "
+                    "per double of sk_result, one column per input): rebuild it")
         return None
     wrong = [n for n in dict.fromkeys([*compiled, *RESULT_LAYOUT]) if compiled.get(n) != RESULT_LAYOUT.get(n)]
     return (f"it was compiled for another sk_result layout than stewart_core.results.RESULT_FIELDS "
@@ -122,6 +129,12 @@ if _kernel is not None:
 evaluate_result = _kernel.evaluate_result if _kernel is not None else _unavailable
 #: evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, block) -> status: one sk_result into block.
 evaluate = _kernel.evaluate if _kernel is not None else _unavailable
+#: evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, block, jac) -> status: one sk_result into
+#: block and its Jacobian into jac (JAC_ROWS x JAC_COLS float64, rows and columns as stewart_kernel.h states).
+evaluate_jacobian = _kernel.evaluate_jacobian if _kernel is not None else _unavailable
+#: evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> InverseDynamicsResult, or
+#: None for a NaN/inf input: evaluate_result with the Jacobian written into jac.
+evaluate_jacobian_result = _kernel.evaluate_jacobian_result if _kernel is not None else _unavailable
 #: evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, block) -> first invalid sample or -1.
 evaluate_batch = _kernel.evaluate_batch if _kernel is not None else _unavailable
 _empty = np.empty
@@ -160,6 +173,7 @@ def version() -> str:
     return load().version()
 
 
-__all__ = ["EXTENSION_PATH", "RESULT_DOUBLES", "KernelLoadError", "KernelParameterError", "batch_result",
-           "evaluate", "evaluate_batch", "evaluate_result", "layout_mismatch", "load", "model", "new_result_block",
-           "single_result", "validate", "version"]
+__all__ = ["EXTENSION_PATH", "JAC_COLS", "JAC_ROWS", "RESULT_DOUBLES", "KernelLoadError", "KernelParameterError",
+           "batch_result", "evaluate", "evaluate_batch", "evaluate_jacobian", "evaluate_jacobian_result",
+           "evaluate_result", "layout_mismatch", "load", "model", "new_result_block", "single_result", "validate",
+           "version"]

@@ -11,8 +11,13 @@
  *   validate(params) -> (index, msg)  sk_params_validate: (-1, "") when valid
  *   evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status
  *                                     one sample; out: writable buffer of RESULT_BYTES
+ *   evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out, jac) -> status
+ *                                     sk_evaluate_jacobian: one sample into out (RESULT_BYTES)
+ *                                     and its Jacobian into jac (JAC_ROWS x JAC_COLS doubles)
  *   evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result or None
  *                                     the single-pose API path in one call (see bind_result)
+ *   evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> result or None
+ *                                     the same with sk_evaluate_jacobian, the Jacobian into jac
  *   evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid
  *                                     N samples (C-contiguous doubles: (N,6) x3, (N,3) or (3,)
  *                                     x2, out N * RESULT_BYTES); returns the index of the first
@@ -210,6 +215,32 @@ static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nar
     return PyLong_FromLong(status);
 }
 
+static PyObject *k_evaluate_jacobian(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    double in[24];
+    Py_buffer out, jac;
+    int32_t status;
+    (void)mod;
+    if (nargs != 8 || Py_TYPE(args[0]) != &ModelType) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out, jac) "
+                                         "with a stewart_core.kernel._kernel.Model");
+        return NULL;
+    }
+    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
+        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
+        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return NULL;
+    if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_result), "out") < 0) return NULL;
+    if (get_doubles(args[7], &jac, 1, (Py_ssize_t)(SK_JAC_ROWS * SK_JAC_COLS * sizeof(double)), "jac") < 0) {
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    status = sk_evaluate_jacobian(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
+                                  (sk_result *)out.buf, (double *)jac.buf);
+    PyBuffer_Release(&jac);
+    PyBuffer_Release(&out);
+    return PyLong_FromLong(status);
+}
+
 /* ------------------------------------------------------------------------------------------ */
 /* the result fields, as the compiled sk_result has them (from the generated sk_result_layout.h;
  * exported as RESULT_FIELDS so that Python checks at import that it slices the buffer alike) */
@@ -340,31 +371,10 @@ static PyObject *k_bind_result(PyObject *mod, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    double in[24];
-    Py_buffer view;
-    int32_t status;
-    PyObject *block, *views[N_RESULT_FIELDS + 1] = {NULL}, *items = NULL, *packed = NULL, *res = NULL, *call[2];
-    int k, held = 0;
-    (void)mod;
-    if (nargs != 6 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) after "
-                                         "bind_result(numpy.empty, result_type)");
-        return NULL;
-    }
-    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
-        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
-        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
-        return NULL;
-    block = PyObject_CallOneArg(g_empty, g_block_len);
-    if (block == NULL) return NULL;
-    if (get_doubles(block, &view, 1, (Py_ssize_t)sizeof(sk_result), "block") < 0) goto done;
-    held = 1;
-    status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)view.buf);
-    if (status & SK_STATUS_INVALID_INPUT) {
-        res = Py_NewRef(Py_None);
-        goto done;
-    }
+/* The result tuple of views into `block`, whose buffer `buf` holds an sk_result (see above). */
+static PyObject *result_from_block(PyObject *block, const char *buf) {
+    PyObject *views[N_RESULT_FIELDS + 1] = {NULL}, *items = NULL, *packed = NULL, *res = NULL, *call[2];
+    int k;
     views[0] = Py_NewRef(block);
     call[0] = block;
     for (k = 1; k < g_n_views; ++k) {
@@ -376,7 +386,7 @@ static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssiz
     if (items == NULL) goto done;
     for (k = 0; k < N_RESULT_FIELDS; ++k) {
         const result_field *f = &result_fields[k];
-        const char *at = (const char *)view.buf + f->offset;
+        const char *at = buf + f->offset;
         PyObject *x;
         if (f->rank > 0)
             x = PyObject_GetItem(views[g_view[k]], g_key[k]);
@@ -390,11 +400,66 @@ static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssiz
     packed = PyTuple_Pack(1, items);
     if (packed != NULL) res = PyTuple_Type.tp_new((PyTypeObject *)g_result_type, packed, NULL);
 done:
-    if (held) PyBuffer_Release(&view);
     Py_XDECREF(packed);
     Py_XDECREF(items);
     for (k = 0; k < g_n_views; ++k) Py_XDECREF(views[k]);
+    return res;
+}
+
+/* evaluate_result and evaluate_jacobian_result: the sample (and, if jac is not NULL, its Jacobian)
+ * into a fresh block, returned as the result tuple, or None for a NaN/inf input. */
+static PyObject *evaluate_into_result(PyObject *const *args, Py_buffer *jac) {
+    double in[24];
+    Py_buffer view;
+    int32_t status;
+    PyObject *block, *res = NULL;
+    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
+        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
+        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return NULL;
+    block = PyObject_CallOneArg(g_empty, g_block_len);
+    if (block == NULL) return NULL;
+    if (get_doubles(block, &view, 1, (Py_ssize_t)sizeof(sk_result), "block") < 0) {
+        Py_DECREF(block);
+        return NULL;
+    }
+    if (jac != NULL)
+        status = sk_evaluate_jacobian(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
+                                      (sk_result *)view.buf, (double *)jac->buf);
+    else
+        status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
+                             (sk_result *)view.buf);
+    res = status & SK_STATUS_INVALID_INPUT ? Py_NewRef(Py_None) : result_from_block(block, (const char *)view.buf);
+    PyBuffer_Release(&view);
     Py_DECREF(block);
+    return res;
+}
+
+static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    (void)mod;
+    if (nargs != 6 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) after "
+                                         "bind_result(numpy.empty, result_type)");
+        return NULL;
+    }
+    return evaluate_into_result(args, NULL);
+}
+
+/* evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> result or None:
+ * evaluate_result with sk_evaluate_jacobian, the Jacobian into jac (JAC_ROWS x JAC_COLS doubles) */
+static PyObject *k_evaluate_jacobian_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    Py_buffer jac;
+    PyObject *res;
+    (void)mod;
+    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
+        PyErr_SetString(PyExc_TypeError, "evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, "
+                                         "jac) after bind_result(numpy.empty, result_type)");
+        return NULL;
+    }
+    if (get_doubles(args[6], &jac, 1, (Py_ssize_t)(SK_JAC_ROWS * SK_JAC_COLS * sizeof(double)), "jac") < 0)
+        return NULL;
+    res = evaluate_into_result(args, &jac);
+    PyBuffer_Release(&jac);
     return res;
 }
 
@@ -465,10 +530,14 @@ static PyMethodDef k_methods[] = {
      "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out) -> status (fills out with an sk_result)"},
     {"evaluate_batch", (PyCFunction)(void (*)(void))k_evaluate_batch, METH_FASTCALL,
      "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out) -> first invalid sample or -1"},
+    {"evaluate_jacobian", (PyCFunction)(void (*)(void))k_evaluate_jacobian, METH_FASTCALL,
+     "evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out, jac) -> status (sk_evaluate_jacobian)"},
     {"bind_result", (PyCFunction)k_bind_result, METH_VARARGS,
      "bind_result(numpy.empty, result_type): the objects evaluate_result builds its result with"},
     {"evaluate_result", (PyCFunction)(void (*)(void))k_evaluate_result, METH_FASTCALL,
      "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result_type(...) or None (NaN/inf input)"},
+    {"evaluate_jacobian_result", (PyCFunction)(void (*)(void))k_evaluate_jacobian_result, METH_FASTCALL,
+     "evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> result_type(...) or None"},
     {"version", (PyCFunction)k_version, METH_NOARGS, "the kernel's version string"},
     {NULL, NULL, 0, NULL},
 };
@@ -503,7 +572,8 @@ PyMODINIT_FUNC PyInit__kernel(void) {
         goto fail;
     }
     if (PyModule_AddIntConstant(m, "N_PARAMS", SK_N_PARAMS) < 0 ||
-        PyModule_AddIntConstant(m, "RESULT_BYTES", (long)sizeof(sk_result)) < 0)
+        PyModule_AddIntConstant(m, "RESULT_BYTES", (long)sizeof(sk_result)) < 0 ||
+        PyModule_AddIntConstant(m, "JAC_ROWS", SK_JAC_ROWS) < 0 || PyModule_AddIntConstant(m, "JAC_COLS", SK_JAC_COLS) < 0)
         goto fail;
     return m;
 fail:

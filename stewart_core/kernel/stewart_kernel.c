@@ -29,69 +29,22 @@
  * below for clang; gcc builds pass -ffp-contract=off), so results are deterministic and a batch
  * is bitwise identical to single calls.
  */
-#include "stewart_kernel.h"
+#include "sk_internal.h" /* stewart_kernel.h, vec3, the intermediate structs */
 
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
-#if defined(__clang__)
-#pragma STDC FP_CONTRACT OFF
-#endif
-
-/* ------------------------------------------------------------------------------------------ */
-/* three-vectors */
-
-typedef struct {
-    double x, y, z;
-} vec3;
-
-static inline vec3 v3(double x, double y, double z) {
-    vec3 r;
-    r.x = x;
-    r.y = y;
-    r.z = z;
-    return r;
-}
-static inline vec3 v3_load(const double a[3]) { return v3(a[0], a[1], a[2]); }
-static inline void v3_store(vec3 a, double out[3]) {
-    out[0] = a.x;
-    out[1] = a.y;
-    out[2] = a.z;
-}
-static inline vec3 add(vec3 a, vec3 b) { return v3(a.x + b.x, a.y + b.y, a.z + b.z); }
-static inline vec3 sub(vec3 a, vec3 b) { return v3(a.x - b.x, a.y - b.y, a.z - b.z); }
-static inline vec3 scale(double s, vec3 a) { return v3(s * a.x, s * a.y, s * a.z); }
-static inline double dot(vec3 a, vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-static inline vec3 cross(vec3 a, vec3 b) {
-    return v3(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
-}
-/* R a and R^T a, R row-major 3x3 */
-static inline vec3 rotate(const double r[9], vec3 a) {
-    return v3(r[0] * a.x + r[1] * a.y + r[2] * a.z, r[3] * a.x + r[4] * a.y + r[5] * a.z,
-              r[6] * a.x + r[7] * a.y + r[8] * a.z);
-}
-static inline vec3 rotate_t(const double r[9], vec3 a) {
-    return v3(r[0] * a.x + r[3] * a.y + r[6] * a.z, r[1] * a.x + r[4] * a.y + r[7] * a.z,
-              r[2] * a.x + r[5] * a.y + r[8] * a.z);
-}
-/* I a for a symmetric I stored as xx yy zz xy xz yz */
-static inline vec3 sym_mul(const double i6[6], vec3 a) {
-    return v3(i6[0] * a.x + i6[3] * a.y + i6[4] * a.z, i6[3] * a.x + i6[1] * a.y + i6[5] * a.z,
-              i6[4] * a.x + i6[5] * a.y + i6[2] * a.z);
+static void fill_nan(double *a, int n) {
+    int i;
+    for (i = 0; i < n; ++i) a[i] = NAN;
 }
 
 /* ------------------------------------------------------------------------------------------ */
 /* platform motion (appendix) */
 
-typedef struct {
-    double r[9]; /* R = Rz(yaw) Ry(pitch) Rx(roll), {P} -> {W}, row-major */
-    vec3 x, xd, xdd; /* platform origin, its velocity and acceleration in {W} */
-    vec3 w, al;      /* platform angular velocity and acceleration in {W} */
-} motion;
-
-static void platform_motion(const double pose[6], const double pd[6], const double pdd[6], motion *m) {
+void sk_platform_motion(const double pose[6], const double pd[6], const double pdd[6], motion *m) {
     const double cx = cos(pose[3]), sx = sin(pose[3]);
     const double cy = cos(pose[4]), sy = sin(pose[4]);
     const double cz = cos(pose[5]), sz = sin(pose[5]);
@@ -118,24 +71,13 @@ static void platform_motion(const double pose[6], const double pd[6], const doub
     m->w = add(add(scale(pd[3], e0), scale(pd[4], e1)), v3(0.0, 0.0, pd[5]));
     m->al = add(add(add(scale(pdd[3], e0), scale(pdd[4], e1)), v3(0.0, 0.0, pdd[5])),
                 add(scale(pd[3], de0), scale(pd[4], de1)));
+    m->e0 = e0, m->e1 = e1, m->de0 = de0, m->de1 = de1;
 }
 
 /* ------------------------------------------------------------------------------------------ */
 /* leg kinematics: eqs (1)-(24) */
 
-typedef struct {
-    vec3 q;        /* R p_i [m] */
-    vec3 n;        /* unit leg vector                                   eq (4) */
-    double l;      /* leg length [m]                                    eq (3) */
-    double ld;     /* leg length rate [m/s]                             eq (7) */
-    double ldd;    /* leg length acceleration [m/s^2]                   eq (8) */
-    vec3 nd, ndd;  /* dn/dt, d2n/dt2 */
-    vec3 v, c, cp; /* second U axis v_i, c_i = u_i x v_i, c'_i = n_i x v_i */
-    double s;      /* |n_i x u_i| = n_i . c_i */
-    vec3 w, al;    /* leg angular velocity and acceleration             eqs (11)-(24) */
-} leg_kin;
-
-static void leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, leg_kin *k) {
+void sk_leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, leg_kin *k) {
     vec3 L, Ld, Ldd, wq, wv, w_perp, a_perp;
     double inv_l, inv_s, w_u, w_v;
     /* appendix: q_i = R p_i; eqs (1), (2), (6): L_i = X + q_i - b_i; (3) l_i = |L_i|; (4) n_i */
@@ -167,29 +109,28 @@ static void leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, le
     w_perp = scale(inv_l, cross(k->n, Ld));
     /* eqs (14), (16): the spin about n is fixed by omega_i . c_i = 0 (U joint: omega_i in
      * span(u_i, v_i)); the no-spin variant drops it */
-    k->w = spin ? add(w_perp, scale(-dot(w_perp, k->c) * inv_s, k->n)) : w_perp;
+    k->spin_w = spin ? dot(w_perp, k->c) * inv_s : 0.0;
+    k->w = spin ? add(w_perp, scale(-k->spin_w, k->n)) : w_perp;
     /* eqs (11)-(13): omega_i = w_u u_i + w_v v_i */
     w_u = dot(k->w, u);
     w_v = dot(k->w, k->v);
     /* eq (22): alpha_perp = n x (L'' - 2 l' n' - l omega_i x n') / l */
-    a_perp = scale(inv_l, cross(k->n, sub(Ldd, add(scale(2.0 * k->ld, k->nd), scale(k->l, cross(k->w, k->nd))))));
+    k->r_perp = sub(Ldd, add(scale(2.0 * k->ld, k->nd), scale(k->l, cross(k->w, k->nd))));
+    a_perp = scale(inv_l, cross(k->n, k->r_perp));
     /* eqs (17), (21), (23), (24) with the eq-20 correction: alpha_i . c_i = w_u w_v fixes the
      * axial part */
-    k->al = spin ? add(a_perp, scale((w_u * w_v - dot(a_perp, k->c)) * inv_s, k->n)) : a_perp;
+    k->spin_a = spin ? (w_u * w_v - dot(a_perp, k->c)) * inv_s : 0.0;
+    k->al = spin ? add(a_perp, scale(k->spin_a, k->n)) : a_perp;
     /* n'' = alpha_i x n_i + omega_i x n' */
     k->ndd = add(cross(k->al, k->n), cross(k->w, k->nd));
+    k->inv_l = inv_l, k->inv_s = inv_s, k->wq = wq, k->Ld = Ld, k->Ldd = Ldd;
+    k->w_perp = w_perp, k->a_perp = a_perp, k->w_u = w_u, k->w_v = w_v;
 }
 
 /* ------------------------------------------------------------------------------------------ */
 /* leg dynamics: eqs (25)-(33) */
 
-typedef struct {
-    vec3 f_perp;  /* component of F_i (platform on leg) perpendicular to the leg [N]  eq (32) */
-    double m_i;   /* U-joint moment about c_i [N m]                                    eq (31) */
-    double h;     /* F_act,i + n_i . F_i: the part of eq (33) known from the motion [N] */
-} leg_dyn;
-
-static void leg_dynamics(const sk_model *md, int i, const motion *m, const leg_kin *k, leg_dyn *d) {
+void sk_leg_dynamics(const sk_model *md, int i, const motion *m, const leg_kin *k, leg_dyn *d) {
     const double *I = md->leg_inertia[i];
     const double m_d = md->m_d[i], m_u = md->m_u[i], e_d = md->e_d[i];
     const vec3 g = v3_load(md->g);
@@ -199,7 +140,8 @@ static void leg_dynamics(const sk_model *md, int i, const motion *m, const leg_k
      * T = [n v c'] where the inertias are constant: h = I alpha + omega x I omega */
     w_loc = v3(dot(k->n, k->w), dot(k->v, k->w), dot(k->cp, k->w));
     a_loc = v3(dot(k->n, k->al), dot(k->v, k->al), dot(k->cp, k->al));
-    h_loc = add(sym_mul(I, a_loc), cross(w_loc, sym_mul(I, w_loc)));
+    d->iw_loc = sym_mul(I, w_loc);
+    h_loc = add(sym_mul(I, a_loc), cross(w_loc, d->iw_loc));
     h_world = add(add(scale(h_loc.x, k->n), scale(h_loc.y, k->v)), scale(h_loc.z, k->cp));
     /* eqs (25), (26): centres of mass on the leg axis, L_d = e_d n, L_u = (l - e_u) n, hence
      * L_d x L_d'' = e_d^2 n x n'' and L_u x L_u'' = (l - e_u) [(l - e_u) n x n'' + 2 l' n x n'] */
@@ -216,9 +158,12 @@ static void leg_dynamics(const sk_model *md, int i, const motion *m, const leg_k
      * avoids the cancellation of projecting the large transport terms near the singularity */
     d->m_i = (h_loc.x + (md->c_u + md->c_s) * dot(k->n, k->w) - md->c_s * dot(k->n, m->w)) / k->s;
     /* eq (32): F_perp = (N - m_i c) x n / l */
-    d->f_perp = scale(1.0 / k->l, cross(sub(N, scale(d->m_i, k->c)), k->n));
+    d->P = sub(N, scale(d->m_i, k->c));
+    d->f_perp = scale(1.0 / k->l, cross(d->P, k->n));
     /* eq (33): F_act = -(n . F_i) + m_u n . (L_u'' - G) + C_p l', n . L_u'' = l'' - (l - e_u)|n'|^2 */
     d->h = m_u * (k->ldd - lu * dot(k->nd, k->nd) - dot(k->n, g)) + md->c_p * k->ld;
+    d->w_loc = w_loc, d->a_loc = a_loc, d->h_loc = h_loc;
+    d->lu = lu, d->transport = transport, d->coriolis = coriolis, d->t = t, d->N = N;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -226,8 +171,7 @@ static void leg_dynamics(const sk_model *md, int i, const motion *m, const leg_k
 
 /* The wrench (about the platform origin, {W}) the legs must supply, from the platform's inertia,
  * gravity and the external wrench, before the legs' perpendicular forces and S-joint friction. */
-static void platform_wrench(const sk_model *md, const motion *m, vec3 f_ext, vec3 m_ext, vec3 *force,
-                            vec3 *moment) {
+void sk_platform_wrench(const sk_model *md, const motion *m, vec3 f_ext, vec3 m_ext, vec3 *force, vec3 *moment) {
     const vec3 r = rotate(m->r, v3_load(md->r_o)); /* appendix: r = R r_o */
     /* eq (36): acceleration of the platform's centre of mass */
     const vec3 xg_dd = add(add(m->xdd, cross(m->al, r)), cross(m->w, cross(m->w, r)));
@@ -240,15 +184,18 @@ static void platform_wrench(const sk_model *md, const motion *m, vec3 f_ext, vec
 }
 
 /* Solve A x = rhs (6x6, row-major) by LU with partial pivoting and return the 1-norm condition
- * number ||A||_1 ||A^-1||_1 (+inf if A is singular or not finite; x is then NaN). */
-static double solve6(const double a_in[6][6], const double rhs[6], double x[6]) {
-    double lu[6][6], inv[6][6], a_norm = 0.0, inv_norm = 0.0, cond;
+ * number ||A||_1 ||A^-1||_1 (+inf if A is singular or not finite; x and info->inv are then NaN).
+ * *info gets A^-1 and the columns whose absolute sums are the two norms (sk_internal.h). */
+double sk_solve6(const double a_in[6][6], const double rhs[6], double x[6], sk_solve_info *info) {
+    double lu[6][6], a_norm = 0.0, inv_norm = 0.0, cond;
+    double(*inv)[6] = info->inv;
     int perm[6], i, j, k, c;
+    info->a_col = info->inv_col = 0;
     memcpy(lu, a_in, sizeof lu);
     for (j = 0; j < 6; ++j) {
         double col = 0.0;
         for (i = 0; i < 6; ++i) col += fabs(a_in[i][j]);
-        if (!(col <= a_norm)) a_norm = col; /* NaN-propagating max */
+        if (!(col <= a_norm)) a_norm = col, info->a_col = j; /* NaN-propagating max */
         perm[j] = j;
     }
     for (k = 0; k < 6; ++k) {
@@ -257,6 +204,7 @@ static double solve6(const double a_in[6][6], const double rhs[6], double x[6]) 
         for (i = k + 1; i < 6; ++i)
             if (fabs(lu[i][k]) > best) best = fabs(lu[i][k]), piv = i;
         if (best == 0.0 || !isfinite(best) || !isfinite(a_norm)) {
+            fill_nan(&inv[0][0], 36);
             for (i = 0; i < 6; ++i) x[i] = NAN;
             return INFINITY;
         }
@@ -296,7 +244,7 @@ static double solve6(const double a_in[6][6], const double rhs[6], double x[6]) 
     for (j = 0; j < 6; ++j) {
         double col = 0.0;
         for (i = 0; i < 6; ++i) col += fabs(inv[i][j]);
-        if (!(col <= inv_norm)) inv_norm = col;
+        if (!(col <= inv_norm)) inv_norm = col, info->inv_col = j;
     }
     cond = a_norm * inv_norm;
     return cond <= DBL_MAX ? cond : INFINITY;
@@ -360,11 +308,6 @@ static int all_finite(const double *a, int n) {
     return 1;
 }
 
-static void fill_nan(double *a, int n) {
-    int i;
-    for (i = 0; i < n; ++i) a[i] = NAN;
-}
-
 /* the forces (actuator, S joint, U joint) */
 static void forces_nan(sk_result *out) {
     fill_nan(out->actuator_force_N, SK_N_LEGS);
@@ -393,11 +336,20 @@ static int unexplained_non_finite(const sk_result *r, int degenerate) {
 
 int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_dot[6], const double pose_ddot[6],
                     const double f_ext[3], const double m_ext[3], sk_result *out) {
-    motion m;
-    leg_kin k[SK_N_LEGS];
-    leg_dyn d[SK_N_LEGS];
+    sk_parts parts;
+    return sk_evaluate_parts(md, pose, pose_dot, pose_ddot, f_ext, m_ext, out, &parts);
+}
+
+int32_t sk_evaluate_parts(const sk_model *md, const double pose[6], const double pose_dot[6],
+                          const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out,
+                          sk_parts *parts) {
+    motion *const m = &parts->m;
+    leg_kin *const k = parts->k;
+    leg_dyn *const d = parts->d;
+    double(*const A)[6] = parts->A;
+    double *const f_axial = parts->f_axial;
     vec3 force, moment;
-    double A[6][6], wrench[6], f_axial[6], inv_lc = 1.0 / md->l_c;
+    double wrench[6], inv_lc = 1.0 / md->l_c;
     int i, degenerate = 0;
     int32_t status = SK_STATUS_OK;
     const int spin = md->variant != SK_VARIANT_NO_SPIN;
@@ -410,18 +362,20 @@ int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_
         SK_FOR_EACH_RESULT_REAL(SK_FILL_NAN)
 #undef SK_FILL_NAN
         out->status = SK_STATUS_INVALID_INPUT;
+        parts->valid = 0;
         return out->status;
     }
-    platform_motion(pose, pose_dot, pose_ddot, &m);
-    platform_wrench(md, &m, v3_load(f_ext), v3_load(m_ext), &force, &moment);
+    parts->valid = 1;
+    sk_platform_motion(pose, pose_dot, pose_ddot, m);
+    sk_platform_wrench(md, m, v3_load(f_ext), v3_load(m_ext), &force, &moment);
     for (i = 0; i < SK_N_LEGS; ++i) {
         vec3 cm;
-        leg_kinematics(&m, v3_load(md->b[i]), v3_load(md->u[i]), v3_load(md->p[i]), spin, &k[i]);
-        leg_dynamics(md, i, &m, &k[i], &d[i]);
+        sk_leg_kinematics(m, v3_load(md->b[i]), v3_load(md->u[i]), v3_load(md->p[i]), spin, &k[i]);
+        sk_leg_dynamics(md, i, m, &k[i], &d[i]);
         /* eqs (37), (38): subtract each leg's perpendicular force and moment, add its S-joint
          * friction torque C_s (omega_i - omega) (the reaction of the torque on the leg) */
         force = sub(force, d[i].f_perp);
-        moment = add(sub(moment, cross(k[i].q, d[i].f_perp)), scale(md->c_s, sub(k[i].w, m.w)));
+        moment = add(sub(moment, cross(k[i].q, d[i].f_perp)), scale(md->c_s, sub(k[i].w, m->w)));
         /* the Jacobian (transposed): column i = [n_i; (q_i x n_i) / L_c], dimensionless rows */
         cm = scale(inv_lc, cross(k[i].q, k[i].n));
         A[0][i] = k[i].n.x, A[1][i] = k[i].n.y, A[2][i] = k[i].n.z;
@@ -433,13 +387,13 @@ int32_t sk_evaluate(const sk_model *md, const double pose[6], const double pose_
     wrench[0] = force.x, wrench[1] = force.y, wrench[2] = force.z;
     wrench[3] = moment.x * inv_lc, wrench[4] = moment.y * inv_lc, wrench[5] = moment.z * inv_lc;
     /* eqs (37), (38): sum_i f_i [n_i; q_i x n_i / L_c] = wrench, f_i = n_i . F_i */
-    out->jacobian_cond = solve6((const double(*)[6])A, wrench, f_axial);
+    out->jacobian_cond = sk_solve6((const double(*)[6])A, wrench, f_axial, &parts->solve);
     if (!(out->jacobian_cond <= SK_JACOBIAN_MAX_COND)) status |= SK_STATUS_ILL_CONDITIONED;
     for (i = 0; i < SK_N_LEGS; ++i) {
         out->leg_length_m[i] = k[i].l;
         out->leg_rate_m_s[i] = k[i].ld;
         out->leg_accel_m_s2[i] = k[i].ldd;
-        v3_store(add(k[i].q, m.x), out->platform_joints_m[i]); /* eq (2): a_i = X + R p_i */
+        v3_store(add(k[i].q, m->x), out->platform_joints_m[i]); /* eq (2): a_i = X + R p_i */
         out->actuator_force_N[i] = d[i].h - f_axial[i];        /* eq (33) */
         v3_store(add(scale(f_axial[i], k[i].n), d[i].f_perp), out->joint_force_N[i]); /* eq (32) */
         v3_store(scale(d[i].m_i, k[i].c), out->ujoint_moment_N_m[i]);                /* eqs (28), (31) */

@@ -76,6 +76,37 @@ void sk_evaluate_batch(const sk_model *model, size_t n, const double *pose, cons
                        const double *pose_ddot, const double *f_ext, size_t f_ext_stride,
                        const double *m_ext, size_t m_ext_stride, sk_result *out);
 
+/* The Jacobian of one sample (sk_jacobian.c): SK_JAC_ROWS x SK_JAC_COLS doubles, row-major,
+ * jac[row * SK_JAC_COLS + col] = d out_row / d in_col, exact (forward-mode derivatives of the
+ * kernel's own formulas, not differences).
+ *   rows: the real fields of sk_result in order, each flattened row-major: row r is the r-th
+ *         double of sk_result (r = offsetof(sk_result, field) / sizeof(double) + element):
+ *         actuator_force_N 0-5, leg_length_m 6-11, leg_rate_m_s 12-17, leg_accel_m_s2 18-23,
+ *         joint_force_N 24-41 (leg 1 x, y, z, leg 2 x, ...), ujoint_moment_N_m 42-59,
+ *         platform_joints_m 60-77, jacobian_cond 78;
+ *   cols: pose[6] 0-5, pose_dot[6] 6-11, pose_ddot[6] 12-17, f_ext[3] 18-20, m_ext[3] 21-23.
+ * Entries outside the dependencies are exactly 0.0: leg_length, platform_joints and jacobian_cond
+ * depend on the pose only, leg_rate on pose and pose_dot, leg_accel on pose, pose_dot and
+ * pose_ddot, the forces and moments on all 24 inputs.
+ * jacobian_cond = ||A||_1 ||A^-1||_1 is only piecewise smooth: its row is the derivative of the
+ * column sums that attain the two norms (the first such column at a tie, the kernel's choice),
+ * with d|a| = sign(a) da and sign(0) = 0; at a tie or at a zero entry it is that one-sided
+ * derivative, which the other side need not share. */
+#define SK_JAC_ROWS 79
+#define SK_JAC_COLS 24
+
+/* sk_evaluate and the Jacobian of every real output w.r.t. the 24 inputs.  `out` is bitwise
+ * identical to sk_evaluate's and the return value is out->status.  `jac` (SK_JAC_ROWS x
+ * SK_JAC_COLS) is always filled: with a NaN/inf input (SK_STATUS_INVALID_INPUT) every entry is
+ * NaN; otherwise the rows of outputs that are not finite (the forces of a degenerate sample, the
+ * condition number of a singular Jacobian, ...) are NaN in their dependency columns, and every
+ * other row is the derivative, also when status flags a stroke limit or bad conditioning: the
+ * caller decides from the status whether the sample (and so its derivative) is usable.
+ * Thread-safe, no allocation (about 8 kB of stack). */
+int32_t sk_evaluate_jacobian(const sk_model *model, const double pose[6], const double pose_dot[6],
+                             const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out,
+                             double *jac);
+
 /* Kernel version string, e.g. "stewart_kernel 1.0". */
 const char *sk_version(void);
 
