@@ -15,7 +15,7 @@ import lief
 import pytest
 from test_fmu_support import unzipped
 
-from fmu import native_build
+from fmu import macho_fat, native_build
 
 lief.logging.disable()
 FMI2_FUNCTIONS_H = Path(__file__).resolve().parents[1] / "fmu" / "native" / "fmi2" / "fmi2Functions.h"
@@ -156,3 +156,14 @@ def check_darwin64(path: Path) -> None:
 
 def test_darwin64_is_one_universal_dylib_for_intel_and_apple_silicon():
     check_darwin64(_binary("darwin64"))
+
+
+def test_universal_binary_refuses_what_it_cannot_hold():
+    """Not a 64-bit little-endian Mach-O, a CPU without a known page size, two images of one CPU."""
+    image = struct.pack("<Iii", macho_fat.MH_MAGIC_64, macho_fat.CPU_TYPE_ARM64, 0) + bytes(20)
+    with pytest.raises(ValueError, match="not a little-endian 64-bit Mach-O"):
+        macho_fat.universal_binary([b"\x7fELF" + bytes(60)])
+    with pytest.raises(ValueError, match="cputype 0x12"):
+        macho_fat.universal_binary([struct.pack("<Iii", macho_fat.MH_MAGIC_64, 0x12, 0) + bytes(20)])
+    with pytest.raises(ValueError, match="one image per CPU type"):
+        macho_fat.universal_binary([image, image])
