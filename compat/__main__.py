@@ -1,0 +1,78 @@
+"""``python -m compat``: run the native FMU in every importer that can be installed or built here
+and write the compatibility matrix (docs/compatibility.md)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from compat import expectations, hosts, report
+from compat.matrix import run_matrix
+from compat.toolchain import DEFAULT_CACHE, Cache, progress
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "compatibility.md"
+
+DESCRIPTION = """\
+Run the StewartPlatform FMU (native build) in every host that can be installed or built here, each
+with infeasible_pose_policy 0, 1, 2 and its default, over one scenario (compat/scenario.py), and
+compare the forces with stewart_core.
+
+Hosts: fmpy, libcosim (libcosimpy), ecos (ecospy): pip; fmusim (Reference-FMUs + CVODE), fmuchecker
+(FMU Compliance Checker + FMI Library), omsimulator: built from source; vdmcheck2: Maven; wine: the
+win64 DLL through a small cross-compiled host.  Sources come from /work/.mirror (the fetched GitHub
+repositories); tools are built once in the cache directory, with nice and two jobs (the first full
+run takes about an hour, mostly OMSimulator).  A host that cannot be had is a row with the reason.
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m compat", description=DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--hosts", default="pip",
+                        help="pip (the pip-installable hosts, default), all, or host names separated by commas")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
+                        help=f"where the tools are built and the runs kept (default {DEFAULT_CACHE})")
+    parser.add_argument("--fmu", type=Path, default=None,
+                        help="the FMU to run (default: built from the current sources into the cache)")
+    parser.add_argument("--report", type=Path, default=None,
+                        help=f"write the matrix there (default with --hosts all: {DOC.relative_to(ROOT)}; "
+                             "otherwise none)")
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 when a run differs from compat/expected.toml")
+    args = parser.parse_args(argv)
+    try:
+        adapters = hosts.select(args.hosts)
+    except ValueError as exc:
+        parser.error(str(exc))
+    cache = Cache(args.cache)
+    fmu = args.fmu
+    if fmu is None:
+        from fmu.build import build_fmu
+        progress("building the native FMU from the current sources")
+        fmu = build_fmu(cache.root / "fmu")
+    elif not fmu.is_file():
+        parser.error(f"--fmu {fmu}: no such file")
+    fmu = fmu.resolve()
+    reports = run_matrix(adapters, cache, fmu)
+    found = expectations.problems(reports, expectations.load())
+    for rep in reports:
+        if rep.info is None:
+            print(f"{rep.name:12} unavailable: {rep.reason}")
+        for r in rep.rows:
+            print(f"{r.host:12} {r.policy:10} {report._result(r):28} rows {r.rows} ({r.expected_rows}) "
+                  f"dup {r.duplicated_times} force {report._num(r.max_force_rel_diff, '{:.2g}')} {r.message[:80]}")
+    for p in found:
+        print(f"differs from compat/expected.toml: {p}")
+    out = args.report or (DOC if args.hosts == "all" else None)
+    if out is not None:
+        command = "python -m compat " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+        report.write(out, reports, fmu, command.strip(), found)
+        progress(f"wrote {out}")
+    return 1 if args.check and found else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

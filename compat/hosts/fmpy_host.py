@@ -1,0 +1,57 @@
+"""fmpy (pip): ``simulate_fmu`` with the scenario as its ``input`` table.
+
+fmpy applies the inputs at t, calls doStep(t, h) and samples the outputs at t + h, so each row holds
+the inputs of one step earlier next to their outputs: the inputs are recorded too, and the
+evaluation uses them.  A discarded doStep is repeated by fmpy from the same time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from compat import scenario
+from compat.hosts.base import HostInfo, Outcome
+
+NAME = "fmpy"
+PIP = True
+
+
+def prepare(cache) -> HostInfo:
+    import fmpy
+    return HostInfo(NAME, fmpy.__version__, {"fmpy (PyPI)": fmpy.__version__})
+
+
+def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    from fmpy import simulate_fmu
+    t, values = scenario.input_rows(info.step_s)
+    # f_ext and m_ext stay 0: given as columns so that fmpy does not warn of missing inputs
+    wrench = [f"{g}.{a}" for g in ("f_ext", "m_ext") for a in "xyz"]
+    signals = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in (*scenario.INPUTS, *wrench)])
+    signals["time"] = t
+    for i, name in enumerate(scenario.INPUTS):
+        signals[name] = values[:, i]
+    recorder = []
+
+    def keep_recorder(time, rec):           # the partial result survives an exception
+        recorder[:] = [rec]
+        return True
+
+    messages = []
+
+    def logger(component, instance, status, category, message):  # keep the FMU's last word, print nothing
+        messages[:] = [message.decode(errors="replace")]
+
+    start = {} if policy is None else {scenario.POLICY_PARAMETER: policy}
+    try:
+        result = simulate_fmu(str(fmu), stop_time=scenario.STOP_S, step_size=info.step_s,
+                              output_interval=info.step_s, start_values=start, input=signals,
+                              output=list(scenario.RECORDED), step_finished=keep_recorder, logger=logger)
+        ok, message = True, (f"last FMU message: {messages[0]}" if messages else "")
+    except Exception as exc:                # fmpy raises FMICallException or Exception with the status
+        if not recorder:
+            return Outcome.failed(f"{type(exc).__name__}: {exc}")
+        result, ok, message = recorder[0].result(), False, f"{type(exc).__name__}: {exc}"
+    table = {name: np.asarray(result[name], float) for name in result.dtype.names}
+    return Outcome.from_table(table, ok, message)

@@ -1,0 +1,101 @@
+"""fmusim, the command-line simulator of modelica/Reference-FMUs, built from source with CVODE.
+
+Build: zlib (whose minizip sources fmusim compiles in), libxml2 and CVODE (LLNL/sundials) as static
+libraries, laid where fmusim's CMakeLists expects them (``build/<lib>-x86_64-linux/install``), then
+Reference-FMUs with ``WITH_FMUSIM=ON``.  Run: the scenario's inputs as an input CSV (fmusim samples
+them at the communication points), every variable the evaluation needs recorded as an output
+variable, the policy as ``--start-value``.
+"""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+from pathlib import Path
+
+from compat import scenario
+from compat.hosts.base import HostInfo, Outcome, last_line
+from compat.toolchain import Cache, ToolUnavailable, checkout, cmake_build, commit_of, progress
+
+NAME = "fmusim"
+PIP = False
+REFERENCE_FMUS = ("modelica/Reference-FMUs", "v0.0.39")
+#: the dependency versions fmusim's own build scripts (build/build_*.py) use at that tag
+ZLIB = ("madler/zlib", "v1.3.1")
+LIBXML2 = ("GNOME/libxml2", "v2.14.1")
+SUNDIALS = ("LLNL/sundials", "v7.3.0")
+PLATFORM = "x86_64-linux"
+
+
+def _dependencies(cache: Cache, ref_fmus: Path) -> dict[str, str]:
+    laid = ref_fmus / "build"
+    versions = {}
+    zlib_src = checkout(cache, *ZLIB)
+    if not (cache.install("zlib") / "lib" / "libz.a").exists():
+        cmake_build(cache, "zlib", zlib_src, ["-DZLIB_BUILD_EXAMPLES=OFF"])
+    versions["madler/zlib"] = f"{ZLIB[1]} ({commit_of(zlib_src)})"
+    xml_src = checkout(cache, *LIBXML2)
+    if not (cache.install("libxml2") / "lib" / "libxml2.a").exists():
+        cmake_build(cache, "libxml2", xml_src, [
+            "-DBUILD_SHARED_LIBS=OFF", "-DLIBXML2_WITH_ICONV=OFF", "-DLIBXML2_WITH_LZMA=OFF",
+            "-DLIBXML2_WITH_PYTHON=OFF", "-DLIBXML2_WITH_THREADS=OFF", "-DLIBXML2_WITH_ZLIB=OFF",
+            "-DLIBXML2_WITH_TESTS=OFF", "-DLIBXML2_WITH_PROGRAMS=OFF"])
+    versions["GNOME/libxml2"] = f"{LIBXML2[1]} ({commit_of(xml_src)})"
+    sun_src = checkout(cache, *SUNDIALS)
+    if not (cache.install("cvode") / "lib" / "libsundials_cvode.a").exists():
+        cmake_build(cache, "cvode", sun_src, [
+            "-DBUILD_SHARED_LIBS=OFF", "-DBUILD_STATIC_LIBS=ON", "-DBUILD_TESTING=OFF", "-DEXAMPLES_INSTALL=OFF",
+            "-DEXAMPLES_ENABLE_C=OFF", "-DSUNDIALS_ENABLE_ERROR_CHECKS=OFF", "-DBUILD_CVODE=ON",
+            "-DBUILD_CVODES=OFF", "-DBUILD_ARKODE=OFF", "-DBUILD_IDA=OFF", "-DBUILD_IDAS=OFF",
+            "-DBUILD_KINSOL=OFF"])
+    versions["LLNL/sundials (CVODE)"] = f"{SUNDIALS[1]} ({commit_of(sun_src)})"
+    # where fmusim/CMakeLists.txt looks for them
+    for lib in ("zlib", "libxml2", "cvode"):
+        link = laid / f"{lib}-{PLATFORM}" / "install"
+        link.parent.mkdir(exist_ok=True)
+        if not link.exists():
+            link.symlink_to(cache.install(lib))
+    if not (laid / "zlib-1.3.1").exists():
+        (laid / "zlib-1.3.1").symlink_to(zlib_src)
+    return versions
+
+
+def prepare(cache: Cache) -> HostInfo:
+    src = checkout(cache, *REFERENCE_FMUS, exclude=("fmusim-gui",))
+    versions = _dependencies(cache, src)
+    exe = cache.install("fmusim") / "fmusim"
+    if not exe.exists():
+        cmake_build(cache, "fmusim", src,
+                    ["-DWITH_FMUSIM=ON", "-DFMI_VERSION=2", f'-DFMUSIM_VERSION="{REFERENCE_FMUS[1]}"'])
+        found = list(cache.build("fmusim").rglob("fmusim")) if not exe.exists() else []
+        for f in found:
+            if f.is_file():
+                exe.parent.mkdir(parents=True, exist_ok=True)
+                exe.write_bytes(f.read_bytes())
+                exe.chmod(0o755)
+                break
+    if not exe.exists():
+        raise ToolUnavailable(f"the fmusim build finished without {exe} (log {cache.log('fmusim')})")
+    versions = {"modelica/Reference-FMUs (fmusim)": f"{REFERENCE_FMUS[1]} ({commit_of(src)})", **versions}
+    return HostInfo(NAME, REFERENCE_FMUS[1], versions, {"exe": str(exe)})
+
+
+def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    input_csv = work / "input.csv"
+    scenario.write_input_csv(input_csv, info.step_s)
+    out = work / "result.csv"
+    cmd = [info.extra["exe"], "--interface-type", "cs", "--stop-time", str(scenario.STOP_S),
+           "--output-interval", str(info.step_s), "--input-file", str(input_csv), "--output-file", str(out)]
+    for name in scenario.RECORDED:
+        cmd += ["--output-variable", name]
+    if policy is not None:
+        cmd += ["--start-value", scenario.POLICY_PARAMETER, str(policy)]
+    progress(f"fmusim policy {scenario.policy_label(policy)}")
+    proc = subprocess.run(cmd + [str(fmu)], capture_output=True, text=True, timeout=600)
+    message = last_line(proc.stderr) or last_line(proc.stdout)
+    if not out.exists() or out.stat().st_size == 0:
+        return Outcome.failed(f"exit {proc.returncode}: {message}")
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    table = scenario.table_from_rows(rows[0], rows[1:])
+    return Outcome.from_table(table, proc.returncode == 0, message if proc.returncode else "")
