@@ -309,7 +309,7 @@ class StewartPlatform(FmiSlave):
         history = [(float(t), tuple(float(c) for c in q)) for t, q in state["history"]]
         points = [*(t for t, _ in history), time]      # increasing, the current time last
         if (not math.isfinite(time) or len(history) > 3 or any(len(q) != 6 for _, q in history)
-                or any(not (a < b) for a, b in zip(points, points[1:]))):
+                or any(not (a < b) for a, b in zip(points, points[1:], strict=False))):
             raise ValueError("inconsistent time or derivative history")
         last = state["last_start"]
         segment_start = None if state["segment_start"] is None else float(state["segment_start"])

@@ -91,7 +91,7 @@ def test_instantiate_free_cycles_do_not_grow_memory():
             lib.fmi2EnterInitializationMode(c)
             lib.fmi2ExitInitializationMode(c)
             lib.fmi2SetReal(ctypes.c_void_p(c), pose_z_nan, ctypes.c_size_t(1), (ctypes.c_double * 1)(float("nan")))
-            assert lib.fmi2DoStep(c, 0.0, 0.001, 1) == 2          # a discard with its logged message
+            assert lib.fmi2DoStep(c, 0.0, 0.001, 1) == 0          # held (the default policy), with its logged notice
             lib.fmi2FreeInstance(c)
 
     process = psutil.Process()
