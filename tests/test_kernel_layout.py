@@ -19,7 +19,7 @@ from stewart_core import kernel
 from stewart_core.kernel import layout
 
 HEADER = kernel.KERNEL_DIR / "stewart_kernel.h"
-SOURCES = ("stewart_kernel.c", "sk_params.c")
+SOURCES = ("stewart_kernel.c", "sk_params.c", "sk_jacobian.c")
 
 
 def header_defines(path: Path) -> dict[str, str]:
