@@ -143,7 +143,8 @@ def _native_entries(tmp: Path, guid: str, stamp: str, model: str) -> dict[str, b
         entries[f"sources/{path.name}"] = path.read_bytes()
     facts = model_description.BuildFacts(
         generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains())})",
-        needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files))
+        needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files),
+        provides_directional_derivative=True)
     entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts)
     return entries
 

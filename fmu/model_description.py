@@ -27,13 +27,15 @@ class BuildFacts:
     generation_tool: generationTool attribute.  needs_execution_tool: true for the pythonfmu build
     (it needs a Python installation on the host).  log_categories: (name, description) in order.
     source_files: file names under sources/ (native build only) for <SourceFiles>.
-    uses_memory_callbacks: whether the FMU allocates through the host's allocateMemory."""
+    uses_memory_callbacks: whether the FMU allocates through the host's allocateMemory.
+    provides_directional_derivative: fmi2GetDirectionalDerivative is implemented (native build)."""
 
     generation_tool: str
     needs_execution_tool: bool
     log_categories: tuple[tuple[str, str], ...]
     source_files: tuple[str, ...] = field(default=())
     uses_memory_callbacks: bool = True
+    provides_directional_derivative: bool = False
 
 
 def _num(x: float | int | bool) -> str:
@@ -103,7 +105,7 @@ def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canNotUseMemoryManagementFunctions": _num(not facts.uses_memory_callbacks),
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "false"})
+        "providesDirectionalDerivative": _num(facts.provides_directional_derivative)})
     if facts.source_files:
         sources = etree.SubElement(cs, "SourceFiles")
         for name in facts.source_files:

@@ -523,13 +523,42 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     fw_log(fw, fmi2Error, NULL, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=0)");
     return fmi2Error;
 }
+/* dvUnknown = J dvKnown (J = d unknown / d known) at the current inputs: FMI 2.0 allows it in
+ * Co-Simulation from initialization mode on, while stepping and after fmi2Terminate.  Every
+ * unknown must be a Real output and every known a Real input (the model is algebraic: the outputs
+ * depend on the inputs and parameters only); the model evaluates and differentiates. */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    ENTER("fmi2GetDirectionalDerivative", ANY_MODE);
-    fw_log(fw, fmi2Error, NULL, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative=false)");
-    return fmi2Error;
+    static const char call[] = "fmi2GetDirectionalDerivative";
+    ENTER(call, M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED));
+    if ((nUnknown > 0 && (!vUnknown_ref || !dvUnknown)) || (nKnown > 0 && (!vKnown_ref || !dvKnown))) {
+        fw_log(fw, fmi2Error, NULL, "%s: nUnknown = %zu, nKnown = %zu, but %s is NULL", call, nUnknown, nKnown,
+               nUnknown > 0 && !vUnknown_ref ? "vUnknown_ref" : nUnknown > 0 && !dvUnknown ? "dvUnknown"
+               : !vKnown_ref ? "vKnown_ref" : "dvKnown");
+        return fmi2Error;
+    }
+    for (size_t k = 0; k < nUnknown + nKnown; k++) {
+        const int is_unknown = k < nUnknown;
+        const fmi2ValueReference vr = is_unknown ? vUnknown_ref[k] : vKnown_ref[k - nUnknown];
+        const int want = is_unknown ? SP_OUTPUT : SP_INPUT;
+        if (vr >= SP_N_VARIABLES || sp_variables[vr].type != SP_REAL || sp_variables[vr].causality != want) {
+            fw_log(fw, fmi2Error, NULL, "%s: %s value reference %u (%s) is not a Real %s of this FMU", call,
+                   is_unknown ? "unknown" : "known", (unsigned)vr,
+                   vr < SP_N_VARIABLES ? sp_variables[vr].name : "no such variable", is_unknown ? "output" : "input");
+            return fmi2Error;
+        }
+    }
+    for (size_t j = 0; j < nKnown; j++)
+        if (!isfinite(dvKnown[j])) {
+            char b[32];
+            fw_log(fw, fmi2Error, NULL, "%s: dvKnown[%zu] = %s (for %s) is not a finite number", call, j,
+                   fw_repr(b, dvKnown[j]), sp_variables[vKnown_ref[j]].name);
+            return fmi2Error;
+        }
+    if (nUnknown == 0) return fmi2OK;
+    return model_directional_derivative(fw, fw->state, fw->work, fw->mode, vUnknown_ref, nUnknown, vKnown_ref, nKnown,
+                                        dvKnown, dvUnknown);
 }
 
 /* ------------------------------------------------------------------ FMU states */

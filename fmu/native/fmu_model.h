@@ -103,4 +103,16 @@ double model_time(const void *state);
  * reason in why[why_len].  Must not touch anything but `state` and `work`. */
 int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t why_len);
 
+/* fmi2GetDirectionalDerivative in initialization, stepping or terminated mode, after the framework
+ * checked the arguments (every unknown[k] a Real output, every known[j] a Real input, the arrays
+ * non-NULL, n_unknown > 0): evaluate at the current inputs and parameters as a get of outputs would
+ * (model_refresh) and set dv_unknown = J dv_known, J = d unknown / d known.  fmi2OK with
+ * dv_unknown = 0 and a logStatusWarning message when the evaluation has no valid outputs (the held
+ * outputs do not depend on the inputs); fmi2Error, with a message, when there is no model to
+ * evaluate or a derivative is not finite (never fmi2OK with a non-finite dv_unknown). */
+fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fmi2ValueReference unknown[], size_t n_unknown,
+                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+                                        double dv_unknown[]);
+
 #endif /* FMU_MODEL_H */

@@ -59,3 +59,12 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
     (void)state; (void)work; (void)mode; (void)why; (void)why_len;
     return 0;
 }
+
+fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fmi2ValueReference unknown[], size_t n_unknown,
+                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+                                        double dv_unknown[]) {
+    (void)fw; (void)state; (void)work; (void)mode; (void)unknown; (void)known; (void)n_known; (void)dv_known;
+    for (size_t k = 0; k < n_unknown; k++) dv_unknown[k] = 0.0; /* nothing computed depends on anything */
+    return fmi2OK;
+}

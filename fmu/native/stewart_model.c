@@ -543,3 +543,89 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
     }
     return 0;
 }
+
+/* ------------------------------------------------------------------ directional derivatives */
+
+/* The Real inputs are the kernel's 24 inputs in its column order (stewart_kernel.h), and output k
+ * (value reference SP_VR_OUTPUTS + k) copies one double of sk_result, the kernel's Jacobian row. */
+typedef char sp_inputs_are_the_kernels_columns[SP_VR_POSE == 0 && SP_VR_POSE_DOT == 6 && SP_VR_POSE_DDOT == 12 &&
+                                                       SP_VR_F_EXT == 18 && SP_VR_M_EXT == 21 &&
+                                                       SP_N_INPUTS == SK_JAC_COLS
+                                                   ? 1
+                                                   : -1];
+
+static int output_row(int k) {
+    int first = 0; /* the first output of the current field */
+#define SP_OUTPUT_ROW(field)                                                                     \
+    if (k < first + (int)(sizeof(((sk_result *)0)->field) / sizeof(double)))                     \
+        return (int)(offsetof(sk_result, field) / sizeof(double)) + (k - first);                 \
+    first += (int)(sizeof(((sk_result *)0)->field) / sizeof(double));
+    SP_FOR_EACH_REAL_OUTPUT(SP_OUTPUT_ROW)
+#undef SP_OUTPUT_ROW
+    return -1;
+}
+
+/* d pose_dot / d pose and d pose_ddot / d pose of the estimate (the same for every component):
+ * estimate() is linear in the current pose q0, so with the history poses set to 0 and q0 = 1 it
+ * returns exactly its coefficients of q0 (c0 and d0; 1/h1 and 0 with one history point; 0 and 0
+ * with none). */
+static void estimate_weights(const sp_state *st, double *d_vel, double *d_acc) {
+    sp_state copy = *st;
+    static const double ones[6] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+    double vel[6], acc[6];
+    memset(copy.hist_pose, 0, sizeof copy.hist_pose);
+    estimate(&copy, ones, vel, acc);
+    *d_vel = vel[0];
+    *d_acc = acc[0];
+}
+
+fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fmi2ValueReference unknown[], size_t n_unknown,
+                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+                                        double dv_unknown[]) {
+    sp_state *st = (sp_state *)state;
+    sp_work *w = (sp_work *)work;
+    const double *v = st->values;
+    double pose_dot[6], pose_ddot[6], jac[SK_JAC_ROWS * SK_JAC_COLS], dv[SK_JAC_COLS] = {0.0};
+    sk_result r;
+    char b[32];
+    fmi2Status status = model_refresh(fw, state, work, mode); /* the outputs current, as a get would */
+    if (status != fmi2OK) return status;
+    if (!st->eval_ok) {
+        /* the outputs are held at their last valid values: they do not move with the inputs */
+        for (size_t k = 0; k < n_unknown; k++) dv_unknown[k] = 0.0;
+        fw_log(fw, fmi2OK, "logStatusWarning",
+               "fmi2GetDirectionalDerivative at t = %s: the outputs are held (status = %d: %s), so their "
+               "derivatives are 0", fw_repr(b, st->time), (int)v[SP_VR_STATUS], st->message);
+        return fmi2OK;
+    }
+    /* the direction in the kernel's inputs; with estimate_derivatives pose_dot and pose_ddot follow
+     * the pose (and the pose_dot/pose_ddot inputs are ignored) */
+    for (size_t j = 0; j < n_known; j++) dv[known[j]] += dv_known[j];
+    if (v[SP_VR_ESTIMATE_DERIVATIVES] != 0.0) {
+        double d_vel, d_acc;
+        estimate(st, &v[SP_VR_POSE], pose_dot, pose_ddot);
+        estimate_weights(st, &d_vel, &d_acc);
+        for (int k = 0; k < 6; k++) {
+            dv[SP_VR_POSE_DOT + k] = d_vel * dv[SP_VR_POSE + k];
+            dv[SP_VR_POSE_DDOT + k] = d_acc * dv[SP_VR_POSE + k];
+        }
+    } else {
+        memcpy(pose_dot, &v[SP_VR_POSE_DOT], sizeof pose_dot);
+        memcpy(pose_ddot, &v[SP_VR_POSE_DDOT], sizeof pose_ddot);
+    }
+    sk_evaluate_jacobian(&w->model, &v[SP_VR_POSE], pose_dot, pose_ddot, &v[SP_VR_F_EXT], &v[SP_VR_M_EXT], &r, jac);
+    for (size_t k = 0; k < n_unknown; k++) {
+        const double *row = jac + output_row((int)(unknown[k] - SP_VR_OUTPUTS)) * SK_JAC_COLS;
+        double sum = 0.0;
+        for (int j = 0; j < SK_JAC_COLS; j++)
+            if (dv[j] != 0.0) sum += row[j] * dv[j]; /* (a zero direction adds nothing, not 0 * inf) */
+        if (!isfinite(sum)) {
+            fw_log(fw, fmi2Error, NULL, "fmi2GetDirectionalDerivative at t = %s: the derivative of %s is %s",
+                   fw_repr(b, st->time), sp_variables[unknown[k]].name, fw_repr(b, sum));
+            return fmi2Error;
+        }
+        dv_unknown[k] = sum;
+    }
+    return fmi2OK;
+}
