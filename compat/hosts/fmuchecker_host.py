@@ -24,6 +24,8 @@ NAME = "fmuchecker"
 PIP = False
 CHECKER = ("modelica-tools/FMUComplianceChecker", "2.0.4")
 FMIL = ("modelon-community/fmi-library", "2.0.3")
+#: the checker's own word on where the loop ended (its last row is written for the step it tried)
+_TERMINATED_AT = re.compile(r"terminated at time ([-+0-9.eE]+)")
 _SVN_LINE = re.compile(rb'SVN_REPOSITORY\s+"[^"]*"')
 #: FMI Library 2.0.3 reads targets' LOCATION (policy CMP0026 OLD), which CMake 4 no longer allows:
 #: it is built with an older CMake (Debian's cmake 3.25 in /usr/bin)
@@ -86,4 +88,6 @@ def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
     with open(out, newline="") as f:
         rows = list(csv.reader(f))
     table = scenario.table_from_rows(rows[0], rows[1:])
-    return Outcome.from_table(table, proc.returncode == 0 and not fatal, message if fatal else "")
+    at = _TERMINATED_AT.search(message)
+    return Outcome.from_table(table, proc.returncode == 0 and not fatal, message if fatal else "",
+                              float(at.group(1)) if at else None)
