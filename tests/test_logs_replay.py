@@ -110,9 +110,10 @@ def test_replay_names_an_output_that_differs_by_one_ulp(csv_run):
     status = rec.status.copy()
     status[7] = 2
     lines = compare(rec, outputs, status, rec.fmi_status)
-    assert len(lines) == 2
+    assert len(lines) == 3
     assert lines[0].startswith("actuator_force[4] differs at step 123") and "in 1 steps" in lines[0]
     assert lines[1].startswith("status differs at step 7")
+    assert lines[2].startswith("discarded differs at step 7")     # a step with status flags has no valid outputs
 
 
 def test_replay_of_a_file_without_the_fmu_is_a_clear_error(tmp_path):

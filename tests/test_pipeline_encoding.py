@@ -69,7 +69,8 @@ def test_frame_transforms_and_leg_states_decode_exactly():
         np.testing.assert_array_equal(ls.ujoint_moment_z, batch.outputs[k, rec.UJOINT_MOMENT].reshape(6, 3)[:, 2])
         st = PlatformStatus.FromString(status[k])
         assert st.status == batch.status[k] and st.fmi_status == batch.fmi_status[k]
-        assert st.jacobian_cond == batch.outputs[k, rec.COND] and st.discarded == (batch.fmi_status[k] > 1)
+        assert st.jacobian_cond == batch.outputs[k, rec.COND]
+        assert st.discarded == (batch.fmi_status[k] > 1 or batch.status[k] != 0)   # status flags: outputs held
         pi = PlatformInputs.FromString(inputs[k])
         np.testing.assert_array_equal(pi.pose_ddot, batch.inputs[k, rec.POSE_DDOT])
         np.testing.assert_array_equal(pi.m_ext, batch.inputs[k, rec.M_EXT])
