@@ -55,6 +55,12 @@ def main(argv: list[str] | None = None) -> int:
         fmu = build_fmu(cache.root / "fmu")
     elif not fmu.is_file():
         parser.error(f"--fmu {fmu}: no such file")
+    else:
+        from fmpy import read_model_description
+        try:
+            read_model_description(str(fmu), validate=False)
+        except Exception as exc:        # fmpy raises zip, XML and its own errors alike
+            parser.error(f"--fmu {fmu}: not an FMU ({type(exc).__name__}: {exc})")
     fmu = fmu.resolve()
     reports = run_matrix(adapters, cache, fmu)
     found = expectations.problems(reports, expectations.load())

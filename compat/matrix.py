@@ -47,7 +47,7 @@ class HostReport:
     info: HostInfo | None
     reason: str                     #: why the host is unavailable ("" when it ran)
     rows: list[Row]
-    how: str                        #: how the adapter drives the host (its module docstring's first paragraph)
+    how: str                        #: how the adapter drives the host (its module docstring)
 
 
 def os_arch(host: str) -> str:
@@ -78,7 +78,7 @@ def _row(name: str, info: HostInfo, fmi: str, policy: int | None, outcome: Outco
 
 
 def run_host(adapter, cache: Cache, fmu: Path, policies=scenario.POLICIES) -> HostReport:
-    how = (adapter.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+    how = " ".join((adapter.__doc__ or "").split())
     fmi = _fmi_version(fmu)
     progress(f"{adapter.NAME}: preparing")
     try:

@@ -57,20 +57,42 @@ class Cache:
 
 
 def run_logged(cmd: list[str], log: Path, cwd: Path | None = None, env: dict | None = None,
-               timeout_s: float = 3 * 3600) -> None:
-    """Run a build command niced, appending its output to ``log``; a failure names the log's tail."""
+               timeout_s: float = 3 * 3600, heartbeat_s: float = 60.0) -> None:
+    """Run a build command niced, appending its output to ``log``, with a progress line every
+    ``heartbeat_s`` (the log's last line); a failure names the log's tail."""
     with open(log, "a") as out:
         out.write(f"\n$ {' '.join(map(str, cmd))}\n")
         out.flush()
         try:
-            proc = subprocess.run(NICE + [str(c) for c in cmd], cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
-                                  env={**os.environ, **(env or {})}, timeout=timeout_s)
-        except (OSError, subprocess.TimeoutExpired) as exc:
+            proc = subprocess.Popen(NICE + [str(c) for c in cmd], cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
+                                    env={**os.environ, **(env or {})})
+        except OSError as exc:
             raise ToolUnavailable(f"{cmd[0]} failed: {exc} (log {log})") from exc
+        waited = 0.0
+        while True:
+            try:
+                proc.wait(timeout=heartbeat_s)
+                break
+            except subprocess.TimeoutExpired:
+                waited += heartbeat_s
+                if waited >= timeout_s:
+                    proc.kill()
+                    proc.wait()
+                    raise ToolUnavailable(f"`{' '.join(map(str, cmd[:3]))} ...` took over {timeout_s:.0f} s "
+                                          f"(log {log})") from None
+                progress(f"  ... {Path(str(cmd[0])).name} running {waited / 60:.0f} min: {_last_log_line(log)}")
     if proc.returncode != 0:
         tail = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()][-3:]
         raise ToolUnavailable(f"`{' '.join(map(str, cmd[:3]))} ...` exited {proc.returncode}: "
                               f"{' | '.join(tail)[-300:]} (log {log})")
+
+
+def _last_log_line(log: Path) -> str:
+    with open(log, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        f.seek(max(0, f.tell() - 400))
+        lines = [ln.strip() for ln in f.read().decode(errors="replace").splitlines() if ln.strip()]
+    return lines[-1][:120] if lines else ""
 
 
 def checkout(cache: Cache, repo: str, ref: str, name: str | None = None, exclude: tuple[str, ...] = ()) -> Path:

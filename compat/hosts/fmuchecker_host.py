@@ -6,7 +6,9 @@ fmi-library clone at 2.0.3, and the cache's copy of the CMakeLists loses its svn
 Built with CMake 3 (FMI Library 2.0.3 needs a policy behaviour that CMake 4 removed).  Run:
 ``-i`` the scenario's input CSV (the checker also takes parameters from it, and sets them before
 initialization and at every step, so the policy is a column), ``-f`` all variables in the output
-(the inputs the FMU saw too), ``-h`` the step, ``-n 0`` a row per step.
+(the inputs the FMU saw too), ``-h`` the step, ``-n 0`` a row per step.  On an fmi2Discard from doStep
+the checker asks ``fmi2Terminated`` and, since the FMU says false, ends the loop with an error;
+fmi2Warning counts as success.
 """
 
 from __future__ import annotations

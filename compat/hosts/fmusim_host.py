@@ -4,7 +4,9 @@ Build: zlib (whose minizip sources fmusim compiles in), libxml2 and CVODE (LLNL/
 libraries, laid where fmusim's CMakeLists expects them (``build/<lib>-x86_64-linux/install``), then
 Reference-FMUs with ``WITH_FMUSIM=ON``.  Run: the scenario's inputs as an input CSV (fmusim samples
 them at the communication points), every variable the evaluation needs recorded as an output
-variable, the policy as ``--start-value``.
+variable, the policy as ``--start-value``.  fmusim answers an fmi2Discard from doStep by resuming
+from ``fmi2LastSuccessfulTime`` (so a discarded point appears twice in the result), and ends the run
+at any other status but fmi2OK, fmi2Warning included.
 """
 
 from __future__ import annotations

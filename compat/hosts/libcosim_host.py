@@ -1,6 +1,8 @@
 """libcosim through libcosimpy (pip): two FMUs, the pose source's 18 outputs connected to the
 StewartPlatform's pose, pose_dot and pose_ddot, the fixed-step algorithm, a last-value observer read
-after every step (the inputs too: libcosim passes the source's values of the step just taken)."""
+after every step (the inputs too: libcosim passes the source's values of the step just taken).
+libcosim's fixed-step algorithm ends the execution ("Step not complete") on an fmi2Discard from
+doStep; a warning passes."""
 
 from __future__ import annotations
 
