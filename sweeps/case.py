@@ -1,23 +1,22 @@
-"""One case of a study = one co-simulation of the StewartPlatform FMU through fmpy, and its metrics.
+"""One case of a study and its metrics (:mod:`sweeps.metrics`), by one of two engines.
 
-Each Dask worker process keeps one :class:`WorkerFmu`: the FMU is written from the bytes the client
-broadcast (:class:`FmuBlob`, so remote machines need no copy of it), extracted and instantiated once
-as a :class:`pipelines.fmu_session.FmuSession`; each case resets it (:meth:`FmuSession.reset
-<pipelines.fmu_session.FmuSession.reset>`: fmi2Reset, then the case's parameters), so a case costs
-its steps and not an unzip and a library load.  After an fmi2Error/fmi2Fatal the next reset makes a
-fresh instance from the same extracted files.
+* ``kernel`` (the default): :func:`stewart_core.inverse_dynamics_batch` over the case's commanded
+  steps, chunk by chunk -- the same C kernel the FMU evaluates, without the FMI calls;
+* ``fmu``: one co-simulation of the StewartPlatform FMU through fmpy, by the runner's own
+  :class:`pipelines.fmu_session.FmuSession` (setupExperiment, parameters, the inputs of t = 0,
+  enter/exit initialization, then at t_k = k h set the inputs, ``fmi2DoStep(t_k, h)``, read the
+  outputs -- the loads of the pose at t_k -- and ``status``).  Each Dask worker process keeps one
+  :class:`WorkerFmu`: written from the bytes the client broadcast (:class:`FmuBlob`), extracted and
+  instantiated once, reset for each case.  A case with ``estimate_derivatives`` always runs on the FMU
+  (the estimator is the FMU's).
 
-The FMU life cycle and the stepping are the runner's (the same FmuSession): setupExperiment,
-parameters, the inputs of t = 0, enter/exit initialization, then at t_k = k h set the inputs
-(:data:`pipelines.record.INPUT_NAMES`), ``fmi2DoStep(t_k, h)``, read the outputs
-(:data:`pipelines.record.OUTPUT_NAMES`) -- the loads of the pose at t_k -- and ``status``.  A step
-the FMU gives no valid outputs for (pose outside the stroke, near-singular, ...: fmi2Discard, or
-fmi2Warning/fmi2OK with the outputs held and ``status`` set, per the study's
-``infeasible_pose_policy``) is counted as discarded and left out of the metrics
-(:func:`pipelines.record.valid_steps`).
+Both engines give the same metrics, bitwise: the loads of the steps with valid outputs, and the
+limits of every commanded step from the kernel's kinematics (a step the FMU discards or holds still
+counts against the stroke).  ``stewart sweep --crosscheck`` runs a sample of cases on the FMU to
+prove it for each study.
 
-:func:`run_case` never raises: an invalid case, an FMU error or a bug is returned as a result with
-``error`` set, so the study goes on.
+:func:`run_case` and :func:`run_batch` (a Dask task of several cases) never raise: an invalid case,
+an FMU error or a bug is returned as a row with ``error`` set, so the study goes on.
 """
 
 from __future__ import annotations
@@ -38,11 +37,12 @@ import numpy as np
 
 import stewart_core as sc
 from pipelines import record as rec
-from pipelines.errors import FmuError
+from pipelines.errors import FmuError, UserError
 from pipelines.fmu_session import FmuSession
 from pipelines.tuning import POLICY_NAMES
 
 from .design import Case
+from .metrics import CaseMetrics, metric_columns
 
 N_LEGS = sc.N_LEGS
 #: Steps per trajectory evaluation (bounds the memory of a long case).
@@ -63,57 +63,53 @@ class FmuBlob:
         return cls(Path(path).name, hashlib.sha256(data).hexdigest(), data)
 
 
-# --------------------------------------------------------------------------------------------
-# metrics (one place for their definitions; docs/sweeps.md repeats them for users)
+#: Engines (``study --engine``): the C kernel's batch, or a co-simulation of the FMU.
+ENGINES = ("kernel", "fmu")
+
+#: Columns of a row that describe how a case ran, not what it gave (left out of the cross-check).
+RUN_COLUMNS = ("engine", "wall_s", "worker", "record_dir")
 
 
-def leg_metrics(force_N: np.ndarray, length_m: np.ndarray, rate_m_s: np.ndarray,
-                stroke_m: tuple[float, float]) -> dict[str, float]:
-    """Per-leg summary of valid steps: (n, 6) actuator force [N], leg length [m], leg rate [m/s].
-
-    leg{i}.peak_force_N   max_k |F_i(t_k)|
-    leg{i}.rms_force_N    sqrt(mean_k F_i(t_k)^2)
-    leg{i}.peak_power_W   max_k |F_i(t_k) * dl_i/dt(t_k)|   (mechanical power of the actuator)
-    leg{i}.min_length_m, leg{i}.max_length_m
-    leg{i}.stroke_use     (max_k l_i - min_k l_i) / (stroke.max_length - stroke.min_length)
-    and over the legs: peak_force_max_N, rms_force_max_N, peak_power_max_W, stroke_use_max,
-    stroke_margin_m = min over legs and steps of the distance to the nearer stroke end (< 0: outside).
-    With no valid step every value is NaN.
-    """
-    out: dict[str, float] = {}
-    lo, hi = stroke_m
-    if len(force_N) == 0:
-        nan = np.full(N_LEGS, np.nan)
-        peak = rms = power = lmin = lmax = use = nan
-        margin = np.nan
-    else:
-        peak = np.max(np.abs(force_N), axis=0)
-        rms = np.sqrt(np.mean(force_N * force_N, axis=0))
-        power = np.max(np.abs(force_N * rate_m_s), axis=0)
-        lmin, lmax = length_m.min(axis=0), length_m.max(axis=0)
-        use = (lmax - lmin) / (hi - lo)
-        margin = float(min(np.min(lmin - lo), np.min(hi - lmax)))
-    for i in range(N_LEGS):
-        leg = f"leg{i + 1}"
-        out[f"{leg}.peak_force_N"] = float(peak[i])
-        out[f"{leg}.rms_force_N"] = float(rms[i])
-        out[f"{leg}.peak_power_W"] = float(power[i])
-        out[f"{leg}.min_length_m"] = float(lmin[i])
-        out[f"{leg}.max_length_m"] = float(lmax[i])
-        out[f"{leg}.stroke_use"] = float(use[i])
-    out["peak_force_max_N"] = float(np.max(peak))
-    out["rms_force_max_N"] = float(np.max(rms))
-    out["peak_power_max_W"] = float(np.max(power))
-    out["stroke_use_max"] = float(np.max(use))
-    out["stroke_margin_m"] = margin
-    return out
-
-
-#: Columns every case result has (besides its factors), in table order.
 def result_columns() -> list[str]:
-    metrics = list(leg_metrics(np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6)), (0.0, 1.0)))
-    return ["case", "case_id", "ok", "error", *metrics, "jacobian_cond_max", "status_flags", "infeasible_pose_policy",
-            "steps", "valid_steps", "discarded_steps", "sim_time_s", "wall_s", "worker", "record_dir"]
+    """Columns every case result has (besides its factors), in table order."""
+    return ["case", "case_id", "ok", "error", *metric_columns(), "infeasible_pose_policy", *RUN_COLUMNS]
+
+
+def _commanded(case: Case, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
+    """t (n,) and the FMU's input rows (n, 24) of steps k0..k1-1 (t_k = k h exactly, as the runner)."""
+    t = np.arange(k0, k1) * case.step_size_s
+    pose, pose_dot, pose_ddot = case.trajectory.sample(t)
+    extra = np.array([*case.f_ext_N, *case.m_ext_N_m], dtype=float)
+    return t, np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
+
+
+def _kernel(case: Case, inputs: np.ndarray) -> sc.InverseDynamicsResult:
+    return sc.inverse_dynamics_batch(case.platform, inputs[:, rec.POSE], inputs[:, rec.POSE_DOT],
+                                     inputs[:, rec.POSE_DDOT], inputs[:, rec.F_EXT], inputs[:, rec.M_EXT],
+                                     variant=case.variant)
+
+
+def kernel_valid(r: sc.InverseDynamicsResult) -> np.ndarray:
+    """(n,) the steps whose loads the FMU would report as its own (status 0, every output finite):
+    the kernel's side of :func:`pipelines.record.valid_steps`."""
+    n = len(r.status)
+    fields = (r.actuator_force_N, r.joint_force_N, r.ujoint_moment_N_m, r.leg_length_m, r.leg_rate_m_s,
+              r.leg_accel_m_s2, r.jacobian_cond)
+    finite = np.ones(n, dtype=bool)
+    for f in fields:
+        finite &= np.isfinite(np.asarray(f).reshape(n, -1)).all(axis=1)
+    return (np.asarray(r.status) == 0) & finite
+
+
+def simulate_kernel(case: Case) -> dict[str, Any]:
+    """The case's metrics from the C kernel's batch, chunk by chunk."""
+    acc = CaseMetrics(case.platform)
+    for k0 in range(0, case.n_steps, CHUNK_STEPS):
+        t, inputs = _commanded(case, k0, min(case.n_steps, k0 + CHUNK_STEPS))
+        r = _kernel(case, inputs)
+        acc.add_commanded(t, r)
+        acc.add_loads(kernel_valid(r), r.actuator_force_N, r.leg_rate_m_s, r.status)
+    return acc.result(case.step_size_s)
 
 
 # --------------------------------------------------------------------------------------------
@@ -145,39 +141,26 @@ class WorkerFmu:
         """Run one case; returns the metrics.  Raises FmuError with the FMU's message on failure."""
         session = self.session
         h, n = case.step_size_s, case.n_steps
-        extra = np.array([*case.f_ext_N, *case.m_ext_N_m], dtype=float)
-
-        def inputs(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
-            t = np.arange(k0, k1) * h         # t_k = k h exactly, as the runner does
-            pose, pose_dot, pose_ddot = case.trajectory.sample(t)
-            return t, np.hstack([pose, pose_dot, pose_ddot, np.broadcast_to(extra, (len(t), 6))])
-
-        _, first = inputs(0, 1)
+        _, first = _commanded(case, 0, 1)
         try:
             # the case's parameters in their flat form, written as they are: the FMU validates them
             session.reset(case.params, h, variant=case.variant, estimate_derivatives=case.estimate_derivatives,
                           stop_time=n * h, first_inputs=first[0], policy=case.policy)
         except FmuError as exc:   # the worker's copy of the FMU is no news in the results table
             raise FmuError(str(exc).removeprefix(f"{self.fmu_file}: ")) from None
-        outputs = np.zeros((n, len(rec.OUTPUT_NAMES)))
-        status = np.zeros(n, dtype=np.int32)
-        fmi_status = np.zeros(n, dtype=np.int8)
+        acc = CaseMetrics(case.platform)
         for k0 in range(0, n, CHUNK_STEPS):
             k1 = min(n, k0 + CHUNK_STEPS)
-            t, inp = inputs(k0, k1)
-            session.step_batch(k0, t, inp, outputs[k0:k1], status[k0:k1], fmi_status[k0:k1])
+            t, inp = _commanded(case, k0, k1)
+            outputs = np.zeros((k1 - k0, len(rec.OUTPUT_NAMES)))
+            status = np.zeros(k1 - k0, dtype=np.int32)
+            fmi_status = np.zeros(k1 - k0, dtype=np.int8)
+            session.step_batch(k0, t, inp, outputs, status, fmi_status)
             session.take_messages()           # why steps were discarded: not kept by a study
-        valid = rec.valid_steps(fmi_status, status, outputs)   # discarded or held steps left out
-        ok = outputs[valid]
-        lo, hi = case.params["stroke.min_length"], case.params["stroke.max_length"]
-        metrics = leg_metrics(ok[:, rec.FORCE], ok[:, rec.LENGTH], ok[:, rec.RATE], (lo, hi))
-        metrics["jacobian_cond_max"] = float(np.max(ok[:, rec.COND])) if len(ok) else float("nan")
-        metrics["status_flags"] = int(np.bitwise_or.reduce(status)) if n else 0
-        metrics["steps"] = n
-        metrics["valid_steps"] = int(valid.sum())
-        metrics["discarded_steps"] = int(n - valid.sum())
-        metrics["sim_time_s"] = n * h
-        return metrics
+            acc.add_commanded(t, _kernel(case, inp))    # the limits of every commanded step
+            valid = rec.valid_steps(fmi_status, status, outputs)   # discarded or held steps: no loads
+            acc.add_loads(valid, outputs[:, rec.FORCE], outputs[:, rec.RATE], status)
+        return acc.result(h)
 
     def close(self) -> None:
         self.session.close()
@@ -213,30 +196,47 @@ def _remove_worker_files(folder: Path) -> None:
 # the task
 
 
-def run_case(case: Case, blob: FmuBlob, record_root: str | None = None) -> dict[str, Any]:
-    """Run ``case`` on this worker's FMU; the result row (factors + metrics).  Never raises.
+def run_case(case: Case, blob: FmuBlob | None, record_root: str | None = None,
+             engine: str = "kernel") -> dict[str, Any]:
+    """Run ``case`` with ``engine`` (the FMU for a case with ``estimate_derivatives``); the result row
+    (factors + metrics).  Never raises.
 
     record_root: where the per-case MCAP/rrd go (``<record_root>/<case_id>/``) when the study asks
     for them (``study.record``); they are written by the ``stewart run`` runner on the worker.
     """
     t0 = time.perf_counter()
+    if case.estimate_derivatives:
+        engine = "fmu"
     row: dict[str, Any] = {"case": case.index, "case_id": case.case_id, **case.factors,
                            "ok": False, "error": "", "worker": f"{socket.gethostname()}:{os.getpid()}",
-                           "record_dir": "", "infeasible_pose_policy": POLICY_NAMES[case.policy]}
+                           "record_dir": "", "infeasible_pose_policy": POLICY_NAMES[case.policy], "engine": engine}
     try:
-        fmu = worker_fmu(blob)
-        row.update(fmu.simulate(case))
+        case.check()          # the file's validation, wherever the case runs (one message for both engines)
+        if engine == "kernel":
+            row.update(simulate_kernel(case))
+        else:
+            if blob is None:
+                raise RuntimeError("the fmu engine needs the FMU (no FMU was given)")
+            row.update(worker_fmu(blob).simulate(case))
         row["ok"] = True
         if case.record and record_root is not None:
-            row["record_dir"] = record_case(case, fmu.fmu_file, Path(record_root))
+            if blob is None:
+                raise RuntimeError("recording a case needs the FMU (no FMU was given)")
+            row["record_dir"] = record_case(case, worker_fmu(blob).fmu_file, Path(record_root))
     except Exception as exc:   # recorded with the case; the study goes on
         detail = str(exc) or type(exc).__name__
-        if not isinstance(exc, (FmuError, RuntimeError)):
+        if not isinstance(exc, (FmuError, RuntimeError, UserError)):
             detail = f"{type(exc).__name__}: {detail} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
         row["error"] = detail.replace("\n", " ")
         row["ok"] = False
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def run_batch(cases: list[Case], blob: FmuBlob | None, record_root: str | None = None,
+              engine: str = "kernel") -> list[dict[str, Any]]:
+    """Several cases in one Dask task (one scheduling round trip for all of them); their rows."""
+    return [run_case(c, blob, record_root, engine) for c in cases]
 
 
 def record_case(case: Case, fmu_file: Path, root: Path) -> str:
@@ -246,7 +246,7 @@ def record_case(case: Case, fmu_file: Path, root: Path) -> str:
     out = root / case.case_id                      # the runner creates it (and refuses a foreign one)
     root.mkdir(parents=True, exist_ok=True)
     platform_file = root / f"{case.case_id}.platform.toml"
-    sc.save_params(sc.unflatten_params(case.params, name=f"case{case.index}"), platform_file)
+    sc.save_params(case.platform, platform_file)
     cfg = RunConfig(trajectory=case.traj_spec, traj_options=dict(case.traj_options), platform=str(platform_file),
                     step_size=case.step_size_s, duration=case.n_steps * case.step_size_s, out_dir=out,
                     sinks=tuple(case.record), quiet=True, progress=False, fmu_path=fmu_file, variant=case.variant,

@@ -14,6 +14,8 @@ from pathlib import Path
 
 from pipelines.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, run_command
 
+ENGINES = ("kernel", "fmu")   # sweeps.case.ENGINES (not imported here: --help stays fast)
+
 #: What ``out of memory`` means for a study (the error policy: :func:`pipelines.errors.run_command`).
 TOO_LARGE = "the study is too large for this machine: fewer or shorter cases, or a larger step_size"
 
@@ -59,6 +61,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retry-failed", action="store_true", help="run the failed cases of DIR again (resume)")
     p.add_argument("--fmu", type=Path, default=None, metavar="FILE",
                    help="FMU to run (default: fmu/build/StewartPlatform.fmu, built when missing or stale)")
+    p.add_argument("--engine", choices=ENGINES, default="kernel",
+                   help="kernel: the C kernel's batch, several cases per Dask task (default); fmu: one FMU "
+                        "co-simulation per case (cases with estimate_derivatives always run on the FMU)")
+    p.add_argument("--crosscheck", type=_count0, default=2, metavar="N",
+                   help="kernel engine: run N random cases of this run on the FMU too and require bitwise equal "
+                        "metrics (default 2; 0: off)")
+    p.add_argument("--cases-per-task", type=_count, default=None, metavar="N",
+                   help="cases per Dask task (default: about 200 000 steps per task, >= 4 tasks per worker)")
+    p.add_argument("--fail-on-violation", action="store_true",
+                   help="exit 1 when a case's commanded motion violates a limit (stroke, singularity, conditioning)")
     p.add_argument("--dry-run", action="store_true", help="validate the file and list the cases; run nothing")
     p.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary (errors only)")
@@ -69,6 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     return p
+
+
+def _count0(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {n}")
+    return n
 
 
 def _count(text: str) -> int:
@@ -87,7 +109,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _workspace(args)
     from .design import load_study
 
-    study = load_study(args.file)
+    progress = not args.quiet and (args.progress or sys.stderr.isatty())
+    study = load_study(args.file, progress=progress and not args.dry_run)
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
     if args.dry_run:
         print(f"{study.path}: {len(study.cases)} cases ({study.design}, seed {study.seed}), "
@@ -103,19 +126,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .case import FmuBlob
     from .cluster import connect, run_cases
 
+    if args.quiet:
+        import logging
+
+        logging.getLogger("distributed").setLevel(logging.ERROR)
     out = args.out or Path("logs") / f"sweep-{study.name}"
     fmu_file = ensure_fmu(args.fmu, say)
     checked_model_description(fmu_file)   # a file that is no (or another) FMU: one error now, not one per case
     blob = FmuBlob.read(fmu_file)
-    progress = not args.quiet and (args.progress or sys.stderr.isatty())
-    say(f"{study.name}: {len(study.cases)} cases -> {out}")
+    say(f"{study.name}: {len(study.cases)} cases -> {out} ({args.engine} engine)")
     t0 = time.perf_counter()
     run = run_cases(lambda: connect(args.scheduler, args.workers), study, blob, out, fresh=args.fresh,
-                    retry_failed=args.retry_failed, progress=progress)
+                    retry_failed=args.retry_failed, progress=progress, engine=args.engine,
+                    cases_per_task=args.cases_per_task, crosscheck=args.crosscheck,
+                    say=lambda m: print(m, file=sys.stderr))
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
-    note = (f"This run: {run.evaluated} cases on {_workers(run.workers)} in {run.wall_s:.1f} s "
-            f"({rate:.2f} cases/s); {run.skipped} were already done.")
+    note = (f"This run: {run.evaluated} cases ({args.engine} engine, {run.tasks} Dask tasks) on "
+            f"{_workers(run.workers)} in {run.wall_s:.1f} s ({rate:.2f} cases/s); {run.skipped} were already done.")
+    if run.resubmitted:
+        note += f" {run.resubmitted} tasks were run again after their worker was lost."
+    check = run.crosscheck
+    if check is not None and check.cases:
+        note += (f" Cross-check: cases {', '.join(map(str, check.cases))} run on the FMU too: "
+                 + ("every metric bitwise equal." if not check.mismatches else
+                    f"{len(check.mismatches)} metrics differ."))
     files = results.write_all(study, run.rows, Path(out), note)
+    violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
               f"{run.evaluated}, skipped (done before): {run.skipped}; {time.perf_counter() - t0:.1f} s, "
@@ -124,11 +160,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(f"  {label:<28} {path}")
         if run.failed:
             print(f"{run.failed} cases failed: see the report (errors per case) or rerun with --retry-failed")
+        if violating:
+            print(f"stewart-sweep: warning: {results.violation_line(violating)}", file=sys.stderr)
+    if check is not None and check.mismatches:
+        case, col, k, f = check.mismatches[0]
+        print(f"stewart-sweep: error: cross-check failed: case {case}: {col} = {k!r} (kernel) but {f!r} (FMU); "
+              f"{len(check.mismatches)} metrics differ", file=sys.stderr)
+        return EXIT_FAILED
     if run.interrupted:
         print(f"stewart-sweep: interrupted: {len(run.rows)} of {len(study.cases)} cases kept in {out}/cases; "
               "run the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return EXIT_FAILED if run.failed else EXIT_OK
+    if run.failed:
+        return EXIT_FAILED
+    return EXIT_FAILED if violating and args.fail_on_violation else EXIT_OK
 
 
 def _workspace(args: argparse.Namespace) -> int:

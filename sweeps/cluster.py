@@ -29,7 +29,7 @@ from typing import Any
 
 from pipelines.errors import OutputError, UserError
 
-from .case import FmuBlob, run_case
+from .case import FmuBlob, run_batch
 from .design import Case, Study
 
 #: Default number of local worker processes: the cores, at most 8 (beyond, memory before speed).
@@ -58,8 +58,9 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout_s:
         return
     n = workers or max(1, min(os.cpu_count() or 1, MAX_DEFAULT_WORKERS))
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
+        with _sigint_ignored():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.CRITICAL)
     except Exception as exc:   # ports, fork limits, ...: report, do not trace
         raise ClusterError(f"cannot start a local Dask cluster of {n} workers: {exc}") from None
     client = Client(cluster)
@@ -68,6 +69,25 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout_s:
     finally:
         client.close()
         cluster.close()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local workers start: they inherit it (an ignored signal stays ignored
+    across exec, and Python then installs no KeyboardInterrupt handler), so Ctrl-C in a terminal --
+    which signals the whole process group -- reaches only the client, which cancels the cases and
+    closes the cluster: one line, no traceback of every worker."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def worker_count(client: Any) -> int:
@@ -160,6 +180,30 @@ class StudyRun:
     interrupted: bool
     wall_s: float
     workers: int
+    tasks: int = 0          # Dask tasks this run submitted (resubmissions included)
+    resubmitted: int = 0    # tasks run again because their worker was lost
+    crosscheck: CrossCheck | None = None
+
+    @property
+    def violations(self) -> list[dict[str, Any]]:
+        return [r for r in self.rows if r.get("ok") and r.get("violation")]
+
+
+@dataclass
+class CrossCheck:
+    """Cases of this run evaluated again on the FMU; ``mismatches`` (case, column, kernel, fmu) must be empty."""
+
+    cases: list[int]
+    mismatches: list[tuple[int, str, Any, Any]]
+
+
+#: Commanded steps per Dask task (with the kernel about half a second of work): enough to make the
+#: scheduling round trip negligible, few enough to keep every worker busy and a lost task cheap.
+STEPS_PER_TASK = 200_000
+#: Tasks per worker the cases are split into at least (the last tasks finish close together).
+TASKS_PER_WORKER = 4
+#: How often a single-case task is run again after its worker was lost before the case is failed.
+MAX_LOST = 2
 
 
 def failed_row(case: Case, error: str) -> dict[str, Any]:
@@ -167,17 +211,37 @@ def failed_row(case: Case, error: str) -> dict[str, Any]:
     return {"case": case.index, "case_id": case.case_id, **case.factors, "ok": False, "error": error}
 
 
-def run_cases(client: Any, study: Study, blob: FmuBlob, out_dir: Path, *, fresh: bool = False,
+def batches(cases: list[Case], workers: int, cases_per_task: int | None = None) -> list[list[Case]]:
+    """Split ``cases`` into Dask tasks: ``cases_per_task`` each, or by default as many as fit in
+    :data:`STEPS_PER_TASK` steps (the first case's length) while giving every worker
+    :data:`TASKS_PER_WORKER` tasks."""
+    if not cases:
+        return []
+    if cases_per_task is None:
+        try:
+            steps = max(1, cases[0].n_steps)
+        except UserError:
+            steps = 1
+        by_steps = max(1, STEPS_PER_TASK // steps)
+        cases_per_task = max(1, min(by_steps, -(-len(cases) // (TASKS_PER_WORKER * max(1, workers)))))
+    return [cases[i:i + cases_per_task] for i in range(0, len(cases), cases_per_task)]
+
+
+def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *, fresh: bool = False,
               retry_failed: bool = False, progress: bool = False,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> StudyRun:
+              on_row: Callable[[dict[str, Any]], None] | None = None, engine: str = "kernel",
+              cases_per_task: int | None = None, crosscheck: int = 0, say: Callable[[str], None] | None = None,
+              ) -> StudyRun:
     """Run the unfinished cases of ``study`` on ``client`` (see the module docstring).
 
     client: a ``distributed.Client``, or a function returning a context manager that gives one
     (e.g. ``lambda: connect(None, 2)``), entered only if some case is left to run.  Ctrl-C cancels
     the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
+    crosscheck: with the kernel engine, run that many of this run's cases (a seeded random sample)
+    on the FMU as well and compare every metric bitwise (:class:`CrossCheck`).
     """
     store = CaseStore(out_dir)
-    store.open(study, fresh, blob.sha256)
+    store.open(study, fresh, blob.sha256 if blob is not None else "")
     done = store.load()
     wanted = {c.case_id for c in study.cases}
     done = {k: v for k, v in done.items() if k in wanted}
@@ -185,55 +249,136 @@ def run_cases(client: Any, study: Study, blob: FmuBlob, out_dir: Path, *, fresh:
     skipped = len(study.cases) - len(pending)
     record_root = str((Path(out_dir) / "cases").resolve()) if any(c.record for c in pending) else None
     t0 = time.perf_counter()
-    evaluated, interrupted = 0, False
+    evaluated, interrupted, tasks, again = 0, False, 0, 0
     pbar = _progress(progress, len(pending), skipped, len(study.cases))
     workers = 0
+    check = None
     if pending:
         with client() if callable(client) else contextlib.nullcontext(client) as cl:
-            evaluated, interrupted = _submit(cl, pending, blob, record_root, store, done, on_row, pbar)
             workers = worker_count(cl)
+            groups = batches(pending, workers, cases_per_task)
+            evaluated, interrupted, tasks, again = _submit(cl, groups, blob, record_root, store, done, on_row, pbar,
+                                                           engine, say)
+            workers = max(workers, worker_count(cl))
+            if crosscheck and engine == "kernel" and not interrupted:
+                check = _crosscheck(cl, study, pending, done, blob, crosscheck)
+    elif pbar is not None:
+        pbar.close()
     rows = sorted(done.values(), key=lambda r: r["case"])
     return StudyRun(rows, skipped, evaluated, sum(not r.get("ok") for r in rows), interrupted,
-                    time.perf_counter() - t0, workers)
+                    time.perf_counter() - t0, workers, tasks, again, check)
 
 
-def _submit(client: Any, pending: list[Case], blob: FmuBlob, record_root: str | None, store: CaseStore,
-            done: dict[str, dict[str, Any]], on_row, pbar) -> tuple[int, bool]:
-    """Submit ``pending``, persist each row as it arrives; (cases evaluated, interrupted)."""
+def _is_cancel(exc: BaseException) -> bool:
+    return type(exc).__name__ in ("CancelledError", "FutureCancelledError")
+
+
+def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_root: str | None,
+            store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar, engine: str,
+            say) -> tuple[int, bool, int, int]:
+    """Submit the task groups, persist each row as it arrives; (cases evaluated, interrupted, tasks
+    submitted, tasks resubmitted).
+
+    A task whose worker was lost (the worker died, every worker left, the task was cancelled by the
+    scheduler) is run again, not failed: a task of several cases as one task per case (so a case that
+    kills its worker is found), a one-case task up to :data:`MAX_LOST` times, waiting for a worker to
+    come back when none is left.  Only then is the case recorded as failed."""
     from distributed import as_completed
 
-    evaluated, interrupted = 0, False
-    blob_future = client.scatter(blob, broadcast=True, hash=False)
-    by_key: dict[str, Case] = {}
-    futures = []
-    for c in pending:
-        key = f"stewart-case-{c.case_id}-{time.monotonic_ns()}"
-        by_key[key] = c
-        futures.append(client.submit(run_case, c, blob_future, record_root, key=key, pure=False))
+    evaluated, interrupted, submitted, again = 0, False, 0, 0
+    blob_future = client.scatter(blob, broadcast=True, hash=False) if blob is not None else None
+    groups_by_key: dict[str, tuple[list[Case], int]] = {}
+    futures: list[Any] = []
+
+    def submit(group: list[Case], lost: int) -> Any:
+        nonlocal submitted
+        key = f"stewart-cases-{group[0].case_id}-{len(group)}-{time.monotonic_ns()}"
+        groups_by_key[key] = (group, lost)
+        submitted += 1
+        fut = client.submit(run_batch, group, blob_future, record_root, engine, key=key, pure=False)
+        futures.append(fut)
+        return fut
+
+    for g in groups:
+        submit(g, 0)
+    ac = as_completed(futures)
     try:
-        for fut in as_completed(futures):
-            case = by_key[fut.key]
+        for fut in ac:
+            group, lost = groups_by_key.pop(fut.key)
             try:
-                row = fut.result()
-            except Exception as exc:   # KilledWorker, lost task: recorded, the study goes on
-                row = failed_row(case, f"{type(exc).__name__}: {exc}".replace("\n", " "))
-            store.save(row)
-            done[case.case_id] = row
-            evaluated += 1
-            if on_row is not None:
-                on_row(row)
-            if pbar is not None:
-                pbar.update(1)
-                if not row.get("ok"):
-                    pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
+                rows = fut.result()
+            except Exception as exc:   # KilledWorker, a lost or cancelled task: run it again
+                reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+                if len(group) > 1 or lost < MAX_LOST:
+                    again += 1
+                    _wait_for_workers(client, say)
+                    if _is_cancel(exc) and blob is not None:    # the broadcast FMU may be gone with its workers
+                        blob_future = client.scatter(blob, broadcast=True, hash=False)
+                    for part in ([[c] for c in group] if len(group) > 1 else [group]):
+                        ac.add(submit(part, lost + (len(group) == 1)))
+                    continue
+                rows = [failed_row(group[0], reason)]
+            for row in rows:
+                store.save(row)
+                done[row["case_id"]] = row
+                evaluated += 1
+                if on_row is not None:
+                    on_row(row)
+                if pbar is not None:
+                    pbar.update(1)
+                    if not row.get("ok"):
+                        pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
     except KeyboardInterrupt:
         interrupted = True
         client.cancel(futures)
     finally:
         if pbar is not None:
             pbar.close()
-    return evaluated, interrupted
+    return evaluated, interrupted, submitted, again
 
+
+def _wait_for_workers(client: Any, say) -> None:
+    """Block until the cluster has a worker again (an external cluster's workers may be restarting)."""
+    if worker_count(client):
+        return
+    if say is not None:
+        say("stewart-sweep: no worker left: waiting for workers to join (Ctrl-C stops; finished cases are kept)")
+    while not worker_count(client):
+        time.sleep(0.2)
+
+
+def _crosscheck(client: Any, study: Study, pending: list[Case], done: dict[str, dict[str, Any]],
+                blob: FmuBlob | None, n: int) -> CrossCheck:
+    """Run ``n`` of this run's kernel cases (seeded random sample) on the FMU; compare every metric."""
+    import math
+
+    import numpy as np
+
+    from .case import RUN_COLUMNS
+
+    ran = [c for c in pending if done.get(c.case_id, {}).get("ok") and done[c.case_id].get("engine") == "kernel"]
+    if not ran or blob is None:
+        return CrossCheck([], [])
+    rng = np.random.default_rng(study.seed)
+    pick = [ran[i] for i in sorted(rng.choice(len(ran), size=min(n, len(ran)), replace=False))]
+    blob_future = client.scatter(blob, broadcast=True, hash=False)
+    futures = [client.submit(run_batch, [c], blob_future, None, "fmu", pure=False) for c in pick]
+    mismatches = []
+    for case, fut in zip(pick, futures, strict=True):
+        fmu_row = fut.result()[0]
+        kernel_row = done[case.case_id]
+        if not fmu_row.get("ok"):
+            mismatches.append((case.index, "ok", True, fmu_row.get("error")))
+            continue
+        for col, value in kernel_row.items():
+            if col in RUN_COLUMNS:
+                continue
+            other = fmu_row.get(col)
+            same = value == other or (isinstance(value, float) and isinstance(other, float)
+                                      and math.isnan(value) and math.isnan(other))
+            if not same:
+                mismatches.append((case.index, col, value, other))
+    return CrossCheck([c.index for c in pick], mismatches)
 
 def _progress(enabled: bool, total: int, skipped: int, n: int):
     if not enabled or total == 0:

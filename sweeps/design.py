@@ -41,7 +41,9 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +55,7 @@ from pipelines.errors import TrajectoryError, UserError
 from pipelines.fmu_session import VARIANTS
 from pipelines.runner import load_platform
 from pipelines.trajectories import Trajectory, make_trajectory
+from pipelines.trajectories import _load_toml as read_trajectory_file
 from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
 
 DESIGNS = ("full_factorial", "sampled")
@@ -90,30 +93,196 @@ class Factor:
 
 
 @dataclass(frozen=True)
+class CaseBase:
+    """What every case of a study shares: the base platform, trajectory, step and loads.
+
+    One object per study, referenced by its cases, so a Dask task of many cases pickles it once.
+    The trajectory is held as its kind and options (a TOML trajectory file is read once, on the
+    client); a CSV trajectory travels built, with its samples (``csv``), so workers need no files.
+    """
+
+    digest: str                       # hash of the base (part of every case id)
+    where: str                        # the sweep file, for error messages
+    params: dict[str, float]          # flat base platform parameters
+    kinds: dict[str, str]             # factor name -> param | trajectory | variant | load
+    traj_kind: str                    # p2p | sine | csv
+    traj_options: dict[str, Any]      # the trajectory's options (file and [trajectory] table)
+    csv: dict[str, Trajectory]        # built CSV trajectories by their options' key
+    variant: str
+    step_size_s: float
+    duration_s: float | None          # None: the trajectory's natural duration
+    f_ext_N: tuple[float, float, float]
+    m_ext_N_m: tuple[float, float, float]
+    estimate_derivatives: bool
+    record: tuple[str, ...] = ()
+    policy: int = DEFAULT_POLICY      # the FMU's infeasible_pose_policy (code)
+
+
+#: Built platforms and trajectories of this process, by (base digest, the factor values they depend
+#: on): cases that share a parameter set share one validated PlatformParams (bounded: a sampled
+#: design has as many sets as cases).
+_BUILT: dict[tuple, Any] = {}
+_MAX_BUILT = 512
+
+
+def _memo(key: tuple, build):
+    value = _BUILT.get(key)
+    if value is None:
+        if len(_BUILT) >= _MAX_BUILT:
+            _BUILT.pop(next(iter(_BUILT)))
+        value = _BUILT[key] = build()
+    return value
+
+
+@dataclass(frozen=True)
 class Case:
-    """One co-simulation of a study: everything a worker needs, picklable, independent of files.
+    """One case of a study: its position, id and factor values on the shared :class:`CaseBase`.
 
     index: position in the design (0-based); case_id: hash of the base and the factor values (stable
-    across runs: the resume key); factors: {factor name: value}; params: flat platform parameters;
-    trajectory: the built trajectory (carries its samples, so workers need no trajectory file);
-    traj_spec/traj_options: how it was built (for the optional per-case recording).
+    across runs: the resume key); factors: {factor name: value}.  The platform and the trajectory are
+    built (and validated) on first use, wherever the case is: :meth:`platform` raises
+    :class:`SweepError` naming the case, the field and the value.
     """
 
     index: int
     case_id: str
     factors: dict[str, Any]
-    params: dict[str, float]
-    trajectory: Trajectory
-    traj_spec: str
-    traj_options: dict[str, Any]
-    variant: str
-    step_size_s: float
-    n_steps: int
-    f_ext_N: tuple[float, float, float]
-    m_ext_N_m: tuple[float, float, float]
-    estimate_derivatives: bool
-    record: tuple[str, ...] = ()
-    policy: int = DEFAULT_POLICY          # the FMU's infeasible_pose_policy (code)
+    base: CaseBase
+
+    def __getstate__(self):                     # ship the fields, not what was built from them
+        return {k: self.__dict__[k] for k in ("index", "case_id", "factors", "base")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    @property
+    def label(self) -> str:
+        return f"{self.base.where}: case {self.index} ({_describe(self.factors)})"
+
+    def _of(self, kind: str) -> tuple:
+        return tuple((k, _jsonable(v)) for k, v in self.factors.items() if self.base.kinds.get(k) == kind)
+
+    @cached_property
+    def params(self) -> dict[str, float]:
+        """Flat platform parameters: the base with this case's parameter factors."""
+        flat = dict(self.base.params)
+        for name, value in self.factors.items():
+            if self.base.kinds.get(name) == "param":
+                for i in range(1, 7) if name.startswith("leg[*].") else (None,):
+                    flat[name if i is None else name.replace("leg[*]", f"leg[{i}]", 1)] = float(value)
+        return flat
+
+    @cached_property
+    def platform(self) -> sc.PlatformParams:
+        """The case's validated platform (:func:`stewart_core.unflatten_params`)."""
+        def build():
+            try:
+                return sc.unflatten_params(self.params, name=f"case{self.index}")
+            except sc.ParameterError as exc:
+                raise SweepError(f"{self.label}: {exc}") from None
+
+        return _memo((self.base.digest, "platform", self._of("param")), build)
+
+    @property
+    def traj_spec(self) -> str:
+        return self.base.traj_kind
+
+    @cached_property
+    def traj_options(self) -> dict[str, Any]:
+        options = dict(self.base.traj_options)
+        for name, value in self.factors.items():
+            if self.base.kinds.get(name) == "trajectory":
+                options[name[len("trajectory."):]] = value
+        return options
+
+    @cached_property
+    def trajectory(self) -> Trajectory:
+        """The built trajectory (poses default to the case's home pose)."""
+        home = np.array([self.params[f"home.{axis}"] for axis in sc.vocabulary.POSE_AXES])
+        key = (self.base.digest, "trajectory", self._of("trajectory"), tuple(home.tolist()))
+
+        def build():
+            if self.base.traj_kind == "csv":
+                built = self.base.csv.get(_options_key(self.traj_options))
+                if built is not None:
+                    return built
+            try:
+                return make_trajectory(self.base.traj_kind, home, self.traj_options)
+            except TrajectoryError as exc:
+                # the message names the option; drop the prefix that points at `stewart run`'s command line
+                text = re.sub(r"^--trajectory( / --traj-opt)?: ", "", str(exc))
+                raise SweepError(f"{self.label}: [trajectory] {text}") from None
+
+        return _memo(key, build)
+
+    @property
+    def variant(self) -> str:
+        return str(self.factors.get("variant", self.base.variant))
+
+    def _load(self, group: str) -> tuple[float, float, float]:
+        out = list(self.base.f_ext_N if group == "f_ext" else self.base.m_ext_N_m)
+        for axis in range(3):
+            name = f"{group}.{'xyz'[axis]}"
+            if name in self.factors:
+                out[axis] = float(self.factors[name])
+        return tuple(out)  # type: ignore[return-value]
+
+    @property
+    def f_ext_N(self) -> tuple[float, float, float]:
+        return self._load("f_ext")
+
+    @property
+    def m_ext_N_m(self) -> tuple[float, float, float]:
+        return self._load("m_ext")
+
+    @property
+    def step_size_s(self) -> float:
+        return self.base.step_size_s
+
+    @cached_property
+    def n_steps(self) -> int:
+        duration = self.trajectory.duration_s if self.base.duration_s is None else self.base.duration_s
+        n = int(round(duration / self.base.step_size_s))
+        if n < 1:
+            raise SweepError(f"{self.label}: the duration {duration} s is shorter than one step of "
+                             f"{self.base.step_size_s} s")
+        return n
+
+    @property
+    def estimate_derivatives(self) -> bool:
+        return self.base.estimate_derivatives
+
+    @property
+    def record(self) -> tuple[str, ...]:
+        return self.base.record
+
+    @property
+    def policy(self) -> int:
+        return self.base.policy
+
+    def check(self) -> None:
+        """Build the platform and the trajectory (raises :class:`SweepError`)."""
+        _ = self.platform, self.trajectory, self.n_steps
+
+
+class CaseTable(Sequence):
+    """The cases of a study, made on access from the factor values (a case is a few hundred bytes
+    until it is used; 100 000 cases fit in tens of MB)."""
+
+    def __init__(self, names: list[str], values: list[tuple], ids: list[str], base: CaseBase):
+        self.names, self.values, self.ids, self.base = names, values, ids, base
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        return Case(i, self.ids[i], dict(zip(self.names, self.values[i], strict=True)), self.base)
 
 
 @dataclass
@@ -126,7 +295,7 @@ class Study:
     seed: int
     platform: str
     factors: list[Factor]
-    cases: list[Case]
+    cases: Sequence[Case]
     base: dict[str, Any] = field(default_factory=dict)   # JSON description of the base (study.json)
 
     @property
@@ -146,8 +315,15 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
     return tomlfile.read_toml(path, what, SweepError)
 
 
-def load_study(path: str | Path) -> Study:
-    """Parse, expand and validate a sweep file.  Raises :class:`SweepError`."""
+def load_study(path: str | Path, progress: bool = False) -> Study:
+    """Parse, expand and validate a sweep file.  Raises :class:`SweepError`.
+
+    Every factor and every distinct trajectory are checked here; so is every distinct parameter set
+    up to :data:`VALIDATED_PLATFORMS` (then the sets holding each factor's extremes and the first
+    ones: a sampled design has as many sets as cases, and one check costs milliseconds).  A case
+    whose parameters were not checked here is checked on its worker, and an invalid one is recorded
+    as failed with the same one-line message.  ``progress``: a progress bar on stderr.
+    """
     path = Path(path)
     doc = read_toml(path, "sweep")
     path = path.resolve()
@@ -201,27 +377,121 @@ def load_study(path: str | Path) -> Study:
         raise SweepError(f"{where}: [factors] is empty: a study needs at least one factor")
 
     base_params = sc.flatten_params(_platform(platform_spec, where))
+    names = [f.name for f in factors]
     if design == "full_factorial":
         n = math.prod(len(f.levels) for f in factors)
         if n > MAX_CASES:
             raise SweepError(f"{where}: the full factorial has {n} cases (more than {MAX_CASES}); "
                              "use fewer levels or design = \"sampled\"")
-        combos = [dict(zip([f.name for f in factors], values, strict=True))
-                  for values in itertools.product(*(f.levels for f in factors))]
+        values = list(itertools.product(*(f.levels for f in factors)))
     else:
-        combos = [{} for _ in range(samples)]
-        for f in factors:
-            values = _draw(f, samples, rng)
-            for combo, value in zip(combos, values, strict=True):
-                combo[f.name] = value
+        values = list(zip(*(_draw(f, samples, rng) for f in factors), strict=True))
     base = {"platform": platform_spec, "params": base_params, "trajectory": [traj_spec, _jsonable(traj_options)],
             "step_size_s": step, "duration_s": duration, "variant": variant, "f_ext_N": f_ext, "m_ext_N_m": m_ext,
             "estimate_derivatives": estimate, "infeasible_pose_policy": POLICY_NAMES[policy]}
     base_digest = _digest(base)
+    kind, options, csv = _resolve_trajectory(traj_spec, traj_options, factors, base_params, where)
     kinds = {f.name: f.kind for f in factors}
-    cases = [_make_case(i, combo, kinds, base, base_digest, traj_spec, traj_options, tuple(record), where)
-             for i, combo in enumerate(combos)]
+    case_base = CaseBase(base_digest, where, base_params, kinds, kind, options, csv, variant, step, duration,
+                         f_ext, m_ext, estimate, tuple(record), policy)
+    bar = _bar(progress, len(values) * 2, "planning")
+    ids = []
+    for i, v in enumerate(values):
+        ids.append(_digest({"base": base_digest, "factors": _jsonable(dict(zip(names, v, strict=True)))})[:16])
+        if bar is not None and i % 1000 == 999:
+            bar.update(1000)
+    if bar is not None:
+        bar.update(len(values) % 1000)
+    cases = CaseTable(names, values, ids, case_base)
+    _validate(cases, factors, bar)
+    if bar is not None:
+        bar.close()
     return Study(path, name, design, seed, platform_spec, factors, cases, base)
+
+
+#: Distinct parameter sets checked before a study runs (beyond, see :func:`load_study`).
+VALIDATED_PLATFORMS = 300
+#: Distinct trajectories checked before a study runs (building one costs tens of microseconds).
+VALIDATED_TRAJECTORIES = 20_000
+
+
+def _validate(cases: CaseTable, factors: list[Factor], bar) -> None:
+    """Build the cases' distinct platforms and trajectories (the first problem raises SweepError)."""
+    param_cols = [j for j, f in enumerate(factors) if f.kind == "param"]
+    # a trajectory depends on its options and on the home pose (pose options default to it)
+    traj_cols = [j for j, f in enumerate(factors) if f.kind == "trajectory" or f.name.startswith("home.")]
+    by_params: dict[tuple, int] = {}
+    by_traj: dict[tuple, int] = {}
+    for i, v in enumerate(cases.values):
+        by_params.setdefault(tuple(v[j] for j in param_cols), i)
+        by_traj.setdefault(tuple(str(v[j]) for j in traj_cols), i)
+    first_params = list(by_params.values())
+    if len(first_params) > VALIDATED_PLATFORMS:
+        # each factor's smallest and largest value, then the first sets in case order
+        chosen: dict[int, None] = {}
+        for j in param_cols:
+            column = np.array([v[j] for v in cases.values], dtype=float)
+            chosen.update({int(np.argmin(column)): None, int(np.argmax(column)): None})
+        for i in first_params:
+            if len(chosen) >= VALIDATED_PLATFORMS:
+                break
+            chosen.setdefault(i, None)
+        first_params = list(chosen)
+    traj_cases = list(by_traj.values())[:VALIDATED_TRAJECTORIES]
+    for i in first_params:
+        _ = cases[i].platform
+    for i in dict.fromkeys(traj_cases):
+        cases[i].check()
+    if bar is not None:
+        bar.update(len(cases))
+
+
+def _bar(enabled: bool, total: int, desc: str):
+    if not enabled:
+        return None
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", file=sys.stderr, mininterval=0.3, leave=False)
+
+
+def _options_key(options: dict[str, Any]) -> str:
+    return json.dumps(_jsonable(options), sort_keys=True, default=str)
+
+
+def _resolve_trajectory(spec: str, options: dict[str, Any], factors: list[Factor], params: dict[str, float],
+                        where: str) -> tuple[str, dict[str, Any], dict[str, Trajectory]]:
+    """(kind, options, built CSV trajectories) of the ``[trajectory]`` table: a TOML trajectory file is
+    read here once (its options, overridden by the table's); a CSV trajectory is built here for each
+    distinct set of its options, so its samples travel with the cases and workers need no file."""
+    kind, merged = spec, dict(options)
+    try:
+        if spec.lower().endswith(".toml"):
+            kind, raw, _, requests = read_trajectory_file(Path(spec))
+            if requests:
+                raise SweepError(f"{where}: [trajectory] {spec}: parameter changes during a run ([[set]]) are "
+                                 "for `stewart run`; a study varies parameters per case with [factors]")
+            if kind == "csv" and "path" in raw:
+                raw["path"] = str(Path(spec).parent / raw["path"])
+            merged = {**raw, **options}
+        elif spec.startswith("csv:") or spec.lower().endswith(".csv"):
+            kind, merged = "csv", {"path": spec[4:] if spec.startswith("csv:") else spec, **options}
+    except TrajectoryError as exc:
+        raise SweepError(f"{where}: [trajectory] {exc}") from None
+    csv: dict[str, Trajectory] = {}
+    if kind == "csv":
+        home = sc.unflatten_params(params).home_pose
+        combos = itertools.product(*(f.levels or (None,) for f in factors if f.kind == "trajectory"))
+        tnames = [f.name[len("trajectory."):] for f in factors if f.kind == "trajectory"]
+        for combo in combos:
+            opts = {**merged, **{k: v for k, v in zip(tnames, combo, strict=True) if v is not None}}
+            try:
+                csv[_options_key(opts)] = make_trajectory("csv", home, opts)
+            except TrajectoryError as exc:
+                text = re.sub(r"^--trajectory( / --traj-opt)?: ", "", str(exc))
+                raise SweepError(f"{where}: [trajectory] {text}") from None
+    return kind, merged, csv
 
 
 def resolve_platform(spec: Any, base_dir: Path, where: str) -> str:
@@ -395,49 +665,6 @@ def _level(value: Any, kind: str, label: str) -> Any:
 
 # --------------------------------------------------------------------------------------------
 # cases
-
-
-def _make_case(index: int, combo: dict[str, Any], kinds: dict[str, str], base: dict[str, Any], base_digest: str,
-               traj_spec: str, traj_options: dict[str, Any], record: tuple[str, ...], where: str) -> Case:
-    label = f"{where}: case {index} ({_describe(combo)})"
-    flat = dict(base["params"])
-    options = dict(traj_options)
-    variant = base["variant"]
-    loads = {"f_ext": list(base["f_ext_N"]), "m_ext": list(base["m_ext_N_m"])}
-    for name, value in combo.items():
-        kind = kinds[name]
-        if kind == "param":
-            for i in range(1, 7) if name.startswith("leg[*].") else (None,):
-                flat[name if i is None else name.replace("leg[*]", f"leg[{i}]", 1)] = float(value)
-        elif kind == "trajectory":
-            options[name[len("trajectory."):]] = value
-        elif kind == "variant":
-            variant = value
-        else:
-            group, axis = name.split(".")
-            loads[group]["xyz".index(axis)] = float(value)
-    try:
-        params = sc.unflatten_params(flat, name=f"case{index}")
-    except sc.ParameterError as exc:
-        raise SweepError(f"{label}: {exc}") from None
-    try:
-        traj = make_trajectory(traj_spec, params.home_pose, options)
-    except TrajectoryError as exc:
-        # the message names the option; drop the prefix that points at `stewart run`'s command line
-        text = re.sub(r"^--trajectory( / --traj-opt)?: ", "", str(exc))
-        raise SweepError(f"{label}: [trajectory] {text}") from None
-    if traj.set_requests:
-        raise SweepError(f"{label}: [trajectory] {traj.set_requests[0].source}: parameter changes during a run "
-                         "([[set]]) are for `stewart run`; a study varies parameters per case with [factors]")
-    duration = traj.duration_s if base["duration_s"] is None else base["duration_s"]
-    h = base["step_size_s"]
-    n_steps = int(round(duration / h))
-    if n_steps < 1:
-        raise SweepError(f"{label}: the duration {duration} s is shorter than one step of {h} s")
-    case_id = _digest({"base": base_digest, "factors": _jsonable(combo)})[:16]
-    return Case(index, case_id, dict(combo), flat, traj, traj_spec, options, variant, h, n_steps,
-                tuple(loads["f_ext"]), tuple(loads["m_ext"]), base["estimate_derivatives"], record,
-                POLICY_NAMES.index(base["infeasible_pose_policy"]))
 
 
 def _describe(combo: dict[str, Any]) -> str:

@@ -60,8 +60,9 @@ def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
 
     columns, cells = table_rows(study, rows)
     data = {c: [r[c] for r in cells] for c in columns}
-    for c in ("status_flags", "steps", "valid_steps", "discarded_steps"):
+    for c in ("status_flags", "steps", "valid_steps", "discarded_steps", "violating_steps"):
         data[c] = pa.array(data[c], type=pa.int64())
+    data["violation"] = pa.array(data["violation"], type=pa.bool_())
     table = pa.table({c: data[c] for c in columns})
     meta = {b"stewart_sweep": f"{study.name}; design {study.design}; seed {study.seed}; infeasible_pose_policy "
                               f"{study.base['infeasible_pose_policy']}; file {study.path}".encode()}
@@ -201,13 +202,36 @@ def _fmt(x: Any, spec: str = ".4g") -> str:
     return format(x, spec) if isinstance(x, int | float) else str(x)
 
 
+def violation_line(violating: list[dict[str, Any]]) -> str:
+    """One line on the cases whose commanded motion violates a limit, worst stroke margin first."""
+    worst = min(violating, key=lambda r: r["stroke_margin_m"] if _finite(r.get("stroke_margin_m")) else math.inf)
+    flags = 0
+    for r in violating:
+        flags |= int(r.get("status_flags") or 0)
+    what = sc.vocabulary.status_labels(flags) if flags else "limits"
+    return (f"{len(violating)} cases violate the limits ({what}): worst stroke margin "
+            f"{_fmt(worst.get('stroke_margin_m'), '+.4f')} m (case {worst['case']}, "
+            f"{worst.get('violating_steps')} of {worst.get('steps')} steps, first at t = "
+            f"{_fmt(worst.get('first_violation_s'), '.4g')} s)")
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x)
+
+
 def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files: dict[str, Path],
                  run_note: str = "") -> Path:
     """``report.md``: what was run, the worst case per leg, failed cases, the plots."""
     ok = [r for r in rows if r.get("ok")]
     failed = [r for r in rows if not r.get("ok")]
     req = requirements(rows)
-    lines = [f"# Study `{study.name}`", "",
+    violating = [r for r in ok if r.get("violation")]
+    verdict = (f"**{violation_line(violating)}.** Their loads cover the steps inside the limits only; "
+               "see [Limit violations](#limit-violations)." if violating else
+               f"No case violates a limit: every commanded step of the {len(ok)} finished cases is inside the "
+               f"stroke, at least {sc.UJOINT_MIN_SIN} from a U-joint singularity and conditioned below "
+               f"{sc.JACOBIAN_MAX_COND:g}.")
+    lines = [f"# Study `{study.name}`", "", verdict, "",
              f"Sweep file `{study.path}`; design `{study.design}`, seed {study.seed}; platform `{study.platform}`; "
              f"infeasible_pose_policy `{study.base['infeasible_pose_policy']}`.",
              f"{len(rows)} of {len(study.cases)} cases finished: {len(ok)} ok, {len(failed)} failed. "
@@ -232,12 +256,22 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
         lines.append(f"| {i + 1} | {_fmt(req['peak_force_N'][i], '.1f')} | case {worst['case'] if worst else '-'}: "
                      f"{where} | {_fmt(req['rms_force_N'][i], '.1f')} | {_fmt(req['peak_power_W'][i], '.1f')} | "
                      f"{_fmt(req['min_length_m'][i], '.4f')} - {_fmt(req['max_length_m'][i], '.4f')} |")
-    discarded = sum(int(r.get("discarded_steps") or 0) for r in ok)
-    if discarded:
-        n = sum(1 for r in ok if r.get("discarded_steps"))
-        lines += ["", f"{n} cases had steps without valid outputs, discarded or held by the FMU (pose outside the "
-                      f"stroke, near-singular or ill-conditioned; {discarded} steps in all): their metrics cover the "
-                      "valid steps only (column `discarded_steps`)."]
+    if violating:
+        lines += ["", "## Limit violations", "",
+                  "Cases whose commanded motion leaves the stroke, comes near a U-joint singularity or is "
+                  "ill-conditioned on some step (checked on every commanded step, including those the FMU "
+                  "discards or holds), worst stroke margin first:", "",
+                  "| case | factors | stroke margin [m] | singularity margin | cond max | violating steps | "
+                  "first at [s] | flags |", "|---|---|---|---|---|---|---|---|"]
+        for r in sorted(violating, key=lambda r: r["stroke_margin_m"] if _finite(r["stroke_margin_m"])
+                        else math.inf)[:30]:
+            fac = ", ".join(f"{f.name} = {_fmt(r.get(f.name))}" for f in study.factors)
+            lines.append(f"| {r['case']} | {fac} | {_fmt(r['stroke_margin_m'], '+.4f')} | "
+                         f"{_fmt(r['singularity_margin_min'], '.3g')} | {_fmt(r['jacobian_cond_max'], '.4g')} | "
+                         f"{r['violating_steps']} of {r['steps']} | {_fmt(r['first_violation_s'], '.4g')} | "
+                         f"{sc.vocabulary.status_labels(int(r.get('status_flags') or 0))} |")
+        if len(violating) > 30:
+            lines.append(f"| ... | {len(violating) - 30} more in the table (`violation = true`) | | | | | | |")
     if failed:
         lines += ["", "## Failed cases", "", "| case | factors | error |", "|---|---|---|"]
         for r in failed[:50]:

@@ -18,7 +18,7 @@ import pytest
 
 import stewart_core as sc
 from sweeps import results
-from sweeps.case import FmuBlob, run_case
+from sweeps.case import RUN_COLUMNS, FmuBlob, run_case
 from sweeps.cluster import run_cases
 from sweeps.design import Study, load_study
 
@@ -63,12 +63,16 @@ def study(tmp_path) -> Study:
 
 
 def with_failing_case(study: Study) -> tuple[Study, str]:
-    """The study plus one case the FMU rejects at initialisation (it never passed the file's checks:
-    a negative mass written straight into the case)."""
+    """The study plus one invalid case (it never passed the file's checks: a negative mass written
+    straight into the case; its worker finds it)."""
     bad = dataclasses.replace(study.cases[0], index=len(study.cases), case_id="f" * 16,
-                              factors={**study.cases[0].factors, "platform.mass": -5.0},
-                              params={**study.cases[0].params, "platform.mass": -5.0})
+                              factors={**study.cases[0].factors, "platform.mass": -5.0})
     return dataclasses.replace(study, cases=[*study.cases[:3], bad, *study.cases[3:]]), bad.case_id
+
+
+def comparable(row: dict) -> dict:
+    """A row without the columns on how it ran, NaN made equal to NaN (for a bitwise comparison)."""
+    return {k: "nan" if isinstance(v, float) and v != v else v for k, v in row.items() if k not in RUN_COLUMNS}
 
 
 def kernel_metrics(case) -> dict[str, np.ndarray]:
@@ -106,6 +110,13 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
     peaks = {(r["platform.mass"], r["variant"]): r["peak_force_max_N"] for r in run.rows if r["ok"]}
     assert peaks[(80.0, "full")] > peaks[(30.0, "full")] + 50.0
 
+    # the FMU engine, one case per task, gives bitwise the same rows (besides how they ran)
+    fmu_run = run_cases(client, full, blob, tmp_path / "fmu", engine="fmu", cases_per_task=1)
+    assert fmu_run.tasks == len(full.cases) and run.tasks < len(full.cases)      # the kernel batched cases
+    for k_row, f_row in zip(run.rows, fmu_run.rows, strict=True):
+        assert f_row["engine"] == "fmu" and k_row["engine"] == "kernel"
+        assert comparable(k_row) == comparable(f_row)
+
     # each worker extracted the FMU once, and every later case on it was a reset (or, after the failed
     # initialisation, a new instance from the same extraction)
     def counts():
@@ -113,12 +124,12 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
 
         return os.getpid(), [(w.instances, w.resets, w.unzip_dir) for w in _WORKER_FMUS.values()]
 
-    per_worker = [r["worker"].split(":")[1] for r in run.rows if "worker" in r]
+    per_worker = [r["worker"].split(":")[1] for r in fmu_run.rows if r["ok"]]
     for pid, fmus in client.run(counts).values():
         assert len(fmus) == 1
         instances, resets, _ = fmus[0]
         assert instances + resets == per_worker.count(str(pid))
-        assert instances <= 2
+        assert instances == 1          # the invalid case never reached the FMU
 
     # the table: one row per case, factors and metrics as columns, the failure with its error
     files = results.write_all(full, run.rows, tmp_path / "out")
@@ -231,34 +242,69 @@ def test_command_end_to_end_with_recording_and_resume(tmp_path, blob):
     assert "evaluated now: 0, skipped (done before): 2" in proc.stdout
 
 
-def test_discarded_steps_are_counted_and_left_out(blob, tmp_path):
-    """A move that leaves the stroke: the FMU discards those steps; the metrics cover exactly the
-    samples the kernel finds feasible."""
+OUT_OF_STROKE = """
+[study]
+step_size = 0.002
+infeasible_pose_policy = "POLICY"
+[trajectory]
+type = "p2p"
+end = [0.0, 0.0, 1.2, 0.0, 0.0, 0.0]
+move = 0.2
+hold = 0.0
+[factors]
+"platform.mass" = [50.0]
+"""
+
+
+@pytest.mark.parametrize("policy", ["hold", "discard", "warning"])
+def test_every_commanded_step_counts_against_the_limits(blob, tmp_path, policy):
+    """A heave far past the stroke: the stroke margin is the (negative) distance of the commanded legs
+    past the end, from the reference kinematics on every commanded pose, whatever the FMU did with the
+    steps; the loads cover exactly the feasible steps; both engines agree bitwise under every policy."""
     path = tmp_path / "out_of_stroke.toml"
-    path.write_text(textwrap.dedent("""
-        [study]
-        step_size = 0.002
-        [trajectory]
-        type = "p2p"
-        end = [0.0, 0.0, 1.2, 0.0, 0.0, 0.0]
-        move = 0.2
-        hold = 0.0
-        [factors]
-        "platform.mass" = [50.0]
-        """))
+    path.write_text(textwrap.dedent(OUT_OF_STROKE).replace("POLICY", policy))
     case = load_study(path).cases[0]
-    row = run_case(case, blob)
+    rows = {engine: run_case(case, blob, engine=engine) for engine in ("kernel", "fmu")}
+    assert comparable(rows["kernel"]) == comparable(rows["fmu"])
+    row = rows["fmu"]
     assert row["ok"], row["error"]
+    p = sc.unflatten_params(case.params)
     t = np.arange(case.n_steps) * case.step_size_s
     pose, dot, ddot = case.trajectory.sample(t)
-    r = sc.inverse_dynamics_batch(sc.unflatten_params(case.params), pose, dot, ddot)
-    feasible = r.status == 0
-    assert 0 < feasible.sum() < case.n_steps
-    assert row["discarded_steps"] == case.n_steps - feasible.sum() and row["valid_steps"] == feasible.sum()
+    lengths = np.array([sc.leg_vectors(p, q)[0] for q in pose])            # numpy reference kinematics
+    outside = ((lengths < p.stroke_min_m) | (lengths > p.stroke_max_m)).any(axis=1)
+    margin = min(np.min(lengths - p.stroke_min_m), np.min(p.stroke_max_m - lengths))
+    assert margin < -0.2                                                   # 1.2 m is far above the stroke
+    assert row["stroke_margin_m"] == pytest.approx(margin, abs=1e-12)
+    assert row["violation"] is True and row["violating_steps"] == outside.sum()
+    assert row["first_violation_s"] == pytest.approx(t[np.argmax(outside)])
+    np.testing.assert_allclose([row[f"leg{i + 1}.max_length_m"] for i in range(6)], lengths.max(0), rtol=1e-12)
     assert row["status_flags"] & int(sc.Status.STROKE_LIMIT)
+    # the loads: the feasible steps only
+    assert row["discarded_steps"] == outside.sum() and row["valid_steps"] == case.n_steps - outside.sum()
+    r = sc.inverse_dynamics_batch(p, pose, dot, ddot)
     np.testing.assert_allclose([row[f"leg{i + 1}.peak_force_N"] for i in range(6)],
-                               np.abs(r.actuator_force_N[feasible]).max(0), rtol=1e-9)
-    assert row["stroke_margin_m"] >= 0.0          # over the accepted steps only
+                               np.abs(r.actuator_force_N[~outside]).max(0), rtol=1e-9)
+
+
+def test_violations_head_the_report_and_fail_on_request(tmp_path, blob):
+    path = tmp_path / "oos.toml"
+    path.write_text(textwrap.dedent(OUT_OF_STROKE).replace("POLICY", "hold")
+                    .replace('[50.0]', '[50.0, 60.0]'))
+    fmu = tmp_path / "x.fmu"
+    fmu.write_bytes(blob.data)
+    cmd = [sys.executable, "-m", "sweeps", str(path), "--workers", "1", "--out", str(tmp_path / "out"),
+           "--fmu", str(fmu)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr                      # violations are results, not failures
+    assert "warning: 2 cases violate the limits (stroke limit)" in proc.stderr
+    report = (tmp_path / "out" / "report.md").read_text().splitlines()
+    assert report[2].startswith("**2 cases violate the limits (stroke limit): worst stroke margin -0.2")
+    assert "Cross-check: cases 0, 1 run on the FMU too: every metric bitwise equal." in "\n".join(report)
+    table = results.read_parquet(tmp_path / "out" / "results.parquet")
+    assert [r["violation"] for r in table] == [True, True] and all(r["stroke_margin_m"] < -0.2 for r in table)
+    proc = subprocess.run([*cmd, "--fail-on-violation", "-q"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and proc.stdout == "" and proc.stderr == "", (proc.stdout, proc.stderr)
 
 
 def test_workspace_command(tmp_path):

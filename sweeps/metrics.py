@@ -1,0 +1,133 @@
+"""The metrics of one case (one place for their definitions; docs/sweeps.md repeats them for users).
+
+Two kinds of step, and two kinds of metric:
+
+* every **commanded** step k (the trajectory's pose at t_k = k h, whatever the FMU did with it) is
+  checked against the limits with the kernel's kinematics (:func:`stewart_core.inverse_dynamics_batch`
+  on the commanded inputs): leg lengths against the stroke, the U-joint singularity margin
+  min_i |n_i x u_i|, the Jacobian condition number and the kernel's status flags.  A step the FMU
+  discards or holds is still a step the platform was asked to make, so it counts: ``stroke_margin_m``
+  goes negative when a leg is driven past an end, and ``violation`` flags the case;
+* the **loads** (force, RMS force, power, leg speed) are the loads of the *valid* steps, those whose
+  outputs belong to their own pose (status 0, every output finite: :func:`pipelines.record.valid_steps`).
+  Outside the stroke or at a singularity the mechanism cannot be in that pose, so there is no load to
+  size an actuator for; such a case is flagged, not averaged in.
+
+:class:`CaseMetrics` accumulates both over chunks of steps (a long case never holds all its steps), in
+the same order for both engines, so the kernel engine and the FMU engine give bitwise equal metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+import stewart_core as sc
+
+N_LEGS = sc.N_LEGS
+#: Every kernel flag is a limit violation of the commanded motion (stroke, near-singular,
+#: ill-conditioned, invalid or non-finite input).
+VIOLATION_FLAGS = int(sc.Status.STROKE_LIMIT | sc.Status.NEAR_SINGULAR | sc.Status.ILL_CONDITIONED
+                      | sc.Status.INVALID_INPUT | sc.Status.NON_FINITE)
+
+#: Per-leg metric suffixes, in table order (column ``leg{i}.<suffix>``).
+LEG_METRICS = ("peak_force_N", "rms_force_N", "peak_power_W", "peak_speed_m_s", "min_length_m", "max_length_m",
+               "stroke_use")
+#: Per-case metrics, in table order.
+CASE_METRICS = ("violation", "violating_steps", "first_violation_s", "stroke_margin_m", "singularity_margin_min",
+                "jacobian_cond_max", "peak_force_max_N", "rms_force_max_N", "peak_power_max_W", "peak_speed_max_m_s",
+                "stroke_use_max", "status_flags", "steps", "valid_steps", "discarded_steps", "sim_time_s")
+
+
+def metric_columns() -> list[str]:
+    return [*(f"leg{i + 1}.{m}" for m in LEG_METRICS for i in range(N_LEGS)), *CASE_METRICS]
+
+
+def singularity_margin(platform: sc.PlatformParams, platform_joints_m: np.ndarray) -> np.ndarray:
+    """(n,) min over the legs of |n_i x u_i|, the sine of the angle between leg i and its fixed U
+    axis (the kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`)."""
+    legs = platform_joints_m - platform.base_joints_m
+    unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+    return np.min(np.linalg.norm(np.cross(unit, platform.base_axes), axis=-1), axis=-1)
+
+
+class CaseMetrics:
+    """Accumulates a case's metrics over consecutive chunks of steps (see the module docstring)."""
+
+    def __init__(self, platform: sc.PlatformParams):
+        self.platform = platform
+        self.stroke = (platform.stroke_min_m, platform.stroke_max_m)
+        self.steps = self.valid = self.violating = 0
+        self.first_violation_s = math.nan
+        self.status_flags = 0
+        self.peak = np.zeros(N_LEGS)
+        self.sumsq = np.zeros(N_LEGS)
+        self.power = np.zeros(N_LEGS)
+        self.speed = np.zeros(N_LEGS)
+        self.lmin = np.full(N_LEGS, np.inf)
+        self.lmax = np.full(N_LEGS, -np.inf)
+        self.margin_sin = np.inf
+        self.cond = -np.inf
+
+    def add_commanded(self, t_s: np.ndarray, kernel: sc.InverseDynamicsResult) -> None:
+        """The limits of the commanded steps at ``t_s``: the kernel's result on their inputs."""
+        status = np.asarray(kernel.status)
+        bad = (status & VIOLATION_FLAGS) != 0
+        if bad.any() and self.violating == 0:
+            self.first_violation_s = float(t_s[np.argmax(bad)])
+        self.violating += int(bad.sum())
+        self.steps += len(t_s)
+        length = kernel.leg_length_m
+        finite = np.isfinite(length).all(axis=1)
+        if finite.any():
+            self.lmin = np.minimum(self.lmin, length[finite].min(axis=0))
+            self.lmax = np.maximum(self.lmax, length[finite].max(axis=0))
+        margin = singularity_margin(self.platform, kernel.platform_joints_m)
+        if np.isfinite(margin).any():
+            self.margin_sin = min(self.margin_sin, float(np.nanmin(margin)))
+        cond = np.asarray(kernel.jacobian_cond, dtype=float)
+        if len(cond):
+            # a singular Jacobian is an infinite condition number, not a missing one
+            self.cond = max(self.cond, float(np.max(np.where(np.isnan(cond), np.inf, cond))))
+
+    def add_loads(self, valid: np.ndarray, force_N: np.ndarray, rate_m_s: np.ndarray, status: np.ndarray) -> None:
+        """The loads of the same steps from the engine: (n, 6) actuator force [N] and leg rate [m/s],
+        ``valid`` (n,) which steps have outputs of their own pose, ``status`` (n,) the engine's flags."""
+        if len(status):
+            self.status_flags |= int(np.bitwise_or.reduce(np.asarray(status, dtype=np.int64)))
+        f, v = force_N[valid], rate_m_s[valid]
+        self.valid += int(valid.sum())
+        if len(f):
+            self.peak = np.maximum(self.peak, np.max(np.abs(f), axis=0))
+            self.sumsq += np.sum(f * f, axis=0)
+            self.power = np.maximum(self.power, np.max(np.abs(f * v), axis=0))
+            self.speed = np.maximum(self.speed, np.max(np.abs(v), axis=0))
+
+    def result(self, step_size_s: float) -> dict[str, Any]:
+        """The metric columns (:func:`metric_columns`); loads are NaN without a valid step."""
+        lo, hi = self.stroke
+        nan = np.full(N_LEGS, np.nan)
+        have = self.valid > 0
+        peak, power, speed = (x if have else nan for x in (self.peak, self.power, self.speed))
+        rms = np.sqrt(self.sumsq / self.valid) if have else nan
+        seen = bool(np.all(np.isfinite(self.lmin)))
+        lmin, lmax = (self.lmin, self.lmax) if seen else (nan, nan)
+        use = (lmax - lmin) / (hi - lo)
+        per_leg = {"peak_force_N": peak, "rms_force_N": rms, "peak_power_W": power, "peak_speed_m_s": speed,
+                   "min_length_m": lmin, "max_length_m": lmax, "stroke_use": use}
+        out: dict[str, Any] = {f"leg{i + 1}.{m}": float(per_leg[m][i]) for m in LEG_METRICS for i in range(N_LEGS)}
+        out.update({
+            "violation": self.violating > 0, "violating_steps": self.violating,
+            "first_violation_s": self.first_violation_s,
+            # distance to the nearer stroke end over every commanded step: < 0 is past the end
+            "stroke_margin_m": float(min(np.min(lmin - lo), np.min(hi - lmax))) if seen else math.nan,
+            "singularity_margin_min": self.margin_sin if math.isfinite(self.margin_sin) else math.nan,
+            "jacobian_cond_max": self.cond if self.steps else math.nan,
+            "peak_force_max_N": float(np.max(peak)), "rms_force_max_N": float(np.max(rms)),
+            "peak_power_max_W": float(np.max(power)), "peak_speed_max_m_s": float(np.max(speed)),
+            "stroke_use_max": float(np.max(use)), "status_flags": self.status_flags, "steps": self.steps,
+            "valid_steps": self.valid, "discarded_steps": self.steps - self.valid,
+            "sim_time_s": self.steps * step_size_s})
+        return out
