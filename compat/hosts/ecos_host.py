@@ -1,6 +1,7 @@
 """Ecos through ecospy (pip; its bundled library needs Debian's libtbb12, and unzip to open FMUs):
 the pose source and the StewartPlatform in one simulation structure, the 18 real connections, a
-fixed step, the values read through the simulation's getters after every step."""
+fixed step, the values read through the simulation's getters after every step.  Ecos logs an
+fmi2Discard from doStep (at its debug level) and goes on: its time advances past the discarded step."""
 
 from __future__ import annotations
 
