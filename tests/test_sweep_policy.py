@@ -113,5 +113,5 @@ def test_a_trajectory_with_parameter_changes_is_refused(tmp_path):
     traj.write_text('type = "p2p"\n[[set]]\nt = 0.5\nname = "platform.mass"\nvalue = 90\n')
     path = tmp_path / "study.toml"
     path.write_text(f'[trajectory]\nspec = "{traj.name}"\n[factors]\n"platform.mass" = [50.0]\n')
-    with pytest.raises(SweepError, match=r"set\[1\]: parameter changes during a run \(\[\[set\]\]\) are for "):
+    with pytest.raises(SweepError, match=r"changing.toml: parameter changes during a run \(\[\[set\]\]\) are for "):
         load_study(path)
