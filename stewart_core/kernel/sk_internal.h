@@ -93,6 +93,7 @@ typedef struct {
     double inv_l, inv_s; /* 1 / l, 1 / s */
     vec3 wq, Ld, Ldd;    /* omega x q, L', L'' */
     vec3 w_perp, r_perp, a_perp; /* eq (15); L'' - 2 l' n' - l omega_i x n'; eq (22) */
+    vec3 w_nd;                   /* omega_i x n' */
     double spin_w, spin_a;       /* the axial parts: omega_i = w_perp - spin_w n, alpha_i = a_perp + spin_a n */
     double w_u, w_v;             /* omega_i . u_i, omega_i . v_i */
 } leg_kin;

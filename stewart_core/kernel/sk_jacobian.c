@@ -119,27 +119,29 @@ static void motion_tangent(const motion *m, const pitch_yaw *py, const double pd
 /* ------------------------------------------------------------------------------------------ */
 /* one leg's tangent: sk_leg_kinematics and sk_leg_dynamics differentiated */
 
-/* The terms of a tangent that vanish at a level are not computed (G: the geometry moves, only for
- * the pose; V: the velocities move, not for pose_ddot; S: the platform's motion moves, q_i turns,
- * not for a translation of the pose): without -ffast-math the compiler may not drop a product with
- * a zero tangent itself.  Called with a constant level, so each level gets its own copy with the
- * branches resolved. */
-static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion *m, const motion_t *dm,
-                                         const leg_kin *k, const leg_dyn *d, int spin, int level, leg_t *t) {
-    const int G = level <= LEVEL_ROTATE, V = level != LEVEL_ACCEL, S = level != LEVEL_TRANSLATE;
+/* A leg's quantities depend on the motion only through L_i, L_i', L_i'' and, in the friction, the
+ * platform's omega; the leg's tangent is linear in their tangents (dL, dLd, dLdd, dw).  It is
+ * computed for three kinds of them (LEG_GEOMETRY: dL only; LEG_RATE: dLd, dLdd, dw; LEG_ACCEL:
+ * dLdd only) and the terms that vanish for a kind are not computed (G: the geometry moves, V: the
+ * velocities move, S: the rates and accelerations are driven): without -ffast-math the compiler
+ * may not drop a product with a zero tangent itself.  Called with a constant kind, so each kind
+ * gets its own copy with the branches resolved. */
+enum { LEG_GEOMETRY, LEG_RATE, LEG_ACCEL };
+
+static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion *m, const leg_kin *k, const leg_dyn *d,
+                                         int spin, int kind, vec3 dL, vec3 dLd, vec3 dLdd, vec3 dw_platform, leg_t *t) {
+    const int G = kind == LEG_GEOMETRY, V = kind != LEG_ACCEL, S = kind != LEG_GEOMETRY;
     const vec3 u = v3_load(md->u[i]), g = v3_load(md->g);
     const double *I = md->leg_inertia[i];
     const double m_u = md->m_u[i], inv_l = k->inv_l, inv_s = k->inv_s, c_us = md->c_u + md->c_s;
-    vec3 dq = v3_zero(), dn = v3_zero(), dv = v3_zero(), dc = v3_zero(), dcp = v3_zero();
-    vec3 dwq = v3_zero(), dnd = v3_zero(), dwl = v3_zero(), dLdd, dr, da_perp, dal, dndd;
+    vec3 dn = v3_zero(), dv = v3_zero(), dc = v3_zero(), dcp = v3_zero();
+    vec3 dnd = v3_zero(), dwl = v3_zero(), dw_nd = v3_zero(), dr, da_perp, dal, dndd;
     vec3 da_loc, dh_loc, dh_world, dt, dN, dP, df;
-    double dl = 0.0, ds = 0.0, dld = 0.0, dw_u = 0.0, dw_v = 0.0, dldd, dQ, dh;
+    double dl = 0.0, ds = 0.0, dld = 0.0, dw_u = 0.0, dw_v = 0.0, dldd = 0.0, dQ, dh;
 
     /* geometry, eqs (1)-(4) and the U-joint frame */
     if (G) {
-        vec3 dL, dwv;
-        if (S) dq = cross(dm->dphi, k->q);
-        dL = S ? dq : dm->dx;
+        vec3 dwv;
         dl = dot(k->n, dL);                                 /* l = |L| */
         dn = scale(inv_l, sub(dL, scale(dl, k->n)));        /* n = L / l */
         dwv = cross(dn, u);                                 /* n x u = s v */
@@ -150,21 +152,14 @@ static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion
     }
     /* velocities, eqs (7), (11)-(16) */
     if (V) {
-        vec3 dLd = v3_zero(), dw_perp, rhs;
-        if (S) {
-            dwq = cross(dm->dw, k->q);
-            if (G) dwq = add(dwq, cross(m->w, dq));
-            dLd = add(dm->dxd, dwq);
-            dld = dot(k->n, dLd);
-        }
-        if (G) dld += dot(dn, k->Ld);
-        rhs = scale(-dld, k->n);                            /* n' = (L' - l' n) / l */
-        if (S) rhs = add(rhs, dLd);
-        if (G) rhs = sub(rhs, add(scale(k->ld, dn), scale(dl, k->nd)));
+        vec3 dw_perp, rhs = v3_zero();
+        if (S) dld = dot(k->n, dLd);
+        if (G) dld = dot(dn, k->Ld);
+        if (S) rhs = sub(dLd, scale(dld, k->n));            /* n' = (L' - l' n) / l */
+        if (G) rhs = sub(scale(-dld, k->n), add(scale(k->ld, dn), scale(dl, k->nd)));
         dnd = scale(inv_l, rhs);
-        rhs = v3_zero();                                    /* w_perp = n x L' / l */
-        if (S) rhs = cross(k->n, dLd);
-        if (G) rhs = add(rhs, sub(cross(dn, k->Ld), scale(dl, k->w_perp)));
+        if (S) rhs = cross(k->n, dLd);                      /* w_perp = n x L' / l */
+        if (G) rhs = sub(cross(dn, k->Ld), scale(dl, k->w_perp));
         dw_perp = scale(inv_l, rhs);
         dwl = dw_perp;
         if (spin) { /* omega_i = w_perp - spin_w n, spin_w = (w_perp . c) / s */
@@ -178,20 +173,15 @@ static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion
         if (G) dw_v += dot(k->w, dv);
     }
     /* accelerations, eqs (8), (17)-(24) */
-    dLdd = v3_zero();
-    if (S) {
-        dLdd = add(dm->dxdd, cross(dm->dal, k->q));
-        if (V) dLdd = add(dLdd, add(cross(dm->dw, k->wq), cross(m->w, dwq)));
-        if (G) dLdd = add(dLdd, cross(m->al, dq));
-    }
-    dldd = dot(k->n, dLdd);                                 /* l'' = n . L'' + l |n'|^2 */
+    if (S) dldd = dot(k->n, dLdd);                          /* l'' = n . L'' + l |n'|^2 */
     if (V) dldd += 2.0 * k->l * dot(k->nd, dnd);
     if (G) dldd += dot(dn, k->Ldd) + dl * dot(k->nd, k->nd);
-    dr = dLdd;                                              /* r_perp = L'' - 2 l' n' - l omega_i x n' */
-    if (V)
-        dr = sub(dr, add(scale(2.0, add(scale(dld, k->nd), scale(k->ld, dnd))),
-                         scale(k->l, add(cross(dwl, k->nd), cross(k->w, dnd)))));
-    if (G) dr = sub(dr, scale(dl, cross(k->w, k->nd)));
+    dr = S ? dLdd : v3_zero();                              /* r_perp = L'' - 2 l' n' - l omega_i x n' */
+    if (V) {
+        dw_nd = add(cross(dwl, k->nd), cross(k->w, dnd)); /* d(omega_i x n') */
+        dr = sub(dr, add(scale(2.0, add(scale(dld, k->nd), scale(k->ld, dnd))), scale(k->l, dw_nd)));
+    }
+    if (G) dr = sub(dr, scale(dl, k->w_nd));
     {
         vec3 rhs = cross(k->n, dr);                         /* a_perp = n x r_perp / l */
         if (G) rhs = add(rhs, sub(cross(dn, k->r_perp), scale(dl, k->a_perp)));
@@ -206,7 +196,7 @@ static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion
         if (G) dal = add(dal, scale(k->spin_a, dn));
     }
     dndd = cross(dal, k->n);                                /* n'' = alpha_i x n + omega_i x n' */
-    if (V) dndd = add(dndd, add(cross(dwl, k->nd), cross(k->w, dnd)));
+    if (V) dndd = add(dndd, dw_nd);
     if (G) dndd = add(dndd, cross(k->al, dn));
 
     /* leg dynamics: Euler's equation in the leg frame T = [n v c'], h = I a + w x I w */
@@ -229,12 +219,12 @@ static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion
     /* N = h_world + n x t + (C_u + C_s) omega_i - C_s omega */
     dN = add(dh_world, cross(k->n, dt));
     if (V) dN = add(dN, scale(c_us, dwl));
-    if (S && V) dN = sub(dN, scale(md->c_s, dm->dw));
+    if (S && V) dN = sub(dN, scale(md->c_s, dw_platform));
     if (G) dN = add(dN, cross(dn, d->t));
     /* m_i = Q / s, Q = h_loc.x + (C_u + C_s) n . omega_i - C_s n . omega */
     dQ = dh_loc.x;
     if (V) dQ += c_us * dot(k->n, dwl);
-    if (S && V) dQ -= md->c_s * dot(k->n, dm->dw);
+    if (S && V) dQ -= md->c_s * dot(k->n, dw_platform);
     if (G) dQ += c_us * dot(dn, k->w) - md->c_s * dot(dn, m->w) - d->m_i * ds;
     t->dm_i = dQ * inv_s;
     /* f_perp = P x n / l, P = N - m_i c */
@@ -248,8 +238,15 @@ static SK_ALWAYS_INLINE void leg_tangent(const sk_model *md, int i, const motion
     if (V) dh -= 2.0 * d->lu * dot(k->nd, dnd);
     if (G) dh -= dl * dot(k->nd, k->nd) + dot(dn, g);
     t->dh = m_u * dh + md->c_p * dld;
-    t->dq = dq, t->dn = dn, t->dc = dc, t->dw = dwl;
+    t->dq = v3_zero(), t->dn = dn, t->dc = dc, t->dw = dwl;
     t->dl = dl, t->dld = dld, t->dldd = dldd;
+}
+
+/* a += s b, field by field (the rotation's geometry part from the translations' tangents) */
+static void leg_t_axpy(leg_t *a, double s, const leg_t *b) {
+    a->dn = add(a->dn, scale(s, b->dn)), a->dc = add(a->dc, scale(s, b->dc)), a->dw = add(a->dw, scale(s, b->dw));
+    a->df_perp = add(a->df_perp, scale(s, b->df_perp));
+    a->dl += s * b->dl, a->dld += s * b->dld, a->dldd += s * b->dldd, a->dm_i += s * b->dm_i, a->dh += s * b->dh;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -328,29 +325,51 @@ static double cond_tangent(const sk_parts *pt, const double dA[6][6]) {
 
 #define J(r, c) jac[(r) * SK_JAC_COLS + (c)]
 
-/* Column col (0-17) of the Jacobian: the tangent of the sample in that input's direction. */
+/* Column col (0-17) of the Jacobian: the tangent of the sample in that input's direction.  The
+ * translations (cols 0-2, computed first) leave their legs' tangents in basis[col]: a rotation
+ * moves L_i by dq_i = dphi x q_i, so its geometry part is sum_j dq_ij basis[j], and only what it
+ * drives besides (L_i', L_i'', omega) is a new leg tangent, of the cheaper LEG_RATE kind. */
 static SK_ALWAYS_INLINE void tangent_column(const sk_model *md, const sk_parts *pt, const platform_fwd *pf,
                                             const pitch_yaw *py, const double pd[6], const double pdd[6], int spin,
-                                            int col, int level, double *jac) {
+                                            int col, int level, leg_t basis[3][SK_N_LEGS], double *jac) {
     const int G = level <= LEVEL_ROTATE, V = level != LEVEL_ACCEL, S = level != LEVEL_TRANSLATE;
     const double inv_lc = 1.0 / md->l_c;
+    const motion *m = &pt->m;
+    const vec3 zero = v3_zero();
     motion_t dm;
     leg_t lt[SK_N_LEGS];
     vec3 dforce, dmoment;
     double dA[6][6], rhs[6], df[6];
     int i, j;
-    motion_tangent(&pt->m, py, pd, pdd, col, &dm);
-    platform_tangent(md, &pt->m, pf, &dm, level, &dforce, &dmoment);
+    motion_tangent(m, py, pd, pdd, col, &dm);
+    platform_tangent(md, m, pf, &dm, level, &dforce, &dmoment);
     for (i = 0; i < SK_N_LEGS; ++i) {
         const leg_kin *k = &pt->k[i];
-        leg_tangent(md, i, &pt->m, &dm, k, &pt->d[i], spin, level, &lt[i]);
+        const leg_dyn *d = &pt->d[i];
+        /* the tangents of L_i = X + q_i - b_i, L_i' = X' + omega x q_i, L_i'' = X'' + alpha x q_i + omega x (omega x q_i) */
+        if (level == LEVEL_TRANSLATE) {
+            leg_tangent(md, i, m, k, d, spin, LEG_GEOMETRY, dm.dx, zero, zero, zero, &lt[i]);
+            basis[col][i] = lt[i];
+        } else if (level == LEVEL_ROTATE) {
+            const vec3 dq = cross(dm.dphi, k->q), dwq = add(cross(dm.dw, k->q), cross(m->w, dq));
+            const vec3 dLdd = add(add(cross(dm.dal, k->q), cross(m->al, dq)), add(cross(dm.dw, k->wq), cross(m->w, dwq)));
+            leg_tangent(md, i, m, k, d, spin, LEG_RATE, zero, dwq, dLdd, dm.dw, &lt[i]);
+            for (j = 0; j < 3; ++j) leg_t_axpy(&lt[i], v3_at(dq, j), &basis[j][i]);
+            lt[i].dq = dq;
+        } else if (level == LEVEL_RATE) {
+            const vec3 dwq = cross(dm.dw, k->q);
+            const vec3 dLdd = add(add(dm.dxdd, cross(dm.dal, k->q)), add(cross(dm.dw, k->wq), cross(m->w, dwq)));
+            leg_tangent(md, i, m, k, d, spin, LEG_RATE, zero, add(dm.dxd, dwq), dLdd, dm.dw, &lt[i]);
+        } else {
+            leg_tangent(md, i, m, k, d, spin, LEG_ACCEL, zero, zero, add(dm.dxdd, cross(dm.dal, k->q)), zero, &lt[i]);
+        }
         /* eqs (37), (38) as in sk_evaluate_parts */
         dforce = sub(dforce, lt[i].df_perp);
         dmoment = sub(dmoment, cross(k->q, lt[i].df_perp));
         if (V) dmoment = add(dmoment, scale(md->c_s, S ? sub(lt[i].dw, dm.dw) : lt[i].dw));
         if (G) { /* column i of A = [n_i; q_i x n_i / L_c] */
             vec3 dcm = cross(k->q, lt[i].dn);
-            if (S) dcm = add(dcm, cross(lt[i].dq, k->n)), dmoment = sub(dmoment, cross(lt[i].dq, pt->d[i].f_perp));
+            if (S) dcm = add(dcm, cross(lt[i].dq, k->n)), dmoment = sub(dmoment, cross(lt[i].dq, d->f_perp));
             dcm = scale(inv_lc, dcm);
             dA[0][i] = lt[i].dn.x, dA[1][i] = lt[i].dn.y, dA[2][i] = lt[i].dn.z;
             dA[3][i] = dcm.x, dA[4][i] = dcm.y, dA[5][i] = dcm.z;
@@ -401,6 +420,7 @@ int32_t sk_evaluate_jacobian(const sk_model *md, const double pose[6], const dou
     sk_parts pt;
     platform_fwd pf;
     pitch_yaw py;
+    leg_t basis[3][SK_N_LEGS]; /* the legs' tangents along x, y, z (cols 0-2), for the rotations */
     const int spin = md->variant != SK_VARIANT_NO_SPIN;
     const double inv_lc = 1.0 / md->l_c;
     const double *const outd = (const double *)out;
@@ -416,13 +436,13 @@ int32_t sk_evaluate_jacobian(const sk_model *md, const double pose[6], const dou
 
     /* pose, pose_dot, pose_ddot: the tangents through the whole model, one copy per level */
     for (col = COL_POSE; col < COL_POSE + 3; ++col)
-        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_TRANSLATE, jac);
+        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_TRANSLATE, basis, jac);
     for (col = COL_POSE + 3; col < COL_POSE_DOT; ++col)
-        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_ROTATE, jac);
+        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_ROTATE, basis, jac);
     for (col = COL_POSE_DOT; col < COL_POSE_DDOT; ++col)
-        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_RATE, jac);
+        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_RATE, basis, jac);
     for (col = COL_POSE_DDOT; col < COL_F_EXT; ++col)
-        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_ACCEL, jac);
+        tangent_column(md, &pt, &pf, &py, pose_dot, pose_ddot, spin, col, LEVEL_ACCEL, basis, jac);
 
     /* f_ext, m_ext: only the right-hand side [R f_ext; R m_ext / L_c] of the solve moves */
     for (col = COL_F_EXT; col < SK_JAC_COLS; ++col) {

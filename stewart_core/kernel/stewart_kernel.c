@@ -115,7 +115,8 @@ void sk_leg_kinematics(const motion *m, vec3 b, vec3 u, vec3 p, int spin, leg_ki
     w_u = dot(k->w, u);
     w_v = dot(k->w, k->v);
     /* eq (22): alpha_perp = n x (L'' - 2 l' n' - l omega_i x n') / l */
-    k->r_perp = sub(Ldd, add(scale(2.0 * k->ld, k->nd), scale(k->l, cross(k->w, k->nd))));
+    k->w_nd = cross(k->w, k->nd);
+    k->r_perp = sub(Ldd, add(scale(2.0 * k->ld, k->nd), scale(k->l, k->w_nd)));
     a_perp = scale(inv_l, cross(k->n, k->r_perp));
     /* eqs (17), (21), (23), (24) with the eq-20 correction: alpha_i . c_i = w_u w_v fixes the
      * axial part */
