@@ -5,8 +5,9 @@ Toolchains, chosen once per build:
 * linux64: ``python -m ziglang cc -target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17) when the
   ``ziglang`` package is importable, else the host's ``cc`` (``$CC`` if set);
 * win64 (``x86_64-windows-gnu``), darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0``,
-  joined into one universal dylib by :mod:`fmu.macho_fat`): zig only; without zig the FMU has
-  linux64 only (and its ``sources/``, from which any importer can compile it).
+  each image rid of the two header symbols zig exports by :mod:`fmu.macho_exports`, then joined
+  into one universal dylib by :mod:`fmu.macho_fat`): zig only; without zig the FMU has linux64
+  only (and its ``sources/``, from which any importer can compile it).
 
 Every binary is built from the staged ``sources/`` folder that goes into the FMU, so what ships
 compiles.  Flags: C99, -O2, warnings as errors, symbols hidden except the fmi2* functions (the
@@ -27,7 +28,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import macho_fat
+from . import macho_exports, macho_fat
 from .c_header import c_header
 
 FMU_DIR = Path(__file__).resolve().parent
@@ -54,6 +55,10 @@ CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
 #: ad hoc (LC_CODE_SIGNATURE, also with -s), without which Apple silicon refuses to map its code.
 ZIG_TARGETS = {"linux64": (("x86_64-linux-gnu.2.17",), ".so"), "win64": (("x86_64-windows-gnu",), ".dll"),
                "darwin64": (("x86_64-macos.11.0", "aarch64-macos.11.0"), ".dylib")}
+#: zig's Mach-O linker exports these linker-defined symbols from every dylib (Apple's ld64 keeps
+#: them private) and no option stops it; the darwin64 images are edited after the link so they
+#: export the fmi2* functions only
+ZIG_DYLIB_HEADER_SYMBOLS = ("__mh_dylib_header", "___dso_handle")
 
 
 @dataclass(frozen=True)
@@ -77,7 +82,7 @@ class Toolchain:
             image = dest.parent / target / dest.name
             image.parent.mkdir(parents=True, exist_ok=True)
             self._compile_image(sources, names, image, (target,))
-            images.append(image.read_bytes())
+            images.append(macho_exports.unexport(image.read_bytes(), ZIG_DYLIB_HEADER_SYMBOLS))
         dest.write_bytes(macho_fat.universal_binary(images))
 
     def _compile_image(self, sources: Path, names: list[str], dest: Path, target: tuple[str, ...]) -> None:

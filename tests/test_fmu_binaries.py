@@ -2,7 +2,8 @@
 the toolchain that wrote them): each exports exactly the FMI 2.0 Co-Simulation functions, as the
 standard's own fmi2Functions.h declares them, and needs only the platform's C runtime; linux64 loads
 on glibc 2.17; darwin64 is one universal dylib for Intel and Apple silicon, minimum macOS 11.0,
-whose arm64 image carries a valid ad-hoc code signature (Apple silicon maps no unsigned code)."""
+whose arm64 image carries a valid ad-hoc code signature (Apple silicon maps no unsigned code);
+fmu.macho_exports, which hides zig's two header symbols in it, read back the same way."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import lief
 import pytest
 from test_fmu_support import unzipped
 
-from fmu import macho_fat, native_build
+from fmu import macho_exports, macho_fat, native_build
 
 lief.logging.disable()
 FMI2_FUNCTIONS_H = Path(__file__).resolve().parents[1] / "fmu" / "native" / "fmi2" / "fmi2Functions.h"
@@ -33,10 +34,7 @@ def fmi2_cs_functions() -> set[str]:
 
 
 FMI2_CS_FUNCTIONS = fmi2_cs_functions()
-#: zig's Mach-O linker defines these two header symbols global in every dylib it links (Apple's
-#: ld64 makes them private) and offers no option to hide them; a host binds by two-level names
-#: (this library + symbol), so they never stand in for another image's.
-ZIG_MACHO_HEADER_SYMBOLS = {"__mh_dylib_header", "___dso_handle"}
+MACHO_FMI2_NAMES = {"_" + name for name in FMI2_CS_FUNCTIONS}      # C names get a leading _ on Mach-O
 #: what the win64 DLL may import: Windows' kernel32 and the Universal C Runtime's API sets (on
 #: every Windows 10 and later; the UCRT update before that)
 WIN64_SYSTEM_DLLS = {"kernel32.dll"} | {f"api-ms-win-crt-{part}-l1-1-0.dll" for part in (
@@ -102,28 +100,47 @@ def test_win64_exports_the_fmi_functions_and_imports_only_kernel32_and_the_ucrt(
 CSMAGIC_EMBEDDED_SIGNATURE = 0xFADE0CC0      # Apple's <kern/cs_blobs.h>, all fields big-endian
 CSMAGIC_CODEDIRECTORY = 0xFADE0C02
 CS_ADHOC = 0x2
+CS_LINKER_SIGNED = 0x20000
 CS_HASHTYPE_SHA256 = 2
+N_EXT = 0x01                                 # <mach-o/nlist.h>: visible outside the image
 
 
-def check_code_signature(image: bytes, signature: bytes, signature_offset: int) -> None:
-    """An embedded ad-hoc signature whose CodeDirectory hashes every page of ``image`` up to the
-    signature (what the kernel checks as it maps the pages)."""
+def code_directory(signature: bytes) -> int:
+    """Offset in ``signature`` (an embedded-signature SuperBlob) of its one CodeDirectory."""
     magic, _length, count = struct.unpack_from(">III", signature, 0)
     assert magic == CSMAGIC_EMBEDDED_SIGNATURE
     blobs = [struct.unpack_from(">II", signature, 12 + 8 * i)[1] for i in range(count)]
     directories = [off for off in blobs if struct.unpack_from(">I", signature, off)[0] == CSMAGIC_CODEDIRECTORY]
     assert len(directories) == 1
-    cd = directories[0]
+    return directories[0]
+
+
+def check_code_signature(image: bytes, signature: bytes, signature_offset: int) -> None:
+    """An embedded ad-hoc signature whose CodeDirectory hashes every page of ``image`` up to the
+    signature (what the kernel checks as it maps the pages)."""
+    cd = code_directory(signature)
     fields = struct.unpack_from(">7I", signature, cd + 8)
     _version, flags, hash_offset, _ident_offset, _special_slots, n_code_slots, code_limit = fields
     hash_size, hash_type, _platform, page_log2 = struct.unpack_from(">4B", signature, cd + 36)
-    assert flags & CS_ADHOC and hash_type == CS_HASHTYPE_SHA256 and hash_size == 32
+    assert flags == CS_ADHOC | CS_LINKER_SIGNED and hash_type == CS_HASHTYPE_SHA256 and hash_size == 32
     assert code_limit == signature_offset                    # everything before the signature
     page = 1 << page_log2
     assert n_code_slots == -(-code_limit // page)
     for k in range(n_code_slots):
         stored = signature[cd + hash_offset + 32 * k: cd + hash_offset + 32 * (k + 1)]
         assert hashlib.sha256(image[k * page: min((k + 1) * page, code_limit)]).digest() == stored, f"page {k}"
+
+
+def check_macho_exports(image: lief.MachO.Binary, expected: set[str]) -> None:
+    """``image`` exports exactly ``expected``: in the export trie dyld and dlsym read, and in the
+    symbol table (LC_DYSYMTAB's external-definition range, and the defined symbols with N_EXT)."""
+    exported = {e.symbol.name for e in image.dyld_info.exports}
+    assert exported == expected, (exported - expected, expected - exported)
+    external = {s.name for s in image.symbols if s.category == lief.MachO.Symbol.CATEGORY.EXTERNAL}
+    assert external == expected, (external - expected, expected - external)
+    defined_ext = {s.name for s in image.symbols
+                   if s.raw_type & N_EXT and s.type != lief.MachO.Symbol.TYPE.UNDEFINED}
+    assert defined_ext == expected, (defined_ext - expected, expected - defined_ext)
 
 
 def check_darwin64(path: Path) -> None:
@@ -133,13 +150,11 @@ def check_darwin64(path: Path) -> None:
     slices = {image.header.cpu_type: image for image in fat}
     assert len(slices) == fat.size == 2, [image.header.cpu_type for image in fat]
     assert set(slices) == {lief.MachO.Header.CPU_TYPE.X86_64, lief.MachO.Header.CPU_TYPE.ARM64}
-    expected_exports = {"_" + name for name in FMI2_CS_FUNCTIONS} | ZIG_MACHO_HEADER_SYMBOLS
     for cpu, image in slices.items():
         arm64 = cpu == lief.MachO.Header.CPU_TYPE.ARM64
         assert image.fat_offset % (1 << (14 if arm64 else 12)) == 0, (cpu, image.fat_offset)   # the page size
         assert image.header.file_type == lief.MachO.Header.FILE_TYPE.DYLIB
-        exported = {e.symbol.name for e in image.dyld_info.exports}
-        assert exported == expected_exports, (cpu, exported - expected_exports, expected_exports - exported)
+        check_macho_exports(image, MACHO_FMI2_NAMES)        # not zig's __mh_dylib_header, ___dso_handle
         dylibs = [(c.command, c.name) for c in image.commands if isinstance(c, lief.MachO.DylibCommand)]
         id_dylib = (lief.MachO.LoadCommand.TYPE.ID_DYLIB, "@rpath/StewartPlatform.dylib")
         assert sorted(dylibs, key=str) == sorted([id_dylib, (lief.MachO.LoadCommand.TYPE.LOAD_DYLIB, LIBSYSTEM)],
@@ -167,3 +182,73 @@ def test_universal_binary_refuses_what_it_cannot_hold():
         macho_fat.universal_binary([struct.pack("<Iii", macho_fat.MH_MAGIC_64, 0x12, 0) + bytes(20)])
     with pytest.raises(ValueError, match="one image per CPU type"):
         macho_fat.universal_binary([image, image])
+
+
+# ------------------------------------------------------------------ fmu.macho_exports
+
+def darwin64_images() -> dict[str, bytes]:
+    """{"x86_64" | "arm64": thin image} of the built universal dylib, cut at its fat_arch offsets."""
+    data = _binary("darwin64").read_bytes()
+    names = {macho_fat.CPU_TYPE_X86_64: "x86_64", macho_fat.CPU_TYPE_ARM64: "arm64"}
+    archs = [struct.unpack_from(">iiIII", data, 8 + 20 * k) for k in range(struct.unpack_from(">I", data, 4)[0])]
+    return {names[cputype]: data[offset:offset + size] for cputype, _sub, offset, size, _align in archs}
+
+
+def _parse(image: bytes, path: Path) -> lief.MachO.Binary:
+    path.write_bytes(image)
+    return lief.MachO.parse(str(path)).at(0)
+
+
+@pytest.mark.parametrize("cpu", ["x86_64", "arm64"])
+@pytest.mark.parametrize("hide", [{"_fmi2Reset"}, {"_fmi2GetReal"}, {"_fmi2GetRealStatus", "_fmi2DoStep"}],
+                         ids=["leaf", "prefix-of-another", "two"])
+def test_unexport_hides_names_from_trie_and_symbol_table_and_renews_the_signature(cpu, hide, tmp_path):
+    """Read back by LIEF: the names gone from both tables, the other exports at their addresses,
+    the size unchanged; on arm64 a signature valid for the new bytes (the old one is not).
+    "_fmi2GetReal" ends at a trie node from which "_fmi2GetRealStatus" and others go on."""
+    image = darwin64_images()[cpu]
+    edited = macho_exports.unexport(image, hide)
+    assert len(edited) == len(image)
+    before, after = _parse(image, tmp_path / "before.dylib"), _parse(edited, tmp_path / "after.dylib")
+    check_macho_exports(after, MACHO_FMI2_NAMES - hide)
+    assert {e.symbol.name: e.address for e in after.dyld_info.exports} == {
+        e.symbol.name: e.address for e in before.dyld_info.exports if e.symbol.name not in hide}
+    assert {s.name: s.value for s in after.symbols if s.name in hide} == {
+        s.name: s.value for s in before.symbols if s.name in hide}          # still there, local
+    if cpu == "arm64":
+        signature, offset = bytes(after.code_signature.content), after.code_signature.data_offset
+        check_code_signature(edited, signature, offset)
+        with pytest.raises(AssertionError, match="page 0"):               # LC_DYSYMTAB changed
+            check_code_signature(edited, bytes(before.code_signature.content), offset)
+    with pytest.raises(ValueError, match="not exported by this image"):
+        macho_exports.unexport(edited, hide)
+
+
+def _edit(image: bytes, offset: int, new: bytes) -> bytes:
+    return image[:offset] + new + image[offset + len(new):]
+
+
+def test_unexport_refuses_what_it_cannot_edit(tmp_path):
+    """Each refusal names its reason: a fat file, a name not exported, a name the image binds to,
+    section relocations, a signature that is not ad hoc or of a newer CodeDirectory version."""
+    images = darwin64_images()
+    x86, arm = images["x86_64"], images["arm64"]
+    with pytest.raises(ValueError, match="not a thin little-endian 64-bit Mach-O"):
+        macho_exports.unexport(_binary("darwin64").read_bytes(), {"_fmi2Reset"})
+    with pytest.raises(ValueError, match="nothing to hide: _nosuch"):
+        macho_exports.unexport(x86, {"_fmi2Reset", "_nosuch"})
+    # the bind stream's one name (dyld_stub_binder) replaced by an exported name of the same length
+    bind_at, bind_size = _parse(x86, tmp_path / "x86.dylib").dyld_info.bind
+    at = x86.index(b"@dyld_stub_binder\0", bind_at, bind_at + bind_size) + 1
+    with pytest.raises(ValueError, match="binds to _fmi2GetFMUstate by name"):
+        macho_exports.unexport(_edit(x86, at, b"_fmi2GetFMUstate"), {"_fmi2GetFMUstate"})
+    # the first section of the first segment (__TEXT,__text) with a relocation: nreloc at 60
+    assert struct.unpack_from("<I", x86, 32)[0] == macho_exports.LC_SEGMENT_64
+    with pytest.raises(ValueError, match="__TEXT,__text has 1 relocations"):
+        macho_exports.unexport(_edit(x86, 32 + 72 + 60, struct.pack("<I", 1)), {"_fmi2Reset"})
+    signature_at = _parse(arm, tmp_path / "arm.dylib").code_signature.data_offset
+    cd = signature_at + code_directory(arm[signature_at:])
+    with pytest.raises(ValueError, match="flags 0x20000 are not ad hoc"):
+        macho_exports.unexport(_edit(arm, cd + 12, struct.pack(">I", CS_LINKER_SIGNED)), {"_fmi2Reset"})
+    with pytest.raises(ValueError, match="version 0x20500 is newer"):
+        macho_exports.unexport(_edit(arm, cd + 8, struct.pack(">I", 0x20500)), {"_fmi2Reset"})
