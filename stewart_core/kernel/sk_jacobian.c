@@ -14,7 +14,9 @@
  *     no velocities (LEVEL_ACCEL);
  *   - pose_dot (quadratic) moves velocities and accelerations, not the geometry (LEVEL_RATE);
  *   - only the 6 pose directions go through the geometry: n, l, the U-joint frame, A (LEVEL_TRANSLATE:
- *     x, y, z, which move nothing else; LEVEL_ROTATE: roll, pitch, yaw, which also turn q_i and E).
+ *     x, y, z, which move nothing else; LEVEL_ROTATE: roll, pitch, yaw, which also turn q_i and E);
+ *     and a leg's tangent is linear in those of L_i, L_i', L_i'' (and omega), so a rotation's
+ *     geometry part is a combination of the three translations' (tangent_column).
  * Rotations: dR = [dphi]x R with dphi = E dtheta (E: omega = E theta', sk_internal.h), so a rotated
  * vector a = R a_P has da = dphi x a, and R^T a has d(R^T a) = R^T (da - dphi x a).
  *

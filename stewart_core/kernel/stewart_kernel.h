@@ -102,7 +102,7 @@ void sk_evaluate_batch(const sk_model *model, size_t n, const double *pose, cons
  * condition number of a singular Jacobian, ...) are NaN in their dependency columns, and every
  * other row is the derivative, also when status flags a stroke limit or bad conditioning: the
  * caller decides from the status whether the sample (and so its derivative) is usable.
- * Thread-safe, no allocation (about 8 kB of stack). */
+ * Thread-safe, no allocation (about 10 kB of stack). */
 int32_t sk_evaluate_jacobian(const sk_model *model, const double pose[6], const double pose_dot[6],
                              const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out,
                              double *jac);
