@@ -105,6 +105,36 @@ def rrd_steps(path: Path) -> int:
     return int(np.unique(steps).size)
 
 
+def rrd_footer_problem(path: Path) -> str:
+    """Why ``path`` has no readable footer (empty string: it has one).  A finalised rrd ends in a
+    footer with the manifest of its chunks, so an rrd cut anywhere -- even by its last byte -- has
+    none; ``rerun rrd verify`` passes such a file (it reads up to the last complete message)."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # the reader warns about a missing footer, then store() raises
+            RrdReader(path).store()
+    except Exception as exc:  # noqa: BLE001 -- a damaged file makes the reader raise anything
+        return f"no footer: the file is truncated or was not finalised ({type(exc).__name__})"
+    return ""
+
+
+def _missing_logs(run_dir: Path) -> list[Path]:
+    """The log files summary.json lists (``run.files``) that are not in ``run_dir``; a missing or
+    malformed summary is reported later, on its own."""
+    import json
+
+    try:
+        files = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["run"]["files"]
+        names = [Path(v).name for k, v in files.items() if k != "summary"]
+    except Exception:  # noqa: BLE001 -- read_summary below names what is wrong with the summary
+        return []
+    return [run_dir / name for name in names if not (run_dir / name).exists()]
+
+
 def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
     """Check the files of one run directory; report through ``echo``; True if all is well."""
     from .summary import SummaryError, read_summary
@@ -116,6 +146,9 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
     if not mcap.exists() and not rrd.exists():
         echo(f"{run_dir}: no run.mcap or run.rrd")
         return False
+    for path in _missing_logs(run_dir):
+        echo(f"{path}: missing (summary.json lists it among the run's files)")
+        ok = False
     if mcap.exists():
         problems = check_mcap(mcap)
         echo(f"{mcap}: " + ("read back with CRC validation: ok" if not problems else "; ".join(problems)))
@@ -134,6 +167,9 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
             good, last = _tool(["rerun", "rrd", "verify", str(rrd)])
             echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED: ' + last}")
             ok &= good
+            if good and (problem := rrd_footer_problem(rrd)):
+                echo(f"{rrd}: {problem}")
+                good = ok = False
             if good:
                 try:
                     counts["rrd"] = rrd_steps(rrd)

@@ -458,6 +458,10 @@ def _damage(run: Path, dest: Path, how: str) -> Path:
         rrd.write_bytes(b"")
     elif how == "truncated rrd":
         rrd.write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])
+    elif how == "rrd lacks its last byte":
+        rrd.write_bytes(rrd.read_bytes()[:-1])
+    elif how in ("no run.mcap", "no run.rrd"):
+        (dest / how.removeprefix("no ")).unlink()
     elif how == "no summary.json":
         summ.unlink()
     elif how == "summary.json not JSON":
@@ -473,7 +477,8 @@ def _damage(run: Path, dest: Path, how: str) -> Path:
 
 
 DAMAGES = ["truncated mcap", "mcap without its summary section", "garbage mcap", "flipped byte in mcap",
-           "empty mcap", "empty rrd", "truncated rrd", "no summary.json", "summary.json not JSON",
+           "empty mcap", "empty rrd", "truncated rrd", "rrd lacks its last byte", "no run.mcap", "no run.rrd",
+           "no summary.json", "summary.json not JSON",
            "summary.json wrong shape", "summary.json claims more steps"]
 
 
@@ -487,6 +492,8 @@ def test_check_fails_on_a_damaged_run_with_a_message(tmp_path, good_run, how):
     assert "Traceback" not in proc.stdout + proc.stderr
     assert re.search(r"empty file|damaged|not finalised|no such file|not a valid JSON|missing|holds \d+ steps|"
                      r"FAILED|CRC", proc.stdout + proc.stderr), proc.stdout
+    if how.startswith("no run."):         # the line names the file that is not there
+        assert f"{run / how.removeprefix('no ')}: missing (summary.json lists it" in proc.stdout
 
 
 def test_check_passes_an_intact_run(good_run):
