@@ -1,18 +1,20 @@
-"""Benchmark of ``stewart sweep``: cases/s with 1 and 2 Dask workers (and the scaling ratio), measured
-side by side in one run, and poses/s of the workspace mode.
+"""Benchmark of ``stewart sweep``, measured side by side in one run:
 
-    python benchmarks/bench_sweep.py                 # 24 cases of 5 s at 1 kHz; the example workspace; best of 3
-    python benchmarks/bench_sweep.py --cases 48 --duration 10 --json
+    python benchmarks/bench_sweep.py                 # everything below, best of 3 rounds
+    python benchmarks/bench_sweep.py --repeat 1 --json
 
-Study: the ``sine`` trajectory on the reference platform, ``platform.mass`` swept over ``--cases``
-levels, h = 1 ms.  Each round starts a ``LocalCluster`` of 1, then of 2 worker processes; a warm-up
-case per worker (extracting and loading the FMU) is run first and not timed, so the figure is the
-steady-state throughput: scheduling, shipping the case, stepping the FMU, returning and persisting
-the row.  The configurations take turns for ``--repeat`` rounds and each figure is the best round
-(on a shared machine the other load then hits every configuration alike).
-``in-process`` is the same cases run by a plain loop over
-``sweeps.case.run_case`` (no Dask), the ceiling of one worker.  The workspace figure is
-``examples/workspace_reference.toml`` (93,025 poses, 20 kernel evaluations each) on 1 and 2 workers.
+1. **The payload example** (``examples/sweep_payload.toml``, 36 cases) on one local cluster of 2
+   workers: the FMU engine with one case per Dask task (how every study ran before the kernel
+   engine) against the default, the kernel engine with several cases per task; bitwise equal rows
+   are asserted.  The two take turns for ``--repeat`` rounds; each figure is the best round.
+2. **Cases/s with 1 and 2 workers**: a sampled study of ``--cases`` cases (payload mass, centre of
+   mass, move time; the example's 2 s p2p yaw move at h = 2 ms, 1000 steps a case), kernel engine,
+   each worker warmed up first.  Scheduling, shipping the cases, the kernel, returning and persisting
+   every row are in the figure.
+3. **Planning 100,000 cases** (``load_study``: drawing, case ids, validation) in a fresh process,
+   its wall time and peak RSS, for the p2p TOML trajectory and for the CSV trajectory
+   ``examples/heave_yaw.csv``.
+4. **The workspace mode**: ``examples/workspace_reference.toml`` on 1 and 2 workers.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import textwrap
@@ -29,93 +32,151 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+SAMPLED = """
+[study]
+name = "bench"
+design = "sampled"
+samples = {n}
+seed = 3
+step_size = 0.002
+[trajectory]
+spec = "{repo}/examples/p2p_yaw.toml"
+[factors]
+"platform.mass" = {{ uniform = [30.0, 90.0] }}
+"platform.com.z" = {{ uniform = [0.0, 0.2] }}
+"trajectory.move" = [1.0, 1.5]
+"""
 
-def study_file(folder: Path, cases: int, duration: float) -> Path:
-    path = folder / "bench.toml"
-    path.write_text(textwrap.dedent(f"""
-        [study]
-        name = "bench"
-        step_size = 0.001
-        duration = {duration}
-        [trajectory]
-        type = "sine"
-        duration = {duration}
-        [factors]
-        "platform.mass" = {{ from = 30.0, to = 90.0, num = {cases} }}
-        """))
-    return path
+PLAN_CSV = """
+[study]
+name = "plan_csv"
+design = "sampled"
+samples = {n}
+step_size = 0.002
+[trajectory]
+spec = "{repo}/examples/heave_yaw.csv"
+angles = "deg"
+[factors]
+"platform.mass" = {{ uniform = [30.0, 90.0] }}
+"platform.com.z" = {{ uniform = [0.0, 0.2] }}
+"""
+
+PLAN_CHILD = """
+import json, resource, sys, time
+t0 = time.perf_counter()
+from sweeps.design import load_study
+study = load_study(sys.argv[1])
+wall = time.perf_counter() - t0
+print(json.dumps({"cases": len(study.cases), "wall_s": wall,
+                  "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def plan(path: Path) -> dict:
+    proc = subprocess.run([sys.executable, "-c", PLAN_CHILD, str(path)], cwd=REPO, capture_output=True, text=True,
+                          check=True)
+    return json.loads(proc.stdout)
+
+
+def comparable(row: dict) -> dict:
+    from sweeps.case import RUN_COLUMNS
+
+    return {k: "nan" if isinstance(v, float) and v != v else v for k, v in row.items() if k not in RUN_COLUMNS}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", type=int, default=24)
-    ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per case (h = 1 ms)")
+    ap.add_argument("--cases", type=int, default=2000, help="cases of the cases/s study")
+    ap.add_argument("--plan", type=int, default=100_000, help="cases of the planning figure")
     ap.add_argument("--repeat", type=int, default=3, help="rounds; each figure is the best of them")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
     from pipelines.runner import ensure_fmu
-    from sweeps.case import FmuBlob, run_case
+    from sweeps.case import FmuBlob
     from sweeps.cluster import connect, run_cases
     from sweeps.design import load_study
     from sweeps.workspace import load_workspace, run_workspace
 
     blob = FmuBlob.read(ensure_fmu(None, lambda m: print(m, file=sys.stderr)))
-    out: dict = {"machine": {"cpus": os.cpu_count(), "machine": platform.machine(), "python": sys.version.split()[0],
-                             "system": platform.platform(), "load_avg_1min": os.getloadavg()[0]},
-                 "cases": args.cases, "steps_per_case": int(round(args.duration / 1e-3))}
-    with tempfile.TemporaryDirectory() as tmp:
-        study = load_study(study_file(Path(tmp), args.cases, args.duration))
+    out: dict = {"machine": {"cpus": os.cpu_count(), "cpu": cpu_model(), "python": sys.version.split()[0],
+                             "system": platform.platform(), "load_avg_1min": os.getloadavg()[0]}}
+    best: dict[str, float] = {}
+
+    def keep(key: str, wall: float) -> None:
+        best[key] = min(best.get(key, float("inf")), wall)
+
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        payload = load_study(REPO / "examples" / "sweep_payload.toml")
+        sampled_file = tmp / "sampled.toml"
+        sampled_file.write_text(textwrap.dedent(SAMPLED.format(n=args.cases, repo=REPO)))
+        sampled = load_study(sampled_file)
         ws = load_workspace(REPO / "examples" / "workspace_reference.toml")
-        out["evaluations_per_pose"] = ws.n_motions
-        run_case(study.cases[0], blob)
-        best: dict[str, float] = {}
-
-        def keep(key: str, wall: float) -> None:
-            best[key] = min(best.get(key, float("inf")), wall)
-
-        # the configurations take turns, best of --repeat each: the machine's other load hits them alike;
-        # one cluster at a time (an idle cluster still costs a few % of a core)
         for _round in range(args.repeat):
-            t0 = time.perf_counter()
-            for c in study.cases:
-                row = run_case(c, blob)
-                assert row["ok"], row["error"]
-            keep("in-process", time.perf_counter() - t0)
+            with connect(None, 2) as client:
+                run_cases(client, payload, blob, tmp / "warm", fresh=True, engine="fmu")   # extract, load, import
+                before = run_cases(client, payload, blob, tmp / "fmu", fresh=True, engine="fmu", cases_per_task=1)
+                now = run_cases(client, payload, blob, tmp / "kernel", fresh=True)
+                assert [comparable(r) for r in before.rows] == [comparable(r) for r in now.rows]
+                keep("payload fmu, 1 case/task", before.wall_s)
+                keep("payload kernel, batched", now.wall_s)
+                out["payload_tasks"] = {"fmu": before.tasks, "kernel": now.tasks}
             for n in (1, 2):
                 with connect(None, n) as client:
-                    client.gather([client.submit(run_case, study.cases[0], blob, None, pure=False, workers=[w])
-                                   for w in client.scheduler_info()["workers"]])   # warm-up: extract, load
-                    run_workspace(client, ws)                                   # warm-up: imports
-                    run = run_cases(client, study, blob, Path(tmp) / f"out{n}", fresh=True)
+                    run_cases(client, payload, blob, tmp / "warm", fresh=True)                 # imports
+                    run = run_cases(client, sampled, blob, tmp / f"s{n}", fresh=True)
                     assert run.evaluated == args.cases and run.failed == 0
                     keep(f"{n} worker(s)", run.wall_s)
+                    run_workspace(client, ws)
                     keep(f"workspace {n} worker(s)", run_workspace(client, ws).wall_s)
-        for key in ("in-process", "1 worker(s)", "2 worker(s)"):
-            out[key] = {"wall_s": best[key], "cases_per_s": args.cases / best[key]}
+        out["payload"] = {"cases": len(payload.cases), "fmu_1_per_task_s": best["payload fmu, 1 case/task"],
+                          "kernel_batched_s": best["payload kernel, batched"]}
+        out["payload"]["speedup"] = out["payload"]["fmu_1_per_task_s"] / out["payload"]["kernel_batched_s"]
         for n in (1, 2):
+            out[f"{n} worker(s)"] = {"cases": args.cases, "wall_s": best[f"{n} worker(s)"],
+                                     "cases_per_s": args.cases / best[f"{n} worker(s)"]}
             wall = best[f"workspace {n} worker(s)"]
             out[f"workspace {n} worker(s)"] = {"poses": ws.n_poses, "wall_s": wall, "poses_per_s": ws.n_poses / wall}
-    out["scaling_2_over_1"] = out["2 worker(s)"]["cases_per_s"] / out["1 worker(s)"]["cases_per_s"]
-    out["workspace_scaling_2_over_1"] = (out["workspace 2 worker(s)"]["poses_per_s"]
-                                         / out["workspace 1 worker(s)"]["poses_per_s"])
+        out["scaling_2_over_1"] = out["2 worker(s)"]["cases_per_s"] / out["1 worker(s)"]["cases_per_s"]
+        plan_p2p = tmp / "plan.toml"
+        plan_p2p.write_text(textwrap.dedent(SAMPLED.format(n=args.plan, repo=REPO))
+                            .replace('"trajectory.move" = [1.0, 1.5]', '"trajectory.move" = { uniform = [1.0, 2.0] }'))
+        plan_csv = tmp / "plan_csv.toml"
+        plan_csv.write_text(textwrap.dedent(PLAN_CSV.format(n=args.plan, repo=REPO)))
+        out["planning p2p"] = min((plan(plan_p2p) for _ in range(args.repeat)), key=lambda r: r["wall_s"])
+        out["planning csv"] = min((plan(plan_csv) for _ in range(args.repeat)), key=lambda r: r["wall_s"])
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     m = out["machine"]
-    print(f"machine: {m['cpus']} CPUs ({m['machine']}), {m['system']}, Python {m['python']}, "
+    print(f"machine: {m['cpus']} CPUs ({m['cpu']}), {m['system']}, Python {m['python']}, "
           f"load average {m['load_avg_1min']:.2f} at start")
-    print(f"study: {args.cases} cases x {out['steps_per_case']} steps (sine, reference platform, h = 1 ms)")
-    for key in ("in-process", "1 worker(s)", "2 worker(s)"):
-        r = out[key]
-        print(f"  {key:<14} {r['wall_s']:7.2f} s  {r['cases_per_s']:7.2f} cases/s  "
-              f"{r['cases_per_s'] * out['steps_per_case']:>10,.0f} steps/s")
+    p = out["payload"]
+    print(f"payload example ({p['cases']} cases, 2 workers): FMU 1 case/task {p['fmu_1_per_task_s']:.2f} s "
+          f"({out['payload_tasks']['fmu']} tasks), kernel batched {p['kernel_batched_s']:.3f} s "
+          f"({out['payload_tasks']['kernel']} tasks): {p['speedup']:.1f}x")
+    print(f"sampled study, {args.cases} cases x 1000 steps, kernel engine:")
+    for n in (1, 2):
+        r = out[f"{n} worker(s)"]
+        print(f"  {n} worker(s) {r['wall_s']:7.2f} s  {r['cases_per_s']:8.1f} cases/s")
     print(f"  scaling 2 workers / 1 worker: {out['scaling_2_over_1']:.2f}x")
+    for key in ("planning p2p", "planning csv"):
+        r = out[key]
+        print(f"{key}: {r['cases']} cases in {r['wall_s']:.2f} s, peak RSS {r['peak_rss_MB']:.0f} MB")
     for n in (1, 2):
         r = out[f"workspace {n} worker(s)"]
-        print(f"workspace ({r['poses']} poses x {out['evaluations_per_pose']} evaluations), {n} worker(s): "
-              f"{r['wall_s']:.2f} s, {r['poses_per_s']:,.0f} poses/s")
-    print(f"  workspace scaling 2 / 1: {out['workspace_scaling_2_over_1']:.2f}x")
+        print(f"workspace ({r['poses']} poses), {n} worker(s): {r['wall_s']:.2f} s, {r['poses_per_s']:,.0f} poses/s")
     return 0
 
 

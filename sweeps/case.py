@@ -40,6 +40,7 @@ from pipelines import record as rec
 from pipelines.errors import FmuError, UserError
 from pipelines.fmu_session import FmuSession
 from pipelines.tuning import POLICY_NAMES
+from stewart_core import kernel as sc_kernel
 
 from .design import Case
 from .metrics import CaseMetrics, metric_columns
@@ -84,9 +85,14 @@ def _commanded(case: Case, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _kernel(case: Case, inputs: np.ndarray) -> sc.InverseDynamicsResult:
-    return sc.inverse_dynamics_batch(case.platform, inputs[:, rec.POSE], inputs[:, rec.POSE_DOT],
-                                     inputs[:, rec.POSE_DDOT], inputs[:, rec.F_EXT], inputs[:, rec.M_EXT],
-                                     variant=case.variant)
+    """The kernel on the case's input rows: what :func:`stewart_core.inverse_dynamics_batch` computes
+    (the same C call on the same model), with the case's model built once per parameter set."""
+    cols = [np.ascontiguousarray(inputs[:, c]) for c in (rec.POSE, rec.POSE_DOT, rec.POSE_DDOT, rec.F_EXT, rec.M_EXT)]
+    block = sc_kernel.new_result_block(len(inputs))
+    if sc_kernel.evaluate_batch(case.model, *cols, block) >= 0:
+        # a non-finite input: the API names the first one
+        sc.inverse_dynamics_batch(case.platform, *cols, variant=case.variant)
+    return sc_kernel.batch_result(block)
 
 
 def kernel_valid(r: sc.InverseDynamicsResult) -> np.ndarray:
@@ -103,7 +109,7 @@ def kernel_valid(r: sc.InverseDynamicsResult) -> np.ndarray:
 
 def simulate_kernel(case: Case) -> dict[str, Any]:
     """The case's metrics from the C kernel's batch, chunk by chunk."""
-    acc = CaseMetrics(case.platform)
+    acc = CaseMetrics(case.geometry)
     for k0 in range(0, case.n_steps, CHUNK_STEPS):
         t, inputs = _commanded(case, k0, min(case.n_steps, k0 + CHUNK_STEPS))
         r = _kernel(case, inputs)
@@ -148,7 +154,7 @@ class WorkerFmu:
                           stop_time=n * h, first_inputs=first[0], policy=case.policy)
         except FmuError as exc:   # the worker's copy of the FMU is no news in the results table
             raise FmuError(str(exc).removeprefix(f"{self.fmu_file}: ")) from None
-        acc = CaseMetrics(case.platform)
+        acc = CaseMetrics(case.geometry)
         for k0 in range(0, n, CHUNK_STEPS):
             k1 = min(n, k0 + CHUNK_STEPS)
             t, inp = _commanded(case, k0, k1)

@@ -286,7 +286,9 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
     from distributed import as_completed
 
     evaluated, interrupted, submitted, again = 0, False, 0, 0
-    blob_future = client.scatter(blob, broadcast=True, hash=False) if blob is not None else None
+    # the FMU travels only where it runs: the fmu engine, recording, or derivative estimation
+    needs_fmu = engine == "fmu" or any(c.record or c.estimate_derivatives for g in groups for c in g)
+    blob_future = client.scatter(blob, broadcast=True, hash=False) if blob is not None and needs_fmu else None
     groups_by_key: dict[str, tuple[list[Case], int]] = {}
     futures: list[Any] = []
 
@@ -312,7 +314,7 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
                 if len(group) > 1 or lost < MAX_LOST:
                     again += 1
                     _wait_for_workers(client, say)
-                    if _is_cancel(exc) and blob is not None:    # the broadcast FMU may be gone with its workers
+                    if _is_cancel(exc) and blob_future is not None:   # the broadcast FMU may be gone with its workers
                         blob_future = client.scatter(blob, broadcast=True, hash=False)
                     for part in ([[c] for c in group] if len(group) > 1 else [group]):
                         ac.add(submit(part, lost + (len(group) == 1)))

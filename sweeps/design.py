@@ -57,6 +57,7 @@ from pipelines.runner import load_platform
 from pipelines.trajectories import Trajectory, make_trajectory
 from pipelines.trajectories import _load_toml as read_trajectory_file
 from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
+from stewart_core import kernel as sc_kernel
 
 DESIGNS = ("full_factorial", "sampled")
 #: Random distributions of a factor: name -> the two numbers it takes.
@@ -135,6 +136,17 @@ def _memo(key: tuple, build):
 
 
 @dataclass(frozen=True)
+class Geometry:
+    """What the limit checks need of a platform: U-joint centres b_i and unit axes u_i (6, 3) in {W}
+    [m, 1], and the stroke [m]."""
+
+    base_joints_m: np.ndarray
+    base_axes: np.ndarray
+    stroke_min_m: float
+    stroke_max_m: float
+
+
+@dataclass(frozen=True)
 class Case:
     """One case of a study: its position, id and factor values on the shared :class:`CaseBase`.
 
@@ -173,8 +185,21 @@ class Case:
         return flat
 
     @cached_property
+    def param_values(self) -> tuple[float, ...]:
+        """The flat parameters in :data:`stewart_core.PARAM_SPECS` order (the kernel's and the FMU's)."""
+        flat = self.params
+        return tuple(flat[s.name] for s in sc.PARAM_SPECS)
+
+    def check_params(self) -> None:
+        """The kernel's validation of the parameters (sk_params.c, the same rules as
+        :func:`stewart_core.unflatten_params` and the FMU's): microseconds, so every case is checked."""
+        index, message = sc_kernel.validate(self.param_values)
+        if index >= 0:
+            raise SweepError(f"{self.label}: {message}")
+
+    @cached_property
     def platform(self) -> sc.PlatformParams:
-        """The case's validated platform (:func:`stewart_core.unflatten_params`)."""
+        """The case's platform as a :class:`stewart_core.PlatformParams` (validated)."""
         def build():
             try:
                 return sc.unflatten_params(self.params, name=f"case{self.index}")
@@ -182,6 +207,27 @@ class Case:
                 raise SweepError(f"{self.label}: {exc}") from None
 
         return _memo((self.base.digest, "platform", self._of("param")), build)
+
+    @cached_property
+    def model(self) -> Any:
+        """The kernel's model of the case's parameters and variant, built once per process for each
+        distinct set (what :func:`stewart_core.inverse_dynamics_batch` evaluates, without the
+        PlatformParams round trip)."""
+        def build():
+            self.check_params()
+            return sc_kernel.load().Model(self.param_values, sc_kernel.VARIANT_CODES[sc.Variant(self.variant)])
+
+        return _memo((self.base.digest, "model", self._of("param"), self.variant), build)
+
+    @cached_property
+    def geometry(self) -> Geometry:
+        flat = self.params
+
+        def vectors(what: str) -> np.ndarray:
+            return np.array([[flat[f"leg[{i}].{what}.{a}"] for a in "xyz"] for i in range(1, 7)])
+
+        return Geometry(vectors("base_joint"), vectors("base_axis"), flat["stroke.min_length"],
+                        flat["stroke.max_length"])
 
     @property
     def traj_spec(self) -> str:
@@ -261,8 +307,9 @@ class Case:
         return self.base.policy
 
     def check(self) -> None:
-        """Build the platform and the trajectory (raises :class:`SweepError`)."""
-        _ = self.platform, self.trajectory, self.n_steps
+        """Check the parameters, build the trajectory (raises :class:`SweepError`)."""
+        self.check_params()
+        _ = self.trajectory, self.n_steps
 
 
 class CaseTable(Sequence):
@@ -318,11 +365,11 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
 def load_study(path: str | Path, progress: bool = False) -> Study:
     """Parse, expand and validate a sweep file.  Raises :class:`SweepError`.
 
-    Every factor and every distinct trajectory are checked here; so is every distinct parameter set
-    up to :data:`VALIDATED_PLATFORMS` (then the sets holding each factor's extremes and the first
-    ones: a sampled design has as many sets as cases, and one check costs milliseconds).  A case
-    whose parameters were not checked here is checked on its worker, and an invalid one is recorded
-    as failed with the same one-line message.  ``progress``: a progress bar on stderr.
+    Every factor and every case's parameters are checked here (the kernel's validation, microseconds
+    a case); so is every distinct trajectory up to :data:`VALIDATED_TRAJECTORIES` (then those holding
+    each numeric trajectory factor's extremes and the first ones).  A case whose trajectory was not
+    built here is built on its worker, and an invalid one is recorded as failed with the same
+    one-line message.  ``progress``: a progress bar on stderr.
     """
     path = Path(path)
     doc = read_toml(path, "sweep")
@@ -396,8 +443,11 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
                          f_ext, m_ext, estimate, tuple(record), policy)
     bar = _bar(progress, len(values) * 2, "planning")
     ids = []
+    dumps, sha256 = json.JSONEncoder(sort_keys=True, default=str).encode, hashlib.sha256
     for i, v in enumerate(values):
-        ids.append(_digest({"base": base_digest, "factors": _jsonable(dict(zip(names, v, strict=True)))})[:16])
+        # = _digest({"base": ..., "factors": ...})[:16]; the values are plain already (floats, strings, lists)
+        ids.append(sha256(dumps({"base": base_digest, "factors": dict(zip(names, v, strict=True))})
+                          .encode()).hexdigest()[:16])
         if bar is not None and i % 1000 == 999:
             bar.update(1000)
     if bar is not None:
@@ -409,10 +459,8 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
     return Study(path, name, design, seed, platform_spec, factors, cases, base)
 
 
-#: Distinct parameter sets checked before a study runs (beyond, see :func:`load_study`).
-VALIDATED_PLATFORMS = 300
 #: Distinct trajectories checked before a study runs (building one costs tens of microseconds).
-VALIDATED_TRAJECTORIES = 20_000
+VALIDATED_TRAJECTORIES = 2000
 
 
 def _validate(cases: CaseTable, factors: list[Factor], bar) -> None:
@@ -425,23 +473,24 @@ def _validate(cases: CaseTable, factors: list[Factor], bar) -> None:
     for i, v in enumerate(cases.values):
         by_params.setdefault(tuple(v[j] for j in param_cols), i)
         by_traj.setdefault(tuple(str(v[j]) for j in traj_cols), i)
-    first_params = list(by_params.values())
-    if len(first_params) > VALIDATED_PLATFORMS:
-        # each factor's smallest and largest value, then the first sets in case order
+    for i in by_params.values():
+        cases[i].check_params()
+    traj_cases = list(by_traj.values())
+    if len(traj_cases) > VALIDATED_TRAJECTORIES:
+        # each numeric factor's smallest and largest value, then the first in case order
         chosen: dict[int, None] = {}
-        for j in param_cols:
-            column = np.array([v[j] for v in cases.values], dtype=float)
-            chosen.update({int(np.argmin(column)): None, int(np.argmax(column)): None})
-        for i in first_params:
-            if len(chosen) >= VALIDATED_PLATFORMS:
+        for j in traj_cols:
+            if factors[j].distribution is not None or factors[j].numeric:
+                column = np.array([v[j] for v in cases.values], dtype=float)
+                chosen.update({int(np.argmin(column)): None, int(np.argmax(column)): None})
+        for i in traj_cases:
+            if len(chosen) >= VALIDATED_TRAJECTORIES:
                 break
             chosen.setdefault(i, None)
-        first_params = list(chosen)
-    traj_cases = list(by_traj.values())[:VALIDATED_TRAJECTORIES]
-    for i in first_params:
-        _ = cases[i].platform
-    for i in dict.fromkeys(traj_cases):
-        cases[i].check()
+        traj_cases = list(chosen)
+    for i in traj_cases:
+        case = cases[i]
+        _ = case.trajectory, case.n_steps
     if bar is not None:
         bar.update(len(cases))
 

@@ -45,9 +45,10 @@ def metric_columns() -> list[str]:
     return [*(f"leg{i + 1}.{m}" for m in LEG_METRICS for i in range(N_LEGS)), *CASE_METRICS]
 
 
-def singularity_margin(platform: sc.PlatformParams, platform_joints_m: np.ndarray) -> np.ndarray:
+def singularity_margin(platform, platform_joints_m: np.ndarray) -> np.ndarray:
     """(n,) min over the legs of |n_i x u_i|, the sine of the angle between leg i and its fixed U
-    axis (the kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`)."""
+    axis (the kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`).  ``platform``:
+    anything with ``base_joints_m`` and ``base_axes`` (6, 3): a PlatformParams or a case's geometry."""
     legs = platform_joints_m - platform.base_joints_m
     unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
     return np.min(np.linalg.norm(np.cross(unit, platform.base_axes), axis=-1), axis=-1)
@@ -56,7 +57,8 @@ def singularity_margin(platform: sc.PlatformParams, platform_joints_m: np.ndarra
 class CaseMetrics:
     """Accumulates a case's metrics over consecutive chunks of steps (see the module docstring)."""
 
-    def __init__(self, platform: sc.PlatformParams):
+    def __init__(self, platform):
+        """``platform``: the case's :class:`sweeps.design.Geometry` (or a PlatformParams)."""
         self.platform = platform
         self.stroke = (platform.stroke_min_m, platform.stroke_max_m)
         self.steps = self.valid = self.violating = 0
