@@ -70,13 +70,15 @@ class ParameterError(ValueError):
     def __init__(self, field_name: str, value: Any, reason: str):
         self.field = field_name
         self.value = value
+        self.reason = reason
         super().__init__(f"invalid parameter {field_name} = {_fmt(value)}: {reason}")
 
 
 def _fmt(value: Any) -> str:
     if isinstance(value, np.ndarray):
         return np.array2string(value, precision=6, separator=", ").replace("\n", "")
-    return repr(value)
+    text = repr(value)
+    return text if len(text) <= 80 else text[:76] + " ..."      # a whole table would swamp the line
 
 
 @dataclass(frozen=True, eq=False)
@@ -356,7 +358,21 @@ def _structured(values: dict[tuple[str, int | None], Any]) -> dict[str, Any]:
 # construction and validation
 
 
+def _not_a_number(value: Any) -> str:
+    """What makes ``value`` (a number or nested sequence of numbers) not numeric: a boolean or a
+    text anywhere in it, which ``float`` and numpy would take as 1.0 or parse; empty if none."""
+    if isinstance(value, bool | np.bool_):
+        return "a boolean"
+    if isinstance(value, str | bytes):
+        return "a text"
+    if isinstance(value, list | tuple):
+        return next((what for v in value if (what := _not_a_number(v))), "")
+    return ""
+
+
 def _vec(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    if what := _not_a_number(value):
+        raise ParameterError(name, value, f"must hold numbers, not {what}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -370,6 +386,8 @@ def _vec(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _scalar(name: str, value: Any) -> float:
+    if what := _not_a_number(value):
+        raise ParameterError(name, value, f"must be a number, not {what}")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -421,6 +439,10 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
     # per-leg vectors: one (6, 3) array each, named by the field's plural (e.g. "base_joints")
     for f in _LEG_FIELDS:
         if f.shape == "xyz":
+            rows = fields[f.attr]
+            for i, row in enumerate(rows if isinstance(rows, list | tuple) else ()):
+                if what := _not_a_number(row):
+                    raise ParameterError(f"leg[{i + 1}].{f.flat}", row, f"must hold numbers, not {what}")
             values[f.attr] = _vec(f.attr.removesuffix("_m"), fields[f.attr], (N_LEGS, 3))
     b, u, p = values["base_joints_m"], values["base_axes"], values["platform_joints_m"]
     for i in range(N_LEGS):
@@ -533,14 +555,48 @@ def _lookup(table: dict, dotted: str, where: str) -> Any:
     return table
 
 
+def _key_tree(fields: Iterator[Field] | tuple[Field, ...], *extra: str) -> dict[str, Any]:
+    """The keys a TOML table may hold, as nested dicts (a leaf is ``None``): the dotted ``toml``
+    keys of ``fields`` plus ``extra``."""
+    tree: dict[str, Any] = dict.fromkeys(extra)
+    for f in fields:
+        *path, leaf = f.toml.split(".")
+        table = tree
+        for key in path:
+            table = table.setdefault(key, {})
+        table[leaf] = None
+    return tree
+
+
+#: Every key a platform file may hold (``legs`` holds six tables of :data:`_LEG_KEYS`).
+_DOC_KEYS = _key_tree(_GLOBAL_FIELDS, "name", "description", "legs")
+_LEG_KEYS = _key_tree(_LEG_FIELDS)
+
+
+def _check_keys(table: dict, allowed: dict[str, Any], where: str) -> None:
+    """Refuse a key the table may not hold (a misspelt key would leave its field at a value the
+    user did not write), naming it; recurse into the sub-tables the table may hold."""
+    for key, value in table.items():
+        name = f"{where}.{key}" if where else key
+        if key not in allowed:
+            raise ParameterError(name, value, f"unknown key ({where or 'the top level'} of a platform file "
+                                              f"may hold only {', '.join(allowed)})")
+        if isinstance(allowed[key], dict) and isinstance(value, dict):
+            _check_keys(value, allowed[key], name)
+
+
 def params_from_dict(doc: dict, default_name: str = "custom") -> PlatformParams:
-    """Build from the TOML document structure (see ``platforms/reference.toml``)."""
+    """Build from the TOML document structure (see ``platforms/reference.toml``).  Every key must
+    be one :data:`FIELDS` names (or ``name``, ``description``, ``legs``), every value a number."""
     legs = _require(doc, "legs", "")
     if not isinstance(legs, list) or len(legs) != N_LEGS:
         raise ParameterError("legs", legs if not isinstance(legs, list) else len(legs),
                              "need exactly 6 [[legs]] tables")
     values = {(f.attr, leg): _lookup(doc, f.toml, "") if leg is None else _lookup(legs[leg], f.toml, f"leg[{leg + 1}]")
               for f, leg in _walk()}
+    _check_keys(doc, _DOC_KEYS, "")
+    for leg, table in enumerate(legs):
+        _check_keys(table, _LEG_KEYS, f"leg[{leg + 1}]")
     texts = {"name": doc.get("name", default_name), "description": doc.get("description", "")}
     for key, text in texts.items():
         if not isinstance(text, str):
@@ -631,7 +687,7 @@ def load_params(path: str | Path) -> PlatformParams:
     try:
         return params_from_dict(doc, default_name=path.stem)
     except ParameterError as exc:
-        raise ParameterError(exc.field, exc.value, f"{exc.args[0].split(': ', 1)[-1]} (in {path})") from None
+        raise ParameterError(exc.field, exc.value, f"{exc.reason} (in {path})") from None
 
 
 def save_params(params: PlatformParams, path: str | Path, comment: str = "") -> None:

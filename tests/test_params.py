@@ -141,6 +141,54 @@ def test_missing_toml_field_is_named(tmp_path):
         sc.load_params(doc)
 
 
+REFERENCE_TOML = (Path(sc.__file__).parent / "platforms" / "reference.toml").read_text()
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    # a key no field has, at the top or in a table: the run would use a value the user did not write
+    (("[platform]", "colour = 'red'\n[platform]"), r"colour = 'red': unknown key \(the top level .* home_pose\)"),
+    (("mass_kg = 80.0", "mass_kg = 80.0\nmas_kg = 90.0"), r"platform.mas_kg = 90.0: unknown key \(platform .*mass_kg"),
+    (("[friction]", "[friction]\nviscous = 1.0"), r"friction.viscous = 1.0: unknown key"),
+    (("[[legs]]  # leg 1", "[colours]\nbase = 1\n[[legs]]  # leg 1"), r"colours = \{'base': 1\}: unknown key"),
+    (("com_distance_m = 0.2", "com_distance_m = 0.2\ncom_m = 0.1"), r"leg\[1\].lower.com_m = 0.1: unknown key"),
+    (("platform_joint_m = [0.234196, -0.260101, 0.0]", "platform_joint_m = [0.234196, -0.260101, 0.0]\nspring = 3"),
+     r"leg\[1\].spring = 3: unknown key \(leg\[1\] of a platform file may hold only base_joint_m"),
+    # a boolean or a text where a number belongs (float() would take true as 1.0 and "80" as 80.0)
+    (("mass_kg = 80.0", "mass_kg = true"), r"platform.mass = True: must be a number, not a boolean"),
+    (("mass_kg = 80.0", "mass_kg = '80'"), r"platform.mass = '80': must be a number, not a text"),
+    (("com_m = [0.0, 0.0, 0.05]", "com_m = [0.0, false, 0.05]"),
+     r"platform.com = \[0.0, False, 0.05\]: must hold numbers"),
+    (("gravity_m_s2 = [0.0, 0.0, -9.81]", "gravity_m_s2 = [0.0, 0.0, '-9.81']"),
+     r"gravity = .*must hold numbers, not a text"),
+    (("base_joint_m = [0.586889, -0.124747, 0.0]", "base_joint_m = [0.586889, true, 0.0]"),
+     r"leg\[1\].base_joint = \[0.586889, True, 0.0\]: must hold numbers, not a boolean"),
+    (("mass_kg = 4.0", "mass_kg = true"), r"leg\[1\].lower.mass = True: must be a number, not a boolean"),
+    (("min_length_m = 0.68", "min_length_m = '0.68'"), r"stroke.min_length = '0.68': must be a number, not a text"),
+])
+def test_unknown_keys_and_wrong_types_are_errors_naming_the_key(tmp_path, edit, pattern):
+    path = tmp_path / "p.toml"
+    old, new = edit
+    assert old in REFERENCE_TOML
+    path.write_text(REFERENCE_TOML.replace(old, new, 1))
+    with pytest.raises(sc.ParameterError, match=pattern) as info:
+        sc.load_params(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value) and len(str(info.value)) < 400
+
+
+def test_the_keys_a_platform_file_may_hold_are_those_of_the_parameter_table():
+    from stewart_core import params as P
+
+    doc = P.params_to_dict(sc.builtin_params("reference"))
+
+    def keys(table, where=""):
+        for k, v in table.items():
+            yield f"{where}{k}"
+            if isinstance(v, dict):
+                yield from keys(v, f"{where}{k}.")
+
+    assert set(keys(P._DOC_KEYS)) == set(keys(doc)) and set(keys(P._LEG_KEYS)) == set(keys(doc["legs"][0]))
+
+
 # ---------------------------------------------------------------------------------------------
 # value equality, the one parameter table, the TOML layout, the import graph
 
