@@ -124,8 +124,10 @@ def _parse_options(kind: str, specs: tuple[Option, ...], raw: dict[str, Any], wh
             out[base] = _number(value, label)
         elif opt.kind == "pose":
             out[base] = _vector6(value, label)
-        else:
-            out[base] = str(value)
+        elif isinstance(value, str):
+            out[base] = value
+        else:                                # a TOML number, boolean, list or table
+            raise TrajectoryError(f"{label}: expected a text (a TOML string), got {value!r}")
     for base, idx, value in per_axis:
         vec = np.array(out[base], dtype=float) if out[base] is not None else None
         if vec is None:
@@ -497,11 +499,11 @@ def make_trajectory(spec: str, home_pose: np.ndarray, overrides: dict[str, Any] 
         raise TrajectoryError(f"unknown trajectory {spec!r}: use one of {', '.join(KINDS)}, csv:PATH, "
                               "a .csv file or a .toml file")
     cls = KINDS[kind]
-    if where != "--trajectory" and "path" in raw and "path" not in overrides:
-        raw["path"] = str(base_dir / raw["path"])   # a path inside a TOML file is relative to that file
     # --traj-opt wins over the TOML file; per-axis keys apply after whole-pose keys
     opts = _parse_options(kind, cls.OPTIONS, {**raw, **overrides}, where if not overrides else
                           f"{where} / --traj-opt")
+    if where != "--trajectory" and "path" in raw and "path" not in overrides:
+        opts["path"] = str(base_dir / opts["path"])   # a path inside a TOML file is relative to that file
     traj = _build(cls, opts, np.asarray(home_pose, dtype=float), where)
     traj.set_requests = requests
     return traj
