@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ import numpy as np
 import stewart_core as sc
 
 from . import record as rec
-from .errors import FmuError, UserError
+from .errors import FmuError, UserError, first_line
 from .tuning import ParamChange, ParameterChangeError, policy_code
 
 FMU_ATTACHMENT = "StewartPlatform.fmu"
@@ -86,8 +87,11 @@ def read_recorded(path: Path) -> Recorded:
     n = len(by_topic["/status"])
     run = meta["stewart.run"]
     try:
-        times = int(run["start_time_ns"]) + rec.sim_ns(np.arange(n), float(run["step_size_s"]))
-    except (KeyError, ValueError) as exc:
+        h = float(run["step_size_s"])
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"step size {h} is not a positive number")
+        times = int(run["start_time_ns"]) + rec.sim_ns(np.arange(n), h)
+    except (KeyError, ValueError, OverflowError) as exc:
         raise UserError(f"{path}: stewart.run metadata lacks a valid start time or step size ({exc})") from None
     if not all(set(d) == set(times.tolist()) for d in by_topic.values()):
         raise UserError(f"{path}: /inputs, /legs and /status do not hold the same steps 0..{n - 1}")
@@ -129,16 +133,62 @@ def compare(recorded: Recorded, outputs: np.ndarray, status: np.ndarray, fmi_sta
     return lines
 
 
-def _recorded_policy_and_changes(path: Path, run: dict[str, str]) -> tuple[int | None, list[ParamChange]]:
-    """The policy code the run started with (None if the recording predates it: the FMU's own
-    default then) and its parameter changes, from ``stewart.run``; raises UserError if malformed."""
-    try:
-        policy = policy_code(run["infeasible_pose_policy"], "infeasible_pose_policy") \
-            if run.get("infeasible_pose_policy") else None
-        changes = [ParamChange.from_dict(d) for d in json.loads(run.get("parameter_changes", "[]"))]
-    except (ParameterChangeError, KeyError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: stewart.run holds an unusable policy or parameter change ({exc})") from None
-    return policy, changes
+@dataclass
+class _Settings:
+    """What the replay takes from ``stewart.run`` besides the per-step data."""
+
+    params: sc.PlatformParams
+    variant: str
+    estimate_derivatives: bool
+    planned_steps: int
+    policy: int | None          # None: the recording predates it, the FMU's own default
+    changes: list[ParamChange]
+
+
+def _recorded_settings(path: Path, run: dict[str, str], steps: int) -> _Settings:
+    """The FMU settings of the recorded run, each checked: a missing or malformed field raises
+    :class:`UserError` naming it (the metadata of a damaged or hand-edited file is input)."""
+    def field(key: str, parse, default: str | None = None):
+        text = run.get(key, default)
+        if text is None:
+            raise UserError(f"{path}: stewart.run has no {key}")
+        try:
+            return parse(text)
+        except (sc.ParameterError, ParameterChangeError, KeyError, TypeError, ValueError,
+                RecursionError) as exc:
+            raise UserError(f"{path}: stewart.run's {key} = {text[:60]!r} is unusable ({first_line(exc)})") from None
+
+    def boolean(text: str) -> bool:
+        value = json.loads(text)
+        if not isinstance(value, bool):
+            raise ValueError("not true or false")
+        return value
+
+    def count(text: str) -> int:
+        value = int(text)
+        if value < steps:
+            raise ValueError(f"fewer than the {steps} steps recorded")
+        return value
+
+    def params(text: str) -> sc.PlatformParams:
+        flat = json.loads(text)
+        if not isinstance(flat, dict):
+            raise ValueError("not a JSON object of flat parameters")
+        return sc.unflatten_params(flat, name=run.get("platform", "recorded"))
+
+    def variant(text: str) -> str:
+        names = [v.name for v in sc.vocabulary.VARIANTS]
+        if text not in names:
+            raise ValueError(f"not one of {', '.join(names)}")
+        return text
+
+    return _Settings(
+        params=field("parameters", params),
+        variant=field("variant", variant, "full"),
+        estimate_derivatives=field("estimate_derivatives", boolean, "false"),
+        planned_steps=field("planned_steps", count, str(steps)),
+        policy=field("infeasible_pose_policy", lambda t: policy_code(t, "infeasible_pose_policy") if t else None, ""),
+        changes=field("parameter_changes", lambda t: [ParamChange.from_dict(d) for d in json.loads(t)], "[]"))
 
 
 def replay(path: Path) -> ReplayResult:
@@ -155,10 +205,10 @@ def replay(path: Path) -> ReplayResult:
     want = json.loads(run.get("attachments", "{}")).get(FMU_ATTACHMENT)
     if want and hashlib.sha256(fmu_bytes).hexdigest() != want:
         raise UserError(f"{path}: the attached FMU does not match its recorded SHA-256 {want}")
-    params = sc.unflatten_params(json.loads(run["parameters"]), name=run.get("platform", "recorded"))
-    policy, changes = _recorded_policy_and_changes(path, run)
-    h = float(run["step_size_s"])
+    h = float(run["step_size_s"])            # read_recorded checked it
     n = len(recorded.step)
+    settings = _recorded_settings(path, run, n)
+    changes = settings.changes
     if n == 0:
         return ReplayResult(0)
     outputs = np.zeros_like(recorded.outputs)
@@ -167,10 +217,10 @@ def replay(path: Path) -> ReplayResult:
     with tempfile.TemporaryDirectory(prefix="stewart-replay-") as tmp:
         fmu_file = Path(tmp) / FMU_ATTACHMENT
         fmu_file.write_bytes(fmu_bytes)
-        with FmuSession(fmu_file, params, h, variant=run.get("variant", "full"),
-                        estimate_derivatives=json.loads(run.get("estimate_derivatives", "false")),
-                        stop_time=int(run.get("planned_steps", n)) * h, first_inputs=recorded.inputs[0],
-                        policy=policy) as session:
+        with FmuSession(fmu_file, settings.params, h, variant=settings.variant,
+                        estimate_derivatives=settings.estimate_derivatives,
+                        stop_time=settings.planned_steps * h, first_inputs=recorded.inputs[0],
+                        policy=settings.policy) as session:
             a = 0
             while a < n:
                 # a batch ends where the next parameter change is set, as in the runner

@@ -121,3 +121,48 @@ def test_replay_of_a_file_without_the_fmu_is_a_clear_error(tmp_path):
     bad.write_bytes(b"not an mcap")
     proc = stewart("replay", str(bad), cwd=tmp_path)
     assert proc.returncode in (1, 2) and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(("key", "text", "message"), [
+    ("planned_steps", "x", r"stewart.run's planned_steps = 'x' is unusable \(invalid literal"),
+    ("planned_steps", "3", r"planned_steps = '3' is unusable \(fewer than the 400 steps recorded\)"),
+    ("estimate_derivatives", "maybe", r"estimate_derivatives = 'maybe' is unusable"),
+    ("estimate_derivatives", "1", r"estimate_derivatives = '1' is unusable \(not true or false\)"),
+    ("parameters", "not json", r"parameters = 'not json' is unusable \(Expecting value"),
+    ("parameters", "[1, 2]", r"parameters = '\[1, 2\]' is unusable \(not a JSON object"),
+    ("parameters", '{"platform.mass": 80}', r"parameters = .* is unusable \(invalid parameter .* missing"),
+    ("parameters", None, r"stewart.run has no parameters"),
+    ("variant", "fast", r"variant = 'fast' is unusable \(not one of full, no_spin, massless_legs\)"),
+    ("infeasible_pose_policy", "ignore", r"infeasible_pose_policy = 'ignore' is unusable"),
+    ("parameter_changes", "{", r"parameter_changes = '\{' is unusable"),
+    ("step_size_s", "inf", r"lacks a valid start time or step size"),
+    ("step_size_s", "-1", r"lacks a valid start time or step size"),
+])
+def test_replay_of_damaged_run_metadata_names_the_field(csv_run, monkeypatch, key, text, message):
+    """The metadata of a damaged or hand-edited run.mcap is input: each bad field is one UserError
+    naming it (exit 2, one line), never a traceback."""
+    import mcap.reader
+
+    from pipelines import replay as R
+    from pipelines.errors import UserError
+
+    make_reader = mcap.reader.make_reader
+
+    class Damaged:                      # one stewart.run field changed (None: removed)
+        def __init__(self, m):
+            self.name, self.metadata = m.name, dict(m.metadata)
+            if m.name == "stewart.run" and text is None:
+                self.metadata.pop(key)
+            elif m.name == "stewart.run":
+                self.metadata[key] = text
+
+    def reader(*args, **kwargs):
+        r = make_reader(*args, **kwargs)
+        metadata = r.iter_metadata
+        r.iter_metadata = lambda: (Damaged(m) for m in metadata())
+        return r
+
+    monkeypatch.setattr(mcap.reader, "make_reader", reader)
+    with pytest.raises(UserError, match=message) as info:
+        R.replay(csv_run / "run.mcap")
+    assert "\n" not in str(info.value) and str(csv_run / "run.mcap") in str(info.value)
