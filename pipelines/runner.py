@@ -410,6 +410,7 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
             claim.abandon()
             raise
         try:
+            _check_tunable(session, plan.schedule)
             info = _run_info(plan, session, scale.force_N, run_id)
         except BaseException:
             session.close()
@@ -420,6 +421,17 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
         outcome = _step_loop(plan, info, session, sinks, drawing, summary, claim.write_dir, flag)
         interrupted = flag() and outcome.steps_done < plan.n_steps
         return _finalise(plan, claim, info, sinks, summary, outcome, interrupted, files, written)
+
+
+def _check_tunable(session: FmuSession, schedule: Schedule) -> None:
+    """Every parameter the run changes is tunable in *this* FMU's modelDescription (a ``--fmu`` of
+    an older build may have them fixed): a UserError naming the first one, before any step."""
+    variables = {v.name: v for v in session.model_description.modelVariables}
+    for change in schedule.changes:
+        if variables[change.name].variability != "tunable":
+            raise UserError(f"{change.source}: the FMU {session.fmu_path} does not let {change.name} change during a "
+                            f"run (variability \"{variables[change.name].variability}\" in its modelDescription; an "
+                            "older build? rebuild it with `stewart build-fmu`)")
 
 
 def _scales(plan: RunPlan, steps: np.ndarray, inputs: np.ndarray) -> RunScales:

@@ -316,6 +316,28 @@ def test_a_bad_change_or_policy_is_one_line_and_exit_2_before_the_run(args, expe
         assert len(lines) == 1, proc.stderr
 
 
+def test_an_fmu_that_keeps_the_parameter_fixed_is_refused_before_the_run(fmu_file, tmp_path):
+    """A --fmu whose modelDescription says platform.mass is fixed (an older build): one line, exit 2."""
+    import re
+    import zipfile
+
+    older = tmp_path / "older.fmu"
+    with zipfile.ZipFile(fmu_file) as src, zipfile.ZipFile(older, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data, n = re.subn(rb'(name="platform\.mass"[^>]*variability=")tunable"', rb'\1fixed"', data)
+                assert n == 1
+            dst.writestr(item, data)
+    out = tmp_path / "never"
+    proc = stewart("run", "--set", "0.5:platform.mass=100", "--fmu", str(older), "--out", str(out))
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"stewart run: error: --set 0.5:platform.mass=100: the FMU {older} does not let platform.mass change during "
+        "a run (variability \"fixed\" in its modelDescription; an older build? rebuild it with `stewart build-fmu`)"]
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("table, expected", [
     ('[[set]]\nt = 0.5\nname = "platform.mass"\n', "set[1]: missing value"),
     ('[[set]]\nt = 0.5\nname = "platform.mass"\nvalue = 1\nwhen = 2\n', "set[1]: unknown key when"),
