@@ -647,15 +647,11 @@ def report(result: RunResult) -> str:
     lines = [format_table(doc)]
     st = doc["status"]
     if st["discarded_steps"]:
-        policy = doc["run"].get("infeasible_pose_policy", "")
-        how = {"discard": "returned fmi2Discard, and the runner repeated each such step, which the FMU accepted "
-                          "with its last valid outputs held",
-               "warning": "returned fmi2Warning with its last valid outputs held",
-               "hold": "held its last valid outputs (fmi2OK; the status output flags them)"}.get(
-                   policy, "discarded them or held its last valid outputs")
+        policy = doc["run"].get("infeasible_pose_policy") or "unknown"
         lines.append(f"note: the trajectory left the FMU's valid range: {st['discarded_steps']} steps without valid "
-                     f"outputs -- the FMU (infeasible_pose_policy {policy or 'unknown'}) {how}; they are logged as "
-                     "status events and left out of the statistics; the run continued.")
+                     f"outputs, for which the FMU held its last valid ones (infeasible_pose_policy {policy}; a step it "
+                     "discarded the runner repeated once, accepted held); they are logged as status events and left "
+                     "out of the statistics; the run continued.")
     if result.interrupted:
         lines.append(f"interrupted after {result.steps} of {doc['run']['steps_planned']} steps "
                      f"(t = {result.steps * doc['run']['step_size_s']:.3f} s); the logs are complete up to there.")
