@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="examples:\n  stewart run\n  stewart run --trajectory sine --duration 20\n"
                               "  stewart run -t p2p -o end=0.05,0,0.85,0,0,10deg -o move=1.5\n"
                               "  stewart run --trajectory csv:moves.csv --platform my_platform.toml --step 0.002\n"
+                              "  stewart run -t sine --set 0.5:platform.mass=120 --set 2:variant=no_spin\n"
                               "See `stewart trajectories` for the trajectory kinds, options and the CSV format.")
     p.add_argument("-t", "--trajectory", default=DEFAULT_TRAJECTORY, metavar="SPEC",
                    help="p2p | sine | csv:PATH | PATH.csv | PATH.toml (default: %(default)s)")
