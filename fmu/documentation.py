@@ -14,7 +14,9 @@ _HOSTS = {
                "when built with zig, libc and libm only), win64 and darwin64 (x86_64) when the build had zig. "
                "<code>sources/</code> holds the complete C99 source (listed in &lt;SourceFiles&gt;): compile "
                "every <code>.c</code> file with <code>-I sources</code> and link with libm. No environment "
-               "variables, no resources: the FMU may be unzipped anywhere.</p>"),
+               "variables, no resources: the FMU may be unzipped anywhere. "
+               "<code>fmi2GetDirectionalDerivative</code> gives the exact derivatives of the Real outputs "
+               "w.r.t. the Real inputs (forward mode in the C kernel; 0 while the outputs are held).</p>"),
     "pythonfmu": ("<p>This is the <b>pythonfmu build</b>: it embeds CPython. A C/C++ host process needs "
                   "<code>libpython3.11.so</code> loaded before the FMU (e.g. <code>LD_PRELOAD</code>), "
                   "<code>PYTHONHOME</code> set to that Python's prefix and numpy importable "
