@@ -215,6 +215,7 @@ def test_unexport_hides_names_from_trie_and_symbol_table_and_renews_the_signatur
         e.symbol.name: e.address for e in before.dyld_info.exports if e.symbol.name not in hide}
     assert {s.name: s.value for s in after.symbols if s.name in hide} == {
         s.name: s.value for s in before.symbols if s.name in hide}          # still there, local
+    assert _indirect_names(after) == _indirect_names(before)
     if cpu == "arm64":
         signature, offset = bytes(after.code_signature.content), after.code_signature.data_offset
         check_code_signature(edited, signature, offset)
@@ -224,8 +225,29 @@ def test_unexport_hides_names_from_trie_and_symbol_table_and_renews_the_signatur
         macho_exports.unexport(edited, hide)
 
 
+def _indirect_names(binary: lief.MachO.Binary) -> list[str]:
+    return [symbol.name for symbol in binary.dynamic_symbol_command.indirect_symbols]
+
+
 def _edit(image: bytes, offset: int, new: bytes) -> bytes:
     return image[:offset] + new + image[offset + len(new):]
+
+
+@pytest.mark.parametrize("cpu", ["x86_64", "arm64"])
+def test_unexport_keeps_indirect_symbols_on_their_symbols(cpu, tmp_path):
+    """The indirect symbol table indexes the symbol table, whose external definitions move when
+    one becomes local: an entry naming an external definition still names it afterwards.  zig's
+    entries name imports only (their indices do not move), so one is pointed at the first
+    external definition (_fmi2CancelStep, before _fmi2Reset in the sorted range) for the test."""
+    image = darwin64_images()[cpu]
+    dysymtab = _parse(image, tmp_path / "image.dylib").dynamic_symbol_command
+    first_ext = dysymtab.idx_external_define_symbol
+    image = _edit(image, dysymtab.indirect_symbol_offset, struct.pack("<I", first_ext))
+    before = _parse(image, tmp_path / "before.dylib")
+    assert _indirect_names(before)[0] == "_fmi2CancelStep"
+    after = _parse(macho_exports.unexport(image, {"_fmi2Reset"}), tmp_path / "after.dylib")
+    assert after.dynamic_symbol_command.idx_external_define_symbol == first_ext + 1
+    assert _indirect_names(after) == _indirect_names(before)
 
 
 def test_unexport_refuses_what_it_cannot_edit(tmp_path):
@@ -252,3 +274,30 @@ def test_unexport_refuses_what_it_cannot_edit(tmp_path):
         macho_exports.unexport(_edit(arm, cd + 12, struct.pack(">I", CS_LINKER_SIGNED)), {"_fmi2Reset"})
     with pytest.raises(ValueError, match="version 0x20500 is newer"):
         macho_exports.unexport(_edit(arm, cd + 8, struct.pack(">I", 0x20500)), {"_fmi2Reset"})
+
+
+def test_the_signature_renewal_rehashes_pages_and_embedded_special_slots():
+    """zig's CodeDirectory has no special slots, so a hand-made signature has two: slot 2 (the
+    requirements, a blob of the SuperBlob) is recomputed, slot 1 (Info.plist, a file outside the
+    image) kept; the code slots hash 4 KiB pages up to the signature, the last one short."""
+    code_limit, n_special, ident = 10000, 2, b"test\0"
+    n_code = -(-code_limit // 4096)
+    image = bytearray(struct.pack("<4I", macho_exports.LC_CODE_SIGNATURE, 16, code_limit, 0))
+    image += bytes(range(256)) * 39 + bytes(code_limit - len(image) - 256 * 39)
+    requirements = struct.pack(">III", 0xFADE0C01, 12, 0)              # an empty requirement set
+    cd_size = 88 + len(ident) + 32 * (n_special + n_code)
+    cd = struct.pack(">9I4B2I2IQ3Q", CSMAGIC_CODEDIRECTORY, cd_size, 0x20400, CS_ADHOC, 88 + len(ident) + 32 * 2,
+                     88, n_special, n_code, code_limit, 32, CS_HASHTYPE_SHA256, 0, 12, 0, 0, 0, 0, 0, 0, 0, 0)
+    info_plist_hash = b"\x11" * 32
+    cd += ident + bytes(32) + info_plist_hash + bytes(32 * n_code)       # special slots 2, 1; code slots
+    superblob_size = 12 + 16 + len(cd) + len(requirements)
+    image += struct.pack(">5I", CSMAGIC_EMBEDDED_SIGNATURE, superblob_size, 2, 0, 28)
+    image += struct.pack(">2I", 2, 28 + len(cd)) + cd + requirements
+    struct.pack_into("<I", image, 12, superblob_size)
+    macho_exports._resign(image, 0)
+    slots = code_limit + 28 + 88 + len(ident) + 32 * 2
+    assert image[slots - 32:slots] == info_plist_hash
+    assert image[slots - 64:slots - 32] == hashlib.sha256(requirements).digest()
+    for k in range(n_code):
+        page = image[4096 * k:min(4096 * (k + 1), code_limit)]
+        assert image[slots + 32 * k:slots + 32 * (k + 1)] == hashlib.sha256(page).digest(), k
