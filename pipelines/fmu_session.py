@@ -24,7 +24,6 @@ through :meth:`FmuSession.set_parameters`.
 from __future__ import annotations
 
 import ctypes
-import os
 import shutil
 import tempfile
 from collections.abc import Mapping
@@ -37,6 +36,7 @@ import stewart_core as sc
 
 from .errors import FmuError, described
 from .record import FMI_DISCARD, FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
+from .tempdirs import owned_prefix, remove_stale
 
 #: Variant names in code order (the FMU's Integer ``variant`` parameter is the code).
 VARIANTS = tuple(v.name for v in sc.vocabulary.VARIANTS)
@@ -48,31 +48,13 @@ EXTRACT_PREFIX = "stewart_fmu_run_"
 
 
 def extraction_prefix(pid: int | None = None) -> str:
-    return f"{EXTRACT_PREFIX}{os.getpid() if pid is None else pid}_"
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    return owned_prefix(EXTRACT_PREFIX, pid)
 
 
 def remove_stale_extractions(pid: int | None = None) -> int:
     """Remove extraction directories in $TMPDIR of processes that no longer run (a SIGKILL or a
     crash cannot clean up after itself), or all of ``pid``'s.  Returns how many were removed."""
-    removed = 0
-    for path in Path(tempfile.gettempdir()).glob(f"{EXTRACT_PREFIX}*_*"):
-        owner = path.name[len(EXTRACT_PREFIX):].split("_", 1)[0]
-        if not owner.isdigit() or not path.is_dir():
-            continue
-        if (pid is not None and int(owner) == pid) or (pid is None and not _pid_alive(int(owner))):
-            shutil.rmtree(path, ignore_errors=True)
-            removed += 1
-    return removed
+    return remove_stale(EXTRACT_PREFIX, pid)
 
 
 def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:

@@ -6,8 +6,12 @@ ranges read back from the recording); a headless rerun viewer (``rerun --headles
 our own, driven through rerun's viewer-control API (``rerun.Viewer``): open the copy, turn the
 notification toasts off, put the time cursor at T (paused), take the screenshot, quit.  (rerun 0.47
 dropped the blueprint's ``play_state``, and ``--screenshot-to`` starts playing from the beginning,
-so the cursor cannot be placed without that API.)  The viewer runs with a temporary HOME: the
-settings it saves stay out of the user's own.
+so the cursor cannot be placed without that API.)  The viewer runs with a temporary HOME and
+TMPDIR: the settings and scratch files it saves stay out of the user's own.  Nothing outlives the
+command: the viewer binary is started directly (not through rerun's wrapper script) and the kernel
+kills it if ``stewart`` dies (Linux ``PR_SET_PDEATHSIG``); SIGTERM ends the command like Ctrl-C
+(exit 130, files removed); the temporary directory is named with the pid, so the next screenshot
+removes the one a SIGKILL left.
 
 Software rendering (no GPU, no display): rerun's headless viewer draws through wgpu, which finds
 Mesa's CPU Vulkan driver (lavapipe/llvmpipe) -- on Debian ``apt-get install -y mesa-vulkan-drivers``;
@@ -22,6 +26,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -30,28 +35,52 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError, described
+from .tempdirs import owned_prefix, remove_stale
 
 #: Longest a headless screenshot may take [s] (software rendering of a 1600x1100 window: ~1-5 s).
 TIMEOUT_S = 180.0
 #: Longest the headless viewer may take to answer its first request [s].
 START_TIMEOUT_S = 30.0
 DEFAULT_SIZE = "1600x1100"
+#: Prefix of the temporary directory (under $TMPDIR, with the pid: see pipelines.tempdirs).
+TMP_PREFIX = "stewart_shot_"
 
 
 def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
     """Write to ``out`` the recording of ``rrd`` up to sim time ``at_s`` [s] (None: all) with the
     run's blueprint.  Returns the sim time [ns] of the last row kept."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
     import rerun as rr
-    from rerun.chunk import Chunk, RrdReader
 
-    from .checks import read_rrd_scalars
-    from .rerun_sink import APPLICATION_ID, PLOTS, blueprint, plot_range
+    from .rerun_sink import APPLICATION_ID, blueprint
 
     if at_s is not None and not (np.isfinite(at_s) and at_s >= 0):
         raise UserError(f"--at must be a sim time >= 0 [s], got {at_s}")
-    limit = None if at_s is None else round(at_s * 1e9)
+    # a time past any int64 nanosecond count (--at 1e308) is past the end: the whole run, as any T > end
+    limit = None if at_s is None or at_s * 1e9 >= 2.0**63 else round(at_s * 1e9)
+    try:
+        chunks, last, recording_id, ranges = _read_cut(rrd, limit)
+    except Exception as exc:  # noqa: BLE001 -- a damaged file makes the rrd reader raise anything
+        raise UserError(f"{rrd}: not a readable rrd ({described(exc)}; `stewart check` says more)") from None
+    if last is None:
+        raise UserError(f"{rrd}: no step logged" + ("" if at_s is None else f" up to sim time {at_s} s"))
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
+    rec.save(str(out), default_blueprint=blueprint(ranges))
+    rec.send_chunks(chunks)
+    rec.flush()
+    rec.disconnect()
+    return last
+
+
+def _read_cut(rrd: Path, limit: int | None) -> tuple[list, int | None, str | None, dict]:
+    """(chunks of ``rrd`` cut after sim time ``limit`` [ns], the last sim time kept (None: no
+    step), the run's recording id, the plot ranges of the whole run)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from rerun.chunk import Chunk, RrdReader
+
+    from .checks import read_rrd_scalars
+    from .rerun_sink import PLOTS, plot_range
+
     chunks, last, timed = [], 0, False
     recording_id = None
     for chunk in RrdReader(rrd).stream().to_chunks():
@@ -69,20 +98,13 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
         chunks.extend(chunk if isinstance(chunk, list) else [chunk])
         if recording_id is None and entity == "/__properties/run":
             recording_id = rb.column("run_id").to_pylist()[0][0]
-    if not timed:
-        raise UserError(f"{rrd}: no step logged" + ("" if at_s is None else f" up to sim time {at_s} s"))
     ranges = {}
     for key, _, _ in PLOTS:
         steps, values = read_rrd_scalars(rrd, f"/plots/{key}")
         finite = values[np.isfinite(values)]
         if finite.size:
             ranges[key] = plot_range(float(finite.min()), float(finite.max()))
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
-    rec.save(str(out), default_blueprint=blueprint(ranges))
-    rec.send_chunks(chunks)
-    rec.flush()
-    rec.disconnect()
-    return last
+    return chunks, (last if timed else None), recording_id, ranges
 
 
 def _free_port() -> int:
@@ -91,22 +113,51 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
+def _viewer_exe() -> str:
+    """The rerun viewer binary itself: rerun-sdk's ``rerun_cli/rerun`` when it is there (``rerun``
+    on PATH is a wrapper script -- with pyenv a shim around it -- that runs the binary as its child,
+    so the binary would not get the death signal asked for below), else ``rerun`` on PATH."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe)
+    except ImportError:
+        pass
+    exe = shutil.which("rerun")
+    if exe is None:
+        raise UserError("the rerun viewer is not on PATH (pip install rerun-sdk)")
+    return exe
+
+
+def _die_with_parent() -> None:
+    """In the viewer's child process before exec (Linux): SIGKILL it when ``stewart`` dies, however
+    it dies (a headless viewer holds ~300 MB; nothing else would end it after a SIGKILL)."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_PDEATHSIG = 1
+
+
 @contextlib.contextmanager
 def _headless_viewer(exe: str, size: str, home: Path) -> Iterator[object]:
     """A headless rerun viewer of our own on a free local port, with ``home`` as its HOME (its
-    saved settings land there); always ended on the way out."""
+    saved settings land there); always ended on the way out, and killed by the kernel if this
+    process dies first."""
     import rerun as rr
 
     port = _free_port()
     env = {**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home), "XDG_DATA_HOME": str(home),
-           "XDG_CACHE_HOME": str(home), "XDG_RUNTIME_DIR": str(home), "RUST_LOG": "error"}
+           "XDG_CACHE_HOME": str(home), "XDG_RUNTIME_DIR": str(home), "TMPDIR": str(home), "RUST_LOG": "error"}
     log = home / "viewer.log"   # a file, not a pipe: a full pipe would stall the viewer
     with log.open("w") as out:
         # its own process group: ``rerun`` on PATH is pip's wrapper script, which runs the viewer
         # binary as its child; ending only the wrapper would leave the viewer running
         proc = subprocess.Popen([exe, "--headless", "--port", str(port), "--hide-welcome-screen",
                                  "--window-size", size], env=env, stdin=subprocess.DEVNULL,
-                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
         while True:
@@ -148,12 +199,10 @@ def _wait_loaded(viewer, last_ns: int) -> None:
 def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFAULT_SIZE) -> float:
     """Render ``rrd`` at sim time ``at_s`` (None: the end) into ``png``, ``size`` pixels ("WxH");
     returns the time drawn [s].  Raises :class:`UserError` with the reason if rerun cannot render here."""
-    exe = shutil.which("rerun")
-    if exe is None:
-        raise UserError("the rerun viewer is not on PATH (pip install rerun-sdk)")
-    png = Path(png).resolve()
-    png.unlink(missing_ok=True)
-    with tempfile.TemporaryDirectory(prefix="stewart-shot-") as tmp:
+    exe = _viewer_exe()
+    png = _writable_png(Path(png))
+    remove_stale(TMP_PREFIX)          # of screenshots that were killed (they cannot clean up)
+    with _sigterm_interrupts(), tempfile.TemporaryDirectory(prefix=owned_prefix(TMP_PREFIX)) as tmp:
         copy = Path(tmp) / "view.rrd"
         last_ns = _cut_copy(Path(rrd), copy, at_s)
         home = Path(tmp) / "home"
@@ -171,5 +220,45 @@ def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFA
                 raise UserError(f"rerun could not render the screenshot: {described(exc)}") from None
     if not image.startswith(b"\x89PNG"):
         raise UserError("rerun could not render the screenshot: the viewer returned no PNG")
-    png.write_bytes(image)
+    try:
+        png.write_bytes(image)
+    except OSError as exc:                   # the disk filled up or the directory went away meanwhile
+        png.unlink(missing_ok=True)
+        raise UserError(f"{png}: cannot write the PNG ({exc.strerror or exc})") from None
     return last_ns / 1e9
+
+
+def _writable_png(png: Path) -> Path:
+    """``png`` made absolute, once it is known that a file can be written there (checked before the
+    viewer starts, which takes seconds); an earlier PNG of that name is removed."""
+    png = png.resolve()
+    if png.is_dir():
+        raise UserError(f"{png}: is a directory (give the PNG's file name)")
+    if not png.parent.is_dir():
+        raise UserError(f"{png}: no such directory {png.parent}")
+    try:
+        png.unlink(missing_ok=True)
+        with open(png, "wb"):
+            pass
+        png.unlink()
+    except OSError as exc:                   # no permission, a read-only or pseudo file system (/proc)
+        raise UserError(f"{png}: cannot write the PNG there ({exc.strerror or exc})") from None
+    return png
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM ends the screenshot as Ctrl-C does (KeyboardInterrupt: the viewer ended, the
+    temporary files removed, exit 130) instead of killing the process in its tracks."""
+    def interrupt(_signum, _frame):
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:                       # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
