@@ -12,6 +12,7 @@ the logs are finalised up to that step).  Errors are one line; a traceback means
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -398,8 +399,10 @@ def _isolated(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     sys.stderr.flush()
     supervisor = os.getpid()
+    done_r, done_w = os.pipe()                    # the worker's exit code, written by our code only
     pid = os.fork()
     if pid == 0:                                  # the worker
+        os.close(done_r)
         code = EXIT_FAILED
         try:
             _die_with_parent(signal.SIGTERM)
@@ -417,6 +420,8 @@ def _isolated(args: argparse.Namespace) -> int:
                 sys.stdout.flush()
                 sys.stderr.flush()
             finally:
+                with contextlib.suppress(OSError):
+                    os.write(done_w, str(code).encode())
                 os._exit(code)
 
     def forward(signum, _frame):
@@ -427,21 +432,36 @@ def _isolated(args: argparse.Namespace) -> int:
 
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, forward)
+    os.close(done_w)
     _, status = os.waitpid(pid, 0)
     # the worker is done: a late Ctrl-C (the second of a double Ctrl-C that the worker's quick
     # finalising outran) must not kill this process during its exit and turn exit 130 into death
     # by SIGINT -- at interpreter shutdown Python's own handler is gone
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)
-    if os.WIFSIGNALED(status):
-        sig = os.WTERMSIG(status)
-        from .fmu_session import remove_stale_extractions
+    os.set_blocking(done_r, False)
+    try:
+        reported = os.read(done_r, 16)
+    except BlockingIOError:                       # a log writer the worker forked still holds the pipe
+        reported = b""
+    finally:
+        os.close(done_r)
+    if os.WIFSIGNALED(status) or not reported:
+        # the worker did not end through our code: killed by a signal, or ended by native code
+        # (ld.so's exit 127 on a damaged library); its FMU extraction directory is left to remove
+        from .fmu_session import loader_message, remove_stale_extractions
 
+        loader = loader_message(pid)
         remove_stale_extractions(pid)
-        name = signal.Signals(sig).name if sig in signal.Signals._value2member_map_ else str(sig)
-        print(f"stewart {args.command}: FMU error: the process stepping the FMU died from {name} (a crash in "
-              "native code, most likely the FMU's library: is the FMU file complete and built for this "
-              "machine?); the logs written so far were finalised by the log writer", file=sys.stderr)
+        if os.WIFSIGNALED(status):
+            sig = os.WTERMSIG(status)
+            how = f"died from {signal.Signals(sig).name if sig in signal.Signals._value2member_map_ else sig}"
+        else:
+            how = f"was ended with exit status {os.WEXITSTATUS(status)}"
+        print(f"stewart {args.command}: FMU error: the process stepping the FMU {how} (a crash in native "
+              f"code, most likely the FMU's library{': ' + loader if loader else ''}: is the FMU file complete "
+              "and built for this machine?); the logs written so far were finalised by the log writer",
+              file=sys.stderr)
         return EXIT_FAILED
     return os.WEXITSTATUS(status)
 

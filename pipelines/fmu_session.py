@@ -23,8 +23,11 @@ through :meth:`FmuSession.set_parameters`.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -55,6 +58,43 @@ def remove_stale_extractions(pid: int | None = None) -> int:
     """Remove extraction directories in $TMPDIR of processes that no longer run (a SIGKILL or a
     crash cannot clean up after itself), or all of ``pid``'s.  Returns how many were removed."""
     return remove_stale(EXTRACT_PREFIX, pid)
+
+
+#: The file in the extraction directory that takes what the dynamic loader writes to stderr while
+#: it loads the FMU's library: a damaged library (corrupt relocations) makes ld.so print an
+#: assertion and end the process with exit 127; the waiting process names that line instead.
+LOADER_LOG = "loader.log"
+
+
+def _loading(log: Path, what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
+    """:func:`_fmu_call` with file descriptor 2 sent into ``log`` for the call (the loader writes
+    there, not through Python); what it wrote goes on to stderr once the call is back."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(log, "wb") as fh:
+            os.dup2(fh.fileno(), 2)
+            try:
+                return _fmu_call(what, path, fn, *args, **kwargs)
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+        with contextlib.suppress(OSError):
+            text = log.read_text(errors="replace")
+            log.unlink()
+            if text.strip():
+                sys.stderr.write(text)
+
+
+def loader_message(pid: int) -> str:
+    """The last line the dynamic loader wrote while process ``pid`` (which died) loaded its FMU."""
+    for path in Path(tempfile.gettempdir()).glob(f"{extraction_prefix(pid)}*/{LOADER_LOG}"):
+        with contextlib.suppress(OSError):
+            lines = [ln.strip() for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+            if lines:
+                return lines[-1]
+    return ""
 
 
 def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
@@ -166,8 +206,9 @@ class FmuSession:
         try:
             self._unzip_dir = tempfile.mkdtemp(prefix=extraction_prefix())
             _fmu_call("extracting", self.fmu_path, extract, str(self.fmu_path), unzipdir=self._unzip_dir)
-            self._new_slave = lambda: _fmu_call(
-                "loading", self.fmu_path, FMU2Slave, guid=md.guid, unzipDirectory=self._unzip_dir,
+            self._new_slave = lambda: _loading(
+                Path(self._unzip_dir) / LOADER_LOG, "loading", self.fmu_path, FMU2Slave, guid=md.guid,
+                unzipDirectory=self._unzip_dir,
                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
             self._instantiate()
         except BaseException:

@@ -347,6 +347,47 @@ def test_a_crash_in_the_fmu_library_is_one_line_and_the_logs_survive(tmp_path, c
     assert list(tmp.iterdir()) == []                   # the crashed run's extraction and the stale one: removed
 
 
+def _damaged_library_fmu(fmu_file: Path, dest: Path, how: str) -> Path:
+    """A copy of the FMU whose linux64 library has its code zeroed or its relocations broken."""
+    import zipfile
+
+    import lief
+
+    with zipfile.ZipFile(fmu_file) as zf:
+        members = {name: zf.read(name) for name in zf.namelist()}
+    lib = next(name for name in members if name.startswith("binaries/linux64/"))
+    data = bytearray(members[lib])
+    elf = lief.parse(bytes(data))
+    if how == "zeroed text section":
+        text = elf.get_section(".text")
+        data[text.file_offset:text.file_offset + text.size] = bytes(text.size)
+    else:                    # every Elf64_Rela's r_info zeroed: ld.so asserts and ends with exit 127
+        rela = elf.get_section(".rela.dyn")
+        for k in range(rela.file_offset, rela.file_offset + rela.size, 24):
+            data[k + 8:k + 16] = bytes(8)
+    members[lib] = bytes(data)
+    with zipfile.ZipFile(dest, "w") as zf:
+        for name, body in members.items():
+            zf.writestr(name, body)
+    return dest
+
+
+@pytest.mark.parametrize(("how", "pattern"), [
+    ("zeroed text section", r"died from SIG(SEGV|ILL|BUS)"),
+    ("corrupt relocations", r"was ended with exit status 127 \(a crash in native code, .*ld\.so.*Assertion"),
+])
+def test_a_damaged_fmu_library_is_one_line_exit_1_and_leaves_no_extraction(tmp_path, fmu_file, how, pattern):
+    if not sys.platform.startswith("linux"):
+        pytest.skip("damages the linux64 library")
+    fmu = _damaged_library_fmu(fmu_file, tmp_path / "damaged.fmu", how)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = stewart("run", "--fmu", str(fmu), *QUICK, "--sinks", "none", "--out", str(tmp_path / "o"),
+                   env={"TMPDIR": str(tmp)})
+    one_line_error(proc, 1, r"FMU error: the process stepping the FMU " + pattern)
+    assert list(tmp.iterdir()) == []
+
+
 # --------------------------------------------------------------------------------------------
 # one line and exit 2 instead of a traceback; a bug keeps its traceback
 
