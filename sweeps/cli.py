@@ -177,7 +177,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _workspace(args: argparse.Namespace) -> int:
-    from .workspace import load_workspace, run_workspace, write_workspace
+    from .workspace import feasibility_line, load_workspace, run_workspace, workspace_table, write_workspace
 
     ws = load_workspace(args.file)
     if args.dry_run:
@@ -194,6 +194,7 @@ def _workspace(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{ws.n_poses} poses ({ws.n_poses * ws.n_motions} kernel evaluations) in {result.wall_s:.2f} s: "
               f"{ws.n_poses / result.wall_s:,.0f} poses/s on {_workers(result.workers)} ({wall:.1f} s in all)")
+        print(feasibility_line(ws, workspace_table(ws, result)))
         for label, path in files.items():
             print(f"  {label:<28} {path}")
     return EXIT_OK
