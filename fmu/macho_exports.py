@@ -81,13 +81,6 @@ def unexport(image: bytes, names: Collection[str]) -> bytes:
     return bytes(out)
 
 
-def exported_names(image: bytes) -> set[str]:
-    """The names in a thin 64-bit Mach-O image's export trie."""
-    data = bytearray(image)
-    at, size = _export_trie_span(data, _load_commands(data))
-    return set(read_export_trie(bytes(data[at:at + size])))
-
-
 # ------------------------------------------------------------------ load commands
 
 def _span(image: bytearray, offset: int, size: int, what: str) -> None:
@@ -108,7 +101,7 @@ def _load_commands(image: bytearray) -> dict[int, int]:
         if cmdsize < 8 or at + cmdsize > 32 + sizeofcmds:
             raise ValueError(f"load command {cmd:#x} at offset {at} has a bad cmdsize {cmdsize}")
         if cmd == LC_SEGMENT_64:
-            _refuse_relocations(image, at)
+            _refuse_relocations(image, at, cmdsize)
         elif cmd in _READ_COMMANDS:
             if cmd in found:
                 raise ValueError(f"load command {cmd:#x} appears twice")
@@ -120,10 +113,12 @@ def _load_commands(image: bytearray) -> dict[int, int]:
     return found
 
 
-def _refuse_relocations(image: bytearray, at: int) -> None:
+def _refuse_relocations(image: bytearray, at: int, cmdsize: int) -> None:
     """Relocations name symbols by index, which the symbol move would invalidate; a linked image
     has none (its fixups are dyld's rebase and bind information)."""
     segment = _SEGMENT.unpack_from(image, at)
+    if _SEGMENT.size + segment[9] * _SECTION.size > cmdsize:
+        raise ValueError(f"LC_SEGMENT_64 at offset {at}: {segment[9]} sections do not fit its cmdsize {cmdsize}")
     for k in range(segment[9]):
         section = _SECTION.unpack_from(image, at + _SEGMENT.size + k * _SECTION.size)
         if section[7]:
