@@ -3,10 +3,13 @@
     python benchmarks/bench_sweep.py                 # everything below, best of 3 rounds
     python benchmarks/bench_sweep.py --repeat 1 --json
 
-1. **The payload example** (``examples/sweep_payload.toml``, 36 cases) on one local cluster of 2
-   workers: the FMU engine with one case per Dask task (how every study ran before the kernel
-   engine) against the default, the kernel engine with several cases per task; bitwise equal rows
-   are asserted.  The two take turns for ``--repeat`` rounds; each figure is the best round.
+1. **The payload example** (``examples/sweep_payload.toml``, 36 cases), the whole command
+   ``python -m sweeps examples/sweep_payload.toml --fresh -q`` as a user runs it: as before the kernel
+   engine (``--engine fmu --cases-per-task 1 --workers 2 --crosscheck 0``: a local cluster of 2
+   workers, one FMU co-simulation per Dask task) against the default (kernel engine; a study this
+   small runs in the command's process, cross-check of 2 cases on the FMU included).  Then the cases
+   alone on one running 2-worker cluster, FMU one per task against kernel batched (bitwise equal rows
+   asserted).  They take turns for ``--repeat`` rounds; each figure is the best round.
 2. **Cases/s with 1 and 2 workers**: a sampled study of ``--cases`` cases (payload mass, centre of
    mass, move time; the example's 2 s p2p yaw move at h = 2 ms, 1000 steps a case), kernel engine,
    each worker warmed up first.  Scheduling, shipping the cases, the kernel, returning and persisting
@@ -27,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -122,7 +126,14 @@ def main() -> int:
         sampled_file.write_text(textwrap.dedent(SAMPLED.format(n=args.cases, repo=REPO)))
         sampled = load_study(sampled_file)
         ws = load_workspace(REPO / "examples" / "workspace_reference.toml")
+        command = [sys.executable, "-m", "sweeps", str(REPO / "examples" / "sweep_payload.toml"), "--fresh", "-q"]
+        before_cmd = [*command, "--out", str(tmp / "cmd_fmu"), "--engine", "fmu", "--cases-per-task", "1",
+                      "--workers", "2", "--crosscheck", "0"]
         for _round in range(args.repeat):
+            for key, cmd in (("command fmu", before_cmd), ("command default", [*command, "--out", str(tmp / "cmd")])):
+                t0 = time.perf_counter()
+                subprocess.run(cmd, cwd=REPO, check=True)
+                keep(key, time.perf_counter() - t0)
             with connect(None, 2) as client:
                 run_cases(client, payload, blob, tmp / "warm", fresh=True, engine="fmu")   # extract, load, import
                 before = run_cases(client, payload, blob, tmp / "fmu", fresh=True, engine="fmu", cases_per_task=1)
@@ -139,6 +150,8 @@ def main() -> int:
                     keep(f"{n} worker(s)", run.wall_s)
                     run_workspace(client, ws)
                     keep(f"workspace {n} worker(s)", run_workspace(client, ws).wall_s)
+        out["payload command"] = {"before_s": best["command fmu"], "default_s": best["command default"],
+                                  "speedup": best["command fmu"] / best["command default"]}
         out["payload"] = {"cases": len(payload.cases), "fmu_1_per_task_s": best["payload fmu, 1 case/task"],
                           "kernel_batched_s": best["payload kernel, batched"]}
         out["payload"]["speedup"] = out["payload"]["fmu_1_per_task_s"] / out["payload"]["kernel_batched_s"]
@@ -161,8 +174,12 @@ def main() -> int:
     m = out["machine"]
     print(f"machine: {m['cpus']} CPUs ({m['cpu']}), {m['system']}, Python {m['python']}, "
           f"load average {m['load_avg_1min']:.2f} at start")
+    pc = out["payload command"]
+    print(f"payload example, the whole command: before (FMU, 2 workers, 1 case/task) {pc['before_s']:.2f} s, "
+          f"default {pc['default_s']:.2f} s: {pc['speedup']:.1f}x")
     p = out["payload"]
-    print(f"payload example ({p['cases']} cases, 2 workers): FMU 1 case/task {p['fmu_1_per_task_s']:.2f} s "
+    print(f"  the cases alone on a running 2-worker cluster ({p['cases']} cases): FMU 1 case/task "
+          f"{p['fmu_1_per_task_s']:.2f} s "
           f"({out['payload_tasks']['fmu']} tasks), kernel batched {p['kernel_batched_s']:.3f} s "
           f"({out['payload_tasks']['kernel']} tasks): {p['speedup']:.1f}x")
     print(f"sampled study, {args.cases} cases x 1000 steps, kernel engine:")

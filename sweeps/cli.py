@@ -124,7 +124,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     from . import results
     from .case import FmuBlob
-    from .cluster import connect, run_cases
+    from .cluster import IN_PROCESS_STEPS, connect, run_cases
 
     if args.quiet:
         import logging
@@ -136,13 +136,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     blob = FmuBlob.read(fmu_file)
     say(f"{study.name}: {len(study.cases)} cases -> {out} ({args.engine} engine)")
     t0 = time.perf_counter()
-    run = run_cases(lambda: connect(args.scheduler, args.workers), study, blob, out, fresh=args.fresh,
+    here = (args.scheduler is None and args.workers is None and args.engine == "kernel"
+            and _steps(study) <= IN_PROCESS_STEPS)
+    cluster = None if here else (lambda: connect(args.scheduler, args.workers))
+    run = run_cases(cluster, study, blob, out, fresh=args.fresh,
                     retry_failed=args.retry_failed, progress=progress, engine=args.engine,
                     cases_per_task=args.cases_per_task, crosscheck=args.crosscheck,
                     say=lambda m: print(m, file=sys.stderr))
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
-    note = (f"This run: {run.evaluated} cases ({args.engine} engine, {run.tasks} Dask tasks) on "
-            f"{_workers(run.workers)} in {run.wall_s:.1f} s ({rate:.2f} cases/s); {run.skipped} were already done.")
+    where = "in this process" if here else f"in {run.tasks} Dask tasks on {_workers(run.workers)}"
+    note = (f"This run: {run.evaluated} cases ({args.engine} engine) {where} in {run.wall_s:.1f} s "
+            f"({rate:.2f} cases/s); {run.skipped} were already done.")
     if run.resubmitted:
         note += f" {run.resubmitted} tasks were run again after their worker was lost."
     check = run.crosscheck
@@ -155,7 +159,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
               f"{run.evaluated}, skipped (done before): {run.skipped}; {time.perf_counter() - t0:.1f} s, "
-              f"{rate:.2f} cases/s on {_workers(run.workers)}")
+              f"{rate:.2f} cases/s in {'this process' if here else _workers(run.workers)}")
         for label, path in files.items():
             print(f"  {label:<28} {path}")
         if run.failed:
@@ -201,7 +205,17 @@ def _workspace(args: argparse.Namespace) -> int:
 
 
 def _workers(n: int) -> str:
-    return f"{n} worker" if n == 1 else f"{n} workers"
+    return "this process" if n == 0 else f"{n} worker" if n == 1 else f"{n} workers"
+
+
+def _steps(study) -> int:
+    """The study's commanded steps, estimated from its first case (the cases' lengths rarely differ much)."""
+    from pipelines.errors import UserError
+
+    try:
+        return len(study.cases) * study.cases[0].n_steps if len(study.cases) else 0
+    except UserError:
+        return 0
 
 
 def main(argv: list[str] | None = None) -> int:

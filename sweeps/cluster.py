@@ -202,6 +202,9 @@ class CrossCheck:
 STEPS_PER_TASK = 200_000
 #: Tasks per worker the cases are split into at least (the last tasks finish close together).
 TASKS_PER_WORKER = 4
+#: Commanded steps below which a study without --scheduler/--workers runs in this process (about a
+#: second of kernel work: less than starting a local cluster).
+IN_PROCESS_STEPS = 300_000
 #: How often a single-case task is run again after its worker was lost before the case is failed.
 MAX_LOST = 2
 
@@ -235,7 +238,8 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     """Run the unfinished cases of ``study`` on ``client`` (see the module docstring).
 
     client: a ``distributed.Client``, or a function returning a context manager that gives one
-    (e.g. ``lambda: connect(None, 2)``), entered only if some case is left to run.  Ctrl-C cancels
+    (e.g. ``lambda: connect(None, 2)``), entered only if some case is left to run; None runs the
+    cases in this process, one after the other (no Dask: for studies smaller than a cluster's start).  Ctrl-C cancels
     the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
     crosscheck: with the kernel engine, run that many of this run's cases (a seeded random sample)
     on the FMU as well and compare every metric bitwise (:class:`CrossCheck`).
@@ -253,7 +257,11 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     pbar = _progress(progress, len(pending), skipped, len(study.cases))
     workers = 0
     check = None
-    if pending:
+    if pending and client is None:       # in this process: a small study is done before a cluster starts
+        evaluated, interrupted = _run_here(pending, blob, record_root, store, done, on_row, pbar, engine)
+        if crosscheck and engine == "kernel" and not interrupted:
+            check = _crosscheck(None, study, pending, done, blob, crosscheck)
+    elif pending:
         with client() if callable(client) else contextlib.nullcontext(client) as cl:
             workers = worker_count(cl)
             groups = batches(pending, workers, cases_per_task)
@@ -320,16 +328,7 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
                         ac.add(submit(part, lost + (len(group) == 1)))
                     continue
                 rows = [failed_row(group[0], reason)]
-            for row in rows:
-                store.save(row)
-                done[row["case_id"]] = row
-                evaluated += 1
-                if on_row is not None:
-                    on_row(row)
-                if pbar is not None:
-                    pbar.update(1)
-                    if not row.get("ok"):
-                        pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
+            evaluated += _keep(rows, store, done, on_row, pbar)
     except KeyboardInterrupt:
         interrupted = True
         client.cancel(futures)
@@ -337,6 +336,35 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
         if pbar is not None:
             pbar.close()
     return evaluated, interrupted, submitted, again
+
+
+def _keep(rows: list[dict[str, Any]], store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar) -> int:
+    """Persist finished rows (one file each, atomically) and report them; how many."""
+    for row in rows:
+        store.save(row)
+        done[row["case_id"]] = row
+        if on_row is not None:
+            on_row(row)
+        if pbar is not None:
+            pbar.update(1)
+            if not row.get("ok"):
+                pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
+    return len(rows)
+
+
+def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
+              done: dict[str, dict[str, Any]], on_row, pbar, engine: str) -> tuple[int, bool]:
+    """The cases one after the other in this process; (cases evaluated, interrupted)."""
+    evaluated = 0
+    try:
+        for case in pending:
+            evaluated += _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar)
+    except KeyboardInterrupt:
+        return evaluated, True
+    finally:
+        if pbar is not None:
+            pbar.close()
+    return evaluated, False
 
 
 def _wait_for_workers(client: Any, say) -> None:
@@ -363,11 +391,14 @@ def _crosscheck(client: Any, study: Study, pending: list[Case], done: dict[str, 
         return CrossCheck([], [])
     rng = np.random.default_rng(study.seed)
     pick = [ran[i] for i in sorted(rng.choice(len(ran), size=min(n, len(ran)), replace=False))]
-    blob_future = client.scatter(blob, broadcast=True, hash=False)
-    futures = [client.submit(run_batch, [c], blob_future, None, "fmu", pure=False) for c in pick]
+    if client is None:
+        fmu_rows = [run_batch([c], blob, None, "fmu")[0] for c in pick]
+    else:
+        blob_future = client.scatter(blob, broadcast=True, hash=False)
+        futures = [client.submit(run_batch, [c], blob_future, None, "fmu", pure=False) for c in pick]
+        fmu_rows = [f.result()[0] for f in futures]
     mismatches = []
-    for case, fut in zip(pick, futures, strict=True):
-        fmu_row = fut.result()[0]
+    for case, fmu_row in zip(pick, fmu_rows, strict=True):
         kernel_row = done[case.case_id]
         if not fmu_row.get("ok"):
             mismatches.append((case.index, "ok", True, fmu_row.get("error")))

@@ -293,17 +293,18 @@ def test_violations_head_the_report_and_fail_on_request(tmp_path, blob):
                     .replace('[50.0]', '[50.0, 60.0]'))
     fmu = tmp_path / "x.fmu"
     fmu.write_bytes(blob.data)
-    cmd = [sys.executable, "-m", "sweeps", str(path), "--workers", "1", "--out", str(tmp_path / "out"),
-           "--fmu", str(fmu)]
+    cmd = [sys.executable, "-m", "sweeps", str(path), "--out", str(tmp_path / "out"), "--fmu", str(fmu)]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr                      # violations are results, not failures
+    assert "cases/s in this process" in proc.stdout                # a study this small needs no cluster
     assert "warning: 2 cases violate the limits (stroke limit)" in proc.stderr
     report = (tmp_path / "out" / "report.md").read_text().splitlines()
     assert report[2].startswith("**2 cases violate the limits (stroke limit): worst stroke margin -0.2")
     assert "Cross-check: cases 0, 1 run on the FMU too: every metric bitwise equal." in "\n".join(report)
     table = results.read_parquet(tmp_path / "out" / "results.parquet")
     assert [r["violation"] for r in table] == [True, True] and all(r["stroke_margin_m"] < -0.2 for r in table)
-    proc = subprocess.run([*cmd, "--fail-on-violation", "-q"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([*cmd, "--fail-on-violation", "-q", "--workers", "1"], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
     assert proc.returncode == 1 and proc.stdout == "" and proc.stderr == "", (proc.stdout, proc.stderr)
 
 
