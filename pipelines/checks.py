@@ -46,8 +46,8 @@ def _check_mcap(path: Path) -> list[str]:
             return ["no summary section (the file was not finalised)"]
         if summary.statistics is None:
             problems.append("no statistics record")
-        if not summary.chunk_indexes:
-            problems.append("no chunk indexes")
+        if not summary.chunk_indexes and (summary.statistics is None or summary.statistics.message_count):
+            problems.append("no chunk indexes")      # (a run stopped before its first step has no chunk)
         for ci in summary.chunk_indexes:
             if ci.compression not in MCAP_COMPRESSIONS:
                 problems.append(f"chunk at {ci.chunk_start_offset} is not compressed with "

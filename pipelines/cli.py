@@ -9,7 +9,12 @@ usage or input error (bad option, file, output directory, full disk), 130 interr
 the logs are finalised up to that step).  Errors are one line; a traceback means a bug.
 """
 
+# ruff: noqa: E402 -- the signal flag is installed before the other imports (numpy takes ~0.3 s)
 from __future__ import annotations
+
+from . import stopflag
+
+stopflag.install_early()         # a Ctrl-C during the imports below is kept, not a traceback
 
 import argparse
 import contextlib
@@ -372,8 +377,17 @@ def _dispatch(args: argparse.Namespace) -> int:
     """Run the subcommand under the commands' error policy (:func:`pipelines.errors.run_command`):
     usage and input errors one line and exit 2, FMU failures one line and exit 1; anything else is
     a bug and keeps its traceback."""
-    return run_command(f"stewart {args.command}", lambda: args.func(args),
-                       too_large=getattr(args, "too_large", TOO_LARGE))
+    def command() -> int:
+        if args.command not in FLAG_COMMANDS:
+            stopflag.restore_defaults()       # Ctrl-C: KeyboardInterrupt again (and now, if one came)
+        return args.func(args)
+
+    return run_command(f"stewart {args.command}", command, too_large=getattr(args, "too_large", TOO_LARGE))
+
+
+#: Subcommands that stop on a flag set by SIGINT/SIGTERM (pipelines.stopflag) rather than by
+#: KeyboardInterrupt: a run finalises its logs, whenever the signal comes.
+FLAG_COMMANDS = ("run",)
 
 
 #: What ``out of memory`` means for a run (the sweep subcommand has its own: sweeps.cli.TOO_LARGE).
@@ -399,6 +413,7 @@ def _isolated(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     sys.stderr.flush()
     supervisor = os.getpid()
+    held_at_fork = stopflag.EARLY.signal          # the worker inherits a signal that came before
     done_r, done_w = os.pipe()                    # the worker's exit code, written by our code only
     pid = os.fork()
     if pid == 0:                                  # the worker
@@ -432,6 +447,8 @@ def _isolated(args: argparse.Namespace) -> int:
 
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, forward)
+    if stopflag.EARLY.signal is not None and held_at_fork is None:   # came between the fork and now
+        forward(stopflag.EARLY.signal, None)
     os.close(done_w)
     _, status = os.waitpid(pid, 0)
     # the worker is done: a late Ctrl-C (the second of a double Ctrl-C that the worker's quick

@@ -29,14 +29,11 @@ import hashlib
 import math
 import os
 import shlex
-import signal
 import subprocess
 import sys
-import threading
 import time
 import uuid
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from importlib import metadata
@@ -54,6 +51,7 @@ from .outdir import OutputDir
 from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch
 from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
 from .sink_host import SinkSetup, make_host, prestart_writers, uses_process
+from .stopflag import StopFlag, handling, stop_if_asked
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
 from .tuning import DEFAULT_POLICY, POLICY_NAMES, VARIANT_NAMES, Schedule, parse_set_option, plan_changes, policy_code
@@ -194,39 +192,6 @@ def default_out_dir(trajectory: Trajectory, now: datetime) -> Path:
     return out
 
 
-class StopFlag:
-    """Set by SIGINT/SIGTERM; polled by the step loop.  Later signals are ignored: once stopping,
-    the run finalises its logs whatever else arrives (a second Ctrl-C must not lose them)."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._noted = False
-
-    def __call__(self) -> bool:
-        return self.signal is not None
-
-    def _handle(self, signum, _frame) -> None:
-        if self.signal is None:
-            self.signal = signum
-        elif not self._noted:
-            self._noted = True
-            # os.write, not print: a handler may run in the middle of another print
-            os.write(2, b"stewart: already stopping; finalising the logs (they stay complete up to the last step)\n")
-
-
-@contextmanager
-def _signals(flag: StopFlag):
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    saved = {s: signal.signal(s, flag._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in saved.items():
-            signal.signal(s, h)
-
-
 def _progress(cfg: RunConfig, total: int):
     enabled = cfg.progress if cfg.progress is not None else (not cfg.quiet and sys.stderr.isatty())
     if not enabled:
@@ -363,9 +328,11 @@ def run(cfg: RunConfig, log: Callable[[str], None] | None = None) -> RunResult:
         def log(msg: str) -> None:
             if not cfg.quiet:
                 print(msg, file=sys.stderr)
+    stop_if_asked()                   # a Ctrl-C while the process started: nothing made yet
     if uses_process(cfg.sinks, cfg.sink_process):
         prestart_writers(cfg.sinks)   # their imports overlap with the planning and the FMU check below
     plan = plan_run(cfg)
+    stop_if_asked()
     claim = OutputDir(plan.out_dir, cfg.replace)
     try:
         return _open_and_run(plan, claim, log)
@@ -377,7 +344,12 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
     """Resolve (build) the FMU, compute the colour scale, start the sinks and the FMU session, then
     step and finalise.  Whatever fails after a file is opened closes it first."""
     cfg = plan.cfg
-    fmu_file = ensure_fmu(cfg.fmu_path, log)
+    try:
+        fmu_file = ensure_fmu(cfg.fmu_path, log)
+    except FmuError:
+        stop_if_asked()               # a Ctrl-C reaches the compilers too: their failure is not the news
+        raise
+    stop_if_asked()
     remove_stale_extractions()        # of runs that were killed or crashed (they cannot clean up)
     _, first = plan.inputs_at(np.arange(1))
     drawing = PlatformDrawing.of(plan.params)
@@ -394,7 +366,7 @@ def _open_and_run(plan: RunPlan, claim: OutputDir, log: Callable[[str], None]) -
     written = {k: claim.write_dir / v for k, v in names.items()}    # where the files are written now
     files = {k: claim.final / v for k, v in names.items()}          # where they are once the run is over
     flag = StopFlag()
-    with _signals(flag):
+    with handling(flag):
         # the log writers start first (they were forked before the FMU's library is loaded) and
         # prepare their files while the FMU loads
         run_id = str(uuid.uuid4())

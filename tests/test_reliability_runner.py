@@ -253,6 +253,44 @@ def test_double_ctrl_c_keeps_every_file_complete(tmp_path, fmu_file, in_process)
     assert f"run.rrd: {done} steps" in check.stdout and f"run.mcap: {done} steps" in check.stdout
 
 
+#: Python run before `stewart` (see :func:`stewart`) that sends the process a SIGINT at one moment
+#: of its start, where the campaign found a KeyboardInterrupt traceback or a lost signal.
+_SELF_SIGINT = "import os, signal\n_sigint = lambda *a, **k: os.kill(os.getpid(), signal.SIGINT)\n"
+EARLY_MOMENTS = {
+    # while pipelines.cli imports numpy (the import of stewart_core)
+    "imports": _SELF_SIGINT + (
+        "import builtins\n_import = builtins.__import__\n"
+        "def _hook(name, *a, **k):\n"
+        "    if name == 'stewart_core' and not getattr(builtins, '_sent', False):\n"
+        "        builtins._sent = True; _sigint()\n"
+        "    return _import(name, *a, **k)\n"
+        "builtins.__import__ = _hook\n"),
+    # while the options are checked (nothing opened yet)
+    "planning": _SELF_SIGINT + (
+        "import pipelines.runner as R\n_plan = R.plan_run\n"
+        "R.plan_run = lambda cfg: (_sigint(), _plan(cfg))[1]\n"),
+    # while the FMU loads, the log writers already started (before the first batch)
+    "fmu loading": _SELF_SIGINT + (
+        "import pipelines.runner as R\n_session = R.FmuSession\n"
+        "R.FmuSession = lambda *a, **k: (_sigint(), _session(*a, **k))[1]\n"),
+}
+
+
+@pytest.mark.parametrize("isolated", [True, False], ids=["worker", "one-process"])
+@pytest.mark.parametrize("moment", list(EARLY_MOMENTS))
+def test_a_sigint_before_the_first_step_ends_the_run_with_exit_130(tmp_path, fmu_file, moment, isolated):
+    out = tmp_path / "run"
+    proc = stewart("run", "--fmu", str(fmu_file), "-q", "--duration", "2", "--out", str(out),
+                   prelude=EARLY_MOMENTS[moment], env={} if isolated else {"STEWART_NO_ISOLATION": "1"})
+    one_line_error(proc, 130, r"interrupted")
+    if moment == "fmu loading":                 # the logs were open: finalised, with no step
+        doc = json.loads((out / "summary.json").read_text())
+        assert doc["run"]["interrupted"] and doc["run"]["steps_done"] == 0
+        assert check_mcap(out / "run.mcap") == []
+    else:                                       # stopped before anything was made
+        assert not out.exists()
+
+
 def test_a_killed_runner_leaves_no_process_behind(tmp_path, fmu_file):
     out = tmp_path / "run"
     proc = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "120", "-q", "--out", str(out))
