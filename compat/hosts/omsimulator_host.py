@@ -3,7 +3,10 @@ the PyPI package downloads binaries when it installs, which cannot work here.
 
 Run: a Lua script for the OMSimulator command: a weakly coupled system of the pose source and the
 StewartPlatform, the 18 connections, a fixed step, every signal in the CSV result file (the inputs
-the FMU saw too).  OMSimulator writes a row per communication step.
+the FMU saw too).  With its default event emission OMSimulator writes two rows per communication
+point (999 repeated time stamps in this scenario), so the script runs it with ``--emitEvents=false``:
+a row per point.  The FMU's discard and warning messages reach OMSimulator's log as errors; its run
+status stays ok.
 """
 
 from __future__ import annotations
