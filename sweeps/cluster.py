@@ -67,8 +67,15 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout_s:
     try:
         yield client
     finally:
-        client.close()
-        cluster.close()
+        # the in-process scheduler logs every task cancelled by Ctrl-C as CRITICAL: not the user's news
+        quiet = logging.getLogger("distributed")
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL + 1)
+        try:
+            client.close()
+            cluster.close()
+        finally:
+            quiet.setLevel(level)
 
 
 @contextlib.contextmanager
