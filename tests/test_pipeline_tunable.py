@@ -174,12 +174,12 @@ def test_replay_applies_the_recorded_change_bit_identically(payload_run, monkeyp
     proc = stewart("replay", str(payload_run))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "replayed 1200 steps" in proc.stdout and "every output bit-identical" in proc.stdout
-    # without the change the replay differs from its step on: the replay really applies it
-    from pipelines import replay as rp
+    # with the changes not set, the replay differs from the change's step on: it really applies them
+    from pipelines.fmu_session import FmuSession
+    from pipelines.replay import replay
 
-    real = rp._recorded_policy_and_changes
-    monkeypatch.setattr(rp, "_recorded_policy_and_changes", lambda path, run: (real(path, run)[0], []))
-    result = rp.replay(payload_run)
+    monkeypatch.setattr(FmuSession, "set_parameters", lambda self, changes: None)
+    result = replay(payload_run)
     assert any(line.startswith(f"actuator_force[1] differs at step {round(CHANGE_T / STEP)}:")
                for line in result.mismatches), result.mismatches
 
