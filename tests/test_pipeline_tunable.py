@@ -280,6 +280,25 @@ def test_the_policy_can_change_during_the_run(fmu_file, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+def test_a_longer_stroke_makes_the_upper_excursion_feasible_for_the_fmu_and_the_summary(fmu_file, tmp_path):
+    """stroke.max_length 1.05 -> 1.2 m at 0.1 s: the legs' excursion to ~1.12 m (0.28-0.72 s) is then
+    inside the stroke, for the FMU (valid outputs) and for the summary's leg events; the one below
+    0.68 m (1.21-1.79 s) is not."""
+    out = tmp_path / "stroke"
+    proc = stewart("run", *OUT_OF_STROKE, "--set", "0.1:stroke.max_length=1.2", "--fmu", str(fmu_file),
+                   "--sinks", "mcap", "--out", str(out), "-q")
+    assert proc.returncode == 0, proc.stderr
+    x = _inputs(out / "run.mcap")
+    flat = sc.flatten_params(sc.builtin_params("reference"))
+    flat["stroke.max_length"] = 1.2
+    longer = sc.inverse_dynamics_batch(sc.unflatten_params(flat), x["pose"], x["pose_dot"], x["pose_ddot"])
+    _, discarded = _status(out / "run.mcap")
+    np.testing.assert_array_equal(discarded, longer.status != 0)
+    assert discarded.any() and (_infeasible(out / "run.mcap") & ~discarded).sum() > 200
+    legs = json.loads((out / "summary.json").read_text())["legs"]
+    assert [leg["status_events"] for leg in legs] == [1] * 6
+
+
 # --------------------------------------------------------------------------------------------
 # mistakes: one line, exit 2, before the run starts
 
