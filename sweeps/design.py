@@ -59,7 +59,12 @@ from pipelines.trajectories import _load_toml as read_trajectory_file
 from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
 from stewart_core import kernel as sc_kernel
 
-DESIGNS = ("full_factorial", "sampled")
+#: full_factorial: every combination of levels; sampled: independent random draws; latin_hypercube and
+#: sobol: scipy.stats.qmc designs over the factors' unit cube (a factor with levels takes the level of
+#: its stratum, a distribution its inverse CDF).
+DESIGNS = ("full_factorial", "sampled", "latin_hypercube", "sobol")
+#: Designs drawn from ``samples`` (the others from the factors' levels).
+SAMPLED_DESIGNS = ("sampled", "latin_hypercube", "sobol")
 #: Random distributions of a factor: name -> the two numbers it takes.
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 #: Cases of a design above which the file is refused (a typo like num = 1e6 should not start a study).
@@ -347,9 +352,11 @@ class Study:
 
     @property
     def digest(self) -> str:
-        """Hash of the base and the factor definitions: a results directory belongs to one study."""
-        return _digest({"base": self.base, "factors": [(f.name, f.levels, f.distribution) for f in self.factors],
-                        "design": self.design, "seed": self.seed, "n": len(self.cases)})
+        """Hash of what a results directory belongs to: the base, the design and its seed, the factor
+        names -- not the levels or the number of samples, so a study extended with more levels or
+        samples reuses the cases that ran (a case id is its base and factor values)."""
+        return _digest({"base": self.base, "factors": [f.name for f in self.factors], "design": self.design,
+                        "seed": self.seed})
 
 
 # --------------------------------------------------------------------------------------------
@@ -411,15 +418,16 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
     traj_spec, traj_options = trajectory_spec(doc.get("trajectory", {"type": "p2p"}), path.parent,
                                               f"{where}: [trajectory]")
 
-    rng = np.random.default_rng(seed)
-    if design == "sampled":
+    if design in SAMPLED_DESIGNS:
         samples = study.get("samples")
         if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_CASES:
-            raise SweepError(f"{where}: study.samples = {samples!r}: a sampled design needs an integer number "
+            raise SweepError(f"{where}: study.samples = {samples!r}: a {design} design needs an integer number "
                              f"of cases in [1, {MAX_CASES}]")
     elif "samples" in study:
-        raise SweepError(f"{where}: study.samples is only for design = \"sampled\" (this design is {design!r})")
-    factors = [parse_factor(k, v, design, rng, f"{where}: factors") for k, v in _table(doc, "factors", where).items()]
+        raise SweepError(f"{where}: study.samples is only for designs {', '.join(SAMPLED_DESIGNS)} (this design is "
+                         f"{design!r})")
+    factors = [parse_factor(k, v, design, factor_rng(seed, k), f"{where}: factors")
+               for k, v in _table(doc, "factors", where).items()]
     if not factors:
         raise SweepError(f"{where}: [factors] is empty: a study needs at least one factor")
 
@@ -431,8 +439,10 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
             raise SweepError(f"{where}: the full factorial has {n} cases (more than {MAX_CASES}); "
                              "use fewer levels or design = \"sampled\"")
         values = list(itertools.product(*(f.levels for f in factors)))
+    elif design == "sampled":
+        values = list(zip(*(_draw(f, samples, factor_rng(seed, f.name)) for f in factors), strict=True))
     else:
-        values = list(zip(*(_draw(f, samples, rng) for f in factors), strict=True))
+        values = list(zip(*_qmc_values(design, factors, samples, seed), strict=True))
     base = {"platform": platform_spec, "params": base_params, "trajectory": [traj_spec, _jsonable(traj_options)],
             "step_size_s": step, "duration_s": duration, "variant": variant, "f_ext_N": f_ext, "m_ext_N_m": m_ext,
             "estimate_derivatives": estimate, "infeasible_pose_policy": POLICY_NAMES[policy]}
@@ -675,9 +685,9 @@ def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
     if d == "normal" and not b > 0.0:
         raise SweepError(f"{label}.normal = {pair!r}: std must be > 0")
     factor = Factor(name, kind, (), (d, a, b))
-    if design == "sampled":
+    if design in SAMPLED_DESIGNS:
         if "count" in spec:
-            raise SweepError(f"{label}.count: a sampled design draws study.samples values; drop count")
+            raise SweepError(f"{label}.count: a {design} design draws study.samples values; drop count")
         return factor
     count = spec.get("count")
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
@@ -685,6 +695,47 @@ def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
                          "number of levels (an integer >= 1)")
     levels = tuple(_level(float(v), kind, label) for v in _sample(factor.distribution, count, rng))
     return Factor(name, kind, levels, factor.distribution)
+
+
+def factor_rng(seed: int, name: str) -> np.random.Generator:
+    """Each factor's own random stream (seeded by the study's seed and the factor's name): a study with
+    more samples, or another factor, draws the first values of every factor as before -- extending a
+    study keeps the cases that ran."""
+    return np.random.default_rng([seed, int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "little")])
+
+
+def _qmc_values(design: str, factors: list[Factor], n: int, seed: int) -> list[list[Any]]:
+    """Per factor, n values of a Latin hypercube or a scrambled Sobol' sequence (scipy.stats.qmc) over
+    the factors' unit cube: a distribution maps its coordinate through its inverse CDF, a factor with
+    levels takes level floor(u k) of its k.  A Sobol' sequence is a sequence: the first n points of a
+    larger study are these, so it extends without redrawing (a Latin hypercube is redrawn)."""
+    import warnings
+
+    from scipy.stats import norm, qmc
+
+    d = len(factors)
+    if design == "latin_hypercube":
+        u = qmc.LatinHypercube(d=d, seed=seed).random(n)
+    else:
+        with warnings.catch_warnings():          # n not a power of 2: fine, only the balance is not perfect
+            warnings.simplefilter("ignore", UserWarning)
+            u = qmc.Sobol(d=d, scramble=True, seed=seed).random(n)
+    out: list[list[Any]] = []
+    for j, f in enumerate(factors):
+        col = u[:, j]
+        if f.distribution is not None and not f.levels:
+            dist, a, b = f.distribution
+            if dist == "uniform":
+                values = a + col * (b - a)
+            elif dist == "loguniform":
+                values = np.exp(math.log(a) + col * (math.log(b) - math.log(a)))
+            else:
+                values = norm.ppf(np.clip(col, 1e-12, 1 - 1e-12), loc=a, scale=b)
+            out.append([float(v) for v in values])
+        else:
+            idx = np.minimum((col * len(f.levels)).astype(int), len(f.levels) - 1)
+            out.append([f.levels[i] for i in idx])
+    return out
 
 
 def _sample(distribution: tuple[str, float, float], n: int, rng: np.random.Generator) -> np.ndarray:

@@ -79,7 +79,11 @@ def test_sampled_design_is_seeded_and_within_bounds(tmp_path):
 def test_random_levels_in_a_full_factorial(tmp_path):
     study = load_study(write(tmp_path, '"platform.com.z" = { normal = [0.05, 0.01], count = 4 }', "seed = 11"))
     values = [c.factors["platform.com.z"] for c in study.cases]
-    expected = np.random.default_rng(11).normal(0.05, 0.01, 4)
+    # each factor its own stream: seeded by the study's seed and the first 8 bytes of the name's SHA-256
+    import hashlib
+
+    key = int.from_bytes(hashlib.sha256(b"platform.com.z").digest()[:8], "little")
+    expected = np.random.default_rng([11, key]).normal(0.05, 0.01, 4)
     assert values == pytest.approx(expected, rel=0, abs=0)
 
 
