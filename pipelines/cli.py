@@ -268,15 +268,19 @@ def cmd_validate_fmu(args: argparse.Namespace) -> int:
     # the runner's contract: every variable it sets and reads exists, and one step works
     import numpy as np
 
+    from . import record
     from .fmu_session import FmuSession
 
     params = sc.builtin_params("reference")
-    with FmuSession(Path(path), params, 1e-3, first_inputs=np.r_[params.home_pose, np.zeros(18)]) as session:
-        out = np.zeros((1, 61))
+    # the widths come from the interface table (an output added there is one more column here)
+    home = np.zeros(len(record.INPUT_NAMES))
+    home[record.POSE] = params.home_pose
+    with FmuSession(Path(path), params, 1e-3, first_inputs=home) as session:
+        out = np.zeros((1, len(record.OUTPUT_NAMES)))
         st, fs = np.zeros(1, np.int32), np.zeros(1, np.int8)
-        session.step_batch(0, np.zeros(1), np.r_[params.home_pose, np.zeros(18)][None], out, st, fs)
+        session.step_batch(0, np.zeros(1), home[None], out, st, fs)
         print(f"instantiated and stepped once: guid {session.guid}, status {int(st[0])}, "
-              f"actuator forces at home {np.round(out[0, :6], 2).tolist()} N")
+              f"actuator forces at home {np.round(out[0, record.FORCE], 2).tolist()} N")
     return EXIT_OK
 
 

@@ -14,7 +14,7 @@ import pytest
 import stewart_core as sc
 from pipelines.batch_ring import BatchRing
 from pipelines.checks import check_mcap, read_mcap_topic
-from pipelines.record import StepBatch
+from pipelines.record import OUTPUT_NAMES, StepBatch
 from pipelines.scene import PlatformDrawing, scene_batch
 
 REPO = Path(__file__).resolve().parents[1]
@@ -25,7 +25,8 @@ def _batch(n: int, seed: int) -> tuple[StepBatch, object]:
     params = sc.builtin_params("reference")
     pose = params.home_pose + rng.normal(scale=0.02, size=(n, 6))
     inputs = np.hstack([pose, rng.normal(size=(n, 18))])
-    batch = StepBatch(np.arange(n, dtype=np.int64) + 7, np.arange(n) * 1e-3, inputs, rng.normal(size=(n, 61)),
+    outputs = rng.normal(size=(n, len(OUTPUT_NAMES)))
+    batch = StepBatch(np.arange(n, dtype=np.int64) + 7, np.arange(n) * 1e-3, inputs, outputs,
                       rng.integers(0, 32, n).astype(np.int32), rng.integers(0, 3, n).astype(np.int8),
                       [(7, "a message")])
     return batch, scene_batch(PlatformDrawing.of(params), pose)

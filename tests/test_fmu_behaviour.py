@@ -15,6 +15,7 @@ from fmpy import simulate_fmu
 from test_fmu_support import KINDS, REAL_OUTPUT_NAMES, Slave, built_fmu, core_outputs, status_of, trajectory, unzipped
 
 import stewart_core as sc
+from fmu import stewart_platform_interface as spi
 
 REF = sc.builtin_params("reference")
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
@@ -319,13 +320,15 @@ def test_corrupted_serialized_states_are_rejected_and_the_instance_still_works(s
 
 def _invalid_content(kind: str, good: bytes) -> bytes:
     """A state with a valid checksum but an invalid parameter (platform.mass = -1) in stepping mode."""
+    # the values are the inputs, then the parameters in the table's order (SP_VR_PARAMS + SP_P_PLATFORM_MASS)
+    value_index = spi.N_INPUTS + [s.name for s in sc.PARAM_SPECS].index("platform.mass")
     if kind == "native":
-        offset = 72 + 8 * (24 + 150)                   # header + values[SP_VR_PARAMS + SP_P_PLATFORM_MASS]
+        offset = 72 + 8 * value_index                  # after the 72-byte header
         assert struct.unpack("<d", good[offset:offset + 8])[0] == REF.platform_mass_kg
         return _reseal(kind, good[:offset] + struct.pack("<d", -1.0) + good[offset + 8:])
     magic, guid, _digest, body = good.split(b"\n", 3)
     state = json.loads(body)
-    state["val"][24 + 150] = -1.0
+    state["val"][value_index] = -1.0
     return _reseal(kind, b"\n".join([magic, guid, b"0" * 16, json.dumps(state).encode()]))
 
 

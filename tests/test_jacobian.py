@@ -206,7 +206,8 @@ def test_kernel_binding_checks_its_buffers():
     with pytest.raises(ValueError, match="jac is too small"):
         kernel.evaluate_jacobian(model, p.home_pose, z6, z6, z3, z3, kernel.new_result_block(), np.empty(100))
     with pytest.raises(TypeError, match="jac must be a contiguous buffer of float64"):
-        kernel.evaluate_jacobian_result(model, p.home_pose, z6, z6, z3, z3, np.empty((79, 24), dtype=np.float32))
+        kernel.evaluate_jacobian_result(model, p.home_pose, z6, z6, z3, z3,
+                                         np.empty((kernel.JAC_ROWS, kernel.JAC_COLS), dtype=np.float32))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -214,8 +215,12 @@ def test_kernel_binding_checks_its_buffers():
 
 
 def test_rows_and_columns_are_named_in_the_kernels_order():
-    assert len(ROWS) == kernel.JAC_ROWS == kernel.load().JAC_ROWS == 79
-    assert len(COLS) == kernel.JAC_COLS == kernel.load().JAC_COLS == 24
+    # the counts come from the tables: one row per float value of a result field, one column per input
+    float_values = sum((sc.N_LEGS if f.per_leg else 1) * f.components for f in sc.results.RESULT_FIELDS
+                       if f.dtype == "float64")
+    assert len(ROWS) == kernel.JAC_ROWS == kernel.load().JAC_ROWS == float_values
+    n_inputs = sum(s.stop - s.start for s in INPUT_COLUMNS.values())
+    assert len(COLS) == kernel.JAC_COLS == kernel.load().JAC_COLS == n_inputs
     assert ROWS[:2] == ("actuator_force_N[1]", "actuator_force_N[2]")
     assert ROWS[24:27] == ("joint_force_N[1].x", "joint_force_N[1].y", "joint_force_N[1].z")
     assert ROWS[-1] == "jacobian_cond"

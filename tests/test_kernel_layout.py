@@ -30,6 +30,23 @@ def header_defines(path: Path) -> dict[str, str]:
 # layout and constants
 
 
+def _numbers_in_platform_file(name: str) -> int:
+    """How many numbers a shipped platform file gives, read with tomllib alone (a symmetric inertia
+    matrix gives its 6 independent entries): the parameter count, independently of PARAM_SPECS."""
+    import tomllib
+
+    def count(value) -> int:
+        if isinstance(value, dict):
+            return sum(count(v) for k, v in value.items() if k not in ("name", "description"))
+        if isinstance(value, list) and value and isinstance(value[0], list):   # a 3 x 3 symmetric matrix
+            return len(value) * (len(value) + 1) // 2
+        if isinstance(value, list):
+            return sum(count(v) for v in value)
+        return 1 if isinstance(value, int | float) else 0
+
+    return count(tomllib.loads((Path(sc.__file__).parent / "platforms" / name).read_text()))
+
+
 def test_committed_generated_headers_are_up_to_date():
     assert set(layout.HEADERS) == {"sk_param_layout.h", "sk_result_layout.h"}
     assert layout.stale_headers() == [], "stale: run `python -m stewart_core.kernel.layout`"
@@ -41,7 +58,7 @@ def test_layout_header_names_every_parameter_in_param_specs_order():
     names = re.findall(r'^    "([^"]+)",$', text, flags=re.M)
     assert names == [s.name for s in sc.PARAM_SPECS]
     defines = header_defines(layout.HEADER_PATH)
-    assert int(defines["SK_N_PARAMS"]) == len(sc.PARAM_SPECS) == 174
+    assert int(defines["SK_N_PARAMS"]) == len(sc.PARAM_SPECS) == _numbers_in_platform_file("reference.toml")
     stride = int(defines["SK_LEG_STRIDE"])
     index = {s.name: k for k, s in enumerate(sc.PARAM_SPECS)}
     assert index["leg[4].upper.inertia.xz"] == 3 * stride + int(defines["SK_LEG_UPPER_INERTIA_XZ"])
@@ -75,9 +92,11 @@ def test_status_variant_and_threshold_constants_match_the_header():
         "stewart_kernel.h keeps its own copy of the vocabulary"
     for variant, code in sc.results.VARIANT_CODES.items():
         assert re.search(rf"SK_VARIANT_{variant.name} = {code}\b", text)
-    # 7 arrays of 6 or 6 x 3 doubles, the condition number, the int32 status and 4 bytes of padding
-    # (an independent count: a row added to results.RESULT_FIELDS updates it)
-    assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 8 * (4 * 6 + 3 * 18 + 1) + 4 + 4 == 640
+    # the struct holds every field of the table: doubles, then the int32 status padded to 8 bytes
+    fields = sc.results.RESULT_FIELDS
+    doubles = sum((sc.N_LEGS if f.per_leg else 1) * f.components for f in fields if f.dtype == "float64")
+    int32s = sum((sc.N_LEGS if f.per_leg else 1) * f.components for f in fields if f.dtype == "int32")
+    assert kernel.load().RESULT_BYTES == 8 * kernel.RESULT_DOUBLES == 8 * doubles + 8 * ((4 * int32s + 7) // 8)
 
 
 def test_result_block_layout_matches_the_struct():

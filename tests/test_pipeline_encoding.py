@@ -20,7 +20,8 @@ def _batch(n: int, rng) -> StepBatch:
     params = sc.builtin_params("reference")
     pose = params.home_pose + rng.normal(scale=[0.02, 0.02, 0.02, 0.05, 0.05, 0.1], size=(n, 6))
     inputs = np.hstack([pose, rng.normal(size=(n, 18))])
-    return StepBatch(np.arange(n, dtype=np.int64), np.arange(n) * 0.37, inputs, rng.normal(size=(n, 61)) * 100,
+    outputs = rng.normal(size=(n, len(rec.OUTPUT_NAMES))) * 100
+    return StepBatch(np.arange(n, dtype=np.int64), np.arange(n) * 0.37, inputs, outputs,
                      rng.integers(0, 16, n).astype(np.int32), rng.integers(0, 3, n).astype(np.int8), [])
 
 

@@ -4,6 +4,9 @@ expectations below, written by hand from the interface documentation, not by the
 
 from __future__ import annotations
 
+from lxml import etree
+
+from fmu import model_description
 from fmu import stewart_platform_interface as interface
 from pipelines import foxglove_layout, schemas
 from pipelines import record as rec
@@ -18,7 +21,12 @@ def test_input_names_and_columns_are_the_interfaces_inputs_in_order():
 
 
 def test_output_names_and_columns_match_the_layout_of_the_logs():
-    assert len(rec.OUTPUT_NAMES) == interface.N_REAL_OUTPUTS == 61
+    # as many as the modelDescription declares (the count is the table's; the columns below are the logs')
+    xml = etree.fromstring(model_description.generate("{0}", "1980-01-01T00:00:00Z", model_description.BuildFacts(
+        generation_tool="test", needs_execution_tool=False, log_categories=(), source_files=())))
+    real_outputs = [v.get("name") for v in xml.iter("ScalarVariable")
+                    if v.get("causality") == "output" and v.find("Real") is not None]
+    assert rec.OUTPUT_NAMES == tuple(real_outputs) and len(rec.OUTPUT_NAMES) == interface.N_REAL_OUTPUTS
     assert rec.OUTPUT_NAMES[0] == "actuator_force[1]" and rec.OUTPUT_NAMES[23] == "leg_accel[6]"
     assert rec.OUTPUT_NAMES[24:27] == ("joint_force[1].x", "joint_force[1].y", "joint_force[1].z")
     assert rec.OUTPUT_NAMES[59:] == ("ujoint_moment[6].z", "jacobian_cond")
