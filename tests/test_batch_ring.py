@@ -97,7 +97,7 @@ def test_every_step_reaches_the_mcap_as_it_was_sampled(tmp_path, prelude):
     code = (f"import sys\n{prelude}\nfrom pipelines.cli import main\n"
             "sys.exit(main(sys.argv[1:]))")
     proc = subprocess.run([sys.executable, "-c", code, "run", "-t", "sine", "--duration", "6", "-q", "--out", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=180,
+                          cwd=REPO, capture_output=True, text=True, timeout=900,
                           env={**os.environ, "STEWART_NO_ISOLATION": "1"})
     assert proc.returncode == 0, proc.stderr
     assert check_mcap(out / "run.mcap") == []

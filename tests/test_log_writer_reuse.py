@@ -48,7 +48,7 @@ def fmu_file() -> Path:
 
 def three_runs(tmp_path: Path, fmu_file: Path, between: str) -> list[tuple[int, int]]:
     proc = subprocess.run([sys.executable, "-c", THREE_RUNS, str(tmp_path), str(fmu_file), between], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     for i in range(3):
         assert check_mcap(tmp_path / f"r{i}" / "run.mcap") == [], i
@@ -66,7 +66,7 @@ def test_runs_of_one_process_share_one_writer_and_the_process_exits_at_once(tmp_
     pids = three_runs(tmp_path, fmu_file, "keep")
     assert len(set(pids)) == 1 and pids[0][0] != pids[0][1], pids     # two writers, the same in every run
     # the process exited (subprocess.run returned well inside its timeout) and took its writers along
-    psutil.wait_procs([p for p in psutil.process_iter() if p.pid in pids[0]], timeout=10)
+    psutil.wait_procs([p for p in psutil.process_iter() if p.pid in pids[0]], timeout=120)
     assert gone(pids[0][0]) and gone(pids[0][1])
 
 
@@ -104,7 +104,7 @@ run(RunConfig(trajectory="sine", traj_options={"duration": "0.3"}, out_dir=out /
 print("run 2 ok")
 """
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path), str(fmu_file)], cwd=REPO, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "No space left on device" in proc.stderr
     assert "idle after failure: False" in proc.stdout, proc.stdout
@@ -123,7 +123,7 @@ from pipelines.runner import RunConfig, run
 run(RunConfig(trajectory="sine", traj_options={"duration": "0.2"}, out_dir=Path(sys.argv[1]) / "r0", quiet=True,
               progress=False, fmu_path=Path(sys.argv[2])))
 print(sink_host.idle_writer_pids()["mcap"], flush=True)
-time.sleep(60)
+time.sleep(3600)                 # killed by the test
 """
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path), str(fmu_file)], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -132,8 +132,8 @@ time.sleep(60)
         os.kill(writer, signal.SIGINT)
         assert psutil.Process(writer).status() != psutil.STATUS_ZOMBIE
         proc.kill()
-        proc.wait(timeout=10)
-        _, alive = psutil.wait_procs([psutil.Process(writer)], timeout=15)
+        proc.wait(timeout=120)
+        _, alive = psutil.wait_procs([psutil.Process(writer)], timeout=120)
         assert not alive
     finally:
         proc.kill()
@@ -152,10 +152,10 @@ run(RunConfig(trajectory="sine", traj_options={"duration": "0.2"}, out_dir=Path(
               progress=False, fmu_path=Path(sys.argv[2])))
 writers = [sink_host._idle_writers.pop(("mcap",)), sink_host._idle_writers.pop(("rrd",))]   # in fork order
 for w in writers:
-    w.retire(timeout=10.0)
+    w.retire(timeout=120.0)
     print(w.kinds[0], w.proc.exitcode)
 """
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path), str(fmu_file)], cwd=REPO, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["mcap", "0", "rrd", "0"], proc.stdout

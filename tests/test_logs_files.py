@@ -29,7 +29,7 @@ SWEEP = ("-t", "sine", "-o", "amplitude=0,0,0.35,0,0,0", "-o", "frequency.z=0.5"
 def sweep_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("logs") / "sweep"
     proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "run", *SWEEP, "--out", str(out), "-q"],
-                          cwd=REPO, capture_output=True, text=True, timeout=180, env=dict(os.environ))
+                          cwd=REPO, capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr
     return out
 

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def stewart(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "pipelines.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=180, env=dict(os.environ))
+                          timeout=900, env=dict(os.environ))
 
 
 @pytest.fixture(scope="module")

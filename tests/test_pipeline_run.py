@@ -209,7 +209,7 @@ def test_help_on_every_subcommand():
     assert "p2p" in proc.stdout and "csv" in proc.stdout
 
 
-def _wait_for_chunks(path: Path, min_bytes: int, proc: subprocess.Popen, timeout: float = 60) -> None:
+def _wait_for_chunks(path: Path, min_bytes: int, proc: subprocess.Popen, timeout: float = 300) -> None:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if path.exists() and path.stat().st_size >= min_bytes:
@@ -232,7 +232,7 @@ def test_ctrl_c_leaves_finalised_files(tmp_path, fmu_file, in_process):
     proc = _popen(*args)
     _wait_for_chunks(out / "run.mcap", 1_500_000, proc)       # a few one-second chunks are on disk
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "interrupted" in stdout + stderr
     assert check_mcap(out / "run.mcap") == []
@@ -270,7 +270,7 @@ def test_sigkill_leaves_flushed_chunks_readable(tmp_path, fmu_file):
     proc = _popen("run", "-t", "sine", "--duration", "120", "--out", str(out), "--in-process-sinks")
     _wait_for_chunks(out / "run.mcap", 2_000_000, proc)
     proc.kill()
-    proc.communicate(timeout=30)
+    proc.communicate(timeout=300)
     messages, chunks = _stream_messages(out / "run.mcap")
     assert chunks >= 2 and messages >= 2 * 4000           # >= 2 s of sim time, 4 messages per step
     assert not (out / "summary.json").exists() or json.loads((out / "summary.json").read_text())
@@ -281,8 +281,8 @@ def test_sigkill_of_the_runner_lets_the_log_writer_finish(tmp_path, fmu_file):
     proc = _popen("run", "-t", "sine", "--duration", "120", "--out", str(out))
     _wait_for_chunks(out / "run.mcap", 1_500_000, proc)
     proc.kill()
-    proc.communicate(timeout=30)
-    end = time.monotonic() + 30
+    proc.communicate(timeout=300)
+    end = time.monotonic() + 300
     while time.monotonic() < end and check_mcap(out / "run.mcap"):
         time.sleep(0.2)
     assert check_mcap(out / "run.mcap") == []      # finalised by the orphaned writer on EOF

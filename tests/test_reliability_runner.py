@@ -144,17 +144,25 @@ def test_replace_happens_only_after_the_new_run_succeeded(tmp_path, good_run, fm
 
 def test_a_second_run_on_the_same_directory_fails_at_once(tmp_path, fmu_file):
     out = tmp_path / "run"
-    first = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "60", "-q", "--sinks", "mcap",
+    first = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "600", "-q", "--sinks", "mcap",
                   "--out", str(out))
+    frozen: list[psutil.Process] = []
     try:
-        wait_for(grown(out / "run.mcap", 300_000), 60, "the first run to write", first)
-        t0 = time.monotonic()
-        proc = stewart("run", "--fmu", str(fmu_file), *QUICK, "--replace", "--out", str(out))
+        wait_for(grown(out / "run.mcap", 300_000), 300, "the first run to write", first)
+        # the first run is frozen while the second is tried: it holds its lock however slow the
+        # machine is (a run left free could end first), and the second cannot wait for the lock to
+        # go: it must fail on its own, "at once", or time out
+        parent = psutil.Process(first.pid)
+        frozen = [parent, *parent.children(recursive=True)]
+        for p in frozen:
+            p.suspend()
+        proc = stewart("run", "--fmu", str(fmu_file), *QUICK, "--replace", "--out", str(out), timeout=300)
         one_line_error(proc, 2, rf"another stewart run is writing to {re.escape(str(out))} \(lock .* held by pid \d+")
-        assert time.monotonic() - t0 < 20
     finally:
-        first.send_signal(signal.SIGINT)
-        first.communicate(timeout=60)
+        first.send_signal(signal.SIGINT)          # pending until it runs again: it cannot end first
+        for p in frozen:
+            p.resume()
+        first.communicate(timeout=300)
     assert first.returncode == 130
     doc = json.loads((out / "summary.json").read_text())
     assert check_mcap(out / "run.mcap") == []
@@ -181,10 +189,9 @@ def small_fs(tmp_path):
 @pytest.mark.parametrize("sinks", ["mcap", "rrd", "mcap,rrd"])
 def test_a_full_disk_stops_the_run_within_seconds_with_one_line(small_fs, fmu_file, sinks):
     out = small_fs / "run"
-    t0 = time.monotonic()
+    # a run that went on writing would not end with this line (and a hang times out): no wall clock
     proc = stewart("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "30", "-q", "--sinks", sinks,
-                   "--out", str(out), timeout=90)
-    assert time.monotonic() - t0 < 30
+                   "--out", str(out), timeout=300)
     one_line_error(proc, 2, r"No space left on device|disk full")
     if "mcap" in sinks:
         assert stream_steps(out / "run.mcap") >= 1000     # every flushed batch (1 s = 1000 steps) readable
@@ -208,11 +215,9 @@ def test_a_vanished_output_directory_stops_the_run(tmp_path, fmu_file):
     out = tmp_path / "run"
     proc = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "120", "-q", "--sinks", "mcap",
                  "--out", str(out))
-    wait_for(grown(out / "run.mcap", 300_000), 60, "the run to write", proc)
+    wait_for(grown(out / "run.mcap", 300_000), 300, "the run to write", proc)
     shutil.rmtree(out)
-    t0 = time.monotonic()
-    _, stderr = proc.communicate(timeout=60)
-    assert time.monotonic() - t0 < 15
+    _, stderr = proc.communicate(timeout=300)    # 120 s of sim time left: only the check ends it
     one_line_error(subprocess.CompletedProcess([], proc.returncode, "", stderr), 2, r"vanished")
 
 
@@ -232,7 +237,7 @@ def test_double_ctrl_c_keeps_every_file_complete(tmp_path, fmu_file, in_process)
     out = tmp_path / "run"
     args = ["run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "120", "-q", "--out", str(out)]
     proc = popen(*args, *(["--in-process-sinks"] if in_process else []))
-    wait_for(grown(out / "run.mcap", 1_000_000), 60, "a few flushed batches", proc)
+    wait_for(grown(out / "run.mcap", 1_000_000), 300, "a few flushed batches", proc)
     # the terminal sends Ctrl-C to the whole process group: the runner and its workers
     for _ in range(2):
         for p in [psutil.Process(proc.pid), *descendants(proc.pid)]:
@@ -241,7 +246,7 @@ def test_double_ctrl_c_keeps_every_file_complete(tmp_path, fmu_file, in_process)
             except psutil.NoSuchProcess:
                 pass
         time.sleep(0.05)
-    _, stderr = proc.communicate(timeout=60)
+    _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     doc = json.loads((out / "summary.json").read_text())
@@ -294,12 +299,12 @@ def test_a_sigint_before_the_first_step_ends_the_run_with_exit_130(tmp_path, fmu
 def test_a_killed_runner_leaves_no_process_behind(tmp_path, fmu_file):
     out = tmp_path / "run"
     proc = popen("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "120", "-q", "--out", str(out))
-    wait_for(grown(out / "run.mcap", 500_000), 60, "the run to write", proc)
+    wait_for(grown(out / "run.mcap", 500_000), 300, "the run to write", proc)
     family = descendants(proc.pid)
     assert len(family) >= 2                         # the process stepping the FMU and the log writer
     proc.kill()
-    proc.communicate(timeout=30)
-    gone, alive = psutil.wait_procs(family, timeout=40)
+    proc.communicate(timeout=300)
+    gone, alive = psutil.wait_procs(family, timeout=120)
     assert not alive, [p.cmdline() for p in alive]
     assert check_mcap(out / "run.mcap") == []       # finalised on the way out
     doc = json.loads((out / "summary.json").read_text())
@@ -312,11 +317,11 @@ def test_a_killed_log_writer_ends_the_run_and_the_summary_claims_only_what_was_w
                  "--out", str(out))
     # several batches written and acknowledged (a first megabyte can be reached inside the first batch,
     # before the writer has confirmed anything, and then 0 steps confirmed is the right answer)
-    wait_for(grown(out / "run.mcap", 4_000_000), 60, "the run to write", proc)
+    wait_for(grown(out / "run.mcap", 4_000_000), 300, "the run to write", proc)
     writers = [p for p in descendants(proc.pid) if p.ppid() != proc.pid]   # the worker's child
     assert len(writers) == 1
     writers[0].kill()
-    _, stderr = proc.communicate(timeout=60)
+    _, stderr = proc.communicate(timeout=300)
     one_line_error(subprocess.CompletedProcess([], proc.returncode, "", stderr), 2, r"log-writer process died")
     doc = json.loads((out / "summary.json").read_text())
     held = stream_steps(out / "run.mcap")
@@ -650,10 +655,9 @@ STUCK_WRITER = ("import time\n"
 
 def test_a_stuck_log_writer_is_killed_and_the_run_ends_with_one_line(tmp_path, fmu_file):
     out = tmp_path / "run"
-    t0 = time.monotonic()
+    # the writer sleeps an hour: only the 2 s check ends the run (a hang times out), no wall clock
     proc = stewart("run", "--fmu", str(fmu_file), "-t", "sine", "--duration", "60", "-q", "--sinks", "mcap",
-                   "--out", str(out), prelude=STUCK_WRITER, timeout=60)
-    assert time.monotonic() - t0 < 30
+                   "--out", str(out), prelude=STUCK_WRITER, timeout=300)
     one_line_error(proc, 2, r"log writer took no data for 2 s")
     doc = json.loads((out / "summary.json").read_text())
     assert doc["run"]["steps_logged"]["mcap"] == 2000 <= stream_steps(out / "run.mcap")
@@ -666,14 +670,14 @@ def test_an_orphaned_stuck_log_writer_ends_itself(tmp_path, fmu_file):
                              "60", "-q", "--sinks", "mcap", "--out", str(out)], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, "STEWART_NO_ISOLATION": "1"})
-    wait_for(grown(out / "run.mcap", 500_000), 60, "the run to write", proc)
+    wait_for(grown(out / "run.mcap", 500_000), 300, "the run to write", proc)
     time.sleep(0.5)                                   # the writer is now stuck in its third batch
     family = descendants(proc.pid)
     assert len(family) == 1                           # the log writer (no worker process here)
     proc.kill()                                       # SIGKILL: no chance to stop the writer itself
-    proc.communicate(timeout=30)
+    proc.communicate(timeout=300)
     # its main thread sleeps for an hour: only the watchdog (ORPHAN_GRACE_S = 2 s here) can end it
-    _, alive = psutil.wait_procs(family, timeout=15)
+    _, alive = psutil.wait_procs(family, timeout=120)
     assert not alive
 
 

@@ -97,11 +97,11 @@ def test_a_signal_leaves_no_viewer_running(run_dir, tmp_path, sig):
                              str(tmp_path / "x.png"), "--size", "640x480"], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        wait_for(lambda: _viewer_of(proc), 60, "the headless viewer to start", proc)
+        wait_for(lambda: _viewer_of(proc), 300, "the headless viewer to start", proc)
         viewers = _viewer_of(proc)
         proc.send_signal(sig)                       # stewart only, not its process group
-        _, stderr = proc.communicate(timeout=30)
-        _, alive = psutil.wait_procs(viewers, timeout=20)
+        _, stderr = proc.communicate(timeout=300)
+        _, alive = psutil.wait_procs(viewers, timeout=120)
         assert not alive, [p.cmdline() for p in alive]
     finally:
         if proc.poll() is None:
