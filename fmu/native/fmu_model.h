@@ -1,11 +1,15 @@
 /*
- * fmu_model.h: the contract between the FMI 2.0 framework (fmu_framework.c) and a model file
- * (stewart_model.c, or nothing_model.c for the benchmark's do-nothing FMU).
+ * fmu_model.h: the contract between an FMI framework (fmu_framework.c for FMI 2.0,
+ * fmu_framework3.c for FMI 3.0) and a model file (stewart_model.c, or nothing_model.c for the
+ * benchmark's do-nothing FMU).  It names no FMI version: its status codes and value references are
+ * its own (fw_status, fw_vr), which each framework maps onto its FMI version's.
  *
  * The framework owns everything FMI: the instance and its state machine, argument and
  * value-reference checks against sp_variables.h, logging with categories, and FMU states
  * (get/set/serialize/deserialize with a versioned, checksummed byte format).  The model owns the
  * values of the variables and what they mean: evaluation, stepping, parameter validation.
+ * Value references here are the model's scalar indices (sp_variables.h, the FMI 2.0 value
+ * references); the FMI 3.0 framework maps its array variables onto them (sp_arrays.h).
  *
  * A model keeps two blocks of memory that the framework allocates per instance:
  *   state: plain data (no pointers), starting with `double values[SP_N_VARIABLES]` indexed by value
@@ -19,12 +23,19 @@
 
 #include <stddef.h>
 
-#include "fmi2Functions.h"
 #include "sp_variables.h"
 
-/* Instance states of the FMI 2.0 co-simulation state machine (as far as this FMU distinguishes
- * them).  FW_INVALID: fmi2ExitInitializationMode rejected the parameters (the spec's "error"
- * state: only gets, fmi2Terminate, fmi2Reset, FMU states and fmi2FreeInstance are allowed). */
+/* The status of a call, with the meanings FMI 2.0 and FMI 3.0 give their OK, Warning, Discard,
+ * Error and Fatal (the same codes in both: fmi2Status and fmi3Status 0..4). */
+typedef enum { FW_OK = 0, FW_WARNING = 1, FW_DISCARD = 2, FW_ERROR = 3, FW_FATAL = 4 } fw_status;
+
+/* A scalar variable's index in sp_variables[] (its FMI 2.0 value reference). */
+typedef unsigned int fw_vr;
+
+/* Instance states of the co-simulation state machine (as far as this FMU distinguishes them; FMI
+ * 3.0's are the same for an FMU without event mode and clocks).  FW_INVALID: ExitInitializationMode
+ * rejected the parameters (the spec's "error" state: only gets, Terminate, Reset, FMU states and
+ * FreeInstance are allowed). */
 typedef enum {
     FW_INSTANTIATED = 0,
     FW_INITIALIZATION = 1,
@@ -38,17 +49,17 @@ typedef struct fw_instance fw_instance;
 
 /* ---- services of the framework for the model ---- */
 
-/* Log a message (printf-style).  Messages with status >= fmi2Warning explain a non-OK return value
+/* Log a message (printf-style).  Messages with status >= FW_WARNING explain a non-OK return value
  * and always reach the host's logger; others only with logging on and their category enabled.
  * The category follows from the status (logStatusWarning, ...) unless `category` is given
  * (e.g. "logEvents").  Formats into a fixed buffer: no allocation, no leak. */
-void fw_log(const fw_instance *fw, fmi2Status status, const char *category, const char *fmt, ...)
+void fw_log(const fw_instance *fw, fw_status status, const char *category, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 4, 5)))
 #endif
     ;
 
-/* A notice: a message with status fmi2OK in category logStatusWarning that reaches the logger also
+/* A notice: a message with status FW_OK in category logStatusWarning that reaches the logger also
  * with logging off (unless the host switched that category off with fmi2SetDebugLogging), for what
  * a user must see although the call succeeds: the start and the end of a run of held steps. */
 void fw_notice(const fw_instance *fw, const char *fmt, ...)
@@ -61,6 +72,10 @@ void fw_notice(const fw_instance *fw, const char *fmt, ...)
  * "-1.0", "1e-05", "nan", "inf"), so both builds name values alike.  buf: >= 32 chars. */
 const char *fw_repr(char *buf, double x);
 
+/* "fmi2" or "fmi3": the prefix of the FMI functions this framework exports, for messages that name
+ * the call ("fmi3GetDirectionalDerivative at t = ..."). */
+const char *fw_prefix(const fw_instance *fw);
+
 /* ---- provided by the model file ---- */
 
 extern const size_t model_state_size; /* bytes of the serialized per-instance state */
@@ -69,31 +84,31 @@ extern const size_t model_work_size;  /* bytes of the derived per-instance data 
 /* Put start values into every variable; time 0; no valid outputs yet. */
 void model_start(void *state, void *work);
 
-/* fmi2SetupExperiment: the start time [s]. */
+/* SetupExperiment (FMI 2.0) or EnterInitializationMode (FMI 3.0): the start time [s]. */
 void model_setup(void *state, double start_time);
 
 /* Store one value that the framework has checked to be settable now (type, causality, mode).
  * Integer/Boolean values arrive as exact doubles. */
-void model_set(void *state, void *work, fmi2ValueReference vr, double value);
+void model_set(void *state, void *work, fw_vr vr, double value);
 
 /* Make the outputs current for a get of outputs (lazy evaluation after input changes), in
- * initialization, stepping or terminated mode.  fmi2OK, also when the evaluation gives no valid
- * outputs (the outputs then hold finite values and `status` says why: FMI 2.0 allows fmi2Discard in
- * Co-Simulation only from fmi2DoStep, the setters and the status getters); fmi2Error when there is
+ * initialization, stepping or terminated mode.  FW_OK, also when the evaluation gives no valid
+ * outputs (the outputs then hold finite values and `status` says why: FMI 2.0 allows FW_DISCARD in
+ * Co-Simulation only from fmi2DoStep, the setters and the status getters); FW_ERROR when there is
  * no model to evaluate (invalid parameters in initialization mode). */
-fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode);
+fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode);
 
-/* fmi2ExitInitializationMode: validate the parameters and build derived data; fmi2OK or fmi2Error
+/* fmi2ExitInitializationMode: validate the parameters and build derived data; FW_OK or FW_ERROR
  * (with a message naming the parameter and its value). */
-fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work);
+fw_status model_exit_initialization(fw_instance *fw, void *state, void *work);
 
 /* Tunable parameters were set while stepping (into a copy of the state, after model_set): validate
- * the parameters and rebuild `work`.  fmi2OK, or fmi2Error with a message naming the parameter and
+ * the parameters and rebuild `work`.  FW_OK, or FW_ERROR with a message naming the parameter and
  * its value (the framework then keeps the state from before the call). */
-fmi2Status model_tune(fw_instance *fw, void *state, void *work);
+fw_status model_tune(fw_instance *fw, void *state, void *work);
 
 /* fmi2DoStep in FW_STEPPING: check the communication point, evaluate, advance time. */
-fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, double h);
+fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h);
 
 /* The current communication point [s] (fmi2LastSuccessfulTime). */
 double model_time(const void *state);
@@ -106,13 +121,13 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
 /* fmi2GetDirectionalDerivative in initialization, stepping or terminated mode, after the framework
  * checked the arguments (every unknown[k] a Real output, every known[j] a Real input, the arrays
  * non-NULL, n_unknown > 0): evaluate at the current inputs and parameters as a get of outputs would
- * (model_refresh) and set dv_unknown = J dv_known, J = d unknown / d known.  fmi2OK with
+ * (model_refresh) and set dv_unknown = J dv_known, J = d unknown / d known.  FW_OK with
  * dv_unknown = 0 and a logStatusWarning message when the evaluation has no valid outputs (the held
- * outputs do not depend on the inputs); fmi2Error, with a message, when there is no model to
- * evaluate or a derivative is not finite (never fmi2OK with a non-finite dv_unknown). */
-fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
-                                        const fmi2ValueReference unknown[], size_t n_unknown,
-                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+ * outputs do not depend on the inputs); FW_ERROR, with a message, when there is no model to
+ * evaluate or a derivative is not finite (never FW_OK with a non-finite dv_unknown). */
+fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fw_vr unknown[], size_t n_unknown,
+                                        const fw_vr known[], size_t n_known, const double dv_known[],
                                         double dv_unknown[]);
 
 #endif /* FMU_MODEL_H */

@@ -29,30 +29,30 @@ void model_setup(void *state, double start_time) { ((nothing_state *)state)->tim
 
 double model_time(const void *state) { return ((const nothing_state *)state)->time; }
 
-void model_set(void *state, void *work, fmi2ValueReference vr, double value) {
+void model_set(void *state, void *work, fw_vr vr, double value) {
     (void)work;
     ((nothing_state *)state)->values[vr] = value;
 }
 
-fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
+fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
     (void)fw; (void)state; (void)work; (void)mode;
-    return fmi2OK;
+    return FW_OK;
 }
 
-fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work) {
+fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
     (void)fw; (void)state; (void)work;
-    return fmi2OK;
+    return FW_OK;
 }
 
-fmi2Status model_tune(fw_instance *fw, void *state, void *work) {
+fw_status model_tune(fw_instance *fw, void *state, void *work) {
     (void)fw; (void)state; (void)work;
-    return fmi2OK;
+    return FW_OK;
 }
 
-fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
+fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
     (void)fw; (void)work;
     ((nothing_state *)state)->time = t + h;
-    return fmi2OK;
+    return FW_OK;
 }
 
 int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t why_len) {
@@ -60,11 +60,11 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
     return 0;
 }
 
-fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
-                                        const fmi2ValueReference unknown[], size_t n_unknown,
-                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fw_vr unknown[], size_t n_unknown,
+                                        const fw_vr known[], size_t n_known, const double dv_known[],
                                         double dv_unknown[]) {
     (void)fw; (void)state; (void)work; (void)mode; (void)unknown; (void)known; (void)n_known; (void)dv_known;
     for (size_t k = 0; k < n_unknown; k++) dv_unknown[k] = 0.0; /* nothing computed depends on anything */
-    return fmi2OK;
+    return FW_OK;
 }

@@ -8,9 +8,9 @@
  *  - an evaluation without valid outputs (non-finite input, pose outside the stroke, near-singular
  *    or ill-conditioned, non-finite result from finite inputs) keeps the last valid outputs (before
  *    any valid evaluation: the static solution at the home pose) and sets `status`; the getters
- *    return fmi2OK (FMI 2.0 allows fmi2Discard in Co-Simulation only from fmi2DoStep, the setters
- *    and the status getters); fmi2DoStep reports it per `infeasible_pose_policy`: fmi2Discard (0),
- *    fmi2Warning (1) or fmi2OK (2, "hold", the default: for hosts that stop at any non-OK status,
+ *    return FW_OK (FMI 2.0 allows FW_DISCARD in Co-Simulation only from fmi2DoStep, the setters
+ *    and the status getters); fmi2DoStep reports it per `infeasible_pose_policy`: FW_DISCARD (0),
+ *    FW_WARNING (1) or FW_OK (2, "hold", the default: for hosts that stop at any non-OK status,
  *    with one message at the start and one at the end of each infeasible segment), naming the
  *    inputs and the offending quantity;
  *  - tunable parameters (payload, friction, gravity, stroke, variant, policy) may change while
@@ -95,7 +95,7 @@ void model_setup(void *state, double start_time) { ((sp_state *)state)->time = s
 
 double model_time(const void *state) { return ((const sp_state *)state)->time; }
 
-void model_set(void *state, void *work, fmi2ValueReference vr, double value) {
+void model_set(void *state, void *work, fw_vr vr, double value) {
     sp_state *st = (sp_state *)state;
     /* a master that sets the same values again and repeats a discarded step gets it accepted; any
      * new value (bitwise) is evaluated and reported anew */
@@ -141,28 +141,28 @@ static int ensure_model(fw_instance *fw, const sp_state *st, sp_work *w) {
     if (w->built) return 1;
     char err[768];
     if (build_model(st, w, err, sizeof err)) return 1;
-    fw_log(fw, fmi2Error, NULL, "%s", err);
+    fw_log(fw, FW_ERROR, NULL, "%s", err);
     return 0;
 }
 
-fmi2Status model_tune(fw_instance *fw, void *state, void *work) {
+fw_status model_tune(fw_instance *fw, void *state, void *work) {
     sp_state *st = (sp_state *)state;
     char err[768];
     if (!build_model(st, (sp_work *)work, err, sizeof err)) {
-        fw_log(fw, fmi2Error, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
-        return fmi2Error;
+        fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
+        return FW_ERROR;
     }
     st->dirty = 1;
-    return fmi2OK;
+    return FW_OK;
 }
 
-fmi2Status model_exit_initialization(fw_instance *fw, void *state, void *work) {
+fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
     sp_state *st = (sp_state *)state;
     sp_work *w = (sp_work *)work;
     w->built = 0; /* re-validate: the message must come from this call */
-    if (!ensure_model(fw, st, w)) return fmi2Error;
+    if (!ensure_model(fw, st, w)) return FW_ERROR;
     st->dirty = 1; /* evaluated lazily at the first get: an invalid start pose is then a discard */
-    return fmi2OK;
+    return FW_OK;
 }
 
 /* ------------------------------------------------------------------ derivative estimation */
@@ -308,7 +308,7 @@ static void explain(const sp_state *st, const sk_result *r, int32_t flags, const
 
 /* The outputs to hold before any valid evaluation: the static solution at the home pose (zero
  * rates, no external wrench), which the parameter validation keeps inside the stroke; a component
- * that is not finite there (a singular home pose) holds 0.  Never NaN: a getter returns fmi2OK. */
+ * that is not finite there (a singular home pose) holds 0.  Never NaN: a getter returns FW_OK. */
 static void hold_home_solution(sp_state *st, const sp_work *w) {
     static const double zeros[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     sk_result r;
@@ -387,64 +387,64 @@ static void evaluate(sp_state *st, const sp_work *w) {
     st->have_valid = 1;
 }
 
-fmi2Status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
+fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
     sp_state *st = (sp_state *)state;
     sp_work *w = (sp_work *)work;
     (void)mode;
-    if (!st->dirty) return fmi2OK; /* a failed evaluation is reported once, until an input changes */
+    if (!st->dirty) return FW_OK; /* a failed evaluation is reported once, until an input changes */
     /* in initialization mode, with the parameters set so far */
-    if (!ensure_model(fw, st, w)) return fmi2Error;
+    if (!ensure_model(fw, st, w)) return FW_ERROR;
     evaluate(st, w);
-    return fmi2OK; /* also without valid outputs: see fmu_model.h */
+    return FW_OK; /* also without valid outputs: see fmu_model.h */
 }
 
 /* ------------------------------------------------------------------ stepping */
 
-fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
+fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
     sp_state *st = (sp_state *)state;
     sp_work *w = (sp_work *)work;
     char b1[32], b2[32];
     if (!(h > 0.0 && isfinite(h))) {
-        fw_log(fw, fmi2Error, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
+        fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
                fw_repr(b1, h));
-        return fmi2Error;
+        return FW_ERROR;
     }
     if (!isfinite(t) || t < st->last_start) {
-        fw_log(fw, fmi2Error, NULL,
+        fw_log(fw, FW_ERROR, NULL,
                "doStep rejected: currentCommunicationPoint = %s does not follow the last accepted communication "
                "point %s", fw_repr(b1, t), isfinite(st->last_start) ? fw_repr(b2, st->last_start) : "None");
-        return fmi2Error;
+        return FW_ERROR;
     }
     if (t == st->last_start) {
         /* the master repeats the last accepted step (e.g. another FMU discarded it): roll back */
         if (st->last_pushed) st->n_hist--;
         st->last_pushed = 0;
         st->last_start = st->n_hist ? st->hist_t[st->n_hist - 1] : -INFINITY;
-        fw_log(fw, fmi2OK, "logEvents", "doStep repeated from t = %s: derivative history rolled back", fw_repr(b1, t));
+        fw_log(fw, FW_OK, "logEvents", "doStep repeated from t = %s: derivative history rolled back", fw_repr(b1, t));
         st->dirty = 1;
     }
     if (t != st->time) { /* a master may continue past a discarded step: inputs apply at t */
         st->time = t;
         st->dirty = 1;
     }
-    if (!ensure_model(fw, st, w)) return fmi2Error;
+    if (!ensure_model(fw, st, w)) return FW_ERROR;
     if (st->dirty) evaluate(st, w);
     int estimating = st->values[SP_VR_ESTIMATE_DERIVATIVES] != 0.0;
     if (!st->eval_ok) {
         int pol = policy(st);
         /* Discard, unless the master repeats a step this FMU discarded with nothing changed: masters
          * that retry blindly would loop forever (fmpy's simulate_fmu) or, after a warning, stop
-         * (fmusim), so that repeat is accepted with fmi2OK and the outputs held; the discard was the
+         * (fmusim), so that repeat is accepted with FW_OK and the outputs held; the discard was the
          * report. */
         int repeat = t == st->discarded_at;
         if (pol == SP_POLICY_DISCARD && !repeat) {
-            fw_log(fw, fmi2Discard, NULL, "doStep at t = %s discarded: %s", fw_repr(b1, t), st->message);
+            fw_log(fw, FW_DISCARD, NULL, "doStep at t = %s discarded: %s", fw_repr(b1, t), st->message);
             st->discarded_at = t;
-            return fmi2Discard;
+            return FW_DISCARD;
         }
-        fmi2Status status = pol == SP_POLICY_WARNING ? fmi2Warning : fmi2OK;
-        if (status == fmi2Warning) /* every non-OK return carries its message */
-            fw_log(fw, fmi2Warning, NULL, "doStep at t = %s accepted with the last valid outputs held: %s",
+        fw_status status = pol == SP_POLICY_WARNING ? FW_WARNING : FW_OK;
+        if (status == FW_WARNING) /* every non-OK return carries its message */
+            fw_log(fw, FW_WARNING, NULL, "doStep at t = %s accepted with the last valid outputs held: %s",
                    fw_repr(b1, t), st->message);
         else if (isnan(st->segment_start)) /* hold: one message where a segment begins */
             fw_notice(fw, "t = %s: infeasible from here, the outputs hold their last valid values and status = "
@@ -474,7 +474,7 @@ fmi2Status model_do_step(fw_instance *fw, void *state, void *work, double t, dou
     st->last_pushed = 1;
     st->time = t + h;
     if (estimating) st->dirty = 1; /* the estimates depend on the time and the history */
-    return fmi2OK;
+    return FW_OK;
 }
 
 /* ------------------------------------------------------------------ FMU states */
@@ -503,7 +503,7 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
         return 1;
     }
     /* the outputs are returned as they are unless they are stale (dirty) and never valid (then an
-     * evaluation replaces them): a getter must never answer fmi2OK with a non-finite value */
+     * evaluation replaces them): a getter must never answer FW_OK with a non-finite value */
     if (!st->dirty || st->have_valid)
         for (int k = 0; k < SP_N_REAL_OUTPUTS; k++)
             if (!isfinite(st->values[SP_VR_OUTPUTS + k])) {
@@ -579,9 +579,9 @@ static void estimate_weights(const sp_state *st, double *d_vel, double *d_acc) {
     *d_acc = acc[0];
 }
 
-fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
-                                        const fmi2ValueReference unknown[], size_t n_unknown,
-                                        const fmi2ValueReference known[], size_t n_known, const double dv_known[],
+fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fw_vr unknown[], size_t n_unknown,
+                                        const fw_vr known[], size_t n_known, const double dv_known[],
                                         double dv_unknown[]) {
     sp_state *st = (sp_state *)state;
     sp_work *w = (sp_work *)work;
@@ -589,15 +589,15 @@ fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work
     double pose_dot[6], pose_ddot[6], jac[SK_JAC_ROWS * SK_JAC_COLS], dv[SK_JAC_COLS] = {0.0};
     sk_result r;
     char b[32];
-    fmi2Status status = model_refresh(fw, state, work, mode); /* the outputs current, as a get would */
-    if (status != fmi2OK) return status;
+    fw_status status = model_refresh(fw, state, work, mode); /* the outputs current, as a get would */
+    if (status != FW_OK) return status;
     if (!st->eval_ok) {
         /* the outputs are held at their last valid values: they do not move with the inputs */
         for (size_t k = 0; k < n_unknown; k++) dv_unknown[k] = 0.0;
-        fw_log(fw, fmi2OK, "logStatusWarning",
-               "fmi2GetDirectionalDerivative at t = %s: the outputs are held (status = %d: %s), so their "
-               "derivatives are 0", fw_repr(b, st->time), (int)v[SP_VR_STATUS], st->message);
-        return fmi2OK;
+        fw_log(fw, FW_OK, "logStatusWarning",
+               "%sGetDirectionalDerivative at t = %s: the outputs are held (status = %d: %s), so their "
+               "derivatives are 0", fw_prefix(fw), fw_repr(b, st->time), (int)v[SP_VR_STATUS], st->message);
+        return FW_OK;
     }
     /* the direction in the kernel's inputs; with estimate_derivatives pose_dot and pose_ddot follow
      * the pose (and the pose_dot/pose_ddot inputs are ignored) */
@@ -621,11 +621,11 @@ fmi2Status model_directional_derivative(fw_instance *fw, void *state, void *work
         for (int j = 0; j < SK_JAC_COLS; j++)
             if (dv[j] != 0.0) sum += row[j] * dv[j]; /* (a zero direction adds nothing, not 0 * inf) */
         if (!isfinite(sum)) {
-            fw_log(fw, fmi2Error, NULL, "fmi2GetDirectionalDerivative at t = %s: the derivative of %s is %s",
-                   fw_repr(b, st->time), sp_variables[unknown[k]].name, fw_repr(b, sum));
-            return fmi2Error;
+            fw_log(fw, FW_ERROR, NULL, "%sGetDirectionalDerivative at t = %s: the derivative of %s is %s",
+                   fw_prefix(fw), fw_repr(b, st->time), sp_variables[unknown[k]].name, fw_repr(b, sum));
+            return FW_ERROR;
         }
         dv_unknown[k] = sum;
     }
-    return fmi2OK;
+    return FW_OK;
 }
