@@ -10,10 +10,12 @@ from __future__ import annotations
 import hashlib
 import re
 import struct
+import subprocess
 from pathlib import Path
 
 import lief
 import pytest
+from system_tools import find, missing_reason
 from test_fmu_support import unzipped
 
 from fmu import macho_exports, macho_fat, native_build
@@ -171,6 +173,35 @@ def check_darwin64(path: Path) -> None:
 
 def test_darwin64_is_one_universal_dylib_for_intel_and_apple_silicon():
     check_darwin64(_binary("darwin64"))
+
+
+@pytest.mark.skipif(find("llvm") is None, reason=missing_reason("llvm"))   # optional second reader
+@pytest.mark.parametrize("arch", ["x86_64", "arm64"])
+def test_llvm_reads_exactly_the_34_exports_from_each_slice(arch):
+    """LLVM's Mach-O reader agrees with LIEF: the export trie and the defined external symbols."""
+    path = str(_binary("darwin64"))
+    trie = subprocess.run(["llvm-objdump", "--macho", f"--arch={arch}", "--exports-trie", path],
+                          capture_output=True, text=True, check=True).stdout
+    assert {line.split()[1] for line in trie.splitlines() if line.startswith("0x")} == MACHO_FMI2_NAMES
+    nm = subprocess.run(["llvm-nm", f"--arch={arch}", "--extern-only", "--defined-only", "--just-symbol-name", path],
+                        capture_output=True, text=True, check=True).stdout
+    assert set(nm.split()) == MACHO_FMI2_NAMES
+
+
+@pytest.mark.skipif(find("rcodesign") is None, reason=missing_reason("rcodesign"))   # optional second check
+def test_rcodesign_finds_every_arm64_digest_right(tmp_path):
+    """apple-codesign's verifier recomputes the CodeDirectory's digests: none differs (it reports
+    the missing CMS signature of any ad-hoc image as a problem, so the exit status says nothing),
+    while one changed byte on page 1 is a mismatch it names."""
+    def verify(image: bytes) -> str:
+        (tmp_path / "arm64.dylib").write_bytes(image)
+        result = subprocess.run(["rcodesign", "verify", str(tmp_path / "arm64.dylib")], capture_output=True, text=True)
+        return result.stdout + result.stderr
+
+    image = darwin64_images()["arm64"]
+    report = verify(image)
+    assert "no cryptographic signature present" in report and "mismatch" not in report, report
+    assert "code digest mismatch for entry 1;" in verify(_edit(image, 20000, bytes([image[20000] ^ 1])))
 
 
 def test_universal_binary_refuses_what_it_cannot_hold():
