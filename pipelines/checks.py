@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
@@ -77,9 +76,15 @@ def _check_attachments(reader) -> list[str]:
     return problems
 
 
-def _tool(cmd: list[str]) -> tuple[bool, str]:
-    if shutil.which(cmd[0]) is None:
-        return False, f"{cmd[0]} is not on PATH"
+def _rerun(*args: str) -> tuple[bool, str]:
+    """Run the installed rerun-sdk's ``rerun`` (not one on PATH: :mod:`pipelines.tools`)."""
+    from .errors import UserError
+    from .tools import rerun_exe
+
+    try:
+        cmd = [rerun_exe(), *args]
+    except UserError as exc:
+        return False, str(exc)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     out = re.sub(r"\x1b\[[0-9;]*m", "", proc.stdout + proc.stderr).strip().splitlines()
     return proc.returncode == 0, (out[-1] if out else "")
@@ -154,7 +159,7 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
         echo(f"{mcap}: " + ("read back with CRC validation: ok" if not problems else "; ".join(problems)))
         ok &= not problems
         if not problems:
-            good, last = _tool(["rerun", "mcap", "check", str(mcap)])
+            good, last = _rerun("mcap", "check", str(mcap))
             # the tool's last line explains a failure; on success it is a row of its table, so say ok
             echo(f"{mcap}: rerun mcap check: {'ok' if good else 'FAILED: ' + last}")
             ok &= good
@@ -164,7 +169,7 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
             echo(f"{rrd}: empty file")
             ok = False
         else:
-            good, last = _tool(["rerun", "rrd", "verify", str(rrd)])
+            good, last = _rerun("rrd", "verify", str(rrd))
             echo(f"{rrd}: rerun rrd verify: {'ok' if good else 'FAILED: ' + last}")
             ok &= good
             if good and (problem := rrd_footer_problem(rrd)):

@@ -21,7 +21,6 @@ import contextlib
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -336,14 +335,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in (
         "darwin", "win32")
     mcap = rrd.with_suffix(".mcap")
-    if args.print_only or (not has_display and not args.web) or shutil.which("rerun") is None:
+    if args.print_only or (not has_display and not args.web):
         if not args.print_only:
             print("no display here; on a machine with one, run:")
         print(" ".join(cmd))
         if mcap.exists():
             print(f"or open {mcap} in Foxglove (app.foxglove.dev or the desktop app)")
         return EXIT_OK
-    return subprocess.call(cmd)
+    from .tools import rerun_exe  # the installed rerun-sdk's viewer, not a rerun on PATH
+
+    return subprocess.call([rerun_exe(), *cmd[1:]])
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -44,6 +43,12 @@ START_TIMEOUT_S = 30.0
 DEFAULT_SIZE = "1600x1100"
 #: Prefix of the temporary directory (under $TMPDIR, with the pid: see pipelines.tempdirs).
 TMP_PREFIX = "stewart_shot_"
+#: Identical screenshots in a row that mean the viewer's picture has settled (it took 3-4
+#: frames after loading: legends, camera, transforms; see _settled_screenshot).
+SETTLED_FRAMES = 3
+#: Recording property written last into the screenshot's copy: once the viewer holds it, it holds
+#: every row of the copy (its value is their count).
+COMPLETE_PROPERTY = "screenshot_copy"
 
 
 def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
@@ -66,6 +71,9 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
     rec.save(str(out), default_blueprint=blueprint(ranges))
     rec.send_chunks(chunks)
+    # the copy's last record: the viewer ingests a file in order, so once it holds this property
+    # it holds every row before it (see _wait_loaded)
+    rec.send_property(COMPLETE_PROPERTY, rr.AnyValues(rows=sum(c.num_rows for c in chunks)))
     rec.flush()
     rec.disconnect()
     return last
@@ -114,21 +122,12 @@ def _free_port() -> int:
 
 
 def _viewer_exe() -> str:
-    """The rerun viewer binary itself: rerun-sdk's ``rerun_cli/rerun`` when it is there (``rerun``
-    on PATH is a wrapper script -- with pyenv a shim around it -- that runs the binary as its child,
-    so the binary would not get the death signal asked for below), else ``rerun`` on PATH."""
-    try:
-        import rerun_cli
+    """The rerun viewer binary itself, rerun-sdk's ``rerun_cli/rerun`` (:mod:`pipelines.tools`:
+    ``rerun`` on PATH may be a wrapper that runs the binary as its child, so the binary would not
+    get the death signal asked for below)."""
+    from .tools import rerun_exe
 
-        exe = Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
-        if exe.is_file() and os.access(exe, os.X_OK):
-            return str(exe)
-    except ImportError:
-        pass
-    exe = shutil.which("rerun")
-    if exe is None:
-        raise UserError("the rerun viewer is not on PATH (pip install rerun-sdk)")
-    return exe
+    return rerun_exe()
 
 
 def _die_with_parent() -> None:
@@ -186,14 +185,38 @@ def _headless_viewer(exe: str, size: str, home: Path) -> Iterator[object]:
 
 
 def _wait_loaded(viewer, last_ns: int) -> None:
-    """Wait until the viewer holds the copy's rows up to ``last_ns`` on ``sim_time``."""
+    """Wait until the viewer holds the whole copy: its timeline reaches ``last_ns`` on ``sim_time``
+    and its last record, the :data:`COMPLETE_PROPERTY` written after every chunk, has arrived.
+    (``Viewer.open`` answers once loading has begun, with part of the rows in; the timeline's end
+    alone is reached by the first chunk of the last send, before the legs and plots of that time.)"""
     deadline = time.monotonic() + TIMEOUT_S
+    marker = f"/__properties/{COMPLETE_PROPERTY}"
     while time.monotonic() < deadline:
-        for rec in viewer.get_state().recordings:
-            if any(t.name == "sim_time" and t.end is not None and t.end >= last_ns for t in rec.timelines):
+        state = viewer.get_state()
+        for rec in state.recordings:
+            if not any(t.name == "sim_time" and t.end is not None and t.end >= last_ns for t in rec.timelines):
+                continue
+            schema = viewer.get_recording_schema(rec.store_id, entity_path=marker, paths_only=True)
+            if not state.loading and any(e.entity_path == marker for e in schema.entities):
                 return
-        time.sleep(0.1)
+        time.sleep(0.05)
     raise UserError(f"the headless rerun viewer did not load the recording within {TIMEOUT_S:.0f} s")
+
+
+def _settled_screenshot(viewer) -> bytes:
+    """The viewer's picture once it has settled: screenshots until :data:`SETTLED_FRAMES` in a row
+    are identical.  With every row loaded the viewer still needs a few frames to draw them as they
+    are: the plot legends appear in the second or third frame, the 3D view fits its camera to the
+    scene, the platform's transform resolves (a first frame drew it at the origin)."""
+    deadline = time.monotonic() + TIMEOUT_S
+    last, same = b"", 0
+    while time.monotonic() < deadline:
+        image = viewer.take_screenshot()
+        same = same + 1 if image == last else 1
+        if same >= SETTLED_FRAMES:
+            return image
+        last = image
+    raise UserError(f"the headless rerun viewer's picture did not settle within {TIMEOUT_S:.0f} s")
 
 
 def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFAULT_SIZE) -> float:
@@ -213,7 +236,7 @@ def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFA
                 viewer.open(str(copy))
                 _wait_loaded(viewer, last_ns)
                 viewer.set_time("sim_time", duration=np.timedelta64(last_ns, "ns"), play_state="paused")
-                image = viewer.take_screenshot()
+                image = _settled_screenshot(viewer)
             except UserError:
                 raise
             except Exception as exc:  # noqa: BLE001 -- rerun's viewer-control errors have no public type

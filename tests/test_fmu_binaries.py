@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import re
-import shutil
 import struct
 import subprocess
 from pathlib import Path
 
 import lief
 import pytest
+from system_tools import find, missing_reason
 from test_fmu_support import unzipped
 
 from fmu import macho_exports, macho_fat, native_build
@@ -175,8 +175,7 @@ def test_darwin64_is_one_universal_dylib_for_intel_and_apple_silicon():
     check_darwin64(_binary("darwin64"))
 
 
-@pytest.mark.skipif(shutil.which("llvm-objdump") is None or shutil.which("llvm-nm") is None,
-                    reason="optional second reader: llvm-objdump and llvm-nm (Debian llvm)")
+@pytest.mark.skipif(find("llvm") is None, reason=missing_reason("llvm"))   # optional second reader
 @pytest.mark.parametrize("arch", ["x86_64", "arm64"])
 def test_llvm_reads_exactly_the_34_exports_from_each_slice(arch):
     """LLVM's Mach-O reader agrees with LIEF: the export trie and the defined external symbols."""
@@ -189,8 +188,7 @@ def test_llvm_reads_exactly_the_34_exports_from_each_slice(arch):
     assert set(nm.split()) == MACHO_FMI2_NAMES
 
 
-@pytest.mark.skipif(shutil.which("rcodesign") is None,
-                    reason="optional second signature check: rcodesign (cargo install apple-codesign)")
+@pytest.mark.skipif(find("rcodesign") is None, reason=missing_reason("rcodesign"))   # optional second check
 def test_rcodesign_finds_every_arm64_digest_right(tmp_path):
     """apple-codesign's verifier recomputes the CodeDirectory's digests: none differs (it reports
     the missing CMS signature of any ad-hoc image as a problem, so the exit status says nothing),

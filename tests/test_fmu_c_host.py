@@ -11,7 +11,6 @@ awkward folders (the status shim decodes the resource URI for pythonfmu).
 from __future__ import annotations
 
 import os
-import shutil
 import site
 import subprocess
 import sys
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system_tools import require
 from test_fmu_support import built_fmu, core_outputs, unzipped
 
 import stewart_core as sc
@@ -44,11 +44,9 @@ def host_environment() -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def host_binary(tmp_path_factory):
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler")
+    cc = require("cc")
     exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    subprocess.run([cc, "-std=c99", "-g", "-Wall", "-Werror", f"-I{FMI_HEADERS}", "-o", str(exe), str(HOST_SOURCE),
+    subprocess.run([*cc, "-std=c99", "-g", "-Wall", "-Werror", f"-I{FMI_HEADERS}", "-o", str(exe), str(HOST_SOURCE),
                     "-ldl", "-lm"], check=True, timeout=120)
     return exe
 
@@ -98,9 +96,7 @@ def test_native_fmu_in_c_host_without_environment_from_awkward_folders(host_bina
 
 
 def test_native_fmu_is_clean_under_valgrind(host_binary, tmp_path):
-    valgrind = shutil.which("valgrind")
-    if valgrind is None:
-        pytest.fail("valgrind is not installed (.ci/run installs it)")
+    valgrind = require("valgrind")[0]
     directory = _unzip_under("native", tmp_path, "Grüße (1)")
     proc = _run_host(host_binary, directory, unzipped("native")[1], tmp_path, {"PATH": "/usr/bin:/bin"},
                      prefix=(valgrind, "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=all",

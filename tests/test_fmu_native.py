@@ -16,6 +16,7 @@ import numpy as np
 import psutil
 import pytest
 from fmpy.fmi2 import FMU2Slave
+from system_tools import require
 from test_fmu_support import built_fmu, core_outputs, unzipped
 
 import stewart_core as sc
@@ -31,14 +32,14 @@ def _entries() -> dict[str, bytes]:
 
 def test_sources_compile_into_a_working_fmu(tmp_path):
     """An importer compiles sources/ with only `-I sources`: the result steps like the shipped binary."""
-    cc = shutil.which("cc") or shutil.which("gcc")
+    cc = require("cc")
     sources = tmp_path / "sources"
     sources.mkdir()
     for name, data in _entries().items():
         if name.startswith("sources/"):
             (sources / name[len("sources/"):]).write_bytes(data)
     lib = tmp_path / "rebuilt.so"
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", f"-I{sources}", "-o", str(lib),
+    subprocess.run([*cc, "-shared", "-fPIC", "-O2", f"-I{sources}", "-o", str(lib),
                     *sorted(str(p) for p in sources.glob("*.c")), "-lm"], check=True, timeout=120)
     directory, md = unzipped("native")
     copy = tmp_path / "fmu"
@@ -105,10 +106,10 @@ def test_instantiate_free_cycles_do_not_grow_memory():
 # ------------------------------------------------------------------ libcosim co-simulation
 
 def _pose_source_fmu(tmp_path: Path) -> Path:
-    cc = shutil.which("cc") or shutil.which("gcc")
+    cc = require("cc")
     root = tmp_path / "PoseSource"
     (root / "binaries" / "linux64").mkdir(parents=True)
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{FMI_HEADERS}", "-o",
+    subprocess.run([*cc, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{FMI_HEADERS}", "-o",
                     str(root / "binaries" / "linux64" / "PoseSource.so"), str(POSE_SOURCE), "-lm"],
                    check=True, timeout=120)
     names = ["pose.x", "pose.y", "pose.z", "pose.roll", "pose.pitch", "pose.yaw"]
@@ -170,9 +171,8 @@ def test_libcosim_two_fmus_through_an_out_of_stroke_segment(tmp_path):
 def test_win64_binary_steps_under_wine(tmp_path):
     """The win64 DLL, loaded by a Windows host (tests/c_host/win_host.c, cross-compiled with zig)
     under wine: outputs equal the core's.  .ci/run installs wine64."""
-    wine = shutil.which("wine")
-    if wine is None or not native_build.zig_available():
-        pytest.skip("wine or ziglang not installed (.ci/run installs both)")
+    wine = require("wine")[0]
+    assert native_build.zig_available(), "ziglang is a [test] dependency (via [cross]): pip install -e '.[test]'"
     exe = tmp_path / "win_host.exe"
     subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-O2", "-std=c99",
                     "-Wall", "-Werror", f"-I{FMI_HEADERS}", "-o", str(exe),

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system_tools import require
 
 import stewart_core as sc
 from stewart_core import kernel
@@ -222,14 +223,11 @@ def _compile(cmd: list[str], tmp_path: Path) -> None:
 
 
 def test_kernel_compiles_warning_free_as_c99_with_cc(tmp_path):
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    _compile([cc, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-O2"], tmp_path)
+    _compile([*require("cc"), "-std=c99", "-pedantic", "-Wall", "-Wextra", "-O2"], tmp_path)
 
 
 def test_kernel_compiles_warning_free_for_windows_with_zig(tmp_path):
-    pytest.importorskip("ziglang")
+    import ziglang  # noqa: F401 -- a [test] dependency (via [cross]): missing, the test fails
     _compile([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-std=c99", "-Wall", "-Wextra",
               "-O2"], tmp_path)
 

@@ -283,6 +283,9 @@ def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path
     another time (rerun 0.47's --screenshot-to plays from the start) fails one of the two.
     Needs Mesa's CPU Vulkan driver (.ci/run installs mesa-vulkan-drivers)."""
     from PIL import Image
+    from system_tools import require
+
+    require("lavapipe")
 
     from pipelines.screenshot import screenshot
 

@@ -17,9 +17,10 @@ import pytest
 
 import stewart_core as sc
 from pipelines.checks import check_mcap, read_mcap_topic, read_rrd_scalars
+from pipelines.tools import rerun_exe
 
 REPO = Path(__file__).resolve().parents[1]
-RERUN = shutil.which("rerun")
+RERUN = rerun_exe()   # the installed rerun-sdk's binary (not a rerun on PATH)
 
 
 def stewart(*args: str, cwd: Path | None = None, timeout: float = 120, env: dict | None = None):
@@ -144,7 +145,6 @@ def test_mcap_has_foxglove_schemas_metadata_and_scene(default_run):
     assert {"base", "platform", "leg1", "leg6_rod"} <= ids
 
 
-@pytest.mark.skipif(RERUN is None, reason="rerun CLI not on PATH")
 def test_zstd_compression_keeps_every_message(tmp_path, fmu_file):
     """`--mcap-compression zstd` changes only how the chunks are compressed: the same messages on
     every topic at the same times after the start, the same leg states and inputs, and `stewart
@@ -240,10 +240,9 @@ def test_ctrl_c_leaves_finalised_files(tmp_path, fmu_file, in_process):
     assert summary["run"]["interrupted"] and 0 < summary["run"]["steps_done"] < summary["run"]["steps_planned"]
     legs = read_mcap_topic(out / "run.mcap", "/legs")
     assert len(legs) == summary["run"]["steps_done"]
-    if RERUN:
-        verify = subprocess.run([RERUN, "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True,
-                                timeout=120)
-        assert verify.returncode == 0, verify.stdout + verify.stderr
+    verify = subprocess.run([RERUN, "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True,
+                            timeout=300)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
 
 
 def _stream_messages(path: Path) -> tuple[int, int]:

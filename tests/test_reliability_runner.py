@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
+from system_tools import require
 
 from pipelines.checks import check_mcap, read_mcap_topic
 
@@ -360,15 +361,15 @@ def crashing_fmu(tmp_path_factory, fmu_file) -> Path:
     """The real modelDescription with a library that segfaults in its 1500th fmi2DoStep."""
     import zipfile
 
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None or not sys.platform.startswith("linux"):
-        pytest.skip("needs a C compiler on Linux to build the crashing library")
+    if not sys.platform.startswith("linux"):
+        pytest.skip("builds a linux64 library")
+    cc = require("cc")
     d = tmp_path_factory.mktemp("crash")
     (d / "crash.c").write_text(CRASHING_FMU_C)
     with zipfile.ZipFile(fmu_file) as zf:
         md = zf.read("modelDescription.xml")
     ident = re.search(rb'modelIdentifier="([^"]+)"', md).group(1).decode()
-    subprocess.run([cc, "-shared", "-fPIC", "-o", str(d / f"{ident}.so"), str(d / "crash.c")], check=True)
+    subprocess.run([*cc, "-shared", "-fPIC", "-o", str(d / f"{ident}.so"), str(d / "crash.c")], check=True)
     fmu = d / "crash.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         zf.writestr("modelDescription.xml", md)
@@ -568,8 +569,6 @@ DAMAGES = ["truncated mcap", "mcap without its summary section", "garbage mcap",
 
 @pytest.mark.parametrize("how", DAMAGES)
 def test_check_fails_on_a_damaged_run_with_a_message(tmp_path, good_run, how):
-    if "rrd" in how and shutil.which("rerun") is None:
-        pytest.skip("rerun CLI not on PATH")
     run = _damage(good_run, tmp_path / "run", how)
     proc = stewart("check", str(run))
     assert proc.returncode == 1, proc.stdout + proc.stderr

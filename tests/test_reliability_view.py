@@ -18,8 +18,6 @@ from test_reliability_runner import REPO, one_line_error, stewart, wait_for
 
 from pipelines.screenshot import TMP_PREFIX, _cut_copy
 
-needs_viewer = pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun viewer is not installed")
-
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
@@ -87,7 +85,6 @@ def _viewer_of(proc: subprocess.Popen) -> list[psutil.Process]:
     return out
 
 
-@needs_viewer
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_a_signal_leaves_no_viewer_running(run_dir, tmp_path, sig):
     tmp = tmp_path / "tmp"

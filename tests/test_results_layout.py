@@ -4,7 +4,6 @@ is checked here against an independent source (the C compiler's offsetof, the Py
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from collections import namedtuple
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system_tools import require
 
 import stewart_core as sc
 from stewart_core import kernel
@@ -146,9 +146,7 @@ ODD_TABLE = (
 def test_the_generated_struct_has_the_python_offsets_in_c(table, tmp_path, monkeypatch):
     """The C compiler's offsetof/sizeof of the generated sk_result == what Python computes, also for
     a table that needs padding; the padding macro zeroes exactly the padding bytes."""
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
+    cc = require("cc")
     monkeypatch.setattr(layout, "RESULT_FIELDS", table)
     members, size = result_struct.result_members(table)
     shutil.copyfile(layout.HEADER_PATH, tmp_path / layout.HEADER_PATH.name)
@@ -163,7 +161,7 @@ def test_the_generated_struct_has_the_python_offsets_in_c(table, tmp_path, monke
         "    for (i = 0; i < sizeof r; ++i) ones += b[i] == 0xff;\n"
         '    printf("set %zu\\n", ones);\n    return 0;\n}\n')
     exe = tmp_path / "probe"
-    out = subprocess.run([cc, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+    out = subprocess.run([*cc, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
                           str(tmp_path / "probe.c")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     got = dict(line.split(" ", 1) for line in subprocess.run([str(exe)], capture_output=True, text=True,
