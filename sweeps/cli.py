@@ -145,7 +145,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                     say=lambda m: print(m, file=sys.stderr))
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
     where = "in this process" if here else f"in {run.tasks} Dask tasks on {_workers(run.workers)}"
-    note = (f"This run: {run.evaluated} cases ({args.engine} engine) {where} in {run.wall_s:.1f} s "
+    note = (f"This run: {run.evaluated} cases ({args.engine} engine) {where} in {run.wall_s:.2f} s "
             f"({rate:.2f} cases/s); {run.skipped} were already done.")
     if run.resubmitted:
         note += f" {run.resubmitted} tasks were run again after their worker was lost."

@@ -300,7 +300,7 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
     come back when none is left.  Only then is the case recorded as failed."""
     from distributed import as_completed
 
-    evaluated, interrupted, submitted, again = 0, False, 0, 0
+    count, interrupted, submitted, again = [0], False, 0, 0
     # the FMU travels only where it runs: the fmu engine, recording, or derivative estimation
     needs_fmu = engine == "fmu" or any(c.record or c.estimate_derivatives for g in groups for c in g)
     blob_future = client.scatter(blob, broadcast=True, hash=False) if blob is not None and needs_fmu else None
@@ -335,43 +335,45 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
                         ac.add(submit(part, lost + (len(group) == 1)))
                     continue
                 rows = [failed_row(group[0], reason)]
-            evaluated += _keep(rows, store, done, on_row, pbar)
+            _keep(rows, store, done, on_row, pbar, count)
     except KeyboardInterrupt:
         interrupted = True
         client.cancel(futures)
     finally:
         if pbar is not None:
             pbar.close()
-    return evaluated, interrupted, submitted, again
+    return count[0], interrupted, submitted, again
 
 
-def _keep(rows: list[dict[str, Any]], store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar) -> int:
-    """Persist finished rows (one file each, atomically) and report them; how many."""
+def _keep(rows: list[dict[str, Any]], store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar,
+          count: list[int]) -> None:
+    """Persist finished rows (one file each, atomically), count them in ``count[0]`` (as they are
+    saved: a Ctrl-C in ``on_row`` leaves the count right) and report them."""
     for row in rows:
         store.save(row)
         done[row["case_id"]] = row
+        count[0] += 1
         if on_row is not None:
             on_row(row)
         if pbar is not None:
             pbar.update(1)
             if not row.get("ok"):
                 pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
-    return len(rows)
 
 
 def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
               done: dict[str, dict[str, Any]], on_row, pbar, engine: str) -> tuple[int, bool]:
     """The cases one after the other in this process; (cases evaluated, interrupted)."""
-    evaluated = 0
+    count = [0]
     try:
         for case in pending:
-            evaluated += _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar)
+            _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar, count)
     except KeyboardInterrupt:
-        return evaluated, True
+        return count[0], True
     finally:
         if pbar is not None:
             pbar.close()
-    return evaluated, False
+    return count[0], False
 
 
 def _wait_for_workers(client: Any, say) -> None:

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -53,10 +54,13 @@ def table_rows(study: Study, rows: list[dict[str, Any]]) -> tuple[list[str], lis
     return columns, [{c: _cell(r.get(c)) for c in columns} for r in rows]
 
 
-def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
-    """The results table as Parquet (atomically: a reader never sees half a file)."""
+def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path, fmu_sha256: str = "") -> Path:
+    """The results table as Parquet (atomically: a reader never sees half a file): SQL-friendly
+    column names, each column's unit and description, the provenance (:mod:`sweeps.schema`)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from .schema import provenance, with_docs
 
     columns, cells = table_rows(study, rows)
     data = {c: [r[c] for r in cells] for c in columns}
@@ -64,9 +68,15 @@ def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
         data[c] = pa.array(data[c], type=pa.int64())
     data["violation"] = pa.array(data["violation"], type=pa.bool_())
     table = pa.table({c: data[c] for c in columns})
-    meta = {b"stewart_sweep": f"{study.name}; design {study.design}; seed {study.seed}; infeasible_pose_policy "
-                              f"{study.base['infeasible_pose_policy']}; file {study.path}".encode()}
-    table = table.replace_schema_metadata(meta)
+    spec, options = study.base["trajectory"]
+    inputs = {"sweep_file": study.path, "platform_file": study.platform,
+              "trajectory_file": spec if str(spec).lower().endswith((".toml", ".csv")) else None,
+              "trajectory_csv": options.get("path") or (spec[4:] if str(spec).startswith("csv:") else None)}
+    extra = {"study": study.name, "design": study.design, "seed": study.seed, "cases": len(study.cases),
+             "factors": [f.name for f in study.factors], "digest": study.digest, "fmu_sha256": fmu_sha256,
+             "infeasible_pose_policy": study.base["infeasible_pose_policy"]}
+    units = {f.name: factor_unit(f.name) for f in study.factors}
+    table = with_docs(table, columns, units, provenance("results", inputs, extra))
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(table, tmp)
     tmp.replace(path)
@@ -286,8 +296,9 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
     for label, p in files.items():
         if p.suffix == ".png":
             lines += [f"![{label}]({p.name})", ""]
-    lines += ["Load the table with `pyarrow.parquet.read_table(\"results.parquet\")` (or pandas/polars); "
-              "columns and metrics: docs/sweeps.md.", ""]
+    lines += ["Load the table with `pandas.read_parquet(\"results.parquet\")`, or query it with DuckDB: "
+              "`SELECT case_index, leg1_peak_force_N FROM 'results.parquet' WHERE NOT violation`; every column's "
+              "unit and description are in the file's schema (docs/sweeps.md, \"Reading the tables\").", ""]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines))
     return path
@@ -296,7 +307,11 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
 def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "") -> dict[str, Path]:
     """Table, plots and report of a study into ``out_dir``; returns the files by label."""
     out_dir = Path(out_dir)
-    files = {"results table": write_parquet(study, rows, out_dir / "results.parquet")}
+    try:
+        fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
+    except (OSError, ValueError):
+        fmu_sha256 = ""
+    files = {"results table": write_parquet(study, rows, out_dir / "results.parquet", fmu_sha256)}
     if any(r.get("ok") for r in rows):
         files["actuator requirements"] = plot_requirements(study, rows, out_dir / "actuator_requirements.png")
         for f in study.factors:

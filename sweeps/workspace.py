@@ -236,7 +236,9 @@ def corner_values(c: np.ndarray, b: np.ndarray, Q: np.ndarray, Y: np.ndarray) ->
     """f(y) = c + b.y + y'Qy of M quadratics at the P points Y (P, d): (M, P)."""
     M, d = b.shape
     outer = (Y[:, :, None] * Y[:, None, :]).reshape(len(Y), d * d)
-    return c[:, None] + b @ Y.T + Q.reshape(M, d * d) @ outer.T
+    # einsum, not a matrix product: BLAS blocks by the number of rows, and a pose's numbers must not
+    # depend on how many poses share its task
+    return c[:, None] + np.einsum("md,pd->mp", b, Y) + np.einsum("mk,pk->mp", Q.reshape(M, d * d), outer)
 
 
 def quadratic_extremes(c: np.ndarray, b: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -411,7 +413,8 @@ def evaluate_poses_exact(flat: dict[str, float], variant: str, poses: np.ndarray
     r_lin = (rate[:, 1:1 + 2 * d:2] - rate[:, 2:2 + 2 * d:2]) / 2.0       # (M, d): dl/dt at e_j
     speed = np.sum(np.abs(r_lin), axis=1)
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)), dtype=float).reshape(2 ** d, d)
-    power = np.max((np.abs(corner_values(c, b, Q, corners)) + accel[:, None]) * np.abs(r_lin @ corners.T), axis=1)
+    power = np.max((np.abs(corner_values(c, b, Q, corners)) + accel[:, None])
+                   * np.abs(np.einsum("md,pd->mp", r_lin, corners)), axis=1)
     first = slice(0, None, S)                            # one sample per pose: pose-only quantities
     out = _pose_quantities(params, r, first, m, S)
     shape = (m, N_LEGS)
@@ -542,7 +545,13 @@ def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[
     out_dir.mkdir(parents=True, exist_ok=True)
     cols = workspace_table(ws, res)
     files: dict[str, Path] = {}
+    from .schema import provenance, with_docs
+
     table = pa.table(cols)
+    extra = {"workspace": ws.name, "variant": ws.variant, "velocity_points": ws.velocity_points,
+             "velocity": ws.velocity.tolist(), "acceleration": ws.acceleration.tolist(), "poses": ws.n_poses}
+    table = with_docs(table, list(cols), {}, provenance("workspace", {"workspace_file": ws.path,
+                                                                     "platform_file": ws.platform}, extra))
     tmp = out_dir / "workspace.parquet.tmp"
     pq.write_table(table, tmp)
     tmp.replace(out_dir / "workspace.parquet")

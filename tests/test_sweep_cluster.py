@@ -135,8 +135,9 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
     files = results.write_all(full, run.rows, tmp_path / "out")
     table = results.read_parquet(files["results table"])
     assert [r["case_id"] for r in table] == [r["case_id"] for r in run.rows]
-    assert {"platform.mass", "friction.prismatic", "variant", "leg4.peak_force_N", "error"} <= set(table[0])
-    assert [r["leg4.peak_force_N"] for r in table if r["ok"]] == [r["leg4.peak_force_N"] for r in run.rows if r["ok"]]
+    # SQL-friendly names in the file (docs/sweeps.md, "Reading the tables")
+    assert {"platform_mass", "friction_prismatic", "variant", "leg4_peak_force_N", "error"} <= set(table[0])
+    assert [r["leg4_peak_force_N"] for r in table if r["ok"]] == [r["leg4.peak_force_N"] for r in run.rows if r["ok"]]
     report = files["report"].read_text()
     assert "Failed cases" in report and "platform.mass = -5" in report
     assert files["peak force vs variant"].stat().st_size > 10_000
@@ -185,7 +186,7 @@ def test_retry_failed_runs_only_the_failed_case(client, blob, study, tmp_path):
 
 
 def test_workspace_on_the_cluster_equals_one_batch(client, tmp_path):
-    from sweeps.workspace import evaluate_poses, load_workspace, run_workspace, velocity_set, write_workspace
+    from sweeps.workspace import evaluate_poses_exact, load_workspace, run_workspace, write_workspace
 
     path = tmp_path / "ws.toml"
     path.write_text(textwrap.dedent("""
@@ -203,8 +204,8 @@ def test_workspace_on_the_cluster_equals_one_batch(client, tmp_path):
     ws = load_workspace(path)
     res = run_workspace(client, ws)
     assert res.tasks == -(-110 // 23) and len(res.poses) == 110
-    whole = evaluate_poses(ws.params, ws.variant, ws.poses(), velocity_set(ws.velocity, ws.velocity_points),
-                           ws.acceleration, ws.f_ext, ws.m_ext)
+    whole = evaluate_poses_exact(ws.params, ws.variant, ws.poses(), ws.velocity, ws.acceleration, ws.f_ext,
+                                 ws.m_ext)                     # one task: the same bits as 5 tasks of 23 poses
     for key, value in whole.items():
         np.testing.assert_array_equal(res.values[key], value, err_msg=key)
     files = write_workspace(ws, res, tmp_path / "wsout")
@@ -236,7 +237,7 @@ def test_command_end_to_end_with_recording_and_resume(tmp_path, blob):
         summary = json.loads((Path(row["record_dir"]) / "summary.json").read_text())
         assert (Path(row["record_dir"]) / "run.mcap").stat().st_size > 0
         for i, leg in enumerate(summary["legs"]):
-            assert leg["peak_abs_force_N"] == pytest.approx(row[f"leg{i + 1}.peak_force_N"], rel=1e-12)
+            assert leg["peak_abs_force_N"] == pytest.approx(row[f"leg{i + 1}_peak_force_N"], rel=1e-12)
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "evaluated now: 0, skipped (done before): 2" in proc.stdout
