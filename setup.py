@@ -29,7 +29,7 @@ setup(
         Extension(
             "stewart_core.kernel._kernel",
             sources=[f"{KERNEL}/_kernelmodule.c", f"{KERNEL}/stewart_kernel.c", f"{KERNEL}/sk_params.c",
-                     f"{KERNEL}/sk_jacobian.c"],
+                     f"{KERNEL}/sk_jacobian.c", f"{KERNEL}/sk_forward.c"],
             depends=[f"{KERNEL}/stewart_kernel.h", f"{KERNEL}/sk_param_layout.h", f"{KERNEL}/sk_result_layout.h",
                      f"{KERNEL}/sk_internal.h"],
             include_dirs=[KERNEL],

@@ -41,7 +41,7 @@ KERNEL_DIR = REPO / "stewart_core" / "kernel"
 #: do-nothing FMU.
 MODEL_SOURCES = {"stewart": "stewart_model.c", "nothing": "nothing_model.c"}
 FRAMEWORK_SOURCES = ("fmu_framework.c",)
-KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c", "sk_jacobian.c")
+KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c", "sk_jacobian.c", "sk_forward.c")
 HEADERS = ("fmu_model.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
            "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
 KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h", "sk_result_layout.h", "sk_internal.h")

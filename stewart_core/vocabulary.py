@@ -48,6 +48,14 @@ STATUS_FLAGS: tuple[StatusFlag, ...] = (
 )
 
 
+#: The forward dynamics' own flag (``stewart_core.forward_dynamics``, the kernel's sk_forward_dynamics): set
+#: with the inverse dynamics' flags above when the mass matrix M = dF/dpose_ddot is singular or its condition
+#: number exceeds :data:`MASS_MATRIX_MAX_COND`.  Not in STATUS_FLAGS: the inverse dynamics (and the FMU's
+#: ``status`` output, which carries exactly those bits) never sets it.
+MASS_MATRIX_FLAG = StatusFlag("MASS_MATRIX_SINGULAR", 32, "singular or ill-conditioned mass matrix",
+                              "singular mass matrix")
+
+
 class VariantInfo(NamedTuple):
     """One model variant: name (``Variant`` value), integer code (kernel and FMU), description."""
 
@@ -74,6 +82,11 @@ UJOINT_DEGENERATE_SIN = 1.0e-9
 #: The Jacobian has rows [n_i, (q_i x n_i) / L_c] with L_c = params.characteristic_length_m, so it is
 #: dimensionless; well-designed platforms stay below ~20 in their workspace.
 JACOBIAN_MAX_COND = 1.0e3
+#: 1-norm condition number of the scaled mass matrix M diag(1, 1, 1, 1/L_c, 1/L_c, 1/L_c) (every entry in kg)
+#: above which the forward dynamics sets MASS_MATRIX_SINGULAR: the solve for pose_ddot then keeps fewer than
+#: about 16 - log10(1e8) = 8 significant digits.  It is reached at the Euler-angle singularity
+#: (|cos(pitch)| below ~1e-7) or next to a singular leg Jacobian; well-conditioned poses have ~10-1e3.
+MASS_MATRIX_MAX_COND = 1.0e8
 
 # tolerances of the parameter checks (make_params and the kernel's sk_params.c)
 #: |n_i x u_i| at the home pose below which a parameter set is rejected: a leg (nearly) along its
@@ -91,6 +104,7 @@ C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
     ("UJOINT_MIN_SIN", UJOINT_MIN_SIN, "NEAR_SINGULAR threshold on |n_i x u_i|"),
     ("UJOINT_DEGENERATE_SIN", UJOINT_DEGENERATE_SIN, "below this (or a zero-length leg) forces are NaN"),
     ("JACOBIAN_MAX_COND", JACOBIAN_MAX_COND, "ILL_CONDITIONED threshold"),
+    ("MASS_MATRIX_MAX_COND", MASS_MATRIX_MAX_COND, "forward dynamics: MASS_MATRIX_SINGULAR threshold"),
     ("HOME_MIN_SIN", HOME_MIN_SIN, "parameter check: minimum |n_i x u_i| at the home pose"),
     ("TRIANGLE_RTOL", TRIANGLE_RTOL, "parameter check: inertia triangle inequality, relative to the trace"),
     ("UNIT_TOL", UNIT_TOL, "parameter check: | |u_i| - 1 |"),

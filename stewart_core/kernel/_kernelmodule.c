@@ -22,6 +22,11 @@
  *                                     N samples (C-contiguous doubles: (N,6) x3, (N,3) or (3,)
  *                                     x2, out N * RESULT_BYTES); returns the index of the first
  *                                     sample with a NaN/inf input, or -1; releases the GIL
+ *   forward(model, pose, pose_dot, actuator_force or None, f_ext, m_ext, out) -> status
+ *                                     sk_forward_dynamics (None: sk_mass_matrix_bias) into out
+ *                                     (FORWARD_BYTES; FORWARD_OFFSETS: offsetof of its 5 fields)
+ *   forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, m_ext, out) -> first invalid
+ *                                     sk_forward_dynamics_batch; like evaluate_batch
  *   RESULT_FIELDS, RESULT_BYTES      (name, offsetof, "float64" | "int32", shape) of every
  *                                     sk_result field and sizeof(sk_result), as compiled: Python
  *                                     checks them against its layout (kernel/result_struct.py)
@@ -518,6 +523,97 @@ fail:
     return NULL;
 }
 
+/* ------------------------------------------------------------------------------------------ */
+/* the forward dynamics (sk_forward.c) */
+
+/* forward(model, pose, pose_dot, actuator_force or None, f_ext, m_ext, out) -> status
+ * sk_forward_dynamics (sk_mass_matrix_bias for None) into out (FORWARD_BYTES) */
+static PyObject *k_forward(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    double in[24];
+    Py_buffer out;
+    int32_t status;
+    const sk_model *model;
+    (void)mod;
+    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType) {
+        PyErr_SetString(PyExc_TypeError, "forward(model, pose, pose_dot, actuator_force or None, f_ext, m_ext, out) "
+                                         "with a stewart_core.kernel._kernel.Model");
+        return NULL;
+    }
+    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
+        (args[3] != Py_None && read_doubles(args[3], in + 12, 6, "actuator_force") < 0) ||
+        read_doubles(args[4], in + 18, 3, "f_ext") < 0 || read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return NULL;
+    if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_forward_result), "out") < 0) return NULL;
+    model = &((ModelObject *)args[0])->model;
+    status = args[3] == Py_None
+                 ? sk_mass_matrix_bias(model, in, in + 6, in + 18, in + 21, (sk_forward_result *)out.buf)
+                 : sk_forward_dynamics(model, in, in + 6, in + 12, in + 18, in + 21, (sk_forward_result *)out.buf);
+    PyBuffer_Release(&out);
+    return PyLong_FromLong(status);
+}
+
+/* forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, m_ext, out) -> first invalid or -1
+ * N samples (C-contiguous doubles: (N, 6) x 3, (N, 3) or (3,) x 2; out N * FORWARD_BYTES); releases the GIL */
+static PyObject *k_forward_batch(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    static const char *names[5] = {"poses", "pose_dots", "actuator_forces", "f_ext", "m_ext"};
+    Py_buffer in[5], out;
+    size_t n, s, stride[2];
+    Py_ssize_t first_bad = -1;
+    int k, got = 0;
+    const int has_force = nargs == 7 && args[3] != Py_None;
+    const sk_forward_result *res;
+    (void)mod;
+    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType) {
+        PyErr_SetString(PyExc_TypeError, "forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, "
+                                         "m_ext, out) with a stewart_core.kernel._kernel.Model");
+        return NULL;
+    }
+    for (k = 0; k < 5; ++k, ++got) {
+        if (k == 2 && !has_force) {
+            in[k].buf = NULL, in[k].len = 0, in[k].obj = NULL;
+            continue;
+        }
+        if (get_doubles(args[1 + k], &in[k], 0, 0, names[k]) < 0) goto fail;
+    }
+    n = (size_t)in[0].len / (6 * sizeof(double));
+    if ((size_t)in[0].len != n * 6 * sizeof(double) || (size_t)in[1].len != (size_t)in[0].len ||
+        (has_force && (size_t)in[2].len != (size_t)in[0].len)) {
+        PyErr_SetString(PyExc_ValueError, "forward_batch: poses, pose_dots, actuator_forces must all be N x 6");
+        goto fail;
+    }
+    for (k = 0; k < 2; ++k) {
+        const size_t len = (size_t)in[3 + k].len;
+        if (len == 3 * sizeof(double))
+            stride[k] = 0;
+        else if (len == n * 3 * sizeof(double))
+            stride[k] = 3;
+        else {
+            PyErr_Format(PyExc_ValueError, "forward_batch: %s must be N x 3 or 3", names[3 + k]);
+            goto fail;
+        }
+    }
+    if (get_doubles(args[6], &out, 1, (Py_ssize_t)(n * sizeof(sk_forward_result)), "out") < 0) goto fail;
+    Py_BEGIN_ALLOW_THREADS;
+    sk_forward_dynamics_batch(&((ModelObject *)args[0])->model, n, (const double *)in[0].buf,
+                              (const double *)in[1].buf, (const double *)in[2].buf, (const double *)in[3].buf,
+                              stride[0], (const double *)in[4].buf, stride[1], (sk_forward_result *)out.buf);
+    Py_END_ALLOW_THREADS;
+    res = (const sk_forward_result *)out.buf;
+    for (s = 0; s < n; ++s)
+        if (res[s].status & SK_STATUS_INVALID_INPUT) {
+            first_bad = (Py_ssize_t)s;
+            break;
+        }
+    PyBuffer_Release(&out);
+    for (k = 0; k < 5; ++k)
+        if (k != 2 || has_force) PyBuffer_Release(&in[k]);
+    return PyLong_FromSsize_t(first_bad);
+fail:
+    for (k = 0; k < got; ++k)
+        if (k != 2 || has_force) PyBuffer_Release(&in[k]);
+    return NULL;
+}
+
 static PyObject *k_version(PyObject *mod, PyObject *unused) {
     (void)mod;
     (void)unused;
@@ -538,6 +634,10 @@ static PyMethodDef k_methods[] = {
      "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) -> result_type(...) or None (NaN/inf input)"},
     {"evaluate_jacobian_result", (PyCFunction)(void (*)(void))k_evaluate_jacobian_result, METH_FASTCALL,
      "evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> result_type(...) or None"},
+    {"forward", (PyCFunction)(void (*)(void))k_forward, METH_FASTCALL,
+     "forward(model, pose, pose_dot, actuator_force or None, f_ext, m_ext, out) -> status (sk_forward_dynamics)"},
+    {"forward_batch", (PyCFunction)(void (*)(void))k_forward_batch, METH_FASTCALL,
+     "forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, m_ext, out) -> first invalid or -1"},
     {"version", (PyCFunction)k_version, METH_NOARGS, "the kernel's version string"},
     {NULL, NULL, 0, NULL},
 };
@@ -573,7 +673,14 @@ PyMODINIT_FUNC PyInit__kernel(void) {
     }
     if (PyModule_AddIntConstant(m, "N_PARAMS", SK_N_PARAMS) < 0 ||
         PyModule_AddIntConstant(m, "RESULT_BYTES", (long)sizeof(sk_result)) < 0 ||
-        PyModule_AddIntConstant(m, "JAC_ROWS", SK_JAC_ROWS) < 0 || PyModule_AddIntConstant(m, "JAC_COLS", SK_JAC_COLS) < 0)
+        PyModule_AddIntConstant(m, "JAC_ROWS", SK_JAC_ROWS) < 0 || PyModule_AddIntConstant(m, "JAC_COLS", SK_JAC_COLS) < 0 ||
+        PyModule_AddIntConstant(m, "FORWARD_BYTES", (long)sizeof(sk_forward_result)) < 0 ||
+        PyModule_AddObject(m, "FORWARD_OFFSETS",
+                           Py_BuildValue("(nnnnn)", (Py_ssize_t)offsetof(sk_forward_result, pose_ddot),
+                                         (Py_ssize_t)offsetof(sk_forward_result, mass_matrix),
+                                         (Py_ssize_t)offsetof(sk_forward_result, bias_force_N),
+                                         (Py_ssize_t)offsetof(sk_forward_result, mass_matrix_cond),
+                                         (Py_ssize_t)offsetof(sk_forward_result, status))) < 0)
         goto fail;
     return m;
 fail:

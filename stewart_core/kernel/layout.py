@@ -90,6 +90,8 @@ def render() -> str:
         "#define SK_STATUS_OK 0",
     ]
     out += [f"#define SK_STATUS_{f.name} {f.bit} /* {f.text} */" for f in vocabulary.STATUS_FLAGS]
+    fd_flag = vocabulary.MASS_MATRIX_FLAG
+    out += [f"#define SK_STATUS_{fd_flag.name} {fd_flag.bit} /* forward dynamics: {fd_flag.text} */"]
     out += ["", "/* thresholds (stewart_core.vocabulary) */"]
     out += [f"#define SK_{name} {value!r} /* {text} */" for name, value, text in vocabulary.C_THRESHOLDS]
     out += [

@@ -147,4 +147,8 @@ int32_t sk_evaluate_parts(const sk_model *model, const double pose[6], const dou
                           const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out,
                           sk_parts *parts);
 
+/* sk_jacobian.c, for sk_forward.c: the mass matrix M[i][k] = d actuator_force_N[i] / d pose_ddot[k] of the
+ * sample in *parts (valid), exact: the pose_ddot columns of sk_evaluate_jacobian */
+void sk_mass_matrix_columns(const sk_model *model, const sk_parts *parts, double (*M)[6]);
+
 #endif /* SK_INTERNAL_H */

@@ -468,3 +468,24 @@ int32_t sk_evaluate_jacobian(const sk_model *md, const double pose[6], const dou
     return status;
 }
 #undef J
+
+/* ------------------------------------------------------------------------------------------ */
+/* the mass matrix for the forward dynamics (sk_forward.c) */
+
+/* M[i][k] = d actuator_force_N[i] / d pose_ddot[k], exactly: the pose_ddot columns (LEVEL_ACCEL) of
+ * sk_evaluate_jacobian for the sample kept in *pt (valid, i.e. finite inputs).  The force is affine in
+ * pose_ddot, so these columns do not depend on the pose_ddot of that sample. */
+void sk_mass_matrix_columns(const sk_model *md, const sk_parts *pt, double (*M)[6]) {
+    static const double zero[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    double jac[SK_JAC_ROWS * SK_JAC_COLS]; /* only the rows of these columns are written */
+    leg_t basis[3][SK_N_LEGS];             /* read by the rotation columns only, not here */
+    platform_fwd pf;
+    pitch_yaw py = {0.0, 0.0, 0.0, 0.0}; /* read by the pose and pose_dot columns only */
+    const int spin = md->variant != SK_VARIANT_NO_SPIN;
+    int col, i;
+    platform_forward(md, &pt->m, zero, zero, &pf); /* the wrench's f_ext, m_ext enter only R columns */
+    for (col = COL_POSE_DDOT; col < COL_F_EXT; ++col)
+        tangent_column(md, pt, &pf, &py, zero, zero, spin, col, LEVEL_ACCEL, basis, jac);
+    for (i = 0; i < SK_N_LEGS; ++i)
+        for (col = 0; col < 6; ++col) M[i][col] = jac[(ROW(actuator_force_N) + i) * SK_JAC_COLS + COL_POSE_DDOT + col];
+}

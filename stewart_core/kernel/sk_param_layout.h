@@ -31,11 +31,13 @@ typedef enum {
 #define SK_STATUS_ILL_CONDITIONED 4 /* ill-conditioned Jacobian */
 #define SK_STATUS_INVALID_INPUT 8 /* invalid input */
 #define SK_STATUS_NON_FINITE 16 /* non-finite result */
+#define SK_STATUS_MASS_MATRIX_SINGULAR 32 /* forward dynamics: singular or ill-conditioned mass matrix */
 
 /* thresholds (stewart_core.vocabulary) */
 #define SK_UJOINT_MIN_SIN 0.02 /* NEAR_SINGULAR threshold on |n_i x u_i| */
 #define SK_UJOINT_DEGENERATE_SIN 1e-09 /* below this (or a zero-length leg) forces are NaN */
 #define SK_JACOBIAN_MAX_COND 1000.0 /* ILL_CONDITIONED threshold */
+#define SK_MASS_MATRIX_MAX_COND 100000000.0 /* forward dynamics: MASS_MATRIX_SINGULAR threshold */
 #define SK_HOME_MIN_SIN 0.001 /* parameter check: minimum |n_i x u_i| at the home pose */
 #define SK_TRIANGLE_RTOL 1e-09 /* parameter check: inertia triangle inequality, relative to the trace */
 #define SK_UNIT_TOL 1e-06 /* parameter check: | |u_i| - 1 | */

@@ -107,6 +107,39 @@ int32_t sk_evaluate_jacobian(const sk_model *model, const double pose[6], const 
                              const double pose_ddot[6], const double f_ext[3], const double m_ext[3], sk_result *out,
                              double *jac);
 
+/* The forward dynamics (sk_forward.c): the inverse dynamics is affine in the accelerations,
+ *     F = M(q) q'' + h(q, q', f_ext, m_ext),   q = pose, q'' = pose_ddot, F = actuator_force_N,
+ * and sk_forward_dynamics solves it for q''.  One sample's result: */
+typedef struct sk_forward_result {
+    double pose_ddot[6];        /* q'': x'', y'', z'' [m/s^2], roll'', pitch'', yaw'' [rad/s^2] */
+    double mass_matrix[6][6];   /* M[i][k] = d F_i / d q''_k: kg for k = x, y, z; kg m for roll, pitch, yaw */
+    double bias_force_N[6];     /* h: the actuator forces at q'' = 0 (gravity, velocity terms, friction, wrench) */
+    double mass_matrix_cond;    /* 1-norm condition number of M diag(1, 1, 1, 1/L_c, 1/L_c, 1/L_c) (+inf: singular) */
+    int32_t status;             /* the inverse's SK_STATUS_* at (q, q', 0) | SK_STATUS_MASS_MATRIX_SINGULAR */
+} sk_forward_result;
+
+/* M and h at (pose, pose_dot, f_ext, m_ext), exactly (M: the pose_ddot columns of sk_evaluate_jacobian;
+ * h: sk_evaluate at pose_ddot = 0), their condition number and status; pose_ddot is NaN.
+ * Status: the inverse's flags, plus SK_STATUS_MASS_MATRIX_SINGULAR when !(mass_matrix_cond <=
+ * SK_MASS_MATRIX_MAX_COND).  A NaN/inf input: SK_STATUS_INVALID_INPUT, every real field NaN; a
+ * degenerate leg (the forces are NaN, SK_STATUS_NEAR_SINGULAR) or an overflow: M, h, q'' and the
+ * condition number NaN.  Returns out->status.  Thread-safe, no allocation (~25 kB of stack). */
+int32_t sk_mass_matrix_bias(const sk_model *model, const double pose[6], const double pose_dot[6],
+                            const double f_ext[3], const double m_ext[3], sk_forward_result *out);
+
+/* sk_mass_matrix_bias and q'' = M^-1 (actuator_force - h) by LU with partial pivoting (NaN when M is
+ * exactly singular; SK_STATUS_NON_FINITE when it overflows).  sk_forward_dynamics(q, q', F(q, q', q''))
+ * = q'' up to rounding times the condition number.  Returns out->status. */
+int32_t sk_forward_dynamics(const sk_model *model, const double pose[6], const double pose_dot[6],
+                            const double actuator_force[6], const double f_ext[3], const double m_ext[3],
+                            sk_forward_result *out);
+
+/* n samples: pose, pose_dot, actuator_force n x 6 row-major (actuator_force NULL: sk_mass_matrix_bias for
+ * each), f_ext and m_ext n x 3 or one 3-vector for all (stride 0).  Bitwise identical to n single calls. */
+void sk_forward_dynamics_batch(const sk_model *model, size_t n, const double *pose, const double *pose_dot,
+                               const double *actuator_force, const double *f_ext, size_t f_ext_stride,
+                               const double *m_ext, size_t m_ext_stride, sk_forward_result *out);
+
 /* Kernel version string, e.g. "stewart_kernel 1.0". */
 const char *sk_version(void);
 
