@@ -40,9 +40,9 @@ KERNEL_DIR = REPO / "stewart_core" / "kernel"
 #: and model files, and the kernel.  nothing_model.c replaces stewart_model.c in the benchmark's
 #: do-nothing FMU.
 MODEL_SOURCES = {"stewart": "stewart_model.c", "nothing": "nothing_model.c"}
-FRAMEWORK_SOURCES = ("fmu_framework.c",)
+FRAMEWORK_SOURCES = ("fw_common.c", "fmu_framework.c")  # fw_common.c: shared with the FMI 3.0 framework
 KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c", "sk_jacobian.c", "sk_forward.c")
-HEADERS = ("fmu_model.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
+HEADERS = ("fmu_model.h", "fw_common.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
            "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
 KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h", "sk_result_layout.h", "sk_internal.h")
 # -ffp-contract=off: no fused multiply-add, so every platform's binary rounds like stewart_core's
