@@ -176,6 +176,11 @@ def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--fmi3" in argv:   # the FMI 3.0 FMU from the same sources (fmu/build3.py)
+        from . import build3
+
+        return build3.main([a for a in argv if a != "--fmi3"])
     parser = argparse.ArgumentParser(prog="python -m fmu.build", description=__doc__.splitlines()[0],
                                      epilog="Default: the native C FMU -> fmu/build/StewartPlatform.fmu.")
     parser.add_argument("--out-dir", default=str(DEFAULT_OUT_DIR), help="output folder (default fmu/build)")
@@ -184,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true",
                         help="only report whether the FMU in --out-dir is stale (exit status 1 if so)")
     parser.add_argument("--no-shim", action="store_true", help="with --pythonfmu: keep pythonfmu's binary unwrapped")
+    parser.add_argument("--fmi3", action="store_true",
+                        help="build the FMI 3.0 FMU instead -> OUT_DIR/StewartPlatform-fmi3.fmu (python -m fmu.build3)")
     args = parser.parse_args(argv)
     kind = "pythonfmu" if args.pythonfmu else "native"
     target = fmu_path(args.out_dir, kind)
