@@ -71,6 +71,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="cases per Dask task (default: about 200 000 steps per task, >= 4 tasks per worker)")
     p.add_argument("--fail-on-violation", action="store_true",
                    help="exit 1 when a case's commanded motion violates a limit (stroke, singularity, conditioning)")
+    p.add_argument("--objectives", type=_objectives, default=None, metavar="A,B",
+                   help="the two columns of the report's Pareto view, both minimised (default "
+                        "peak_force_max_N,peak_power_max_W)")
+    p.add_argument("--actuator", type=_actuator, action="append", default=[], metavar="FORCE_N:SPEED_M_S",
+                   help="list the designs an actuator rated FORCE_N up to SPEED_M_S fits (repeatable), e.g. 250:0.3")
     p.add_argument("--dry-run", action="store_true", help="validate the file and list the cases; run nothing")
     p.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary (errors only)")
@@ -81,6 +86,28 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     return p
+
+
+def _actuator(text: str) -> tuple[float, float]:
+    force, sep, speed = text.partition(":")
+    try:
+        rating = (float(force), float(speed))
+    except ValueError:
+        rating = (float("nan"), float("nan"))
+    if not sep or not all(x > 0 and x < float("inf") for x in rating):
+        raise argparse.ArgumentTypeError(f"expected FORCE_N:SPEED_M_S with two positive numbers, e.g. 250:0.3; "
+                                         f"got {text!r}")
+    return rating
+
+
+def _objectives(text: str) -> tuple[str, str]:
+    from .metrics import CASE_METRICS
+
+    names = tuple(t.strip() for t in text.split(","))
+    numeric = [m for m in CASE_METRICS if m.endswith(("_N", "_W", "_m", "_m_s", "_max", "_min"))]
+    if len(names) != 2 or any(n not in numeric for n in names):
+        raise argparse.ArgumentTypeError(f"expected two of {', '.join(numeric)} separated by a comma; got {text!r}")
+    return names  # type: ignore[return-value]
 
 
 def _count0(text: str) -> int:
@@ -154,7 +181,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         note += (f" Cross-check: cases {', '.join(map(str, check.cases))} run on the FMU too: "
                  + ("every metric bitwise equal." if not check.mismatches else
                     f"{len(check.mismatches)} metrics differ."))
-    files = results.write_all(study, run.rows, Path(out), note)
+    files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
+                              actuators=args.actuator)
     violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
@@ -166,6 +194,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(f"{run.failed} cases failed: see the report (errors per case) or rerun with --retry-failed")
         if violating:
             print(f"stewart-sweep: warning: {results.violation_line(violating)}", file=sys.stderr)
+        from .analysis import passes
+
+        for force, speed in args.actuator:
+            fit = sum(passes(r, force, speed) for r in run.rows)
+            print(f"{fit} of {sum(bool(r.get('ok')) for r in run.rows)} designs fit a {force:g} N, {speed:g} m/s "
+                  "actuator (see the report)")
     if check is not None and check.mismatches:
         case, col, k, f = check.mismatches[0]
         print(f"stewart-sweep: error: cross-check failed: case {case}: {col} = {k!r} (kernel) but {f!r} (FMU); "

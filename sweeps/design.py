@@ -62,9 +62,10 @@ from stewart_core import kernel as sc_kernel
 #: full_factorial: every combination of levels; sampled: independent random draws; latin_hypercube and
 #: sobol: scipy.stats.qmc designs over the factors' unit cube (a factor with levels takes the level of
 #: its stratum, a distribution its inverse CDF).
-DESIGNS = ("full_factorial", "sampled", "latin_hypercube", "sobol")
-#: Designs drawn from ``samples`` (the others from the factors' levels).
-SAMPLED_DESIGNS = ("sampled", "latin_hypercube", "sobol")
+DESIGNS = ("full_factorial", "sampled", "latin_hypercube", "sobol", "saltelli")
+#: Designs drawn from ``samples`` (the others from the factors' levels).  ``saltelli``: SALib's sample
+#: for Sobol' indices, samples x (factors + 2) cases.
+SAMPLED_DESIGNS = ("sampled", "latin_hypercube", "sobol", "saltelli")
 #: Random distributions of a factor: name -> the two numbers it takes.
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 #: Cases of a design above which the file is refused (a typo like num = 1e6 should not start a study).
@@ -442,6 +443,9 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
     elif design == "sampled":
         values = list(zip(*(_draw(f, samples, factor_rng(seed, f.name)) for f in factors), strict=True))
     else:
+        if design == "saltelli" and samples * (len(factors) + 2) > MAX_CASES:
+            raise SweepError(f"{where}: study.samples = {samples}: a saltelli design has samples x (factors + 2) = "
+                             f"{samples * (len(factors) + 2)} cases (more than {MAX_CASES})")
         values = list(zip(*_qmc_values(design, factors, samples, seed), strict=True))
     base = {"platform": platform_spec, "params": base_params, "trajectory": [traj_spec, _jsonable(traj_options)],
             "step_size_s": step, "duration_s": duration, "variant": variant, "f_ext_N": f_ext, "m_ext_N_m": m_ext,
@@ -716,6 +720,14 @@ def _qmc_values(design: str, factors: list[Factor], n: int, seed: int) -> list[l
     d = len(factors)
     if design == "latin_hypercube":
         u = qmc.LatinHypercube(d=d, seed=seed).random(n)
+    elif design == "saltelli":
+        from SALib.sample import sobol as saltelli
+
+        problem = {"num_vars": d, "names": [f.name for f in factors], "bounds": [[0.0, 1.0]] * d}
+        with warnings.catch_warnings():          # n not a power of 2: SALib warns, the estimate is still valid
+            warnings.simplefilter("ignore", UserWarning)
+            u = saltelli.sample(problem, n, calc_second_order=False, seed=seed)
+        u = np.clip(u, 0.0, np.nextafter(1.0, 0.0))
     else:
         with warnings.catch_warnings():          # n not a power of 2: fine, only the balance is not perfect
             warnings.simplefilter("ignore", UserWarning)

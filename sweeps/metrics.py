@@ -8,7 +8,8 @@ Two kinds of step, and two kinds of metric:
   min_i |n_i x u_i|, the Jacobian condition number and the kernel's status flags.  A step the FMU
   discards or holds is still a step the platform was asked to make, so it counts: ``stroke_margin_m``
   goes negative when a leg is driven past an end, and ``violation`` flags the case;
-* the **loads** (force, RMS force, power, leg speed) are the loads of the *valid* steps, those whose
+* the **loads** (force, its push/pull split, RMS force, power, leg speed, and the force-speed front
+  an actuator's datasheet curve is compared with) are the loads of the *valid* steps, those whose
   outputs belong to their own pose (status 0, every output finite: :func:`pipelines.record.valid_steps`).
   Outside the stroke or at a singularity the mechanism cannot be in that pose, so there is no load to
   size an actuator for; such a case is flagged, not averaged in.
@@ -33,8 +34,8 @@ VIOLATION_FLAGS = int(sc.Status.STROKE_LIMIT | sc.Status.NEAR_SINGULAR | sc.Stat
                       | sc.Status.INVALID_INPUT | sc.Status.NON_FINITE)
 
 #: Per-leg metric suffixes, in table order (column ``leg{i}.<suffix>``).
-LEG_METRICS = ("peak_force_N", "rms_force_N", "peak_power_W", "peak_speed_m_s", "min_length_m", "max_length_m",
-               "stroke_use")
+LEG_METRICS = ("peak_force_N", "max_push_N", "max_pull_N", "rms_force_N", "peak_power_W", "peak_speed_m_s",
+               "min_length_m", "max_length_m", "stroke_use", "force_speed")
 #: Per-case metrics, in table order.
 CASE_METRICS = ("violation", "violating_steps", "first_violation_s", "stroke_margin_m", "singularity_margin_min",
                 "jacobian_cond_max", "peak_force_max_N", "rms_force_max_N", "peak_power_max_W", "peak_speed_max_m_s",
@@ -43,6 +44,19 @@ CASE_METRICS = ("violation", "violating_steps", "first_violation_s", "stroke_mar
 
 def metric_columns() -> list[str]:
     return [*(f"leg{i + 1}.{m}" for m in LEG_METRICS for i in range(N_LEGS)), *CASE_METRICS]
+
+
+def force_speed_front(points: np.ndarray) -> np.ndarray:
+    """The operating points (|leg rate| [m/s], |force| [N]) no other point exceeds in both, (k, 2) by
+    rising speed (so falling force): the staircase an actuator's force-speed curve must lie above.
+    A point is kept when its force is above that of every point at least as fast."""
+    if len(points) == 0:
+        return np.zeros((0, 2))
+    order = np.lexsort((-points[:, 1], -points[:, 0]))     # fastest first; at equal speed the larger force
+    p = points[order]
+    best_after = np.concatenate([[-np.inf], np.maximum.accumulate(p[:, 1])[:-1]])
+    keep = p[:, 1] > best_after
+    return p[keep][::-1].copy()
 
 
 def singularity_margin(platform, platform_joints_m: np.ndarray) -> np.ndarray:
@@ -72,6 +86,9 @@ class CaseMetrics:
         self.lmax = np.full(N_LEGS, -np.inf)
         self.margin_sin = np.inf
         self.cond = -np.inf
+        self.push = np.zeros(N_LEGS)
+        self.pull = np.zeros(N_LEGS)
+        self.front: list[np.ndarray] = [np.zeros((0, 2)) for _ in range(N_LEGS)]
 
     def add_commanded(self, t_s: np.ndarray, kernel: sc.InverseDynamicsResult) -> None:
         """The limits of the commanded steps at ``t_s``: the kernel's result on their inputs."""
@@ -106,6 +123,11 @@ class CaseMetrics:
             self.sumsq += np.sum(f * f, axis=0)
             self.power = np.maximum(self.power, np.max(np.abs(f * v), axis=0))
             self.speed = np.maximum(self.speed, np.max(np.abs(v), axis=0))
+            self.push = np.maximum(self.push, np.max(np.maximum(f, 0.0), axis=0))
+            self.pull = np.maximum(self.pull, np.max(np.maximum(-f, 0.0), axis=0))
+            for i in range(N_LEGS):
+                points = np.vstack([self.front[i], np.column_stack([np.abs(v[:, i]), np.abs(f[:, i])])])
+                self.front[i] = force_speed_front(points)
 
     def result(self, step_size_s: float) -> dict[str, Any]:
         """The metric columns (:func:`metric_columns`); loads are NaN without a valid step."""
@@ -117,9 +139,14 @@ class CaseMetrics:
         seen = bool(np.all(np.isfinite(self.lmin)))
         lmin, lmax = (self.lmin, self.lmax) if seen else (nan, nan)
         use = (lmax - lmin) / (hi - lo)
-        per_leg = {"peak_force_N": peak, "rms_force_N": rms, "peak_power_W": power, "peak_speed_m_s": speed,
-                   "min_length_m": lmin, "max_length_m": lmax, "stroke_use": use}
-        out: dict[str, Any] = {f"leg{i + 1}.{m}": float(per_leg[m][i]) for m in LEG_METRICS for i in range(N_LEGS)}
+        push, pull = (x if have else nan for x in (self.push, self.pull))
+        per_leg = {"peak_force_N": peak, "max_push_N": push, "max_pull_N": pull, "rms_force_N": rms,
+                   "peak_power_W": power, "peak_speed_m_s": speed, "min_length_m": lmin, "max_length_m": lmax,
+                   "stroke_use": use}
+        out: dict[str, Any] = {}
+        for m in LEG_METRICS:
+            for i in range(N_LEGS):
+                out[f"leg{i + 1}.{m}"] = (self.front[i].tolist() if m == "force_speed" else float(per_leg[m][i]))
         out.update({
             "violation": self.violating > 0, "violating_steps": self.violating,
             "first_violation_s": self.first_violation_s,

@@ -51,7 +51,8 @@ def table_rows(study: Study, rows: list[dict[str, Any]]) -> tuple[list[str], lis
     factors = [f.name for f in study.factors]
     rest = [c for c in result_columns() if c not in ("case", "case_id")]
     columns = ["case", "case_id", *factors, *rest]
-    return columns, [{c: _cell(r.get(c)) for c in columns} for r in rows]
+    kept = {c for c in columns if c.endswith(".force_speed")}    # a list of (speed, force) points stays one
+    return columns, [{c: (r.get(c) if c in kept else _cell(r.get(c))) for c in columns} for r in rows]
 
 
 def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path, fmu_sha256: str = "") -> Path:
@@ -230,7 +231,7 @@ def _finite(x: Any) -> bool:
 
 
 def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files: dict[str, Path],
-                 run_note: str = "") -> Path:
+                 run_note: str = "", head: list[str] | None = None, body: list[str] | None = None) -> Path:
     """``report.md``: what was run, the worst case per leg, failed cases, the plots."""
     ok = [r for r in rows if r.get("ok")]
     failed = [r for r in rows if not r.get("ok")]
@@ -241,7 +242,7 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
                f"No case violates a limit: every commanded step of the {len(ok)} finished cases is inside the "
                f"stroke, at least {sc.UJOINT_MIN_SIN} from a U-joint singularity and conditioned below "
                f"{sc.JACOBIAN_MAX_COND:g}.")
-    lines = [f"# Study `{study.name}`", "", verdict, "",
+    lines = [f"# Study `{study.name}`", "", verdict, "", *(x for h in (head or []) for x in (h, "")),
              f"Sweep file `{study.path}`; design `{study.design}`, seed {study.seed}; platform `{study.platform}`; "
              f"infeasible_pose_policy `{study.base['infeasible_pose_policy']}`.",
              f"{len(rows)} of {len(study.cases)} cases finished: {len(ok)} ok, {len(failed)} failed. "
@@ -282,6 +283,7 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
                          f"{sc.vocabulary.status_labels(int(r.get('status_flags') or 0))} |")
         if len(violating) > 30:
             lines.append(f"| ... | {len(violating) - 30} more in the table (`violation = true`) | | | | | | |")
+    lines += body or []
     if failed:
         lines += ["", "## Failed cases", "", "| case | factors | error |", "|---|---|---|"]
         for r in failed[:50]:
@@ -304,8 +306,117 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
     return path
 
 
-def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "") -> dict[str, Path]:
-    """Table, plots and report of a study into ``out_dir``; returns the files by label."""
+#: Objectives whose main effects the report gives (a factor with no effect on all is flagged).
+EFFECT_OBJECTIVES = ("peak_force_max_N", "rms_force_max_N", "peak_power_max_W", "peak_speed_max_m_s")
+
+
+def plot_pareto(rows: list[dict[str, Any]], objectives: tuple[str, str], front: list[dict[str, Any]],
+                path: Path) -> Path:
+    plt = _pyplot()
+    a, b = objectives
+    ok = [r for r in rows if r.get("ok") and not r.get("violation")]
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
+    ax.scatter([r[a] for r in ok], [r[b] for r in ok], s=12, color="#9e9e9e", label="cases")
+    pts = sorted((r[a], r[b]) for r in front)
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color="#d62728", ms=5, label="Pareto front")
+    ax.set_xlabel(a)
+    ax.set_ylabel(b)
+    ax.set_title(f"{len(front)} of {len(ok)} cases on the Pareto front (both minimised)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_force_speed(rows: list[dict[str, Any]], actuators: list[tuple[float, float]], path: Path) -> Path:
+    """Per leg, the study's force-speed front (what an actuator's force-speed curve must cover) and the
+    rating boxes of the actuators asked about."""
+    from .analysis import study_force_speed
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
+    for i, front in enumerate(study_force_speed(rows)):
+        if len(front):
+            # the staircase: up to each point's speed, at least its force is needed
+            v = np.concatenate([[0.0], np.repeat(front[:, 0], 2)])
+            f = np.concatenate([np.repeat(front[:, 1], 2), [0.0]])
+            ax.plot(v, f, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
+    for force, speed in actuators:
+        ax.plot([0, speed, speed], [force, force, 0], "k--", lw=1)
+        ax.annotate(f"{force:g} N, {speed:g} m/s", (speed, force), fontsize=8, ha="right", va="bottom")
+    ax.set_xlabel("|leg rate| [m/s]")
+    ax.set_ylabel("|actuator force| [N]")
+    ax.set_title("force-speed demand per leg over the study (steps inside the limits)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def answer_lines(study: Study, rows: list[dict[str, Any]], objectives: tuple[str, ...],
+                 actuators: list[tuple[float, float]]) -> tuple[list[str], list[str]]:
+    """(lines for the report's head, sections): factors without effect, main effects and Sobol' indices,
+    the Pareto front, the designs each actuator fits."""
+    from .analysis import main_effects, pareto_front, passes, sobol_indices
+
+    names = [f.name for f in study.factors]
+    effects = {o: main_effects(names, rows, o) for o in EFFECT_OBJECTIVES}
+    head, body = [], []
+    silent = [n for n in names if all(any(e.factor == n and e.no_effect for e in effects[o]) for o in effects
+                                      if effects[o])]
+    if silent and any(effects.values()):
+        head.append(f"**No effect**: {', '.join(f'`{n}`' for n in silent)} leaves every objective "
+                    f"({', '.join(EFFECT_OBJECTIVES)}) unchanged at all its levels: drop it or change the motion.")
+    if effects["peak_force_max_N"]:
+        body += ["", "## What the factors do", "",
+                 "Mean of each objective at each level of a factor (over the other factors; a factor with many "
+                 "values: equal-count bins), the spread of those means, and the share of the objective's "
+                 "variance the factor explains alone (Var(E[Y|X]) / Var(Y)).", "",
+                 "| factor | objective | level means | spread | variance share | |", "|---|---|---|---|---|---|"]
+        for o in EFFECT_OBJECTIVES:
+            for e in effects[o]:
+                means = ", ".join(_fmt(m) for m in e.means[:8]) + (" ..." if len(e.means) > 8 else "")
+                body.append(f"| `{e.factor}` | `{o}` | {means} | {_fmt(e.spread)} | {e.share:.3f} | "
+                            f"{'**no effect**' if e.no_effect else ''} |")
+    sobol = sobol_indices(study, rows, "peak_force_max_N")
+    if sobol:
+        body += ["", "## Sobol' indices of `peak_force_max_N` (SALib)", "",
+                 "| factor | S1 | ± | ST | ± |", "|---|---|---|---|---|"]
+        for n, s in sobol.items():
+            body.append(f"| `{n}` | {s['S1']:.3f} | {s['S1_conf']:.3f} | {s['ST']:.3f} | {s['ST_conf']:.3f} |")
+    front = pareto_front(rows, objectives)
+    if front:
+        body += ["", f"## Pareto front: {' and '.join(f'`{o}`' for o in objectives)} (minimised)", "",
+                 f"{len(front)} cases (ok, no limit violated) that no other case beats in every objective:", "",
+                 "| case | factors | " + " | ".join(objectives) + " |", "|---|---|" + "---|" * len(objectives)]
+        for r in front[:30]:
+            fac = ", ".join(f"{n} = {_fmt(r.get(n))}" for n in names)
+            body.append(f"| {r['case']} | {fac} | " + " | ".join(_fmt(r[o]) for o in objectives) + " |")
+    for force, speed in actuators:
+        fit = [r for r in rows if passes(r, force, speed)]
+        ran = sum(bool(r.get("ok")) for r in rows)
+        line = (f"{len(fit)} of {ran} designs fit a {force:g} N, {speed:g} m/s actuator (every leg's peak "
+                f"force and speed within the rating, no limit violated)")
+        more = f" and {len(fit) - 20} more (`ok`, not `violation`, peaks within the rating)" if len(fit) > 20 else ""
+        head.append(f"{line}: cases {', '.join(str(r['case']) for r in fit[:20])}{more}." if fit else f"{line}.")
+    return head, body
+
+
+def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "",
+              objectives: tuple[str, ...] = (), actuators: list[tuple[float, float]] | None = None
+              ) -> dict[str, Path]:
+    """Table, plots and report of a study into ``out_dir``; returns the files by label.
+
+    objectives: the two of the Pareto view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`);
+    actuators: (force [N], speed [m/s]) ratings to list the designs they fit."""
+    from .analysis import DEFAULT_OBJECTIVES, pareto_front
+
+    objectives = tuple(objectives) or DEFAULT_OBJECTIVES
+    actuators = list(actuators or [])
     out_dir = Path(out_dir)
     try:
         fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
@@ -317,5 +428,11 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         for f in study.factors:
             files[f"peak force vs {f.name}"] = plot_factor(study, rows, f.name,
                                                            out_dir / f"peak_force_vs_{_safe(f.name)}.png")
-    files["report"] = write_report(study, rows, out_dir, files, run_note)
+    if any(r.get("ok") for r in rows):
+        files["force-speed demand"] = plot_force_speed(rows, actuators, out_dir / "force_speed.png")
+        front = pareto_front(rows, objectives)
+        if front and len(objectives) == 2:
+            files["Pareto front"] = plot_pareto(rows, objectives, front, out_dir / "pareto.png")  # type: ignore[arg-type]
+    head, body = answer_lines(study, rows, objectives, actuators)
+    files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files

@@ -31,6 +31,10 @@ PACKAGES = ("stewart-fmu", "numpy", "scipy", "pyarrow", "dask", "distributed", "
 _LEG = {
     "peak_force_N": ("N", "max |actuator force| of leg {leg} over the steps with valid outputs"),
     "rms_force_N": ("N", "RMS actuator force of leg {leg} over the steps with valid outputs"),
+    "max_push_N": ("N", "max extending (positive) actuator force of leg {leg}, valid steps"),
+    "max_pull_N": ("N", "max retracting (negative) actuator force of leg {leg}, as a positive number, valid steps"),
+    "force_speed": ("m/s, N", "leg {leg}'s force-speed front: the (|leg rate|, |force|) points of the valid steps "
+                              "no other point exceeds in both, by rising speed"),
     "peak_power_W": ("W", "max |force x leg rate| of leg {leg} over the steps with valid outputs"),
     "peak_speed_m_s": ("m/s", "max |leg rate| of leg {leg} over the steps with valid outputs"),
     "min_length_m": ("m", "shortest length of leg {leg} over every commanded step"),
