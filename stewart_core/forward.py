@@ -271,8 +271,9 @@ def forward_dynamics(params: PlatformParams, pose, pose_dot, actuator_force, f_e
 def forward_dynamics_batch(params: PlatformParams, poses, pose_dots, actuator_forces, f_ext=_ZERO3, m_ext=_ZERO3,
                            variant: Variant | str = Variant.FULL, backend: str = "c") -> ForwardDynamicsResult:
     """:func:`forward_dynamics` for N samples: poses, actuator_forces (N, 6), pose_dots (N, 6) or (6,),
-    f_ext, m_ext (N, 3) or (3,).  Every field gains a leading axis N; bitwise identical to N single
-    calls with the same backend.  Raises InputError naming the first NaN/inf input and its sample."""
+    f_ext, m_ext (N, 3) or (3,).  Every field gains a leading axis N; with the C backend bitwise identical
+    to N single calls (the python backend to rounding: numpy's matmul rounds by the number of rows).
+    Raises InputError naming the first NaN/inf input and its sample."""
     return _batch(params, poses, pose_dots, actuator_forces, f_ext, m_ext, variant, backend)
 
 
