@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     if fmu is None:
         from fmu.build import build_fmu
         progress("building the native FMU from the current sources")
-        fmu = build_fmu(cache.root / "fmu")
+        fmu = build_fmu(cache.root / "fmu", platforms="all")   # the wine host runs the win64 binary
     elif not fmu.is_file():
         parser.error(f"--fmu {fmu}: no such file")
     else:

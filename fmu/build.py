@@ -4,8 +4,9 @@ Two builds of the same interface (one table, :mod:`fmu.stewart_platform_interfac
 both modelDescriptions and the native C header):
 
 * native (default) -> ``fmu/build/StewartPlatform.fmu``: the FMI framework and model in C
-  (``fmu/native``) over the stewart_core C kernel, no Python on the host.  Binaries for linux64,
-  win64 and darwin64 with zig (:mod:`fmu.native_build`), else linux64 with ``cc``; ``sources/``.
+  (``fmu/native``) over the stewart_core C kernel, no Python on the host.  This machine's binary
+  (linux64 with ``cc``), or with ``--all-platforms`` linux64, win64 and darwin64 with zig
+  (:mod:`fmu.native_build`); ``sources/`` either way.  Every build command says which it holds.
 * pythonfmu (``--pythonfmu``) -> ``fmu/build/pythonfmu/StewartPlatform.fmu``: the Python slave in
   embedded CPython (:mod:`fmu.pythonfmu_build`), linux64 only.
 
@@ -69,12 +70,13 @@ def _tooling_files() -> list[Path]:
 
 
 @functools.lru_cache(maxsize=8)
-def source_digest(kind: str = "native", model: str = "stewart") -> str:
-    """SHA-256 over the inputs of a build of ``kind``: tooling, sources, toolchains."""
+def source_digest(kind: str = "native", model: str = "stewart", platforms: str = "host") -> str:
+    """SHA-256 over the inputs of a build of ``kind``: tooling, sources, toolchains (native: those
+    of ``platforms``, so a host-only and an all-platform build have different GUIDs)."""
     h = hashlib.sha256(f"stewart-fmu build {kind} {model}\n".encode())
     files = list(_tooling_files())
     if kind == "native":
-        h.update(native_build.input_digest(model).encode())
+        h.update(native_build.input_digest(model, platforms).encode())
     else:
         from . import pythonfmu_build
 
@@ -85,9 +87,39 @@ def source_digest(kind: str = "native", model: str = "stewart") -> str:
     return h.hexdigest()
 
 
-def expected_guid(kind: str = "native", model: str = "stewart") -> str:
+def expected_guid(kind: str = "native", model: str = "stewart", platforms: str = "host") -> str:
     """The GUID a build of the current sources gets: a UUID made of the source digest."""
-    return "{" + str(uuid.UUID(source_digest(kind, model)[:32])) + "}"
+    return "{" + str(uuid.UUID(source_digest(kind, model, "host" if kind != "native" else platforms)[:32])) + "}"
+
+
+def built_platforms(fmu: str | Path) -> tuple[str, ...]:
+    """The platform folders under ``binaries/`` of a built FMU, in build order; () if unreadable."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            found = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and n.count("/") >= 2}
+    except (OSError, zipfile.BadZipFile):
+        return ()
+    known = tuple(native_build.ZIG_TARGETS)
+    return tuple(p for p in known if p in found) + tuple(sorted(found - set(known)))
+
+
+def platform_set(fmu: str | Path) -> str | None:
+    """Which build a native FMU's binaries are (``host`` or ``all``), None if neither."""
+    held = built_platforms(fmu)
+    for platforms in native_build.PLATFORM_SETS:
+        if held == native_build.platforms_of(platforms):
+            return platforms
+    return None
+
+
+def describe_platforms(fmu: str | Path) -> str:
+    """One line saying which binaries ``fmu`` holds, and which it lacks."""
+    held = built_platforms(fmu)
+    lacking = [p for p in native_build.ZIG_TARGETS if p not in held]
+    if not lacking:
+        return f"binaries: {', '.join(held)} (every platform)"
+    return (f"binaries: {', '.join(held) or 'none'} only -- no {', '.join(lacking)}: "
+            "`stewart build-fmu --all-platforms` builds the distributable FMU")
 
 
 def built_guid(fmu: str | Path) -> str | None:
@@ -99,10 +131,18 @@ def built_guid(fmu: str | Path) -> str | None:
         return None
 
 
-def is_stale(fmu: str | Path | None = None, kind: str = "native") -> bool:
+def is_stale(fmu: str | Path | None = None, kind: str = "native", platforms: str | None = None) -> bool:
     """True if ``fmu`` (default: the ``kind`` FMU in fmu/build) is missing or was built from other
-    sources than the current ones (its GUID differs from :func:`expected_guid`)."""
-    return built_guid(fmu_path(kind=kind) if fmu is None else fmu) != expected_guid(kind)
+    sources than the current ones (its GUID differs from :func:`expected_guid`).  A native FMU is
+    compared with the build of the binaries it holds (host only or every platform), or with a
+    build of ``platforms`` if given (an FMU holding other platforms is stale)."""
+    fmu = fmu_path(kind=kind) if fmu is None else fmu
+    if kind == "native":
+        held = platform_set(fmu)
+        if held is None or (platforms is not None and held != platforms):
+            return True
+        return built_guid(fmu) != expected_guid(kind, platforms=held)
+    return built_guid(fmu) != expected_guid(kind)
 
 
 def _generation_time() -> str:
@@ -135,14 +175,14 @@ def _write_reproducible(entries: dict[str, bytes], dest: Path) -> None:
     tmp.replace(dest)             # atomic: a reader never sees a half-written FMU
 
 
-def _native_entries(tmp: Path, guid: str, stamp: str, model: str) -> dict[str, bytes]:
+def _native_entries(tmp: Path, guid: str, stamp: str, model: str, platforms: str) -> dict[str, bytes]:
     sources = tmp / "sources"
     c_files = native_build.stage_sources(sources, guid, model)
-    entries = native_build.compile_binaries(sources, c_files, tmp / "bin")
+    entries = native_build.compile_binaries(sources, c_files, tmp / "bin", platforms)
     for path in sorted(sources.iterdir()):
         entries[f"sources/{path.name}"] = path.read_bytes()
     facts = model_description.BuildFacts(
-        generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains())})",
+        generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains(platforms))})",
         needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files),
         provides_directional_derivative=True)
     entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts)
@@ -150,17 +190,19 @@ def _native_entries(tmp: Path, guid: str, stamp: str, model: str) -> dict[str, b
 
 
 def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind: str = "native",
-              model: str = "stewart", dest: str | Path | None = None) -> Path:
+              model: str = "stewart", dest: str | Path | None = None, platforms: str = "host") -> Path:
     """Build the FMU of ``kind`` (``native`` or ``pythonfmu``) into ``out_dir``; returns its path
-    (:func:`fmu_path`, or ``dest`` if given).  ``use_shim=False`` (pythonfmu only) keeps pythonfmu's
+    (:func:`fmu_path`, or ``dest`` if given).  ``platforms`` (native only): ``host`` this machine's
+    binary only, ``all`` every platform (zig).  ``use_shim=False`` (pythonfmu only) keeps pythonfmu's
     binary as the entry point.  ``model="nothing"`` (native only) builds the benchmark's do-nothing
     FMU with the same variables."""
     if kind not in KINDS:
         raise ValueError(f"unknown FMU build kind {kind!r}: use one of {', '.join(KINDS)}")
-    guid, stamp = expected_guid(kind, model), _generation_time()
+    native_build.platforms_of(platforms)              # an unknown set fails here, before any work
+    guid, stamp = expected_guid(kind, model, platforms), _generation_time()
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_") as tmpd:
         if kind == "native":
-            entries = _native_entries(Path(tmpd), guid, stamp, model)
+            entries = _native_entries(Path(tmpd), guid, stamp, model, platforms)
         else:
             from . import pythonfmu_build
 
@@ -191,19 +233,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-shim", action="store_true", help="with --pythonfmu: keep pythonfmu's binary unwrapped")
     parser.add_argument("--fmi3", action="store_true",
                         help="build the FMI 3.0 FMU instead -> OUT_DIR/StewartPlatform-fmi3.fmu (python -m fmu.build3)")
+    parser.add_argument("--all-platforms", action="store_true",
+                        help="native: linux64, win64 and darwin64 binaries, cross-compiled with zig (the "
+                             "distributable FMU; pip install -e '.[cross]'); default: this machine's only")
     args = parser.parse_args(argv)
     kind = "pythonfmu" if args.pythonfmu else "native"
+    platforms = "all" if args.all_platforms else "host"
     target = fmu_path(args.out_dir, kind)
     if args.check:
-        stale = is_stale(target, kind)
+        stale = is_stale(target, kind, platforms if args.all_platforms else None)
         print(f"{target}: {'stale' if stale else 'up to date'}")
         return 1 if stale else 0
     try:
-        path = build_fmu(args.out_dir, use_shim=not args.no_shim, kind=kind)
+        path = build_fmu(args.out_dir, use_shim=not args.no_shim, kind=kind, platforms=platforms)
     except RuntimeError as exc:
         print(f"python -m fmu.build: {exc}", file=sys.stderr)
         return 2
-    print(f"built {path} (guid {built_guid(path)})")
+    print(f"built {path} (guid {built_guid(path)}); {describe_platforms(path)}")
     return 0
 
 

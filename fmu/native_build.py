@@ -2,12 +2,15 @@
 
 Toolchains, chosen once per build:
 
-* linux64: ``python -m ziglang cc -target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17) when the
-  ``ziglang`` package is importable, else the host's ``cc`` (``$CC`` if set);
-* win64 (``x86_64-windows-gnu``), darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0``,
-  each image rid of the two header symbols zig exports by :mod:`fmu.macho_exports`, then joined
-  into one universal dylib by :mod:`fmu.macho_fat`): zig only; without zig the FMU has linux64
-  only (and its ``sources/``, from which any importer can compile it).
+* a ``host`` build (the default, what `stewart run` builds): this machine's platform only, on Linux
+  with the host's ``cc`` (``$CC`` if set) -- seconds, where zig's first build takes minutes;
+* an ``all`` build (``--all-platforms``, the distributable FMU, CI) with zig (the ``[cross]`` extra):
+  linux64 ``-target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17), win64 (``x86_64-windows-gnu``),
+  darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0``, each image rid of the two header
+  symbols zig exports by :mod:`fmu.macho_exports`, then joined into one universal dylib by
+  :mod:`fmu.macho_fat`).
+
+Either way the FMU carries its ``sources/``, from which any importer can compile it.
 
 Every binary is built from the staged ``sources/`` folder that goes into the FMU, so what ships
 compiles.  Flags: C99, -O2, warnings as errors, symbols hidden except the fmi2* functions (the
@@ -121,18 +124,47 @@ def _host_cc() -> list[str]:
                        "`pip install ziglang`")
 
 
+#: which binaries a build makes: ``host`` this machine's platform only (seconds, what `stewart run`
+#: needs), ``all`` every platform of :data:`ZIG_TARGETS` (the distributable FMU, cross-compiled with zig)
+PLATFORM_SETS = ("host", "all")
+_FMI_PLATFORM_OF = {"linux": "linux64", "darwin": "darwin64", "win32": "win64"}
+
+
+def host_platform() -> str:
+    """The FMI platform folder of this machine (the x86_64/arm64 desktop systems FMI 2.0 names)."""
+    if sys.platform not in _FMI_PLATFORM_OF:
+        raise RuntimeError(f"no FMI 2.0 platform for {sys.platform}: build with --all-platforms")
+    return _FMI_PLATFORM_OF[sys.platform]
+
+
+def platforms_of(platforms: str) -> tuple[str, ...]:
+    """The platform folders a build of ``platforms`` (one of :data:`PLATFORM_SETS`) holds."""
+    if platforms not in PLATFORM_SETS:
+        raise ValueError(f"unknown platform set {platforms!r}: use one of {', '.join(PLATFORM_SETS)}")
+    return tuple(ZIG_TARGETS) if platforms == "all" else (host_platform(),)
+
+
+def _zig_toolchain(plat: str) -> Toolchain:
+    targets, suffix = ZIG_TARGETS[plat]
+    version = "zig " + _version([sys.executable, "-m", "ziglang", "version"])
+    return Toolchain(plat, (sys.executable, "-m", "ziglang", "cc"), f"{version} -target {' + '.join(targets)}",
+                     suffix, targets)
+
+
 @functools.lru_cache(maxsize=4)
-def toolchains(use_zig: bool | None = None) -> tuple[Toolchain, ...]:
-    """The toolchains of this machine: zig for all three platforms if available (``use_zig``
-    None = auto), else the host's cc for linux64 only."""
-    zig = zig_available() if use_zig is None else use_zig
-    if zig:
-        base = [sys.executable, "-m", "ziglang", "cc"]
-        version = "zig " + _version([sys.executable, "-m", "ziglang", "version"])
-        return tuple(Toolchain(plat, tuple(base), f"{version} -target {' + '.join(targets)}", suffix, targets)
-                     for plat, (targets, suffix) in ZIG_TARGETS.items())
-    cc = _host_cc()
-    return (Toolchain("linux64", tuple(cc), _version([*cc, "--version"]), ".so"),)
+def toolchains(platforms: str = "host") -> tuple[Toolchain, ...]:
+    """The toolchains of a build of ``platforms``: ``all`` = zig for every platform (RuntimeError
+    without the ``ziglang`` package); ``host`` on Linux = the host's cc (``$CC``; zig's linux64 only
+    without one), elsewhere zig for the host's platform."""
+    if platforms_of(platforms) == ("linux64",):
+        has_cc = bool(os.environ.get("CC")) or any(shutil.which(n) for n in ("cc", "gcc", "clang"))
+        if has_cc or not zig_available():     # the host's compiler: seconds, where zig's first build takes minutes
+            cc = _host_cc()
+            return (Toolchain("linux64", tuple(cc), _version([*cc, "--version"]), ".so"),)
+    if not zig_available():
+        raise RuntimeError("the win64 and darwin64 binaries are cross-compiled with zig: "
+                           "pip install -e '.[cross]' (the ziglang package)")
+    return tuple(_zig_toolchain(plat) for plat in platforms_of(platforms))
 
 
 def stage_sources(dest: Path, guid: str, model: str = "stewart") -> list[str]:
@@ -157,12 +189,12 @@ def stage_sources(dest: Path, guid: str, model: str = "stewart") -> list[str]:
     return c_files
 
 
-def input_digest(model: str = "stewart", use_zig: bool | None = None) -> str:
+def input_digest(model: str = "stewart", platforms: str = "host") -> str:
     """SHA-256 over what determines the binaries: the staged sources (without the GUID header),
-    the compiler flags and the toolchains' identities."""
+    the compiler flags and the toolchains' identities (one per platform of ``platforms``)."""
     h = hashlib.sha256()
     h.update(f"model {model}\nflags {' '.join(CFLAGS)}\n".encode())
-    for tc in toolchains(use_zig):
+    for tc in toolchains(platforms):
         h.update(f"toolchain {tc.platform}: {tc.identity}\n".encode())
     files = [NATIVE_DIR / n for n in (*HEADERS, *FRAMEWORK_SOURCES, MODEL_SOURCES[model]) if n != "sp_variables.h"]
     files += [KERNEL_DIR / n for n in KERNEL_HEADERS]
@@ -174,14 +206,13 @@ def input_digest(model: str = "stewart", use_zig: bool | None = None) -> str:
     return h.hexdigest()
 
 
-def compile_binaries(sources: Path, c_files: list[str], work: Path,
-                     use_zig: bool | None = None) -> dict[str, bytes]:
-    """Compile the staged sources for every platform; returns {zip entry name: bytes}."""
+def compile_binaries(sources: Path, c_files: list[str], work: Path, platforms: str = "host") -> dict[str, bytes]:
+    """Compile the staged sources for each platform of ``platforms``; returns {zip entry name: bytes}."""
     from .stewart_platform_interface import MODEL_IDENTIFIER
 
     out: dict[str, bytes] = {}
     work.mkdir(parents=True, exist_ok=True)
-    for tc in toolchains(use_zig):
+    for tc in toolchains(platforms):
         dest = work / tc.platform / f"{MODEL_IDENTIFIER}{tc.suffix}"
         dest.parent.mkdir(parents=True, exist_ok=True)
         tc.compile(sources, c_files, dest)

@@ -121,9 +121,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("build-fmu", help="build fmu/build/StewartPlatform.fmu",
-                       description="Build the FMU (pythonfmu) unless it is up to date.")
+                       description="Build the native FMU unless it is up to date, and say which platforms' "
+                                   "binaries it holds: this machine's only (what `stewart run` needs, seconds), "
+                                   "or with --all-platforms linux64, win64 and darwin64 (the FMU to hand on).")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
     p.add_argument("--check", action="store_true", help="only report whether it is stale (exit 1 if so)")
+    p.add_argument("--all-platforms", action="store_true",
+                   help="every platform's binary, cross-compiled with zig (pip install -e '.[cross]'); an FMU "
+                        "with this machine's binary only is then stale")
     p.set_defaults(func=cmd_build_fmu)
 
     p = sub.add_parser("validate-fmu", help="validate the built FMU with fmpy",
@@ -235,17 +240,20 @@ def cmd_build_fmu(args: argparse.Namespace) -> int:
     from fmu import build
 
     target = build.fmu_path()
+    platforms = "all" if args.all_platforms else None     # None: whichever binaries a fresh FMU holds
     if args.check:
-        stale = build.is_stale(target)
-        print(f"{target}: {'stale or missing' if stale else 'up to date'}")
+        stale = build.is_stale(target, platforms=platforms)
+        print(f"{target}: {'stale or missing' if stale else 'up to date'}"
+              + ("" if stale else f"; {build.describe_platforms(target)}"))
         return EXIT_FAILED if stale else EXIT_OK
-    if not args.force and not build.is_stale(target):
-        print(f"{target} is up to date (guid {build.built_guid(target)}); --force rebuilds")
+    if not args.force and not build.is_stale(target, platforms=platforms):
+        print(f"{target} is up to date (guid {build.built_guid(target)}; --force rebuilds); "
+              f"{build.describe_platforms(target)}")
         return EXIT_OK
     from .runner import ensure_fmu
 
-    path = ensure_fmu(None, lambda m: print(m, file=sys.stderr), force=True)
-    print(f"{path} (guid {build.built_guid(path)})")
+    path = ensure_fmu(None, lambda m: print(m, file=sys.stderr), force=True, platforms=platforms or "host")
+    print(f"{path} (guid {build.built_guid(path)}); {build.describe_platforms(path)}")
     return EXIT_OK
 
 
@@ -263,7 +271,9 @@ def cmd_validate_fmu(args: argparse.Namespace) -> int:
         for prob in problems:
             print(f"  - {prob}")
         return EXIT_FAILED
-    print(f"{path}: fmpy validation passed")
+    from fmu.build import describe_platforms
+
+    print(f"{path}: fmpy validation passed; {describe_platforms(path)}")
     # the runner's contract: every variable it sets and reads exists, and one step works
     import numpy as np
 

@@ -134,9 +134,11 @@ def default_fmu_path() -> Path:
     return fmu_path()
 
 
-def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = False) -> Path:
+def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = False,
+               platforms: str | None = None) -> Path:
     """The FMU to run.  The default one is (re)built when missing or stale (sources changed since
-    its build, per ``fmu.build.is_stale``); a user-given path is used as it is."""
+    its build, per ``fmu.build.is_stale``; with ``platforms``, also when it holds other binaries);
+    a user-given path is used as it is."""
     if path is not None:
         path = Path(path)
         if not path.is_file():
@@ -145,17 +147,19 @@ def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = Fals
     from fmu import build
 
     target = build.fmu_path()
-    if force or build.is_stale(target):
+    # a fresh FMU is kept whichever binaries it holds (an --all-platforms build too); a rebuild makes
+    # this machine's binary only (seconds; zig's cross-compilation is `stewart build-fmu --all-platforms`)
+    if force or build.is_stale(target, platforms=platforms):
         why = "forced" if force else ("missing" if not target.exists() else "stale: sources changed")
         log(f"building the FMU ({why}) -> {target} ...")
         t0 = time.perf_counter()
         try:
-            target = build.build_fmu()
+            target = build.build_fmu(platforms=platforms or "host")
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
             # the build shells out to pythonfmu and compilers: report their failure in one line;
             # anything else is a bug in the build and keeps its traceback
             raise FmuError(f"building the FMU failed: {first_line(exc)}") from exc
-        log(f"built {target} in {time.perf_counter() - t0:.1f} s")
+        log(f"built {target} in {time.perf_counter() - t0:.1f} s; {build.describe_platforms(target)}")
     return target
 
 

@@ -75,7 +75,7 @@ def test_stewart_validate_fmu_passes_on_a_built_fmu_and_steps_it_once():
                        capture_output=True, text=True, timeout=600, env=env, cwd=REPO)
     assert r.returncode == 0, r.stdout + r.stderr
     lines = r.stdout.splitlines()
-    assert lines[0] == f"{fmu}: fmpy validation passed"
+    assert lines[0] == f"{fmu}: fmpy validation passed; binaries: linux64, win64, darwin64 (every platform)"
     assert lines[1].startswith("instantiated and stepped once: guid {"), lines
     # the six actuator forces at home are the reference model's (the FMU's first output block)
     p = sc.builtin_params("reference")

@@ -68,7 +68,7 @@ def test_header_and_capabilities(xml):
     root = etree.fromstring(xml)
     assert root.get("fmiVersion") == "2.0"
     kind = "native" if root.find("CoSimulation").get("needsExecutionTool") == "false" else "pythonfmu"
-    assert root.get("guid") == build.expected_guid(kind)
+    assert root.get("guid") == build.expected_guid(kind, platforms="all")   # built_fmu: every platform
     assert root.find("DefaultExperiment").get("stepSize") == "0.001"
     categories = {c.get("name") for c in root.find("LogCategories")}
     assert {"logStatusError", "logStatusDiscard", "logStatusWarning"} <= categories
@@ -180,7 +180,7 @@ def test_generated_c_header_is_fresh():
 
 
 def test_build_is_reproducible_and_staleness_is_detected(tmp_path, fmu_file, kind):
-    again = build.build_fmu(tmp_path / "again", kind=kind)
+    again = build.build_fmu(tmp_path / "again", kind=kind, platforms="all")
     assert again.read_bytes() == fmu_file.read_bytes()
     assert not build.is_stale(again, kind)
     assert build.is_stale(again, "pythonfmu" if kind == "native" else "native")
@@ -189,7 +189,7 @@ def test_build_is_reproducible_and_staleness_is_detected(tmp_path, fmu_file, kin
     with zipfile.ZipFile(again) as zf:
         entries = {n: zf.read(n) for n in zf.namelist()}
     entries["modelDescription.xml"] = entries["modelDescription.xml"].replace(
-        build.expected_guid(kind).encode(), b"{00000000-0000-0000-0000-000000000000}")
+        build.built_guid(again).encode(), b"{00000000-0000-0000-0000-000000000000}")
     other = tmp_path / "other.fmu"
     with zipfile.ZipFile(other, "w") as zf:
         for name, data in entries.items():

@@ -43,8 +43,8 @@ def _build_root() -> Path:
 @functools.cache
 def built_fmu(kind: str = "native") -> Path:
     """The FMU of ``kind`` (``native`` or ``pythonfmu``), built once per test session into a
-    temporary folder."""
-    return build_fmu(_build_root(), kind=kind)
+    temporary folder; the native one with every platform's binary (the distributable FMU)."""
+    return build_fmu(_build_root(), kind=kind, platforms="all")
 
 
 @functools.cache
