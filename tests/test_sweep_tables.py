@@ -76,7 +76,8 @@ def test_results_table_schema_provenance_and_sql(tmp_path):
     db = sqlite3.connect(":memory:")
     db.execute(f"CREATE TABLE results ({', '.join(table.column_names)})")
     db.executemany(f"INSERT INTO results VALUES ({', '.join('?' * table.num_columns)})",
-                   [tuple(r.values()) for r in table.to_pylist()])
+                   [tuple(json.dumps(v) if isinstance(v, list) else v for v in r.values())   # SQLite has no lists
+                    for r in table.to_pylist()])
     got = db.execute("SELECT case_index, leg1_peak_force_N, platform_mass FROM results "
                      "WHERE NOT violation AND leg_all_lower_mass > 1.5 ORDER BY case_index").fetchall()
     expected = [(r["case"], r["leg1.peak_force_N"], r["platform.mass"]) for r in run.rows
