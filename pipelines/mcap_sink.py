@@ -79,8 +79,14 @@ from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metada
 from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
 from .tuning import ParamChange
 
-#: Larger than one batch's messages, so chunks end where the runner flushes (once per batch).
-CHUNK_SIZE = 16 * 1024 * 1024
+#: Largest chunk of run.mcap [bytes, uncompressed], at any step rate: a reader decompresses a whole
+#: chunk to read one of its messages (Foxglove's web app holds several), and one batch (1 s of sim
+#: time, where the runner flushes) is ~2.5 MB at 1 kHz but ~25 MB at 10 kHz.
+MAX_CHUNK_BYTES = 4 * 1024 * 1024
+#: The writer's chunk_size: it closes a chunk after the message that takes it past this size, so
+#: this stays the largest message (a whole SceneUpdate, ~5 KB) and then some below MAX_CHUNK_BYTES.
+#: At 1 kHz chunks mostly still end where the runner flushes.
+CHUNK_SIZE = MAX_CHUNK_BYTES - 64 * 1024
 #: zstd level of the chunks, with ``compression="zstd"``: level 1 makes these chunks 4% larger than
 #: the usual level 3 (948 instead of 914 bytes per step) at half the CPU (3.7 instead of 7.2 us per
 #: step), measured by recompressing the chunks of a 10,000-step sine run with zstandard.
@@ -139,7 +145,7 @@ class McapSink:
         self._leg_field_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._writer = None
         self._next_scene_t = 0.0
-        self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last /scene
+        self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last step written
         #: steps whose messages are written and flushed to the OS
         self.steps_written = 0
 
@@ -221,7 +227,7 @@ class McapSink:
             t = times[k]
             tf_log(tf[k], t)
             if k in scene_rows:
-                self._ch_scene.log(self._scene_update(t, batch, scene, k), t)
+                self._ch_scene.log(self._scene_update(t, batch, scene, k, scene_rows[k]), t)
             legs_log(legs[k], t)
             status_log(status[k], t)
             inputs_log(inputs[k], t)
@@ -324,34 +330,42 @@ class McapSink:
     # ----------------------------------------------------------------------------------------
     # scene (protobuf runtime: a few messages per second of sim time)
 
-    def _scene_rows(self, batch: StepBatch, scene: SceneBatch) -> set[int]:
-        """Rows of the batch at which a SceneUpdate is due: every ``scene_period`` of sim time,
-        and at every step whose drawn part lengths or out-of-stroke marks differ from the last
-        SceneUpdate's (a leg beyond the stroke, and the step it comes back), so the telescoping
-        parts overlap at every step (scene.py)."""
-        shape = np.concatenate([scene.cylinder_length, scene.rod_length, scene.out_of_stroke.astype(float)], axis=1)
-        prev = np.vstack([shape[:1] if self._scene_shape is None else self._scene_shape[None], shape[:-1]])
-        rows = set(np.flatnonzero(np.any(shape != prev, axis=1)).tolist())
+    def _scene_rows(self, batch: StepBatch, scene: SceneBatch) -> dict[int, np.ndarray | None]:
+        """Rows of the batch at which a SceneUpdate is due, each with what it holds: every
+        ``scene_period`` of sim time the whole scene (None), and at every other step whose drawn
+        part lengths or out-of-stroke marks differ from the step before (a leg beyond the stroke,
+        and the step it comes back) only the leg parts that changed (a (6, 2) bool mask, cylinder and
+        rod of each leg; Foxglove keeps the other entities), so the telescoping parts overlap at
+        every step (scene.py) and such a step costs a few parts, not the whole scene."""
+        shape = np.stack([scene.cylinder_length, scene.rod_length, scene.out_of_stroke.astype(float)], axis=2)
+        prev = np.concatenate([shape[:1] if self._scene_shape is None else self._scene_shape[None], shape[:-1]])
+        differs = shape != prev
+        # (n, 6, 2): leg i's cylinder (its length) or rod (its length or mark) changed at row k
+        changed = np.stack([differs[..., 0], differs[..., 1] | differs[..., 2]], axis=2)
+        rows: dict[int, np.ndarray | None] = {int(k): changed[k] for k in np.flatnonzero(changed.any(axis=(1, 2)))}
         # the periodic ones: the first step at or after each due time (a search per update, not
         # a test per step)
         t = batch.t
         k = int(np.searchsorted(t, self._next_scene_t - 1e-12, side="left"))
         while k < t.size:
-            rows.add(k)
+            rows[k] = None
             self._next_scene_t = float(t[k]) + self.scene_period
             k = int(np.searchsorted(t, self._next_scene_t - 1e-12, side="left"))
         if batch.n:
             self._scene_shape = shape[-1].copy()
         return rows
 
-    def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int) -> bytes:
+    def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int,
+                      only_legs: np.ndarray | None = None) -> bytes:
         """The SceneUpdate at row ``k``: the plates and joints (the same in every update, so
-        serialised once, see :meth:`_plate_entities`) and each leg's cylinder and rod."""
+        serialised once, see :meth:`_plate_entities`) and each leg's cylinder and rod; with
+        ``only_legs`` (a (6, 2) bool mask: each leg's cylinder, rod) just those entities."""
         sec, nanos = divmod(t_ns, 1_000_000_000)
         # SceneUpdate.entities is field 2; SceneEntity.timestamp is field 1, so the timestamp put
         # before the rest of an entity is that entity serialised in field order
         stamp_field = _len_field(1, pw.timestamp_body(t_ns))
-        plates = b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
+        plates = b"" if only_legs is not None else \
+            b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
         upd, legs = self._leg_entities()
         colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0
         for i, (entities, cyl, label_position, rod, rod_color) in enumerate(legs):
@@ -364,7 +378,10 @@ class McapSink:
             rod.pose.position.z, rod.size.z = -rod_len / 2, rod_len
             rgba = OUT_OF_STROKE_RGBA if scene.out_of_stroke[k, i] else ROD_RGBA
             rod_color.r, rod_color.g, rod_color.b, rod_color.a = (c / 255.0 for c in rgba)
-        return plates + upd.SerializeToString()
+        if only_legs is None:
+            return plates + upd.SerializeToString()
+        # repeated field 2 of the chosen entities: the SceneUpdate that holds just them
+        return b"".join(_len_field(2, legs[i][0][part].SerializeToString()) for i, part in np.argwhere(only_legs))
 
     def _leg_entities(self) -> tuple[SceneUpdate, list[tuple]]:
         """The SceneUpdate of the legs, built once and then only updated in place (building it

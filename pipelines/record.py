@@ -264,6 +264,18 @@ def sim_ns(step: np.ndarray, step_size: float) -> np.ndarray:
     return np.round(k.astype(np.float64) * h_ns).astype(np.int64)
 
 
+#: An absolute path in a text: POSIX (``/a/b/c``, not preceded by a word character, so ``1/2`` is
+#: no path) or Windows (``C:\\a\\b``); group 1 is its last component.
+_ABSOLUTE_PATH = re.compile(r"(?:(?<![\w.~])/|\b[A-Za-z]:[\\/])(?:[^\s/\\'\"=,:]+[/\\])*([^\s/\\'\"=,:]*)")
+
+
+def machine_free(text: str) -> str:
+    """``text`` with every absolute path of the writing machine replaced by its last component
+    (``/home/me/runs/x`` -> ``x``): the logs name files, never where they were on that machine
+    (the files a run needs are attachments).  For the command line, the FMU and trajectory paths."""
+    return _ABSOLUTE_PATH.sub(lambda m: m.group(1) or ".", text)
+
+
 def run_metadata(info: RunInfo) -> dict[str, str]:
     """The run's description as name -> text (JSON for anything structured): the MCAP's
     ``stewart.run`` metadata record and the rrd's ``run`` properties carry exactly these fields."""

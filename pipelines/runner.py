@@ -48,7 +48,7 @@ from . import record as rec
 from .errors import FmuError, OutputError, TrajectoryError, UserError, first_line
 from .fmu_session import FmuSession, remove_stale_extractions
 from .outdir import OutputDir
-from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch
+from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch, machine_free
 from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
 from .sink_host import SinkSetup, make_host, prestart_writers, uses_process
 from .stopflag import StopFlag, handling, stop_if_asked
@@ -181,7 +181,8 @@ def _sha256(path: Path) -> str:
 def _fmu_info(session: FmuSession) -> dict[str, Any]:
     md = session.model_description
     digest = _sha256(session.fmu_path)
-    return {"path": str(session.fmu_path), "sha256": digest, "guid": md.guid, "fmi_version": md.fmiVersion,
+    return {"path": machine_free(str(session.fmu_path)), "sha256": digest, "guid": md.guid,
+            "fmi_version": md.fmiVersion,
             "model_name": md.modelName, "version": md.version or "", "generation_tool": md.generationTool or "",
             "generation_date": md.generationDateAndTime or ""}
 
@@ -430,6 +431,11 @@ def _scales(plan: RunPlan, steps: np.ndarray, inputs: np.ndarray) -> RunScales:
     return RunScales(max(p.force_N for p in parts), ranges)
 
 
+def _machine_free_paths(described: dict[str, Any]) -> dict[str, Any]:
+    """A trajectory's description with its file path (a CSV trajectory's) as the file's name."""
+    return {k: machine_free(v) if k == "path" and isinstance(v, str) else v for k, v in described.items()}
+
+
 def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: str) -> RunInfo:
     """What the sinks record about the run before its first step."""
     cfg = plan.cfg
@@ -437,9 +443,10 @@ def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: 
     return RunInfo(
         run_id=run_id, start_ns=_epoch_ns(plan.start), step_size=plan.step_size_s,
         n_steps=plan.n_steps, platform=plan.params.name, params=sc.flatten_params(plan.params),
-        trajectory=plan.traj.describe(), fmu=_fmu_info(session), variant=cfg.variant,
+        trajectory=_machine_free_paths(plan.traj.describe()), fmu=_fmu_info(session), variant=cfg.variant,
         estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
-        command=cfg.command or shlex.join(sys.argv), start_utc=plan.start.isoformat(), project=project_revision(),
+        command=machine_free(cfg.command or shlex.join(sys.argv)), start_utc=plan.start.isoformat(),
+        project=project_revision(),
         attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
         force_scale_N=force_scale_N, policy=POLICY_NAMES[session.policy], changes=plan.schedule.as_list())
 
@@ -531,7 +538,8 @@ def _finalise(plan: RunPlan, claim: OutputDir, info: RunInfo, sinks, summary: Su
                "sim_time_done_s": done * h, "fmu": info.fmu, "variant": cfg.variant,
                "infeasible_pose_policy": info.policy,
                "parameter_changes": [c.as_dict() for c in summary.changes],
-               "files": {k: str(v) for k, v in files.items()}, "versions": info.versions,
+               # names in the run directory: no absolute path of this machine in the files
+               "files": {k: Path(v).name for k, v in files.items()}, "versions": info.versions,
                "steps_per_s": round(done / wall, 1) if wall > 0 else None, **result,
                "steps_logged": dict(sinks.logged_steps)}
     doc = summary.as_dict(run_doc)

@@ -70,8 +70,18 @@ def test_mcap_legs_telescope_at_every_step(sweep_run):
                 rod_z.setdefault(tf.child_frame_id, []).append((t, tf.translation.z))
     scenes = read_mcap_topic(path, "/scene")
     assert scenes[0][0] == times[0]
-    scene_t = np.array([t for t, _ in scenes])
     checked = 0
+
+    def latest(entity_id: str) -> np.ndarray:
+        """(bottom, top) z of the entity's cylinder at each step, from the latest SceneUpdate at
+        or before it that holds the entity (Foxglove replaces an entity by its id and keeps the
+        others: an out-of-stroke step sends only the parts that changed)."""
+        held = [(t, e.cylinders[0]) for t, upd in scenes for e in upd.entities if e.id == entity_id]
+        at = np.searchsorted(np.array([t for t, _ in held]), times, side="right") - 1
+        assert (at >= 0).all()
+        return np.array([(c.pose.position.z - c.size.z / 2, c.pose.position.z + c.size.z / 2)
+                         for _, c in held])[at]
+
     for i in range(6):
         leg, rod = f"leg{i + 1}", f"leg{i + 1}_rod"
         tz = np.array(rod_z[rod])
@@ -79,15 +89,8 @@ def test_mcap_legs_telescope_at_every_step(sweep_run):
         assert (row >= 0).all()
         l_tf = tz[row, 1]
         np.testing.assert_allclose(l_tf, length[:, i], atol=1e-9)
-        parts = []
-        for _, upd in scenes:
-            ents = {e.id: e for e in upd.entities}
-            c, r = ents[leg].cylinders[0], ents[rod].cylinders[0]
-            parts.append((c.pose.position.z - c.size.z / 2, c.pose.position.z + c.size.z / 2,
-                          r.pose.position.z - r.size.z / 2, r.pose.position.z + r.size.z / 2))
-        parts = np.array(parts)[np.searchsorted(scene_t, times, side="right") - 1]
-        cyl_bottom, cyl_top = parts[:, 0], parts[:, 1]
-        rod_bottom, rod_top = l_tf + parts[:, 2], l_tf + parts[:, 3]
+        (cyl_bottom, cyl_top), rod_parts = latest(leg).T, latest(rod).T
+        rod_bottom, rod_top = l_tf + rod_parts[0], l_tf + rod_parts[1]
         np.testing.assert_allclose(cyl_bottom, 0.0, atol=1e-12)
         np.testing.assert_allclose(rod_top, l_tf, atol=1e-12)
         assert (cyl_top - rod_bottom >= 0.01).all(), f"{leg}: gap {np.min(cyl_top - rod_bottom)} m"
@@ -211,11 +214,14 @@ def test_leg_colours_follow_a_scale_taken_from_the_run(sweep_run):
         f = forces[t][0]
         ents = {e.id: e for e in upd.entities}
         for i in range(6):
+            if f"leg{i + 1}" not in ents:      # an out-of-stroke step's update: only the parts that changed
+                continue
             c = ents[f"leg{i + 1}"].cylinders[0].color
             x = np.clip(f[i] / scale, -1, 1)
             want = grey + abs(x) * ((red if x >= 0 else blue) - grey)
             np.testing.assert_allclose(np.array([c.r, c.g, c.b]) * 255, want, atol=0.51)
-        spread.append(ents["leg1"].cylinders[0].color.g)
+        if "leg1" in ents:
+            spread.append(ents["leg1"].cylinders[0].color.g)
     assert np.ptp(spread) * 255 > 40          # visibly different colours over the run
     props = [ch for ch in RrdReader(sweep_run / "run.rrd").stream().to_chunks()
              if str(ch.entity_path).startswith("/__properties")]

@@ -138,7 +138,7 @@ def test_replace_happens_only_after_the_new_run_succeeded(tmp_path, good_run, fm
     proc = stewart("run", "--fmu", str(fmu_file), "--duration", "0.07", "-q", "--replace", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((out / "summary.json").read_text())
-    assert doc["run"]["steps_done"] == 70 and doc["run"]["files"]["mcap"] == str(out / "run.mcap")
+    assert doc["run"]["steps_done"] == 70 and doc["run"]["files"]["mcap"] == "run.mcap"
     assert check_mcap(out / "run.mcap") == [] and len(read_mcap_topic(out / "run.mcap", "/status")) == 70
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.fmu", "run"]   # no staging or lock left
 
