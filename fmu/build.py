@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import functools
 import hashlib
+import importlib.util
 import io
 import os
 import subprocess
@@ -217,6 +218,13 @@ def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind
     return target
 
 
+def _importable(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--fmi3" in argv:   # the FMI 3.0 FMU from the same sources (fmu/build3.py)
@@ -239,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     kind = "pythonfmu" if args.pythonfmu else "native"
     platforms = "all" if args.all_platforms else "host"
+    if kind == "pythonfmu" and not args.check and not _importable("pythonfmu"):
+        print("python -m fmu.build: --pythonfmu needs the [pythonfmu] extra: pip install -e '.[pythonfmu]'",
+              file=sys.stderr)
+        return 2
     target = fmu_path(args.out_dir, kind)
     if args.check:
         stale = is_stale(target, kind, platforms if args.all_platforms else None)

@@ -103,7 +103,11 @@ class Toolchain:
 
 
 def zig_available() -> bool:
-    return importlib.util.find_spec("ziglang") is not None
+    """Whether the ``ziglang`` package (the ``[cross]`` extra) is importable."""
+    try:
+        return importlib.util.find_spec("ziglang") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def _version(cmd: list[str]) -> str:

@@ -132,6 +132,9 @@ def _count(text: str) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run the command; raises :class:`UserError` for bad input (the caller prints it in one line)."""
+    from pipelines.extras import require_extra
+
+    require_extra("sweep")     # Dask and matplotlib are not in the default install
     if args.workspace:
         return _workspace(args)
     from .design import load_study
