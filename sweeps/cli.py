@@ -1,4 +1,4 @@
-"""``stewart-sweep`` (also ``python -m sweeps``): run a study of FMU co-simulations, or a workspace map.
+"""``stewart-sweep`` (also ``python -m sweeps``): run a study (the C kernel or the FMU), or a workspace map.
 
 Exit status: 0 done, every case ok; 1 done with failed cases (recorded in the table and the report),
 or the FMU/cluster failed; 2 bad command line or sweep file (one line, nothing run); 130 interrupted
@@ -20,11 +20,14 @@ ENGINES = ("kernel", "fmu")   # sweeps.case.ENGINES (not imported here: --help s
 TOO_LARGE = "the study is too large for this machine: fewer or shorter cases, or a larger step_size"
 
 DESCRIPTION = """\
-Run a parameter/trajectory study of the StewartPlatform FMU on Dask: every case of the sweep file is
-one co-simulation (fmpy), summarised per leg (peak and RMS force, peak power, stroke use, discarded
-steps). Results go to OUT/results.parquet (a row per case), PNG plots and OUT/report.md. Every
-finished case is kept in OUT/cases/, so an interrupted study resumes where it stopped when the same
-command is run again.
+Run a parameter/trajectory study of the Stewart platform on Dask: every case of the sweep file is
+evaluated by the C kernel's batch (default; several cases per Dask task, a sample cross-checked
+bitwise on the FMU) or co-simulated on the FMU (--engine fmu), and summarised per leg: peak and RMS
+force, push/pull, peak power and speed, the force-speed front, and the limits (stroke, singularity,
+conditioning) on every commanded step, flagged when violated. Results go to OUT/results.parquet (a
+row per case), PNG plots and OUT/report.md (violations first, factors without effect, main effects,
+Pareto front, the designs an --actuator fits). Every finished case is kept in OUT/cases/, so an
+interrupted study resumes where it stopped when the same command is run again.
 
 With --workspace, FILE is a workspace file instead: the inverse-dynamics kernel (no FMU) is evaluated
 over a grid of poses with velocity/acceleration envelopes, giving maps of the required actuator
@@ -42,7 +45,8 @@ examples:
   stewart-sweep --workspace examples/workspace_reference.toml
 
 outputs (DIR): results.parquet, *.png, report.md, cases/<case_id>.json (one per finished case)
-exit status: 0 all cases ok; 1 finished with failed cases (see report.md) or FMU/cluster failure;
+exit status: 0 all cases ok; 1 finished with failed cases (see report.md), a cross-check difference,
+             FMU/cluster failure, or with --fail-on-violation a limit violated;
              2 bad command line or file (nothing ran); 130 interrupted (rerun the command to resume)"""
 
 
@@ -149,6 +153,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(f"  {c.index:>5} {c.case_id}  " + ", ".join(f"{k} = {v!r}" for k, v in c.factors.items())
                   + f"  ({c.n_steps} steps of {c.step_size_s:g} s, {c.variant})")
         return EXIT_OK
+    from pipelines.errors import FmuError
     from pipelines.fmu_session import checked_model_description
     from pipelines.runner import ensure_fmu
 
@@ -161,9 +166,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         logging.getLogger("distributed").setLevel(logging.ERROR)
     out = args.out or Path("logs") / f"sweep-{study.name}"
-    fmu_file = ensure_fmu(args.fmu, say)
-    checked_model_description(fmu_file)   # a file that is no (or another) FMU: one error now, not one per case
-    blob = FmuBlob.read(fmu_file)
+    # the kernel engine needs the FMU only for the cross-check, recording and derivative estimation:
+    # when the default FMU cannot be built, such a study runs without the cross-check (and says so)
+    needs_fmu = args.engine == "fmu" or args.fmu is not None or any(
+        c.record or c.estimate_derivatives for c in study.cases[:1])
+    try:
+        fmu_file = ensure_fmu(args.fmu, say)
+        checked_model_description(fmu_file)   # a file that is no (or another) FMU: one error now, not one per case
+        blob = FmuBlob.read(fmu_file)
+    except FmuError as exc:
+        if needs_fmu:
+            raise
+        print(f"stewart-sweep: warning: no FMU, so no cross-check ({exc})".replace("\n", " "), file=sys.stderr)
+        blob, args.crosscheck = None, 0
     say(f"{study.name}: {len(study.cases)} cases -> {out} ({args.engine} engine)")
     t0 = time.perf_counter()
     here = (args.scheduler is None and args.workers is None and args.engine == "kernel"
