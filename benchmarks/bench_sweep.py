@@ -26,6 +26,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -111,7 +112,8 @@ def main() -> int:
     from sweeps.design import load_study
     from sweeps.workspace import load_workspace, run_workspace
 
-    blob = FmuBlob.read(ensure_fmu(None, lambda m: print(m, file=sys.stderr)))
+    blob_path = ensure_fmu(None, lambda m: print(m, file=sys.stderr))
+    blob = FmuBlob.read(blob_path)
     out: dict = {"machine": {"cpus": os.cpu_count(), "cpu": cpu_model(), "python": sys.version.split()[0],
                              "system": platform.platform(), "load_avg_1min": os.getloadavg()[0]}}
     best: dict[str, float] = {}
@@ -126,7 +128,8 @@ def main() -> int:
         sampled_file.write_text(textwrap.dedent(SAMPLED.format(n=args.cases, repo=REPO)))
         sampled = load_study(sampled_file)
         ws = load_workspace(REPO / "examples" / "workspace_reference.toml")
-        command = [sys.executable, "-m", "sweeps", str(REPO / "examples" / "sweep_payload.toml"), "--fresh", "-q"]
+        command = [sys.executable, "-m", "sweeps", str(REPO / "examples" / "sweep_payload.toml"), "--fresh", "-q",
+                   "--fmu", str(blob_path)]
         before_cmd = [*command, "--out", str(tmp / "cmd_fmu"), "--engine", "fmu", "--cases-per-task", "1",
                       "--workers", "2", "--crosscheck", "0"]
         for _round in range(args.repeat):
@@ -134,6 +137,9 @@ def main() -> int:
                 t0 = time.perf_counter()
                 subprocess.run(cmd, cwd=REPO, check=True)
                 keep(key, time.perf_counter() - t0)
+                # the study phase (cluster start, cases, cross-check; not imports and plots), from the report
+                report = (Path(cmd[cmd.index("--out") + 1]) / "report.md").read_text()
+                keep(f"{key} study", float(re.search(r"This run: .*? in ([0-9.]+) s \(", report).group(1)))
             with connect(None, 2) as client:
                 run_cases(client, payload, blob, tmp / "warm", fresh=True, engine="fmu")   # extract, load, import
                 before = run_cases(client, payload, blob, tmp / "fmu", fresh=True, engine="fmu", cases_per_task=1)
@@ -151,7 +157,10 @@ def main() -> int:
                     run_workspace(client, ws)
                     keep(f"workspace {n} worker(s)", run_workspace(client, ws).wall_s)
         out["payload command"] = {"before_s": best["command fmu"], "default_s": best["command default"],
-                                  "speedup": best["command fmu"] / best["command default"]}
+                                  "speedup": best["command fmu"] / best["command default"],
+                                  "study_before_s": best["command fmu study"],
+                                  "study_default_s": best["command default study"],
+                                  "study_speedup": best["command fmu study"] / best["command default study"]}
         out["payload"] = {"cases": len(payload.cases), "fmu_1_per_task_s": best["payload fmu, 1 case/task"],
                           "kernel_batched_s": best["payload kernel, batched"]}
         out["payload"]["speedup"] = out["payload"]["fmu_1_per_task_s"] / out["payload"]["kernel_batched_s"]
@@ -176,7 +185,8 @@ def main() -> int:
           f"load average {m['load_avg_1min']:.2f} at start")
     pc = out["payload command"]
     print(f"payload example, the whole command: before (FMU, 2 workers, 1 case/task) {pc['before_s']:.2f} s, "
-          f"default {pc['default_s']:.2f} s: {pc['speedup']:.1f}x")
+          f"default {pc['default_s']:.2f} s: {pc['speedup']:.1f}x; its study phase (cluster start, cases, "
+          f"cross-check) {pc['study_before_s']:.2f} s vs {pc['study_default_s']:.2f} s: {pc['study_speedup']:.1f}x")
     p = out["payload"]
     print(f"  the cases alone on a running 2-worker cluster ({p['cases']} cases): FMU 1 case/task "
           f"{p['fmu_1_per_task_s']:.2f} s "
