@@ -117,6 +117,18 @@ def pareto_front(rows: list[dict[str, Any]], objectives: tuple[str, ...]) -> lis
     if not cand:
         return []
     y = np.array([[r[o] for o in objectives] for r in cand], dtype=float)
+    if len(objectives) == 2:
+        # sorted by the first objective (ties: the second), a case is dominated exactly when an earlier
+        # case has a smaller second objective, or the same second and a smaller first: O(n log n)
+        order = np.lexsort((y[:, 1], y[:, 0]))
+        keep_idx, best, best_first = [], np.inf, np.inf
+        for k in order:
+            a, b = y[k]
+            if b < best or (b == best and a == best_first):
+                keep_idx.append(k)
+                if b < best:
+                    best, best_first = b, a
+        return [cand[k] for k in sorted(keep_idx)]
     keep = []
     for k in range(len(cand)):
         dominated = np.any(np.all(y <= y[k], axis=1) & np.any(y < y[k], axis=1))

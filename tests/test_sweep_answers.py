@@ -82,6 +82,12 @@ def test_pareto_front_is_the_non_dominated_set():
             row(6, 2, 2), {"case": 7, "ok": False}]
     front = analysis.pareto_front(rows, ("peak_force_max_N", "peak_power_max_W"))
     assert [r["case"] for r in front] == [0, 1, 2, 6]                 # a violating case is no design
+    rng = np.random.default_rng(2)                                    # ties and duplicates: brute force
+    for _ in range(100):
+        y = rng.integers(0, 6, (int(rng.integers(1, 30)), 2)).astype(float)
+        rows = [row(i, a, b) for i, (a, b) in enumerate(y)]
+        expected = [i for i in range(len(y)) if not np.any(np.all(y <= y[i], axis=1) & np.any(y < y[i], axis=1))]
+        assert [r["case"] for r in analysis.pareto_front(rows, ("peak_force_max_N", "peak_power_max_W"))] == expected
 
 
 def test_push_pull_and_force_speed_front_from_the_kernel(tmp_path):
