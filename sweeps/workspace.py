@@ -17,7 +17,7 @@ A workspace file (format: ``docs/sweeps.md``)::
     [workspace.envelope]              # |pose_dot_j| <= velocity_j, |pose_ddot_j| <= acceleration_j
     velocity = [0.2, 0.2, 0.2, 0.5, 0.5, 0.5]          # [m/s, rad/s]
     acceleration = [2.0, 2.0, 2.0, 5.0, 5.0, 5.0]      # [m/s^2, rad/s^2]
-    velocity_points = "axes"          # "axes": 0 and +-v_j on each axis alone; "corners": all 64 signs
+    velocity_points = "exact"         # the exact worst case over the box; "axes", "corners": sampled
 
 Per pose, what the actuators must deliver inside the envelope.  The inverse dynamics are affine in
 pose_ddot, with a coefficient that depends on the pose alone: in eqs 25-38 the accelerations (X'', the
@@ -28,12 +28,13 @@ largest |F_i| over the box |pose_ddot_j| <= a_j is exactly
 
     |F_i(q, qd, 0)| + sum_j |F_i(q, 0, a_j e_j) - F_i(q, 0, 0)|          (e_j: unit vector of axis j)
 
--- one kernel evaluation per velocity point plus seven per pose, instead of 64 corners per velocity
-point (the tests check the bound against the 64 corners at nonzero velocities).  The velocity enters
-quadratically, so it is sampled at the ``velocity_points``.
+The remainder F_i(q, qd, 0) is exactly quadratic in qd (products of two rates, plus viscous friction,
+linear), so with ``velocity_points = "exact"`` it is identified from 1 + 2d + d(d-1)/2 evaluations and
+maximised over the velocity box face by face (:func:`quadratic_extremes`, :func:`evaluate_poses_exact`);
+``axes`` and ``corners`` sample the velocities instead (:func:`evaluate_poses`: lower bounds).
 
-Maps (per pose): ``required_force_N`` per leg (the worst case above), ``required_power_W`` (that force
-times |dl_i/dt|, worst over the velocity points), ``stroke_excursion`` = max_i |l_i - l_mid| / (half the
+Maps (per pose): ``required_force_N`` per leg (the worst case above), ``required_speed_m_s``,
+``required_power_W`` and ``power_bound_W`` (docs/sweeps.md), ``stroke_excursion`` = max_i |l_i - l_mid| / (half the
 stroke) (0 at mid-stroke, 1 at an end, > 1 outside), ``singularity_margin`` = min_i |n_i x u_i| (the
 kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`), and ``jacobian_cond``, the
 1-norm condition number of the scaled Jacobian (ILL_CONDITIONED above
