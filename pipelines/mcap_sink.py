@@ -76,7 +76,7 @@ from . import record as rec
 from . import schemas
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
-from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
+from .scene import N_LEGS, PlatformDrawing, RunScales, SceneBatch, part_colors
 from .tuning import ParamChange
 
 #: Largest chunk of run.mcap [bytes, uncompressed], at any step rate: a reader decompresses a whole
@@ -145,6 +145,7 @@ class McapSink:
         self._leg_field_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._writer = None
         self._next_scene_t = 0.0
+        self._scene_valid: int | None = None          # whether the last step written had valid outputs
         self._scene_shape: np.ndarray | None = None   # drawn part lengths and marks of the last step written
         #: steps whose messages are written and flushed to the OS
         self.steps_written = 0
@@ -194,13 +195,16 @@ class McapSink:
         w = self._writer
         if w is None:
             raise OutputError(f"{self.path}: not prepared")
-        for name, src in info.attachments.items():
-            data = Path(src).read_bytes()
-            if hashlib.sha256(data).hexdigest() != info.attachment_sha256.get(name):
-                raise OutputError(f"{src} changed after the run started; cannot attach it as {name}")
-            w.attach(create_time=info.start_ns, log_time=info.start_ns, name=name,
-                     media_type=_media_type(name), data=data)
-        w.write_metadata("stewart.run", run_metadata(info))
+        try:
+            for name, src in info.attachments.items():
+                data = Path(src).read_bytes()
+                if hashlib.sha256(data).hexdigest() != info.attachment_sha256.get(name):
+                    raise OutputError(f"{src} changed after the run started; cannot attach it as {name}")
+                w.attach(create_time=info.start_ns, log_time=info.start_ns, name=name,
+                         media_type=_media_type(name), data=data)
+            w.write_metadata("stewart.run", run_metadata(info))
+        except RuntimeError as exc:   # a write failed (the attachments are ~1 MB: a nearly full disk)
+            raise self._write_error(exc) from None
         self._flush()
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
@@ -211,7 +215,7 @@ class McapSink:
         ns = self.info.time_ns(batch.step)
         groups = pw.timestamp_groups(ns)
         tf = pw.encode_batch(groups, lambda idx, ts: self._frame_transforms(idx, ts, scene))
-        legs = pw.encode_batch(groups, lambda idx, ts: self._leg_states(idx, ts, batch.outputs))
+        legs = pw.encode_batch(groups, lambda idx, ts: self._leg_states(idx, ts, batch.outputs, ~batch.valid))
         status = pw.encode_batch(groups, lambda idx, ts: self._status(idx, ts, batch))
         inputs = pw.encode_batch(groups, lambda idx, ts: self._inputs(idx, ts, batch.inputs))
         scene_rows = self._scene_rows(batch, scene)
@@ -303,12 +307,13 @@ class McapSink:
         return self._leg_field_rows
 
     @staticmethod
-    def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray) -> pw.Rows:
+    def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray, held: np.ndarray) -> pw.Rows:
         out = outputs[idx]
         r = pw.Rows(idx.size).sub(1, _ts_rows(ts))
         for field, (_, cols) in enumerate(rec.LEG_COLUMNS, start=2):     # schemas.LEG_STATES_FIELDS
             r.packed_doubles(field, out[:, cols])
-        return r
+        # then ``held`` (at every step, also false: one row layout for the vectorised encoder)
+        return r.small_uint(len(rec.LEG_COLUMNS) + 2, held[idx].astype(np.uint8))
 
     @staticmethod
     def _status(idx: np.ndarray, ts: np.ndarray, batch: StepBatch) -> pw.Rows:
@@ -343,6 +348,12 @@ class McapSink:
         # (n, 6, 2): leg i's cylinder (its length) or rod (its length or mark) changed at row k
         changed = np.stack([differs[..., 0], differs[..., 1] | differs[..., 2]], axis=2)
         rows: dict[int, np.ndarray | None] = {int(k): changed[k] for k in np.flatnonzero(changed.any(axis=(1, 2)))}
+        # where the outputs become held or valid again, the whole scene: every cylinder turns
+        # faint (held forces) or back
+        valid = batch.valid.astype(np.int8)
+        prev_valid = np.concatenate([[valid[0] if self._scene_valid is None else self._scene_valid], valid[:-1]])
+        for k in np.flatnonzero(valid != prev_valid):
+            rows[int(k)] = None
         # the periodic ones: the first step at or after each due time (a search per update, not
         # a test per step)
         t = batch.t
@@ -353,6 +364,7 @@ class McapSink:
             k = int(np.searchsorted(t, self._next_scene_t - 1e-12, side="left"))
         if batch.n:
             self._scene_shape = shape[-1].copy()
+            self._scene_valid = int(valid[-1])
         return rows
 
     def _scene_update(self, t_ns: int, batch: StepBatch, scene: SceneBatch, k: int,
@@ -367,17 +379,17 @@ class McapSink:
         plates = b"" if only_legs is not None else \
             b"".join(_len_field(2, stamp_field + rest) for rest in self._plate_entities())
         upd, legs = self._leg_entities()
-        colors = force_colors(batch.outputs[k, rec.FORCE], self.force_scale) / 255.0
+        colors = part_colors(batch.outputs[k:k + 1, rec.FORCE], self.force_scale, batch.valid[k:k + 1],
+                             scene.out_of_stroke[k:k + 1])[0] / 255.0
         for i, (entities, cyl, label_position, rod, rod_color) in enumerate(legs):
             for e in entities:
                 e.timestamp.seconds, e.timestamp.nanos = sec, nanos
             cyl_len, rod_len = float(scene.cylinder_length[k, i]), float(scene.rod_length[k, i])
             cyl.pose.position.z, cyl.size.z = cyl_len / 2, cyl_len
-            cyl.color.r, cyl.color.g, cyl.color.b = (float(c) for c in colors[i, :3])
+            cyl.color.r, cyl.color.g, cyl.color.b, cyl.color.a = (float(c) for c in colors[i])   # faint: held
             label_position.z = cyl_len
             rod.pose.position.z, rod.size.z = -rod_len / 2, rod_len
-            rgba = OUT_OF_STROKE_RGBA if scene.out_of_stroke[k, i] else ROD_RGBA
-            rod_color.r, rod_color.g, rod_color.b, rod_color.a = (c / 255.0 for c in rgba)
+            rod_color.r, rod_color.g, rod_color.b, rod_color.a = (float(c) for c in colors[N_LEGS + i])
         if only_legs is None:
             return plates + upd.SerializeToString()
         # repeated field 2 of the chosen entities: the SceneUpdate that holds just them

@@ -77,8 +77,13 @@ class OutputDir:
             except FileNotFoundError:
                 same = False
             if same:
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
+                try:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, f"{os.getpid()}\n".encode())   # who holds it, for the message above
+                except OSError as exc:                          # a full disk: the run could not write either
+                    self._lock_fd = fd
+                    self.release()                              # (removes the file we could not write)
+                    raise OutputError(f"cannot write the lock file {self._lock_path}: {exc.strerror or exc}") from None
                 self._lock_fd = fd
                 return
             os.close(fd)

@@ -39,8 +39,10 @@ elsewhere by polling ``getppid``) and ends the process if finalising has not fin
 from __future__ import annotations
 
 import atexit
+import contextlib
 import multiprocessing as mp
 import os
+import re
 import signal
 import sys
 import threading
@@ -82,6 +84,17 @@ def _quiet_libraries() -> None:
     bury the runner's one-line error; its failures reach the runner as exceptions anyway.
     RUST_LOG=warn brings them back."""
     os.environ.setdefault("RUST_LOG", "off")
+
+
+#: RUST_LOG in a log writer (unless the user set one): rerun's log off but for its encoder's and
+#: file writer's warnings, among them the line that says a write failed.  On a full disk rerun's
+#: file-writer thread then dies, and rerun's later calls on the stream (``save`` with a blueprint,
+#: ``disconnect``) may block for ever, holding the GIL: the line is the only sign, and the parent,
+#: which reads the writer's stderr (:meth:`_WriterProcess._pump_stderr`), makes it the run's error
+#: at once (and waits only FAILED_CLOSE_TIMEOUT_S for the writer to finalise).
+_WRITER_RUST_LOG = "off,re_log_encoding=warn"
+_FILE_WRITER_FAILED = re.compile(r"re_log_encoding::\S+.*?Failed to write: (.+)$")
+_ANSI = re.compile(rb"\x1b\[[0-9;]*m")
 
 
 def make_sinks(specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales,
@@ -185,8 +198,13 @@ def _die_with_parent() -> None:
         pass             # the getppid poll still catches it
 
 
-def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, ...], others: list[Any]) -> None:
-    """The log-writer process: serves runs one after another until the parent closes the pipe."""
+def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, ...], others: list[Any],
+                stderr_fd: int) -> None:
+    """The log-writer process: serves runs one after another until the parent closes the pipe.
+    Its stderr is ``stderr_fd``, a pipe the parent reads."""
+    sys.stderr.flush()
+    os.dup2(stderr_fd, 2)
+    os.close(stderr_fd)
     parent_end.close()           # so that EOF arrives when the parent dies ...
     for other in others:         # ... or closes the pipe, also for the writers forked before this one
         other.close()
@@ -198,6 +216,8 @@ def _child_main(conn: Any, parent_end: Any, parent_pid: int, kinds: tuple[str, .
     try:
         if os.getppid() != parent_pid:
             return               # the parent died before we got here: nothing will come
+        if "rrd" in kinds and os.environ.get("RUST_LOG", "off") == "off":
+            os.environ["RUST_LOG"] = _WRITER_RUST_LOG
         _preload(kinds)
         while True:
             try:
@@ -307,16 +327,34 @@ class _WriterProcess:
         if _RING is None:
             _RING = BatchRing()
         self.kinds = kinds
+        #: set by the stderr pump when the writer's library said that it can no longer write
+        self.failure: str | None = None
         ctx = mp.get_context("fork")
         self.conn, child_end = ctx.Pipe(duplex=True)
+        stderr_read, stderr_write = os.pipe()
         # the child also inherits the parent's ends of the earlier writers' pipes: it closes them,
         # or an earlier writer would not see EOF while this one lives
         others = [c for c in _PARENT_ENDS if not c.closed]
-        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid(), kinds, others),
+        self.proc = ctx.Process(target=_child_main, args=(child_end, self.conn, os.getpid(), kinds, others,
+                                                          stderr_write),
                                 name=f"stewart-sinks-{'-'.join(kinds)}", daemon=False)
         self.proc.start()
         child_end.close()
+        os.close(stderr_write)
+        threading.Thread(target=self._pump_stderr, args=(stderr_read,), name="sink-stderr", daemon=True).start()
         _PARENT_ENDS.append(self.conn)
+
+    def _pump_stderr(self, fd: int) -> None:
+        """Pass the writer's stderr on to ours, but for rerun's lines that a write failed
+        (:data:`_FILE_WRITER_FAILED`): the first becomes :attr:`failure`.  Ends with the writer."""
+        with os.fdopen(fd, "rb") as fh:
+            for raw in fh:
+                found = _FILE_WRITER_FAILED.search(_ANSI.sub(b"", raw).decode("utf-8", "replace").strip())
+                if found is None:
+                    with contextlib.suppress(OSError):
+                        os.write(2, raw)
+                elif self.failure is None:
+                    self.failure = found.group(1)
 
     def close_pipe(self) -> None:
         try:
@@ -400,6 +438,7 @@ class ProcessSinks:
 
     def __init__(self, specs: list[tuple[str, Path]], drawing: PlatformDrawing, scale: RunScales, setup: SinkSetup):
         self._writer = _take_writer(tuple(kind for kind, _ in specs))
+        self._specs = specs
         self._conn, self._proc = self._writer.conn, self._writer.proc
         self._error: str | None = None
         self._closed: list[str] | None = None
@@ -437,7 +476,14 @@ class ProcessSinks:
             self._closed = msg[1]
             self.logged_steps = msg[2]
 
+    def _take_failure(self) -> None:
+        """The writer's library said it can no longer write (see :data:`_FILE_WRITER_FAILED`)."""
+        if self._error is None and self._writer.failure is not None:
+            self._error = (f"writing {' and '.join(str(p) for _, p in self._specs)} failed: rerun: "
+                           f"{self._writer.failure} (is the disk full or the directory gone?)")
+
     def _drain(self) -> None:
+        self._take_failure()
         try:
             while self._conn.poll():
                 self._handle(self._conn.recv())
@@ -497,6 +543,10 @@ class ProcessSinks:
         deadline = time.monotonic() + (FAILED_CLOSE_TIMEOUT_S if self._error else CLOSE_TIMEOUT_S)
         try:
             while self._closed is None:
+                if self._error is None:
+                    self._take_failure()
+                    if self._error is not None:      # failed while finalising: wait no longer for it
+                        deadline = min(deadline, time.monotonic() + FAILED_CLOSE_TIMEOUT_S)
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._conn.poll(min(left, 0.5)):
                     if left <= 0 or not self._proc.is_alive():

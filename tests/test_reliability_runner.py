@@ -199,6 +199,34 @@ def test_a_full_disk_stops_the_run_within_seconds_with_one_line(small_fs, fmu_fi
     assert not [p for p in psutil.process_iter(["cmdline"]) if str(out) in " ".join(p.info["cmdline"] or [])]
 
 
+@pytest.mark.parametrize("used_kib", [1580, 1600, 1620, 1650, 1750, 1900, 2000, 2048])
+def test_a_nearly_full_disk_is_one_line_within_seconds(small_fs, fmu_file, used_kib):
+    """A short run into a file system with a little room left: the FMU's attachments, rerun's
+    blueprint or the output directory's lock hit the full disk.  rerun then blocked for ever in
+    save() or disconnect() after its file writer died (the run ended only when the 60 s close
+    timeout killed the writer), and a full disk raised in the lock (a traceback)."""
+    (small_fs / "fill").write_bytes(bytes(used_kib * 1024))
+    out = small_fs / "run"
+    proc = stewart("run", "--fmu", str(fmu_file), "--duration", "0.3", "-q", "--out", str(out), timeout=45)
+    one_line_error(proc, 2, r"No space left on device|disk full")
+    assert not [p for p in psutil.process_iter(["cmdline"]) if str(out) in " ".join(p.info["cmdline"] or [])]
+    assert not (small_fs / ".run.lock").exists()
+
+
+@pytest.mark.parametrize("line", [
+    "\x1b[2m2026-12-20T17:56:46Z\x1b[0m \x1b[31mERROR\x1b[0m \x1b[2mre_log_encoding::rrd::file_sink\x1b[0m\x1b[2m:"
+    "\x1b[0m Failed to write log stream to fs/run/run.rrd: Failed to write: No space left on device (os error 28)",
+    "2026-12-20T18:03:56Z  WARN re_log_encoding::rrd::encoder: encoder couldn't be finished: Failed to write: "
+    "No space left on device (os error 28)",
+])
+def test_reruns_lines_about_a_failed_write_are_recognised(line):
+    """The log writer's parent reads these lines (rerun's only sign that its file writer died)."""
+    from pipelines.sink_host import _ANSI, _FILE_WRITER_FAILED
+
+    found = _FILE_WRITER_FAILED.search(_ANSI.sub(b"", line.encode()).decode())
+    assert found and found.group(1) == "No space left on device (os error 28)"
+
+
 def test_an_unwritable_output_directory_is_one_line(tmp_path, fmu_file):
     ro = tmp_path / "ro"
     ro.mkdir()
