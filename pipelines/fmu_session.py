@@ -1,4 +1,8 @@
-"""One FMI 2.0 Co-Simulation instance of the StewartPlatform FMU, driven through fmpy.
+"""One FMI 2.0 or FMI 3.0 Co-Simulation instance of the StewartPlatform FMU, driven through fmpy.
+
+The FMU's modelDescription decides: FMI 2.0 through fmpy's FMU2Slave, FMI 3.0 through FMU3Slave
+(:mod:`pipelines.fmu3_api`: the inputs and outputs as arrays, one set and one get per row, the same
+rows and buffers), so a run, a replay or a sweep of either FMU logs the same apart from its identity.
 
 :class:`FmuSession` does the FMI life cycle -- instantiate, set parameters, setupExperiment,
 enter/exit initialization, doStep per communication point, terminate, freeInstance -- and steps a
@@ -37,6 +41,7 @@ import numpy as np
 
 import stewart_core as sc
 
+from . import fmu3_api
 from .errors import FmuError, described
 from .record import FMI_DISCARD, FMI_ERROR, FMI_WARNING, INPUT_NAMES, OUTPUT_NAMES
 from .tempdirs import owned_prefix, remove_stale
@@ -115,7 +120,8 @@ def checked_model_description(fmu_path: Path) -> Any:
     md = _fmu_call("reading", Path(fmu_path), read_model_description, str(fmu_path))
     if md.coSimulation is None:
         raise FmuError(f"{fmu_path} is not a Co-Simulation FMU")
-    names = {v.name for v in md.modelVariables}
+    # FMI 3.0: the scalars the runner names are elements of the FMU's arrays (pipelines.fmu3_api)
+    names = set(fmu3_api.element_names(md)) if fmu3_api.is_fmi3(md) else {v.name for v in md.modelVariables}
     missing = [n for n in (*INPUT_NAMES, *OUTPUT_NAMES, "status", "variant", "estimate_derivatives",
                            "infeasible_pose_policy", *(s.name for s in sc.PARAM_SPECS)) if n not in names]
     if missing:
@@ -172,19 +178,27 @@ class FmuSession:
         self._unzip_dir: str | None = None
         self.model_description = md = checked_model_description(self.fmu_path)
         self.guid = md.guid
+        #: FMI 3.0 FMU (arrays, fmpy's FMU3Slave; pipelines.fmu3_api) or FMI 2.0
+        self.fmi3 = fmu3_api.is_fmi3(md)
+        self._api = "fmi3" if self.fmi3 else "fmi2"
         self._variables = variables = {v.name: v for v in md.modelVariables}
         #: the FMU's default infeasible_pose_policy (its start value) and the one in effect
         self.default_policy = int(variables["infeasible_pose_policy"].start)
         self.policy = self.default_policy
 
         def vrs(names) -> Any:
+            if self.fmi3:      # the parameters and status are scalars with their FMI 2.0 value references
+                return (ctypes.c_uint * len(names))(*(fmu3_api.element_names(md)[n][0] for n in names))
             return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))
 
         self._in_vr, self._n_in = vrs(INPUT_NAMES), len(INPUT_NAMES)
         self._out_vr, self._n_out = vrs(OUTPUT_NAMES), len(OUTPUT_NAMES)
         self._status_vr = vrs(["status"])
         self._param_names = [s.name for s in sc.PARAM_SPECS]
-        self._param_vr = [variables[n].valueReference for n in self._param_names]
+        self._param_vr = list(vrs(self._param_names))
+        if self.fmi3:
+            self._in_arrays = fmu3_api.array_layout(md, INPUT_NAMES)[0]
+            self._out_arrays = fmu3_api.array_layout(md, OUTPUT_NAMES)[0]
         self._in_buf = np.zeros(self._n_in)
         self._out_buf = np.zeros(self._n_out)
         self._status_buf = (ctypes.c_int * 1)()
@@ -194,8 +208,11 @@ class FmuSession:
         # The FMU reports why a step was discarded through the logger; keep those messages (with the
         # step they belong to) for the status events instead of printing them.
         def log(_env, _instance, status, _category, message):
-            text = message.decode("utf-8", "replace") if message else ""
+            # an FMI 2.0 message is a printf format: '%%' is one '%' (FMI 3.0's are plain text)
+            text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
             self.messages.append((self.current_step, text))
+
+        self._log3 = fmu3_api.logger(lambda item: self.messages.append(item), lambda: self.current_step)
 
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(log)
@@ -206,10 +223,14 @@ class FmuSession:
         try:
             self._unzip_dir = tempfile.mkdtemp(prefix=extraction_prefix())
             _fmu_call("extracting", self.fmu_path, extract, str(self.fmu_path), unzipdir=self._unzip_dir)
-            self._new_slave = lambda: _loading(
-                Path(self._unzip_dir) / LOADER_LOG, "loading", self.fmu_path, FMU2Slave, guid=md.guid,
-                unzipDirectory=self._unzip_dir,
-                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
+            if self.fmi3:
+                self._new_slave = lambda: _loading(Path(self._unzip_dir) / LOADER_LOG, "loading", self.fmu_path,
+                                                   fmu3_api.new_slave, md, self._unzip_dir)
+            else:
+                self._new_slave = lambda: _loading(
+                    Path(self._unzip_dir) / LOADER_LOG, "loading", self.fmu_path, FMU2Slave, guid=md.guid,
+                    unzipDirectory=self._unzip_dir,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="stewart")
             self._instantiate()
         except BaseException:
             self.close()
@@ -220,10 +241,16 @@ class FmuSession:
         self._slave = slave = self._new_slave()
         self.instances += 1
         self._initialized = self._failed = False
-        self._call("fmi2Instantiate", slave.instantiate, callbacks=self._callbacks, loggingOn=False)
-        dll = slave.dll
-        self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
-        self._get_integer, self._do_step = dll.fmi2GetInteger, dll.fmi2DoStep
+        if self.fmi3:
+            self._call("fmi3InstantiateCoSimulation", slave.instantiate, loggingOn=False, logMessage=self._log3)
+            calls = fmu3_api.Fmi3Calls(slave, self._in_arrays, self._out_arrays, self._status_vr[0])
+            self._set_real, self._get_real = calls.set_real, calls.get_real
+            self._get_integer, self._do_step, self._reset = calls.get_integer, calls.do_step, calls.reset
+        else:
+            self._call("fmi2Instantiate", slave.instantiate, callbacks=self._callbacks, loggingOn=False)
+            dll = slave.dll
+            self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
+            self._get_integer, self._do_step, self._reset = dll.fmi2GetInteger, dll.fmi2DoStep, dll.fmi2Reset
         self._component = slave.component
 
     def _free_instance(self) -> None:
@@ -250,24 +277,33 @@ class FmuSession:
         self.step_size = float(step_size)
         self.current_step = 0
         flat = params if isinstance(params, Mapping) else sc.flatten_params(params)
-        self._call("fmi2SetupExperiment", slave.setupExperiment, startTime=0.0, stopTime=stop_time)
-        self._call("fmi2SetReal (parameters)", slave.setReal, self._param_vr, [flat[n] for n in self._param_names])
-        self._call("fmi2SetInteger (variant)", slave.setInteger, [variables["variant"].valueReference],
+        api = self._api
+        set_real, set_integer, set_boolean = ((slave.setFloat64, slave.setInt32, slave.setBoolean) if self.fmi3
+                                              else (slave.setReal, slave.setInteger, slave.setBoolean))
+        real, integer = ("Float64", "Int32") if self.fmi3 else ("Real", "Integer")
+        if not self.fmi3:   # FMI 3.0: the start and stop time go with fmi3EnterInitializationMode
+            self._call("fmi2SetupExperiment", slave.setupExperiment, startTime=0.0, stopTime=stop_time)
+        self._call(f"{api}Set{real} (parameters)", set_real, self._param_vr, [flat[n] for n in self._param_names])
+        self._call(f"{api}Set{integer} (variant)", set_integer, [variables["variant"].valueReference],
                    [VARIANTS.index(variant)])
-        self._call("fmi2SetBoolean (estimate_derivatives)", slave.setBoolean,
+        self._call(f"{api}SetBoolean (estimate_derivatives)", set_boolean,
                    [variables["estimate_derivatives"].valueReference], [bool(estimate_derivatives)])
         self.policy = self.default_policy if policy is None else int(policy)
-        self._call("fmi2SetInteger (infeasible_pose_policy)", slave.setInteger,
+        self._call(f"{api}Set{integer} (infeasible_pose_policy)", set_integer,
                    [variables["infeasible_pose_policy"].valueReference], [self.policy])
         if first_inputs is not None:
             # inputs of t = 0 before initialization, so no evaluation ever sees the start values
             self._in_buf[:] = first_inputs
-            rc = slave.fmi2SetReal(slave.component, self._in_vr, self._n_in, self._in_ptr)
+            rc = self._set_real(slave.component, self._in_vr, self._n_in, self._in_ptr)
             if rc >= FMI_ERROR:
-                raise FmuError(f"{self.fmu_path}: fmi2SetReal (inputs at t = 0) returned fmi2Status {rc}"
+                raise FmuError(f"{self.fmu_path}: {api}Set{real} (inputs at t = 0) returned {api}Status {rc}"
                                f"{self._detail()}")
-        self._call("fmi2EnterInitializationMode", slave.enterInitializationMode)
-        self._call("fmi2ExitInitializationMode", slave.exitInitializationMode)
+        if self.fmi3:
+            self._call("fmi3EnterInitializationMode", slave.enterInitializationMode, startTime=0.0,
+                       stopTime=stop_time)
+        else:
+            self._call("fmi2EnterInitializationMode", slave.enterInitializationMode)
+        self._call(f"{api}ExitInitializationMode", slave.exitInitializationMode)
         self._initialized = True
 
     def reset(self, params: sc.PlatformParams | Mapping[str, float], step_size: float, *, variant: str = "full",
@@ -291,7 +327,7 @@ class FmuSession:
                 pass
             self._initialized = False
             self.resets += 1
-            if slave.fmi2Reset(slave.component) > FMI_WARNING:
+            if self._reset(slave.component) > FMI_WARNING:
                 self._free_instance()
                 self._instantiate()
         self.messages.clear()
@@ -350,7 +386,7 @@ class FmuSession:
                 self._failed = True
                 detail = f": {self.messages[-1][1]}" if self.messages else ""
                 raise FmuError(f"the FMU failed at t = {t[k]:.6g} s (step {first_step + k}, "
-                               f"fmi2Status {rc}){detail}")
+                               f"{self._api}Status {rc}){detail}")
             get_real(comp, out_vr, n_out, out_ptr)
             get_integer(comp, st_vr, 1, st_buf)
             outputs[k] = out_buf
@@ -372,9 +408,13 @@ class FmuSession:
             vrs = [self._variables[c.name].valueReference for c in group]
             what = ", ".join(f"{c.name} = {c.new!r}" for c in group)
             if integer:
-                self._call(f"fmi2SetInteger ({what})", slave.setInteger, vrs, [int(c.new) for c in group])
+                set_integer = slave.setInt32 if self.fmi3 else slave.setInteger
+                self._call(f"{self._api}Set{'Int32' if self.fmi3 else 'Integer'} ({what})", set_integer, vrs,
+                           [int(c.new) for c in group])
             else:
-                self._call(f"fmi2SetReal ({what})", slave.setReal, vrs, [float(c.new) for c in group])
+                set_real = slave.setFloat64 if self.fmi3 else slave.setReal
+                self._call(f"{self._api}Set{'Float64' if self.fmi3 else 'Real'} ({what})", set_real, vrs,
+                           [float(c.new) for c in group])
             if any(c.name == "infeasible_pose_policy" for c in group):
                 self.policy = int(next(c.new for c in group if c.name == "infeasible_pose_policy"))
 
