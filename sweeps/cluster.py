@@ -305,25 +305,26 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
     needs_fmu = engine == "fmu" or any(c.record or c.estimate_derivatives for g in groups for c in g)
     blob_future = client.scatter(blob, broadcast=True, hash=False) if blob is not None and needs_fmu else None
     groups_by_key: dict[str, tuple[list[Case], int]] = {}
-    futures: list[Any] = []
+    live: dict[str, Any] = {}        # the futures not read yet (a read one is released: its rows are on disk)
 
     def submit(group: list[Case], lost: int) -> Any:
         nonlocal submitted
         key = f"stewart-cases-{group[0].case_id}-{len(group)}-{time.monotonic_ns()}"
         groups_by_key[key] = (group, lost)
         submitted += 1
-        fut = client.submit(run_batch, group, blob_future, record_root, engine, key=key, pure=False)
-        futures.append(fut)
+        fut = live[key] = client.submit(run_batch, group, blob_future, record_root, engine, key=key, pure=False)
         return fut
 
     for g in groups:
         submit(g, 0)
-    ac = as_completed(futures)
+    ac = as_completed(list(live.values()))
     try:
         for fut in ac:
             group, lost = groups_by_key.pop(fut.key)
+            live.pop(fut.key, None)
             try:
                 rows = fut.result()
+                fut.release()            # neither the scheduler nor this client keeps a read result
             except Exception as exc:   # KilledWorker, a lost or cancelled task: run it again
                 reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
                 if len(group) > 1 or lost < MAX_LOST:
@@ -338,7 +339,7 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
             _keep(rows, store, done, on_row, pbar, count)
     except KeyboardInterrupt:
         interrupted = True
-        client.cancel(futures)
+        client.cancel(list(live.values()))
     finally:
         if pbar is not None:
             pbar.close()

@@ -46,6 +46,19 @@ def metric_columns() -> list[str]:
     return [*(f"leg{i + 1}.{m}" for m in LEG_METRICS for i in range(N_LEGS)), *CASE_METRICS]
 
 
+#: Points a case's force-speed front keeps per leg (a row stays small in a study of 100 000 cases).
+FRONT_POINTS = 16
+
+
+def coarse_front(front: np.ndarray, k: int = FRONT_POINTS) -> np.ndarray:
+    """At most ``k`` points of a front (by rising speed), never below it: runs of consecutive points
+    are replaced by their upper corner (the run's last speed, its first -- largest -- force)."""
+    if len(front) <= k:
+        return front
+    edges = np.linspace(0, len(front), k + 1).astype(int)
+    return np.array([[front[b - 1, 0], front[a, 1]] for a, b in zip(edges[:-1], edges[1:], strict=True)])
+
+
 def force_speed_front(points: np.ndarray) -> np.ndarray:
     """The operating points (|leg rate| [m/s], |force| [N]) no other point exceeds in both, (k, 2) by
     rising speed (so falling force): the staircase an actuator's force-speed curve must lie above.
@@ -146,7 +159,8 @@ class CaseMetrics:
         out: dict[str, Any] = {}
         for m in LEG_METRICS:
             for i in range(N_LEGS):
-                out[f"leg{i + 1}.{m}"] = (self.front[i].tolist() if m == "force_speed" else float(per_leg[m][i]))
+                out[f"leg{i + 1}.{m}"] = (coarse_front(self.front[i]).tolist() if m == "force_speed"
+                                          else float(per_leg[m][i]))
         out.update({
             "violation": self.violating > 0, "violating_steps": self.violating,
             "first_violation_s": self.first_violation_s,

@@ -34,7 +34,8 @@ _LEG = {
     "max_push_N": ("N", "max extending (positive) actuator force of leg {leg}, valid steps"),
     "max_pull_N": ("N", "max retracting (negative) actuator force of leg {leg}, as a positive number, valid steps"),
     "force_speed": ("m/s, N", "leg {leg}'s force-speed front: the (|leg rate|, |force|) points of the valid steps "
-                              "no other point exceeds in both, by rising speed"),
+                              "no other point exceeds in both, by rising speed (at most 16: a run of points "
+                              "merged into its upper corner)"),
     "peak_power_W": ("W", "max |force x leg rate| of leg {leg} over the steps with valid outputs"),
     "peak_speed_m_s": ("m/s", "max |leg rate| of leg {leg} over the steps with valid outputs"),
     "min_length_m": ("m", "shortest length of leg {leg} over every commanded step"),

@@ -102,9 +102,14 @@ def test_push_pull_and_force_speed_front_from_the_kernel(tmp_path):
         assert row[f"leg{i + 1}.max_pull_N"] == max((-f[:, i]).max(), 0.0)
         pts = np.column_stack([np.abs(v[:, i]), np.abs(f[:, i])])
         dominated = [np.any(np.all(pts >= p, axis=1) & np.any(pts > p, axis=1)) for p in pts]
-        expected = {tuple(p) for p, d in zip(pts, dominated, strict=True) if not d}
-        got = row[f"leg{i + 1}.force_speed"]
-        assert {tuple(p) for p in got} == expected and got == sorted(got)
+        exact = np.array(sorted({tuple(p) for p, d in zip(pts, dominated, strict=True) if not d}))
+        got = np.array(row[f"leg{i + 1}.force_speed"])
+        assert got.tolist() == sorted(got.tolist()) and 1 <= len(got) <= 16
+        if len(exact) <= 16:
+            assert got.tolist() == exact.tolist()
+        else:   # coarsened, never below the front: each exact point under a kept corner of data values
+            assert all(np.any((got[:, 0] >= p[0]) & (got[:, 1] >= p[1])) for p in exact)
+            assert set(got[:, 0]) <= set(exact[:, 0]) and set(got[:, 1]) <= set(exact[:, 1])
 
 
 def test_the_actuator_filter_lists_the_designs_a_rating_fits(tmp_path):
