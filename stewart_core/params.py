@@ -56,6 +56,7 @@ from .vocabulary import (
     HOME_MIN_SIN,
     INERTIA_COMPONENTS,
     N_LEGS,
+    PARAM_RULES,
     POSE_AXES,
     POSE_UNITS,
     TRIANGLE_RTOL,
@@ -75,8 +76,8 @@ class ParameterError(ValueError):
 
 
 def _fmt(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        return np.array2string(value, precision=6, separator=", ").replace("\n", "")
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        return repr(value.tolist())     # [a, b, c] of reprs, nested for a tensor: sk_params.c's very text
     text = repr(value)
     return text if len(text) <= 80 else text[:76] + " ..."      # a whole table would swamp the line
 
@@ -142,8 +143,14 @@ class PlatformParams:
         return float(np.mean(np.linalg.norm(self.platform_joints_m, axis=1)))
 
     @cached_property
+    def _flat(self) -> dict[str, float]:
+        """The flat form, made once per parameter set: a run hands it to the FMU, the logs, the
+        tuning schedule and the hash (:func:`flatten_params` gives out copies)."""
+        return _flatten(self)
+
+    @cached_property
     def _value_key(self) -> tuple:
-        return (self.name, self.description, tuple(flatten_params(self).values()))
+        return (self.name, self.description, tuple(self._flat.values()))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, PlatformParams):
@@ -328,6 +335,40 @@ def _walk() -> Iterator[tuple[Field, int | None]]:
 PARAM_SPECS: tuple[ParamSpec, ...] = tuple(spec for f, leg in _walk() for _, _, spec in _expand(f, leg))
 
 
+@dataclass(frozen=True)
+class RowRule:
+    """One check that is a row's own data: a component's lower bound (``min``, ``min_exclusive``,
+    ``reason`` of its :class:`Field`) or a tensor's validity (``inertia``: symmetric positive
+    definite, triangle inequality).  ``index``: the flat index of the value (a tensor's ``xx``)."""
+
+    kind: str          # "bound" or "inertia"
+    index: int
+    field: str         # the name in the message: flat name of the scalar, or of the tensor
+    min: float = 0.0
+    min_exclusive: bool = False
+    reason: str = ""
+
+
+def _row_rules() -> tuple[RowRule, ...]:
+    """The per-row checks in the order :func:`make_params` makes them (the leg parts: all lower
+    parts, then all upper parts; then the platform-wide fields); sk_params.c walks the same list,
+    generated into ``sk_row_rules`` by ``python -m stewart_core.kernel.layout``."""
+    index = {s.name: k for k, s in enumerate(PARAM_SPECS)}
+    order = [(f, leg) for which in ("lower", "upper") for leg in range(N_LEGS)
+             for f in _LEG_FIELDS if f.attr.startswith(which + ".")] + [(f, None) for f in _GLOBAL_FIELDS]
+    rules = []
+    for f, leg in order:
+        name = ("" if leg is None else f"leg[{leg + 1}].") + f.flat
+        if f.shape == "scalar" and f.reason:
+            rules.append(RowRule("bound", index[name], name, float(f.min), f.min_exclusive, f.reason))
+        elif f.shape == "inertia":
+            rules.append(RowRule("inertia", index[f"{name}.xx"], name))
+    return tuple(rules)
+
+
+ROW_RULES: tuple[RowRule, ...] = _row_rules()
+
+
 def _get(params: PlatformParams, f: Field, leg: int | None) -> Any:
     """The value of one field (of one leg) in ``params``."""
     if leg is None:
@@ -380,7 +421,7 @@ def _vec(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     if arr.shape != shape:
         raise ParameterError(name, value, f"expected shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ParameterError(name, arr, "must be finite")
+        raise ParameterError(name, arr, PARAM_RULES["FINITE"])
     arr.setflags(write=False)
     return arr
 
@@ -393,7 +434,7 @@ def _scalar(name: str, value: Any) -> float:
     except (TypeError, ValueError):
         raise ParameterError(name, value, "not a number") from None
     if not math.isfinite(x):
-        raise ParameterError(name, value, "must be finite")
+        raise ParameterError(name, value, PARAM_RULES["FINITE"])
     return x
 
 
@@ -415,12 +456,10 @@ def _check_inertia(name: str, inertia: np.ndarray) -> None:
         raise ParameterError(name, inertia, "inertia tensor is not symmetric")
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] <= 0.0:
-        raise ParameterError(name, inertia, f"inertia tensor is not positive definite "
-                                            f"(principal moments {eig.tolist()})")
+        raise ParameterError(name, inertia, PARAM_RULES["INERTIA_DEFINITE"] % eig.tolist())
     tol = TRIANGLE_RTOL * float(np.sum(eig))
     if eig[0] + eig[1] < eig[2] - tol:
-        raise ParameterError(name, inertia, f"principal moments {eig.tolist()} violate the triangle "
-                                            "inequality I1 + I2 >= I3 (no rigid body has them)")
+        raise ParameterError(name, inertia, PARAM_RULES["INERTIA_TRIANGLE"] % eig.tolist())
 
 
 def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformParams:
@@ -448,13 +487,13 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
     for i in range(N_LEGS):
         norm = float(np.linalg.norm(u[i]))
         if abs(norm - 1.0) > UNIT_TOL:
-            raise ParameterError(f"leg[{i + 1}].base_axis", u[i], f"must be a unit vector (norm {norm:.9g})")
+            raise ParameterError(f"leg[{i + 1}].base_axis", u[i], PARAM_RULES["UNIT_AXIS"] % norm)
     for pts, label in ((b, "base_joint"), (p, "platform_joint")):
         for i in range(N_LEGS):
             for j in range(i):
                 if np.linalg.norm(pts[i] - pts[j]) < COINCIDENT_M:
                     raise ParameterError(f"leg[{i + 1}].{label}", pts[i],
-                                         f"coincides with leg[{j + 1}].{label}")
+                                         PARAM_RULES["COINCIDENT"] % f"leg[{j + 1}].{label}")
     lower, upper = fields["lower"], fields["upper"]
     if len(lower) != N_LEGS or len(upper) != N_LEGS:
         raise ParameterError("legs", (len(lower), len(upper)), "need exactly 6 lower and 6 upper parts")
@@ -469,13 +508,13 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
         values[f.attr] = _coerce(f, f.flat, fields[f.attr])
     lmin, lmax = values["stroke_min_m"], values["stroke_max_m"]
     if lmax <= lmin:
-        raise ParameterError("stroke.max_length", lmax, f"must exceed stroke.min_length = {lmin}")
+        raise ParameterError("stroke.max_length", lmax, PARAM_RULES["STROKE_ORDER"] % lmin)
     for i in range(N_LEGS):
         for which in ("lower", "upper"):
             part = values[which][i]
             if part.com_distance_m > lmax:
                 raise ParameterError(f"leg[{i + 1}].{which}.com_distance", part.com_distance_m,
-                                     f"beyond the maximum leg length {lmax}")
+                                     PARAM_RULES["COM_IN_STROKE"] % lmax)
     params = PlatformParams(name=str(name), description=str(description), **values)
     _check_home(params)
     return params
@@ -487,14 +526,11 @@ def _check_home(params: PlatformParams) -> None:
     lengths, unit = legs_at_pose(params.base_joints_m, params.platform_joints_m, params.home_pose)
     for i, length in enumerate(lengths):
         if not (params.stroke_min_m <= length <= params.stroke_max_m):
-            raise ParameterError(
-                "home", params.home_pose,
-                f"leg {i + 1} length {length:.6g} m at the home pose is outside the stroke "
-                f"[{params.stroke_min_m}, {params.stroke_max_m}] m")
+            raise ParameterError("home", params.home_pose, PARAM_RULES["HOME_IN_STROKE"] % (
+                i + 1, length, params.stroke_min_m, params.stroke_max_m))
         s = float(np.linalg.norm(np.cross(unit[i], params.base_axes[i])))
         if s < HOME_MIN_SIN:
-            raise ParameterError(f"leg[{i + 1}].base_axis", params.base_axes[i],
-                                 "is parallel to the leg at the home pose (universal-joint singularity)")
+            raise ParameterError(f"leg[{i + 1}].base_axis", params.base_axes[i], PARAM_RULES["HOME_OFF_SINGULARITY"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -508,6 +544,10 @@ def flatten_params(params: PlatformParams) -> dict[str, float]:
     >>> flat["platform.mass"] > 0
     True
     """
+    return dict(params._flat)       # a copy: the caller may change it
+
+
+def _flatten(params: PlatformParams) -> dict[str, float]:
     out: dict[str, float] = {}
     for f, leg in _walk():
         value = _get(params, f, leg)

@@ -112,6 +112,24 @@ C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
 )
 
 
+#: The parameter checks that span more than one row of the parameter table (or more than one
+#: component of a row), each named once with its message: a printf format that stewart_core.params
+#: fills with ``%`` and sk_params.c with printf (generated into sk_param_layout.h as SK_RULE_<NAME>),
+#: so both refuse a parameter set with the very same text.  The per-row bounds (masses > 0, ...)
+#: are data in params.FIELDS (min, min_exclusive, reason), generated into sk_row_rules.
+PARAM_RULES: dict[str, str] = {
+    "FINITE": "must be finite",
+    "UNIT_AXIS": "must be a unit vector (norm %.9g)",
+    "COINCIDENT": "coincides with %s",
+    "INERTIA_DEFINITE": "inertia tensor is not positive definite (principal moments %s)",
+    "INERTIA_TRIANGLE": "principal moments %s violate the triangle inequality I1 + I2 >= I3 (no rigid body has them)",
+    "STROKE_ORDER": "must exceed stroke.min_length = %s",
+    "COM_IN_STROKE": "beyond the maximum leg length %s",
+    "HOME_IN_STROKE": "leg %d length %.6g m at the home pose is outside the stroke [%s, %s] m",
+    "HOME_OFF_SINGULARITY": "is parallel to the leg at the home pose (universal-joint singularity)",
+}
+
+
 def status_text(status: int) -> str:
     """``"; "``-joined texts of the flags set in ``status`` (empty for 0)."""
     return "; ".join(f.text for f in STATUS_FLAGS if int(status) & f.bit)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from system_tools import require
 
 import stewart_core as sc
@@ -172,25 +174,70 @@ BAD_PARAMS.update({
 
 
 def normalized(message: str) -> str:
-    """The message with numbers replaced by # and spaces removed (numpy prints arrays its own way)."""
+    """The message with numbers replaced by # and spaces removed."""
     return re.sub(r"\s+", "", re.sub(r"-?(\d+\.?\d*|\.\d+)(e[+-]?\d+)?|nan|inf", "#", message))
+
+
+def assert_same_verdict(flat: dict[str, float]) -> None:
+    """Python (unflatten_params -> make_params) and C (sk_params_validate) accept ``flat`` both, or
+    refuse it both with the same message: the very same text, but for the principal moments of an
+    inertia (numpy's and the kernel's eigenvalue solvers differ in the last digits)."""
+    try:
+        sc.unflatten_params(flat)
+        py_message, py_field = "", None
+    except sc.ParameterError as exc:
+        py_message, py_field = str(exc), exc.field
+    index, c_message = kernel.validate([flat[s.name] for s in sc.PARAM_SPECS])
+    assert (index >= 0) == bool(py_message), (c_message, py_message)
+    if not py_message:
+        return
+    c_field = re.match(r"invalid parameter (\S+) = ", c_message).group(1)
+    assert c_field == py_field and sc.PARAM_SPECS[index].name.startswith(c_field), (c_message, py_message)
+    if "principal moments" in py_message:
+        assert normalized(c_message) == normalized(py_message), (c_message, py_message)
+    else:
+        assert c_message == py_message
 
 
 @pytest.mark.parametrize("case", list(BAD_PARAMS))
 def test_c_validation_names_the_same_field_with_the_same_message_as_make_params(case):
     flat = BAD_PARAMS[case](flat_reference())
-    with pytest.raises(sc.ParameterError) as info:
+    with pytest.raises(sc.ParameterError):
         sc.unflatten_params(flat)
-    py_message = str(info.value)
-    index, c_message = kernel.validate([flat[s.name] for s in sc.PARAM_SPECS])
-    assert index >= 0, f"C accepted what Python rejects: {py_message}"
-    c_field = re.match(r"invalid parameter (\S+) = ", c_message).group(1)
-    assert c_field == info.value.field, (c_message, py_message)
-    assert sc.PARAM_SPECS[index].name.startswith(c_field)
-    if np.ndim(info.value.value) == 0:   # scalars are printed like Python's repr: the very same text
-        assert c_message == py_message
-    else:
-        assert normalized(c_message) == normalized(py_message), (c_message, py_message)
+    assert_same_verdict(flat)
+
+
+#: values a parameter gets in the random sets: the reference's scaled, signs flipped, zero, huge,
+#: tiny, non-finite -- in and out of every rule
+_FACTORS = (1.0, -1.0, 0.0, 0.5, 2.0, 1.001, 1e-9, 30.0, 1e300, math.nan, math.inf)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(changes=st.lists(st.tuples(st.integers(0, len(sc.PARAM_SPECS) - 1), st.sampled_from(_FACTORS),
+                                  st.floats(-2.0, 2.0)), min_size=1, max_size=4))
+def test_python_and_c_refuse_the_same_random_parameter_sets_with_the_same_message(changes):
+    flat = flat_reference()
+    names = [s.name for s in sc.PARAM_SPECS]
+    for index, factor, offset in changes:
+        value = flat[names[index]]
+        flat[names[index]] = value * factor if factor != 1.0 else value + 0.05 * offset
+    assert_same_verdict(flat)
+
+
+def test_sk_params_c_holds_no_rule_of_its_own():
+    """Every message text is generated (SK_RULE_*, sk_row_rules): none is written in sk_params.c,
+    and every row rule of the table is in the generated list, in make_params' order."""
+    from stewart_core import params, vocabulary
+
+    text = re.sub(r"/\*.*?\*/", "", (kernel.KERNEL_DIR / "sk_params.c").read_text(), flags=re.S)   # code only
+    for message in (*vocabulary.PARAM_RULES.values(), *(f.reason for f in params.FIELDS if f.reason)):
+        assert message not in text, message
+    header = layout.HEADER_PATH.read_text()
+    listed = re.findall(r'^    \{SK_ROW_(\w+), (\d+), "([^"]+)"', header, flags=re.M)
+    assert [(k.lower(), int(i), f) for k, i, f in listed] == [(r.kind, r.index, r.field) for r in params.ROW_RULES]
+    bounded = {s.name for s in sc.PARAM_SPECS if s.min is not None and ".base_axis." not in s.name
+               and s.name != "stroke.max_length"}       # base_axis: the unit rule; stroke.max: stroke order
+    assert {r.field for r in params.ROW_RULES if r.kind == "bound"} == bounded
 
 
 def test_c_validation_accepts_the_shipped_platforms_and_rejects_a_bad_variant():

@@ -284,3 +284,20 @@ def test_stewart_core_import_graph_has_no_circle():
         done.add(node)
     for node in graph:
         visit(node, [])
+
+
+def test_a_parameter_set_is_flattened_once_and_handed_out_as_copies(monkeypatch):
+    """One form across the stack: the flat values are made once per parameter set (the FMU, the
+    logs, the tuning schedule and the hash all ask for them), and a caller's change stays its own."""
+    from stewart_core import params as P
+
+    p = sc.builtin_params("irregular").replace(platform_mass_kg=42.0)     # a fresh object
+    walks = []
+    real = P._flatten
+    monkeypatch.setattr(P, "_flatten", lambda params: walks.append(1) or real(params))
+    first = sc.flatten_params(p)
+    first["platform.mass"] = -1.0
+    second = sc.flatten_params(p)
+    hash(p)
+    assert second["platform.mass"] == 42.0 and second is not first
+    assert len(walks) == 1

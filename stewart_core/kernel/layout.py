@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from .. import vocabulary
-from ..params import N_LEGS, PARAM_SPECS
+from ..params import N_LEGS, PARAM_SPECS, ROW_RULES
 from ..results import RESULT_FIELDS, ResultField
 from .result_struct import result_members
 
@@ -38,6 +38,13 @@ RESULT_HEADER_PATH = Path(__file__).with_name("sk_result_layout.h")
 def _macro(name: str) -> str:
     """``platform.inertia.xx`` -> ``PLATFORM_INERTIA_XX``."""
     return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_").upper()
+
+
+def _c_string(text: str) -> str:
+    """``text`` inside a C string literal (the tables hold plain ASCII without quotes: checked)."""
+    if not text.isascii() or '"' in text or "\\" in text:
+        raise RuntimeError(f"not a plain C string: {text!r}")
+    return text
 
 
 def layout() -> tuple[int, list[tuple[str, int]], list[tuple[str, int]]]:
@@ -106,10 +113,31 @@ def render() -> str:
     out += [f"#define SK_LEG_{m} {k}" for m, k in per_leg]
     out += ["", "/* platform-wide parameters (absolute indices) */"]
     out += [f"#define SK_P_{m} {j}" for m, j in glob]
+    out += ["", "/* the messages of the checks that span rows (stewart_core.vocabulary.PARAM_RULES): printf formats */"]
+    out += [f'#define SK_RULE_{name} "{_c_string(text)}"' for name, text in vocabulary.PARAM_RULES.items()]
+    out += [
+        "",
+        "/* the per-row checks (stewart_core.params.ROW_RULES, from the parameter table), in make_params'",
+        " * order: a bound (value > min, or >= min) or a tensor's validity (index of its xx component) */",
+        "typedef enum { SK_ROW_BOUND = 0, SK_ROW_INERTIA = 1 } sk_row_kind;",
+        "typedef struct {",
+        "    sk_row_kind kind;",
+        "    int index;",
+        "    const char *field;",
+        "    double min;",
+        "    int min_exclusive;",
+        "    const char *reason;",
+        "} sk_row_rule;",
+        f"#define SK_N_ROW_RULES {len(ROW_RULES)}",
+    ]
     out += ["", "#ifdef SK_PARAM_LAYOUT_DEFINE_NAMES",
             "const char *const sk_param_names[SK_N_PARAMS] = {"]
     out += [f'    "{s.name}",' for s in PARAM_SPECS]
-    out += ["};", "#else", "extern const char *const sk_param_names[SK_N_PARAMS];", "#endif", "",
+    out += ["};", "const sk_row_rule sk_row_rules[SK_N_ROW_RULES] = {"]
+    out += [f'    {{SK_ROW_{r.kind.upper()}, {r.index}, "{r.field}", {r.min!r}, {int(r.min_exclusive)}, '
+            f'"{_c_string(r.reason)}"}},' for r in ROW_RULES]
+    out += ["};", "#else", "extern const char *const sk_param_names[SK_N_PARAMS];",
+            "extern const sk_row_rule sk_row_rules[SK_N_ROW_RULES];", "#endif", "",
             "#endif /* SK_PARAM_LAYOUT_H */", ""]
     return "\n".join(out)
 

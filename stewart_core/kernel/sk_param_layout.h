@@ -101,6 +101,30 @@ typedef enum {
 #define SK_P_HOME_PITCH 172
 #define SK_P_HOME_YAW 173
 
+/* the messages of the checks that span rows (stewart_core.vocabulary.PARAM_RULES): printf formats */
+#define SK_RULE_FINITE "must be finite"
+#define SK_RULE_UNIT_AXIS "must be a unit vector (norm %.9g)"
+#define SK_RULE_COINCIDENT "coincides with %s"
+#define SK_RULE_INERTIA_DEFINITE "inertia tensor is not positive definite (principal moments %s)"
+#define SK_RULE_INERTIA_TRIANGLE "principal moments %s violate the triangle inequality I1 + I2 >= I3 (no rigid body has them)"
+#define SK_RULE_STROKE_ORDER "must exceed stroke.min_length = %s"
+#define SK_RULE_COM_IN_STROKE "beyond the maximum leg length %s"
+#define SK_RULE_HOME_IN_STROKE "leg %d length %.6g m at the home pose is outside the stroke [%s, %s] m"
+#define SK_RULE_HOME_OFF_SINGULARITY "is parallel to the leg at the home pose (universal-joint singularity)"
+
+/* the per-row checks (stewart_core.params.ROW_RULES, from the parameter table), in make_params'
+ * order: a bound (value > min, or >= min) or a tensor's validity (index of its xx component) */
+typedef enum { SK_ROW_BOUND = 0, SK_ROW_INERTIA = 1 } sk_row_kind;
+typedef struct {
+    sk_row_kind kind;
+    int index;
+    const char *field;
+    double min;
+    int min_exclusive;
+    const char *reason;
+} sk_row_rule;
+#define SK_N_ROW_RULES 42
+
 #ifdef SK_PARAM_LAYOUT_DEFINE_NAMES
 const char *const sk_param_names[SK_N_PARAMS] = {
     "leg[1].base_joint.x",
@@ -278,8 +302,53 @@ const char *const sk_param_names[SK_N_PARAMS] = {
     "home.pitch",
     "home.yaw",
 };
+const sk_row_rule sk_row_rules[SK_N_ROW_RULES] = {
+    {SK_ROW_BOUND, 9, "leg[1].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 10, "leg[1].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 11, "leg[1].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 34, "leg[2].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 35, "leg[2].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 36, "leg[2].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 59, "leg[3].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 60, "leg[3].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 61, "leg[3].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 84, "leg[4].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 85, "leg[4].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 86, "leg[4].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 109, "leg[5].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 110, "leg[5].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 111, "leg[5].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 134, "leg[6].lower.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 135, "leg[6].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 136, "leg[6].lower.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 17, "leg[1].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 18, "leg[1].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 19, "leg[1].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 42, "leg[2].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 43, "leg[2].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 44, "leg[2].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 67, "leg[3].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 68, "leg[3].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 69, "leg[3].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 92, "leg[4].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 93, "leg[4].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 94, "leg[4].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 117, "leg[5].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 118, "leg[5].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 119, "leg[5].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 142, "leg[6].upper.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_BOUND, 143, "leg[6].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_ROW_INERTIA, 144, "leg[6].upper.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 150, "platform.mass", 0.0, 1, "mass must be positive"},
+    {SK_ROW_INERTIA, 154, "platform.inertia", 0.0, 0, ""},
+    {SK_ROW_BOUND, 160, "friction.universal", 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_ROW_BOUND, 161, "friction.spherical", 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_ROW_BOUND, 162, "friction.prismatic", 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_ROW_BOUND, 166, "stroke.min_length", 0.0, 1, "must be positive"},
+};
 #else
 extern const char *const sk_param_names[SK_N_PARAMS];
+extern const sk_row_rule sk_row_rules[SK_N_ROW_RULES];
 #endif
 
 #endif /* SK_PARAM_LAYOUT_H */

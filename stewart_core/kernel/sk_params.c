@@ -3,10 +3,14 @@
  * the order and the message texts of stewart_core.params (unflatten_params -> make_params), so
  * the native FMU reports exactly what the Python API reports, e.g.
  *     invalid parameter platform.mass = -5.0: mass must be positive
- * Scalars are printed like Python's repr(float); vectors and tensors as [a, b, c] of those
- * (numpy prints arrays slightly differently; the field name and the reason are the same).
+ * Scalars are printed like Python's repr(float); vectors and tensors as [a, b, c] of those (as
+ * params._fmt prints them).  Nothing here is a rule of its own: the per-row bounds are the table
+ * sk_row_rules and the messages of the checks across rows the SK_RULE_* formats, both generated
+ * into sk_param_layout.h from params.FIELDS and vocabulary.PARAM_RULES; this file only computes
+ * what those rules test (norms, distances, eigenvalues, the legs at the home pose).
+ * tests/test_kernel_layout.py compares both implementations on random parameter sets.
  */
-#define SK_PARAM_LAYOUT_DEFINE_NAMES /* this translation unit defines sk_param_names */
+#define SK_PARAM_LAYOUT_DEFINE_NAMES /* this translation unit defines sk_param_names and sk_row_rules */
 #include "stewart_kernel.h"
 
 #include <math.h>
@@ -166,11 +170,8 @@ static int check_inertia(int index, const char *field, const double *i6, char *e
     if (eig[0] > 0.0 && !(eig[0] + eig[1] < eig[2] - SK_TRIANGLE_RTOL * (eig[0] + eig[1] + eig[2]))) return -1;
     fmt_tensor(i6, value, sizeof value);
     fmt_list(eig, 3, moments, sizeof moments);
-    if (!(eig[0] > 0.0))
-        return fail(index, err, err_len, field, value, "inertia tensor is not positive definite (principal moments %s)",
-                    moments);
-    return fail(index, err, err_len, field, value,
-                "principal moments %s violate the triangle inequality I1 + I2 >= I3 (no rigid body has them)", moments);
+    if (!(eig[0] > 0.0)) return fail(index, err, err_len, field, value, SK_RULE_INERTIA_DEFINITE, moments);
+    return fail(index, err, err_len, field, value, SK_RULE_INERTIA_TRIANGLE, moments);
 }
 
 static double norm3(const double *a) { return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
@@ -184,7 +185,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
     for (k = 0; k < SK_N_PARAMS; ++k)
         if (!isfinite(prm[k])) {
             fmt_repr(prm[k], value, sizeof value);
-            return fail(k, err, err_len, sk_param_names[k], value, "must be finite");
+            return fail(k, err, err_len, sk_param_names[k], value, SK_RULE_FINITE);
         }
     /* make_params: unit U-joint axes */
     for (i = 0; i < SK_N_LEGS; ++i) {
@@ -193,8 +194,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
         if (fabs(norm - 1.0) > SK_UNIT_TOL) {
             snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
             fmt_list(u, 3, value, sizeof value);
-            return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value,
-                        "must be a unit vector (norm %.9g)", norm);
+            return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value, SK_RULE_UNIT_AXIS, norm);
         }
     }
     /* no two base joints, no two platform joints coincide */
@@ -209,58 +209,29 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
                     snprintf(field, sizeof field, "leg[%d].%s", i + 1, label);
                     snprintf(other, sizeof other, "leg[%d].%s", j + 1, label);
                     fmt_list(a, 3, value, sizeof value);
-                    return fail(SK_P_LEG(i, off), err, err_len, field, value, "coincides with %s", other);
+                    return fail(SK_P_LEG(i, off), err, err_len, field, value, SK_RULE_COINCIDENT, other);
                 }
             }
     }
-    /* leg parts: all lower parts, then all upper parts (params._check_part) */
-    for (k = 0; k < 2; ++k) {
-        const char *part = k == 0 ? "lower" : "upper";
-        const int mass = k == 0 ? SK_LEG_LOWER_MASS : SK_LEG_UPPER_MASS;
-        const int com = k == 0 ? SK_LEG_LOWER_COM_DISTANCE : SK_LEG_UPPER_COM_DISTANCE;
-        const int inertia = k == 0 ? SK_LEG_LOWER_INERTIA_XX : SK_LEG_UPPER_INERTIA_XX;
-        for (i = 0; i < SK_N_LEGS; ++i) {
-            int bad;
-            if (!(prm[SK_P_LEG(i, mass)] > 0.0)) {
-                snprintf(field, sizeof field, "leg[%d].%s.mass", i + 1, part);
-                fmt_repr(prm[SK_P_LEG(i, mass)], value, sizeof value);
-                return fail(SK_P_LEG(i, mass), err, err_len, field, value, "mass must be positive");
-            }
-            if (prm[SK_P_LEG(i, com)] < 0.0) {
-                snprintf(field, sizeof field, "leg[%d].%s.com_distance", i + 1, part);
-                fmt_repr(prm[SK_P_LEG(i, com)], value, sizeof value);
-                return fail(SK_P_LEG(i, com), err, err_len, field, value, "must be >= 0 (measured along the leg)");
-            }
-            snprintf(field, sizeof field, "leg[%d].%s.inertia", i + 1, part);
-            bad = check_inertia(SK_P_LEG(i, inertia), field, prm + SK_P_LEG(i, inertia), err, err_len);
+    /* the table's own rules, row by row in make_params' order (params.ROW_RULES, generated) */
+    for (k = 0; k < SK_N_ROW_RULES; ++k) {
+        const sk_row_rule *rule = &sk_row_rules[k];
+        const double x = prm[rule->index];
+        if (rule->kind == SK_ROW_INERTIA) {
+            const int bad = check_inertia(rule->index, rule->field, prm + rule->index, err, err_len);
             if (bad >= 0) return bad;
+        } else if (rule->min_exclusive ? !(x > rule->min) : x < rule->min) {
+            fmt_repr(x, value, sizeof value);
+            return fail(rule->index, err, err_len, rule->field, value, "%s", rule->reason);
         }
     }
-    /* the platform */
-    if (!(prm[SK_P_PLATFORM_MASS] > 0.0)) {
-        fmt_repr(prm[SK_P_PLATFORM_MASS], value, sizeof value);
-        return fail(SK_P_PLATFORM_MASS, err, err_len, "platform.mass", value, "mass must be positive");
-    }
-    k = check_inertia(SK_P_PLATFORM_INERTIA_XX, "platform.inertia", prm + SK_P_PLATFORM_INERTIA_XX, err, err_len);
-    if (k >= 0) return k;
-    /* viscous friction */
-    for (k = SK_P_FRICTION_UNIVERSAL; k <= SK_P_FRICTION_PRISMATIC; ++k)
-        if (prm[k] < 0.0) {
-            fmt_repr(prm[k], value, sizeof value);
-            return fail(k, err, err_len, sk_param_names[k], value, "viscous coefficient must be >= 0");
-        }
-    /* stroke */
+    /* the checks across rows */
     lmin = prm[SK_P_STROKE_MIN_LENGTH];
     lmax = prm[SK_P_STROKE_MAX_LENGTH];
-    if (!(lmin > 0.0)) {
-        fmt_repr(lmin, value, sizeof value);
-        return fail(SK_P_STROKE_MIN_LENGTH, err, err_len, "stroke.min_length", value, "must be positive");
-    }
     if (!(lmax > lmin)) {
         fmt_repr(lmax, value, sizeof value);
         fmt_repr(lmin, other, sizeof other);
-        return fail(SK_P_STROKE_MAX_LENGTH, err, err_len, "stroke.max_length", value,
-                    "must exceed stroke.min_length = %s", other);
+        return fail(SK_P_STROKE_MAX_LENGTH, err, err_len, "stroke.max_length", value, SK_RULE_STROKE_ORDER, other);
     }
     fmt_repr(lmax, other, sizeof other);
     for (i = 0; i < SK_N_LEGS; ++i)
@@ -269,7 +240,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             if (prm[com] > lmax) {
                 snprintf(field, sizeof field, "leg[%d].%s.com_distance", i + 1, k == 0 ? "lower" : "upper");
                 fmt_repr(prm[com], value, sizeof value);
-                return fail(com, err, err_len, field, value, "beyond the maximum leg length %s", other);
+                return fail(com, err, err_len, field, value, SK_RULE_COM_IN_STROKE, other);
             }
         }
     /* params._check_home: every leg within the stroke and off its U-joint singularity at home */
@@ -290,9 +261,8 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             length = norm3(L);
             if (!(lmin <= length && length <= lmax)) {
                 fmt_list(home, 6, value, sizeof value);
-                return fail(SK_P_HOME_X, err, err_len, "home", value,
-                            "leg %d length %.6g m at the home pose is outside the stroke [%s, %s] m", i + 1, length,
-                            smin, other);
+                return fail(SK_P_HOME_X, err, err_len, "home", value, SK_RULE_HOME_IN_STROKE, i + 1, length, smin,
+                            other);
             }
             for (j = 0; j < 3; ++j) n[j] = L[j] / length;
             c[0] = n[1] * u[2] - n[2] * u[1];
@@ -301,8 +271,7 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             if (norm3(c) < SK_HOME_MIN_SIN) {
                 snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
                 fmt_list(u, 3, value, sizeof value);
-                return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value,
-                            "is parallel to the leg at the home pose (universal-joint singularity)");
+                return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value, SK_RULE_HOME_OFF_SINGULARITY);
             }
         }
     }
