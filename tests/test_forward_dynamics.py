@@ -365,3 +365,25 @@ def test_results_of_two_calls_are_independent():
     a = sc.forward_dynamics(p, p.home_pose, np.zeros(6), np.full(6, 300.0))
     b = sc.forward_dynamics(p, p.home_pose, np.zeros(6), np.full(6, 400.0))
     assert not np.shares_memory(a.pose_ddot, b.pose_ddot) and not np.array_equal(a.pose_ddot, b.pose_ddot)
+
+
+@pytest.mark.parametrize("compiler", ["cc", "zig-windows"])
+def test_forward_kernel_compiles_warning_free(compiler, tmp_path):
+    """sk_forward.c (and the sk_jacobian.c it calls into) as C99 with every warning, for the native FMU's
+    builds: the host's cc and zig for Windows (as tests/test_kernel_layout.py does for the other files)."""
+    import subprocess
+    import sys
+
+    from system_tools import require
+
+    from stewart_core import kernel
+    if compiler == "cc":
+        cmd = [*require("cc"), "-std=c99", "-pedantic", "-Wall", "-Wextra", "-O2"]
+    else:
+        import ziglang  # noqa: F401 -- a [test] dependency (via [cross]): missing, the test fails
+        cmd = [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-std=c99", "-Wall", "-Wextra",
+               "-O2"]
+    for src in ("sk_forward.c", "sk_jacobian.c"):
+        out = subprocess.run([*cmd, "-c", str(kernel.KERNEL_DIR / src), "-o", str(tmp_path / (src + ".o"))],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0 and not out.stderr.strip(), f"{' '.join(cmd)} {src}:\n{out.stderr}"

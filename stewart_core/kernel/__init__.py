@@ -4,7 +4,8 @@ Files (all shipped in the wheel and the sdist):
 
 * ``stewart_kernel.h`` / ``stewart_kernel.c``: the kernel (libm only, no Python, no allocation);
   the native FMU compiles the same files; ``sk_jacobian.c``: the same sample with its exact
-  Jacobian (forward mode); ``sk_internal.h``: what those two files share;
+  Jacobian (forward mode); ``sk_forward.c``: the forward dynamics, pose_ddot from the actuator forces
+  (M from the Jacobian's pose_ddot columns); ``sk_internal.h``: what those files share;
 * ``sk_params.c``: parameter validation with the messages of :func:`stewart_core.make_params`;
 * ``sk_param_layout.h``: the flat parameter layout, generated from PARAM_SPECS by
   ``python -m stewart_core.kernel.layout``; ``sk_result_layout.h``: the result struct
