@@ -48,7 +48,8 @@ LIBSYSTEM = "/usr/lib/libSystem.B.dylib"
 
 def _binary(platform: str) -> Path:
     if not native_build.zig_available():
-        pytest.fail("ziglang is a dependency of the project: the FMU's binaries are built with it")
+        pytest.fail("ziglang is a [test] dependency (the [cross] extra): the FMU's win64 and darwin64 binaries "
+                    "are built with it")
     suffix = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}[platform]
     return Path(unzipped("native")[0]) / "binaries" / platform / f"StewartPlatform{suffix}"
 

@@ -48,14 +48,16 @@ def wait_for(predicate, what: str, proc: subprocess.Popen | None = None):
 @pytest.fixture
 def scheduler(tmp_path):
     file = tmp_path / "scheduler.json"
-    proc = subprocess.Popen(["dask", "scheduler", "--scheduler-file", str(file), "--port", "0", "--no-dashboard"],
+    # the installed dask's command line (python -m dask), not a `dask` found on PATH
+    dask = [sys.executable, "-m", "dask"]
+    proc = subprocess.Popen([*dask, "scheduler", "--scheduler-file", str(file), "--port", "0", "--no-dashboard"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: file.exists() and file.stat().st_size > 0, "dask scheduler", proc)
     address = json.loads(file.read_text())["address"]
     workers: list[subprocess.Popen] = []
 
     def start_worker(name: str) -> subprocess.Popen:
-        w = subprocess.Popen(["dask", "worker", address, "--nthreads", "1", "--no-nanny", "--name", name,
+        w = subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--no-nanny", "--name", name,
                               "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         workers.append(w)
         return w
