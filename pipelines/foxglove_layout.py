@@ -2,8 +2,10 @@
 
 Layout (Foxglove's layout JSON: ``configById`` panel settings, ``layout`` the mosaic tree of panel
 ids): a 3D panel on the ``world`` frame with ``/scene`` and ``/tf``; beside it three plots -- actuator
-force, leg length, leg rate -- with one series per leg (``/legs.<field>[i]``, legend in the left
-sidebar so it covers no curve); under the 3D panel the event log (``/events``, foxglove.Log).
+force, leg length, leg rate -- with one line per leg from the steps with valid outputs
+(``/legs{held==false}.<field>[i]``, legend in the left sidebar so it covers no curve) and the held
+values as grey dots (``/legs{held==true}...``); under the 3D panel the status (flags and held, from
+``/status``) beside the event log (``/events``, foxglove.Log).
 
 Import in Foxglove: *Layouts* (top left) -> *Import from file...* -> this file, then open a run.mcap.
 Regenerate the file (it is written by this module, never by hand): ``python -m pipelines.foxglove_layout``.
@@ -24,6 +26,8 @@ from . import record as rec
 LAYOUT_FILE = Path(__file__).with_name("layouts") / "stewart.foxglove-layout.json"
 #: matplotlib's tab10, the same leg colours as the rrd plots
 LEG_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+#: held values (steps without valid outputs) in the plots: grey dots
+HELD_COLOR = "#9a9a9a"
 #: (output name, title) of each plot, top to bottom (the list the rrd blueprint plots too)
 PLOTS = rec.PLOTS
 
@@ -40,12 +44,27 @@ def layout() -> dict:
             "transforms": {},
         },
         "RosOut!events": {"searchTerms": [], "minLogLevel": 1, "topicToRender": "/events"},
+        # the status always in sight: the flags and whether the outputs are held (1)
+        "Plot!status": {
+            "title": "Status: flags, held (1)",
+            "paths": [{"value": "/status.status", "enabled": True, "timestampMethod": "receiveTime",
+                       "label": "status flags", "color": "#c83c3c"},
+                      {"value": "/status.discarded", "enabled": True, "timestampMethod": "receiveTime",
+                       "label": "held (1)", "color": "#f0aa00"}],
+            "showLegend": True, "legendDisplay": "floating", "showXAxisLabels": True, "showYAxisLabels": True,
+            "isSynced": True, "xAxisVal": "timestamp",
+        },
     }
     for key, title in PLOTS:
+        # each leg's line from the steps with its own outputs only; where the FMU held them the
+        # held values are grey dots, not a line (they are not that pose's)
         config[f"Plot!{key}"] = {
             "title": title,
-            "paths": [{"value": f"/legs.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
-                       "label": f"leg {i + 1}", "color": LEG_COLORS[i]} for i in range(6)],
+            "paths": [{"value": f"/legs{{held==false}}.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
+                       "label": f"leg {i + 1}", "color": LEG_COLORS[i]} for i in range(6)]
+            + [{"value": f"/legs{{held==true}}.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
+                "label": f"leg {i + 1} held", "color": HELD_COLOR, "showLine": False, "lineSize": 1.0}
+               for i in range(6)],
             "showLegend": True,
             "legendDisplay": "left",
             "showPlotValuesInLegend": False,
@@ -61,8 +80,9 @@ def layout() -> dict:
         "globalVariables": {},
         "userNodes": {},
         "playbackConfig": {"speed": 1.0},
-        "layout": {"first": {"first": "3D!platform", "second": "RosOut!events", "direction": "column",
-                             "splitPercentage": 75},
+        "layout": {"first": {"first": "3D!platform", "direction": "column", "splitPercentage": 72,
+                             "second": {"first": "Plot!status", "second": "RosOut!events", "direction": "row",
+                                        "splitPercentage": 40}},
                    "second": plots, "direction": "row", "splitPercentage": 55},
     }
 

@@ -7,14 +7,19 @@ Entities:
 
 * ``/world`` (view coordinates right-handed, z up) -- ``/world/base`` base plate and U joints
   (static); ``/world/platform`` the platform's Transform3D per step, with its plate and S joints
-  as static children; ``/world/legs`` per step 12 line strips -- each leg's cylinder (thick,
-  coloured by actuator force: blue pulling, grey 0, red pushing) and rod (thin, steel grey;
-  magenta while the leg is outside the stroke), telescoping as scene.py describes.
+  as static children; per leg n = 1..6 the frames of the MCAP's /tf: ``/world/base/leg<n>``
+  (Transform3D at the U joint, its rotation per step) with its ``cylinder`` (a solid Cylinders3D,
+  thick, coloured by actuator force: blue pulling, grey 0, red pushing; faint at a step whose
+  outputs are held) and ``/world/base/leg<n>/leg<n>_rod`` (at the S joint: the leg length along
+  z) with its ``rod`` (thin, steel grey; magenta while the leg is outside the stroke), each part
+  its own entity (selectable, hideable), telescoping as scene.py describes.
 * ``/plots/actuator_force`` [N], ``/plots/leg_length`` [m], ``/plots/leg_rate`` [m/s] -- per
-  step one Scalars row of six values (series ``leg 1`` .. ``leg 6``); ``/plots/status`` -- two
-  values per step: FMU status flags, Jacobian condition number.
+  step one Scalars row of six values (series ``leg 1`` .. ``leg 6``), NaN at a step whose
+  outputs are held (the curves break there); ``/plots/status`` -- two values per step: FMU
+  status flags, held (1 where the outputs are not the step's own); ``/plots/jacobian_cond``.
 * ``/legend`` -- static markdown: the leg colours and this run's force scale.
-* ``/events`` -- TextLog on every status change and every parameter change.
+* ``/events`` -- TextLog on every status change, every leg leaving or re-entering its stroke
+  (pipelines.leg_events) and every parameter change.
 
 Everything per step goes in with ``send_columns`` (one call per entity), never one ``rr.log`` per
 step.  The recording streams into the file (``RecordingStream.save``); :meth:`RerunSink.close`
@@ -25,9 +30,7 @@ end -- about 2 KB per chunk here, and every ``send_columns`` call is one chunk. 
 batch (1 s of sim time, then 22 entities) added ~45 MiB per 1,000,000 steps at 1 kHz, so the sink
 gathers the columns of several batches (``WRITE_ROWS`` steps or ``WRITE_SECONDS`` of sim time,
 whichever comes first; the converted columns only, float32 where rerun stores float32) and sends
-and flushes them together: 5 chunks per send, plus one ``/world/legs`` chunk per ``LEG_ROWS``
-steps, sent (without a flush) as soon as it fills, so rerun encodes the largest entity while the run
-goes on rather than all of it at the end, where it would be the run's last work.  A log writer
+and flushes them together: 30 chunks per send (the platform, 4 per leg, 5 plots, the events).  A log writer
 killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP still flushes every
 batch); any other end, and the runner's death, sends the rest.
 """
@@ -37,14 +40,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
 from . import record as rec
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
-from .scene import N_LEGS, OUT_OF_STROKE_RGBA, ROD_RGBA, PlatformDrawing, RunScales, SceneBatch, force_colors
+from .scene import N_LEGS, PlatformDrawing, RunScales, SceneBatch, part_colors
 
 APPLICATION_ID = "stewart_platform"
 #: One colour per leg in the plots (matplotlib's tab10).
@@ -55,9 +57,6 @@ PLOTS = tuple((name, rec.OUTPUT_COLUMNS[name], title) for name, title in rec.PLO
 WRITE_ROWS = 10_000
 #: ... or this much sim time [s] (bounds the chunks per second and what a killed writer loses).
 WRITE_SECONDS = 10.0
-#: Steps per chunk of ``/world/legs``: its conversion (12 strips per step, a Python loop inside
-#: rerun) leaves a few MiB of heap per 1,000 steps behind, so it goes in these smaller chunks.
-LEG_ROWS = 1_000
 #: Longest wait [s] for rerun to get a flush onto the file.  rerun reports a failed write (full
 #: disk, vanished directory) only through its own log and a flush that raises or never returns,
 #: so every flush is bounded and its failure becomes an OutputError.
@@ -87,14 +86,21 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None,
         axis = rrb.ScalarAxis(range=ranges[key], zoom_lock=False) if ranges and key in ranges else None
         return rrb.TimeSeriesView(name=title, origin=f"/plots/{key}", plot_legend=legend, axis_y=axis)
 
+    # the status under the 3D view, always in sight: where the outputs are held the plots break
+    # and this says why (flags, held); the events and the colour legend in tabs beside it
+    status = rrb.TimeSeriesView(name="Status: flags, held (1) [-]", origin="/plots/status",
+                                plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=True))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial3DView(name="Platform", origin="/world"),
-                rrb.Tabs(rrb.TextDocumentView(name="Colours", origin="/legend"),
-                         rrb.TextLogView(name="Events", origin="/events"),
-                         rrb.TimeSeriesView(name="Status flags / Jacobian condition", origin="/plots/status")),
-                row_shares=[4, 1],
+                rrb.Horizontal(
+                    status,
+                    rrb.Tabs(rrb.TextLogView(name="Events", origin="/events"),
+                             rrb.TextDocumentView(name="Colours", origin="/legend"),
+                             rrb.TimeSeriesView(name="Jacobian condition [-]", origin="/plots/jacobian_cond")),
+                    column_shares=[1, 1]),
+                row_shares=[3, 1],
             ),
             rrb.Vertical(*(plot(key, title) for key, _, title in PLOTS)),
             column_shares=[3, 2],
@@ -107,27 +113,22 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None,
     )
 
 
+def leg_entities(i: int) -> tuple[str, str]:
+    """Entity paths of leg ``i``'s frames (0-based index, leg i + 1): ``leg<n>`` at the U joint (its
+    part ``cylinder``) and its child ``leg<n>_rod`` at the S joint (its part ``rod``) -- the
+    frames of the MCAP's /tf, under ``/world/base``."""
+    name = f"leg{i + 1}"
+    return f"/world/base/{name}", f"/world/base/{name}/{name}_rod"
+
+
 def colour_legend(scale_n: float) -> str:
     """Markdown explaining the leg colours of a run whose scale is ``scale_n`` [N]."""
     return (f"**Leg colours** (scale from this run, symmetric about 0): the cylinder (thick, from the U joint) "
             f"is coloured by its actuator force on a diverging map -- blue = pulling -{scale_n:g} N, "
             f"grey = 0 N, red = pushing +{scale_n:g} N (saturated beyond).  The rod (thin, from the S joint) "
-            "is steel grey, **magenta** while the leg is outside the stroke.")
-
-
-def _two_point_strips(points: np.ndarray) -> pa.Array:
-    """rerun's LineStrip3D column of (..., 2, 3) float32 points, one two-point strip each, built
-    as the Arrow list array rerun stores: rerun's own conversion of a numpy array computes the
-    list offsets in a Python loop over the strips (12 per step)."""
-    flat = np.ascontiguousarray(points, dtype=np.float32).reshape(-1)
-    n_strips = flat.size // 6
-    offsets = pa.array(np.arange(0, 2 * n_strips + 1, 2, dtype=np.int32))
-    xyz = pa.FixedSizeListArray.from_arrays(pa.array(flat), type=_LINE_STRIP_TYPE.value_type)
-    return pa.ListArray.from_arrays(offsets, xyz, type=_LINE_STRIP_TYPE)
-
-
-#: The Arrow type of rerun's LineStrip3D component (list of fixed-size lists of 3 float32).
-_LINE_STRIP_TYPE = rr.components.LineStrip3DBatch([]).as_arrow_array().type
+            "is steel grey, **magenta** while the leg is outside the stroke.  Where the FMU holds its outputs "
+            "(no valid ones for the commanded pose, drawn as commanded) the cylinders are **faint**: their colour "
+            "is the held force, and the plots break.")
 
 
 class RerunSink:
@@ -141,14 +142,12 @@ class RerunSink:
         self.drawing = drawing
         self.scales = scales
         self.force_scale = scales.force_N
+        self._base_joints = drawing.base_joints.astype(np.float32)    # b_i: the leg frames' origins
         self._rec: rr.RecordingStream | None = None
         self._pending: list[tuple[np.ndarray, ...]] = []
         self._pending_events: list[StatusEvent] = []
         self._pending_rows = 0
         self._pending_start: float | None = None
-        # /world/legs gathered apart: sent in chunks of LEG_ROWS as soon as they fill (see write)
-        self._legs_pending: list[tuple[np.ndarray, ...]] = []
-        self._legs_rows = 0
         self._unflushed = 0      # steps sent but not yet flushed
         #: steps sent and flushed to the file (what the rrd holds for sure)
         self.steps_written = 0
@@ -196,45 +195,44 @@ class RerunSink:
                                                       colors=[(90, 140, 205, 200)]), static=True)
         r.log("/world/platform/joints", rr.Points3D(d.platform_joints, radii=0.025, colors=(60, 60, 70),
                                                     labels=[f"p{i + 1}" for i in range(N_LEGS)]), static=True)
-        # constant per strip (cylinders then rods), so static: joined with every step's strips
-        radii = [c.radius for c in d.cylinders] + [c.radius for c in d.rods]
-        r.log("/world/legs", rr.LineStrips3D.from_fields(radii=radii), static=True)
+        # each leg's frame at its U joint (the rotation per step) and its two parts, solid
+        # cylinders of constant radius (lengths, centres and colours per step)
+        for i in range(N_LEGS):
+            leg, rod = leg_entities(i)
+            r.log(f"{leg}/cylinder", rr.Cylinders3D.from_fields(radii=[d.cylinders[i].radius], fill_mode="solid"),
+                  static=True)
+            r.log(f"{rod}/rod", rr.Cylinders3D.from_fields(radii=[d.rods[i].radius], fill_mode="solid"), static=True)
         legs = [f"leg {i + 1}" for i in range(N_LEGS)]
         for key, _, _ in PLOTS:     # one entity per quantity, six series (one per leg)
             r.log(f"/plots/{key}", rr.SeriesLines(names=legs, colors=LEG_COLORS), static=True)
-        r.log("/plots/status", rr.SeriesLines(names=["status flags", "Jacobian condition"],
-                                              colors=[(200, 60, 60), (80, 80, 200)]), static=True)
+        r.log("/plots/status", rr.SeriesLines(names=["status flags", "held (1)"],
+                                              colors=[(200, 60, 60), (240, 170, 0)]), static=True)
+        r.log("/plots/jacobian_cond", rr.SeriesLines(names=["Jacobian condition"], colors=[(80, 80, 200)]),
+              static=True)
 
     def write(self, batch: StepBatch, scene: SceneBatch, events: list[StatusEvent]) -> None:
         """Convert ``batch`` to rerun's columns and gather them; send once enough has gathered."""
         if self._rec is None or batch.n == 0:
             return
-        n, d = batch.n, self.drawing
-        # leg i: cylinder from b_i along n_i, rod back from a_i along -n_i (both 2 points; the
-        # drawn lengths telescope, see scene.py)
-        b = d.base_joints[None]
-        strips = np.empty((n, 2 * N_LEGS, 2, 3), dtype=np.float32)   # rerun stores Vec3D as f32
-        strips[:, :N_LEGS, 0] = b
-        strips[:, :N_LEGS, 1] = b + scene.cylinder_length[..., None] * scene.leg_unit
-        strips[:, N_LEGS:, 0] = scene.platform_joints - scene.rod_length[..., None] * scene.leg_unit
-        strips[:, N_LEGS:, 1] = scene.platform_joints
-        # cylinders coloured by force, rods steel grey (magenta outside the stroke)
-        rod_rgba = np.where(scene.out_of_stroke[..., None], np.array(OUT_OF_STROKE_RGBA, np.uint8),
-                            np.array(ROD_RGBA, np.uint8)).astype(np.uint8)
-        colors = np.concatenate([force_colors(batch.outputs[:, rec.FORCE], self.force_scale), rod_rgba], axis=1)
+        n = batch.n
+        # cylinders coloured by force (faint where the outputs are held), rods steel grey
+        # (magenta outside the stroke), as packed RGBA
+        colors = part_colors(batch.outputs[:, rec.FORCE], self.force_scale, batch.valid, scene.out_of_stroke)
         packed = (colors[..., 0].astype(np.uint32) << 24) | (colors[..., 1].astype(np.uint32) << 16) \
             | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
-        scalars = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS]
-                                 + [batch.status.astype(np.float64)[:, None], batch.outputs[:, [rec.COND]]], axis=1)
+        # the plotted outputs of a held step are not its pose's: left out (NaN), so each curve
+        # breaks where the FMU held its outputs instead of drawing a flat line beside the pose
+        plotted = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS], axis=1)
+        plotted[~batch.valid] = np.nan
+        scalars = np.concatenate([plotted, batch.status.astype(np.float64)[:, None],
+                                  (~batch.valid).astype(np.float64)[:, None], batch.outputs[:, [rec.COND]]], axis=1)
         sim_ns = self.info.sim_ns(batch.step).view("timedelta64[ns]")   # exact: rerun takes ns as they are
+        # the leg frames (base -> leg<i>: rotation; leg<i> -> leg<i>_rod: the leg length along z)
+        # and each part's drawn length, float32 as rerun stores them
         self._pending.append((sim_ns, batch.step.copy(), scene.platform_translation.astype(np.float32),
-                              scene.platform_quaternion.astype(np.float32), scalars))
-        self._legs_pending.append((sim_ns, batch.step.copy(), strips, packed))
-        self._legs_rows += n
-        if self._legs_rows >= LEG_ROWS:
-            # the legs are most of the rrd's bytes: sent as each chunk fills, without a flush, so
-            # rerun encodes them while the run goes on instead of all at its end (no more chunks)
-            self._send_legs(whole_chunks_only=True)
+                              scene.platform_quaternion.astype(np.float32), scalars,
+                              scene.leg_quaternion.astype(np.float32), scene.leg_length.astype(np.float32),
+                              scene.cylinder_length.astype(np.float32), scene.rod_length.astype(np.float32), packed))
         self._pending_events.extend(events)
         self._pending_rows += n
         if self._pending_start is None:
@@ -254,14 +252,28 @@ class RerunSink:
         self._pending, self._pending_events, self._pending_rows, self._pending_start = [], [], 0, None
         if r is None or not pending:
             return
-        t, step, translation, quaternion, scalars = (
+        t, step, translation, quaternion, scalars, leg_q, leg_len, cyl_len, rod_len, packed = (
             np.concatenate(cols) if len(pending) > 1 else cols[0] for cols in zip(*pending, strict=True))
         del pending
         n = t.shape[0]
         index = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("step", sequence=step)]
         r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
             translation=translation, quaternion=quaternion))
-        self._send_legs(whole_chunks_only=False)
+        zeros = np.zeros(n, dtype=np.float32)
+        for i in range(N_LEGS):
+            leg, rod = leg_entities(i)
+            # the U joint's translation with every rotation: rerun resolves a transform whole from
+            # one row (a static translation beside temporal rotations put every leg at the origin)
+            r.send_columns(leg, indexes=index, columns=rr.Transform3D.columns(
+                translation=np.broadcast_to(self._base_joints[i], (n, 3)), quaternion=leg_q[:, i]))
+            r.send_columns(f"{leg}/cylinder", indexes=index, columns=rr.Cylinders3D.columns(
+                lengths=cyl_len[:, i], centers=np.stack([zeros, zeros, cyl_len[:, i] / 2], axis=1),
+                colors=packed[:, i]))
+            r.send_columns(rod, indexes=index, columns=rr.Transform3D.columns(
+                translation=np.stack([zeros, zeros, leg_len[:, i]], axis=1)))
+            r.send_columns(f"{rod}/rod", indexes=index, columns=rr.Cylinders3D.columns(
+                lengths=rod_len[:, i], centers=np.stack([zeros, zeros, -rod_len[:, i] / 2], axis=1),
+                colors=packed[:, N_LEGS + i]))
         col = 0
         for key, _, _ in PLOTS:
             r.send_columns(f"/plots/{key}", indexes=index,
@@ -270,6 +282,7 @@ class RerunSink:
             col += N_LEGS
         r.send_columns("/plots/status", indexes=index,
                        columns=rr.Scalars.columns(scalars=scalars[:, col:col + 2].reshape(-1)).partition(np.full(n, 2)))
+        r.send_columns("/plots/jacobian_cond", indexes=index, columns=rr.Scalars.columns(scalars=scalars[:, col + 2]))
         if events:
             ev_ns = self.info.sim_ns(np.array([e.step for e in events], dtype=np.int64))
             ev_index = [rr.TimeColumn("sim_time", duration=ev_ns.view("timedelta64[ns]")),
@@ -280,27 +293,6 @@ class RerunSink:
         self._unflushed += n
         if flush:
             self._flush(r)
-
-    def _send_legs(self, whole_chunks_only: bool) -> None:
-        """Send the gathered /world/legs rows in chunks of LEG_ROWS (the strips in smaller chunks:
-        their conversion leaves heap behind, see LEG_ROWS); with ``whole_chunks_only`` a last
-        partial chunk stays gathered.  The flush is :meth:`_send`'s."""
-        r = self._rec
-        if r is None or not self._legs_pending:
-            return
-        t, step, strips, packed = (np.concatenate(cols) if len(self._legs_pending) > 1 else cols[0]
-                                   for cols in zip(*self._legs_pending, strict=True))
-        n = t.shape[0]
-        end = n - n % LEG_ROWS if whole_chunks_only else n
-        for a in range(0, end, LEG_ROWS):
-            m = min(end, a + LEG_ROWS) - a
-            r.send_columns("/world/legs", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + m]),
-                                                   rr.TimeColumn("step", sequence=step[a:a + m])],
-                           columns=rr.LineStrips3D.columns(strips=_two_point_strips(strips[a:a + m]),
-                                                           colors=packed[a:a + m].reshape(-1))
-                           .partition(np.full(m, 2 * N_LEGS)))
-        self._legs_pending = [] if end == n else [(t[end:], step[end:], strips[end:], packed[end:])]
-        self._legs_rows = n - end
 
     def _flush(self, r: rr.RecordingStream) -> None:
         """Flush the stream to the file; the steps sent so far then count as written."""

@@ -47,6 +47,7 @@ import stewart_core as sc
 from . import record as rec
 from .errors import FmuError, OutputError, TrajectoryError, UserError, first_line
 from .fmu_session import FmuSession, remove_stale_extractions
+from .leg_events import LegStrokeDetector
 from .outdir import OutputDir
 from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch, machine_free
 from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
@@ -460,6 +461,7 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
     failure is returned; the FMU session is closed on the way out."""
     n_steps, batch_steps = plan.n_steps, plan.batch_steps
     detector = EventDetector()
+    leg_detector = LegStrokeDetector()
     # per-batch buffers, reused: the step loop writes into them in place
     outputs = np.zeros((batch_steps, len(rec.OUTPUT_NAMES)))
     status = np.zeros(batch_steps, dtype=np.int32)
@@ -502,7 +504,7 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
             if bad.size:
                 messages.extend(_nonfinite_messages(batch.step, batch.outputs, bad))
             scene = scene_batch(drawing, batch.inputs[:, rec.POSE])
-            events = [*changes, *detector.detect(batch)]
+            events = [*changes, *detector.detect(batch), *leg_detector.detect(batch, scene, summary.stroke)]
             _check_dir(write_dir, dir_id)
             sinks.write(batch, scene, events)
             summary.update(batch, scene, events)

@@ -46,6 +46,10 @@ OVERLAP_FRACTION = 0.1
 OUT_OF_STROKE_RGBA = (230, 0, 200, 255)
 #: Colour of a rod inside the stroke (RGBA, 0-255): polished-steel grey.
 ROD_RGBA = (205, 205, 210, 255)
+#: Opacity (0-255) of a cylinder at a step without valid outputs (record.valid_steps): the FMU held
+#: its last valid forces, so the colour is not this pose's force -- drawn faint, the commanded
+#: pose still drawn where it was asked to go.
+HELD_ALPHA = 60
 
 
 def rotation_matrices(rpy: np.ndarray) -> np.ndarray:
@@ -181,6 +185,18 @@ def force_colors(force: np.ndarray, scale: float) -> np.ndarray:
     out[..., :3] = np.rint(rgb, out=rgb)
     out[..., 3] = 255
     return out
+
+
+def part_colors(force: np.ndarray, scale: float, valid: np.ndarray, out_of_stroke: np.ndarray) -> np.ndarray:
+    """(n, 12, 4) RGBA uint8 colours of each step's leg parts, cylinders 1..6 then rods 1..6: a
+    cylinder by its actuator force ``force`` (n, 6) [N] (:func:`force_colors`), faint
+    (:data:`HELD_ALPHA`) where the step is not ``valid`` (held outputs); a rod steel grey, magenta
+    where its leg is ``out_of_stroke`` (n, 6).  Both logs draw these colours."""
+    cyl = force_colors(force, scale)
+    cyl[~np.asarray(valid, dtype=bool), :, 3] = HELD_ALPHA
+    rod = np.where(np.asarray(out_of_stroke, dtype=bool)[..., None], np.array(OUT_OF_STROKE_RGBA, np.uint8),
+                   np.array(ROD_RGBA, np.uint8)).astype(np.uint8)
+    return np.concatenate([cyl, rod], axis=-2)
 
 
 #: The ends and the middle of the force colour map (RGB, 0-255).

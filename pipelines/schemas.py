@@ -39,11 +39,12 @@ _NOTES = {
     "status": "FMU status flags: " + ", ".join(f"{f.bit} {f.label}" for f in vocabulary.STATUS_FLAGS),
     "fmi_status": "fmi2DoStep return: 0 ok, 1 warning, 2 discard",
     "discarded": "outputs of this step are the last valid ones, not this pose's",
+    "held": "the values are the last valid ones, held by the FMU: not this pose's (as PlatformStatus.discarded)",
 }
 
 #: The messages: name -> (what one message is, its fields in number order from 1)
 MESSAGES = {
-    "LegStates": ("per-leg FMU outputs of one step (leg i at index i-1)", ("timestamp", *LEG_STATES_FIELDS)),
+    "LegStates": ("per-leg FMU outputs of one step (leg i at index i-1)", ("timestamp", *LEG_STATES_FIELDS, "held")),
     "PlatformStatus": ("FMU status of one step", ("timestamp", *STATUS_FIELDS)),
     "PlatformInputs": ("inputs set at one communication point", ("timestamp", *INPUT_FIELDS)),
 }
@@ -53,6 +54,8 @@ def _type_of(message: str, name: str) -> tuple[int, int]:
     """(type, label) of a field."""
     if name == "timestamp":
         return _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL
+    if message == "LegStates" and name == "held":     # for a plot filter: /legs{held==false}
+        return _F.TYPE_BOOL, _F.LABEL_OPTIONAL
     if message == "PlatformStatus":
         return {"status": _F.TYPE_UINT32, "fmi_status": _F.TYPE_UINT32,
                 "discarded": _F.TYPE_BOOL}.get(name, _F.TYPE_DOUBLE), _F.LABEL_OPTIONAL

@@ -22,6 +22,7 @@ from stewart_core import vocabulary
 
 from . import record as rec
 from .errors import UserError
+from .leg_events import LegStrokeEvent
 from .record import StatusEvent, StepBatch
 from .scene import N_LEGS, SceneBatch
 
@@ -57,8 +58,8 @@ class Summary:
 
     def update(self, batch: StepBatch, scene: SceneBatch, events: list) -> None:
         """Add a batch; ``events``: its status events and parameter changes (tuning.ParamChange)."""
-        self.changes.extend(e for e in events if not isinstance(e, StatusEvent))
-        events = [e for e in events if isinstance(e, StatusEvent)]
+        self.changes.extend(e for e in events if not isinstance(e, (StatusEvent, LegStrokeEvent)))
+        events = [e for e in events if isinstance(e, StatusEvent)]   # the legs' own: counted below
         if batch.n == 0:
             return
         self.steps += batch.n

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -59,7 +60,9 @@ def test_out_of_stroke_steps_send_only_the_parts_that_changed(fast_run):
         else:
             partial += 1
             assert ids and ids <= {f"leg{i}" for i in range(1, 7)} | {f"leg{i}_rod" for i in range(1, 7)}
-    assert whole == 22 and partial > 5_000, (whole, partial)
+    held = np.array([m.discarded for _, m in read_mcap_topic(fast_run / "run.mcap", "/status")])
+    changes = int(np.count_nonzero(held[1:] != held[:-1]))   # the whole scene there too: cylinders turn faint
+    assert changes >= 4 and whole == 22 + changes and partial > 5_000, (whole, changes, partial)
 
 
 def test_no_absolute_path_of_the_writing_machine_in_any_file(tmp_path):

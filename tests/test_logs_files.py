@@ -99,37 +99,53 @@ def test_mcap_legs_telescope_at_every_step(sweep_run):
     assert checked == 6 * round(2.2 / STEP_S)
 
 
-def test_rrd_legs_telescope_at_every_step(sweep_run):
-    """Every step: the cylinder strip runs from b_i, the rod strip ends at a_i, both along the
-    leg, and they overlap by at least 1 cm (float32 coordinates: 1e-5 m tolerance)."""
+def _rrd_column(path: Path, entity: str, column: str) -> np.ndarray:
+    """The temporal values of ``column`` at ``entity`` of an .rrd, one row per step, in step order."""
     from rerun.chunk import RrdReader
 
-    _, pose = _mcap_inputs(sweep_run / "run.mcap")
-    b, a, length = _independent_legs(pose)
-    steps, strips = [], []
-    for chunk in RrdReader(sweep_run / "run.rrd").stream().to_chunks():
-        if str(chunk.entity_path) != "/world/legs" or chunk.is_static:
+    steps, rows = [], []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if str(chunk.entity_path) != entity or chunk.is_static:
             continue
         rb = chunk.to_record_batch()
-        names = rb.schema.names
-        steps.append(np.asarray(rb.column(names.index("step")).cast("int64")))
-        strips.extend(np.array(s, dtype=float) for s in rb.column(names.index("LineStrips3D:strips")).to_pylist())
+        if column not in rb.schema.names:
+            continue
+        steps.append(np.asarray(rb.column("step").cast("int64")))
+        rows.extend(rb.column(column).to_pylist())
     steps = np.concatenate(steps)
-    np.testing.assert_array_equal(np.sort(steps), np.arange(len(pose)))
-    strips = np.array(strips)[np.argsort(steps)]           # (n, 12, 2, 3)
+    np.testing.assert_array_equal(np.sort(steps), np.arange(len(steps)))
+    return np.array(rows, dtype=float)[np.argsort(steps)].reshape(len(steps), -1)
+
+
+def test_rrd_legs_telescope_at_every_step(sweep_run):
+    """Every step, each leg in its own frames (float32: 1e-5 m): ``leg<n>`` at the U joint with z
+    along the leg, ``leg<n>_rod`` the leg length up that axis; the cylinder (a part of its own)
+    runs from the U joint, the rod ends at the S joint, and the two overlap by at least 1 cm."""
+    _, pose = _mcap_inputs(sweep_run / "run.mcap")
+    b, a, length = _independent_legs(pose)
     n_i = (a - b[None]) / length[..., None]
-    cyl, rod = strips[:, :6], strips[:, 6:]
-    np.testing.assert_allclose(cyl[:, :, 0], np.broadcast_to(b, cyl[:, :, 0].shape), atol=1e-5)
-    np.testing.assert_allclose(rod[:, :, 1], a, atol=1e-5)
-    # every point on the leg's line: its offset from b_i is parallel to n_i
-    for pts in (cyl[:, :, 1], rod[:, :, 0]):
-        off = pts - b[None]
-        s = np.einsum("nkj,nkj->nk", off, n_i)
-        np.testing.assert_allclose(off, s[..., None] * n_i, atol=1e-5)
-    cyl_top = np.einsum("nkj,nkj->nk", cyl[:, :, 1] - b[None], n_i)
-    rod_bottom = np.einsum("nkj,nkj->nk", rod[:, :, 0] - b[None], n_i)
-    assert (cyl_top - rod_bottom >= 0.01).all(), f"gap {np.min(cyl_top - rod_bottom)} m"
-    assert (rod_bottom >= -1e-5).all() and (cyl_top <= length + 1e-5).all()
+    rrd = sweep_run / "run.rrd"
+    for i in range(6):
+        leg = f"/world/base/leg{i + 1}"
+        rod = f"{leg}/leg{i + 1}_rod"
+        origin = _rrd_column(rrd, leg, "Transform3D:translation")
+        np.testing.assert_allclose(origin, np.broadcast_to(b[i], origin.shape), atol=1e-6)
+        q = _rrd_column(rrd, leg, "Transform3D:quaternion")           # x, y, z, w
+        z_axis = Rotation.from_quat(q).apply([0.0, 0.0, 1.0])
+        np.testing.assert_allclose(z_axis, n_i[:, i], atol=1e-5)
+        rod_origin = _rrd_column(rrd, rod, "Transform3D:translation")
+        np.testing.assert_allclose(rod_origin, np.stack([0 * length[:, i], 0 * length[:, i], length[:, i]], 1),
+                                   atol=1e-5)
+        cyl_len = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:lengths")[:, 0]
+        cyl_c = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:centers")
+        rod_len = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:lengths")[:, 0]
+        rod_c = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:centers")
+        np.testing.assert_allclose(cyl_c[:, 2] - cyl_len / 2, 0.0, atol=1e-6)        # from the U joint
+        np.testing.assert_allclose(rod_c[:, 2] + rod_len / 2, 0.0, atol=1e-6)        # to the S joint
+        assert not cyl_c[:, :2].any() and not rod_c[:, :2].any()                    # on the leg's axis
+        cyl_top, rod_bottom = cyl_len, length[:, i] - rod_len
+        assert (cyl_top - rod_bottom >= 0.01).all(), f"leg {i + 1}: gap {np.min(cyl_top - rod_bottom)} m"
+        assert (rod_bottom >= -1e-5).all() and (cyl_top <= length[:, i] + 1e-5).all()
 
 
 def _mcap_start_ns(path: Path) -> int:
@@ -244,12 +260,18 @@ def test_per_step_data_is_lean(sweep_run):
     assert all(len(m.transforms) == 13 for m in tfs[1:])
     temporal = {str(ch.entity_path) for ch in RrdReader(sweep_run / "run.rrd").stream().to_chunks()
                 if not ch.is_static and not str(ch.entity_path).startswith("/__")}
-    assert temporal == {"/world/platform", "/world/legs", "/plots/actuator_force", "/plots/leg_length",
-                        "/plots/leg_rate", "/plots/status", "/events"}
-    legs = {t: np.array(m.leg_length) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
+    parts = {f"/world/base/leg{i}{p}" for i in range(1, 7)
+             for p in ("", "/cylinder", f"/leg{i}_rod", f"/leg{i}_rod/rod")}   # one entity per frame and part
+    assert temporal == {"/world/platform", "/plots/actuator_force", "/plots/leg_length", "/plots/leg_rate",
+                        "/plots/status", "/plots/jacobian_cond", "/events"} | parts
+    legs = {t: (np.array(m.leg_length), m.held) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
     steps, values = read_rrd_scalars(sweep_run / "run.rrd", "/plots/leg_length")
     np.testing.assert_array_equal(steps, np.arange(n))
-    np.testing.assert_array_equal(values, np.array([legs[t] for t in sorted(legs)]))
+    held = np.array([legs[t][1] for t in sorted(legs)])
+    assert held.any() and not held.all()
+    # the plotted values are the MCAP's where the step is valid, and left out (NaN) where held
+    np.testing.assert_array_equal(values[~held], np.array([legs[t][0] for t in sorted(legs)])[~held])
+    assert np.isnan(values[held]).all()
 
 
 def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
@@ -268,7 +290,7 @@ def test_screenshot_copy_is_cut_at_the_requested_time(sweep_run, tmp_path):
             times.extend(rb.column("sim_time").cast("int64").to_pylist())
             entities.add(str(chunk.entity_path))
     assert max(times) == 500_000_000 and len(set(times)) == 251
-    assert {"/world/legs", "/plots/actuator_force"} <= entities
+    assert {"/world/base/leg1/cylinder", "/plots/actuator_force"} <= entities
     with pytest.raises(UserError, match=r"--at must be a sim time >= 0 \[s\], got -0.1"):
         _cut_copy(sweep_run / "run.rrd", copy, -0.1)   # once hung the viewer waiting for rows
 
@@ -311,7 +333,7 @@ def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path
 
 
 def test_event_texts_name_the_time_once(sweep_run):
-    events = read_mcap_topic(sweep_run / "run.mcap", "/events")
+    events = [(t, m) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/events") if m.name == "stewart.fmu"]
     assert len(events) >= 2
     for _t, msg in events:
         assert msg.message.count("t = ") == 1, msg.message
@@ -323,3 +345,26 @@ def test_stewart_check_accepts_a_run_with_status_events(sweep_run):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "steps, as summary.json says" in proc.stdout
+
+
+def test_events_name_every_leg_as_it_leaves_and_re_enters_the_stroke(sweep_run):
+    """One event per leg and crossing of a stroke end, at the step it happens, in the legs' own
+    numbering 1..6 -- crossings found here from the independently computed commanded lengths and
+    the reference stroke [0.68, 1.05] m (the FMU's status events name only the legs out of stroke
+    when the status changes)."""
+    import re
+
+    times, pose = _mcap_inputs(sweep_run / "run.mcap")
+    _, _, length = _independent_legs(pose)
+    out = (length < 0.68) | (length > 1.05)
+    prev = np.vstack([np.zeros((1, 6), bool), out[:-1]])
+    want = sorted((int(times[k]), int(i) + 1, bool(out[k, i])) for k, i in zip(*np.nonzero(out != prev), strict=True))
+    got = []
+    for t, msg in read_mcap_topic(sweep_run / "run.mcap", "/events"):
+        if msg.name != "stewart.legs":
+            continue
+        m = re.match(r"t = [0-9.]+ s: leg (\d) (leaves|back in) the stroke", msg.message)
+        assert m, msg.message
+        got.append((t, int(m.group(1)), m.group(2) == "leaves"))
+        assert (msg.level == msg.WARNING) == (m.group(2) == "leaves")
+    assert sorted(got) == want and len(want) > 12

@@ -26,12 +26,25 @@ def test_layout_panels_read_the_mcap_topics_and_fields():
     assert three_d["followTf"] == "world" and three_d["topics"]["/scene"]["visible"] is True
     assert doc["configById"]["RosOut!events"]["topicToRender"] == "/events"
     fields = {f.name: f for f in schemas.message_class("LegStates").DESCRIPTOR.fields}
-    plots = [c for k, c in doc["configById"].items() if k.startswith("Plot!")]
+    plots = [c for k, c in doc["configById"].items() if k.startswith("Plot!") and k != "Plot!status"]
     assert len(plots) == 3
+    assert fields["held"].type == fields["held"].TYPE_BOOL
     for plot in plots:
         paths = [p["value"] for p in plot["paths"]]
         field = paths[0].split(".")[1].split("[")[0]
-        assert paths == [f"/legs.{field}[{i}]" for i in range(6)]          # one series per leg
+        # per leg a line of the valid steps, and the held steps as dots without a line
+        assert paths == [f"/legs{{held==false}}.{field}[{i}]" for i in range(6)] \
+            + [f"/legs{{held==true}}.{field}[{i}]" for i in range(6)]
+        assert [p.get("showLine", True) for p in plot["paths"]] == [True] * 6 + [False] * 6
         assert fields[field].is_repeated and fields[field].type == fields[field].TYPE_DOUBLE
-        assert [p["label"] for p in plot["paths"]] == [f"leg {i}" for i in range(1, 7)]
+        assert [p["label"] for p in plot["paths"]][:6] == [f"leg {i}" for i in range(1, 7)]
         assert plot["showLegend"] and plot["legendDisplay"] == "left"       # beside the curves, not over them
+
+
+def test_status_is_in_the_main_layout():
+    """The status (flags and held) has its own panel in the layout, not behind a tab."""
+    doc = json.loads(LAYOUT_FILE.read_text())
+    assert "Plot!status" in _leaves(doc["layout"])
+    paths = [p["value"] for p in doc["configById"]["Plot!status"]["paths"]]
+    fields = {f.name for f in schemas.message_class("PlatformStatus").DESCRIPTOR.fields}
+    assert paths == ["/status.status", "/status.discarded"] and {"status", "discarded"} <= fields

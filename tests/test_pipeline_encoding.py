@@ -44,7 +44,7 @@ def test_frame_transforms_and_leg_states_decode_exactly():
     sink = McapSink(Path("unused.mcap"), drawing, RunScales(500.0, {}))   # only the encoders are used
     ns = 1_765_000_000_000_000_000 + np.round(batch.t * 1e9).astype(np.int64)
     tf = pw.encode_batch(ns, lambda idx, ts: sink._frame_transforms(idx, ts, scene))
-    legs = pw.encode_batch(ns, lambda idx, ts: sink._leg_states(idx, ts, batch.outputs))
+    legs = pw.encode_batch(ns, lambda idx, ts: sink._leg_states(idx, ts, batch.outputs, ~batch.valid))
     status = pw.encode_batch(ns, lambda idx, ts: sink._status(idx, ts, batch))
     inputs = pw.encode_batch(ns, lambda idx, ts: sink._inputs(idx, ts, batch.inputs))
     LegStates, PlatformStatus, PlatformInputs = (schemas.message_class(n) for n in
@@ -68,6 +68,7 @@ def test_frame_transforms_and_leg_states_decode_exactly():
         np.testing.assert_array_equal(ls.leg_rate, batch.outputs[k, rec.RATE])
         np.testing.assert_array_equal(ls.joint_force_y, batch.outputs[k, rec.JOINT_FORCE].reshape(6, 3)[:, 1])
         np.testing.assert_array_equal(ls.ujoint_moment_z, batch.outputs[k, rec.UJOINT_MOMENT].reshape(6, 3)[:, 2])
+        assert ls.held == (batch.fmi_status[k] > 1 or batch.status[k] != 0)    # as PlatformStatus.discarded
         st = PlatformStatus.FromString(status[k])
         assert st.status == batch.status[k] and st.fmi_status == batch.fmi_status[k]
         assert st.jacobian_cond == batch.outputs[k, rec.COND]
