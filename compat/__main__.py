@@ -18,7 +18,8 @@ DOC = ROOT / "docs" / "compatibility.md"
 DESCRIPTION = """\
 Run the StewartPlatform FMU (native build) in every host that can be installed or built here, each
 with infeasible_pose_policy 0, 1, 2 and its default, over one scenario (compat/scenario.py), and
-compare the forces with stewart_core.
+compare the forces with stewart_core; then the FMI 3.0 FMU (fmu/build3.py) in the hosts that load
+FMI 3.0 (fmpy, fmusim), the others one row each saying why not.
 
 Hosts: fmpy, libcosim (libcosimpy), ecos (ecospy): pip; fmusim (Reference-FMUs + CVODE), fmuchecker
 (FMU Compliance Checker + FMI Library), omsimulator: built from source; vdmcheck2: Maven; wine: the
@@ -37,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"where the tools are built and the runs kept (default {DEFAULT_CACHE})")
     parser.add_argument("--fmu", type=Path, default=None,
                         help="the FMU to run (default: built from the current sources into the cache)")
+    parser.add_argument("--fmu3", type=Path, default=None,
+                        help="the FMI 3.0 FMU to run in the hosts that load FMI 3.0 (default: built from the current "
+                             "sources into the cache)")
+    parser.add_argument("--no-fmi3", action="store_true", help="run the FMI 2.0 FMU only")
     parser.add_argument("--report", type=Path, default=None,
                         help=f"write the matrix there (default with --hosts all: {DOC.relative_to(ROOT)}; "
                              "otherwise none)")
@@ -62,7 +67,15 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:        # fmpy raises zip, XML and its own errors alike
             parser.error(f"--fmu {fmu}: not an FMU ({type(exc).__name__}: {exc})")
     fmu = fmu.resolve()
-    reports = run_matrix(adapters, cache, fmu)
+    fmu3 = None if args.no_fmi3 else args.fmu3
+    if fmu3 is None and not args.no_fmi3:
+        from fmu.build3 import build_fmu3
+        progress("building the FMI 3.0 FMU from the current sources")
+        fmu3 = build_fmu3(cache.root / "fmu")
+    elif fmu3 is not None and not fmu3.is_file():
+        parser.error(f"--fmu3 {fmu3}: no such file")
+    fmu3 = fmu3.resolve() if fmu3 is not None else None
+    reports = run_matrix(adapters, cache, fmu, fmu3)
     found = expectations.problems(reports, expectations.load())
     for rep in reports:
         if rep.info is None:
@@ -75,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.report or (DOC if args.hosts == "all" else None)
     if out is not None:
         command = "python -m compat " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-        report.write(out, reports, fmu, command.strip(), found)
+        report.write(out, reports, fmu, command.strip(), found, fmu3)
         progress(f"wrote {out}")
     return 1 if args.check and found else 0
 

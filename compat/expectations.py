@@ -31,7 +31,8 @@ def problems(reports: list[HostReport], expected: dict) -> list[str]:
             out.append(f"{report.name}: no expectation in compat/expected.toml")
             continue
         if report.info is None:
-            out.append(f"{report.name}: unavailable: {report.reason}")
+            if not want.get("unavailable", False):      # expected for a host without FMI 3.0
+                out.append(f"{report.name}: unavailable: {report.reason}")
             continue
         tol = expected.get("force_rel_tol", {}).get(report.name, expected["force_rel_tol"]["default"])
         for row in report.rows:

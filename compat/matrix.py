@@ -77,22 +77,32 @@ def _row(name: str, info: HostInfo, fmi: str, policy: int | None, outcome: Outco
     return row
 
 
+def report_name(adapter, fmi3: bool) -> str:
+    """A host's name in the matrix: ``fmpy``, and ``fmpy (FMI 3.0)`` for its runs of the FMI 3.0 FMU."""
+    return f"{getattr(adapter, 'FMI3_NAME', adapter.NAME)} (FMI 3.0)" if fmi3 else adapter.NAME
+
+
 def run_host(adapter, cache: Cache, fmu: Path, policies=scenario.POLICIES) -> HostReport:
     how = " ".join((adapter.__doc__ or "").split())
     fmi = _fmi_version(fmu)
-    progress(f"{adapter.NAME}: preparing")
+    name = report_name(adapter, fmi.startswith("3"))
+    if fmi.startswith("3") and getattr(adapter, "FMI3", False) is not True:
+        reason = getattr(adapter, "FMI3", False) or "does not load FMI 3.0"
+        return HostReport(name, None, f"no FMI 3.0: {reason}", [], how)
+    progress(f"{name}: preparing")
     try:
         info = adapter.prepare(cache)
     except ToolUnavailable as exc:
-        progress(f"{adapter.NAME}: unavailable: {exc}")
-        return HostReport(adapter.NAME, None, str(exc), [], how)
+        progress(f"{name}: unavailable: {exc}")
+        return HostReport(name, None, str(exc), [], how)
     except Exception as exc:        # an adapter bug: reported as the host's row, the matrix goes on
         reason = f"{type(exc).__name__} while preparing: {exc}"
-        progress(f"{adapter.NAME}: {reason}\n{traceback.format_exc()}")
-        return HostReport(adapter.NAME, None, reason, [], how)
+        progress(f"{name}: {reason}\n{traceback.format_exc()}")
+        return HostReport(name, None, reason, [], how)
     rows = []
+    slug = name.replace(" (FMI 3.0)", "-fmi3")
     for policy in ((None,) if getattr(adapter, "STATIC", False) else policies):
-        work = cache.runs(f"{adapter.NAME}-{scenario.policy_label(policy).replace(' ', '-')}")
+        work = cache.runs(f"{slug}-{scenario.policy_label(policy).replace(' ', '-')}")
         start = time.perf_counter()
         try:
             outcome = adapter.run(info, fmu, policy, work)
@@ -101,15 +111,20 @@ def run_host(adapter, cache: Cache, fmu: Path, policies=scenario.POLICIES) -> Ho
             progress(traceback.format_exc())
         wall = time.perf_counter() - start
         if getattr(adapter, "STATIC", False):
-            row = Row(adapter.NAME, info.version, fmi, os_arch(adapter.NAME), "n/a", None,
+            row = Row(name, info.version, fmi, os_arch(name), "n/a", None,
                       "passed" if outcome.host_ok else "failed", None, None, None, None, None, None, None, None,
                       "n/a", outcome.message, wall)
         else:
-            row = _row(adapter.NAME, info, fmi, policy, outcome, wall)
-        progress(f"{adapter.NAME} policy {row.policy}: {row.result} (t = {row.time_reached_s}, {wall:.1f} s)")
+            row = _row(name, info, fmi, policy, outcome, wall)
+        progress(f"{name} policy {row.policy}: {row.result} (t = {row.time_reached_s}, {wall:.1f} s)")
         rows.append(row)
-    return HostReport(adapter.NAME, info, "", rows, how)
+    return HostReport(name, info, "", rows, how)
 
 
-def run_matrix(adapters, cache: Cache, fmu: Path) -> list[HostReport]:
-    return [run_host(a, cache, fmu) for a in adapters]
+def run_matrix(adapters, cache: Cache, fmu: Path, fmu3: Path | None = None) -> list[HostReport]:
+    """Every host with the FMI 2.0 FMU, then, given ``fmu3``, every host again with the FMI 3.0 FMU
+    (a host that does not load FMI 3.0 is one row saying so)."""
+    reports = [run_host(a, cache, fmu) for a in adapters]
+    if fmu3 is not None:
+        reports += [run_host(a, cache, fmu3) for a in adapters]
+    return reports

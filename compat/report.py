@@ -72,9 +72,14 @@ def _policy_note(row: Row) -> str:
     return f"{row.policy}: {text}"
 
 
-def write(path: Path, reports: list[HostReport], fmu: Path, command: str, problems: list[str]) -> None:
+def write(path: Path, reports: list[HostReport], fmu: Path, command: str, problems: list[str],
+          fmu3: Path | None = None) -> None:
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
+    fmi3_text = "" if fmu3 is None else (
+        f" **FMI 3.0 FMU**: `{fmu3.name}` (sha256 {hashlib.sha256(fmu3.read_bytes()).hexdigest()[:16]}…), the same "
+        "model with array inputs and outputs, run by the hosts that load FMI 3.0 (rows *host (FMI 3.0)*; "
+        "`compat/fmi3.py` turns its arrays into the scenario's columns); the others have one row saying why not.")
     lines = [
         "# Compatibility matrix of the native FMU",
         "",
@@ -102,7 +107,7 @@ def write(path: Path, reports: list[HostReport], fmu: Path, command: str, proble
         "during the run.",
         "",
         f"**Machine**: {platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}. "
-        f"**FMU**: `{fmu.name}` built from the project at `{_git_state()}` (sha256 {digest}…).",
+        f"**FMU**: `{fmu.name}` built from the project at `{_git_state()}` (sha256 {digest}…).{fmi3_text}",
         "",
         "## Matrix",
         "",

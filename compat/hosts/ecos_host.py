@@ -15,6 +15,13 @@ from compat.toolchain import ToolUnavailable
 
 NAME = "ecos"
 PIP = True
+#: why the FMI 3.0 FMU has no Ecos rows: ecospy 0.x loads it, initialises and steps it (through
+#: fmi4c), but names variables only as a whole (``sp::pose``): an element of an array can be neither
+#: connected nor set, and an array read as one value (``sp::actuator_force`` gives 0.0, while
+#: ``sp::jacobian_cond``, a scalar, reads right)
+FMI3 = ("Ecos (ecospy) loads and steps the FMI 3.0 FMU but addresses variables only by name: the array inputs "
+        "pose, pose_dot and pose_ddot cannot be connected element by element, and an array output reads as one "
+        "value (sp::actuator_force gives 0.0; the scalar sp::jacobian_cond reads right)")
 
 
 def prepare(cache) -> HostInfo:

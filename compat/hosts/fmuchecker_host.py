@@ -24,6 +24,7 @@ from compat.toolchain import Cache, ToolUnavailable, checkout, cmake_build, comm
 
 NAME = "fmuchecker"
 PIP = False
+FMI3 = "the FMU Compliance Checker checks FMI 1.0 and 2.0 FMUs only"   #: no rows for the FMI 3.0 FMU
 CHECKER = ("modelica-tools/FMUComplianceChecker", "2.0.4")
 FMIL = ("modelon-community/fmi-library", "2.0.3")
 #: the checker's own word on where the loop ended (its last row is written for the step it tried)

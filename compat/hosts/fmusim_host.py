@@ -6,7 +6,10 @@ Reference-FMUs with ``WITH_FMUSIM=ON``.  Run: the scenario's inputs as an input 
 them at the communication points), every variable the evaluation needs recorded as an output
 variable, the policy as ``--start-value``.  fmusim answers an fmi2Discard from doStep by resuming
 from ``fmi2LastSuccessfulTime`` (so a discarded point appears twice in the result), and ends the run
-at any other status but fmi2OK, fmi2Warning included.
+at any other status but fmi2OK, fmi2Warning included.  fmusim loads FMI 3.0 as well: the FMI 3.0 FMU
+gets the inputs as its arrays (one CSV column per array, the elements separated by spaces, as fmusim
+reads and writes arrays) and records its arrays; its FMI 3.0 loop ends the run at a discard too (no
+resume from the last successful time as with FMI 2.0).
 """
 
 from __future__ import annotations
@@ -15,12 +18,14 @@ import csv
 import subprocess
 from pathlib import Path
 
+from compat import fmi3 as fmi3_scenario
 from compat import scenario
 from compat.hosts.base import HostInfo, Outcome, last_line
 from compat.toolchain import Cache, ToolUnavailable, checkout, cmake_build, commit_of, progress
 
 NAME = "fmusim"
 PIP = False
+FMI3 = True                 #: runs the FMI 3.0 FMU too
 REFERENCE_FMUS = ("modelica/Reference-FMUs", "v0.0.39")
 #: the dependency versions fmusim's own build scripts (build/build_*.py) use at that tag
 ZLIB = ("madler/zlib", "v1.3.1")
@@ -83,12 +88,14 @@ def prepare(cache: Cache) -> HostInfo:
 
 
 def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    from fmpy import read_model_description
+    fmi3 = read_model_description(str(fmu), validate=False).fmiVersion.startswith("3")
     input_csv = work / "input.csv"
-    scenario.write_input_csv(input_csv, info.step_s)
+    (fmi3_scenario.write_input_csv3 if fmi3 else scenario.write_input_csv)(input_csv, info.step_s)
     out = work / "result.csv"
     cmd = [info.extra["exe"], "--interface-type", "cs", "--stop-time", str(scenario.STOP_S),
            "--output-interval", str(info.step_s), "--input-file", str(input_csv), "--output-file", str(out)]
-    for name in scenario.RECORDED:
+    for name in (fmi3_scenario.RECORDED3 if fmi3 else scenario.RECORDED):
         cmd += ["--output-variable", name]
     if policy is not None:
         cmd += ["--start-value", scenario.POLICY_PARAMETER, str(policy)]
@@ -99,5 +106,5 @@ def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
         return Outcome.failed(f"exit {proc.returncode}: {message}")
     with open(out, newline="") as f:
         rows = list(csv.reader(f))
-    table = scenario.table_from_rows(rows[0], rows[1:])
+    table = (fmi3_scenario.table_from_rows3 if fmi3 else scenario.table_from_rows)(rows[0], rows[1:])
     return Outcome.from_table(table, proc.returncode == 0, message if proc.returncode else "")

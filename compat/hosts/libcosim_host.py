@@ -14,6 +14,7 @@ from compat.pose_source import OUTPUT_VRS, PARAMETERS, SCENARIO_PARAMETERS, pose
 
 NAME = "libcosim"
 PIP = True
+FMI3 = "libcosim (libcosimpy) imports FMI 1.0 and 2.0 FMUs only"   #: no rows for the FMI 3.0 FMU
 
 
 def prepare(cache) -> HostInfo:

@@ -22,6 +22,7 @@ from compat.toolchain import Cache, ToolUnavailable, checkout, cmake_build, comm
 
 NAME = "omsimulator"
 PIP = False
+FMI3 = "OMSimulator's releases import FMI 2.0 FMUs only"   #: no rows for the FMI 3.0 FMU
 OMSIMULATOR = ("OpenModelica/OMSimulator", "v3.0.0")
 THIRD_PARTY = "OpenModelica/OMSimulator-3rdParty"
 PREFIX = "model.root.sp."

@@ -21,6 +21,12 @@ from compat.toolchain import Cache, ToolUnavailable, progress, run_logged
 
 NAME = "vdmcheck2"
 PIP = False
+#: VDMCheck3, the project's FMI 3.0 checker, for the FMI 3.0 FMU: not served where VDMCheck2 comes from
+FMI3_NAME = "vdmcheck3"
+FMI3 = ("VDMCheck3 (INTO-CPS-Association/FMI-VDM-Model, the FMI 3.0 checker beside VDMCheck2) is not on Maven "
+        "Central: org.into-cps.vdmcheck.fmi3:vdmcheck3:1.1.3 (the version of the vdmcheck2 used here) does not "
+        "resolve, and the registry list of this machine names no other; fmpy's validation and the FMI 3.0 XSD "
+        "check the modelDescription instead (tests/test_fmu3.py)")
 STATIC = True                       #: a static check: one run, no policy
 ARTIFACT = ("org.into-cps.vdmcheck.fmi2", "vdmcheck2", "1.1.3")
 MAIN_CLASS = "VDMCheck"

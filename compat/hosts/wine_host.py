@@ -19,6 +19,7 @@ from compat.toolchain import Cache, ToolUnavailable, progress
 
 NAME = "wine"
 PIP = False
+FMI3 = "the wine host (tests/c_host/win_host.c) is an FMI 2.0 host"   #: no rows for the FMI 3.0 FMU
 ROOT = Path(__file__).resolve().parents[2]
 HOST_SOURCE = ROOT / "compat" / "c_host" / "table_host.c"
 FMI_HEADERS = ROOT / "fmu" / "native" / "fmi2"
