@@ -39,9 +39,16 @@ from fmpy.fmi3 import FMU3Slave  # noqa: E402
 import stewart_core as sc  # noqa: E402
 from fmu.build import build_fmu  # noqa: E402
 from fmu.build3 import build_fmu3  # noqa: E402
+from fmu.fmi3_interface import variables3  # noqa: E402
 
-IN3, OUT3, STATUS = [0, 6, 12, 18, 21], [201, 207, 213, 219, 225, 243, 261], 262
-N_IN, N_OUT = 24, 61
+#: the FMI 3.0 arrays of one step and their sizes, from the interface table (the FMI 2.0 scalars are
+#: their elements: value references vr .. vr + size - 1)
+_V3 = variables3()
+IN3 = [v.value_reference for v in _V3 if v.causality == "input"]
+OUT3 = [v.value_reference for v in _V3 if v.causality == "output" and v.type == "Float64"]
+STATUS = next(v.value_reference for v in _V3 if v.name == "status")
+N_IN = sum(v.size for v in _V3 if v.causality == "input")
+N_OUT = sum(v.size for v in _V3 if v.causality == "output" and v.type == "Float64")
 
 
 def poses(n: int, home) -> np.ndarray:
@@ -73,19 +80,20 @@ class Stepper:
         self.status = (ctypes.c_int32 * 1)()
         c, out, st = s.component, self.out, self.status
         if self.fmi3:
-            vin, vout, vst = (ctypes.c_uint32 * 5)(*IN3), (ctypes.c_uint32 * 7)(*OUT3), (ctypes.c_uint32 * 1)(STATUS)
+            vin, vout = (ctypes.c_uint32 * len(IN3))(*IN3), (ctypes.c_uint32 * len(OUT3))(*OUT3)
+            vst, n_in3, n_out3 = (ctypes.c_uint32 * 1)(STATUS), len(IN3), len(OUT3)
             e, term, early, last = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()
             refs = (ctypes.byref(e), ctypes.byref(term), ctypes.byref(early), ctypes.byref(last))
             f = s.dll
             set3, do3, get3, geti3 = f.fmi3SetFloat64, f.fmi3DoStep, f.fmi3GetFloat64, f.fmi3GetInt32
 
             def step(row, t):
-                set3(c, vin, 5, row, N_IN)
+                set3(c, vin, n_in3, row, N_IN)
                 do3(c, t, 1e-3, True, *refs)
-                get3(c, vout, 7, out, N_OUT)
+                get3(c, vout, n_out3, out, N_OUT)
                 geti3(c, vst, 1, st, 1)
         else:
-            vin, vout = (ctypes.c_uint * N_IN)(*range(N_IN)), (ctypes.c_uint * N_OUT)(*range(201, 201 + N_OUT))
+            vin, vout = (ctypes.c_uint * N_IN)(*range(N_IN)), (ctypes.c_uint * N_OUT)(*range(OUT3[0], OUT3[0] + N_OUT))
             vst = (ctypes.c_uint * 1)(STATUS)
             f = s.dll
             set2, do2, get2, geti2 = f.fmi2SetReal, f.fmi2DoStep, f.fmi2GetReal, f.fmi2GetInteger
@@ -122,7 +130,7 @@ def c_host_us(fmus: dict[str, Path], steps: int, reps: int, work: Path) -> dict[
     for name, fmu in fmus.items():
         md = read_model_description(str(fmu))
         version = md.fmiVersion[0]
-        extra = [str(201), str(STATUS)] if version == "2" else []
+        extra = [str(OUT3[0]), str(STATUS)] if version == "2" else []
         commands[name] = [str(exes[version]), extract(str(fmu)), "StewartPlatform", md.guid, str(steps), *extra]
     figures: dict[str, list[float]] = {k: [] for k in commands}
     for _ in range(reps):
