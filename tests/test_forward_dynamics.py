@@ -135,8 +135,10 @@ def massless_legs_mass_matrix(params: sc.PlatformParams, pose: np.ndarray) -> np
 # FD(ID) = identity
 
 
-@settings(HYPOTHESIS, max_examples=60)
-@given(params=platforms, data=st.data(), variant=st.sampled_from(list(sc.Variant)), backend=st.sampled_from(BACKENDS))
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("variant", list(sc.Variant))
+@settings(HYPOTHESIS, max_examples=15)
+@given(params=platforms, data=st.data())
 def test_forward_dynamics_inverts_the_inverse_dynamics(params, data, variant, backend):
     m = data.draw(motions(params))
     inv = sc.inverse_dynamics(params, m.pose, m.pose_dot, m.pose_ddot, m.f_ext_N, m.m_ext_N_m, variant=variant,
@@ -149,8 +151,9 @@ def test_forward_dynamics_inverts_the_inverse_dynamics(params, data, variant, ba
     assert accel_error(params, fd.pose_ddot, m.pose_ddot) <= FD_RTOL
 
 
-@settings(HYPOTHESIS, max_examples=25)
-@given(params=platforms, data=st.data(), variant=st.sampled_from(list(sc.Variant)))
+@pytest.mark.parametrize("variant", list(sc.Variant))
+@settings(HYPOTHESIS, max_examples=10)
+@given(params=platforms, data=st.data())
 def test_mass_matrix_and_bias_reproduce_the_inverse_and_agree_across_backends(params, data, variant):
     """F = M q'' + h; the kernel's M (forward-mode tangents) and the reference's (complex step) agree."""
     m = data.draw(motions(params))
@@ -175,8 +178,9 @@ def test_mass_matrix_and_bias_reproduce_the_inverse_and_agree_across_backends(pa
 # the structure of M
 
 
-@settings(HYPOTHESIS, max_examples=25)
-@given(params=platforms, data=st.data(), backend=st.sampled_from(BACKENDS))
+@pytest.mark.parametrize("backend", BACKENDS)
+@settings(HYPOTHESIS, max_examples=12)
+@given(params=platforms, data=st.data())
 def test_massless_legs_mass_matrix_is_the_platform_rigid_body(params, data, backend):
     m = data.draw(motions(params))
     r = sc.mass_matrix(params, m.pose, m.pose_dot, m.f_ext_N, m.m_ext_N_m, variant="massless_legs", backend=backend)
@@ -188,8 +192,9 @@ def test_massless_legs_mass_matrix_is_the_platform_rigid_body(params, data, back
     np.testing.assert_allclose(r0.mass_matrix, r.mass_matrix, rtol=0, atol=1e-12 * np.max(np.abs(want)))
 
 
-@settings(HYPOTHESIS, max_examples=25)
-@given(params=platforms, data=st.data(), variant=st.sampled_from(["full", "massless_legs"]))
+@pytest.mark.parametrize("variant", ["full", "massless_legs"])
+@settings(HYPOTHESIS, max_examples=12)
+@given(params=platforms, data=st.data())
 def test_lagrangian_mass_matrix_is_symmetric_positive_definite(params, data, variant):
     """J_l^T M is the mass matrix of the kinetic energy in pose coordinates (the virtual power of the
     actuator forces is F . J_l dq'): symmetric, positive definite.  M alone is not symmetric."""
