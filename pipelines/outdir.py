@@ -4,7 +4,8 @@
   the whole run, so a second run on the same directory fails at once instead of interleaving its
   records into the same files.  The lock file sits beside the directory (not in it) because a
   replacement swaps the directory itself.  The kernel drops the lock when the process dies, so a
-  killed run leaves at most a stale, unlocked lock file, which the next run reuses.
+  killed run leaves at most a stale, unlocked lock file, which the next run reuses.  (:class:`DirLock`;
+  a study locks its output directory the same way.)
 * **Refuse.** A directory that already holds a run (``run.mcap``, ``run.rrd`` or ``summary.json``)
   or anything else is refused unless ``replace`` is asked for; ``replace`` only replaces a
   directory that holds nothing but run files.
@@ -36,57 +37,13 @@ class OutputDir:
         self.final = Path(final)
         self.replacing = False
         self.created = False              # whether this run created ``final`` (then abandon removes it)
-        self._lock_fd: int | None = None
-        self._lock_path = self.final.parent / f".{self.final.name}.lock"
-        try:
-            self.final.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"cannot create the output directory {self.final}: {exc.strerror or exc}") from None
-        self._lock()
+        self._lock = DirLock(self.final, "stewart run")
         try:
             self.write_dir = self._prepare(replace)
             _probe(self.write_dir)
         except BaseException:
             self.release()
             raise
-
-    # ----------------------------------------------------------------------------------------
-
-    def _lock(self) -> None:
-        import fcntl
-
-        while True:
-            try:
-                fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise OutputError(f"cannot create the lock file {self._lock_path}: {exc.strerror or exc}") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                holder = _read_pid(fd)
-                os.close(fd)
-                if exc.errno in (errno.EWOULDBLOCK, errno.EACCES):
-                    raise OutputError(f"another stewart run is writing to {self.final} (lock {self._lock_path} held"
-                                      f"{f' by pid {holder}' if holder else ''}); wait for it or choose "
-                                      "another --out") from None
-                raise OutputError(f"cannot lock {self._lock_path}: {exc.strerror or exc}") from None
-            # the file may have been unlinked by its previous holder between our open and flock:
-            # then we hold a lock nobody else can see; start over on the current file
-            try:
-                same = os.fstat(fd).st_ino == os.stat(self._lock_path).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                try:
-                    os.ftruncate(fd, 0)
-                    os.write(fd, f"{os.getpid()}\n".encode())   # who holds it, for the message above
-                except OSError as exc:                          # a full disk: the run could not write either
-                    self._lock_fd = fd
-                    self.release()                              # (removes the file we could not write)
-                    raise OutputError(f"cannot write the lock file {self._lock_path}: {exc.strerror or exc}") from None
-                self._lock_fd = fd
-                return
-            os.close(fd)
 
     def _prepare(self, replace: bool) -> Path:
         final = self.final
@@ -146,20 +103,75 @@ class OutputDir:
                 pass
 
     def release(self) -> None:
-        fd, self._lock_fd = self._lock_fd, None
-        if fd is None:
-            return
-        try:
-            os.unlink(self._lock_path)    # while still holding it: see _lock for the race this closes
-        except OSError:
-            pass
-        os.close(fd)
+        self._lock.release()
 
     def __enter__(self) -> OutputDir:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+class DirLock:
+    """``<parent>/.<name>.lock`` of ``directory``, locked with ``fcntl.flock`` (exclusive,
+    non-blocking) until :meth:`release` (idempotent) or the process's death: one writer at a time
+    (``who`` names it in the refusal: "stewart run", "study").  The parent directory is created."""
+
+    def __init__(self, directory: Path, who: str):
+        self.directory = Path(directory)
+        self.who = who
+        self.path = self.directory.parent / f".{self.directory.name}.lock"
+        self._fd: int | None = None
+        try:
+            self.directory.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create the output directory {self.directory}: {exc.strerror or exc}") from None
+        self._acquire()
+
+    def _acquire(self) -> None:
+        import fcntl
+
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise OutputError(f"cannot create the lock file {self.path}: {exc.strerror or exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                holder = _read_pid(fd)
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EACCES):
+                    raise OutputError(f"another {self.who} is writing to {self.directory} (lock {self.path} held"
+                                      f"{f' by pid {holder}' if holder else ''}); wait for it or choose "
+                                      "another --out") from None
+                raise OutputError(f"cannot lock {self.path}: {exc.strerror or exc}") from None
+            # the file may have been unlinked by its previous holder between our open and flock:
+            # then we hold a lock nobody else can see; start over on the current file
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                try:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, f"{os.getpid()}\n".encode())   # who holds it, for the message above
+                except OSError as exc:                          # a full disk: the writer could not write either
+                    self.release()                              # (removes the file we could not write)
+                    raise OutputError(f"cannot write the lock file {self.path}: {exc.strerror or exc}") from None
+                return
+            os.close(fd)
+
+    def release(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        try:
+            os.unlink(self.path)    # while still holding it: see _acquire for the race this closes
+        except OSError:
+            pass
+        os.close(fd)
 
 
 def _probe(path: Path) -> None:
