@@ -146,6 +146,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="built-in platform or TOML file to show")
     p.set_defaults(func=cmd_platforms)
 
+    p = sub.add_parser("export", help="write a platform's description: export urdf [-p PLATFORM] [-o FILE]",
+                       description="Write the URDF of a platform (generated from its parameters: base, legs as "
+                                   "lower and upper parts, platform, the U and S joints as frames named as in /tf).")
+    p.add_argument("what", choices=["urdf"], help="what to write")
+    p.add_argument("-p", "--platform", default="reference", help="built-in platform or TOML file (default reference)")
+    p.add_argument("-o", "--output", type=Path, default=None, help="file to write (default: standard output)")
+    p.set_defaults(func=cmd_export)
+
     p = sub.add_parser("view", help="open a run's .rrd in rerun (prints the command without a display)",
                        description="Open a run in the rerun viewer.  Without a display, print the commands to "
                                    "use elsewhere instead.")
@@ -311,6 +319,22 @@ def cmd_platforms(args: argparse.Namespace) -> int:
     specs = {s.name: s for s in sc.PARAM_SPECS}
     for key, value in sc.flatten_params(p).items():
         print(f"{key:<36} {value:>14.6g} {specs[key].unit}")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .runner import load_platform
+    from .urdf import urdf
+
+    text = urdf(load_platform(args.platform))
+    if args.output is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    try:
+        args.output.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"{args.output}: cannot write the URDF ({exc.strerror or exc})") from None
+    print(f"{args.output}: URDF of platform {args.platform}")
     return EXIT_OK
 
 
