@@ -14,7 +14,9 @@ from compat.pose_source import OUTPUT_VRS, PARAMETERS, SCENARIO_PARAMETERS, pose
 
 NAME = "libcosim"
 PIP = True
-FMI3 = "libcosim (libcosimpy) imports FMI 1.0 and 2.0 FMUs only"   #: no rows for the FMI 3.0 FMU
+#: no rows for the FMI 3.0 FMU (tried: libcosimpy's add_local_slave of it ends the process with SIGSEGV)
+FMI3 = ("libcosim imports FMI 1.0 and 2.0 FMUs (FMI Library); libcosimpy's add_local_slave of the FMI 3.0 FMU "
+        "ends the process with a segmentation fault")
 
 
 def prepare(cache) -> HostInfo:
