@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -97,3 +98,25 @@ def test_replay_of_the_fmi3_run_is_bit_identical(runs):
     proc = stewart("replay", str(runs["fmi3"]), cwd=runs["fmi3"].parent)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "bit-identical" in proc.stdout
+
+
+def test_a_sweep_case_on_the_fmi3_fmu_gives_the_fmi2_fmus_metrics(runs):
+    """The sweep workers' FmuSession (sweeps/case.py) on both FMUs: the same metrics, case by case,
+    with one instance reset between cases."""
+    from pipelines.runner import ensure_fmu
+    from sweeps.case import WorkerFmu
+    from sweeps.design import load_study
+
+    study = load_study(REPO / "examples" / "sweep_payload.toml")
+    cases = [study.cases[0], study.cases[-1]]
+    workers = [WorkerFmu(ensure_fmu(None, lambda m: None)), WorkerFmu(runs["fmi3"].parent / build3.FMU_NAME)]
+    try:
+        for case in cases:
+            a, b = (w.simulate(case) for w in workers)
+            assert a.keys() == b.keys() and a
+            for key in a:
+                assert pickle.dumps(a[key]) == pickle.dumps(b[key]), (case.case_id, key)     # bit for bit
+        assert workers[1].resets == 1
+    finally:
+        for w in workers:
+            w.close()
