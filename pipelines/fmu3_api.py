@@ -13,6 +13,7 @@ everything it records are the same for both FMI versions.
 from __future__ import annotations
 
 import ctypes
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,16 +24,22 @@ def is_fmi3(md: Any) -> bool:
     return str(md.fmiVersion).startswith("3")
 
 
+@functools.cache
+def _table() -> tuple:
+    """The interface table's FMI 3.0 variables (built once per process: the table does not change)."""
+    from fmu.fmi3_interface import variables3
+
+    return variables3()
+
+
 def element_names(md: Any) -> dict[str, tuple[int, int]]:
     """Scalar name (``pose.x``, ``joint_force[2].y``, ``platform.mass``) -> (value reference of its
     FMI 3.0 variable, element index), for the FMU's variables as the interface table lays them out
     (:func:`fmu.fmi3_interface.variables3`): an FMU whose arrays differ from the table's (another
     model, an older build) maps nothing of what differs."""
-    from fmu.fmi3_interface import variables3
-
     declared = {v.name: v for v in md.modelVariables}
     out: dict[str, tuple[int, int]] = {}
-    for v in variables3():
+    for v in _table():
         d = declared.get(v.name)
         if d is None or d.valueReference != v.value_reference:
             continue

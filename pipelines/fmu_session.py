@@ -186,9 +186,11 @@ class FmuSession:
         self.default_policy = int(variables["infeasible_pose_policy"].start)
         self.policy = self.default_policy
 
+        elements = fmu3_api.element_names(md) if self.fmi3 else {}
+
         def vrs(names) -> Any:
             if self.fmi3:      # the parameters and status are scalars with their FMI 2.0 value references
-                return (ctypes.c_uint * len(names))(*(fmu3_api.element_names(md)[n][0] for n in names))
+                return (ctypes.c_uint * len(names))(*(elements[n][0] for n in names))
             return (ctypes.c_uint * len(names))(*(variables[n].valueReference for n in names))
 
         self._in_vr, self._n_in = vrs(INPUT_NAMES), len(INPUT_NAMES)
