@@ -144,6 +144,12 @@ def test_output_vrs_are_the_fmi2_ones():
     assert VR2["status"] == 262 and VR2["infeasible_pose_policy"] == 200 and len(SPEC) == 263
 
 
+def test_the_committed_array_table_is_generated_from_the_interface():
+    from fmu import fmi3_interface
+
+    assert fmi3_interface.HEADER.read_text() == fmi3_interface.c_header3(), "run python -m fmu.fmi3_interface"
+
+
 def test_fmpy_validates_the_fmu_and_the_build_description(fmu3):
     assert validate_fmu(str(fmu3)) == []
     with zipfile.ZipFile(fmu3) as zf:
