@@ -149,6 +149,7 @@ class RerunSink:
         self._pending_rows = 0
         self._pending_start: float | None = None
         self._unflushed = 0      # steps sent but not yet flushed
+        self._last_part: dict[str, np.ndarray] = {}   # entity -> its drawn length (colour) last sent
         #: steps sent and flushed to the file (what the rrd holds for sure)
         self.steps_written = 0
 
@@ -266,14 +267,19 @@ class RerunSink:
             # one row (a static translation beside temporal rotations put every leg at the origin)
             r.send_columns(leg, indexes=index, columns=rr.Transform3D.columns(
                 translation=np.broadcast_to(self._base_joints[i], (n, 3)), quaternion=leg_q[:, i]))
-            r.send_columns(f"{leg}/cylinder", indexes=index, columns=rr.Cylinders3D.columns(
-                lengths=cyl_len[:, i], centers=np.stack([zeros, zeros, cyl_len[:, i] / 2], axis=1),
-                colors=packed[:, i]))
             r.send_columns(rod, indexes=index, columns=rr.Transform3D.columns(
                 translation=np.stack([zeros, zeros, leg_len[:, i]], axis=1)))
-            r.send_columns(f"{rod}/rod", indexes=index, columns=rr.Cylinders3D.columns(
-                lengths=rod_len[:, i], centers=np.stack([zeros, zeros, -rod_len[:, i] / 2], axis=1),
-                colors=packed[:, N_LEGS + i]))
+            # a part's length, centre and colour go in at the steps they change (rerun draws each
+            # component's latest value): the lengths change only outside the stroke, the rod's
+            # colour at its mark, the cylinder's (8-bit channels of its force) every few steps
+            for part, length, sign, color in ((f"{leg}/cylinder", cyl_len[:, i], 1.0, packed[:, i]),
+                                              (f"{rod}/rod", rod_len[:, i], -1.0, packed[:, N_LEGS + i])):
+                rows = self._changed_rows(part, length, color)
+                if rows.size:
+                    sub = [rr.TimeColumn("sim_time", duration=t[rows]), rr.TimeColumn("step", sequence=step[rows])]
+                    r.send_columns(part, indexes=sub, columns=rr.Cylinders3D.columns(
+                        lengths=length[rows], centers=np.stack([zeros[rows], zeros[rows], sign * length[rows] / 2], 1),
+                        **({} if color is None else {"colors": color[rows]})))
         col = 0
         for key, _, _ in PLOTS:
             r.send_columns(f"/plots/{key}", indexes=index,
@@ -293,6 +299,16 @@ class RerunSink:
         self._unflushed += n
         if flush:
             self._flush(r)
+
+    def _changed_rows(self, part: str, length: np.ndarray, color: np.ndarray | None) -> np.ndarray:
+        """Rows at which ``part``'s drawn length (or its ``color``) differs from the row before --
+        the first row of the run included -- remembering the last row for the next send."""
+        # float64 holds a float32 length and a uint32 colour exactly
+        values = np.stack([length] if color is None else [length, color], axis=1).astype(np.float64)
+        last = self._last_part.get(part)
+        prev = np.concatenate([values[:1] * np.nan if last is None else last[None], values[:-1]])
+        self._last_part[part] = values[-1].copy()
+        return np.flatnonzero(np.any(values != prev, axis=1))
 
     def _flush(self, r: rr.RecordingStream) -> None:
         """Flush the stream to the file; the steps sent so far then count as written."""

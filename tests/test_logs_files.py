@@ -99,8 +99,10 @@ def test_mcap_legs_telescope_at_every_step(sweep_run):
     assert checked == 6 * round(2.2 / STEP_S)
 
 
-def _rrd_column(path: Path, entity: str, column: str) -> np.ndarray:
-    """The temporal values of ``column`` at ``entity`` of an .rrd, one row per step, in step order."""
+def _rrd_column(path: Path, entity: str, column: str, n_steps: int | None = None) -> np.ndarray:
+    """The temporal values of ``column`` at ``entity`` of an .rrd, one row per step, in step order;
+    with ``n_steps``, the column may be logged at some steps only: each step gets its latest value
+    (what rerun draws)."""
     from rerun.chunk import RrdReader
 
     steps, rows = [], []
@@ -113,8 +115,13 @@ def _rrd_column(path: Path, entity: str, column: str) -> np.ndarray:
         steps.append(np.asarray(rb.column("step").cast("int64")))
         rows.extend(rb.column(column).to_pylist())
     steps = np.concatenate(steps)
-    np.testing.assert_array_equal(np.sort(steps), np.arange(len(steps)))
-    return np.array(rows, dtype=float)[np.argsort(steps)].reshape(len(steps), -1)
+    values = np.array(rows, dtype=float)[np.argsort(steps)].reshape(len(steps), -1)
+    steps = np.sort(steps)
+    if n_steps is None:
+        np.testing.assert_array_equal(steps, np.arange(len(steps)))
+        return values
+    assert steps[0] == 0
+    return values[np.searchsorted(steps, np.arange(n_steps), side="right") - 1]
 
 
 def test_rrd_legs_telescope_at_every_step(sweep_run):
@@ -136,10 +143,11 @@ def test_rrd_legs_telescope_at_every_step(sweep_run):
         rod_origin = _rrd_column(rrd, rod, "Transform3D:translation")
         np.testing.assert_allclose(rod_origin, np.stack([0 * length[:, i], 0 * length[:, i], length[:, i]], 1),
                                    atol=1e-5)
-        cyl_len = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:lengths")[:, 0]
-        cyl_c = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:centers")
-        rod_len = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:lengths")[:, 0]
-        rod_c = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:centers")
+        n = len(pose)       # lengths and centres are logged where they change (rerun draws the latest)
+        cyl_len = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:lengths", n)[:, 0]
+        cyl_c = _rrd_column(rrd, f"{leg}/cylinder", "Cylinders3D:centers", n)
+        rod_len = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:lengths", n)[:, 0]
+        rod_c = _rrd_column(rrd, f"{rod}/rod", "Cylinders3D:centers", n)
         np.testing.assert_allclose(cyl_c[:, 2] - cyl_len / 2, 0.0, atol=1e-6)        # from the U joint
         np.testing.assert_allclose(rod_c[:, 2] + rod_len / 2, 0.0, atol=1e-6)        # to the S joint
         assert not cyl_c[:, :2].any() and not rod_c[:, :2].any()                    # on the leg's axis
