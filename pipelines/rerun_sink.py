@@ -30,7 +30,8 @@ end -- about 2 KB per chunk here, and every ``send_columns`` call is one chunk. 
 batch (1 s of sim time, then 22 entities) added ~45 MiB per 1,000,000 steps at 1 kHz, so the sink
 gathers the columns of several batches (``WRITE_ROWS`` steps or ``WRITE_SECONDS`` of sim time,
 whichever comes first; the converted columns only, float32 where rerun stores float32) and sends
-and flushes them together: 30 chunks per send (the platform, 4 per leg, 5 plots, the events).  A log writer
+and flushes them together: about 30 chunks per send (the platform, two frames per leg, the parts
+at the steps they change, 5 plots, the events).  A log writer
 killed with SIGKILL thus loses up to ``WRITE_SECONDS`` of the rrd (the MCAP still flushes every
 batch); any other end, and the runner's death, sends the rest.
 """
