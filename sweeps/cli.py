@@ -233,7 +233,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _workspace(args: argparse.Namespace) -> int:
-    from .workspace import feasibility_line, load_workspace, run_workspace, workspace_table, write_workspace
+    from .workspace import (
+        IN_PROCESS_EVALUATIONS,
+        feasibility_line,
+        load_workspace,
+        run_workspace,
+        workspace_table,
+        write_workspace,
+    )
 
     ws = load_workspace(args.file)
     if args.dry_run:
@@ -243,13 +250,18 @@ def _workspace(args: argparse.Namespace) -> int:
 
     out = args.out or Path("logs") / f"workspace-{ws.name}"
     t0 = time.perf_counter()
-    with connect(args.scheduler, args.workers) as client:
-        result = run_workspace(client, ws, progress=not args.quiet and (args.progress or sys.stderr.isatty()))
+    progress = not args.quiet and (args.progress or sys.stderr.isatty())
+    if args.scheduler is None and args.workers is None and ws.n_poses * ws.n_motions <= IN_PROCESS_EVALUATIONS:
+        result = run_workspace(None, ws)
+    else:
+        with connect(args.scheduler, args.workers) as client:
+            result = run_workspace(client, ws, progress=progress)
     files = write_workspace(ws, result, Path(out))
     wall = time.perf_counter() - t0
     if not args.quiet:
+        where = f"{'on' if result.workers else 'in'} {_workers(result.workers)}"
         print(f"{ws.n_poses} poses ({ws.n_poses * ws.n_motions} kernel evaluations) in {result.wall_s:.2f} s: "
-              f"{ws.n_poses / result.wall_s:,.0f} poses/s on {_workers(result.workers)} ({wall:.1f} s in all)")
+              f"{ws.n_poses / result.wall_s:,.0f} poses/s {where} ({wall:.1f} s in all)")
         print(feasibility_line(ws, workspace_table(ws, result)))
         for label, path in files.items():
             print(f"  {label:<28} {path}")

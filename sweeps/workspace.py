@@ -62,6 +62,8 @@ from .design import SweepError, read_toml, resolve_platform
 AXES = sc.vocabulary.POSE_AXES
 AXIS_UNITS = sc.vocabulary.POSE_UNITS
 N_LEGS = sc.N_LEGS
+#: Kernel evaluations below which a grid without --scheduler/--workers is mapped in the command's process.
+IN_PROCESS_EVALUATIONS = 300_000
 #: Flags that make a pose unusable (the FMU would discard it).
 INFEASIBLE = int(sc.Status.STROKE_LIMIT | sc.Status.NEAR_SINGULAR | sc.Status.ILL_CONDITIONED | sc.Status.NON_FINITE)
 VELOCITY_POINTS = ("exact", "axes", "corners")
@@ -454,7 +456,8 @@ class WorkspaceResult:
 
 
 def run_workspace(client: Any, ws: Workspace, progress: bool = False) -> WorkspaceResult:
-    """Split the grid into tasks of ``poses_per_task`` poses, evaluate them on ``client``, gather."""
+    """Split the grid into tasks of ``poses_per_task`` poses, evaluate them on ``client`` (None: in
+    this process, one after the other), gather."""
     from distributed import as_completed
 
     from .cluster import worker_count
@@ -466,6 +469,10 @@ def run_workspace(client: Any, ws: Workspace, progress: bool = False) -> Workspa
         fn, velocity = evaluate_poses, velocity_set(ws.velocity, ws.velocity_points)
     chunks = [poses[i:i + ws.poses_per_task] for i in range(0, len(poses), ws.poses_per_task)]
     t0 = time.perf_counter()
+    if client is None:              # in this process (a small grid: less work than starting a cluster)
+        parts = [fn(ws.params, ws.variant, c, velocity, ws.acceleration, ws.f_ext, ws.m_ext) for c in chunks]
+        values = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return WorkspaceResult(poses, values, time.perf_counter() - t0, 0, len(chunks))
     futures = [client.submit(fn, ws.params, ws.variant, c, velocity, ws.acceleration, ws.f_ext, ws.m_ext,
                              pure=False) for c in chunks]
     index = {f.key: i for i, f in enumerate(futures)}
@@ -652,8 +659,9 @@ def _report(ws: Workspace, res: WorkspaceResult, cols: dict[str, np.ndarray], ou
            "corners": "sampled: the velocity box's corners (a lower bound of the worst case)"}[ws.velocity_points]
     lines = [f"# Workspace `{ws.name}`", "", feasibility_line(ws, cols), "",
              f"File `{ws.path}`; platform `{ws.platform}`, variant `{ws.variant}`.",
-             f"{ws.n_poses} poses x {ws.n_motions} kernel evaluations in {res.tasks} Dask tasks on {res.workers} "
-             f"workers: {res.wall_s:.2f} s, {ws.n_poses / max(res.wall_s, 1e-9):,.0f} poses/s.",
+             f"{ws.n_poses} poses x {ws.n_motions} kernel evaluations "
+             + (f"in {res.tasks} Dask tasks on {res.workers} workers" if res.workers else "in this process")
+             + f": {res.wall_s:.2f} s, {ws.n_poses / max(res.wall_s, 1e-9):,.0f} poses/s.",
              f"Envelope: |pose_dot| <= {ws.velocity.tolist()} [m/s, rad/s], |pose_ddot| <= "
              f"{ws.acceleration.tolist()} [m/s^2, rad/s^2]; velocity_points `{ws.velocity_points}`: {how}.", ""]
     if feas.any():
