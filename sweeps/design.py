@@ -721,7 +721,10 @@ def _qmc_values(design: str, factors: list[Factor], n: int, seed: int) -> list[l
     if design == "latin_hypercube":
         u = qmc.LatinHypercube(d=d, seed=seed).random(n)
     elif design == "saltelli":
-        from SALib.sample import sobol as saltelli
+        try:
+            from SALib.sample import sobol as saltelli
+        except ImportError:
+            raise SweepError("study.design = \"saltelli\" needs SALib: pip install 'stewart-fmu[sweep]'") from None
 
         problem = {"num_vars": d, "names": [f.name for f in factors], "bounds": [[0.0, 1.0]] * d}
         with warnings.catch_warnings():          # n not a power of 2: SALib warns, the estimate is still valid
