@@ -4,7 +4,8 @@ Layout (Foxglove's layout JSON: ``configById`` panel settings, ``layout`` the mo
 ids): a 3D panel on the ``world`` frame with ``/scene`` and ``/tf``; beside it three plots -- actuator
 force, leg length, leg rate -- with one line per leg from the steps with valid outputs
 (``/legs{held==false}.<field>[i]``, legend in the left sidebar so it covers no curve) and the held
-values as grey dots (``/legs{held==true}...``); under the 3D panel the status (flags and held, from
+values as grey dots (``/legs{held==true}...``); in the 3D panel a URDF layer of
+``/robot_description`` (hidden at first); under the 3D panel the status (flags and held, from
 ``/status``) beside the event log (``/events``, foxglove.Log).
 
 Import in Foxglove: *Layouts* (top left) -> *Import from file...* -> this file, then open a run.mcap.
@@ -42,6 +43,13 @@ def layout() -> dict:
                             "targetOffset": [0.0, 0.0, 0.5], "fovy": 45.0, "near": 0.01, "far": 100.0},
             "topics": {"/scene": {"visible": True}},
             "transforms": {},
+            # the platform's URDF (/robot_description): its links sit in the /tf frames of the same
+            # names; off at first, as /scene draws the same parts coloured by force (the layer's
+            # eye icon shows the model)
+            "layers": {"platform-urdf": {"layerId": "foxglove.Urdf", "instanceId": "platform-urdf",
+                                         "label": "Platform URDF", "visible": False, "sourceType": "topic",
+                                         "topic": "/robot_description", "framePrefix": "",
+                                         "displayMode": "visual", "order": 1}},
         },
         "RosOut!events": {"searchTerms": [], "minLogLevel": 1, "topicToRender": "/events"},
         # the status always in sight: the flags and whether the outputs are held (1)

@@ -78,6 +78,7 @@ from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
 from .scene import N_LEGS, PlatformDrawing, RunScales, SceneBatch, part_colors
 from .tuning import ParamChange
+from .urdf import ROBOT_DESCRIPTION_ATTACHMENT
 
 #: Largest chunk of run.mcap [bytes, uncompressed], at any step rate: a reader decompresses a whole
 #: chunk to read one of its messages (Foxglove's web app holds several), and one batch (1 s of sim
@@ -188,6 +189,7 @@ class McapSink:
         self._ch_status = channel("/status", "stewart.PlatformStatus", own)
         self._ch_inputs = channel("/inputs", "stewart.PlatformInputs", own)
         self._ch_events = channel("/events", "foxglove.Log", fox[Log])
+        self._ch_robot = channel("/robot_description", "stewart.RobotDescription", own)
 
     def open(self, info: RunInfo) -> None:
         """The run's attachments and metadata (after :meth:`prepare`)."""
@@ -202,6 +204,11 @@ class McapSink:
                     raise OutputError(f"{src} changed after the run started; cannot attach it as {name}")
                 w.attach(create_time=info.start_ns, log_time=info.start_ns, name=name,
                          media_type=_media_type(name), data=data)
+            if info.robot_description:      # the URDF: attached, and on /robot_description for Foxglove
+                robot = info.robot_description.encode()
+                w.attach(create_time=info.start_ns, log_time=info.start_ns, name=ROBOT_DESCRIPTION_ATTACHMENT,
+                         media_type="application/xml", data=robot)
+                self._ch_robot.log(pw.string_field(1, info.robot_description), info.start_ns)
             w.write_metadata("stewart.run", run_metadata(info))
         except RuntimeError as exc:   # a write failed (the attachments are ~1 MB: a nearly full disk)
             raise self._write_error(exc) from None

@@ -242,6 +242,8 @@ class RunInfo:
     policy: str = ""              # infeasible_pose_policy at the start, by name (tuning.POLICY_NAMES)
     #: the planned parameter changes (tuning.ParamChange.as_dict), in step order
     changes: list = field(default_factory=list)
+    #: the platform's URDF (pipelines/urdf.py): the MCAP's platform.urdf and /robot_description
+    robot_description: str = ""
 
     def sim_ns(self, step: np.ndarray) -> np.ndarray:
         """Sim time of steps ``step`` as integer nanoseconds, from the step index (the one rule

@@ -56,6 +56,7 @@ from .stopflag import StopFlag, handling, stop_if_asked
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
 from .tuning import DEFAULT_POLICY, POLICY_NAMES, VARIANT_NAMES, Schedule, parse_set_option, plan_changes, policy_code
+from .urdf import ROBOT_DESCRIPTION_ATTACHMENT, urdf
 
 SINKS = ("mcap", "rrd")
 #: Longest batch [s of sim time]: the sinks flush once per batch, so this bounds what a crash loses.
@@ -441,6 +442,9 @@ def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: 
     """What the sinks record about the run before its first step."""
     cfg = plan.cfg
     attached = _attachments(cfg, plan.traj, session.fmu_path)
+    robot = urdf(plan.params)
+    digests = {k: _sha256(Path(p)) for k, p in attached.items()}
+    digests[ROBOT_DESCRIPTION_ATTACHMENT] = hashlib.sha256(robot.encode()).hexdigest()
     return RunInfo(
         run_id=run_id, start_ns=_epoch_ns(plan.start), step_size=plan.step_size_s,
         n_steps=plan.n_steps, platform=plan.params.name, params=sc.flatten_params(plan.params),
@@ -448,7 +452,7 @@ def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: 
         estimate_derivatives=cfg.estimate_derivatives, versions=package_versions(),
         command=machine_free(cfg.command or shlex.join(sys.argv)), start_utc=plan.start.isoformat(),
         project=project_revision(),
-        attachments=attached, attachment_sha256={k: _sha256(Path(p)) for k, p in attached.items()},
+        attachments=attached, attachment_sha256=digests, robot_description=robot,
         force_scale_N=force_scale_N, policy=POLICY_NAMES[session.policy], changes=plan.schedule.as_list())
 
 

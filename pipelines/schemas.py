@@ -39,6 +39,7 @@ _NOTES = {
     "status": "FMU status flags: " + ", ".join(f"{f.bit} {f.label}" for f in vocabulary.STATUS_FLAGS),
     "fmi_status": "fmi2DoStep return: 0 ok, 1 warning, 2 discard",
     "discarded": "outputs of this step are the last valid ones, not this pose's",
+    "data": "the platform's URDF (XML text, pipelines/urdf.py); Foxglove's URDF layer reads `data`",
     "held": "the values are the last valid ones, held by the FMU: not this pose's (as PlatformStatus.discarded)",
 }
 
@@ -47,6 +48,7 @@ MESSAGES = {
     "LegStates": ("per-leg FMU outputs of one step (leg i at index i-1)", ("timestamp", *LEG_STATES_FIELDS, "held")),
     "PlatformStatus": ("FMU status of one step", ("timestamp", *STATUS_FIELDS)),
     "PlatformInputs": ("inputs set at one communication point", ("timestamp", *INPUT_FIELDS)),
+    "RobotDescription": ("the robot description, once at the start (/robot_description)", ("data",)),
 }
 
 
@@ -54,6 +56,8 @@ def _type_of(message: str, name: str) -> tuple[int, int]:
     """(type, label) of a field."""
     if name == "timestamp":
         return _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL
+    if message == "RobotDescription":
+        return _F.TYPE_STRING, _F.LABEL_OPTIONAL
     if message == "LegStates" and name == "held":     # for a plot filter: /legs{held==false}
         return _F.TYPE_BOOL, _F.LABEL_OPTIONAL
     if message == "PlatformStatus":
@@ -90,7 +94,7 @@ def _field_note(name: str) -> str:
 
 def proto_source() -> str:
     """The messages as .proto text, rendered from the descriptor that the MCAP files carry."""
-    names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool",
+    names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool", _F.TYPE_STRING: "string",
              _F.TYPE_MESSAGE: "google.protobuf.Timestamp"}
     lines = ['syntax = "proto3";', f"package {PACKAGE};", 'import "google/protobuf/timestamp.proto";', ""]
     for msg in _file_proto().message_type:

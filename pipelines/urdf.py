@@ -30,6 +30,8 @@ import stewart_core as sc
 
 from .scene import N_LEGS, PlatformDrawing, scene_batch
 
+#: Name of the URDF among a run.mcap's attachments (also published on /robot_description).
+ROBOT_DESCRIPTION_ATTACHMENT = "platform.urdf"
 #: The pose's virtual joints, base -> platform, in chain order: (name, type, axis).
 POSE_JOINTS = (("platform_x", "prismatic", (1, 0, 0)), ("platform_y", "prismatic", (0, 1, 0)),
                ("platform_z", "prismatic", (0, 0, 1)), ("platform_yaw", "revolute", (0, 0, 1)),

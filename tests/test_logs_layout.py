@@ -48,3 +48,11 @@ def test_status_is_in_the_main_layout():
     paths = [p["value"] for p in doc["configById"]["Plot!status"]["paths"]]
     fields = {f.name for f in schemas.message_class("PlatformStatus").DESCRIPTOR.fields}
     assert paths == ["/status.status", "/status.discarded"] and {"status", "discarded"} <= fields
+
+
+def test_the_3d_panel_has_a_urdf_layer_of_the_robot_description():
+    doc = json.loads(LAYOUT_FILE.read_text())
+    layers = doc["configById"]["3D!platform"]["layers"]
+    urdf = [cfg for cfg in layers.values() if cfg["layerId"] == "foxglove.Urdf"]
+    assert len(urdf) == 1 and urdf[0]["sourceType"] == "topic" and urdf[0]["topic"] == "/robot_description"
+    assert urdf[0]["framePrefix"] == ""        # its links are the /tf frames themselves

@@ -58,7 +58,7 @@ def _rrd_properties(path: Path) -> dict[str, dict]:
 
 def test_mcap_keeps_what_the_run_needs(csv_run):
     meta, att = _mcap(csv_run / "run.mcap")
-    assert set(att) == {"StewartPlatform.fmu", "platform.toml", "trajectory.csv"}
+    assert set(att) == {"StewartPlatform.fmu", "platform.toml", "trajectory.csv", "platform.urdf"}
     assert att["trajectory.csv"] == (csv_run.parent / "moves.csv").read_bytes()
     assert att["platform.toml"] == (REPO / "stewart_core" / "platforms" / "reference.toml").read_bytes()
     run = meta["stewart.run"]

@@ -102,7 +102,7 @@ def test_proto_source_renders_the_descriptor_the_files_carry():
     text = schemas.proto_source()
     fds = descriptor_pb2.FileDescriptorSet.FromString(schemas.file_descriptor_set())
     own = [f for f in fds.file if f.package == "stewart"][0]
-    assert [m.name for m in own.message_type] == ["LegStates", "PlatformStatus", "PlatformInputs"]
+    assert [m.name for m in own.message_type] == ["LegStates", "PlatformStatus", "PlatformInputs", "RobotDescription"]
     for msg in own.message_type:
         block = text.split(f"message {msg.name} {{", 1)[1].split("}", 1)[0]
         assert len(block.strip().splitlines()) == len(msg.field), msg.name

@@ -89,3 +89,26 @@ def test_export_urdf_to_an_unwritable_path_is_one_line(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "export", "urdf", "-o",
                            str(tmp_path / "missing" / "x.urdf")], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "cannot write the URDF" in proc.stderr
+
+
+def test_the_run_attaches_its_urdf_and_publishes_it_on_robot_description(run_dir):
+    """run.mcap carries the URDF of its platform, byte for byte what `stewart export urdf` writes,
+    as the attachment platform.urdf (recorded with its SHA-256, so `stewart check` verifies it) and
+    once on /robot_description (Foxglove's URDF layer reads its `data`)."""
+    import hashlib
+    import json
+
+    from mcap.reader import make_reader
+
+    export = subprocess.run([sys.executable, "-m", "pipelines.cli", "export", "urdf", "-p", "irregular"], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert export.returncode == 0 and export.stdout.startswith("<?xml")
+    with open(run_dir / "run.mcap", "rb") as f:
+        reader = make_reader(f)
+        attached = {a.name: a.data for a in reader.iter_attachments()}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert attached["platform.urdf"].decode() == export.stdout
+    recorded = json.loads(meta["stewart.run"]["attachments"])["platform.urdf"]
+    assert recorded == hashlib.sha256(export.stdout.encode()).hexdigest()
+    published = read_mcap_topic(run_dir / "run.mcap", "/robot_description")
+    assert len(published) == 1 and published[0][1].data == export.stdout
