@@ -59,8 +59,9 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout_s:
     n = workers or max(1, min(os.cpu_count() or 1, MAX_DEFAULT_WORKERS))
     try:
         with _sigint_ignored():
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.CRITICAL)
+            # no dashboard, and its HTTP server on a free port: 8787 may be another cluster's
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                                   scheduler_kwargs={"dashboard": False}, silence_logs=logging.CRITICAL)
     except Exception as exc:   # ports, fork limits, ...: report, do not trace
         raise ClusterError(f"cannot start a local Dask cluster of {n} workers: {exc}") from None
     client = Client(cluster)

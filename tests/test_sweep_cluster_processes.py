@@ -50,7 +50,8 @@ def scheduler(tmp_path):
     file = tmp_path / "scheduler.json"
     # the installed dask's command line (python -m dask), not a `dask` found on PATH
     dask = [sys.executable, "-m", "dask"]
-    proc = subprocess.Popen([*dask, "scheduler", "--scheduler-file", str(file), "--port", "0", "--no-dashboard"],
+    proc = subprocess.Popen([*dask, "scheduler", "--scheduler-file", str(file), "--port", "0", "--no-dashboard",
+                             "--dashboard-address", "127.0.0.1:0"],     # its HTTP server: not 8787, maybe taken
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: file.exists() and file.stat().st_size > 0, "dask scheduler", proc)
     address = json.loads(file.read_text())["address"]
