@@ -166,7 +166,10 @@ def platform_wrench(md: ModelData, m: PlatformMotion, f_ext: np.ndarray, m_ext: 
     inertial = md.m_p * (md.g - xg_dd)
     R_T = np.swapaxes(m.R, -1, -2)
     w_p, a_p = rotate(R_T, m.w), rotate(R_T, m.al)
-    euler_p = a_p @ md.inertia_p.T + cross(w_p, w_p @ md.inertia_p.T)
+    # I_p a as explicit dot products (rotate), not a matmul: numpy's matmul rounds differently with
+    # the number of rows, and a batch must be bitwise N single calls
+    inertia = np.broadcast_to(md.inertia_p, m.R.shape)
+    euler_p = rotate(inertia, a_p) + cross(w_p, rotate(inertia, w_p))
     force = inertial + rotate(m.R, f_ext)
     moment = cross(r, inertial) + rotate(m.R, m_ext) - rotate(m.R, euler_p)
     return force, moment

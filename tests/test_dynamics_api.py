@@ -129,9 +129,7 @@ def test_batch_equals_single(platform, sine_motion, variant, backend):
         one = sc.inverse_dynamics(platform, poses[s], dots[s], ddots[s], f_ext[s], m_ext[s], variant=variant,
                                   backend=backend)
         for name, a, b in zip(sc.InverseDynamicsResult._fields, one, batch, strict=True):
-            b = np.asarray(b)[s]
-            scale = max(1.0, float(np.max(np.abs(a))))
-            assert np.max(np.abs(np.asarray(a) - b)) <= 1e-12 * scale, (name, s)
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[s], err_msg=f"{name}, sample {s}")  # bitwise
 
 
 def test_variants_differ_where_they_should(platform, sine_motion, backend):
