@@ -3,6 +3,7 @@ native and pythonfmu builds declare identical variables (one interface table gen
 
 from __future__ import annotations
 
+import hashlib
 import re
 import zipfile
 
@@ -181,7 +182,16 @@ def test_generated_c_header_is_fresh():
 
 def test_build_is_reproducible_and_staleness_is_detected(tmp_path, fmu_file, kind):
     again = build.build_fmu(tmp_path / "again", kind=kind, platforms="all")
-    assert again.read_bytes() == fmu_file.read_bytes()
+
+    def digests(fmu):
+        with zipfile.ZipFile(fmu) as zf:
+            return {n: hashlib.sha256(zf.read(n)).hexdigest() for n in zf.namelist()}
+
+    # the entries that differ, by name (a byte-wise == of two FMUs makes pytest diff megabytes for
+    # many minutes when it fails), then the whole archive, by digest
+    first, second = digests(fmu_file), digests(again)
+    assert [n for n in sorted(first.keys() | second.keys()) if first.get(n) != second.get(n)] == []
+    assert hashlib.sha256(again.read_bytes()).digest() == hashlib.sha256(fmu_file.read_bytes()).digest()
     assert not build.is_stale(again, kind)
     assert build.is_stale(again, "pythonfmu" if kind == "native" else "native")
     assert build.is_stale(tmp_path / "missing.fmu")
