@@ -236,6 +236,10 @@ def screenshot(rrd: Path, png: Path, at_s: float | None = None, size: str = DEFA
                 viewer.open(str(copy))
                 _wait_loaded(viewer, last_ns)
                 viewer.set_time("sim_time", duration=np.timedelta64(last_ns, "ns"), play_state="paused")
+                # without the viewer's top bar: its back arrow is lit or not depending on when the
+                # viewer took the recording into its history (1 in 10 pictures differed there),
+                # and its badges (software rasterizer, Docker) say nothing about the run
+                viewer.run_command("ui.toggle_top_panel")
                 image = _settled_screenshot(viewer)
             except UserError:
                 raise
