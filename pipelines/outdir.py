@@ -173,6 +173,12 @@ class DirLock:
             pass
         os.close(fd)
 
+    def __enter__(self) -> DirLock:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
 
 def _probe(path: Path) -> None:
     probe = path / ".write-test"

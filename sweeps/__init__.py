@@ -7,3 +7,7 @@
 * :mod:`sweeps.workspace` -- the FMU-free workspace maps from the batch kernel;
 * :mod:`sweeps.cli`       -- ``stewart-sweep`` / ``python -m sweeps``.
 """
+
+#: Seconds a ``--scheduler`` has to answer before the command gives up (one line, exit 2); here,
+#: not in sweeps.cluster, so that ``--help`` names it without importing Dask.
+SCHEDULER_TIMEOUT_S = 10.0

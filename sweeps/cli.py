@@ -14,6 +14,8 @@ from pathlib import Path
 
 from pipelines.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, run_command
 
+from . import SCHEDULER_TIMEOUT_S
+
 ENGINES = ("kernel", "fmu")   # sweeps.case.ENGINES (not imported here: --help stays fast)
 
 #: What ``out of memory`` means for a study (the error policy: :func:`pipelines.errors.run_command`).
@@ -58,7 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default: logs/sweep-<study name>, or logs/workspace-<name>)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
-                   help="run on this Dask scheduler instead of a local cluster")
+                   help="run on this Dask scheduler instead of a local cluster (it must answer within "
+                        f"{SCHEDULER_TIMEOUT_S:g} s, else one line and exit 2)")
     p.add_argument("--workers", type=_count, default=None, metavar="N",
                    help="local cluster: number of worker processes (default: the cores, at most 8)")
     p.add_argument("--fresh", action="store_true", help="discard the finished cases in DIR and start again")
@@ -155,11 +158,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return EXIT_OK
     from pipelines.errors import FmuError
     from pipelines.fmu_session import checked_model_description
+    from pipelines.outdir import DirLock
     from pipelines.runner import ensure_fmu
 
-    from . import results
     from .case import FmuBlob
-    from .cluster import IN_PROCESS_STEPS, connect, run_cases
 
     if args.quiet:
         import logging
@@ -179,6 +181,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise
         print(f"stewart-sweep: warning: no FMU, so no cross-check ({exc})".replace("\n", " "), file=sys.stderr)
         blob, args.crosscheck = None, 0
+    with DirLock(out, "study"):        # one study at a time in OUT, as one run at a time in a run's --out
+        return _run_study(args, study, blob, out, progress, say)
+
+
+def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool, say) -> int:
+    """Run the cases (in this process or on Dask), write the table, plots and report, say the outcome."""
+    from . import results
+    from .cluster import IN_PROCESS_STEPS, connect, run_cases
+
     say(f"{study.name}: {len(study.cases)} cases -> {out} ({args.engine} engine)")
     t0 = time.perf_counter()
     here = (args.scheduler is None and args.workers is None and args.engine == "kernel"
@@ -233,22 +244,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _workspace(args: argparse.Namespace) -> int:
-    from .workspace import (
-        IN_PROCESS_EVALUATIONS,
-        feasibility_line,
-        load_workspace,
-        run_workspace,
-        workspace_table,
-        write_workspace,
-    )
+    from pipelines.outdir import DirLock
+
+    from .workspace import load_workspace
 
     ws = load_workspace(args.file)
     if args.dry_run:
         print(f"{ws.path}: {ws.n_poses} poses x {ws.n_motions} motions per pose, {ws.n_tasks} tasks")
         return EXIT_OK
-    from .cluster import connect
-
     out = args.out or Path("logs") / f"workspace-{ws.name}"
+    with DirLock(out, "workspace map"):
+        return _map_workspace(args, ws, out)
+
+
+def _map_workspace(args: argparse.Namespace, ws, out: Path) -> int:
+    from .cluster import connect
+    from .workspace import (
+        IN_PROCESS_EVALUATIONS,
+        feasibility_line,
+        run_workspace,
+        workspace_table,
+        write_workspace,
+    )
+
     t0 = time.perf_counter()
     progress = not args.quiet and (args.progress or sys.stderr.isatty())
     if args.scheduler is None and args.workers is None and ws.n_poses * ws.n_motions <= IN_PROCESS_EVALUATIONS:

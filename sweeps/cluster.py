@@ -29,6 +29,7 @@ from typing import Any
 
 from pipelines.errors import OutputError, UserError
 
+from . import SCHEDULER_TIMEOUT_S
 from .case import FmuBlob, run_batch
 from .design import Case, Study
 
@@ -41,12 +42,15 @@ class ClusterError(UserError):
 
 
 @contextlib.contextmanager
-def connect(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 10.0) -> Iterator[Any]:
-    """A ``distributed.Client`` for the study: the scheduler at ``scheduler`` (``tcp://HOST:8786``)
-    or a new local cluster of ``workers`` processes (default: the cores, at most 8)."""
+def connect(scheduler: str | None = None, workers: int | None = None,
+            timeout_s: float = SCHEDULER_TIMEOUT_S) -> Iterator[Any]:
+    """A ``distributed.Client`` for the study: the scheduler at ``scheduler`` (``tcp://HOST:8786``),
+    which must answer within ``timeout_s`` (:func:`_probe_scheduler`), or a new local cluster of
+    ``workers`` processes (default: the cores, at most 8)."""
     from distributed import Client, LocalCluster
 
     if scheduler:
+        _probe_scheduler(scheduler, timeout_s)
         try:
             client = Client(scheduler, timeout=f"{timeout_s}s")
         except (OSError, TimeoutError, ValueError) as exc:
@@ -77,6 +81,33 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout_s:
             cluster.close()
         finally:
             quiet.setLevel(level)
+
+
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Ask ``address`` for its identity, all of it within ``timeout_s``: a port that accepts and never
+    answers would hang ``distributed.Client`` for ever (its handshake has no timeout), and another
+    service's reply makes it read a frame length out of text (a MemoryError)."""
+    import asyncio
+
+    async def identity() -> Any:
+        from distributed.comm import connect as comm_connect
+
+        comm = await comm_connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    why = f"no Dask scheduler answered within {timeout_s:g} s"
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), timeout_s))
+    except (Exception, MemoryError) as exc:  # noqa: BLE001 -- whatever a wrong peer makes the comm raise
+        detail = "" if isinstance(exc, asyncio.TimeoutError | TimeoutError) else f": {type(exc).__name__}"
+        raise ClusterError(f"--scheduler {address}: {why}{detail} (is the address that of a running "
+                           "`dask scheduler`?)") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise ClusterError(f"--scheduler {address}: {why} (it answered, but not as a Dask scheduler)")
 
 
 @contextlib.contextmanager
@@ -141,14 +172,24 @@ class CaseStore:
                            "design": study.design, "seed": study.seed, "cases": len(study.cases),
                            "factors": [f.name for f in study.factors], "base": study.base})
 
-    def load(self) -> dict[str, dict[str, Any]]:
-        """Finished cases by case id (a half-written file cannot exist: writes are atomic)."""
+    def load(self, warn: Callable[[str], None] | None = None) -> dict[str, dict[str, Any]]:
+        """Finished cases by case id (a half-written file cannot exist: writes are atomic).  A file
+        that is not a finished case -- unreadable, not UTF-8, not JSON, not a row of this file's case
+        id (damaged by hand or by a disk) -- is reported through ``warn`` and its case runs again."""
         out: dict[str, dict[str, Any]] = {}
-        for f in self.dir.glob("*.json"):
+        for f in sorted(self.dir.glob("*.json")):
             try:
-                row = json.loads(f.read_text())
-            except (OSError, json.JSONDecodeError):
-                continue               # unreadable: the case runs again
+                row = json.loads(f.read_text(encoding="utf-8"))
+                problem = "" if isinstance(row, dict) and row.get("case_id") == f.stem and isinstance(
+                    row.get("case"), int) else "not a row with this case id and its case number"
+            except OSError as exc:
+                problem = f"cannot read it ({exc.strerror or exc})"
+            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+                problem = f"not JSON text ({type(exc).__name__})"
+            if problem:
+                if warn is not None:
+                    warn(f"{f}: not a finished case ({problem}); the case runs again")
+                continue
             out[row["case_id"]] = row
         return out
 
@@ -254,7 +295,7 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     """
     store = CaseStore(out_dir)
     store.open(study, fresh, blob.sha256 if blob is not None else "")
-    done = store.load()
+    done = store.load(lambda m: say(f"stewart-sweep: warning: {m}") if say is not None else None)
     wanted = {c.case_id for c in study.cases}
     done = {k: v for k, v in done.items() if k in wanted}
     pending = [c for c in study.cases if c.case_id not in done or (retry_failed and not done[c.case_id].get("ok"))]

@@ -53,7 +53,7 @@ import stewart_core as sc
 from pipelines import tomlfile
 from pipelines.errors import TrajectoryError, UserError
 from pipelines.fmu_session import VARIANTS
-from pipelines.runner import load_platform
+from pipelines.runner import MAX_STEPS, load_platform
 from pipelines.trajectories import Trajectory, make_trajectory
 from pipelines.trajectories import _load_toml as read_trajectory_file
 from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
@@ -70,6 +70,9 @@ SAMPLED_DESIGNS = ("sampled", "latin_hypercube", "sobol", "saltelli")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "normal": ("mean", "std")}
 #: Cases of a design above which the file is refused (a typo like num = 1e6 should not start a study).
 MAX_CASES = 100_000
+#: Commanded steps a study may plan, cases x the longest case (each case at most a run's MAX_STEPS):
+#: about a day of one core's kernel work, far more on the FMU.
+MAX_STUDY_STEPS = 10_000_000_000
 
 _PARAM_NAMES = {s.name for s in sc.PARAM_SPECS}
 _STUDY_KEYS = {"name", "platform", "design", "samples", "seed", "step_size", "duration", "variant", "f_ext",
@@ -293,12 +296,10 @@ class Case:
 
     @cached_property
     def n_steps(self) -> int:
-        duration = self.trajectory.duration_s if self.base.duration_s is None else self.base.duration_s
-        n = int(round(duration / self.base.step_size_s))
-        if n < 1:
-            raise SweepError(f"{self.label}: the duration {duration} s is shorter than one step of "
-                             f"{self.base.step_size_s} s")
-        return n
+        """This case's commanded steps (:func:`case_steps`: at most a run's)."""
+        if self.base.duration_s is not None:
+            return case_steps(self.base.duration_s, self.base.step_size_s, self.label, "study.duration")
+        return case_steps(self.trajectory.duration_s, self.base.step_size_s, self.label, "the trajectory's duration")
 
     @property
     def estimate_derivatives(self) -> bool:
@@ -390,7 +391,9 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
     bad = set(study) - _STUDY_KEYS
     if bad:
         raise SweepError(f"{where}: unknown key study.{sorted(bad)[0]} (keys: {', '.join(sorted(_STUDY_KEYS))})")
-    name = str(study.get("name", re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem)))
+    name = study.get("name", re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem))
+    if not isinstance(name, str):
+        raise SweepError(f"{where}: study.name = {name!r}: expected a text (a TOML string)")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise SweepError(f"{where}: study.name = {name!r}: use letters, digits, '.', '_' or '-'")
     platform_spec = resolve_platform(study.get("platform", "reference"), path.parent, f"{where}: study.platform")
@@ -434,6 +437,10 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
 
     base_params = sc.flatten_params(_platform(platform_spec, where))
     names = [f.name for f in factors]
+    if duration is not None:     # the plan's size before anything is drawn (else: once the trajectories are built)
+        n = math.prod(len(f.levels) for f in factors) if design == "full_factorial" else \
+            samples * (len(factors) + 2) if design == "saltelli" else samples
+        check_plan(n, case_steps(duration, step, where, "study.duration"), where)
     if design == "full_factorial":
         n = math.prod(len(f.levels) for f in factors)
         if n > MAX_CASES:
@@ -502,11 +509,31 @@ def _validate(cases: CaseTable, factors: list[Factor], bar) -> None:
                 break
             chosen.setdefault(i, None)
         traj_cases = list(chosen)
-    for i in traj_cases:
-        case = cases[i]
-        _ = case.trajectory, case.n_steps
+    longest = max(cases[i].n_steps for i in traj_cases)   # (builds each trajectory: the first problem raises)
+    check_plan(len(cases), longest, cases.base.where)
     if bar is not None:
         bar.update(len(cases))
+
+
+def case_steps(duration: float, step: float, where: str, source: str) -> int:
+    """round(duration / step): at least 1, at most the runner's MAX_STEPS (a huge or overflowing
+    duration, a tiny step: one line naming both, never an OverflowError)."""
+    ratio = duration / step
+    if not ratio <= MAX_STEPS:               # also catches inf and nan
+        raise SweepError(f"{where}: {source} = {duration:g} s at study.step_size = {step:g} s would be {ratio:.3g} "
+                         f"steps; a case has at most {MAX_STEPS:,} steps (as a run)")
+    n = int(round(ratio))
+    if n < 1:
+        raise SweepError(f"{where}: the duration {duration} s is shorter than one step of {step} s")
+    return n
+
+
+def check_plan(n_cases: int, steps: int, where: str) -> None:
+    """At most :data:`MAX_STUDY_STEPS` commanded steps in the study (``steps``: its longest case)."""
+    if n_cases * steps > MAX_STUDY_STEPS:
+        raise SweepError(f"{where}: {n_cases} cases of up to {steps} steps = {n_cases * steps:.3g} steps; a study "
+                         f"plans at most {MAX_STUDY_STEPS:,} commanded steps (fewer cases, a larger step_size or a "
+                         "shorter duration)")
 
 
 def _bar(enabled: bool, total: int, desc: str):
@@ -655,6 +682,7 @@ def parse_factor(name: str, spec: Any, design: str, rng: np.random.Generator, wh
             num = spec["num"]
             if isinstance(num, bool) or not isinstance(num, int) or num < 1:
                 raise SweepError(f"{label}.num = {num!r}: expected an integer >= 1")
+            _check_level_count(num, f"{label}.num")
             if num > 1 and lo == hi:
                 raise SweepError(f"{label}: empty range from = to = {lo} with num = {num}")
             values = np.linspace(lo, hi, num)
@@ -669,6 +697,12 @@ def parse_factor(name: str, spec: Any, design: str, rng: np.random.Generator, wh
         return Factor(name, kind, tuple(_level(float(v), kind, label) for v in values))
     raise SweepError(f"{label} = {spec!r}: expected {{from, to, num}}, {{from, to, step}} or a distribution "
                      f"({', '.join(DISTRIBUTIONS)}) with its two numbers")
+
+
+def _check_level_count(n: int, label: str) -> None:
+    """A factor has at most :data:`MAX_CASES` levels (checked before any is made or drawn)."""
+    if n > MAX_CASES:
+        raise SweepError(f"{label} = {n}: more levels than a study may have ({MAX_CASES})")
 
 
 def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
@@ -697,6 +731,7 @@ def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise SweepError(f"{label}.count = {count!r}: a random factor in a full factorial needs count = "
                          "number of levels (an integer >= 1)")
+    _check_level_count(count, f"{label}.count")
     levels = tuple(_level(float(v), kind, label) for v in _sample(factor.distribution, count, rng))
     return Factor(name, kind, levels, factor.distribution)
 
