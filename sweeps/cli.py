@@ -8,8 +8,10 @@ or the FMU/cluster failed; 2 bad command line or sweep file (one line, nothing r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from pipelines.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, run_command
@@ -210,8 +212,9 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
         note += (f" Cross-check: cases {', '.join(map(str, check.cases))} run on the FMU too: "
                  + ("every metric bitwise equal." if not check.mismatches else
                     f"{len(check.mismatches)} metrics differ."))
-    files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
-                              actuators=args.actuator)
+    with _output_errors(out):
+        files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
+                                  actuators=args.actuator)
     violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
@@ -274,7 +277,8 @@ def _map_workspace(args: argparse.Namespace, ws, out: Path) -> int:
     else:
         with connect(args.scheduler, args.workers) as client:
             result = run_workspace(client, ws, progress=progress)
-    files = write_workspace(ws, result, Path(out))
+    with _output_errors(out):
+        files = write_workspace(ws, result, Path(out))
     wall = time.perf_counter() - t0
     if not args.quiet:
         where = f"{'on' if result.workers else 'in'} {_workers(result.workers)}"
@@ -284,6 +288,18 @@ def _map_workspace(args: argparse.Namespace, ws, out: Path) -> int:
         for label, path in files.items():
             print(f"  {label:<28} {path}")
     return EXIT_OK
+
+
+@contextlib.contextmanager
+def _output_errors(out: Path) -> Iterator[None]:
+    """A table or plot that cannot be written (a full disk: pyarrow, matplotlib and PIL raise
+    OSError) is an output error, one line and exit 2; the finished cases stay in OUT/cases."""
+    from pipelines.errors import OutputError
+
+    try:
+        yield
+    except OSError as exc:
+        raise OutputError(f"writing the results into {out} failed: {exc.strerror or exc}") from None
 
 
 def _workers(n: int) -> str:

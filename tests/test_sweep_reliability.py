@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_reliability_runner import small_fs  # noqa: F401 -- the 2 MiB tmpfs fixture
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -222,3 +223,12 @@ def test_a_double_ctrl_c_on_the_local_cluster_is_one_line_and_exit_130(tmp_path,
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and len(lines) == 1 and lines[0].startswith("stewart-sweep: interrupted"), stderr
     assert 1 <= len(list((out / "cases").glob("*.json"))) < 200
+
+
+@pytest.mark.parametrize("used_kib", [2048, 2040, 2000, 1900])
+def test_a_full_disk_is_one_line_and_exit_2(small_fs, fmu_file, used_kib):  # noqa: F811
+    """The lock, study.json, a case file, the Parquet table or a plot meets the full disk."""
+    (small_fs / "fill").write_bytes(bytes(used_kib * 1024))
+    path = study_file(small_fs.parent)
+    line = one_line(sweep(str(path), "-q", "--fmu", str(fmu_file), "--out", str(small_fs / "o")), 2)
+    assert "No space left on device" in line and str(small_fs) in line, line
