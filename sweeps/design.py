@@ -181,7 +181,9 @@ class Case:
         return f"{self.base.where}: case {self.index} ({_describe(self.factors)})"
 
     def _of(self, kind: str) -> tuple:
-        return tuple((k, _jsonable(v)) for k, v in self.factors.items() if self.base.kinds.get(k) == kind)
+        """This case's factors of ``kind`` as a memo key: hashable also for list levels (a pose)."""
+        return tuple((k, json.dumps(_jsonable(v), sort_keys=True)) for k, v in self.factors.items()
+                     if self.base.kinds.get(k) == kind)
 
     @cached_property
     def params(self) -> dict[str, float]:

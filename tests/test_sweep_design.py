@@ -64,6 +64,14 @@ def test_step_range_wildcard_legs_and_trajectory_factor(tmp_path):
     assert c.trajectory.duration_s == pytest.approx(0.3) and c.n_steps == 150
 
 
+def test_a_list_valued_trajectory_factor_builds_each_cases_trajectory(tmp_path):
+    """A pose as a factor level (a list: the trajectory cache's key must still be hashable)."""
+    path = write(tmp_path, '"trajectory.end" = [[0.0, 0.0, 0.85, 0.0, 0.0, 0.0], [0.0, 0.0, 1.2, 0.0, 0.0, 0.0]]\n')
+    study = load_study(path)
+    ends = [c.trajectory.sample(np.array([c.trajectory.duration_s]))[0][0, 2] for c in study.cases]
+    assert ends == pytest.approx([0.85, 1.2]) and all(c.n_steps == 100 for c in study.cases)
+
+
 def test_sampled_design_is_seeded_and_within_bounds(tmp_path):
     factors = '"platform.mass" = { uniform = [20.0, 80.0] }\n"variant" = ["full", "massless_legs"]\n'
     a = load_study(write(tmp_path, factors, 'design = "sampled"\nsamples = 12\nseed = 3', "a.toml"))
