@@ -1,17 +1,22 @@
-"""What pyproject.toml promises an install: the packages whose internals the code relies on are held
+"""What pyproject.toml promises an install: a wheel holds every file the commands read (a `pip install .`
+builds the FMU and runs), the packages whose internals the code relies on are held
 below their next minor release."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
+import zipfile
 from importlib import metadata
 from pathlib import Path
 
+import pytest
 from packaging.requirements import Requirement
 from packaging.version import Version
+from system_tools import require
 
 REPO = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())
@@ -115,3 +120,69 @@ def test_a_command_that_needs_an_extra_names_it_in_one_line(tmp_path):
     assert proc.returncode == 2 and "pip install -e '.[pythonfmu]'" in proc.stderr, proc.stderr
     proc = lean("--all-platforms", "--out-dir", str(tmp_path / "a"), tmp_path=tmp_path, module="fmu.build")
     assert proc.returncode == 2 and "pip install -e '.[cross]'" in proc.stderr, proc.stderr
+
+
+# --------------------------------------------------------------------------------------------
+# a wheel (a non-editable `pip install .`) holds every file the commands read, not only modules
+
+
+def _tracked(*args: str) -> list[str]:
+    out = subprocess.run(["git", "-C", str(REPO), "ls-files", *args], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.splitlines()
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel `pip wheel .` builds from the committed files (copied out, so the build's own
+    build/ and egg-info never land in the tree), as a user's `pip install .` does: in an isolated
+    build environment with pyproject.toml's build requirements (from PyPI, or pip's cache)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
+    for name in _tracked():
+        path = REPO / name
+        if path.is_file():
+            (src / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, src / name)
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(tmp / "dist")],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    (whl,) = (tmp / "dist").glob("stewart_fmu-*.whl")
+    return whl
+
+
+def test_the_wheel_holds_every_committed_file_of_the_packages(wheel):
+    """The FMU build reads fmu/native (framework, model, FMI headers) and the kernel's C sources,
+    the pythonfmu build fmu/shim, stewart run the Foxglove layout: none is a module, each must be
+    package data (without it a `pip install .` could not build the FMU)."""
+    packages = tuple(f"{p.removesuffix('*')}/" for p in PYPROJECT["tool"]["setuptools"]["packages"]["find"]["include"])
+    with zipfile.ZipFile(wheel) as zf:
+        held = set(zf.namelist())
+    committed = [n for n in _tracked() if n.startswith(packages)]
+    assert any(n.startswith("fmu/native/fmi2/") for n in committed)      # the listing is what it should be
+    assert [n for n in committed if n not in held] == []
+    # and nothing built in the tree: a stale FMU in fmu/build must not ship
+    assert [n for n in held if n.startswith(("fmu/build/", "tests/", "logs/"))] == []
+
+
+def test_stewart_run_works_from_an_installed_wheel(wheel, tmp_path):
+    """`pip install .` into a new venv, then `stewart run`: it builds the FMU from the installed
+    sources (site-packages/fmu/native, stewart_core/kernel) and runs it.  The venv sees the system's
+    packages (--system-site-packages, --no-deps: no network); the project itself is the wheel's."""
+    require("cc")
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, timeout=300)
+    py = venv / "bin" / "python"
+    proc = subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--ignore-installed", str(wheel)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    where = subprocess.run([str(py), "-c", "import fmu; print(fmu.__file__)"], capture_output=True, text=True,
+                           cwd=tmp_path, env=env, timeout=120)
+    assert where.stdout.startswith(str(venv)), where.stdout + where.stderr      # the wheel's, not the tree's
+    run = subprocess.run([str(venv / "bin" / "stewart"), "run", "--duration", "0.05", "-q", "--out",
+                          str(tmp_path / "run")], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=900)
+    assert run.returncode == 0, run.stderr
+    assert (venv / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages" / "fmu"
+            / "build" / "StewartPlatform.fmu").is_file()
+    assert (tmp_path / "run" / "summary.json").is_file()
