@@ -146,16 +146,29 @@ def is_stale(fmu: str | Path | None = None, kind: str = "native", platforms: str
     return built_guid(fmu) != expected_guid(kind)
 
 
+@functools.cache
+def _inputs_commit_time() -> str | None:
+    """Commit time (seconds) of the last commit that changed fmu/ or stewart_core/ (the build's
+    inputs), None outside a git checkout of this project (an installed package).  Not HEAD's time:
+    a commit of docs or tests would change the FMU's bytes; and looked up once per process, so the
+    builds of one run (a test session's FMU and its rebuild) carry one stamp while commits land."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(REPO), *args], check=True, capture_output=True, text=True,
+                              timeout=30).stdout.strip()
+
+    try:
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != REPO.resolve():
+            return None           # an install inside another repository (a venv in a project)
+        return git("log", "-1", "--format=%ct", "--", "fmu", "stewart_core") or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def _generation_time() -> str:
     """UTC time stamp for generationDateAndTime: SOURCE_DATE_EPOCH if set (reproducible-builds
-    convention), else the time of the git HEAD commit, else the zip epoch."""
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is None:
-        try:
-            epoch = subprocess.run(["git", "-C", str(REPO), "log", "-1", "--format=%ct"], check=True,
-                                   capture_output=True, text=True, timeout=10).stdout.strip() or None
-        except (OSError, subprocess.SubprocessError):
-            epoch = None
+    convention), else the time of the last commit that changed the build's inputs, else the zip
+    epoch."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH") or _inputs_commit_time()
     seconds = int(epoch) if epoch else 315532800
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(seconds))
 
