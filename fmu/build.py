@@ -192,14 +192,16 @@ def _write_reproducible(entries: dict[str, bytes], dest: Path) -> None:
 def _native_entries(tmp: Path, guid: str, stamp: str, model: str, platforms: str) -> dict[str, bytes]:
     sources = tmp / "sources"
     c_files = native_build.stage_sources(sources, guid, model)
-    entries = native_build.compile_binaries(sources, c_files, tmp / "bin", platforms)
+    entries = native_build.compile_binaries(sources, c_files, tmp / "bin", platforms, model)
     for path in sorted(sources.iterdir()):
         entries[f"sources/{path.name}"] = path.read_bytes()
     facts = model_description.BuildFacts(
         generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains(platforms))})",
         needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files),
-        provides_directional_derivative=True)
-    entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts)
+        provides_directional_derivative=model in native_build.MODEL_SOURCES)
+    closed_loop = native_build._closed_loop_model(model)    # plant, controller, pose source: fmu.models
+    iface = None if closed_loop is None else closed_loop.interface()
+    entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts, iface)
     return entries
 
 
@@ -209,7 +211,8 @@ def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind
     (:func:`fmu_path`, or ``dest`` if given).  ``platforms`` (native only): ``host`` this machine's
     binary only, ``all`` every platform (zig).  ``use_shim=False`` (pythonfmu only) keeps pythonfmu's
     binary as the entry point.  ``model="nothing"`` (native only) builds the benchmark's do-nothing
-    FMU with the same variables."""
+    FMU with the same variables; ``plant``, ``controller``, ``pose_source`` (native only, with ``dest``)
+    the closed loop's FMUs (:func:`fmu.models.build_model_fmu` is their entry point)."""
     if kind not in KINDS:
         raise ValueError(f"unknown FMU build kind {kind!r}: use one of {', '.join(KINDS)}")
     native_build.platforms_of(platforms)              # an unknown set fails here, before any work
@@ -225,7 +228,8 @@ def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind
     if problems:
         raise RuntimeError("modelDescription.xml does not validate against the FMI 2.0 schema:\n"
                            + "\n".join(problems))
-    entries["documentation/index.html"] = index_html(kind)
+    if model in native_build.MODEL_SOURCES:    # the closed loop's FMUs are documented in docs/plant.md
+        entries["documentation/index.html"] = index_html(kind)
     target = Path(dest) if dest is not None else fmu_path(out_dir, kind)
     _write_reproducible(entries, target)
     return target

@@ -5,6 +5,8 @@ variables, value references, units, start values, ranges and ModelStructure are 
 construction; only the build's own facts differ (GUID, generationTool, needsExecutionTool, log
 categories, the native build's ``<SourceFiles>``).  :func:`check_pythonfmu_variables` verifies
 that the variables pythonfmu registered from the slave are the table's, in value-reference order.
+The closed loop's FMUs (plant, controller, pose source: :mod:`fmu.models`) get theirs from the same
+function with their :class:`fmu.model_interface.ModelInterface`.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 from lxml import etree
 
 from . import stewart_platform_interface as spi
+from .model_interface import ModelInterface
 
 DESCRIPTION = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedrammehr & Mahboubkhah): actuator "
                "forces and joint reactions for a prescribed pose trajectory")
@@ -47,9 +50,9 @@ def _num(x: float | int | bool) -> str:
     return repr(float(x))
 
 
-def _unit_definitions() -> etree._Element:
+def _unit_definitions(unit_table: dict[str, dict[str, int]]) -> etree._Element:
     units = etree.Element("UnitDefinitions")
-    for name, exps in spi.UNITS.items():
+    for name, exps in unit_table.items():
         unit = etree.SubElement(units, "Unit", name=name)
         etree.SubElement(unit, "BaseUnit", {k: str(v) for k, v in exps.items()})
         if name in spi.DISPLAY_UNITS:
@@ -74,8 +77,7 @@ def _type_element(v: spi.Variable) -> etree._Element:
     return etree.Element(v.type, attrs)
 
 
-def _model_structure(spec: tuple[spi.Variable, ...]) -> etree._Element:
-    deps = spi.output_dependencies(spec)
+def _model_structure(spec: tuple[spi.Variable, ...], deps: dict[int, tuple[int, ...]]) -> etree._Element:
     params = [i for i, v in enumerate(spec) if v.causality == "parameter"]
     structure = etree.Element("ModelStructure")
     outputs = etree.SubElement(structure, "Outputs")
@@ -89,16 +91,25 @@ def _model_structure(spec: tuple[spi.Variable, ...]) -> etree._Element:
     return structure
 
 
-def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
-    """The complete modelDescription.xml (UTF-8 bytes)."""
-    spec = spi.variables()
+def generate(guid: str, generation_time: str, facts: BuildFacts, iface: ModelInterface | None = None) -> bytes:
+    """The complete modelDescription.xml (UTF-8 bytes): of the inverse FMU (the table
+    :mod:`fmu.stewart_platform_interface`), or of the closed loop's FMU whose ``iface`` is given."""
+    if iface is None:
+        spec, units = spi.variables(), spi.UNITS
+        identifier, description = spi.MODEL_IDENTIFIER, DESCRIPTION
+        step, stop = spi.DEFAULT_STEP_SIZE, 10.0
+    else:
+        spec, units = iface.variables, iface.units()
+        identifier, description = iface.model_identifier, iface.description
+        step, stop = iface.default_step_size, iface.default_stop_time
+    deps = spi.output_dependencies(spec) if iface is None else iface.output_dependencies(spec)
     root = etree.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": spi.MODEL_IDENTIFIER, "guid": guid, "description": DESCRIPTION,
+        "fmiVersion": "2.0", "modelName": identifier, "guid": guid, "description": description,
         "author": "stewart-fmu", "version": "0.1.0", "license": "MIT", "generationTool": facts.generation_tool,
         "generationDateAndTime": generation_time, "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0"})
     cs = etree.SubElement(root, "CoSimulation", {
-        "modelIdentifier": spi.MODEL_IDENTIFIER,
+        "modelIdentifier": identifier,
         "needsExecutionTool": _num(facts.needs_execution_tool),
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
@@ -110,12 +121,11 @@ def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
         sources = etree.SubElement(cs, "SourceFiles")
         for name in facts.source_files:
             etree.SubElement(sources, "File", name=name)
-    root.append(_unit_definitions())
+    root.append(_unit_definitions(units))
     cats = etree.SubElement(root, "LogCategories")
     for name, text in facts.log_categories:
         etree.SubElement(cats, "Category", name=name, description=text)
-    etree.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0",
-                     stepSize=_num(spi.DEFAULT_STEP_SIZE))
+    etree.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=_num(float(stop)), stepSize=_num(step))
     variables = etree.SubElement(root, "ModelVariables")
     for vr, v in enumerate(spec):
         attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
@@ -126,7 +136,7 @@ def generate(guid: str, generation_time: str, facts: BuildFacts) -> bytes:
             attrs["initial"] = "exact"
         sv = etree.SubElement(variables, "ScalarVariable", attrs)
         sv.append(_type_element(v))
-    root.append(_model_structure(spec))
+    root.append(_model_structure(spec, deps))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 

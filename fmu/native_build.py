@@ -171,19 +171,65 @@ def toolchains(platforms: str = "host") -> tuple[Toolchain, ...]:
     return tuple(_zig_toolchain(plat) for plat in platforms_of(platforms))
 
 
+def _closed_loop_model(model: str):
+    """The :class:`fmu.models.NativeModel` of a closed-loop FMU, None for ``stewart``/``nothing``."""
+    if model in MODEL_SOURCES:
+        return None
+    from .models import native_model
+
+    return native_model(model)
+
+
+def _variables_header(model: str) -> str:
+    """The text of the model's generated ``sp_variables.h``."""
+    spec = _closed_loop_model(model)
+    if spec is None:
+        return c_header()
+    from .c_header import model_header
+
+    return model_header(spec.interface(), f"fmu/{spec.interface_module}.py")
+
+
+def _model_file(model: str) -> Path:
+    spec = _closed_loop_model(model)
+    return NATIVE_DIR / MODEL_SOURCES[model] if spec is None else spec.source_dir / spec.c_source
+
+
+def _uses_kernel(model: str) -> bool:
+    spec = _closed_loop_model(model)
+    return model == "stewart" if spec is None else spec.uses_kernel
+
+
+def _kernel_headers(model: str) -> bool:
+    """Whether sources/ holds the kernel's headers: the inverse FMU and the do-nothing FMU (as they always
+    did), and a closed-loop model that links the kernel."""
+    return model in MODEL_SOURCES or _uses_kernel(model)
+
+
+def model_identifier(model: str) -> str:
+    """The modelIdentifier (binary and FMU name) of ``model``."""
+    from .stewart_platform_interface import MODEL_IDENTIFIER
+
+    spec = _closed_loop_model(model)
+    return MODEL_IDENTIFIER if spec is None else spec.model_identifier
+
+
 def stage_sources(dest: Path, guid: str, model: str = "stewart") -> list[str]:
     """Write the FMU's sources/ into ``dest``, flat (an importer compiles it with only ``-I sources``),
-    including the generated ``sp_variables.h`` and ``fmu_guid.h``; returns the .c file names."""
+    including the generated ``sp_variables.h`` (the model's own: the inverse FMU's, or a closed-loop
+    model's, :mod:`fmu.models`) and ``fmu_guid.h``; returns the .c file names."""
     dest.mkdir(parents=True, exist_ok=True)
     for name in HEADERS:
-        text = c_header() if name == "sp_variables.h" else (NATIVE_DIR / name).read_text()
+        text = _variables_header(model) if name == "sp_variables.h" else (NATIVE_DIR / name).read_text()
         (dest / Path(name).name).write_text(text)
-    for name in KERNEL_HEADERS:
+    for name in KERNEL_HEADERS if _kernel_headers(model) else ():
         shutil.copyfile(KERNEL_DIR / name, dest / name)
-    c_files = [*FRAMEWORK_SOURCES, MODEL_SOURCES[model]]
-    for name in c_files:
+    for name in FRAMEWORK_SOURCES:
         shutil.copyfile(NATIVE_DIR / name, dest / name)
-    if model == "stewart":
+    model_file = _model_file(model)
+    shutil.copyfile(model_file, dest / model_file.name)
+    c_files = [*FRAMEWORK_SOURCES, model_file.name]
+    if _uses_kernel(model):
         for name in KERNEL_SOURCES:
             shutil.copyfile(KERNEL_DIR / name, dest / name)
         c_files += list(KERNEL_SOURCES)
@@ -200,20 +246,20 @@ def input_digest(model: str = "stewart", platforms: str = "host") -> str:
     h.update(f"model {model}\nflags {' '.join(CFLAGS)}\n".encode())
     for tc in toolchains(platforms):
         h.update(f"toolchain {tc.platform}: {tc.identity}\n".encode())
-    files = [NATIVE_DIR / n for n in (*HEADERS, *FRAMEWORK_SOURCES, MODEL_SOURCES[model]) if n != "sp_variables.h"]
-    files += [KERNEL_DIR / n for n in KERNEL_HEADERS]
-    if model == "stewart":
+    files = [NATIVE_DIR / n for n in (*HEADERS, *FRAMEWORK_SOURCES) if n != "sp_variables.h"] + [_model_file(model)]
+    files += [KERNEL_DIR / n for n in KERNEL_HEADERS] if _kernel_headers(model) else []
+    if _uses_kernel(model):
         files += [KERNEL_DIR / n for n in KERNEL_SOURCES]
     for path in files:
         h.update(path.relative_to(REPO).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    h.update(b"sp_variables.h\0" + c_header().encode())
+    h.update(b"sp_variables.h\0" + _variables_header(model).encode())
     return h.hexdigest()
 
 
-def compile_binaries(sources: Path, c_files: list[str], work: Path, platforms: str = "host") -> dict[str, bytes]:
+def compile_binaries(sources: Path, c_files: list[str], work: Path, platforms: str = "host",
+                     model: str = "stewart") -> dict[str, bytes]:
     """Compile the staged sources for each platform of ``platforms``; returns {zip entry name: bytes}."""
-    from .stewart_platform_interface import MODEL_IDENTIFIER
-
+    MODEL_IDENTIFIER = model_identifier(model)
     out: dict[str, bytes] = {}
     work.mkdir(parents=True, exist_ok=True)
     for tc in toolchains(platforms):

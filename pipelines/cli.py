@@ -129,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--all-platforms", action="store_true",
                    help="every platform's binary, cross-compiled with zig (pip install -e '.[cross]'); an FMU "
                         "with this machine's binary only is then stale")
+    p.add_argument("--model", choices=("plant", "controller", "pose_source", "all"), default=None,
+                   help="build a closed-loop FMU instead (fmu/build/StewartPlatformPlant.fmu, StewartController.fmu, "
+                        "StewartPoseSource.fmu; docs/plant.md); all: those three and the inverse FMU "
+                        "(default: the inverse FMU only)")
     p.set_defaults(func=cmd_build_fmu)
 
     p = sub.add_parser("validate-fmu", help="validate the built FMU with fmpy",
@@ -244,7 +248,41 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _build_model_fmus(args: argparse.Namespace) -> int:
+    """``build-fmu --model``: the closed loop's FMUs (fmu.models), each reused when up to date."""
+    from fmu import build, models
+
+    names = models.MODEL_NAMES if args.model == "all" else (args.model,)
+    stale_any = False
+    for name in names:
+        target = models.model_fmu_path(name)
+        all_platforms = True if args.all_platforms else None
+        stale = models.is_model_stale(name, target, all_platforms)
+        if args.check:
+            stale_any |= stale
+            print(f"{target}: {'stale or missing' if stale else 'up to date'}"
+                  + ("" if stale else f"; {build.describe_platforms(target)}"))
+            continue
+        if not args.force and not stale:
+            print(f"{target} is up to date (guid {build.built_guid(target)}; --force rebuilds); "
+                  f"{build.describe_platforms(target)}")
+            continue
+        try:
+            path = models.build_model_fmu(name, all_platforms=bool(args.all_platforms), force=True)
+        except RuntimeError as exc:
+            raise UserError(f"building {target.name} failed: {exc}") from None
+        print(f"{path} (guid {build.built_guid(path)}); {build.describe_platforms(path)}")
+    return EXIT_FAILED if stale_any else EXIT_OK
+
+
 def cmd_build_fmu(args: argparse.Namespace) -> int:
+    if args.model is not None:
+        status = _build_model_fmus(args)
+        return status if args.model != "all" else max(status, _build_inverse_fmu(args))
+    return _build_inverse_fmu(args)
+
+
+def _build_inverse_fmu(args: argparse.Namespace) -> int:
     from fmu import build
 
     target = build.fmu_path()

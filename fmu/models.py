@@ -1,0 +1,103 @@
+"""The closed loop's native FMUs beside the inverse one: build them, tell whether a built one is stale.
+
+    build_model_fmu("plant")        -> fmu/build/StewartPlatformPlant.fmu
+    build_model_fmu("controller")   -> fmu/build/StewartController.fmu
+    build_model_fmu("pose_source")  -> fmu/build/StewartPoseSource.fmu
+
+Each is built like the inverse FMU (:func:`fmu.build.build_fmu`: the same FMI 2.0 framework
+``fmu/native/fmu_framework.c`` + ``fw_common.c``, the same flags, toolchains, reproducible archive and
+source-hash GUID) from its model file and its interface table: ``fmu/native/<model>/<model>_model.c``,
+``fmu/<model>_interface.py``, which generates modelDescription.xml and the model's
+``fmu/native/<model>/sp_variables.h`` (its own include directory: the framework includes
+"sp_variables.h" and each model gets its own).  docs/plant.md describes the three.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+
+FMU_DIR = Path(__file__).resolve().parent
+NATIVE_DIR = FMU_DIR / "native"
+
+
+@dataclass(frozen=True)
+class NativeModel:
+    """One closed-loop FMU: its name (``plant``), interface module (``plant_interface``), model
+    file under ``fmu/native/<name>/``, whether it links the stewart_core kernel."""
+
+    name: str
+    interface_module: str
+    c_source: str
+    uses_kernel: bool
+
+    def interface(self):
+        """Its :class:`fmu.model_interface.ModelInterface`."""
+        return importlib.import_module(f"fmu.{self.interface_module}").interface()
+
+    @property
+    def model_identifier(self) -> str:
+        return self.interface().model_identifier
+
+    @property
+    def source_dir(self) -> Path:
+        """The model's own folder: its C file and its generated sp_variables.h."""
+        return NATIVE_DIR / self.name
+
+    @property
+    def header_path(self) -> Path:
+        return self.source_dir / "sp_variables.h"
+
+
+MODELS: dict[str, NativeModel] = {
+    "plant": NativeModel("plant", "plant_interface", "plant_model.c", uses_kernel=True),
+    "controller": NativeModel("controller", "controller_interface", "controller_model.c", uses_kernel=False),
+    "pose_source": NativeModel("pose_source", "pose_source_interface", "pose_source_model.c", uses_kernel=False),
+}
+#: The names build_model_fmu accepts (``stewart build-fmu --model``: these, ``all``, or the inverse FMU by default).
+MODEL_NAMES = tuple(MODELS)
+
+
+def native_model(name: str) -> NativeModel:
+    """The :class:`NativeModel` called ``name``; ValueError naming the choices otherwise."""
+    if name not in MODELS:
+        raise ValueError(f"unknown model {name!r}: use one of {', '.join(MODEL_NAMES)}")
+    return MODELS[name]
+
+
+def model_fmu_path(name: str, out_dir: str | Path | None = None) -> Path:
+    """Where :func:`build_model_fmu` writes the FMU of ``name``: ``<out_dir>/<modelIdentifier>.fmu``."""
+    from .build import DEFAULT_OUT_DIR
+
+    return Path(DEFAULT_OUT_DIR if out_dir is None else out_dir) / f"{native_model(name).model_identifier}.fmu"
+
+
+def is_model_stale(name: str, fmu: str | Path | None = None, all_platforms: bool | None = None) -> bool:
+    """True if the FMU of ``name`` (default: its :func:`model_fmu_path`) is missing or was built from other
+    sources; with ``all_platforms`` given, also if it holds another set of binaries."""
+    from . import build
+
+    native_model(name)
+    fmu = model_fmu_path(name) if fmu is None else Path(fmu)
+    held = build.platform_set(fmu)
+    want = None if all_platforms is None else ("all" if all_platforms else "host")
+    if held is None or (want is not None and held != want):
+        return True
+    return build.built_guid(fmu) != build.expected_guid("native", name, held)
+
+
+def build_model_fmu(name: str, all_platforms: bool = False, out_dir: str | Path | None = None,
+                    force: bool = False) -> Path:
+    """Build the FMU of ``name`` (``plant``, ``controller``, ``pose_source``) into ``out_dir`` (default
+    fmu/build), or reuse the one there if it is up to date (the staleness check of the inverse FMU:
+    its GUID is the hash of the current sources and toolchains); returns its path.  ``all_platforms``:
+    linux64, win64 and darwin64 with zig, else this machine's binary only."""
+    from . import build
+
+    native_model(name)
+    dest = model_fmu_path(name, out_dir)
+    platforms = "all" if all_platforms else "host"
+    if not force and not is_model_stale(name, dest, all_platforms):
+        return dest
+    return build.build_fmu(model=name, dest=dest, platforms=platforms)
