@@ -209,6 +209,11 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_sweep_arguments(p)
     p.set_defaults(func=cmd_sweep, too_large=SWEEP_TOO_LARGE)
+
+    # the closed loop on co-simulation engines lives in the systems package (docs/system.md)
+    from systems.cli import add_arguments as add_system_arguments
+
+    add_system_arguments(sub)
     return parser
 
 
@@ -472,7 +477,7 @@ TOO_LARGE = "an input file or the run is too large for this machine: use a short
 
 
 #: Subcommands that load the FMU's native library: run in a child process (see :func:`_isolated`).
-ISOLATED = ("run", "validate-fmu", "replay")
+ISOLATED = ("run", "validate-fmu", "replay", "system")
 
 
 def _isolated(args: argparse.Namespace) -> int:

@@ -17,6 +17,7 @@ EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
     "sweep": ("studies on Dask with their plots", ("distributed", "dask", "matplotlib")),
     "cross": ("the win64 and darwin64 binaries, cross-compiled with zig", ("ziglang",)),
     "pythonfmu": ("the pythonfmu build of the FMU", ("pythonfmu",)),
+    "system": ("the co-simulation engines of stewart system run", ("libcosimpy", "ecospy")),
 }
 
 

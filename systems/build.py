@@ -1,0 +1,81 @@
+"""``stewart system build``: the shipped system files from the current FMUs, reproducibly.
+
+Text (committed; tests/test_system_files.py checks it equals a fresh generation):
+  examples/closed_loop_ssp/SystemStructure.ssd    the SSP's system structure (the unpacked package)
+  examples/closed_loop_osp/OspSystemStructure.xml the OSP system structure
+Binaries (written here, not committed: .gitignore):
+  examples/closed_loop_ssp/resources/*.fmu        the four FMUs the SSD names
+  examples/closed_loop.ssp                        the SSP package: the SSD and resources/ in one zip
+  examples/closed_loop_osp/*.fmu                  the FMUs next to the OSP file
+The FMUs are (re)built first when stale (fmu.models for the three loop FMUs, fmu.build for the
+inverse FMU)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from systems import osp, ssp
+from systems.loop import BUILD_NAMES, COMPONENTS, Loop, make_loop
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+SSP_DIR = EXAMPLES / "closed_loop_ssp"
+SSP_FILE = EXAMPLES / "closed_loop.ssp"
+OSP_DIR = EXAMPLES / "closed_loop_osp"
+
+DESCRIPTION = ("Closed loop of a 6-UPS Stewart platform (stewart-fmu, docs/system.md): a pose source, the inverse "
+               "dynamics as feedforward, a leg-space PD controller and the forward-dynamics plant")
+
+
+def shipped_loop() -> Loop:
+    """The shipped system: the reference platform, the default point-to-point move, the documented gains."""
+    return make_loop()
+
+
+def texts(loop: Loop | None = None) -> dict[Path, str]:
+    """The committed text files, path -> content."""
+    loop = loop or shipped_loop()
+    return {SSP_DIR / ssp.SSD_NAME: ssp.write_ssd(loop, DESCRIPTION), OSP_DIR / osp.FILE_NAME: osp.write_osp(loop)}
+
+
+def ensure_fmus(log=print, force: bool = False) -> dict[str, Path]:
+    """instance -> the FMU file, each (re)built when missing or stale."""
+    from fmu import build as inverse_build
+    from fmu import models
+
+    out = {}
+    for instance, name in BUILD_NAMES.items():
+        if name is None:
+            target = inverse_build.fmu_path()
+            if force or inverse_build.is_stale(target):
+                log(f"building {target.name} ...")
+                target = inverse_build.build_fmu()
+            out[instance] = Path(target)
+        else:
+            if force or models.is_model_stale(name):
+                log(f"building {COMPONENTS[instance]}.fmu ...")
+            out[instance] = Path(models.build_model_fmu(name, force=force))
+    return out
+
+
+def _copy(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if not dst.exists() or dst.read_bytes() != src.read_bytes():
+        shutil.copyfile(src, dst)
+
+
+def build(log=print, force: bool = False) -> dict[str, Path]:
+    """Write every shipped system file (text and binaries); returns name -> path."""
+    fmus = ensure_fmus(log, force)
+    written = {}
+    for path, text in texts().items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+        written[path.name] = path
+    for instance, model in COMPONENTS.items():
+        _copy(fmus[instance], SSP_DIR / ssp.resource(instance))
+        _copy(fmus[instance], OSP_DIR / f"{model}.fmu")
+    written["ssp"] = ssp.pack((SSP_DIR / ssp.SSD_NAME).read_text(), fmus, SSP_FILE)
+    return written
