@@ -46,42 +46,117 @@ def _cell(value: Any) -> Any:
     return str(value)
 
 
-def table_rows(study: Study, rows: list[dict[str, Any]]) -> tuple[list[str], list[dict[str, Any]]]:
-    """Column order (case, case_id, factors, metrics) and the rows with every column present."""
-    factors = [f.name for f in study.factors]
+def table_columns(study: Study) -> list[str]:
+    """Column order: case, case_id, the factors, the metrics (:func:`sweeps.case.result_columns`)."""
     rest = [c for c in result_columns() if c not in ("case", "case_id")]
-    columns = ["case", "case_id", *factors, *rest]
+    return ["case", "case_id", *(f.name for f in study.factors), *rest]
+
+
+def table_rows(study: Study, rows: list[dict[str, Any]]) -> tuple[list[str], list[dict[str, Any]]]:
+    """Column order and the rows with every column present (a pose-valued factor as text)."""
+    columns = table_columns(study)
     kept = {c for c in columns if c.endswith(".force_speed")}    # a list of (speed, force) points stays one
     return columns, [{c: (r.get(c) if c in kept else _cell(r.get(c))) for c in columns} for r in rows]
 
 
-def write_parquet(study: Study, rows: list[dict[str, Any]], path: Path, fmu_sha256: str = "") -> Path:
-    """The results table as Parquet (atomically: a reader never sees half a file): SQL-friendly
-    column names, each column's unit and description, the provenance (:mod:`sweeps.schema`)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+#: Column kinds (:mod:`sweeps.arrow`) of the table's fixed columns; the other metrics are float64.
+_KINDS = {**dict.fromkeys(("case", "status_flags", "steps", "valid_steps", "discarded_steps", "violating_steps"),
+                          "int64"),
+          **dict.fromkeys(("ok", "violation"), "bool"),
+          **dict.fromkeys(("case_id", "error", "infeasible_pose_policy", "engine", "worker", "record_dir"), "string")}
 
-    from .schema import provenance, with_docs
 
-    columns, cells = table_rows(study, rows)
-    data = {c: [r[c] for r in cells] for c in columns}
-    for c in ("status_flags", "steps", "valid_steps", "discarded_steps", "violating_steps"):
-        data[c] = pa.array(data[c], type=pa.int64())
-    data["violation"] = pa.array(data["violation"], type=pa.bool_())
-    table = pa.table({c: data[c] for c in columns})
-    spec, options = study.base["trajectory"]
-    inputs = {"sweep_file": study.path, "platform_file": study.platform,
-              "trajectory_file": spec if str(spec).lower().endswith((".toml", ".csv")) else None,
-              "trajectory_csv": options.get("path") or (spec[4:] if str(spec).startswith("csv:") else None)}
-    extra = {"study": study.name, "design": study.design, "seed": study.seed, "cases": len(study.cases),
-             "factors": [f.name for f in study.factors], "digest": study.digest, "fmu_sha256": fmu_sha256,
-             "infeasible_pose_policy": study.base["infeasible_pose_policy"]}
-    units = {f.name: factor_unit(f.name) for f in study.factors}
-    table = with_docs(table, columns, units, provenance("results", inputs, extra))
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(path)
-    return path
+def column_kinds(study: Study) -> dict[str, str]:
+    """Each column's kind, fixed by the study (not by the rows: every row group of a table streamed in
+    parts has the same schema).  A factor: int64 when every level is a whole number, float64 for
+    numbers and distributions, else text."""
+    factors = {f.name: f for f in study.factors}
+    kinds = {}
+    for c in table_columns(study):
+        if c in factors:
+            levels = factors[c].levels
+            if not levels:
+                kinds[c] = "float64"
+            elif all(isinstance(v, int) and not isinstance(v, bool) for v in levels):
+                kinds[c] = "int64"
+            elif all(isinstance(v, int | float) and not isinstance(v, bool) for v in levels):
+                kinds[c] = "float64"
+            else:
+                kinds[c] = "string"
+        else:
+            kinds[c] = "pairs" if c.endswith(".force_speed") else _KINDS.get(c, "float64")
+    return kinds
+
+
+#: Rows per Parquet row group when a table is streamed (bounded memory, whatever the number of cases).
+ROW_GROUP = 2000
+
+
+class TableWriter:
+    """``results.parquet`` written in row groups (:data:`ROW_GROUP` rows each), atomically (a reader
+    never sees half a file): SQL-friendly column names, each column's unit and description, the
+    provenance (:mod:`sweeps.schema`).  The columns are built without pandas (:mod:`sweeps.arrow`)."""
+
+    def __init__(self, study: Study, path: Path, fmu_sha256: str = ""):
+        import pyarrow.parquet as pq
+
+        from .arrow import arrow_type
+        from .schema import documented_schema, provenance
+
+        self.study, self.path = study, Path(path)
+        self.kinds = column_kinds(study)
+        spec, options = study.base["trajectory"]
+        inputs = {"sweep_file": study.path, "platform_file": study.platform,
+                  "trajectory_file": spec if str(spec).lower().endswith((".toml", ".csv")) else None,
+                  "trajectory_csv": options.get("path") or (spec[4:] if str(spec).startswith("csv:") else None)}
+        extra = {"study": study.name, "design": study.design, "seed": study.seed, "cases": len(study.cases),
+                 "factors": [f.name for f in study.factors], "digest": study.digest, "fmu_sha256": fmu_sha256,
+                 "infeasible_pose_policy": study.base["infeasible_pose_policy"]}
+        units = {f.name: factor_unit(f.name) for f in study.factors}
+        self.schema = documented_schema(list(self.kinds), [arrow_type(k) for k in self.kinds.values()], units,
+                                        provenance("results", inputs, extra))
+        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.writer = pq.ParquetWriter(self.tmp, self.schema)
+        self.rows = 0
+
+    def write(self, rows: list[dict[str, Any]]) -> None:
+        """Append rows (one row group)."""
+        import pyarrow as pa
+
+        from .arrow import column
+
+        if not rows:
+            return
+        arrays = [column([r.get(c) if kind == "pairs" else _cell(r.get(c)) for r in rows], kind)
+                  for c, kind in self.kinds.items()]
+        self.writer.write_batch(pa.RecordBatch.from_arrays(arrays, schema=self.schema))
+        self.rows += len(rows)
+
+    def close(self) -> Path:
+        self.writer.close()
+        self.tmp.replace(self.path)
+        return self.path
+
+    def abort(self) -> None:
+        self.writer.close()
+        self.tmp.unlink(missing_ok=True)
+
+
+def write_parquet(study: Study, rows, path: Path, fmu_sha256: str = "") -> Path:
+    """The results table from ``rows`` (a list of rows, or an iterable of lists of rows, each a row
+    group: the table streamed from disk in bounded memory)."""
+    writer = TableWriter(study, path, fmu_sha256)
+    try:
+        if isinstance(rows, list) and (not rows or isinstance(rows[0], dict)):
+            for i in range(0, len(rows), ROW_GROUP):
+                writer.write(rows[i:i + ROW_GROUP])
+        else:
+            for chunk in rows:
+                writer.write(chunk)
+    except BaseException:
+        writer.abort()
+        raise
+    return writer.close()
 
 
 def read_parquet(path: Path) -> list[dict[str, Any]]:
@@ -98,18 +173,10 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_factor(study: Study, rows: list[dict[str, Any]], factor: str, path: Path) -> Path:
     """Peak |F| of each leg against one factor (numeric axis, or categories in their order)."""
-    plt = _pyplot()
+    from .raster import Chart, colour, limits
+
     ok = [r for r in rows if r.get("ok")]
     spec = next(f for f in study.factors if f.name == factor)
     values = [_cell(r[factor]) for r in ok]
@@ -117,41 +184,36 @@ def plot_factor(study: Study, rows: list[dict[str, Any]], factor: str, path: Pat
     if numeric:
         x = np.array(values, dtype=float)
         ticks = None
+        xlim = limits(x)
     else:
         cats = list(dict.fromkeys(_cell(v) for v in (spec.levels or values)))
         x = np.array([cats.index(v) for v in values], dtype=float)
-        ticks = cats
-    fig, ax = plt.subplots(figsize=(8, 5), dpi=110)
+        ticks = [(float(k), str(t)) for k, t in enumerate(cats)]
+        xlim = (-0.5, len(cats) - 0.5)
     levels = np.unique(x)
     jitter = 0.0 if numeric else 0.1
-    for i in range(N_LEGS):
-        y = np.array([r[f"leg{i + 1}.peak_force_N"] for r in ok], dtype=float)
-        ax.scatter(x + jitter * (i - 2.5), y, s=14, color=LEG_COLOURS[i], alpha=0.6)
-        if len(levels) <= MAX_LINE_LEVELS:
-            worst = [np.nanmax(y[x == lv]) for lv in levels]
-            if numeric:
-                ax.plot(levels, worst, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
-            else:   # categories: the worst case as a bar over each leg's column of points
-                ax.scatter(levels + jitter * (i - 2.5), worst, marker="_", s=300, lw=2, color=LEG_COLOURS[i],
-                           label=f"leg {i + 1}")
-        else:
-            ax.scatter([], [], color=LEG_COLOURS[i], label=f"leg {i + 1}")
-    unit = factor_unit(factor)
-    ax.set_xlabel(f"{factor} [{unit}]" if unit else factor)
-    ax.set_ylabel("peak |actuator force| [N]")
+    ys = [np.array([r[f"leg{i + 1}.peak_force_N"] for r in ok], dtype=float) for i in range(N_LEGS)]
     others = len(study.factors) - 1
     mark = "line" if numeric else "bar"
     what = f"; {mark}: worst case over the other {others} factor(s)" if others and len(levels) <= MAX_LINE_LEVELS \
         else ""
-    ax.set_title(f"{study.name}: peak actuator force per leg vs {factor}\n({len(ok)} cases{what})", fontsize=10)
-    if ticks is not None:
-        ax.set_xticks(range(len(ticks)), [str(t) for t in ticks])
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=3, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    unit = factor_unit(factor)
+    chart = Chart(880, 550, f"{study.name}: peak actuator force per leg vs {factor}\n({len(ok)} cases{what})")
+    ax = chart.panel((80, 56, 860, 490), xlim, limits(np.concatenate(ys) if ok else []),
+                     xlabel=f"{factor} [{unit}]" if unit else factor, ylabel="peak |actuator force| [N]", xticks=ticks)
+    for i, y in enumerate(ys):
+        rgb = colour(LEG_COLOURS[i])
+        ax.points(x + jitter * (i - 2.5), y, rgb, 2.2)
+        if len(levels) <= MAX_LINE_LEVELS:
+            worst = [np.nanmax(y[x == lv]) for lv in levels]
+            if numeric:
+                ax.line(levels, worst, rgb, 1.5, label=f"leg {i + 1}")
+            else:   # categories: the worst case as a bar over each leg's column of points
+                ax.points(levels + jitter * (i - 2.5), worst, rgb, 3.0, label=f"leg {i + 1}", marker="_")
+        else:
+            ax.points([], [], rgb, label=f"leg {i + 1}")
+    ax.legend("upper left", columns=3)
+    return chart.save(path)
 
 
 def requirements(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -170,37 +232,32 @@ def requirements(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
 
 def plot_requirements(study: Study, rows: list[dict[str, Any]], path: Path) -> Path:
     """Force, power and stroke the actuators need over the study, per leg."""
-    plt = _pyplot()
+    from .raster import Chart, colour, limits
+
     req = requirements(rows)
-    legs = np.arange(1, N_LEGS + 1)
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13, 4.5), dpi=110)
-    a1.bar(legs - 0.2, req["peak_force_N"], 0.4, color="#d62728", label="peak |F| (worst case)")
-    a1.bar(legs + 0.2, req["rms_force_N"], 0.4, color="#1f77b4", label="RMS F (worst case)")
-    a1.set_ylabel("actuator force [N]")
-    a1.set_title("required actuator force", fontsize=10)
-    a1.legend(fontsize=8)
-    a2.bar(legs, req["peak_power_W"], 0.6, color="#9467bd")
-    a2.set_ylabel("peak |F * dl/dt| [W]")
-    a2.set_title("required actuator power", fontsize=10)
-    lo, hi = study.base["params"]["stroke.min_length"], study.base["params"]["stroke.max_length"]
-    a3.bar(legs, req["max_length_m"] - req["min_length_m"], 0.6, bottom=req["min_length_m"], color="#2ca02c",
-           label="length range used")
-    a3.axhline(lo, color="k", ls="--", lw=1, label=f"stroke limits [{lo:.3g}, {hi:.3g}] m")
-    a3.axhline(hi, color="k", ls="--", lw=1)
-    a3.set_ylabel("leg length [m]")
-    a3.set_title("required stroke (min to max length over all cases)", fontsize=10)
-    a3.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
-    a3.legend(fontsize=8, loc="lower right")
-    for ax in (a1, a2, a3):
-        ax.set_xlabel("leg")
-        ax.set_xticks(legs)
-        ax.grid(True, axis="y", alpha=0.3)
+    legs = np.arange(1, N_LEGS + 1, dtype=float)
+    ticks = [(float(k), str(k)) for k in range(1, N_LEGS + 1)]
+    xlim = (0.4, N_LEGS + 0.6)
     n_ok = sum(bool(r.get("ok")) for r in rows)
-    fig.suptitle(f"{study.name}: actuator requirements over {n_ok} cases", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    chart = Chart(1430, 495, f"{study.name}: actuator requirements over {n_ok} cases")
+    a1 = chart.panel((80, 60, 470, 440), xlim, limits([*req["peak_force_N"], *req["rms_force_N"]], zero=True),
+                     "required actuator force", "leg", "actuator force [N]", ticks)
+    a1.bars(legs - 0.2, req["peak_force_N"], 0.4, colour("#d62728"), label="peak |F| (worst case)")
+    a1.bars(legs + 0.2, req["rms_force_N"], 0.4, colour("#1f77b4"), label="RMS F (worst case)")
+    a1.legend("upper left")
+    a2 = chart.panel((560, 60, 940, 440), xlim, limits(req["peak_power_W"], zero=True), "required actuator power",
+                     "leg", "peak |F * dl/dt| [W]", ticks)
+    a2.bars(legs, req["peak_power_W"], 0.6, colour("#9467bd"))
+    lo, hi = study.base["params"]["stroke.min_length"], study.base["params"]["stroke.max_length"]
+    a3 = chart.panel((1030, 60, 1410, 440), xlim, (lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo)),
+                     "required stroke (min to max length over all cases)", "leg", "leg length [m]", ticks)
+    a3.bars(legs, req["max_length_m"] - req["min_length_m"], 0.6, colour("#2ca02c"), bottoms=req["min_length_m"],
+            label="length range used")
+    for level in (lo, hi):
+        a3.line(list(xlim), [level, level], (0, 0, 0), 1.0, dashed=True,
+                label=f"stroke limits [{lo:.3g}, {hi:.3g}] m" if level == lo else "")
+    a3.legend("lower right")
+    return chart.save(path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,49 +369,47 @@ EFFECT_OBJECTIVES = ("peak_force_max_N", "rms_force_max_N", "peak_power_max_W", 
 
 def plot_pareto(rows: list[dict[str, Any]], objectives: tuple[str, str], front: list[dict[str, Any]],
                 path: Path) -> Path:
-    plt = _pyplot()
+    from .raster import Chart, colour, limits
+
     a, b = objectives
     ok = [r for r in rows if r.get("ok") and not r.get("violation")]
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
-    ax.scatter([r[a] for r in ok], [r[b] for r in ok], s=12, color="#9e9e9e", label="cases")
+    chart = Chart(700, 500, f"{len(front)} of {len(ok)} cases on the Pareto front (both minimised)")
+    ax = chart.panel((90, 40, 680, 440), limits([r[a] for r in ok]), limits([r[b] for r in ok]),
+                     xlabel=a, ylabel=b)
+    ax.points([r[a] for r in ok], [r[b] for r in ok], (158, 158, 158), 2.5, label="cases")
     pts = sorted((r[a], r[b]) for r in front)
-    ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color="#d62728", ms=5, label="Pareto front")
-    ax.set_xlabel(a)
-    ax.set_ylabel(b)
-    ax.set_title(f"{len(front)} of {len(ok)} cases on the Pareto front (both minimised)", fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    red = colour("#d62728")
+    ax.line([p[0] for p in pts], [p[1] for p in pts], red, 1.5)
+    ax.points([p[0] for p in pts], [p[1] for p in pts], red, 3.5, label="Pareto front")
+    ax.legend("upper right")
+    return chart.save(path)
 
 
-def plot_force_speed(rows: list[dict[str, Any]], actuators: list[tuple[float, float]], path: Path) -> Path:
+def plot_force_speed(rows: list[dict[str, Any]], actuators: list[tuple[float, float]], path: Path,
+                     fronts: list[np.ndarray] | None = None) -> Path:
     """Per leg, the study's force-speed front (what an actuator's force-speed curve must cover) and the
-    rating boxes of the actuators asked about."""
+    rating boxes of the actuators asked about.  fronts: the study's fronts per leg, if already merged
+    (:attr:`sweeps.cluster.StudyRun.fronts`); else from the rows' ``leg{i}.force_speed``."""
     from .analysis import study_force_speed
+    from .raster import Chart, colour, limits
 
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
-    for i, front in enumerate(study_force_speed(rows)):
+    fronts = study_force_speed(rows) if fronts is None else fronts
+    chart = Chart(700, 500, "force-speed demand per leg over the study (steps inside the limits)")
+    speeds = [v for f in fronts for v in f[:, 0]] + [s for _, s in actuators]
+    forces = [v for f in fronts for v in f[:, 1]] + [f for f, _ in actuators]
+    ax = chart.panel((90, 40, 680, 440), limits(speeds, zero=True), limits(forces, zero=True),
+                     xlabel="|leg rate| [m/s]", ylabel="|actuator force| [N]")
+    for i, front in enumerate(fronts):
         if len(front):
             # the staircase: up to each point's speed, at least its force is needed
             v = np.concatenate([[0.0], np.repeat(front[:, 0], 2)])
             f = np.concatenate([np.repeat(front[:, 1], 2), [0.0]])
-            ax.plot(v, f, color=LEG_COLOURS[i], lw=1.5, label=f"leg {i + 1}")
+            ax.line(v, f, colour(LEG_COLOURS[i]), 1.5, label=f"leg {i + 1}")
     for force, speed in actuators:
-        ax.plot([0, speed, speed], [force, force, 0], "k--", lw=1)
-        ax.annotate(f"{force:g} N, {speed:g} m/s", (speed, force), fontsize=8, ha="right", va="bottom")
-    ax.set_xlabel("|leg rate| [m/s]")
-    ax.set_ylabel("|actuator force| [N]")
-    ax.set_title("force-speed demand per leg over the study (steps inside the limits)", fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+        ax.line([0, speed, speed], [force, force, 0], (0, 0, 0), 1.0, dashed=True)
+        ax.annotate(speed, force, f"{force:g} N, {speed:g} m/s")
+    ax.legend("upper right", columns=2)
+    return chart.save(path)
 
 
 def answer_lines(study: Study, rows: list[dict[str, Any]], objectives: tuple[str, ...],
@@ -407,12 +462,16 @@ def answer_lines(study: Study, rows: list[dict[str, Any]], objectives: tuple[str
 
 
 def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "",
-              objectives: tuple[str, ...] = (), actuators: list[tuple[float, float]] | None = None
-              ) -> dict[str, Path]:
+              objectives: tuple[str, ...] = (), actuators: list[tuple[float, float]] | None = None, *,
+              fronts: list[np.ndarray] | None = None, table=None) -> dict[str, Path]:
     """Table, plots and report of a study into ``out_dir``; returns the files by label.
 
-    objectives: the two of the Pareto view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`);
-    actuators: (force [N], speed [m/s]) ratings to list the designs they fit."""
+    rows: the finished cases (case order), whole or without their force-speed fronts (a
+    :class:`sweeps.cluster.StudyRun`'s summaries); fronts: the study's force-speed front per leg
+    when the rows do not carry theirs; table: the table's rows as an iterable of row groups (the
+    whole rows read back from ``OUT/cases``), default ``rows``.  objectives: the two of the Pareto
+    view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`); actuators: (force [N], speed [m/s])
+    ratings to list the designs they fit."""
     from .analysis import DEFAULT_OBJECTIVES, pareto_front
 
     objectives = tuple(objectives) or DEFAULT_OBJECTIVES
@@ -422,14 +481,14 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
     except (OSError, ValueError):
         fmu_sha256 = ""
-    files = {"results table": write_parquet(study, rows, out_dir / "results.parquet", fmu_sha256)}
+    files = {"results table": write_parquet(study, rows if table is None else table, out_dir / "results.parquet",
+                                            fmu_sha256)}
     if any(r.get("ok") for r in rows):
         files["actuator requirements"] = plot_requirements(study, rows, out_dir / "actuator_requirements.png")
         for f in study.factors:
             files[f"peak force vs {f.name}"] = plot_factor(study, rows, f.name,
                                                            out_dir / f"peak_force_vs_{_safe(f.name)}.png")
-    if any(r.get("ok") for r in rows):
-        files["force-speed demand"] = plot_force_speed(rows, actuators, out_dir / "force_speed.png")
+        files["force-speed demand"] = plot_force_speed(rows, actuators, out_dir / "force_speed.png", fronts)
         front = pareto_front(rows, objectives)
         if front and len(objectives) == 2:
             files["Pareto front"] = plot_pareto(rows, objectives, front, out_dir / "pareto.png")  # type: ignore[arg-type]

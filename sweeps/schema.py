@@ -116,17 +116,24 @@ def field_doc(name: str, factor_unit: str | None = None) -> tuple[str, str]:
     return _CASE.get(name, ("", ""))
 
 
-def with_docs(table, names: list[str], factor_units: dict[str, str], provenance_json: str):
-    """``table`` (pyarrow, columns ``names`` in order) with SQL names, each field's ``name`` (original),
-    ``unit`` and ``description`` in its metadata, and the provenance in the file metadata."""
+def documented_schema(names: list[str], types: list[Any], factor_units: dict[str, str], provenance_json: str):
+    """The schema of columns ``names`` of pyarrow ``types``: SQL names, each field's ``name``
+    (original), ``unit`` and ``description`` in its metadata, the provenance in the file metadata."""
     import pyarrow as pa
 
     fields = []
-    for name, f in zip(names, table.schema, strict=True):
+    for name, typ in zip(names, types, strict=True):
         unit, text = field_doc(name, factor_units.get(name))
-        fields.append(pa.field(sql_name(name), f.type, metadata={b"name": name.encode(), b"unit": unit.encode(),
-                                                                 b"description": text.encode()}))
-    schema = pa.schema(fields, metadata={META_KEY: provenance_json.encode()})
+        fields.append(pa.field(sql_name(name), typ, metadata={b"name": name.encode(), b"unit": unit.encode(),
+                                                              b"description": text.encode()}))
+    return pa.schema(fields, metadata={META_KEY: provenance_json.encode()})
+
+
+def with_docs(table, names: list[str], factor_units: dict[str, str], provenance_json: str):
+    """``table`` (pyarrow, columns ``names`` in order) with the :func:`documented_schema`."""
+    import pyarrow as pa
+
+    schema = documented_schema(names, [f.type for f in table.schema], factor_units, provenance_json)
     return pa.Table.from_arrays(table.columns, schema=schema)
 
 

@@ -543,12 +543,21 @@ def map_cells(ws: Workspace, cols: dict[str, np.ndarray], key: str, how: str) ->
         return np.nanmax(arr, axis=reduce_axes) if how == "max" else np.nanmin(arr, axis=reduce_axes)
 
 
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend (the maps' colour scales and contours; a study's
+    charts are drawn by :mod:`sweeps.raster`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def write_workspace(ws: Workspace, res: WorkspaceResult, out_dir: Path) -> dict[str, Path]:
     """workspace.parquet, workspace_maps.png, workspace_force_per_leg.png and workspace.md."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-
-    from .results import _pyplot
 
     out_dir.mkdir(parents=True, exist_ok=True)
     cols = workspace_table(ws, res)

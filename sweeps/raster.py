@@ -1,0 +1,222 @@
+"""Small PNG charts drawn with Pillow: panels with axes, ticks, points, lines, bars and a legend.
+
+A study's plots are a few hundred points and lines each; matplotlib took 3.4 of the 4.3 s of the
+payload example's command (importing pyplot, laying out text, Agg rendering), 15x the study
+itself.  Pillow draws the same charts in milliseconds.  Each chart is drawn at :data:`SUPERSAMPLE`
+times its size and reduced by averaging: the lines and points come out anti-aliased.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from functools import cache
+from importlib.util import find_spec
+from pathlib import Path
+
+#: Drawing scale before the final reduction (anti-aliasing by supersampling).
+SUPERSAMPLE = 2
+GRID = (225, 225, 225)
+INK = (30, 30, 30)
+
+
+@cache
+def _font(size_px: int):
+    """DejaVu Sans (shipped with matplotlib, the [sweep] extra; found without importing it), else
+    Pillow's built-in font."""
+    from PIL import ImageFont
+
+    spec = find_spec("matplotlib")
+    if spec is not None and spec.origin:
+        ttf = Path(spec.origin).parent / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf"
+        if ttf.is_file():
+            return ImageFont.truetype(str(ttf), size_px)
+    try:
+        return ImageFont.load_default(size=size_px)
+    except TypeError:          # Pillow < 10.1: one bitmap size
+        return ImageFont.load_default()
+
+
+def colour(hex_rgb: str) -> tuple[int, int, int]:
+    h = hex_rgb.lstrip("#")
+    return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
+
+
+def nice_ticks(lo: float, hi: float, n: int = 6) -> list[float]:
+    """About ``n`` ticks at 1, 2 or 5 times a power of ten inside [lo, hi]."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return [lo] if math.isfinite(lo) else []
+    raw = (hi - lo) / max(1, n)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
+    first = math.ceil(lo / step - 1e-9) * step
+    return [round(first + k * step, 12) for k in range(int((hi - first) / step + 1e-9) + 1)]
+
+
+def tick_label(v: float) -> str:
+    return f"{v:.6g}" if abs(v) >= 1e-12 else "0"
+
+
+def limits(values: Sequence[float], pad: float = 0.05, zero: bool = False) -> tuple[float, float]:
+    """Axis range of the finite ``values`` with ``pad`` of margin (and 0 inside it with ``zero``)."""
+    finite = [float(v) for v in values if v is not None and math.isfinite(v)]
+    if zero:
+        finite.append(0.0)
+    if not finite:
+        return 0.0, 1.0
+    lo, hi = min(finite), max(finite)
+    if hi - lo < 1e-12 * max(1.0, abs(hi)):
+        lo, hi = lo - 0.5 * max(abs(lo), 1.0) * 0.1, hi + 0.5 * max(abs(hi), 1.0) * 0.1
+    span = hi - lo
+    return (lo if zero and lo == 0.0 else lo - pad * span), hi + pad * span
+
+
+class Chart:
+    """A PNG of ``width`` x ``height`` pixels holding one or more :class:`Panel` s."""
+
+    def __init__(self, width: int, height: int, title: str = ""):
+        from PIL import Image, ImageDraw
+
+        self.size = (width, height)
+        self.s = SUPERSAMPLE
+        self.image = Image.new("RGB", (width * self.s, height * self.s), "white")
+        self.draw = ImageDraw.Draw(self.image)
+        if title:
+            self.text((width / 2, 6), title, 13, anchor="ma")
+
+    def text(self, xy: tuple[float, float], text: str, size: int = 11, anchor: str = "la",
+             fill: tuple[int, int, int] = INK) -> None:
+        """Text at ``xy`` (pixels of the final image), one or more lines."""
+        self.draw.multiline_text((xy[0] * self.s, xy[1] * self.s), text, font=_font(size * self.s), fill=fill,
+                                 anchor=anchor, align="center" if anchor[0] == "m" else "left")
+
+    def vertical_text(self, xy: tuple[float, float], text: str, size: int = 11) -> None:
+        """Text rotated by 90 degrees, centred on ``xy`` (a y-axis label)."""
+        from PIL import Image, ImageDraw
+
+        font = _font(size * self.s)
+        box = self.draw.textbbox((0, 0), text, font=font)
+        strip = Image.new("RGB", (box[2] - box[0] + 4, box[3] - box[1] + 4), "white")
+        ImageDraw.Draw(strip).text((2 - box[0], 2 - box[1]), text, font=font, fill=INK)
+        strip = strip.rotate(90, expand=True)
+        self.image.paste(strip, (int(xy[0] * self.s - strip.width / 2), int(xy[1] * self.s - strip.height / 2)))
+
+    def panel(self, box: tuple[float, float, float, float], xlim: tuple[float, float], ylim: tuple[float, float],
+              title: str = "", xlabel: str = "", ylabel: str = "",
+              xticks: Sequence[tuple[float, str]] | None = None) -> Panel:
+        return Panel(self, box, xlim, ylim, title, xlabel, ylabel, xticks)
+
+    def save(self, path: Path) -> Path:
+
+        self.image.reduce(self.s).save(path, "PNG", compress_level=1)
+        return path
+
+
+class Panel:
+    """Axes in the pixel box (left, top, right, bottom) mapping ``xlim`` x ``ylim``."""
+
+    def __init__(self, chart: Chart, box, xlim, ylim, title, xlabel, ylabel, xticks):
+        self.c, self.box, self.xlim, self.ylim = chart, box, xlim, ylim
+        self._legend: list[tuple[str, tuple[int, int, int], str]] = []
+        left, top, right, bottom = box
+        d, s = chart.draw, chart.s
+        yt = [(v, tick_label(v)) for v in nice_ticks(*ylim)]
+        xt = list(xticks) if xticks is not None else [(v, tick_label(v)) for v in nice_ticks(*xlim)]
+        for v, label in yt:
+            y = self.y(v)
+            d.line([(left * s, y * s), (right * s, y * s)], fill=GRID, width=s)
+            chart.text((left - 4, y), label, 10, anchor="rm")
+        for v, label in xt:
+            x = self.x(v)
+            if xticks is None:
+                d.line([(x * s, top * s), (x * s, bottom * s)], fill=GRID, width=s)
+            d.line([(x * s, bottom * s), (x * s, (bottom + 4) * s)], fill=INK, width=s)
+            chart.text((x, bottom + 6), label, 10, anchor="ma")
+        d.rectangle([left * s, top * s, right * s, bottom * s], outline=INK, width=s)
+        if title:
+            chart.text(((left + right) / 2, top - 6), title, 11, anchor="md")
+        if xlabel:
+            chart.text(((left + right) / 2, bottom + 22), xlabel, 11, anchor="ma")
+        if ylabel:
+            width = max((chart.draw.textlength(label, font=_font(10 * s)) for _, label in yt), default=0) / s
+            chart.vertical_text((left - width - 18, (top + bottom) / 2), ylabel)
+
+    def x(self, v: float) -> float:
+        (a, b), (left, _, right, _) = self.xlim, self.box
+        return left + (v - a) / (b - a) * (right - left)
+
+    def y(self, v: float) -> float:
+        (a, b), (_, top, _, bottom) = self.ylim, self.box
+        return bottom - (v - a) / (b - a) * (bottom - top)
+
+    def _xy(self, xs, ys) -> list[tuple[float, float]]:
+        s = self.c.s
+        return [(self.x(x) * s, self.y(y) * s) for x, y in zip(xs, ys, strict=True)
+                if x is not None and y is not None and math.isfinite(x) and math.isfinite(y)]
+
+    def points(self, xs, ys, rgb: tuple[int, int, int], radius: float = 2.5, label: str = "",
+               marker: str = "o") -> None:
+        """Markers: ``o`` a disc, ``_`` a short horizontal bar."""
+        r = radius * self.c.s
+        for px, py in self._xy(xs, ys):
+            if marker == "_":
+                self.c.draw.line([(px - 2 * r, py), (px + 2 * r, py)], fill=rgb, width=int(1.2 * r))
+            else:
+                self.c.draw.ellipse([px - r, py - r, px + r, py + r], fill=rgb)
+        if label:
+            self._legend.append((label, rgb, marker))
+
+    def line(self, xs, ys, rgb: tuple[int, int, int], width: float = 1.5, label: str = "",
+             dashed: bool = False) -> None:
+        pts = self._xy(xs, ys)
+        w = max(1, round(width * self.c.s))
+        if dashed:
+            for (x0, y0), (x1, y1) in zip(pts, pts[1:], strict=False):
+                n = max(1, int(math.hypot(x1 - x0, y1 - y0) / (6 * self.c.s)))
+                for k in range(0, n, 2):
+                    self.c.draw.line([(x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n),
+                                      (x0 + (x1 - x0) * (k + 1) / n, y0 + (y1 - y0) * (k + 1) / n)],
+                                     fill=rgb, width=w)
+        elif len(pts) > 1:
+            self.c.draw.line(pts, fill=rgb, width=w, joint="curve")
+        if label:
+            self._legend.append((label, rgb, "--" if dashed else "-"))
+
+    def bars(self, xs, heights, width: float, rgb: tuple[int, int, int], bottoms=None, label: str = "") -> None:
+        s = self.c.s
+        for i, (x, h) in enumerate(zip(xs, heights, strict=True)):
+            b = 0.0 if bottoms is None else bottoms[i]
+            if h is None or not math.isfinite(h) or not math.isfinite(b):
+                continue
+            x0, x1 = self.x(x - width / 2) * s, self.x(x + width / 2) * s
+            y0, y1 = sorted((self.y(b + h) * s, self.y(b) * s))
+            self.c.draw.rectangle([x0, y0, x1, y1], fill=rgb)
+        if label:
+            self._legend.append((label, rgb, "box"))
+
+    def annotate(self, x: float, y: float, text: str) -> None:
+        self.c.text((self.x(x) - 3, self.y(y) - 3), text, 9, anchor="rd")
+
+    def legend(self, where: str = "upper left", columns: int = 1) -> None:
+        """The labelled series of this panel in a box at a corner (``upper left``, ``lower right``, ...)."""
+        if not self._legend:
+            return
+        c, s = self.c, self.c.s
+        font = _font(9 * s)
+        widths = [c.draw.textlength(label, font=font) / s + 24 for label, _, _ in self._legend]
+        col_w = max(widths)
+        rows = -(-len(self._legend) // columns)
+        w, h = col_w * columns + 6, rows * 14 + 6
+        left, top, right, bottom = self.box
+        x0 = left + 6 if "left" in where else right - 6 - w
+        y0 = top + 6 if "upper" in where else bottom - 6 - h
+        c.draw.rectangle([x0 * s, y0 * s, (x0 + w) * s, (y0 + h) * s], fill="white", outline=GRID, width=s)
+        for k, (label, rgb, kind) in enumerate(self._legend):
+            cx, cy = x0 + 4 + (k // rows) * col_w, y0 + 10 + (k % rows) * 14
+            if kind in ("-", "--"):
+                c.draw.line([(cx * s, cy * s), ((cx + 16) * s, cy * s)], fill=rgb, width=2 * s)
+            elif kind == "box":
+                c.draw.rectangle([cx * s, (cy - 4) * s, (cx + 16) * s, (cy + 4) * s], fill=rgb)
+            else:
+                c.draw.ellipse([(cx + 5) * s, (cy - 3) * s, (cx + 11) * s, (cy + 3) * s], fill=rgb)
+            c.text((cx + 20, cy), label, 9, anchor="lm")
