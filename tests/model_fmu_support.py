@@ -1,0 +1,129 @@
+"""Helpers for the tests of the closed loop's FMUs (plant, controller, pose source; no tests here):
+each FMU built once per session into a temporary folder (this machine's binary), and an fmpy
+FMU2Slave wrapper with name-based access that captures the FMU's log messages and every status."""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.fmi2 import calloc as fmpy_calloc
+from fmpy.fmi2 import free as fmpy_free
+
+from fmu import models
+from fmu.build import build_fmu
+
+
+@functools.lru_cache(maxsize=1)
+def _root() -> Path:
+    return Path(tempfile.mkdtemp(prefix="stewart_model_fmu_test_"))
+
+
+@functools.cache
+def built_model_fmu(name: str) -> Path:
+    """The FMU of closed-loop model ``name``, built once per session (host binary)."""
+    return build_fmu(model=name, dest=_root() / f"{models.native_model(name).model_identifier}.fmu")
+
+
+@functools.cache
+def built_inverse_fmu() -> Path:
+    """The inverse-dynamics FMU (StewartPlatform), host binary, built once per session."""
+    return build_fmu(_root() / "inverse")
+
+
+@functools.cache
+def unzipped(name: str) -> tuple[str, object]:
+    """(folder, model description) of the FMU of ``name`` (a closed-loop model or ``inverse``)."""
+    fmu = built_inverse_fmu() if name == "inverse" else built_model_fmu(name)
+    return extract(str(fmu)), read_model_description(str(fmu))
+
+
+class ModelSlave:
+    """An instantiated FMU2Slave of a closed-loop FMU (or of the inverse FMU: ``name="inverse"``);
+    ``messages``: list of (status, category, text); ``last_status``: the status of the last call made
+    through :meth:`call` (the wrapper's methods use it)."""
+
+    def __init__(self, name: str, logging_on: bool = False, instance: str = "instance"):
+        directory, md = unzipped(name)
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.type = {v.name: v.type for v in md.modelVariables}
+        self.messages: list[tuple[int, str | None, str]] = []
+
+        def logger(env, inst, status, category, message):
+            self.messages.append((status, category.decode() if category else None, message.decode()))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy_calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy_free)
+        self._callbacks = cb
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=directory,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        self.last_status = 0
+
+    def call(self, fn, *args):
+        """Call an fmpy method; returns (status, result): fmpy raises on Error/Discard, this returns it."""
+        try:
+            result = fn(*args)
+            status = 0
+        except FMICallException as exc:
+            result, status = None, exc.status
+        self.last_status = status
+        return status, result
+
+    def set(self, **values) -> int:
+        """Set variables by name (``s.set(**{"actuator_force[1]": 10.0})``); the worst status."""
+        worst = 0
+        for name, value in values.items():
+            vr = [self.vr[name]]
+            if self.type[name] == "Real":
+                st, _ = self.call(self.fmu.setReal, vr, [float(value)])
+            elif self.type[name] == "Integer":
+                st, _ = self.call(self.fmu.setInteger, vr, [int(value)])
+            else:
+                st, _ = self.call(self.fmu.setBoolean, vr, [bool(value)])
+            worst = max(worst, st)
+        return worst
+
+    def get(self, *names) -> list:
+        out = []
+        for name in names:
+            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+            st, value = self.call(getter[self.type[name]], [self.vr[name]])
+            assert st == 0, f"get {name}: status {st}: {self.messages[-3:]}"
+            out.append(value[0])
+        return out
+
+    def init(self, start_time: float = 0.0, **params) -> int:
+        """setupExperiment, enterInitializationMode, the parameters, exitInitializationMode; the last status."""
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        assert self.set(**params) == 0, self.messages[-3:]
+        st, _ = self.call(self.fmu.exitInitializationMode)
+        return st
+
+    def step(self, t: float, h: float) -> int:
+        st, _ = self.call(self.fmu.doStep, t, h)
+        return st
+
+    def errors(self) -> list[str]:
+        return [m for s, _, m in self.messages if s >= 3]
+
+    def free(self) -> None:
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
