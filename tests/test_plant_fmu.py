@@ -320,8 +320,8 @@ def test_d_state_save_restore_is_bitwise(plant):
     ("max_substep", 0.0, "max_substep = 0.0"),
     ("initial_pose.z", float("nan"), "initial_pose.z = nan"),
     ("platform.mass", -5.0, "platform.mass = -5.0"),
-    ("variant", 7, "variant = 7"),
-    ("infeasible_state_policy", 3, "infeasible_state_policy = 3"),
+    ("variant", 7, "variant = 7: must be one of 0 (full)"),
+    ("infeasible_state_policy", 3, "infeasible_state_policy = 3: must be one of 0 (discard)"),
     ("initial_pose.pitch", np.pi / 2, "singular or ill-conditioned mass matrix"),
 ])
 def test_bad_parameters_are_an_error_naming_the_value(plant, name, value, text):

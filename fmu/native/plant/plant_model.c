@@ -105,12 +105,11 @@ static int build_model(const plant_state *st, plant_work *w, char *err, size_t n
     double p0[SK_N_PARAMS];
     w->built = 0;
     if (!(variant >= 0 && variant < SP_N_VARIANT_VALUES)) {
-        snprintf(err, n, "invalid parameter variant = %s: must be one of " SP_VARIANT_CHOICES, fw_repr(b, variant));
+        snprintf(err, n, "invalid parameter variant = %.0f: must be one of " SP_VARIANT_CHOICES, variant);
         return 0;
     }
     if (!(pol >= 0 && pol < SP_N_POLICY_VALUES)) {
-        snprintf(err, n, "invalid parameter infeasible_state_policy = %s: must be one of " SP_POLICY_CHOICES,
-                 fw_repr(b, pol));
+        snprintf(err, n, "invalid parameter infeasible_state_policy = %.0f: must be one of " SP_POLICY_CHOICES, pol);
         return 0;
     }
     if (!(ms > 0.0 && isfinite(ms))) {

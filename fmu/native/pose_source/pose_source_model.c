@@ -1,0 +1,231 @@
+/*
+ * pose_source_model.c: the StewartPoseSource model behind the FMI framework (fmu_model.h): the
+ * runner's trajectory kinds (pipelines/trajectories.py) as an FMU without inputs, its outputs pose,
+ * pose_dot, pose_ddot at the current communication point (fmu/pose_source_interface.py).
+ *
+ *   p2p  (trajectory = 0): PointToPoint: start -> end along a straight line in pose space with the
+ *        trapezoidal profile of trapezoid_profile (accel_fraction of the move accelerating, as much
+ *        decelerating), at rest for `hold` before and after;
+ *   sine (trajectory = 1): Sine: center + amplitude sin(2 pi frequency t + phase) per axis.
+ * The formulas are the runner's, in the same order of operations, so the samples agree with
+ * pipelines.trajectories to rounding (tests/test_pose_source_fmu.py: 1e-12).
+ * The parameters of the chosen kind are checked as the runner checks them, with a message naming
+ * the parameter and its value.
+ */
+#define SP_DEFINE_VARIABLE_TABLE /* this file defines sp_variables[] (sp_variables.h) */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmu_model.h"
+#include "sp_variables.h"
+
+typedef struct {
+    double values[SP_N_VARIABLES]; /* by value reference (fmu_model.h) */
+    double time;                   /* current communication point [s] */
+    double last_start;             /* start of the last accepted step [s], -inf if none */
+    int32_t dirty;                 /* outputs stale w.r.t. time or parameters */
+    int32_t padding_;
+} ps_state;
+
+const size_t model_state_size = sizeof(ps_state);
+const size_t model_work_size = 1;
+
+void model_start(void *state, void *work) {
+    ps_state *st = (ps_state *)state;
+    (void)work;
+    memset(st, 0, sizeof *st);
+    for (int vr = 0; vr < SP_N_VARIABLES; vr++)
+        st->values[vr] = sp_variables[vr].causality == SP_OUTPUT ? 0.0 : sp_variables[vr].start;
+    st->last_start = -INFINITY;
+    st->dirty = 1;
+}
+
+void model_setup(void *state, double start_time) {
+    ((ps_state *)state)->time = start_time;
+    ((ps_state *)state)->dirty = 1;
+}
+
+double model_time(const void *state) { return ((const ps_state *)state)->time; }
+
+void model_set(void *state, void *work, fw_vr vr, double value) {
+    ps_state *st = (ps_state *)state;
+    (void)work;
+    st->values[vr] = value;
+    st->dirty = 1;
+}
+
+/* ------------------------------------------------------------------ parameters */
+
+static int invalid(char *err, size_t n, int vr, double x, const char *rule) {
+    char b[32];
+    if (sp_variables[vr].type == SP_INTEGER) snprintf(b, sizeof b, "%.0f", x); /* an Integer reads as one */
+    else fw_repr(b, x);
+    snprintf(err, n, "invalid parameter %s = %s: %s", sp_variables[vr].name, b, rule);
+    return 0;
+}
+
+/* The runner's checks of the chosen kind (PointToPoint.__init__, Sine.__init__).  1 if valid. */
+static int check(const ps_state *st, char *err, size_t n) {
+    const double *v = st->values;
+    const double kind = v[SP_VR_TRAJECTORY];
+    if (!(kind >= 0 && kind < SP_N_KINDS && kind == floor(kind)))
+        return invalid(err, n, SP_VR_TRAJECTORY, kind, "must be one of " SP_KIND_CHOICES);
+    if ((int)kind == SP_KIND_P2P) {
+        for (int vr = SP_VR_P2P_START_X; vr <= SP_VR_P2P_HOLD; vr++)
+            if (!isfinite(v[vr])) return invalid(err, n, vr, v[vr], "must be finite");
+        const double move = v[SP_VR_P2P_MOVE], af = v[SP_VR_P2P_ACCEL_FRACTION], hold = v[SP_VR_P2P_HOLD];
+        if (!(move > 0.0)) return invalid(err, n, SP_VR_P2P_MOVE, move, "must be > 0 s");
+        if (!(af > 0.0 && af <= 0.5)) return invalid(err, n, SP_VR_P2P_ACCEL_FRACTION, af, "must be in (0, 0.5]");
+        if (!(hold >= 0.0)) return invalid(err, n, SP_VR_P2P_HOLD, hold, "must be >= 0 s");
+        /* the peak acceleration of the profile times the largest excursion must not overflow */
+        double denom = af * (1.0 - af) * move * move, peak = denom > 0.0 ? 1.0 / denom : INFINITY, dmax = 1.0;
+        for (int k = 0; k < 6; k++) { /* max(1, |end - start|), as np.max(..., initial=1.0) */
+            double d = fabs(v[SP_VR_P2P_END_X + k] - v[SP_VR_P2P_START_X + k]);
+            if (d > dmax) dmax = d;
+        }
+        if (!isfinite(peak * dmax))
+            return invalid(err, n, SP_VR_P2P_MOVE, move, "is too short: the acceleration overflows");
+    } else {
+        for (int vr = SP_VR_SINE_CENTER_X; vr <= SP_VR_SINE_PHASE_YAW; vr++)
+            if (!isfinite(v[vr])) return invalid(err, n, vr, v[vr], "must be finite");
+        for (int k = 0; k < 6; k++)
+            if (!(v[SP_VR_SINE_FREQUENCY_X + k] >= 0.0))
+                return invalid(err, n, SP_VR_SINE_FREQUENCY_X + k, v[SP_VR_SINE_FREQUENCY_X + k], "must be >= 0 Hz");
+    }
+    return 1;
+}
+
+fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
+    char err[256];
+    (void)work;
+    if (!check((ps_state *)state, err, sizeof err)) {
+        fw_log(fw, FW_ERROR, NULL, "%s", err);
+        return FW_ERROR;
+    }
+    ((ps_state *)state)->dirty = 1;
+    return FW_OK;
+}
+
+fw_status model_tune(fw_instance *fw, void *state, void *work) {
+    (void)fw; (void)state; (void)work;
+    return FW_OK; /* no tunable parameters */
+}
+
+/* ------------------------------------------------------------------ samples */
+
+/* pipelines.trajectories.trapezoid_profile at one time, same operations */
+static void trapezoid(double tau, double move, double af, double *s, double *sd, double *sdd) {
+    const double ta = af * move;
+    const double v_max = 1.0 / (move - ta);
+    const double acc = v_max / ta;
+    tau = tau < 0.0 ? 0.0 : tau > move ? move : tau;
+    const double rem = move - tau;
+    if (tau < ta) {
+        *s = 0.5 * acc * (tau * tau);
+        *sd = acc * tau;
+        *sdd = acc;
+    } else if (rem < ta) {
+        *s = 1.0 - 0.5 * acc * (rem * rem);
+        *sd = acc * rem;
+        *sdd = -acc;
+    } else {
+        *s = 0.5 * acc * (ta * ta) + v_max * (tau - ta);
+        *sd = v_max;
+        *sdd = 0.0;
+    }
+    if (tau <= 0.0 || tau >= move) *sd = *sdd = 0.0; /* exactly at rest outside the move */
+}
+
+static void evaluate(ps_state *st) {
+    double *v = st->values;
+    const double t = st->time;
+    st->dirty = 0;
+    if ((int)v[SP_VR_TRAJECTORY] == SP_KIND_P2P) {
+        double s, sd, sdd;
+        trapezoid(t - v[SP_VR_P2P_HOLD], v[SP_VR_P2P_MOVE], v[SP_VR_P2P_ACCEL_FRACTION], &s, &sd, &sdd);
+        for (int k = 0; k < 6; k++) {
+            const double start = v[SP_VR_P2P_START_X + k], delta = v[SP_VR_P2P_END_X + k] - start;
+            v[SP_VR_POSE_X + k] = start + s * delta;
+            v[SP_VR_POSE_DOT_X + k] = sd * delta;
+            v[SP_VR_POSE_DDOT_X + k] = sdd * delta;
+        }
+    } else {
+        const double two_pi = 2.0 * 3.14159265358979323846;
+        for (int k = 0; k < 6; k++) {
+            const double amp = v[SP_VR_SINE_AMPLITUDE_X + k], w = two_pi * v[SP_VR_SINE_FREQUENCY_X + k];
+            const double arg = t * w + v[SP_VR_SINE_PHASE_X + k];
+            const double sn = sin(arg), cs = cos(arg);
+            v[SP_VR_POSE_X + k] = v[SP_VR_SINE_CENTER_X + k] + amp * sn;
+            v[SP_VR_POSE_DOT_X + k] = amp * w * cs;
+            v[SP_VR_POSE_DDOT_X + k] = -amp * w * w * sn;
+        }
+    }
+}
+
+fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
+    ps_state *st = (ps_state *)state;
+    char err[256];
+    (void)work;
+    (void)mode;
+    if (!st->dirty) return FW_OK;
+    if (!check(st, err, sizeof err)) { /* in initialization mode, with the parameters set so far */
+        fw_log(fw, FW_ERROR, NULL, "%s", err);
+        return FW_ERROR;
+    }
+    evaluate(st);
+    return FW_OK;
+}
+
+fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
+    ps_state *st = (ps_state *)state;
+    char b1[32], b2[32];
+    (void)work;
+    if (!(h > 0.0 && isfinite(h))) {
+        fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
+               fw_repr(b1, h));
+        return FW_ERROR;
+    }
+    if (!isfinite(t) || t < st->last_start || !isfinite(t + h)) {
+        fw_log(fw, FW_ERROR, NULL,
+               "doStep rejected: currentCommunicationPoint = %s does not follow the last accepted communication "
+               "point %s", fw_repr(b1, t), isfinite(st->last_start) ? fw_repr(b2, st->last_start) : "None");
+        return FW_ERROR;
+    }
+    st->last_start = t;
+    st->time = t + h; /* the outputs at the new communication point, evaluated on the next get */
+    st->dirty = 1;
+    return FW_OK;
+}
+
+int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t why_len) {
+    const ps_state *st = (const ps_state *)state;
+    char err[256];
+    (void)work;
+    if (!isfinite(st->time) || isnan(st->last_start) || st->last_start == INFINITY || (st->dirty & ~1)) {
+        snprintf(why, why_len, "inconsistent time or flags");
+        return 1;
+    }
+    for (int vr = SP_VR_POSE_X; vr < SP_N_VARIABLES; vr++)
+        if (!isfinite(st->values[vr])) {
+            snprintf(why, why_len, "output %s is not a finite number", sp_variables[vr].name);
+            return 1;
+        }
+    if ((mode == FW_STEPPING || mode == FW_TERMINATED) && !check(st, err, sizeof err)) {
+        snprintf(why, why_len, "%s", err);
+        return 1;
+    }
+    return 0;
+}
+
+fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
+                                        const fw_vr unknown[], size_t n_unknown,
+                                        const fw_vr known[], size_t n_known, const double dv_known[],
+                                        double dv_unknown[]) {
+    (void)state; (void)work; (void)mode; (void)unknown; (void)n_unknown; (void)known; (void)n_known; (void)dv_known;
+    (void)dv_unknown;
+    fw_log(fw, FW_ERROR, NULL, "%sGetDirectionalDerivative: not provided by this FMU "
+           "(providesDirectionalDerivative=false)", fw_prefix(fw));
+    return FW_ERROR;
+}
