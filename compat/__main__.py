@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from compat import expectations, hosts, report
+from compat import expectations, hosts, loop, report
 from compat.matrix import run_matrix
 from compat.toolchain import DEFAULT_CACHE, Cache, progress
 
@@ -76,19 +76,27 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--fmu3 {fmu3}: no such file")
     fmu3 = fmu3.resolve() if fmu3 is not None else None
     reports = run_matrix(adapters, cache, fmu, fmu3)
-    found = expectations.problems(reports, expectations.load())
+    expected = expectations.load()
+    found = expectations.problems(reports, expected)
+    # the closed loop's SSP package on the selected engines that load SSP (compat/loop.py)
+    loop_rows = loop.run_loop(cache, [a.NAME for a in adapters])
+    found += loop.problems(loop_rows, expected)
     for rep in reports:
         if rep.info is None:
             print(f"{rep.name:12} unavailable: {rep.reason}")
         for r in rep.rows:
             print(f"{r.host:12} {r.policy:10} {report._result(r):28} rows {r.rows} ({r.expected_rows}) "
                   f"dup {r.duplicated_times} force {report._num(r.max_force_rel_diff, '{:.2g}')} {r.message[:80]}")
+    for r in loop_rows:
+        print(f"{'loop ' + r.engine:16} {r.case:10} {r.result:10} points {r.points} ({r.expected_points}) "
+              f"{report._num(r.max_position_error_mm, '{:.3g}')} mm {report._num(r.max_angle_error_deg, '{:.3g}')} deg "
+              f"vs libcosim {report._num(r.max_diff_vs_libcosim, '{:.2g}')} {r.message[:60]}")
     for p in found:
         print(f"differs from compat/expected.toml: {p}")
     out = args.report or (DOC if args.hosts == "all" else None)
     if out is not None:
         command = "python -m compat " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-        report.write(out, reports, fmu, command.strip(), found, fmu3)
+        report.write(out, reports, fmu, command.strip(), found, fmu3, loop_rows)
         progress(f"wrote {out}")
     return 1 if args.check and found else 0
 

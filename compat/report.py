@@ -73,7 +73,7 @@ def _policy_note(row: Row) -> str:
 
 
 def write(path: Path, reports: list[HostReport], fmu: Path, command: str, problems: list[str],
-          fmu3: Path | None = None) -> None:
+          fmu3: Path | None = None, loop_rows: list | None = None) -> None:
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
     fmi3_text = "" if fmu3 is None else (
@@ -116,6 +116,15 @@ def write(path: Path, reports: list[HostReport], fmu: Path, command: str, proble
     rows += [[rep.name, "–", "–", "–", "all", "–", f"unavailable: {rep.reason}"] + ["–"] * 8
              for rep in reports if rep.info is None]
     lines += _table(COLUMNS, rows)
+    if loop_rows:
+        from compat.loop import table
+
+        lines += ["", "## The closed loop (SSP package)", "",
+                  "The closed loop of [system.md](system.md) (pose source, this FMU as feedforward, controller, plant) "
+                  "as one SSP package (`compat/loop.py`), run by each engine that loads SSP, fixed step, on the "
+                  "point-to-point move and on the 1 Hz six-axis sine with feedforward; *max pose diff vs libcosim* "
+                  "is the largest difference of the plant's pose from libcosim's run at the same step.", ""]
+        lines += table(loop_rows)
     lines += ["", "## Against the expectation (`compat/expected.toml`)", ""]
     lines += [f"* {p}" for p in problems] if problems else ["Every run as expected."]
     lines += ["", "## Hosts", ""]

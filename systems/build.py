@@ -79,3 +79,20 @@ def build(log=print, force: bool = False) -> dict[str, Path]:
         _copy(fmus[instance], OSP_DIR / f"{model}.fmu")
     written["ssp"] = ssp.pack((SSP_DIR / ssp.SSD_NAME).read_text(), fmus, SSP_FILE)
     return written
+
+
+def write_package(loop: Loop, fmus: dict[str, Path], out: Path) -> Path:
+    """An SSP package of ``loop`` at ``out`` (tests, benchmarks, the compatibility matrix)."""
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    return ssp.pack(ssp.write_ssd(loop, DESCRIPTION), fmus, Path(out))
+
+
+def write_osp_dir(loop: Loop, fmus: dict[str, Path], out_dir: Path) -> Path:
+    """An OSP system structure of ``loop`` in ``out_dir`` with the FMUs beside it; returns the XML file."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for instance, model in COMPONENTS.items():
+        _copy(Path(fmus[instance]), out_dir / f"{model}.fmu")
+    path = out_dir / osp.FILE_NAME
+    path.write_text(osp.write_osp(loop))
+    return path

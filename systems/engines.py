@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -40,6 +41,12 @@ REAL_SIGNALS: dict[str, tuple[str, tuple[str, ...]]] = {
     "force_total": ("controller", tuple(f"actuator_force[{i}]" for i in LEGS)),
 }
 INT_SIGNALS: dict[str, tuple[str, str]] = {"status_inverse": ("inverse", "status"), "status_plant": ("plant", "status")}
+#: the signals of direct-feedthrough outputs (the inverse's and the controller's outputs, the plant's
+#: status, which depends on its input forces).  Ecos re-reads every output after handing the values on,
+#: so at a communication point its getters give these for the inputs just received, while libcosim's
+#: observer gives the outputs of the step just taken -- the values that were handed on.  Ecos' are
+#: reported in libcosim's convention: one point later (the first point is the same in both).
+FEEDTHROUGH = ("leg_length_ref", "force_feedback", "force_total", "status_inverse", "status_plant")
 
 
 class SystemFileError(ValueError):
@@ -154,18 +161,28 @@ def _import_libcosim():
     log_output_level(CosimLogLevel.ERROR)       # libcosim logs every FMI call at its default level
 
 
-def _osp_with_step(system: SystemFile, step: float, tmp: Path) -> Path:
-    """A copy of the OSP file with another base step (libcosim reads the step from the file), its
-    FMU sources made absolute."""
-    tree = ET.parse(osp.file_of(system.path))
-    root = tree.getroot()
-    q = f"{{{osp.NS}}}"
-    base = osp.file_of(system.path).resolve().parent
-    root.find(f"{q}BaseStepSize").text = repr(step)
-    for sim in root.iterfind(f"{q}Simulators/{q}Simulator"):
-        sim.set("source", (base / sim.get("source")).as_uri())
+def prepared(system: SystemFile, step: float, changes: dict, tmp: Path) -> Path:
+    """The file to give the engine: the system file itself, or with ``changes`` (and for OSP another
+    base step: libcosim reads the step from the file) a rewritten copy in ``tmp`` -- both engines then
+    read the same parameter values from their standard file, as a user's edited file would give."""
+    if system.kind == "ssp":
+        src = system.path.parent if system.path.suffix == ".ssd" else system.path    # Ecos reads a directory
+        if not changes:
+            return src
+        out = tmp / "system"
+        if src.is_dir():
+            shutil.copytree(src, out)
+        else:
+            with zipfile.ZipFile(src) as zf:
+                zf.extractall(out)
+        ssd_path = out / ssp.SSD_NAME
+        ssd_path.write_text(ssp.with_parameters(ssd_path.read_text(), changes))
+        return out
+    same_step = system.loop.step_s is not None and abs(system.loop.step_s - step) <= 1e-15
+    if not changes and same_step:
+        return osp.file_of(system.path)
     out = tmp / osp.FILE_NAME
-    tree.write(out, xml_declaration=True, encoding="UTF-8")
+    out.write_text(osp.rewritten(osp.file_of(system.path), step, changes))
     return out
 
 
@@ -180,13 +197,12 @@ def _run_libcosim(system: SystemFile, step: float, n: int, changes: dict, record
     if abs(step_ns * 1e-9 - step) > 1e-12 * step:
         raise SystemFileError(f"libcosim counts time in ns: step {step} s is not a whole number of ns")
     with tempfile.TemporaryDirectory(prefix="stewart-system-") as tmp:
+        path = prepared(system, step, changes, Path(tmp))
         try:
             if system.kind == "ssp":
-                execution = CosimExecution.from_ssp_file(str(system.path), step_size=step_ns)
-            elif system.loop.step_s is not None and abs(system.loop.step_s - step) <= 1e-15:
-                execution = CosimExecution.from_osp_config_file(str(osp.file_of(system.path)))
+                execution = CosimExecution.from_ssp_file(str(path), step_size=step_ns)
             else:
-                execution = CosimExecution.from_osp_config_file(str(_osp_with_step(system, step, Path(tmp))))
+                execution = CosimExecution.from_osp_config_file(str(path))
         except AssertionError as exc:           # libcosimpy asserts on a load failure
             raise SystemFileError(f"libcosim cannot load {system.path}: {exc}") from exc
         index = {i.name.decode(): i.index for i in execution.slave_infos()}
@@ -198,13 +214,6 @@ def _run_libcosim(system: SystemFile, step: float, n: int, changes: dict, record
             except KeyError:
                 raise SystemFileError(f"{system.path}: no variable {instance}.{name}") from None
 
-        for instance, values in changes.items():
-            for name, value in values.items():
-                slave, vr = ref(instance, name)
-                if isinstance(value, int):
-                    execution.integer_initial_value(slave, vr, value)
-                else:
-                    execution.real_initial_value(slave, vr, float(value))
         observer = None
         if record:
             observer = CosimObserver.create_time_series(n + 1)
@@ -289,16 +298,13 @@ def _run_ecos(system: SystemFile, step: float, n: int, changes: dict, record: bo
     from ecospy import EcosSimulation
     from ecospy.lib import EcosLib
 
+    tmp = tempfile.TemporaryDirectory(prefix="stewart-system-")
     try:
-        sim = EcosSimulation(step_size=step, ssp_path=str(system.path))
+        sim = EcosSimulation(step_size=step, ssp_path=str(prepared(system, step, changes, Path(tmp.name))))
     except Exception as exc:                    # ecospy raises Exception with the library's last error
+        tmp.cleanup()
         raise SystemFileError(f"Ecos cannot load {system.path}: {exc}") from exc
     try:
-        for instance, values in changes.items():
-            for name, value in values.items():
-                setter = sim.set_integer if isinstance(value, int) else sim.set_real
-                if not setter(f"{instance}::{name}", value if isinstance(value, int) else float(value)):
-                    raise SystemFileError(f"Ecos cannot set {instance}.{name} = {value}: {EcosLib.get_last_error()}")
         if not sim.init(parameter_set=ssp.PARAMETER_SET):
             raise RuntimeError(f"Ecos init failed: {EcosLib.get_last_error()}")
         reals = [f"{instance}::{name}" for instance, names in REAL_SIGNALS.values() for name in names]
@@ -338,9 +344,12 @@ def _run_ecos(system: SystemFile, step: float, n: int, changes: dict, record: bo
         integer = np.array(rows_i, dtype=np.int64)
         for j, key in enumerate(INT_SIGNALS):
             columns[key] = integer[:, j]
+        for key in FEEDTHROUGH:
+            columns[key] = np.concatenate([columns[key][:1], columns[key][:-1]])
         return columns, message
     finally:
         try:
             sim.terminate()
         finally:
             sim.free()
+            tmp.cleanup()

@@ -68,3 +68,37 @@ def read(path: Path) -> tuple[Loop, dict[str, str]]:
         params[name] = values
     step, end = root.findtext(f"{q}BaseStepSize"), root.findtext(f"{q}EndTime")
     return Loop(params, float(step) if step else None, float(end) if end else None), sources
+
+
+def rewritten(path: Path, step: float, changes: dict[str, dict[str, Value]]) -> str:
+    """The OSP file at ``path`` with another base step and ``changes`` (instance -> name -> value) in its
+    initial values, the FMU sources made absolute (file URIs), for a copy elsewhere."""
+    ET.register_namespace("", NS)
+    tree = ET.parse(path)
+    root = tree.getroot()
+    q = f"{{{NS}}}"
+    base = Path(path).resolve().parent
+    step_node = root.find(f"{q}BaseStepSize")
+    if step_node is None:
+        step_node = ET.SubElement(root, f"{q}BaseStepSize")
+    step_node.text = repr(float(step))
+    sims = {s.get("name"): s for s in root.iterfind(f"{q}Simulators/{q}Simulator")}
+    for sim in sims.values():
+        sim.set("source", (base / sim.get("source")).as_uri())
+    for instance, values in changes.items():
+        sim = sims.get(instance)
+        if sim is None:
+            raise ValueError(f"no simulator {instance!r} in the OSP file")
+        ivs = sim.find(f"{q}InitialValues")
+        if ivs is None:
+            ivs = ET.SubElement(sim, f"{q}InitialValues")
+        existing = {iv.get("variable"): iv for iv in ivs.iterfind(f"{q}InitialValue")}
+        for name, value in values.items():
+            node = existing.get(name)
+            if node is None:
+                node = ET.SubElement(ivs, f"{q}InitialValue", {"variable": name})
+            for child in list(node):
+                node.remove(child)
+            ET.SubElement(node, q + ("Integer" if isinstance(value, int) else "Real"),
+                          {"value": str(value) if isinstance(value, int) else repr(float(value))})
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

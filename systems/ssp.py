@@ -133,3 +133,36 @@ def read(path: Path) -> tuple[Loop, dict[str, str]]:
     fixed = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
     step = float(fixed.get("baseStepSize")) if fixed is not None else None
     return Loop(params, step, stop), sources
+
+
+def with_parameters(text: str, changes: dict[str, dict[str, Value]]) -> str:
+    """The SSD ``text`` with ``changes`` (instance -> name -> value) in its components' parameter sets
+    (a value replaced where the set has the parameter, added otherwise); the rest unchanged."""
+    for prefix, uri in NS.items():
+        ET.register_namespace(prefix, uri)      # keep ssd:/ssc:/ssv: (Ecos looks the prefixes up)
+    root = ET.fromstring(text)
+    comps = {c.get("name"): c for c in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS)}
+    ssd, ssv = f"{{{NS['ssd']}}}", f"{{{NS['ssv']}}}"
+    for instance, values in changes.items():
+        comp = comps.get(instance)
+        if comp is None:
+            raise ValueError(f"no component {instance!r} in the SSD")
+        params = comp.find("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet/"
+                           "ssv:Parameters", NS)
+        if params is None:
+            bindings = comp.find("ssd:ParameterBindings", NS)
+            if bindings is None:
+                bindings = ET.SubElement(comp, ssd + "ParameterBindings")
+            pvalues = ET.SubElement(ET.SubElement(bindings, ssd + "ParameterBinding"), ssd + "ParameterValues")
+            pset = ET.SubElement(pvalues, ssv + "ParameterSet", {"version": "1.0", "name": PARAMETER_SET})
+            params = ET.SubElement(pset, ssv + "Parameters")
+        existing = {p.get("name"): p for p in params.iterfind("ssv:Parameter", NS)}
+        for name, value in values.items():
+            node = existing.get(name)
+            if node is None:
+                node = ET.SubElement(params, ssv + "Parameter", {"name": name})
+            for child in list(node):
+                node.remove(child)
+            ET.SubElement(node, ssv + ("Integer" if isinstance(value, int) else "Real"),
+                          {"value": str(value) if isinstance(value, int) else repr(float(value))})
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
