@@ -112,3 +112,39 @@ def test_fmpy_validation_passes():
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(built_model_fmu("controller"))) == []
+
+
+# ------------------------------------------------------------------------ the build of the closed loop's FMUs
+
+
+def test_generated_headers_are_fresh():
+    from fmu import c_header, models
+
+    for spec in models.MODELS.values():
+        text = c_header.model_header(spec.interface(), f"fmu/{spec.interface_module}.py")
+        assert spec.header_path.read_text() == text, "run python -m fmu.c_header"
+
+
+def test_build_model_fmu_reuses_an_up_to_date_fmu(tmp_path):
+    from fmu import models
+
+    path = models.build_model_fmu("controller", out_dir=tmp_path)
+    assert path == tmp_path / "StewartController.fmu"
+    assert not models.is_model_stale("controller", path)
+    mtime = path.stat().st_mtime_ns
+    assert models.build_model_fmu("controller", out_dir=tmp_path) == path
+    assert path.stat().st_mtime_ns == mtime                 # reused, not rebuilt
+    assert models.is_model_stale("controller", path, all_platforms=True)   # holds this machine's binary only
+    path.write_bytes(b"not a zip")
+    assert models.is_model_stale("controller", path)
+    with pytest.raises(ValueError, match="unknown model 'plnat': use one of plant, controller, pose_source"):
+        models.build_model_fmu("plnat", out_dir=tmp_path)
+
+
+def test_cli_build_fmu_model_option(capsys):
+    from pipelines.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["build-fmu", "--model", "plnat"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'plnat'" in capsys.readouterr().err
