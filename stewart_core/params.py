@@ -26,8 +26,11 @@ The parameter structure is stated once, in :data:`FIELDS` (one row per field; th
 one row each, expanded to the six legs): the dataclass attribute, the flat name (FMU parameters,
 kernel layout, error messages), the TOML key, the unit, the description and the bound.  The flat
 form (:data:`PARAM_SPECS`, :func:`flatten_params`, :func:`unflatten_params`), the TOML form
-(:func:`params_from_dict`, :func:`params_to_dict`, :func:`save_params`) and the generic part of the
-validation (shape, finiteness, sign) all walk that table.
+(:func:`params_from_dict`, :func:`params_to_dict`, :func:`save_params`) and the validation all walk
+that table.  The rules no single row states (unit axes, distinct joints, stroke order, the home
+pose inside the stroke, ...) are the rows of :data:`CROSS_RULES` beside it; with the rows' own
+bounds they make :data:`CHECKS`, the one ordered list of checks that :func:`make_params` walks and
+that ``python -m stewart_core.kernel.layout`` generates into the C kernel's ``sk_checks``.
 
 Import graph: this module depends only on :mod:`stewart_core.vocabulary` and
 :mod:`stewart_core.geometry` (the pose convention and the legs at one pose, eqs 1-4), which the
@@ -200,8 +203,8 @@ class Field:
     unit: FMI unit name (``pose``: :data:`stewart_core.vocabulary.POSE_UNITS`).
     description: ``{i}`` is the leg number, ``{c}`` the component.
     min/max: bounds of each component (None: unbounded); ``min_exclusive``: the bound is ``> min``.
-    reason: error text when a component violates ``min`` (empty: the bound is only the FMU's, the
-        rule is checked elsewhere in :func:`make_params`).
+    reason: error text when a component violates ``min`` (empty: the bound is only the FMU's, a
+        rule of :data:`CROSS_RULES` checks it).
     tunable: the value may change during a run (the FMU parameter is ``variability="tunable"``): a
         change means the same as a new run with the new value (payload, friction, gravity, stroke
         limits, the legs' mass properties).  Not tunable: the geometry (joint positions and axes: a
@@ -336,37 +339,129 @@ PARAM_SPECS: tuple[ParamSpec, ...] = tuple(spec for f, leg in _walk() for _, _, 
 
 
 @dataclass(frozen=True)
-class RowRule:
-    """One check that is a row's own data: a component's lower bound (``min``, ``min_exclusive``,
-    ``reason`` of its :class:`Field`) or a tensor's validity (``inertia``: symmetric positive
-    definite, triangle inequality).  ``index``: the flat index of the value (a tensor's ``xx``)."""
+class Rule:
+    """One check across rows: a rule no single row of :data:`FIELDS` states.
 
-    kind: str          # "bound" or "inertia"
+    kind: what is computed (:data:`RULE_KINDS`).  field: the parameter it checks and the message
+    names (flat name; per-leg without ``leg[i].``).  message: key of
+    :data:`stewart_core.vocabulary.PARAM_RULES`.  against: the parameters it is checked against (flat
+    names; per-leg ones without ``leg[i].``, meaning the same leg; ``distinct``: none, the field of
+    every other leg).
+    """
+
+    kind: str
+    field: str
+    message: str
+    against: tuple[str, ...] = ()
+
+
+#: Each kind of check: what fails it, and the printf conversions of its message's arguments (the
+#: generator checks every message against them, as C's varargs cannot).
+RULE_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "bound": ("a row's own lower bound (min, min_exclusive, reason of its Field)", ()),
+    "inertia_definite": ("a tensor's smallest principal moment <= 0 (args: the moments)", ("s",)),
+    "inertia_triangle": ("principal moments I1 + I2 < I3 beyond TRIANGLE_RTOL * trace (args: the moments)",
+                         ("s",)),
+    "unit_norm": ("| |field| - 1 | > UNIT_TOL (args: the norm)", ("g",)),
+    "distinct": ("field of leg i closer than COINCIDENT_M to the same field of a leg j < i (args: its name)",
+                 ("s",)),
+    "greater": ("field <= against[0] (args: against[0]'s value)", ("s",)),
+    "at_most": ("field > against[0] (args: against[0]'s value)", ("s",)),
+    "home_in_stroke": ("the leg at the home pose (field; against: its base and platform joints) shorter than "
+                       "against[2] or longer than against[3] (args: leg number, length, both limits)",
+                       ("d", "g", "s", "s")),
+    "home_off_singularity": ("|n x u| < HOME_MIN_SIN for the leg's direction n at the home pose (against: "
+                             "home, the leg's base and platform joints) and its axis u (field)", ()),
+}
+
+#: The rows' own checks (bounds, tensors) in FIELDS order: the place in :data:`CROSS_RULES` where
+#: they are made.
+ROWS = "rows"
+
+#: Every check across rows, in the order they are made (which decides the message when several
+#: fail).  Each entry is a group, checked leg by leg (every rule of the group for leg 1, then leg 2,
+#: ...), or :data:`ROWS`.  Expanded into :data:`CHECKS`; the C kernel walks the same list, generated
+#: into sk_param_layout.h as ``sk_checks`` by ``python -m stewart_core.kernel.layout``.
+CROSS_RULES: tuple[tuple[Rule, ...] | str, ...] = (
+    (Rule("unit_norm", "base_axis", "UNIT_AXIS"),),
+    (Rule("distinct", "base_joint", "COINCIDENT"),),
+    (Rule("distinct", "platform_joint", "COINCIDENT"),),
+    ROWS,
+    (Rule("greater", "stroke.max_length", "STROKE_ORDER", ("stroke.min_length",)),),
+    (Rule("at_most", "lower.com_distance", "COM_IN_STROKE", ("stroke.max_length",)),
+     Rule("at_most", "upper.com_distance", "COM_IN_STROKE", ("stroke.max_length",))),
+    (Rule("home_in_stroke", "home", "HOME_IN_STROKE",
+          ("base_joint", "platform_joint", "stroke.min_length", "stroke.max_length")),
+     Rule("home_off_singularity", "base_axis", "HOME_OFF_SINGULARITY", ("home", "base_joint", "platform_joint"))),
+)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of one value, as :func:`make_params` and sk_params.c make it: a :class:`Rule` for
+    one leg (or one pair of legs), or a row's bound or tensor.  field: the flat name the message
+    names (a vector or tensor without its component); index: the flat index of its first component;
+    against, against_index: the same for the values it is checked against; leg: 0-based, -1 if
+    platform-wide; message: the key of PARAM_RULES (``bound``: none, the row's ``reason``)."""
+
+    kind: str
+    field: str
     index: int
-    field: str         # the name in the message: flat name of the scalar, or of the tensor
+    message: str = ""
+    against: tuple[str, ...] = ()
+    against_index: tuple[int, ...] = ()
+    leg: int = -1
     min: float = 0.0
     min_exclusive: bool = False
     reason: str = ""
 
 
-def _row_rules() -> tuple[RowRule, ...]:
-    """The per-row checks in the order :func:`make_params` makes them (the leg parts: all lower
-    parts, then all upper parts; then the platform-wide fields); sk_params.c walks the same list,
-    generated into ``sk_row_rules`` by ``python -m stewart_core.kernel.layout``."""
+def _checks() -> tuple[Check, ...]:
+    """:data:`CROSS_RULES` expanded to the legs, with the rows' own checks at :data:`ROWS` (the leg
+    parts: all lower parts, then all upper parts; then the platform-wide fields)."""
     index = {s.name: k for k, s in enumerate(PARAM_SPECS)}
-    order = [(f, leg) for which in ("lower", "upper") for leg in range(N_LEGS)
-             for f in _LEG_FIELDS if f.attr.startswith(which + ".")] + [(f, None) for f in _GLOBAL_FIELDS]
-    rules = []
-    for f, leg in order:
-        name = ("" if leg is None else f"leg[{leg + 1}].") + f.flat
-        if f.shape == "scalar" and f.reason:
-            rules.append(RowRule("bound", index[name], name, float(f.min), f.min_exclusive, f.reason))
-        elif f.shape == "inertia":
-            rules.append(RowRule("inertia", index[f"{name}.xx"], name))
-    return tuple(rules)
+    per_leg = {f.flat for f in _LEG_FIELDS}
+
+    def first(name: str) -> int:        # a vector's or tensor's first component, or the scalar
+        return index[name] if name in index else next(k for k, s in enumerate(PARAM_SPECS)
+                                                      if s.name.startswith(name + "."))
+
+    def named(flat: str, leg: int) -> str:
+        return f"leg[{leg + 1}].{flat}" if flat in per_leg else flat
+
+    checks: list[Check] = []
+    for group in CROSS_RULES:
+        if group == ROWS:
+            order = [(f, leg) for which in ("lower", "upper") for leg in range(N_LEGS)
+                     for f in _LEG_FIELDS if f.attr.startswith(which + ".")] + [(f, None) for f in _GLOBAL_FIELDS]
+            for f, leg in order:
+                name = ("" if leg is None else f"leg[{leg + 1}].") + f.flat
+                if f.shape == "scalar" and f.reason:
+                    checks.append(Check("bound", name, index[name], min=float(f.min), min_exclusive=f.min_exclusive,
+                                        reason=f.reason))
+                elif f.shape == "inertia":
+                    checks += [Check(kind, name, first(name), message) for kind, message in
+                               (("inertia_definite", "INERTIA_DEFINITE"), ("inertia_triangle", "INERTIA_TRIANGLE"))]
+            continue
+        for leg in range(N_LEGS) if any(r.field in per_leg for r in group) else (-1,):
+            for r in group:
+                name = named(r.field, leg)
+                if r.kind == "distinct":       # against each earlier leg's same field
+                    operands = [(named(r.field, j),) for j in range(leg)]
+                else:
+                    operands = [tuple(named(a, leg) for a in r.against)]
+                for against in operands:
+                    checks.append(Check(r.kind, name, first(name), r.message, against,
+                                        tuple(first(a) for a in against), leg))
+    return tuple(checks)
 
 
-ROW_RULES: tuple[RowRule, ...] = _row_rules()
+#: Every check of a parameter set that its flat form can fail, in order: what :func:`make_params`
+#: makes after the shapes (the C kernel gets no shapes: it checks finiteness, then these).
+CHECKS: tuple[Check, ...] = _checks()
+#: (field, leg) of each flat name without its component, for the checks' values.
+_BY_FLAT: dict[str, tuple[Field, int | None]] = {("" if leg is None else f"leg[{leg + 1}].") + f.flat: (f, leg)
+                                                 for f, leg in _walk()}
 
 
 def _get(params: PlatformParams, f: Field, leg: int | None) -> Any:
@@ -438,35 +533,23 @@ def _scalar(name: str, value: Any) -> float:
     return x
 
 
-def _coerce(f: Field, name: str, value: Any) -> Any:
-    """Shape, finiteness and sign of one field's value (the rules the table states)."""
+def _shaped(f: Field, name: str, value: Any) -> Any:
+    """One field's value in its shape: numbers, finite, a tensor symmetric (what the flat form cannot
+    say: it holds one number per component); its rules are :data:`CHECKS`."""
     if f.shape == "scalar":
-        x = _scalar(name, value)
-        if f.reason and (x <= f.min if f.min_exclusive else x < f.min):
-            raise ParameterError(name, x, f.reason)
-        return x
+        return _scalar(name, value)
     arr = _vec(name, value, _SHAPES[f.shape])
-    if f.shape == "inertia":
-        _check_inertia(name, arr)
+    if f.shape == "inertia" and not np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12):
+        raise ParameterError(name, arr, "inertia tensor is not symmetric")
     return arr
-
-
-def _check_inertia(name: str, inertia: np.ndarray) -> None:
-    if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-12):
-        raise ParameterError(name, inertia, "inertia tensor is not symmetric")
-    eig = np.linalg.eigvalsh(inertia)
-    if eig[0] <= 0.0:
-        raise ParameterError(name, inertia, PARAM_RULES["INERTIA_DEFINITE"] % eig.tolist())
-    tol = TRIANGLE_RTOL * float(np.sum(eig))
-    if eig[0] + eig[1] < eig[2] - tol:
-        raise ParameterError(name, inertia, PARAM_RULES["INERTIA_TRIANGLE"] % eig.tolist())
 
 
 def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformParams:
     """Validate and build a :class:`PlatformParams` from its fields (the dataclass attributes:
     ``base_joints_m``, ``lower``, ``platform_mass_kg``, ... as in :data:`FIELDS`).  Raises
     :class:`ParameterError` naming the field (in the flat names of :func:`flatten_params`) and its
-    value."""
+    value: first a value that is not a number of its shape, then the first of :data:`CHECKS` that
+    fails."""
     expected = {f.attr.partition(".")[0] for f in FIELDS}
     unknown = sorted(set(fields) - expected)
     if unknown:
@@ -483,54 +566,97 @@ def make_params(*, name: str, description: str = "", **fields: Any) -> PlatformP
                 if what := _not_a_number(row):
                     raise ParameterError(f"leg[{i + 1}].{f.flat}", row, f"must hold numbers, not {what}")
             values[f.attr] = _vec(f.attr.removesuffix("_m"), fields[f.attr], (N_LEGS, 3))
-    b, u, p = values["base_joints_m"], values["base_axes"], values["platform_joints_m"]
-    for i in range(N_LEGS):
-        norm = float(np.linalg.norm(u[i]))
-        if abs(norm - 1.0) > UNIT_TOL:
-            raise ParameterError(f"leg[{i + 1}].base_axis", u[i], PARAM_RULES["UNIT_AXIS"] % norm)
-    for pts, label in ((b, "base_joint"), (p, "platform_joint")):
-        for i in range(N_LEGS):
-            for j in range(i):
-                if np.linalg.norm(pts[i] - pts[j]) < COINCIDENT_M:
-                    raise ParameterError(f"leg[{i + 1}].{label}", pts[i],
-                                         PARAM_RULES["COINCIDENT"] % f"leg[{j + 1}].{label}")
     lower, upper = fields["lower"], fields["upper"]
     if len(lower) != N_LEGS or len(upper) != N_LEGS:
         raise ParameterError("legs", (len(lower), len(upper)), "need exactly 6 lower and 6 upper parts")
     for which, parts in (("lower", lower), ("upper", upper)):
-        checked = []
-        for i, part in enumerate(parts):
-            got = [_coerce(f, f"leg[{i + 1}].{f.flat}", getattr(part, f.attr.partition(".")[2]))
-                   for f in _LEG_FIELDS if f.attr.startswith(which + ".")]
-            checked.append(LegPart(*got))
-        values[which] = tuple(checked)
+        values[which] = tuple(LegPart(*(_shaped(f, f"leg[{i + 1}].{f.flat}", getattr(part, f.attr.partition(".")[2]))
+                                        for f in _LEG_FIELDS if f.attr.startswith(which + ".")))
+                              for i, part in enumerate(parts))
     for f in _GLOBAL_FIELDS:
-        values[f.attr] = _coerce(f, f.flat, fields[f.attr])
-    lmin, lmax = values["stroke_min_m"], values["stroke_max_m"]
-    if lmax <= lmin:
-        raise ParameterError("stroke.max_length", lmax, PARAM_RULES["STROKE_ORDER"] % lmin)
-    for i in range(N_LEGS):
-        for which in ("lower", "upper"):
-            part = values[which][i]
-            if part.com_distance_m > lmax:
-                raise ParameterError(f"leg[{i + 1}].{which}.com_distance", part.com_distance_m,
-                                     PARAM_RULES["COM_IN_STROKE"] % lmax)
+        values[f.attr] = _shaped(f, f.flat, fields[f.attr])
     params = PlatformParams(name=str(name), description=str(description), **values)
-    _check_home(params)
+    _Checking(params).run(CHECKS)
     return params
 
 
-def _check_home(params: PlatformParams) -> None:
-    """Every leg within the stroke and off its U-joint singularity at the home pose (the same rule
-    in sk_params.c)."""
-    lengths, unit = legs_at_pose(params.base_joints_m, params.platform_joints_m, params.home_pose)
-    for i, length in enumerate(lengths):
-        if not (params.stroke_min_m <= length <= params.stroke_max_m):
-            raise ParameterError("home", params.home_pose, PARAM_RULES["HOME_IN_STROKE"] % (
-                i + 1, length, params.stroke_min_m, params.stroke_max_m))
-        s = float(np.linalg.norm(np.cross(unit[i], params.base_axes[i])))
-        if s < HOME_MIN_SIN:
-            raise ParameterError(f"leg[{i + 1}].base_axis", params.base_axes[i], PARAM_RULES["HOME_OFF_SINGULARITY"])
+class _Checking:
+    """The checks of :data:`CHECKS` on one parameter set (sk_params.c computes the same): each kind
+    of :data:`RULE_KINDS` one method, a failed check a :class:`ParameterError` naming the value."""
+
+    def __init__(self, params: PlatformParams):
+        self.params = params
+        self._eig: dict[str, np.ndarray] = {}
+
+    def run(self, checks: tuple[Check, ...]) -> None:
+        for check in checks:
+            getattr(self, check.kind)(check)
+
+    def value(self, flat: str) -> Any:
+        """The value of a flat name without its component (``leg[2].base_axis``, ``home``)."""
+        f, leg = _BY_FLAT[flat]
+        return _get(self.params, f, leg)
+
+    def fail(self, check: Check, value: Any, *args: Any) -> None:
+        raise ParameterError(check.field, value, PARAM_RULES[check.message] % args)
+
+    def bound(self, check: Check) -> None:
+        x = self.value(check.field)
+        if x <= check.min if check.min_exclusive else x < check.min:
+            raise ParameterError(check.field, x, check.reason)
+
+    def moments(self, check: Check) -> np.ndarray:
+        if check.field not in self._eig:
+            self._eig[check.field] = np.linalg.eigvalsh(self.value(check.field))
+        return self._eig[check.field]
+
+    def inertia_definite(self, check: Check) -> None:
+        eig = self.moments(check)
+        if eig[0] <= 0.0:
+            self.fail(check, self.value(check.field), eig.tolist())
+
+    def inertia_triangle(self, check: Check) -> None:
+        eig = self.moments(check)
+        if eig[0] + eig[1] < eig[2] - TRIANGLE_RTOL * float(np.sum(eig)):
+            self.fail(check, self.value(check.field), eig.tolist())
+
+    def unit_norm(self, check: Check) -> None:
+        u = self.value(check.field)
+        norm = float(np.linalg.norm(u))
+        if abs(norm - 1.0) > UNIT_TOL:
+            self.fail(check, u, norm)
+
+    def distinct(self, check: Check) -> None:
+        a = self.value(check.field)
+        if np.linalg.norm(a - self.value(check.against[0])) < COINCIDENT_M:
+            self.fail(check, a, check.against[0])
+
+    def greater(self, check: Check) -> None:
+        x, limit = self.value(check.field), self.value(check.against[0])
+        if x <= limit:
+            self.fail(check, x, limit)
+
+    def at_most(self, check: Check) -> None:
+        x, limit = self.value(check.field), self.value(check.against[0])
+        if x > limit:
+            self.fail(check, x, limit)
+
+    @cached_property
+    def home_legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lengths and unit vectors of the legs at the home pose (eqs 1-4), all six at once."""
+        p = self.params
+        return legs_at_pose(p.base_joints_m, p.platform_joints_m, p.home_pose)
+
+    def home_in_stroke(self, check: Check) -> None:
+        length = self.home_legs[0][check.leg]
+        lmin, lmax = (self.value(a) for a in check.against[2:4])
+        if not (lmin <= length <= lmax):
+            self.fail(check, self.value(check.field), check.leg + 1, length, lmin, lmax)
+
+    def home_off_singularity(self, check: Check) -> None:
+        u = self.value(check.field)
+        if float(np.linalg.norm(np.cross(self.home_legs[1][check.leg], u))) < HOME_MIN_SIN:
+            self.fail(check, u)
 
 
 # --------------------------------------------------------------------------------------------
@@ -572,7 +698,10 @@ def unflatten_params(flat: dict[str, float], name: str = "custom", description: 
         for cname, index, _ in _expand(f, leg):
             arr[index] = arr[index[::-1]] = flat[cname]     # inertia: fill both triangles
         values[(f.attr, leg)] = arr
-    return make_params(name=name, description=description, **_structured(values))
+    params = make_params(name=name, description=description, **_structured(values))
+    # its flat form is the one given (the structure holds these very doubles): not made again
+    params.__dict__["_flat"] = {s.name: float(flat[s.name]) for s in PARAM_SPECS}
+    return params
 
 
 # --------------------------------------------------------------------------------------------

@@ -116,7 +116,8 @@ C_THRESHOLDS: tuple[tuple[str, float, str], ...] = (
 #: component of a row), each named once with its message: a printf format that stewart_core.params
 #: fills with ``%`` and sk_params.c with printf (generated into sk_param_layout.h as SK_RULE_<NAME>),
 #: so both refuse a parameter set with the very same text.  The per-row bounds (masses > 0, ...)
-#: are data in params.FIELDS (min, min_exclusive, reason), generated into sk_row_rules.
+#: are data in params.FIELDS (min, min_exclusive, reason); which check uses which message is
+#: params.CROSS_RULES (both generated into sk_checks).
 PARAM_RULES: dict[str, str] = {
     "FINITE": "must be finite",
     "UNIT_AXIS": "must be a unit vector (norm %.9g)",

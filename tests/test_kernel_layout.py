@@ -225,19 +225,21 @@ def test_python_and_c_refuse_the_same_random_parameter_sets_with_the_same_messag
 
 
 def test_sk_params_c_holds_no_rule_of_its_own():
-    """Every message text is generated (SK_RULE_*, sk_row_rules): none is written in sk_params.c,
-    and every row rule of the table is in the generated list, in make_params' order."""
+    """Every message text is generated (SK_RULE_*, sk_checks): none is written in sk_params.c,
+    and every check of the table is in the generated list, in make_params' order."""
     from stewart_core import params, vocabulary
 
     text = re.sub(r"/\*.*?\*/", "", (kernel.KERNEL_DIR / "sk_params.c").read_text(), flags=re.S)   # code only
     for message in (*vocabulary.PARAM_RULES.values(), *(f.reason for f in params.FIELDS if f.reason)):
         assert message not in text, message
     header = layout.HEADER_PATH.read_text()
-    listed = re.findall(r'^    \{SK_ROW_(\w+), (\d+), "([^"]+)"', header, flags=re.M)
-    assert [(k.lower(), int(i), f) for k, i, f in listed] == [(r.kind, r.index, r.field) for r in params.ROW_RULES]
+    listed = re.findall(r'^    \{SK_CHECK_(\w+), (\d+), "([^"]+)"', header, flags=re.M)
+    assert [(k.lower(), int(i), f) for k, i, f in listed] == [(c.kind, c.index, c.field) for c in params.CHECKS]
     bounded = {s.name for s in sc.PARAM_SPECS if s.min is not None and ".base_axis." not in s.name
                and s.name != "stroke.max_length"}       # base_axis: the unit rule; stroke.max: stroke order
-    assert {r.field for r in params.ROW_RULES if r.kind == "bound"} == bounded
+    assert {c.field for c in params.CHECKS if c.kind == "bound"} == bounded
+    # the kinds of check are the only code: each one case of sk_params.c's switch
+    assert sorted(re.findall(r"case SK_CHECK_(\w+):", text)) == sorted(k.upper() for k in params.RULE_KINDS)
 
 
 def test_c_validation_accepts_the_shipped_platforms_and_rejects_a_bad_variant():

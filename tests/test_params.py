@@ -301,3 +301,126 @@ def test_a_parameter_set_is_flattened_once_and_handed_out_as_copies(monkeypatch)
     hash(p)
     assert second["platform.mass"] == 42.0 and second is not first
     assert len(walks) == 1
+
+
+# --------------------------------------------------------------------------------------------
+# one parameter = one row: the rules are data (params.CROSS_RULES, the rows of params.FIELDS),
+# and both validations walk the list made of them (Python: params.CHECKS; C: the generated sk_checks)
+
+
+def test_every_rule_across_rows_is_a_row_of_the_rule_table():
+    from stewart_core import params, vocabulary
+
+    used = {r.message for group in params.CROSS_RULES if group != params.ROWS for r in group}
+    used |= {c.message for c in params.CHECKS if c.kind.startswith("inertia")}
+    assert used == set(vocabulary.PARAM_RULES) - {"FINITE"}       # FINITE: the shape, before any check
+    assert {c.kind for c in params.CHECKS} == set(params.RULE_KINDS)
+    # every check names the value it checks, by its flat index: the C reads the same number
+    first = {s.name.rsplit(".", 1)[0] if s.name.rsplit(".", 1)[-1] in ("x", "xx", "roll") else s.name: k
+             for k, s in reversed(list(enumerate(sc.PARAM_SPECS)))}
+    for c in params.CHECKS:
+        assert c.index == first.get(c.field, first.get(c.field + ".x")), c
+        assert c.against_index == tuple(first[a] for a in c.against), c
+
+
+def _with_rule(monkeypatch, rule):
+    """params.CHECKS as they are with ``rule`` added to the table (a new last group)."""
+    from stewart_core import params
+    from stewart_core.kernel import layout
+
+    monkeypatch.setattr(params, "CROSS_RULES", (*params.CROSS_RULES, (rule,)))
+    checks = params._checks()
+    monkeypatch.setattr(params, "CHECKS", checks)
+    monkeypatch.setattr(layout, "CHECKS", checks)
+    return checks
+
+
+def test_a_rule_added_to_the_table_is_checked_by_python_and_generated_for_the_kernel(monkeypatch):
+    from stewart_core import params
+    from stewart_core.kernel import layout
+
+    p = sc.builtin_params("reference")
+    assert not layout.is_stale()
+    before = len(params.CHECKS)
+    # a rule no platform should obey: every leg's lower centre of mass within the platform's mass [m]
+    checks = _with_rule(monkeypatch, params.Rule("at_most", "lower.com_distance", "COM_IN_STROKE", ("platform.mass",)))
+    assert len(checks) == before + 6 and checks[-6].field == "leg[1].lower.com_distance"
+    with pytest.raises(sc.ParameterError) as info:
+        p.replace(platform_mass_kg=0.001)
+    assert str(info.value) == (f"invalid parameter leg[1].lower.com_distance = {p.lower[0].com_distance_m!r}: "
+                               "beyond the maximum leg length 0.001")
+    assert layout.is_stale()                                             # the header must be regenerated
+    mass = [s.name for s in sc.PARAM_SPECS].index("platform.mass")
+    assert f'"leg[6].lower.com_distance", {{{mass}, -1, -1, -1}}, "platform.mass", 5,' in layout.render()
+
+
+def test_a_rule_whose_message_takes_other_arguments_than_its_kind_gives_is_refused(monkeypatch):
+    from stewart_core import params
+    from stewart_core.kernel import layout
+
+    _with_rule(monkeypatch, params.Rule("at_most", "lower.com_distance", "UNIT_AXIS", ("stroke.max_length",)))
+    with pytest.raises(RuntimeError, match=r"UNIT_AXIS.*takes %\('g',\), a at_most check gives %\('s',\)"):
+        layout.render()
+
+
+def test_the_c_kernel_checks_a_rule_added_to_the_table_without_a_line_of_c(monkeypatch, tmp_path):
+    """sk_params.c compiled against the header generated from a changed table refuses what
+    Python refuses, with the same message: the C holds only the kinds' computations."""
+    import ctypes
+    import shutil
+    import subprocess
+
+    from system_tools import require
+
+    from stewart_core import kernel, params
+    from stewart_core.kernel import layout
+
+    cc = require("cc")
+    _with_rule(monkeypatch, params.Rule("greater", "friction.prismatic", "STROKE_ORDER", ("platform.mass",)))
+    for name in ("sk_params.c", "stewart_kernel.h", "sk_result_layout.h"):
+        shutil.copy(kernel.KERNEL_DIR / name, tmp_path / name)
+    (tmp_path / "sk_param_layout.h").write_text(layout.render())
+    lib = tmp_path / "libskparams.so"
+    out = subprocess.run([*cc, "-std=c99", "-shared", "-fPIC", "-O1", str(tmp_path / "sk_params.c"), "-o", str(lib),
+                          "-lm"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    validate = ctypes.CDLL(str(lib)).sk_params_validate
+    validate.argtypes = (ctypes.POINTER(ctypes.c_double), ctypes.c_char_p, ctypes.c_size_t)
+
+    def c_verdict(flat: dict) -> tuple[int, str]:
+        err = ctypes.create_string_buffer(1024)
+        bad = validate((ctypes.c_double * len(sc.PARAM_SPECS))(*(flat[s.name] for s in sc.PARAM_SPECS)), err, 1024)
+        return bad, err.value.decode()
+
+    flat = sc.flatten_params(sc.builtin_params("reference"))
+    assert c_verdict(flat) == (-1, "")
+    flat["friction.prismatic"] = flat["platform.mass"] - 1.0
+    with pytest.raises(sc.ParameterError) as info:
+        sc.unflatten_params(flat)
+    index = [s.name for s in sc.PARAM_SPECS].index("friction.prismatic")
+    assert c_verdict(flat) == (index, str(info.value))
+    assert str(info.value) == (f"invalid parameter friction.prismatic = {flat['friction.prismatic']!r}: "
+                               f"must exceed stroke.min_length = {flat['platform.mass']!r}")
+
+
+@pytest.mark.parametrize("platform", sc.BUILTIN_PLATFORMS)
+def test_a_set_made_from_its_flat_form_keeps_it_bit_for_bit_and_never_walks_the_structure(monkeypatch, platform):
+    """unflatten_params keeps the flat values it was given as the set's flat form (a tuned point of
+    a run: the schedule, the FMU and the hash use them), and they are what the structure holds."""
+    from stewart_core import params as P
+
+    flat = sc.flatten_params(sc.builtin_params(platform))
+    flat["leg[2].lower.inertia.xy"] = -0.0       # a sign the structure must keep too
+    walks = []
+    real = P._flatten
+    monkeypatch.setattr(P, "_flatten", lambda params: walks.append(1) or real(params))
+    p = sc.unflatten_params(flat)
+    hash(p)
+    got = sc.flatten_params(p)
+    assert walks == []
+    monkeypatch.undo()
+    walked = P._flatten(p)                        # the structure read back, component by component
+    assert list(got) == list(walked) == [s.name for s in sc.PARAM_SPECS]
+    assert [v.hex() for v in got.values()] == [v.hex() for v in walked.values()] == \
+        [float(flat[s.name]).hex() for s in sc.PARAM_SPECS]
+    assert str(p.lower[1].inertia_kg_m2[0, 1]) == "-0.0" == str(p.lower[1].inertia_kg_m2[1, 0])

@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from .. import vocabulary
-from ..params import N_LEGS, PARAM_SPECS, ROW_RULES
+from ..params import CHECKS, N_LEGS, PARAM_SPECS, RULE_KINDS
 from ..results import RESULT_FIELDS, ResultField
 from .result_struct import result_members
 
@@ -45,6 +45,29 @@ def _c_string(text: str) -> str:
     if not text.isascii() or '"' in text or "\\" in text:
         raise RuntimeError(f"not a plain C string: {text!r}")
     return text
+
+
+#: the most values a check is checked against (home_in_stroke: two joints and two limits)
+_N_AGAINST = 4
+
+
+def _c_check(c) -> str:
+    """One initializer of ``sk_checks``; a rule's message must take its kind's arguments."""
+    if c.kind == "bound":
+        message = f'"{_c_string(c.reason)}"'
+    else:
+        text = vocabulary.PARAM_RULES[c.message]
+        conversions = tuple(re.findall(r"%[-+ #0-9.]*([a-z])", text))
+        if conversions != RULE_KINDS[c.kind][1]:
+            raise RuntimeError(f"PARAM_RULES[{c.message!r}] = {text!r} takes %{conversions}, a {c.kind} check gives "
+                               f"%{RULE_KINDS[c.kind][1]}")
+        message = f"SK_RULE_{c.message}"
+    if len(c.against) > _N_AGAINST:
+        raise RuntimeError(f"{c}: more than {_N_AGAINST} values to check against")
+    against = ", ".join(str(k) for k in (*c.against_index, *[-1] * (_N_AGAINST - len(c.against))))
+    other = f'"{c.against[0]}"' if c.against else "NULL"
+    return (f'    {{SK_CHECK_{c.kind.upper()}, {c.index}, "{c.field}", {{{against}}}, {other}, {c.leg}, {c.min!r}, '
+            f"{int(c.min_exclusive)}, {message}}},")
 
 
 def layout() -> tuple[int, list[tuple[str, int]], list[tuple[str, int]]]:
@@ -115,29 +138,40 @@ def render() -> str:
     out += [f"#define SK_P_{m} {j}" for m, j in glob]
     out += ["", "/* the messages of the checks that span rows (stewart_core.vocabulary.PARAM_RULES): printf formats */"]
     out += [f'#define SK_RULE_{name} "{_c_string(text)}"' for name, text in vocabulary.PARAM_RULES.items()]
+    kinds = list(RULE_KINDS)
     out += [
         "",
-        "/* the per-row checks (stewart_core.params.ROW_RULES, from the parameter table), in make_params'",
-        " * order: a bound (value > min, or >= min) or a tensor's validity (index of its xx component) */",
-        "typedef enum { SK_ROW_BOUND = 0, SK_ROW_INERTIA = 1 } sk_row_kind;",
+        "/* every check of the flat parameters after their finiteness, in make_params' order",
+        " * (stewart_core.params.CHECKS: the parameter table's rows' own bounds and tensors, and the",
+        " * rules across rows of params.CROSS_RULES, expanded to the legs).  index: the flat index of",
+        " * the value checked (a vector's or tensor's first component), field its name in the message;",
+        " * against[]: the values it is checked against (-1: none), other the first one's name; leg",
+        " * 0-based (-1: platform-wide); message: the printf format (bound: the reason, printed as is). */",
+        "typedef enum {",
+    ]
+    out += [f"    SK_CHECK_{k.upper()} = {j}, /* {_c_string(RULE_KINDS[k][0])} */" for j, k in enumerate(kinds)]
+    out += [
+        "} sk_check_kind;",
         "typedef struct {",
-        "    sk_row_kind kind;",
+        "    sk_check_kind kind;",
         "    int index;",
         "    const char *field;",
+        f"    int against[{_N_AGAINST}];",
+        "    const char *other;",
+        "    int leg;",
         "    double min;",
         "    int min_exclusive;",
-        "    const char *reason;",
-        "} sk_row_rule;",
-        f"#define SK_N_ROW_RULES {len(ROW_RULES)}",
+        "    const char *message;",
+        "} sk_check;",
+        f"#define SK_N_CHECKS {len(CHECKS)}",
     ]
     out += ["", "#ifdef SK_PARAM_LAYOUT_DEFINE_NAMES",
             "const char *const sk_param_names[SK_N_PARAMS] = {"]
     out += [f'    "{s.name}",' for s in PARAM_SPECS]
-    out += ["};", "const sk_row_rule sk_row_rules[SK_N_ROW_RULES] = {"]
-    out += [f'    {{SK_ROW_{r.kind.upper()}, {r.index}, "{r.field}", {r.min!r}, {int(r.min_exclusive)}, '
-            f'"{_c_string(r.reason)}"}},' for r in ROW_RULES]
+    out += ["};", "const sk_check sk_checks[SK_N_CHECKS] = {"]
+    out += [_c_check(c) for c in CHECKS]
     out += ["};", "#else", "extern const char *const sk_param_names[SK_N_PARAMS];",
-            "extern const sk_row_rule sk_row_rules[SK_N_ROW_RULES];", "#endif", "",
+            "extern const sk_check sk_checks[SK_N_CHECKS];", "#endif", "",
             "#endif /* SK_PARAM_LAYOUT_H */", ""]
     return "\n".join(out)
 

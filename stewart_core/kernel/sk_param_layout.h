@@ -112,18 +112,35 @@ typedef enum {
 #define SK_RULE_HOME_IN_STROKE "leg %d length %.6g m at the home pose is outside the stroke [%s, %s] m"
 #define SK_RULE_HOME_OFF_SINGULARITY "is parallel to the leg at the home pose (universal-joint singularity)"
 
-/* the per-row checks (stewart_core.params.ROW_RULES, from the parameter table), in make_params'
- * order: a bound (value > min, or >= min) or a tensor's validity (index of its xx component) */
-typedef enum { SK_ROW_BOUND = 0, SK_ROW_INERTIA = 1 } sk_row_kind;
+/* every check of the flat parameters after their finiteness, in make_params' order
+ * (stewart_core.params.CHECKS: the parameter table's rows' own bounds and tensors, and the
+ * rules across rows of params.CROSS_RULES, expanded to the legs).  index: the flat index of
+ * the value checked (a vector's or tensor's first component), field its name in the message;
+ * against[]: the values it is checked against (-1: none), other the first one's name; leg
+ * 0-based (-1: platform-wide); message: the printf format (bound: the reason, printed as is). */
+typedef enum {
+    SK_CHECK_BOUND = 0, /* a row's own lower bound (min, min_exclusive, reason of its Field) */
+    SK_CHECK_INERTIA_DEFINITE = 1, /* a tensor's smallest principal moment <= 0 (args: the moments) */
+    SK_CHECK_INERTIA_TRIANGLE = 2, /* principal moments I1 + I2 < I3 beyond TRIANGLE_RTOL * trace (args: the moments) */
+    SK_CHECK_UNIT_NORM = 3, /* | |field| - 1 | > UNIT_TOL (args: the norm) */
+    SK_CHECK_DISTINCT = 4, /* field of leg i closer than COINCIDENT_M to the same field of a leg j < i (args: its name) */
+    SK_CHECK_GREATER = 5, /* field <= against[0] (args: against[0]'s value) */
+    SK_CHECK_AT_MOST = 6, /* field > against[0] (args: against[0]'s value) */
+    SK_CHECK_HOME_IN_STROKE = 7, /* the leg at the home pose (field; against: its base and platform joints) shorter than against[2] or longer than against[3] (args: leg number, length, both limits) */
+    SK_CHECK_HOME_OFF_SINGULARITY = 8, /* |n x u| < HOME_MIN_SIN for the leg's direction n at the home pose (against: home, the leg's base and platform joints) and its axis u (field) */
+} sk_check_kind;
 typedef struct {
-    sk_row_kind kind;
+    sk_check_kind kind;
     int index;
     const char *field;
+    int against[4];
+    const char *other;
+    int leg;
     double min;
     int min_exclusive;
-    const char *reason;
-} sk_row_rule;
-#define SK_N_ROW_RULES 42
+    const char *message;
+} sk_check;
+#define SK_N_CHECKS 116
 
 #ifdef SK_PARAM_LAYOUT_DEFINE_NAMES
 const char *const sk_param_names[SK_N_PARAMS] = {
@@ -302,53 +319,127 @@ const char *const sk_param_names[SK_N_PARAMS] = {
     "home.pitch",
     "home.yaw",
 };
-const sk_row_rule sk_row_rules[SK_N_ROW_RULES] = {
-    {SK_ROW_BOUND, 9, "leg[1].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 10, "leg[1].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 11, "leg[1].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 34, "leg[2].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 35, "leg[2].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 36, "leg[2].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 59, "leg[3].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 60, "leg[3].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 61, "leg[3].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 84, "leg[4].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 85, "leg[4].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 86, "leg[4].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 109, "leg[5].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 110, "leg[5].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 111, "leg[5].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 134, "leg[6].lower.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 135, "leg[6].lower.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 136, "leg[6].lower.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 17, "leg[1].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 18, "leg[1].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 19, "leg[1].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 42, "leg[2].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 43, "leg[2].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 44, "leg[2].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 67, "leg[3].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 68, "leg[3].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 69, "leg[3].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 92, "leg[4].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 93, "leg[4].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 94, "leg[4].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 117, "leg[5].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 118, "leg[5].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 119, "leg[5].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 142, "leg[6].upper.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_BOUND, 143, "leg[6].upper.com_distance", 0.0, 0, "must be >= 0 (measured along the leg)"},
-    {SK_ROW_INERTIA, 144, "leg[6].upper.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 150, "platform.mass", 0.0, 1, "mass must be positive"},
-    {SK_ROW_INERTIA, 154, "platform.inertia", 0.0, 0, ""},
-    {SK_ROW_BOUND, 160, "friction.universal", 0.0, 0, "viscous coefficient must be >= 0"},
-    {SK_ROW_BOUND, 161, "friction.spherical", 0.0, 0, "viscous coefficient must be >= 0"},
-    {SK_ROW_BOUND, 162, "friction.prismatic", 0.0, 0, "viscous coefficient must be >= 0"},
-    {SK_ROW_BOUND, 166, "stroke.min_length", 0.0, 1, "must be positive"},
+const sk_check sk_checks[SK_N_CHECKS] = {
+    {SK_CHECK_UNIT_NORM, 3, "leg[1].base_axis", {-1, -1, -1, -1}, NULL, 0, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_UNIT_NORM, 28, "leg[2].base_axis", {-1, -1, -1, -1}, NULL, 1, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_UNIT_NORM, 53, "leg[3].base_axis", {-1, -1, -1, -1}, NULL, 2, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_UNIT_NORM, 78, "leg[4].base_axis", {-1, -1, -1, -1}, NULL, 3, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_UNIT_NORM, 103, "leg[5].base_axis", {-1, -1, -1, -1}, NULL, 4, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_UNIT_NORM, 128, "leg[6].base_axis", {-1, -1, -1, -1}, NULL, 5, 0.0, 0, SK_RULE_UNIT_AXIS},
+    {SK_CHECK_DISTINCT, 25, "leg[2].base_joint", {0, -1, -1, -1}, "leg[1].base_joint", 1, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 50, "leg[3].base_joint", {0, -1, -1, -1}, "leg[1].base_joint", 2, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 50, "leg[3].base_joint", {25, -1, -1, -1}, "leg[2].base_joint", 2, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 75, "leg[4].base_joint", {0, -1, -1, -1}, "leg[1].base_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 75, "leg[4].base_joint", {25, -1, -1, -1}, "leg[2].base_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 75, "leg[4].base_joint", {50, -1, -1, -1}, "leg[3].base_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 100, "leg[5].base_joint", {0, -1, -1, -1}, "leg[1].base_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 100, "leg[5].base_joint", {25, -1, -1, -1}, "leg[2].base_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 100, "leg[5].base_joint", {50, -1, -1, -1}, "leg[3].base_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 100, "leg[5].base_joint", {75, -1, -1, -1}, "leg[4].base_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 125, "leg[6].base_joint", {0, -1, -1, -1}, "leg[1].base_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 125, "leg[6].base_joint", {25, -1, -1, -1}, "leg[2].base_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 125, "leg[6].base_joint", {50, -1, -1, -1}, "leg[3].base_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 125, "leg[6].base_joint", {75, -1, -1, -1}, "leg[4].base_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 125, "leg[6].base_joint", {100, -1, -1, -1}, "leg[5].base_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 31, "leg[2].platform_joint", {6, -1, -1, -1}, "leg[1].platform_joint", 1, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 56, "leg[3].platform_joint", {6, -1, -1, -1}, "leg[1].platform_joint", 2, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 56, "leg[3].platform_joint", {31, -1, -1, -1}, "leg[2].platform_joint", 2, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 81, "leg[4].platform_joint", {6, -1, -1, -1}, "leg[1].platform_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 81, "leg[4].platform_joint", {31, -1, -1, -1}, "leg[2].platform_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 81, "leg[4].platform_joint", {56, -1, -1, -1}, "leg[3].platform_joint", 3, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 106, "leg[5].platform_joint", {6, -1, -1, -1}, "leg[1].platform_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 106, "leg[5].platform_joint", {31, -1, -1, -1}, "leg[2].platform_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 106, "leg[5].platform_joint", {56, -1, -1, -1}, "leg[3].platform_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 106, "leg[5].platform_joint", {81, -1, -1, -1}, "leg[4].platform_joint", 4, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 131, "leg[6].platform_joint", {6, -1, -1, -1}, "leg[1].platform_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 131, "leg[6].platform_joint", {31, -1, -1, -1}, "leg[2].platform_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 131, "leg[6].platform_joint", {56, -1, -1, -1}, "leg[3].platform_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 131, "leg[6].platform_joint", {81, -1, -1, -1}, "leg[4].platform_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_DISTINCT, 131, "leg[6].platform_joint", {106, -1, -1, -1}, "leg[5].platform_joint", 5, 0.0, 0, SK_RULE_COINCIDENT},
+    {SK_CHECK_BOUND, 9, "leg[1].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 10, "leg[1].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 11, "leg[1].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 11, "leg[1].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 34, "leg[2].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 35, "leg[2].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 36, "leg[2].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 36, "leg[2].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 59, "leg[3].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 60, "leg[3].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 61, "leg[3].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 61, "leg[3].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 84, "leg[4].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 85, "leg[4].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 86, "leg[4].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 86, "leg[4].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 109, "leg[5].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 110, "leg[5].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 111, "leg[5].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 111, "leg[5].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 134, "leg[6].lower.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 135, "leg[6].lower.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 136, "leg[6].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 136, "leg[6].lower.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 17, "leg[1].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 18, "leg[1].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 19, "leg[1].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 19, "leg[1].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 42, "leg[2].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 43, "leg[2].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 44, "leg[2].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 44, "leg[2].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 67, "leg[3].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 68, "leg[3].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 69, "leg[3].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 69, "leg[3].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 92, "leg[4].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 93, "leg[4].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 94, "leg[4].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 94, "leg[4].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 117, "leg[5].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 118, "leg[5].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 119, "leg[5].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 119, "leg[5].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 142, "leg[6].upper.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_BOUND, 143, "leg[6].upper.com_distance", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "must be >= 0 (measured along the leg)"},
+    {SK_CHECK_INERTIA_DEFINITE, 144, "leg[6].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 144, "leg[6].upper.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 150, "platform.mass", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "mass must be positive"},
+    {SK_CHECK_INERTIA_DEFINITE, 154, "platform.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_DEFINITE},
+    {SK_CHECK_INERTIA_TRIANGLE, 154, "platform.inertia", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, SK_RULE_INERTIA_TRIANGLE},
+    {SK_CHECK_BOUND, 160, "friction.universal", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_CHECK_BOUND, 161, "friction.spherical", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_CHECK_BOUND, 162, "friction.prismatic", {-1, -1, -1, -1}, NULL, -1, 0.0, 0, "viscous coefficient must be >= 0"},
+    {SK_CHECK_BOUND, 166, "stroke.min_length", {-1, -1, -1, -1}, NULL, -1, 0.0, 1, "must be positive"},
+    {SK_CHECK_GREATER, 167, "stroke.max_length", {166, -1, -1, -1}, "stroke.min_length", -1, 0.0, 0, SK_RULE_STROKE_ORDER},
+    {SK_CHECK_AT_MOST, 10, "leg[1].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 0, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 18, "leg[1].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 0, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 35, "leg[2].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 1, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 43, "leg[2].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 1, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 60, "leg[3].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 2, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 68, "leg[3].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 2, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 85, "leg[4].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 3, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 93, "leg[4].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 3, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 110, "leg[5].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 4, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 118, "leg[5].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 4, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 135, "leg[6].lower.com_distance", {167, -1, -1, -1}, "stroke.max_length", 5, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_AT_MOST, 143, "leg[6].upper.com_distance", {167, -1, -1, -1}, "stroke.max_length", 5, 0.0, 0, SK_RULE_COM_IN_STROKE},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {0, 6, 166, 167}, "leg[1].base_joint", 0, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 3, "leg[1].base_axis", {168, 0, 6, -1}, "home", 0, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {25, 31, 166, 167}, "leg[2].base_joint", 1, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 28, "leg[2].base_axis", {168, 25, 31, -1}, "home", 1, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {50, 56, 166, 167}, "leg[3].base_joint", 2, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 53, "leg[3].base_axis", {168, 50, 56, -1}, "home", 2, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {75, 81, 166, 167}, "leg[4].base_joint", 3, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 78, "leg[4].base_axis", {168, 75, 81, -1}, "home", 3, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {100, 106, 166, 167}, "leg[5].base_joint", 4, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 103, "leg[5].base_axis", {168, 100, 106, -1}, "home", 4, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
+    {SK_CHECK_HOME_IN_STROKE, 168, "home", {125, 131, 166, 167}, "leg[6].base_joint", 5, 0.0, 0, SK_RULE_HOME_IN_STROKE},
+    {SK_CHECK_HOME_OFF_SINGULARITY, 128, "leg[6].base_axis", {168, 125, 131, -1}, "home", 5, 0.0, 0, SK_RULE_HOME_OFF_SINGULARITY},
 };
 #else
 extern const char *const sk_param_names[SK_N_PARAMS];
-extern const sk_row_rule sk_row_rules[SK_N_ROW_RULES];
+extern const sk_check sk_checks[SK_N_CHECKS];
 #endif
 
 #endif /* SK_PARAM_LAYOUT_H */

@@ -4,13 +4,14 @@
  * the native FMU reports exactly what the Python API reports, e.g.
  *     invalid parameter platform.mass = -5.0: mass must be positive
  * Scalars are printed like Python's repr(float); vectors and tensors as [a, b, c] of those (as
- * params._fmt prints them).  Nothing here is a rule of its own: the per-row bounds are the table
- * sk_row_rules and the messages of the checks across rows the SK_RULE_* formats, both generated
- * into sk_param_layout.h from params.FIELDS and vocabulary.PARAM_RULES; this file only computes
- * what those rules test (norms, distances, eigenvalues, the legs at the home pose).
- * tests/test_kernel_layout.py compares both implementations on random parameter sets.
+ * params._fmt prints them).  Nothing here is a rule of its own: which value is checked against
+ * what, in which order, with which message, is the list sk_checks, generated into
+ * sk_param_layout.h from the parameter table (params.CHECKS: the rows' own bounds and tensors of
+ * params.FIELDS and the rules across rows of params.CROSS_RULES); this file only computes what
+ * each kind of check tests (norms, distances, eigenvalues, the legs at the home pose), as
+ * params._Checking does.  tests/test_kernel_layout.py compares both on random parameter sets.
  */
-#define SK_PARAM_LAYOUT_DEFINE_NAMES /* this translation unit defines sk_param_names and sk_row_rules */
+#define SK_PARAM_LAYOUT_DEFINE_NAMES /* this translation unit defines sk_param_names and sk_checks */
 #include "stewart_kernel.h"
 
 #include <math.h>
@@ -162,24 +163,87 @@ static void sym_eigenvalues(const double *i6, double eig[3]) {
             }
 }
 
-/* params._check_inertia: positive definite, principal moments satisfy I1 + I2 >= I3 */
-static int check_inertia(int index, const char *field, const double *i6, char *err, size_t err_len) {
-    double eig[3];
-    char value[400], moments[128];
-    sym_eigenvalues(i6, eig);
-    if (eig[0] > 0.0 && !(eig[0] + eig[1] < eig[2] - SK_TRIANGLE_RTOL * (eig[0] + eig[1] + eig[2]))) return -1;
-    fmt_tensor(i6, value, sizeof value);
-    fmt_list(eig, 3, moments, sizeof moments);
-    if (!(eig[0] > 0.0)) return fail(index, err, err_len, field, value, SK_RULE_INERTIA_DEFINITE, moments);
-    return fail(index, err, err_len, field, value, SK_RULE_INERTIA_TRIANGLE, moments);
-}
-
 static double norm3(const double *a) { return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
 
+/* the leg from b to p at the home pose (eqs 1-4: L = X + R p - b), its length and direction */
+static double home_leg(const double *home, const double *b, const double *p, double n[3]) {
+    const double cx = cos(home[3]), sx = sin(home[3]), cy = cos(home[4]), sy = sin(home[4]);
+    const double cz = cos(home[5]), sz = sin(home[5]);
+    const double r[9] = {cz * cy, -sz * cx + cz * sy * sx, sz * sx + cz * sy * cx,
+                         sz * cy, cz * cx + sz * sy * sx,  -cz * sx + sz * sy * cx,
+                         -sy,     cy * sx,                 cy * cx};
+    double L[3], length;
+    int j;
+    for (j = 0; j < 3; ++j) L[j] = home[j] + (r[3 * j] * p[0] + r[3 * j + 1] * p[1] + r[3 * j + 2] * p[2]) - b[j];
+    length = norm3(L);
+    for (j = 0; j < 3; ++j) n[j] = L[j] / length;
+    return length;
+}
+
+/* one check of sk_checks (params._Checking, method of the same name): -1 if it holds, else its
+ * index with the message in err */
+static int run_check(const sk_check *c, const double prm[SK_N_PARAMS], char *err, size_t err_len) {
+    const double *v = prm + c->index;
+    char value[400], arg[128], arg2[40];
+    double eig[3], n[3], length;
+    switch (c->kind) {
+    case SK_CHECK_BOUND:
+        if (c->min_exclusive ? v[0] > c->min : v[0] >= c->min) return -1;
+        fmt_repr(v[0], value, sizeof value);
+        return fail(c->index, err, err_len, c->field, value, "%s", c->message);
+    case SK_CHECK_INERTIA_DEFINITE:
+    case SK_CHECK_INERTIA_TRIANGLE:
+        sym_eigenvalues(v, eig);
+        if (c->kind == SK_CHECK_INERTIA_DEFINITE ? eig[0] > 0.0
+                                                 : !(eig[0] + eig[1] < eig[2] - SK_TRIANGLE_RTOL * (eig[0] + eig[1] + eig[2])))
+            return -1;
+        fmt_tensor(v, value, sizeof value);
+        fmt_list(eig, 3, arg, sizeof arg);
+        return fail(c->index, err, err_len, c->field, value, c->message, arg);
+    case SK_CHECK_UNIT_NORM:
+        length = norm3(v);
+        if (!(fabs(length - 1.0) > SK_UNIT_TOL)) return -1;
+        fmt_list(v, 3, value, sizeof value);
+        return fail(c->index, err, err_len, c->field, value, c->message, length);
+    case SK_CHECK_DISTINCT: {
+        const double *w = prm + c->against[0];
+        const double d[3] = {v[0] - w[0], v[1] - w[1], v[2] - w[2]};
+        if (!(norm3(d) < SK_COINCIDENT_M)) return -1;
+        fmt_list(v, 3, value, sizeof value);
+        return fail(c->index, err, err_len, c->field, value, c->message, c->other);
+    }
+    case SK_CHECK_GREATER:
+    case SK_CHECK_AT_MOST:
+        if (c->kind == SK_CHECK_GREATER ? v[0] > prm[c->against[0]] : !(v[0] > prm[c->against[0]])) return -1;
+        fmt_repr(v[0], value, sizeof value);
+        fmt_repr(prm[c->against[0]], arg, sizeof arg);
+        return fail(c->index, err, err_len, c->field, value, c->message, arg);
+    case SK_CHECK_HOME_IN_STROKE: {
+        const double lmin = prm[c->against[2]], lmax = prm[c->against[3]];
+        length = home_leg(v, prm + c->against[0], prm + c->against[1], n);
+        if (lmin <= length && length <= lmax) return -1;
+        fmt_list(v, 6, value, sizeof value);
+        fmt_repr(lmin, arg, sizeof arg);
+        fmt_repr(lmax, arg2, sizeof arg2);
+        return fail(c->index, err, err_len, c->field, value, c->message, c->leg + 1, length, arg, arg2);
+    }
+    case SK_CHECK_HOME_OFF_SINGULARITY: {
+        double cross[3];
+        home_leg(prm + c->against[0], prm + c->against[1], prm + c->against[2], n);
+        cross[0] = n[1] * v[2] - n[2] * v[1];
+        cross[1] = n[2] * v[0] - n[0] * v[2];
+        cross[2] = n[0] * v[1] - n[1] * v[0];
+        if (!(norm3(cross) < SK_HOME_MIN_SIN)) return -1;
+        fmt_list(v, 3, value, sizeof value);
+        return fail(c->index, err, err_len, c->field, value, c->message);
+    }
+    }
+    return fail(c->index, err, err_len, c->field, "?", "unknown check kind %d", (int)c->kind);
+}
+
 int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len) {
-    char field[64], value[400], other[64];
-    int i, j, k;
-    double lmin, lmax;
+    char value[40];
+    int k;
     if (err != NULL && err_len > 0) err[0] = '\0';
     /* unflatten_params: every value a finite number */
     for (k = 0; k < SK_N_PARAMS; ++k)
@@ -187,93 +251,10 @@ int sk_params_validate(const double prm[SK_N_PARAMS], char *err, size_t err_len)
             fmt_repr(prm[k], value, sizeof value);
             return fail(k, err, err_len, sk_param_names[k], value, SK_RULE_FINITE);
         }
-    /* make_params: unit U-joint axes */
-    for (i = 0; i < SK_N_LEGS; ++i) {
-        const double *u = prm + SK_P_LEG(i, SK_LEG_BASE_AXIS_X);
-        const double norm = norm3(u);
-        if (fabs(norm - 1.0) > SK_UNIT_TOL) {
-            snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
-            fmt_list(u, 3, value, sizeof value);
-            return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value, SK_RULE_UNIT_AXIS, norm);
-        }
-    }
-    /* no two base joints, no two platform joints coincide */
-    for (k = 0; k < 2; ++k) {
-        const int off = k == 0 ? SK_LEG_BASE_JOINT_X : SK_LEG_PLATFORM_JOINT_X;
-        const char *label = k == 0 ? "base_joint" : "platform_joint";
-        for (i = 0; i < SK_N_LEGS; ++i)
-            for (j = 0; j < i; ++j) {
-                const double *a = prm + SK_P_LEG(i, off), *b = prm + SK_P_LEG(j, off);
-                const double d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-                if (norm3(d) < SK_COINCIDENT_M) {
-                    snprintf(field, sizeof field, "leg[%d].%s", i + 1, label);
-                    snprintf(other, sizeof other, "leg[%d].%s", j + 1, label);
-                    fmt_list(a, 3, value, sizeof value);
-                    return fail(SK_P_LEG(i, off), err, err_len, field, value, SK_RULE_COINCIDENT, other);
-                }
-            }
-    }
-    /* the table's own rules, row by row in make_params' order (params.ROW_RULES, generated) */
-    for (k = 0; k < SK_N_ROW_RULES; ++k) {
-        const sk_row_rule *rule = &sk_row_rules[k];
-        const double x = prm[rule->index];
-        if (rule->kind == SK_ROW_INERTIA) {
-            const int bad = check_inertia(rule->index, rule->field, prm + rule->index, err, err_len);
-            if (bad >= 0) return bad;
-        } else if (rule->min_exclusive ? !(x > rule->min) : x < rule->min) {
-            fmt_repr(x, value, sizeof value);
-            return fail(rule->index, err, err_len, rule->field, value, "%s", rule->reason);
-        }
-    }
-    /* the checks across rows */
-    lmin = prm[SK_P_STROKE_MIN_LENGTH];
-    lmax = prm[SK_P_STROKE_MAX_LENGTH];
-    if (!(lmax > lmin)) {
-        fmt_repr(lmax, value, sizeof value);
-        fmt_repr(lmin, other, sizeof other);
-        return fail(SK_P_STROKE_MAX_LENGTH, err, err_len, "stroke.max_length", value, SK_RULE_STROKE_ORDER, other);
-    }
-    fmt_repr(lmax, other, sizeof other);
-    for (i = 0; i < SK_N_LEGS; ++i)
-        for (k = 0; k < 2; ++k) {
-            const int com = SK_P_LEG(i, k == 0 ? SK_LEG_LOWER_COM_DISTANCE : SK_LEG_UPPER_COM_DISTANCE);
-            if (prm[com] > lmax) {
-                snprintf(field, sizeof field, "leg[%d].%s.com_distance", i + 1, k == 0 ? "lower" : "upper");
-                fmt_repr(prm[com], value, sizeof value);
-                return fail(com, err, err_len, field, value, SK_RULE_COM_IN_STROKE, other);
-            }
-        }
-    /* params._check_home: every leg within the stroke and off its U-joint singularity at home */
-    {
-        const double *home = prm + SK_P_HOME_X;
-        const double cx = cos(home[3]), sx = sin(home[3]), cy = cos(home[4]), sy = sin(home[4]);
-        const double cz = cos(home[5]), sz = sin(home[5]);
-        const double r[9] = {cz * cy, -sz * cx + cz * sy * sx, sz * sx + cz * sy * cx,
-                             sz * cy, cz * cx + sz * sy * sx,  -cz * sx + sz * sy * cx,
-                             -sy,     cy * sx,                 cy * cx};
-        char smin[40];
-        fmt_repr(lmin, smin, sizeof smin);
-        for (i = 0; i < SK_N_LEGS; ++i) {
-            const double *b = prm + SK_P_LEG(i, SK_LEG_BASE_JOINT_X), *u = prm + SK_P_LEG(i, SK_LEG_BASE_AXIS_X);
-            const double *p = prm + SK_P_LEG(i, SK_LEG_PLATFORM_JOINT_X);
-            double L[3], n[3], c[3], length;
-            for (j = 0; j < 3; ++j) L[j] = home[j] + (r[3 * j] * p[0] + r[3 * j + 1] * p[1] + r[3 * j + 2] * p[2]) - b[j];
-            length = norm3(L);
-            if (!(lmin <= length && length <= lmax)) {
-                fmt_list(home, 6, value, sizeof value);
-                return fail(SK_P_HOME_X, err, err_len, "home", value, SK_RULE_HOME_IN_STROKE, i + 1, length, smin,
-                            other);
-            }
-            for (j = 0; j < 3; ++j) n[j] = L[j] / length;
-            c[0] = n[1] * u[2] - n[2] * u[1];
-            c[1] = n[2] * u[0] - n[0] * u[2];
-            c[2] = n[0] * u[1] - n[1] * u[0];
-            if (norm3(c) < SK_HOME_MIN_SIN) {
-                snprintf(field, sizeof field, "leg[%d].base_axis", i + 1);
-                fmt_list(u, 3, value, sizeof value);
-                return fail(SK_P_LEG(i, SK_LEG_BASE_AXIS_X), err, err_len, field, value, SK_RULE_HOME_OFF_SINGULARITY);
-            }
-        }
+    /* then the checks of the parameter table, in make_params' order */
+    for (k = 0; k < SK_N_CHECKS; ++k) {
+        const int bad = run_check(&sk_checks[k], prm, err, err_len);
+        if (bad >= 0) return bad;
     }
     return -1;
 }
