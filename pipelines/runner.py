@@ -320,7 +320,7 @@ def plan_run(cfg: RunConfig) -> RunPlan:
         raise UserError(f"unknown variant {cfg.variant!r}: choose from {', '.join(VARIANT_NAMES)}")
     policy = resolve_policy(cfg.policy)
     requests = [*traj.set_requests, *(parse_set_option(text) for text in cfg.changes)]
-    schedule = plan_changes(requests, sc.flatten_params(params), cfg.variant, policy, h, n_steps)
+    schedule = plan_changes(requests, params, cfg.variant, policy, h, n_steps)
     now = datetime.now(UTC)
     out_dir = Path(cfg.out_dir) if cfg.out_dir is not None else default_out_dir(traj, now)
     return RunPlan(cfg, params, traj, h, duration, n_steps, batch_steps, wrench, now, out_dir, policy, schedule)
@@ -421,7 +421,7 @@ def _scales(plan: RunPlan, steps: np.ndarray, inputs: np.ndarray) -> RunScales:
     for a, b, point in plan.schedule.spans(plan.n_steps):
         sel = (steps >= a) & (steps < b)
         if sel.any():
-            params = plan.params if point is None else sc.unflatten_params(point.flat, name=plan.params.name)
+            params = plan.params if point is None else point.params      # validated once, by plan_changes
             parts.append(run_scales(params, inputs[sel], plan.cfg.variant if point is None else point.variant))
     if len(parts) == 1:
         return parts[0]
@@ -494,7 +494,7 @@ def _step_loop(plan: RunPlan, info: RunInfo, session: FmuSession, sinks, drawing
                 if point is not None:
                     session.set_parameters(point.changes)   # checked by plan_changes: the FMU accepts them
                     changes = list(point.changes)
-                    summary.stroke = (point.flat["stroke.min_length"], point.flat["stroke.max_length"])
+                    summary.stroke = (point.params.stroke_min_m, point.params.stroke_max_m)
                 k = session.step_batch(done, t, inputs, outputs[:n], status[:n], fmi_status[:n], stop=flag)
             except FmuError as exc:
                 failure = exc

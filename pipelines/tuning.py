@@ -218,11 +218,13 @@ class ParamChange:
 
 @dataclass(frozen=True)
 class ChangePoint:
-    """The changes applied before step ``step``, and the platform parameters in effect after them."""
+    """The changes applied before step ``step``, and the platform parameters in effect after them:
+    ``params``, validated once by :func:`plan_changes` (the one form the run hands on: its flat
+    form is the FMU's values, cached in it)."""
 
     step: int
     changes: tuple[ParamChange, ...]
-    flat: dict[str, float]          # every platform parameter after this point's changes
+    params: sc.PlatformParams       # every platform parameter after this point's changes
     variant: str
     policy: int
 
@@ -264,12 +266,14 @@ def step_at(t_s: float, step_size: float) -> int:
     return max(0, math.ceil(t_s / step_size - TIME_TOLERANCE))
 
 
-def plan_changes(requests: list[SetRequest], flat: dict[str, float], variant: str, policy: int,
+def plan_changes(requests: list[SetRequest], params: sc.PlatformParams, variant: str, policy: int,
                  step_size: float, n_steps: int) -> Schedule:
     """Check ``requests`` against a run of ``n_steps`` steps of ``step_size`` [s] that starts with the
-    platform parameters ``flat`` (stewart_core.flatten_params), ``variant`` (name) and ``policy``
-    (code), and order them into a :class:`Schedule`.  Raises :class:`ParameterChangeError`: one
-    line naming the request and what is wrong (see the module docstring)."""
+    platform parameters ``params``, ``variant`` (name) and ``policy`` (code), and order them into a
+    :class:`Schedule`.  The parameters after each point are validated here, once (a point that
+    changes only ``variant`` or the policy keeps the previous point's).  Raises
+    :class:`ParameterChangeError`: one line naming the request and what is wrong (see the module
+    docstring)."""
     last_t = (n_steps - 1) * step_size
     timed: list[tuple[int, int, SetRequest, float | int]] = []
     for order, req in enumerate(requests):
@@ -282,7 +286,8 @@ def plan_changes(requests: list[SetRequest], flat: dict[str, float], variant: st
                                        f"point t = {last_t:.6g} s ({n_steps} steps of {step_size:g} s)")
         timed.append((k, order, req, value))
     timed.sort(key=lambda x: (x[0], x[1]))
-    state: dict[str, float | int] = {**flat, "variant": VARIANT_NAMES.index(variant), "infeasible_pose_policy": policy}
+    state: dict[str, float | int] = {**sc.flatten_params(params), "variant": VARIANT_NAMES.index(variant),
+                                     "infeasible_pose_policy": policy}
     points: list[ChangePoint] = []
     i = 0
     while i < len(timed):
@@ -299,15 +304,16 @@ def plan_changes(requests: list[SetRequest], flat: dict[str, float], variant: st
             unit = TUNABLE[req.name].unit or ""
             changes.append(ParamChange(k, k * step_size, req.t_s, req.name, state[req.name], value, unit, req.source))
             state[req.name] = value
-        new_flat = {s.name: float(state[s.name]) for s in sc.PARAM_SPECS}
-        try:
-            sc.unflatten_params(new_flat)
-        except sc.ParameterError as exc:
-            # the request that set the parameter named, or all of this point's when the rule spans
-            # several (e.g. the home pose outside a changed stroke)
-            blamed = [c.source for c in changes if c.name == exc.field or c.name.startswith(f"{exc.field}.")] \
-                or [c.source for c in changes]
-            raise ParameterChangeError(f"{'; '.join(blamed)}: {exc} (the FMU would refuse it)") from None
-        points.append(ChangePoint(k, tuple(changes), new_flat, VARIANT_NAMES[int(state["variant"])],
+        if not all(c.is_integer for c in changes):
+            try:
+                params = sc.unflatten_params({s.name: float(state[s.name]) for s in sc.PARAM_SPECS},
+                                             name=params.name, description=params.description)
+            except sc.ParameterError as exc:
+                # the request that set the parameter named, or all of this point's when the rule spans
+                # several (e.g. the home pose outside a changed stroke)
+                blamed = [c.source for c in changes if c.name == exc.field or c.name.startswith(f"{exc.field}.")] \
+                    or [c.source for c in changes]
+                raise ParameterChangeError(f"{'; '.join(blamed)}: {exc} (the FMU would refuse it)") from None
+        points.append(ChangePoint(k, tuple(changes), params, VARIANT_NAMES[int(state["variant"])],
                                   int(state["infeasible_pose_policy"])))
     return Schedule(tuple(points))
