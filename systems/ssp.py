@@ -1,7 +1,8 @@
 """The loop as an SSP 1.0 package: ``SystemStructure.ssd`` (the four components with their
 connectors, the connections name to name, every parameter value inline as an ``ssv:ParameterSet``
 named :data:`PARAMETER_SET`, the default experiment with the OSP fixed-step annotation that libcosim
-reads) and the FMUs under ``resources/``.  The SSD is written with the ``ssd:``/``ssc:``/``ssv:``
+reads, OMSimulator's annotation of a weakly coupled system with a fixed-step master) and the FMUs
+under ``resources/``.  The SSD is written with the ``ssd:``/``ssc:``/``ssv:``
 prefixes of the standard's examples: Ecos' parser looks elements up by those qualified names.
 :func:`read` parses an SSD back (a package, its directory or the .ssd file)."""
 
@@ -20,7 +21,8 @@ PARAMETER_SET = "closed_loop"
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+      "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"}
 #: a fixed timestamp for the package's entries (the same sources give the same bytes)
 ZIP_TIME = (2020, 1, 1, 0, 0, 0)
 
@@ -66,7 +68,13 @@ def write_ssd(loop: Loop, description: str) -> str:
     lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
     lines += [f'      <ssd:Connection startElement="{c.start}" startConnector="{c.output}" '
               f'endElement="{c.end}" endConnector="{c.input}"/>' for c in connections()]
-    lines += ["    </ssd:Connections>", "  </ssd:System>",
+    # OMSimulator reads the system's kind from its vendor annotation (without one the import fails):
+    # a weakly coupled system with its fixed-step master, at the loop's step
+    lines += ["    </ssd:Connections>", "    <ssd:Annotations>", '      <ssc:Annotation type="org.openmodelica">',
+              "        <oms:Annotations><oms:SimulationInformation>",
+              f'          <oms:FixedStepMaster description="oms-ma" stepSize="{loop.step_s!r}"/>',
+              "        </oms:SimulationInformation></oms:Annotations>", "      </ssc:Annotation>",
+              "    </ssd:Annotations>", "  </ssd:System>",
               f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{loop.stop_s!r}">',
               "    <ssd:Annotations>",
               '      <ssc:Annotation type="com.opensimulationplatform">',
