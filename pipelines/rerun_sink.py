@@ -18,6 +18,9 @@ Entities:
   outputs are held (the curves break there); ``/plots/status`` -- two values per step: FMU
   status flags, held (1 where the outputs are not the step's own); ``/plots/jacobian_cond``.
 * ``/legend`` -- static markdown: the leg colours and this run's force scale.
+* ``/world/urdf`` -- static: the platform's URDF through rerun's URDF loader (each link's visual
+  in the link's named frame; hidden at first), its fixed joints under ``/tf_static``, and each
+  moving link tied to the frame entity of its name (:func:`log_urdf`).
 * ``/events`` -- TextLog on every status change, every leg leaving or re-entering its stroke
   (pipelines.leg_events) and every parameter change.
 
@@ -38,6 +41,8 @@ batch); any other end, and the runner's death, sends the rest.
 
 from __future__ import annotations
 
+import functools
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +50,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from . import record as rec
+from . import urdf
 from .errors import OutputError
 from .record import RunInfo, StatusEvent, StepBatch, result_metadata, run_metadata
 from .scene import N_LEGS, PlatformDrawing, RunScales, SceneBatch, part_colors
@@ -62,6 +68,13 @@ WRITE_SECONDS = 10.0
 #: disk, vanished directory) only through its own log and a flush that raises or never returns,
 #: so every flush is bounded and its failure becomes an OutputError.
 FLUSH_TIMEOUT_S = 30.0
+#: Entity of the platform's URDF as rerun's URDF loader logs it: each link's visual in the link's
+#: frame (hidden at first in the stored blueprint: the leg parts coloured by force are drawn in
+#: the same frames).
+URDF_ENTITY = "/world/urdf"
+#: Entity of each fixed joint of the URDF (static, ``/tf_static/<joint>``) and of each tie between
+#: a URDF link and the rrd's frame entity of the same name (``/tf_static/link_<link>``).
+TF_STATIC_ENTITY = "/tf_static"
 
 
 #: Share of each plot's height the data take (from the bottom); the legend of the six legs sits in
@@ -94,7 +107,8 @@ def blueprint(ranges: dict[str, tuple[float, float]] | None = None,
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="Platform", origin="/world"),
+                rrb.Spatial3DView(name="Platform", origin="/world",
+                                  overrides={URDF_ENTITY: rrb.EntityBehavior(visible=False)}),
                 rrb.Horizontal(
                     status,
                     rrb.Tabs(rrb.TextLogView(name="Events", origin="/events"),
@@ -120,6 +134,47 @@ def leg_entities(i: int) -> tuple[str, str]:
     frames of the MCAP's /tf, under ``/world/base``."""
     name = f"leg{i + 1}"
     return f"/world/base/{name}", f"/world/base/{name}/{name}_rod"
+
+
+def link_frames() -> dict[str, str]:
+    """The URDF's links that move, each -> the rrd's frame entity of the same name whose
+    Transform3D the sink streams at every step (the MCAP's /tf frames): ``base`` (= ``world``),
+    ``platform``, ``leg<n>`` (the U joint's two revolutes together), ``leg<n>_rod`` (the piston)."""
+    out = {"base": "/world/base", "platform": "/world/platform"}
+    for i in range(N_LEGS):
+        leg, rod = leg_entities(i)
+        out[f"leg{i + 1}"], out[f"leg{i + 1}_rod"] = leg, rod
+    return out
+
+
+def log_urdf(r: rr.RecordingStream, text: str) -> None:
+    """Log the URDF ``text`` into ``r`` through rerun's URDF support: its links' geometry under
+    :data:`URDF_ENTITY`, each visual in its link's named frame, and its fixed joints (``u<n>`` on
+    the base, ``s<n>`` on the platform) under :data:`TF_STATIC_ENTITY`.  Each moving link's frame
+    is tied (identity, static) to the frame entity of the same name, so the transforms the sink
+    streams at every step move the URDF too: a named frame takes the transform of a relation
+    logged once, where per-step transforms between named frames would need the frame names in
+    every row (24 URDF joints a step with their names took the writer from 6.0 to 11.4 us a step)."""
+    chunks, fixed = _urdf_records(text)
+    r.send_chunks(chunks)
+    for name, transform in fixed:
+        r.log(f"{TF_STATIC_ENTITY}/{name}", transform, static=True)
+    for link, entity in link_frames().items():
+        r.log(f"{TF_STATIC_ENTITY}/link_{link}", rr.Transform3D(parent_frame=f"tf#{entity}", child_frame=link),
+              static=True)
+
+
+@functools.lru_cache(maxsize=4)
+def _urdf_records(text: str) -> tuple[list, list]:
+    """(the chunks of rerun's URDF loader for ``text`` without the moving joints' reference
+    transforms, [(fixed joint, its Transform3D)]): parsed once per URDF and log-writer process
+    (~6 ms), which serves one run after another."""
+    with tempfile.TemporaryDirectory(prefix="stewart_urdf_") as tmp:
+        path = Path(tmp) / urdf.ROBOT_DESCRIPTION_ATTACHMENT
+        path.write_text(text)
+        tree = rr.urdf.UrdfTree.from_file_path(path, entity_path_prefix=URDF_ENTITY)
+        chunks = tree.stream(include_joint_transforms=False).to_chunks()
+    return chunks, [(j.name, j.compute_transform(0.0)) for j in tree.joints() if j.joint_type == "fixed"]
 
 
 def colour_legend(scale_n: float) -> str:
@@ -182,6 +237,8 @@ class RerunSink:
         r.send_recording_start_time_nanos(info.start_ns)   # the run's one start time, as in the MCAP
         # the same fields as the MCAP's stewart.run metadata (JSON texts; no attachments here)
         r.send_property("run", rr.AnyValues(**run_metadata(info)))
+        if info.robot_description:
+            log_urdf(r, info.robot_description)
 
     def _log_static(self) -> None:
         r, d = self._rec, self.drawing
