@@ -1,0 +1,104 @@
+"""`stewart system run` (issue 23): the tracking table per engine, the status segments of a pose
+beyond the stroke, the logs; a missing engine package, a bad file or a bad option is one line and
+exit 2, never a traceback."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from pipelines import cli
+from systems.build import write_osp_dir, write_package
+from systems.loop import make_loop
+
+pytest.importorskip("libcosimpy")
+pytest.importorskip("ecospy")
+
+
+@pytest.fixture(scope="module")
+def files():
+    from fmu import build as inverse_build
+    from fmu import models
+
+    out = Path(tempfile.mkdtemp(prefix="stewart-system-cli-"))
+    fmus = {"source": models.build_model_fmu("pose_source", out_dir=out / "fmus"),
+            "inverse": inverse_build.build_fmu(out / "fmus"),
+            "controller": models.build_model_fmu("controller", out_dir=out / "fmus"),
+            "plant": models.build_model_fmu("plant", out_dir=out / "fmus")}
+    return write_package(make_loop(), fmus, out / "closed_loop.ssp"), write_osp_dir(make_loop(), fmus, out / "osp")
+
+
+def _main(argv, monkeypatch, capsys):
+    monkeypatch.setenv("STEWART_NO_ISOLATION", "1")     # in this process: the monkeypatches apply
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_run_prints_the_table_per_engine_and_writes_the_logs(files, tmp_path, monkeypatch, capsys):
+    ssp, _ = files
+    code, out, err = _main(["system", "run", str(ssp), "--engine", "libcosim,ecos", "--trajectory", "sine",
+                            "--traj-opt", "frequency=1,1,1,1,1,1", "--stop", "0.5", "-o", str(tmp_path)],
+                           monkeypatch, capsys)
+    assert code == 0, err
+    rows = {w[0]: w for w in (ln.split() for ln in out.splitlines()) if w and w[0] in ("libcosim", "ecos")}
+    assert set(rows) == {"libcosim", "ecos"}
+    assert rows["libcosim"][1] == rows["ecos"][1] == "1001"                 # points: t0 and 1000 steps
+    assert 0.0 < float(rows["libcosim"][2]) <= 1.0 and 0.0 < float(rows["libcosim"][3]) <= 0.05
+    assert rows["libcosim"][2:4] == rows["ecos"][2:4] and rows["libcosim"][4] == "ok"
+    for engine in ("libcosim", "ecos"):
+        summary = json.loads((tmp_path / engine / "summary.json").read_text())
+        assert summary["engine"] == engine
+        assert summary["tracking"]["max_position_error_mm"] == pytest.approx(float(rows[engine][2]), abs=1e-4)
+
+
+def test_a_pose_beyond_the_stroke_is_reported_where(files, tmp_path, monkeypatch, capsys):
+    ssp, _ = files
+    code, out, err = _main(["system", "run", str(ssp), "--trajectory", "p2p", "--traj-opt", "end=0,0,1.0,0,0,0",
+                            "--traj-opt", "move=1", "--traj-opt", "hold=0.25", "--feedback-only", "-o", str(tmp_path)],
+                           monkeypatch, capsys)
+    assert code == 0, err
+    line = next(ln for ln in out.splitlines() if ln.startswith("libcosim"))
+    assert "inverse 1.0" in line and "leg length outside the stroke (legs 1, 2, 3, 4, 5, 6)" in line
+    segments = json.loads((tmp_path / "summary.json").read_text())["status_segments"]
+    inverse = [s for s in segments if s["component"] == "inverse"]
+    assert len(inverse) == 1 and 1.0 < inverse[0]["start_s"] < 1.25 and inverse[0]["end_s"] == 1.5
+
+
+@pytest.mark.parametrize("args,expect", [
+    (["/nonexistent/x.ssp"], "no such system file: /nonexistent/x.ssp"),
+    (["SSP", "--engine", "libcosim,cosim"], "unknown engine 'cosim'"),
+    (["SSP", "--step", "-1"], "--step: must be a finite number > 0, got -1.0"),
+    (["SSP", "--stop", "nan"], "--stop: must be a finite number > 0, got nan"),
+    (["SSP", "--traj-opt", "move=1"], "--traj-opt needs --trajectory"),
+    (["SSP", "--trajectory", "sine", "--traj-opt", "frequency=-1,1,1,1,1,1"], "frequencies must be >= 0"),
+    (["SSP", "--kp", "-5"], "--kp: must be >= 0, got -5.0"),
+    (["SSP", "--stop", "1e9"], "steps (1 to 10^7)"),
+    (["OSP", "--engine", "ecos"], "Ecos loads SSP packages, not OSP files"),
+    (["DAMAGED"], "cannot read the system description"),
+])
+def test_bad_input_is_one_line_and_exit_2(files, tmp_path, monkeypatch, capsys, args, expect):
+    ssp, osp = files
+    damaged = tmp_path / "damaged.ssp"
+    damaged.write_bytes(b"PK\x03\x04 not a zip")
+    subst = {"SSP": str(ssp), "OSP": str(osp), "DAMAGED": str(damaged)}
+    code, out, err = _main(["system", "run", *(subst.get(a, a) for a in args), "-o", str(tmp_path / "o")],
+                           monkeypatch, capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("stewart system: error: ") and expect in lines[0], err
+
+
+@pytest.mark.parametrize("engine,module", [("libcosim", "libcosimpy"), ("ecos", "ecospy")])
+def test_a_missing_engine_names_the_extra(files, tmp_path, monkeypatch, capsys, engine, module):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == module else real(name, *a))
+    code, out, err = _main(["system", "run", str(files[0]), "--engine", engine, "-o", str(tmp_path)],
+                           monkeypatch, capsys)
+    assert code == 2
+    assert err.strip() == (f"stewart system: error: --engine {engine} needs the [system] extra (the co-simulation "
+                           f"engines of stewart system run; missing {module}): pip install -e '.[system]'")
