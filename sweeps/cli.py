@@ -214,7 +214,7 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
                     f"{len(check.mismatches)} metrics differ."))
     with _output_errors(out):
         files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
-                                  actuators=args.actuator)
+                                  actuators=args.actuator, fronts=run.fronts, table=run.table())
     violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "

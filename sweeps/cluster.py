@@ -18,12 +18,13 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import os
 import shutil
 import sys
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -172,26 +173,48 @@ class CaseStore:
                            "design": study.design, "seed": study.seed, "cases": len(study.cases),
                            "factors": [f.name for f in study.factors], "base": study.base})
 
-    def load(self, warn: Callable[[str], None] | None = None) -> dict[str, dict[str, Any]]:
-        """Finished cases by case id (a half-written file cannot exist: writes are atomic).  A file
-        that is not a finished case -- unreadable, not UTF-8, not JSON, not a row of this file's case
-        id (damaged by hand or by a disk) -- is reported through ``warn`` and its case runs again."""
-        out: dict[str, dict[str, Any]] = {}
+    def load(self, warn: Callable[[str], None] | None = None, wanted: set[str] | None = None) -> Summaries:
+        """Finished cases (of ``wanted`` case ids, default all) as :class:`Summaries` (a half-written file
+        cannot exist: writes are atomic).  A file that is not a finished case -- unreadable, not UTF-8,
+        not JSON, not a row of this file's case id (damaged by hand or by a disk) -- is reported
+        through ``warn`` and its case runs again."""
+        out = Summaries()
         for f in sorted(self.dir.glob("*.json")):
-            try:
-                row = json.loads(f.read_text(encoding="utf-8"))
-                problem = "" if isinstance(row, dict) and row.get("case_id") == f.stem and isinstance(
-                    row.get("case"), int) else "not a row with this case id and its case number"
-            except OSError as exc:
-                problem = f"cannot read it ({exc.strerror or exc})"
-            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-                problem = f"not JSON text ({type(exc).__name__})"
+            if wanted is not None and f.stem not in wanted:
+                continue
+            row, problem = self._read(f)
             if problem:
                 if warn is not None:
                     warn(f"{f}: not a finished case ({problem}); the case runs again")
                 continue
-            out[row["case_id"]] = row
+            out.add(row)
         return out
+
+    @staticmethod
+    def _read(f: Path) -> tuple[dict[str, Any], str]:
+        """(the row in ``f``, '') or ({}, what is wrong with it)."""
+        try:
+            row = json.loads(f.read_text(encoding="utf-8"))
+        except OSError as exc:
+            return {}, f"cannot read it ({exc.strerror or exc})"
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            return {}, f"not JSON text ({type(exc).__name__})"
+        if isinstance(row, dict) and row.get("case_id") == f.stem and isinstance(row.get("case"), int):
+            return row, ""
+        return {}, "not a row with this case id and its case number"
+
+    def read(self, case_id: str) -> dict[str, Any]:
+        """The whole row of a finished case (its fronts included)."""
+        row, problem = self._read(self.dir / f"{case_id}.json")
+        if problem:
+            raise OutputError(f"{self.dir / f'{case_id}.json'}: {problem}")
+        return row
+
+    def table(self, case_ids: list[str], group: int = 2000) -> Iterator[list[dict[str, Any]]]:
+        """The whole rows of ``case_ids`` (in that order), ``group`` at a time: the results table
+        streamed from the case files in bounded memory."""
+        for i in range(0, len(case_ids), group):
+            yield [self.read(cid) for cid in case_ids[i:i + group]]
 
     def save(self, row: dict[str, Any]) -> None:
         self._write(self.dir / f"{row['case_id']}.json", row)
@@ -215,14 +238,142 @@ def _jsonable(x: Any) -> Any:
 
 
 # --------------------------------------------------------------------------------------------
+# what the client keeps of the finished cases
+
+
+#: A row's columns a summary leaves out: the force-speed fronts, most of a row's size (6 x 16 pairs
+#: as Python lists: about 20 of its 30 KB), merged into :attr:`Summaries.fronts` as the rows arrive.
+FRONT_COLUMNS = tuple(f"leg{i + 1}.force_speed" for i in range(6))
+
+
+#: Points of case fronts :class:`Summaries` collects before merging them into the study's fronts.
+MERGE_POINTS = 20_000
+
+
+class Summaries:
+    """The finished cases as the report needs them, in a small, fixed memory per case: a row
+    without its fronts, its float columns in ``array('d')`` (8 bytes a value, not a 24-byte float
+    object and a dict slot), the others in lists; the study's force-speed front per leg merged as
+    rows arrive.  The whole rows stay on disk (``OUT/cases``, the table streams from there).
+
+    A finished case is kept as a :class:`SummaryRow` (a read-only mapping of its columns), a
+    failed one as its (small) dict."""
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        self._slot: dict[str, int] = {}           # case_id -> slot
+        self._cols: dict[str, Any] = {}           # column -> array('d') or list, one entry per slot
+        self._failed: dict[int, dict[str, Any]] = {}
+        self._case: list[int] = []                # the case number of each slot
+        self._fronts = [np.zeros((0, 2)) for _ in FRONT_COLUMNS]
+        self._pending: list[list[Any]] = [[] for _ in FRONT_COLUMNS]   # case fronts not merged yet
+        self._pending_points = 0
+
+    @property
+    def fronts(self) -> list[Any]:
+        """Per leg, the force-speed front over the ok cases kept, (k, 2) [m/s, N] by rising speed."""
+        self._merge()
+        return self._fronts
+
+    def _merge(self) -> None:
+        import numpy as np
+
+        from .metrics import force_speed_front
+
+        for i, parts in enumerate(self._pending):
+            if parts:
+                self._fronts[i] = force_speed_front(np.vstack([self._fronts[i], *parts]))
+                parts.clear()
+        self._pending_points = 0
+
+    def __len__(self) -> int:
+        return len(self._slot)
+
+    def __contains__(self, case_id: str) -> bool:
+        return case_id in self._slot
+
+    def add(self, row: dict[str, Any]) -> None:
+        """Keep ``row`` (replacing an earlier row of its case: a failed case run again)."""
+        from array import array
+
+        import numpy as np
+
+        slot = self._slot.get(row["case_id"])
+        if slot is None:
+            slot = self._slot[row["case_id"]] = len(self._case)
+            self._case.append(row["case"])
+            for col in self._cols.values():
+                col.append(math.nan if isinstance(col, array) else None)
+        self._failed.pop(slot, None)
+        if not row.get("ok"):
+            self._failed[slot] = {k: v for k, v in row.items() if k not in FRONT_COLUMNS}
+            return
+        for i, key in enumerate(FRONT_COLUMNS):     # merged a few thousand points at a time (bounded)
+            pts = row.get(key)
+            if pts:
+                self._pending[i].append(np.asarray(pts, dtype=float).reshape(-1, 2))
+                self._pending_points += len(pts)
+        if self._pending_points > MERGE_POINTS:
+            self._merge()
+        for key, value in row.items():
+            if key in FRONT_COLUMNS:
+                continue
+            col = self._cols.get(key)
+            if col is None:
+                col = self._cols[key] = array("d", [math.nan]) * len(self._case) if type(value) is float \
+                    else [None] * len(self._case)
+            if isinstance(col, array) and type(value) is not float:
+                col = self._cols[key] = list(col)        # not a float column after all
+            col[slot] = value
+
+    def get(self, case_id: str) -> Mapping[str, Any] | None:
+        slot = self._slot.get(case_id)
+        return None if slot is None else self._row(slot)
+
+    def _row(self, slot: int) -> Mapping[str, Any]:
+        return self._failed.get(slot) or SummaryRow(self._cols, slot)
+
+    def rows(self) -> list[Mapping[str, Any]]:
+        """Every kept row, in case order."""
+        return [self._row(slot) for slot in sorted(range(len(self._case)), key=self._case.__getitem__)]
+
+    def failed(self) -> int:
+        return len(self._failed)
+
+
+class SummaryRow(Mapping):
+    """One finished case's columns (but its fronts) in :class:`Summaries`: reads like its dict."""
+
+    __slots__ = ("_cols", "_slot")
+
+    def __init__(self, cols: dict[str, Any], slot: int):
+        self._cols, self._slot = cols, slot
+
+    def __getitem__(self, key: str) -> Any:
+        return self._cols[key][self._slot]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._cols)
+
+    def __len__(self) -> int:
+        return len(self._cols)
+
+    def __repr__(self) -> str:
+        return f"SummaryRow({dict(self)!r})"
+
+
+# --------------------------------------------------------------------------------------------
 # running
 
 
 @dataclass
 class StudyRun:
-    """Outcome of :func:`run_cases`: every finished row (case order) and what this run did."""
+    """Outcome of :func:`run_cases`: the finished cases (case order) as the report needs them, and
+    what this run did.  ``rows`` are summaries (a row without its force-speed fronts, :class:`Summaries`);
+    the study's fronts are ``fronts``, and :meth:`table` gives the whole rows from disk."""
 
-    rows: list[dict[str, Any]]
+    rows: list[Mapping[str, Any]]
     skipped: int            # finished before this run (resume)
     evaluated: int          # run now
     failed: int             # rows with an error (all, not only this run's)
@@ -232,10 +383,21 @@ class StudyRun:
     tasks: int = 0          # Dask tasks this run submitted (resubmissions included)
     resubmitted: int = 0    # tasks run again because their worker was lost
     crosscheck: CrossCheck | None = None
+    fronts: list[Any] = field(default_factory=list)   # per leg, the study's force-speed front (k, 2) [m/s, N]
+    store: CaseStore | None = None
 
     @property
-    def violations(self) -> list[dict[str, Any]]:
+    def violations(self) -> list[Mapping[str, Any]]:
         return [r for r in self.rows if r.get("ok") and r.get("violation")]
+
+    def table(self, group: int = 2000) -> Iterator[list[dict[str, Any]]]:
+        """The whole rows (fronts included), case order, ``group`` at a time, read from ``OUT/cases``."""
+        assert self.store is not None
+        return self.store.table([r["case_id"] for r in self.rows], group)
+
+    def full_rows(self) -> list[dict[str, Any]]:
+        """Every whole row in one list (small studies and tests)."""
+        return [r for chunk in self.table() for r in chunk]
 
 
 @dataclass
@@ -295,10 +457,10 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     """
     store = CaseStore(out_dir)
     store.open(study, fresh, blob.sha256 if blob is not None else "")
-    done = store.load(lambda m: say(f"stewart-sweep: warning: {m}") if say is not None else None)
-    wanted = {c.case_id for c in study.cases}
-    done = {k: v for k, v in done.items() if k in wanted}
-    pending = [c for c in study.cases if c.case_id not in done or (retry_failed and not done[c.case_id].get("ok"))]
+    done = store.load(lambda m: say(f"stewart-sweep: warning: {m}") if say is not None else None,
+                      {c.case_id for c in study.cases})
+    pending = [c for c in study.cases
+               if c.case_id not in done or (retry_failed and not done.get(c.case_id).get("ok"))]
     skipped = len(study.cases) - len(pending)
     record_root = str((Path(out_dir) / "cases").resolve()) if any(c.record for c in pending) else None
     t0 = time.perf_counter()
@@ -309,7 +471,7 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     if pending and client is None:       # in this process: a small study is done before a cluster starts
         evaluated, interrupted = _run_here(pending, blob, record_root, store, done, on_row, pbar, engine)
         if crosscheck and engine == "kernel" and not interrupted:
-            check = _crosscheck(None, study, pending, done, blob, crosscheck)
+            check = _crosscheck(None, study, pending, done, store, blob, crosscheck)
     elif pending:
         with client() if callable(client) else contextlib.nullcontext(client) as cl:
             workers = worker_count(cl)
@@ -318,12 +480,11 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
                                                            engine, say)
             workers = max(workers, worker_count(cl))
             if crosscheck and engine == "kernel" and not interrupted:
-                check = _crosscheck(cl, study, pending, done, blob, crosscheck)
+                check = _crosscheck(cl, study, pending, done, store, blob, crosscheck)
     elif pbar is not None:
         pbar.close()
-    rows = sorted(done.values(), key=lambda r: r["case"])
-    return StudyRun(rows, skipped, evaluated, sum(not r.get("ok") for r in rows), interrupted,
-                    time.perf_counter() - t0, workers, tasks, again, check)
+    return StudyRun(done.rows(), skipped, evaluated, done.failed(), interrupted, time.perf_counter() - t0, workers,
+                    tasks, again, check, done.fronts, store)
 
 
 def _is_cancel(exc: BaseException) -> bool:
@@ -331,7 +492,7 @@ def _is_cancel(exc: BaseException) -> bool:
 
 
 def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_root: str | None,
-            store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar, engine: str,
+            store: CaseStore, done: Summaries, on_row, pbar, engine: str,
             say) -> tuple[int, bool, int, int]:
     """Submit the task groups, persist each row as it arrives; (cases evaluated, interrupted, tasks
     submitted, tasks resubmitted).
@@ -388,24 +549,24 @@ def _submit(client: Any, groups: list[list[Case]], blob: FmuBlob | None, record_
     return count[0], interrupted, submitted, again
 
 
-def _keep(rows: list[dict[str, Any]], store: CaseStore, done: dict[str, dict[str, Any]], on_row, pbar,
+def _keep(rows: list[dict[str, Any]], store: CaseStore, done: Summaries, on_row, pbar,
           count: list[int]) -> None:
     """Persist finished rows (one file each, atomically), count them in ``count[0]`` (as they are
     saved: a Ctrl-C in ``on_row`` leaves the count right) and report them."""
     for row in rows:
         store.save(row)
-        done[row["case_id"]] = row
+        done.add(row)
         count[0] += 1
         if on_row is not None:
             on_row(row)
         if pbar is not None:
             pbar.update(1)
             if not row.get("ok"):
-                pbar.set_postfix_str(f"failed: {sum(not r.get('ok') for r in done.values())}")
+                pbar.set_postfix_str(f"failed: {done.failed()}")
 
 
 def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
-              done: dict[str, dict[str, Any]], on_row, pbar, engine: str) -> tuple[int, bool]:
+              done: Summaries, on_row, pbar, engine: str) -> tuple[int, bool]:
     """The cases one after the other in this process; (cases evaluated, interrupted)."""
     count = [0]
     try:
@@ -429,7 +590,7 @@ def _wait_for_workers(client: Any, say) -> None:
         time.sleep(0.2)
 
 
-def _crosscheck(client: Any, study: Study, pending: list[Case], done: dict[str, dict[str, Any]],
+def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries, store: CaseStore,
                 blob: FmuBlob | None, n: int) -> CrossCheck:
     """Run ``n`` of this run's kernel cases (seeded random sample) on the FMU; compare every metric."""
     import math
@@ -438,7 +599,8 @@ def _crosscheck(client: Any, study: Study, pending: list[Case], done: dict[str, 
 
     from .case import RUN_COLUMNS
 
-    ran = [c for c in pending if done.get(c.case_id, {}).get("ok") and done[c.case_id].get("engine") == "kernel"]
+    ran = [c for c in pending if (row := done.get(c.case_id)) is not None and row.get("ok")
+           and row.get("engine") == "kernel"]
     if not ran or blob is None:
         return CrossCheck([], [])
     rng = np.random.default_rng(study.seed)
@@ -451,7 +613,7 @@ def _crosscheck(client: Any, study: Study, pending: list[Case], done: dict[str, 
         fmu_rows = [f.result()[0] for f in futures]
     mismatches = []
     for case, fmu_row in zip(pick, fmu_rows, strict=True):
-        kernel_row = done[case.case_id]
+        kernel_row = store.read(case.case_id)          # the whole row: the fronts are compared too
         if not fmu_row.get("ok"):
             mismatches.append((case.index, "ok", True, fmu_row.get("error")))
             continue

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -147,7 +148,7 @@ def write_parquet(study: Study, rows, path: Path, fmu_sha256: str = "") -> Path:
     group: the table streamed from disk in bounded memory)."""
     writer = TableWriter(study, path, fmu_sha256)
     try:
-        if isinstance(rows, list) and (not rows or isinstance(rows[0], dict)):
+        if isinstance(rows, list) and (not rows or isinstance(rows[0], Mapping)):
             for i in range(0, len(rows), ROW_GROUP):
                 writer.write(rows[i:i + ROW_GROUP])
         else:

@@ -56,7 +56,8 @@ def test_a_factor_without_effect_is_flagged_and_main_effects_say_what_matters(tm
         assert effects[name].share == np.float64(share) or abs(effects[name].share - share) < 1e-12
     assert effects["platform.com.z"].no_effect and effects["platform.com.z"].spread == 0.0
     assert not effects["platform.mass"].no_effect and effects["platform.mass"].share > 0.9
-    report = results.write_all(study, run.rows, tmp_path / "out")["report"].read_text().splitlines()
+    report = results.write_all(study, run.rows, tmp_path / "out", fronts=run.fronts,
+                               table=run.table())["report"].read_text().splitlines()
     flagged = [ln for ln in report[:8] if ln.startswith("**No effect**")]
     assert len(flagged) == 1 and "`platform.com.z`" in flagged[0] and "mass" not in flagged[0]
 
@@ -70,7 +71,8 @@ def test_sobol_indices_through_salib(tmp_path):
     s = analysis.sobol_indices(study, run.rows, "peak_force_max_N")
     assert s["platform.mass"]["S1"] > 0.5 and s["platform.mass"]["ST"] > 0.5
     assert abs(s["platform.com.z"]["ST"]) < 0.01
-    report = results.write_all(study, run.rows, tmp_path / "out")["report"].read_text()
+    report = results.write_all(study, run.rows, tmp_path / "out", fronts=run.fronts,
+                               table=run.table())["report"].read_text()
     assert "## Sobol' indices of `peak_force_max_N` (SALib)" in report
 
 

@@ -90,7 +90,7 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
     run = run_cases(client, full, blob, tmp_path / "out")
     assert run.evaluated == len(full.cases) == 9 and run.skipped == 0 and not run.interrupted
     assert run.failed == 1
-    by_id = {r["case_id"]: r for r in run.rows}
+    by_id = {r["case_id"]: r for r in run.full_rows()}        # the whole rows (fronts included), from disk
     bad = by_id[bad_id]
     assert bad["ok"] is False and "platform.mass" in bad["error"] and "-5" in bad["error"]
     assert len({r["worker"] for r in run.rows if "worker" in r}) == 2          # both workers took cases
@@ -113,7 +113,7 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
     # the FMU engine, one case per task, gives bitwise the same rows (besides how they ran)
     fmu_run = run_cases(client, full, blob, tmp_path / "fmu", engine="fmu", cases_per_task=1)
     assert fmu_run.tasks == len(full.cases) and run.tasks < len(full.cases)      # the kernel batched cases
-    for k_row, f_row in zip(run.rows, fmu_run.rows, strict=True):
+    for k_row, f_row in zip(run.full_rows(), fmu_run.full_rows(), strict=True):
         assert f_row["engine"] == "fmu" and k_row["engine"] == "kernel"
         assert comparable(k_row) == comparable(f_row)
 
@@ -132,7 +132,7 @@ def test_cluster_equals_one_by_one_and_failure_is_recorded(client, blob, study, 
         assert instances == 1          # the invalid case never reached the FMU
 
     # the table: one row per case, factors and metrics as columns, the failure with its error
-    files = results.write_all(full, run.rows, tmp_path / "out")
+    files = results.write_all(full, run.rows, tmp_path / "out", fronts=run.fronts, table=run.table())
     table = results.read_parquet(files["results table"])
     assert [r["case_id"] for r in table] == [r["case_id"] for r in run.rows]
     # SQL-friendly names in the file (docs/sweeps.md, "Reading the tables")

@@ -56,7 +56,8 @@ def test_results_table_schema_provenance_and_sql(tmp_path):
     (tmp_path / "traj.toml").write_text('type = "p2p"\nmove = 0.1\nhold = 0.0\n')
     study = load_study(sweep)
     run = run_cases(None, study, None, tmp_path / "out")
-    path = results.write_all(study, run.rows, tmp_path / "out")["results table"]
+    files = results.write_all(study, run.rows, tmp_path / "out", fronts=run.fronts, table=run.table())
+    path = files["results table"]
     docs, prov = check_schema(path)
     assert docs["leg1_peak_force_N"] == {"name": "leg1.peak_force_N", "unit": "N", "description":
                                          "max |actuator force| of leg 1 over the steps with valid outputs"}
