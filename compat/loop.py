@@ -105,6 +105,11 @@ def _omsimulator_run(exe: str, package: Path, changes: dict, step: float, stop: 
 
     data = np.array([[float(x) for x in r] for r in rows[1:]], dtype=float)
     t = data[:, col("time")] if "time" in header else data[:, 0]
+    # OMSimulator writes the stop time's row twice: a repeated time stamp keeps its last row
+    keep = np.r_[np.diff(t) > 0, True]
+    if not keep.all():
+        message = "; ".join(filter(None, [message, f"{int((~keep).sum())} repeated time stamps dropped"]))
+    data, t = data[keep], t[keep]
     ref = np.column_stack([data[:, col(f".source.pose.{k}")] for k in POSE_AXES])
     plant = np.column_stack([data[:, col(f".plant.pose.{k}")] for k in POSE_AXES])
     return t, ref, plant, ok, message
@@ -225,6 +230,8 @@ def problems(rows: list[LoopRow], expected: dict) -> list[str]:
             out.append(f"{where}: tracks to {r.max_position_error_mm:.4f} mm, {r.max_angle_error_deg:.5f} deg "
                        f"(bounds {pos_bound} mm, {ang_bound} deg)")
         tol = engine.get("max_diff_vs_libcosim")
+        if isinstance(tol, dict):
+            tol = tol.get(r.case)
         if tol is not None and (r.max_diff_vs_libcosim is None or r.max_diff_vs_libcosim > tol):
             out.append(f"{where}: differs from libcosim by {r.max_diff_vs_libcosim} (> {tol})")
     return out
