@@ -42,6 +42,7 @@
 #define SP_GUID_FIELD 40u
 #define FW_NAME_LEN 128
 #define FW_MESSAGE_LEN 2048
+#define FW_RESOURCE_LEN 4096
 
 /* Log categories (declared in modelDescription.xml in this order). */
 enum { CAT_ERROR = 0, CAT_DISCARD, CAT_WARNING, CAT_FATAL, CAT_EVENTS, CAT_CALLS, N_CATEGORIES };
@@ -60,6 +61,7 @@ struct fw_instance {
     fw_mode mode;
     void *state, *work;                  /* the model's memory */
     void *scratch_state, *scratch_work;  /* candidate state while an FMU state is validated */
+    char resources[FW_RESOURCE_LEN];     /* fmuResourceLocation as given ("" if none or too long) */
 };
 #define FW_MAGIC 0x53504657u
 
@@ -115,6 +117,10 @@ const char *fw_prefix(const fw_instance *fw) {
     return "fmi2";
 }
 
+const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n) {
+    return fw_join_resource(fw->resources, 1, file, buf, n);
+}
+
 /* log before an instance exists (fmi2Instantiate failures) */
 static void log_early(const fmi2CallbackFunctions *cb, fmi2String name, const char *msg) {
     if (cb && cb->logger)
@@ -159,7 +165,6 @@ static size_t round_up(size_t n) { return (n + 15u) & ~(size_t)15u; }
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuResourceLocation; /* the FMU needs no resources: any location (or NULL) is fine */
     (void)visible;
     char msg[256];
     if (!functions) return NULL;
@@ -185,6 +190,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fw->magic = FW_MAGIC;
     fw->cb = *functions;
     snprintf(fw->name, sizeof fw->name, "%s", instanceName ? instanceName : "");
+    /* kept for a model that reads a resource (fw_resource_path); any location (or NULL) is fine otherwise */
+    if (fmuResourceLocation && strlen(fmuResourceLocation) < sizeof fw->resources)
+        strcpy(fw->resources, fmuResourceLocation);
     fw->logging_on = loggingOn ? 1 : 0;
     memset(fw->category_on, 1, sizeof fw->category_on);
     fw->state = mem + a;

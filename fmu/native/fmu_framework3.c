@@ -69,6 +69,7 @@ struct fw_instance {
     fw_mode mode;
     void *state, *work;                 /* the model's memory */
     void *scratch_state, *scratch_work; /* candidate state while an FMU state is validated */
+    char resources[4096];               /* resourcePath as given ("" if none or too long) */
 };
 #define FW_MAGIC 0x53504633u
 
@@ -77,6 +78,10 @@ struct fw_instance {
 const char *fw_prefix(const fw_instance *fw) {
     (void)fw;
     return "fmi3";
+}
+
+const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n) {
+    return fw_join_resource(fw->resources, 0, file, buf, n);
 }
 
 static int status_category(fw_status status) {
@@ -161,7 +166,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath; /* the FMU needs no resources: any path (or NULL) is fine */
     (void)visible;
     (void)earlyReturnAllowed; /* doStep never returns early */
     (void)intermediateUpdate; /* providesIntermediateUpdate = false: never called */
@@ -194,6 +198,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     fw->env = instanceEnvironment;
     fw->logger = logMessage;
     snprintf(fw->name, sizeof fw->name, "%s", instanceName ? instanceName : "");
+    /* kept for a model that reads a resource (fw_resource_path); any path (or NULL) is fine otherwise */
+    if (resourcePath && strlen(resourcePath) < sizeof fw->resources) strcpy(fw->resources, resourcePath);
     fw->logging_on = loggingOn ? 1 : 0;
     memset(fw->category_on, 1, sizeof fw->category_on);
     fw->state = mem + a;

@@ -76,6 +76,11 @@ const char *fw_repr(char *buf, double x);
  * the call ("fmi3GetDirectionalDerivative at t = ..."). */
 const char *fw_prefix(const fw_instance *fw);
 
+/* The local path of the file `file` in the FMU's resources folder (fmuResourceLocation of
+ * fmi2Instantiate, resourcePath of fmi3InstantiateCoSimulation) into buf[n]; NULL if the host gave
+ * no (local) resource location.  For a model that reads a resource (the pose source's table). */
+const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n);
+
 /* ---- provided by the model file ---- */
 
 extern const size_t model_state_size; /* bytes of the serialized per-instance state */

@@ -1,7 +1,8 @@
 /*
  * fw_common.c: what both FMI frameworks (fmu_framework.c for FMI 2.0, fmu_framework3.c for FMI
  * 3.0) share and that names no FMI version: Python-style number text for messages (fw_repr, a
- * service for the model too, fmu_model.h) and the FNV-1a 64 checksum of serialized FMU states.
+ * service for the model too, fmu_model.h), the FNV-1a 64 checksum of serialized FMU states, and
+ * the joining of a resource folder and a file name into a local path (fw_join_resource).
  */
 #include <math.h>
 #include <stdio.h>
@@ -61,4 +62,37 @@ uint64_t fw_fnv1a64(const unsigned char *p, size_t n) {
         h *= 0x100000001b3ull; /* FNV-1a 64 prime */
     }
     return h;
+}
+
+static int hex_digit(char c) {
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+const char *fw_join_resource(const char *location, int is_uri, const char *file, char *buf, size_t n) {
+    size_t j = 0;
+    const char *p = location;
+    if (!location || !*location || !file || n == 0) return NULL;
+    if (is_uri) { /* FMI 2.0: a file URI, "file:///C:/x/resources", "file:/x/resources", "file://localhost/x" */
+        if (strncmp(p, "file:", 5) != 0) return NULL;
+        p += 5;
+        if (strncmp(p, "//", 2) == 0) {
+            p += 2;
+            if (strncmp(p, "localhost/", 10) == 0) p += 9;
+            else if (*p != '/') return NULL; /* another host: not a local file */
+        }
+        if (p[0] == '/' && p[1] && p[2] == ':') p++; /* "/C:/..." -> "C:/..." */
+    }
+    for (; *p && j + 1 < n; p++) {
+        int hi, lo;
+        if (is_uri && *p == '%' && (hi = hex_digit(p[1])) >= 0 && (lo = hex_digit(p[2])) >= 0) {
+            buf[j++] = (char)(hi * 16 + lo);
+            p += 2;
+        } else {
+            buf[j++] = *p;
+        }
+    }
+    if (j > 0 && buf[j - 1] != '/' && buf[j - 1] != '\\' && j + 1 < n) buf[j++] = '/';
+    if (j + strlen(file) + 1 > n) return NULL;
+    strcpy(buf + j, file);
+    return buf;
 }
