@@ -50,9 +50,10 @@ def _num(x: float | int | bool) -> str:
     return repr(float(x))
 
 
-def _unit_definitions(unit_table: dict[str, dict[str, int]]) -> etree._Element:
+def _unit_definitions(unit_table: dict[str, dict[str, int]] | None = None) -> etree._Element:
+    """UnitDefinitions of ``unit_table`` (default: the inverse FMU's units, fmu.stewart_platform_interface.UNITS)."""
     units = etree.Element("UnitDefinitions")
-    for name, exps in unit_table.items():
+    for name, exps in (spi.UNITS if unit_table is None else unit_table).items():
         unit = etree.SubElement(units, "Unit", name=name)
         etree.SubElement(unit, "BaseUnit", {k: str(v) for k, v in exps.items()})
         if name in spi.DISPLAY_UNITS:

@@ -101,3 +101,25 @@ def build_model_fmu(name: str, all_platforms: bool = False, out_dir: str | Path 
     if not force and not is_model_stale(name, dest, all_platforms):
         return dest
     return build.build_fmu(model=name, dest=dest, platforms=platforms)
+
+
+def pose_source_with_trajectory(csv_path: str | Path, dest: str | Path, spline: str = "not-a-knot",
+                                angles: str = "rad", all_platforms: bool = False,
+                                fmu: str | Path | None = None) -> Path:
+    """A copy of the pose-source FMU at ``dest`` whose ``resources/trajectory.csv`` is the table of the runner's
+    CSV trajectory ``csv_path`` (:func:`fmu.pose_source_interface.trajectory_table`; ``spline`` and ``angles``
+    as the runner's csv options); set its parameter ``trajectory = 2`` to play it.  The binaries and GUID are
+    the built FMU's (``fmu``, default :func:`build_model_fmu`'s): the table is data.  Returns ``dest``."""
+    import zipfile
+
+    from . import build
+    from .pose_source_interface import TABLE_FILE, trajectory_table
+
+    table = trajectory_table(csv_path, spline, angles)
+    source = build_model_fmu("pose_source", all_platforms=all_platforms) if fmu is None else Path(fmu)
+    with zipfile.ZipFile(source) as zf:
+        entries = {name: zf.read(name) for name in zf.namelist()}
+    entries[f"resources/{TABLE_FILE}"] = table.encode()
+    dest = Path(dest)
+    build._write_reproducible(entries, dest)
+    return dest

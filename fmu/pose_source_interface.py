@@ -5,12 +5,14 @@ inputs (connections go name to name).  The Integer parameter ``trajectory`` sele
 others are the options of pipelines/trajectories.py under the kind's prefix (``p2p.move``,
 ``sine.amplitude.z``, ...), with the same defaults (the pose defaults are the reference platform's
 home pose, as `stewart run` uses for that platform).  This table generates modelDescription.xml and
-``fmu/native/pose_source/sp_variables.h`` (``python -m fmu.c_header``).
+``fmu/native/pose_source/sp_variables.h`` (``python -m fmu.c_header``).  The csv kind reads its table
+from the FMU's resources (:func:`trajectory_table` writes it from a runner's CSV file).
 """
 
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import numpy as np
 
@@ -24,7 +26,43 @@ DESCRIPTION = ("Pose trajectory source for a 6-UPS Stewart platform (the runner'
                "trajectories): pose, pose_dot, pose_ddot at every communication point")
 
 #: Values of the Integer ``trajectory`` parameter: (code, the pipelines.trajectories kind).
-KINDS: tuple[tuple[int, str], ...] = ((0, "p2p"), (1, "sine"))
+KINDS: tuple[tuple[int, str], ...] = ((0, "p2p"), (1, "sine"), (2, "csv"))
+
+#: The csv kind's table: ``resources/`` file of the FMU (:func:`fmu.models.pose_source_with_trajectory` writes
+#: it), the most segments and the highest polynomial degree it may have.
+TABLE_FILE = "trajectory.csv"
+MAX_SEGMENTS = 4096
+MAX_DEGREE = 5
+
+
+def trajectory_table(csv_path, spline: str = "not-a-knot", angles: str = "rad") -> str:
+    """The text of the csv kind's resource table for the runner's CSV trajectory ``csv_path`` (its format,
+    ``stewart trajectories``; ``spline`` and ``angles`` as the runner's options): the runner's own
+    interpolant (pipelines.trajectories.CsvTrajectory: a cubic spline, or the Hermite polynomial of the
+    given derivatives) in the power basis of each segment, so the FMU evaluates the very polynomials the
+    runner samples.  Rows: ``degree,K``; per segment its start time [s] and, for x, y, z, roll, pitch, yaw,
+    the K + 1 coefficients of (t - start)^K .. (t - start)^0 [m, rad]; last row the end time.  Raises
+    pipelines' TrajectoryError for a bad file, ValueError for more than MAX_SEGMENTS segments."""
+    from scipy.interpolate import BPoly, PPoly
+
+    from pipelines import trajectories as tr
+
+    traj = tr.CsvTrajectory(csv_path, spline, angles)
+    poly = traj._p          # the runner's interpolant of pose (CubicSpline or BPoly), as its sample() evaluates
+    pp = PPoly.from_bernstein_basis(poly) if isinstance(poly, BPoly) else poly
+    coef, breaks = np.asarray(pp.c, dtype=float), np.asarray(pp.x, dtype=float)   # (K + 1, N, 6), (N + 1,)
+    degree, n_seg = coef.shape[0] - 1, coef.shape[1]
+    if n_seg > MAX_SEGMENTS or degree > MAX_DEGREE:
+        raise ValueError(f"{csv_path}: {n_seg} segments of degree {degree}; the pose source takes at most "
+                         f"{MAX_SEGMENTS} of degree <= {MAX_DEGREE}")
+    lines = [f"# StewartPoseSource trajectory table from {Path(csv_path).name} (spline={spline}, angles={angles}):",
+             "# per segment its start t [s], then for x y z roll pitch yaw the coefficients of (t - start)^K .. ^0",
+             f"degree,{degree}"]
+    for i in range(n_seg):
+        lines.append(",".join([repr(float(breaks[i]))] + [repr(float(coef[k, i, a])) for a in range(6)
+                                                         for k in range(degree + 1)]))
+    lines.append(repr(float(breaks[-1])))
+    return "\n".join(lines) + "\n"
 
 _FREQ_UNITS = ("1/s",) * 6
 
@@ -44,7 +82,9 @@ def interface() -> ModelInterface:
     home, end, p2p, sine = _defaults()
     spec: list[Variable] = [Variable(
         "trajectory", "Integer", "parameter", "fixed",
-        "trajectory kind: " + ", ".join(f"{c} {k}" for c, k in KINDS), start=0, min=0, max=len(KINDS) - 1,
+        "trajectory kind: " + ", ".join(f"{c} {k}" for c, k in KINDS)
+        + f" (the table resources/{TABLE_FILE}: fmu.models.pose_source_with_trajectory)",
+        start=0, min=0, max=len(KINDS) - 1,
         kind="kind")]
     spec += pose_group("p2p.start", "parameter", "fixed", "p2p: start pose.{k} (default: the home pose)",
                        starts=home, kind="p2p")
@@ -75,5 +115,7 @@ def interface() -> ModelInterface:
     return ModelInterface(MODEL_IDENTIFIER, DESCRIPTION, tuple(spec), deps,
                           c_defines=tuple(f"#define SP_KIND_{k.upper()} {c}" for c, k in KINDS)
                           + (f"#define SP_N_KINDS {len(KINDS)}",
-                             '#define SP_KIND_CHOICES "' + ", ".join(f"{c} ({k})" for c, k in KINDS) + '"'),
+                             '#define SP_KIND_CHOICES "' + ", ".join(f"{c} ({k})" for c, k in KINDS) + '"',
+                             f'#define SP_TABLE_FILE "{TABLE_FILE}"', f"#define SP_MAX_SEGMENTS {MAX_SEGMENTS}",
+                             f"#define SP_MAX_DEGREE {MAX_DEGREE}"),
                           extra_units=(("1/s", (("s", -1),)),))

@@ -53,8 +53,9 @@ class ModelSlave:
     ``messages``: list of (status, category, text); ``last_status``: the status of the last call made
     through :meth:`call` (the wrapper's methods use it)."""
 
-    def __init__(self, name: str, logging_on: bool = False, instance: str = "instance"):
-        directory, md = unzipped(name)
+    def __init__(self, name: str, logging_on: bool = False, instance: str = "instance", fmu: Path | None = None):
+        """``fmu``: another FMU file of that model (e.g. with a resource) instead of the session's build."""
+        directory, md = unzipped(name) if fmu is None else (extract(str(fmu)), read_model_description(str(fmu)))
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.type = {v.name: v.type for v in md.modelVariables}

@@ -131,3 +131,69 @@ def test_fmpy_validation_passes():
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(built_model_fmu("pose_source"))) == []
+
+
+# ------------------------------------------------------------------------ csv: the runner's interpolant as a resource
+
+CSV_POSE = """# a short move, pose only
+t,x,y,z,roll,pitch,yaw
+0,0,0,0.75,0,0,0
+0.5,0.01,0.0,0.76,0.01,0,0.02
+1.0,0.02,-0.01,0.78,0.02,-0.01,0.05
+1.7,0.0,0.0,0.77,0.0,0.0,0.0
+2.0,-0.01,0.01,0.75,0.0,0.01,-0.02
+"""
+
+CSV_DERIVATIVES = """t,x,y,z,roll,pitch,yaw,x_dot,y_dot,z_dot,roll_dot,pitch_dot,yaw_dot,\
+x_ddot,y_ddot,z_ddot,roll_ddot,pitch_ddot,yaw_ddot
+0.2,0,0,0.75,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0
+0.9,0.02,0.01,0.77,1,2,3,0.05,0,0.1,5,0,-4,0.3,0.2,0.1,10,20,30
+1.5,0.0,0.02,0.76,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0
+"""
+
+
+@pytest.mark.parametrize(("text", "options"), [
+    (CSV_POSE, {}), (CSV_POSE, {"spline": "clamped"}), (CSV_POSE, {"spline": "natural"}),
+    (CSV_DERIVATIVES, {"angles": "deg"}),
+])
+def test_csv_resource_plays_the_runners_interpolant(source, tmp_path, text, options):
+    from fmu.models import pose_source_with_trajectory
+
+    csv = tmp_path / "move.csv"
+    csv.write_text(text)
+    fmu = pose_source_with_trajectory(csv, tmp_path / "source.fmu", fmu=built_model_fmu("pose_source"), **options)
+    s = source(fmu=fmu)
+    assert s.init(trajectory=2) == 0
+    traj = tr.CsvTrajectory(csv, **options)
+    h, n = 0.01, 230                                  # from t = 0 (before the first sample) past the end
+    got = samples(s, h, n)
+    assert_close(got, runner(traj, h, n))
+    assert np.ptp(got[:, 0]) > 0.01
+
+
+def test_csv_without_its_table_is_an_error_naming_the_file(source):
+    s = source()                                      # the FMU as built: no resources/trajectory.csv
+    assert s.init(trajectory=2) == 3
+    assert any("cannot open" in m and "trajectory.csv" in m for m in s.errors()), s.errors()
+
+
+def test_a_damaged_table_is_an_error_naming_the_line(source, tmp_path):
+    import zipfile
+
+    from fmu.models import pose_source_with_trajectory
+
+    csv = tmp_path / "move.csv"
+    csv.write_text(CSV_POSE)
+    good = pose_source_with_trajectory(csv, tmp_path / "good.fmu", fmu=built_model_fmu("pose_source"))
+    with zipfile.ZipFile(good) as zf:
+        entries = {n: zf.read(n) for n in zf.namelist()}
+    lines = entries["resources/trajectory.csv"].decode().splitlines()
+    lines[4] = lines[4].replace(",", ",x", 1)          # the second segment's row: a number that is not one
+    entries["resources/trajectory.csv"] = ("\n".join(lines) + "\n").encode()
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(bad, "w") as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+    s = source(fmu=bad)
+    assert s.init(trajectory=2) == 3
+    assert any("trajectory.csv, line 5: expected 25 numbers" in m for m in s.errors()), s.errors()

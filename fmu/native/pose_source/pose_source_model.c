@@ -6,7 +6,11 @@
  *   p2p  (trajectory = 0): PointToPoint: start -> end along a straight line in pose space with the
  *        trapezoidal profile of trapezoid_profile (accel_fraction of the move accelerating, as much
  *        decelerating), at rest for `hold` before and after;
- *   sine (trajectory = 1): Sine: center + amplitude sin(2 pi frequency t + phase) per axis.
+ *   sine (trajectory = 1): Sine: center + amplitude sin(2 pi frequency t + phase) per axis;
+ *   csv  (trajectory = 2): CsvTrajectory: the runner's interpolant of a CSV file as a table of
+ *        polynomials per segment (resources/trajectory.csv, fmu/pose_source_interface.py
+ *        trajectory_table), read at initialization into the state; before the first and after the
+ *        last sample the pose is held with zero derivatives, as the runner does.
  * The formulas are the runner's, in the same order of operations, so the samples agree with
  * pipelines.trajectories to rounding (tests/test_pose_source_fmu.py: 1e-12).
  * The parameters of the chosen kind are checked as the runner checks them, with a message naming
@@ -16,10 +20,19 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "fmu_model.h"
 #include "sp_variables.h"
+
+/* the csv kind's polynomials: segment i covers [breaks[i], breaks[i + 1]], axis a's value there is
+ * sum_k coef[i][a][k] (t - breaks[i])^(degree - k) */
+typedef struct {
+    int32_t loaded, n_seg, degree, padding_;
+    double breaks[SP_MAX_SEGMENTS + 1];
+    double coef[SP_MAX_SEGMENTS][6][SP_MAX_DEGREE + 1];
+} ps_table;
 
 typedef struct {
     double values[SP_N_VARIABLES]; /* by value reference (fmu_model.h) */
@@ -27,6 +40,7 @@ typedef struct {
     double last_start;             /* start of the last accepted step [s], -inf if none */
     int32_t dirty;                 /* outputs stale w.r.t. time or parameters */
     int32_t padding_;
+    ps_table table;                /* plain data in the state: an FMU state needs no file to restore */
 } ps_state;
 
 const size_t model_state_size = sizeof(ps_state);
@@ -87,7 +101,7 @@ static int check(const ps_state *st, char *err, size_t n) {
         }
         if (!isfinite(peak * dmax))
             return invalid(err, n, SP_VR_P2P_MOVE, move, "is too short: the acceleration overflows");
-    } else {
+    } else if ((int)kind == SP_KIND_SINE) {
         for (int vr = SP_VR_SINE_CENTER_X; vr <= SP_VR_SINE_PHASE_YAW; vr++)
             if (!isfinite(v[vr])) return invalid(err, n, vr, v[vr], "must be finite");
         for (int k = 0; k < 6; k++)
@@ -97,14 +111,122 @@ static int check(const ps_state *st, char *err, size_t n) {
     return 1;
 }
 
-fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
-    char err[256];
-    (void)work;
-    if (!check((ps_state *)state, err, sizeof err)) {
+/* 1 if `t` is a valid table (finite, increasing breakpoints, finite coefficients, sizes in range) */
+static int table_ok(const ps_table *t) {
+    if (t->n_seg < 1 || t->n_seg > SP_MAX_SEGMENTS || t->degree < 0 || t->degree > SP_MAX_DEGREE) return 0;
+    for (int i = 0; i <= t->n_seg; i++)
+        if (!isfinite(t->breaks[i]) || (i > 0 && !(t->breaks[i] > t->breaks[i - 1]))) return 0;
+    for (int i = 0; i < t->n_seg; i++)
+        for (int a = 0; a < 6; a++)
+            for (int k = 0; k <= t->degree; k++)
+                if (!isfinite(t->coef[i][a][k])) return 0;
+    return 1;
+}
+
+/* Read resources/trajectory.csv into st->table.  1 if read; else 0 and a message naming the file (and
+ * line).  Format (fmu/pose_source_interface.py, trajectory_table): '#' comment lines, "degree,K", one row
+ * per segment (start, 6 (K + 1) coefficients), the end time alone on the last row. */
+static int load_table(fw_instance *fw, ps_state *st, char *err, size_t n) {
+    char path[4096], line[8192];
+    ps_table *t = &st->table;
+    if (!fw_resource_path(fw, SP_TABLE_FILE, path, sizeof path)) {
+        snprintf(err, n, "trajectory = 2 (csv) needs the table resources/" SP_TABLE_FILE ", but the host gave no "
+                 "local resource location");
+        return 0;
+    }
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        snprintf(err, n, "trajectory = 2 (csv): cannot open %s (write it with fmu.models.pose_source_with_trajectory)",
+                 path);
+        return 0;
+    }
+    memset(t, 0, sizeof *t);
+    int lineno = 0, ended = 0, ok = 1;
+    t->degree = -1;
+    while (ok && fgets(line, sizeof line, f)) {
+        lineno++;
+        if (!strchr(line, '\n') && !feof(f)) {
+            snprintf(err, n, "%s, line %d: longer than %zu characters", path, lineno, sizeof line - 1);
+            ok = 0;
+            break;
+        }
+        if (line[0] == '#' || line[0] == '\n' || line[0] == '\r' || line[0] == '\0') continue;
+        if (t->degree < 0) {
+            if (sscanf(line, "degree,%d", &t->degree) != 1 || t->degree < 0 || t->degree > SP_MAX_DEGREE) {
+                snprintf(err, n, "%s, line %d: expected degree,K with K in 0..%d", path, lineno, SP_MAX_DEGREE);
+                ok = 0;
+            }
+            continue;
+        }
+        if (ended) {
+            snprintf(err, n, "%s, line %d: a row after the end time", path, lineno);
+            ok = 0;
+            break;
+        }
+        double x[1 + 6 * (SP_MAX_DEGREE + 1)];
+        int count = 0, want = 1 + 6 * (t->degree + 1);
+        char *p = line, *end;
+        for (;;) {
+            double v = strtod(p, &end);
+            if (end == p || count == want) break;
+            x[count++] = v;
+            p = end;
+            while (*p == ' ' || *p == '\t') p++;
+            if (*p != ',') break;
+            p++;
+        }
+        while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') p++;
+        if (*p != '\0' || (count != want && count != 1)) {
+            snprintf(err, n, "%s, line %d: expected %d numbers (a segment) or 1 (the end time)", path, lineno, want);
+            ok = 0;
+            break;
+        }
+        if (count == 1) {
+            ended = 1;
+        } else if (t->n_seg == SP_MAX_SEGMENTS) {
+            snprintf(err, n, "%s, line %d: more than %d segments", path, lineno, SP_MAX_SEGMENTS);
+            ok = 0;
+            break;
+        } else {
+            for (int a = 0; a < 6; a++)
+                for (int k = 0; k <= t->degree; k++) t->coef[t->n_seg][a][k] = x[1 + a * (t->degree + 1) + k];
+        }
+        t->breaks[t->n_seg] = x[0];
+        if (!ended) t->n_seg++;
+    }
+    fclose(f);
+    if (ok && !ended) {
+        snprintf(err, n, "%s: no end time (the last row: one number)", path);
+        ok = 0;
+    }
+    if (ok && !table_ok(t)) {
+        snprintf(err, n, "%s: the segment times must increase and every number be finite", path);
+        ok = 0;
+    }
+    t->loaded = ok;
+    return ok;
+}
+
+/* The parameters checked, and the csv table read if that kind is chosen.  FW_OK or FW_ERROR (logged). */
+static fw_status ensure_ready(fw_instance *fw, ps_state *st) {
+    char err[8400];
+    if (!check(st, err, sizeof err)) {
         fw_log(fw, FW_ERROR, NULL, "%s", err);
         return FW_ERROR;
     }
-    ((ps_state *)state)->dirty = 1;
+    if ((int)st->values[SP_VR_TRAJECTORY] == SP_KIND_CSV && !st->table.loaded && !load_table(fw, st, err, sizeof err)) {
+        fw_log(fw, FW_ERROR, NULL, "%s", err);
+        return FW_ERROR;
+    }
+    return FW_OK;
+}
+
+fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
+    ps_state *st = (ps_state *)state;
+    (void)work;
+    st->table.loaded = 0; /* read anew: the message must come from this call */
+    if (ensure_ready(fw, st) != FW_OK) return FW_ERROR;
+    st->dirty = 1;
     return FW_OK;
 }
 
@@ -151,6 +273,30 @@ static void evaluate(ps_state *st) {
             v[SP_VR_POSE_DOT_X + k] = sd * delta;
             v[SP_VR_POSE_DDOT_X + k] = sdd * delta;
         }
+    } else if ((int)v[SP_VR_TRAJECTORY] == SP_KIND_CSV) {
+        const ps_table *tb = &st->table;
+        const double first = tb->breaks[0], last = tb->breaks[tb->n_seg];
+        const double tc = t < first ? first : t > last ? last : t;
+        int lo = 0, hi = tb->n_seg - 1; /* the segment holding tc: the last one with breaks[i] <= tc */
+        while (lo < hi) {
+            int mid = (lo + hi + 1) / 2;
+            if (tb->breaks[mid] <= tc) lo = mid;
+            else hi = mid - 1;
+        }
+        const double x = tc - tb->breaks[lo];
+        const int K = tb->degree, outside = t < first || t > last;
+        for (int a = 0; a < 6; a++) {
+            const double *c = tb->coef[lo][a];
+            double p = 0.0, d1 = 0.0, d2 = 0.0; /* Horner for the value and its two derivatives */
+            for (int k = 0; k <= K; k++) {
+                d2 = d2 * x + 2.0 * d1;
+                d1 = d1 * x + p;
+                p = p * x + c[k];
+            }
+            v[SP_VR_POSE_X + a] = p;
+            v[SP_VR_POSE_DOT_X + a] = outside ? 0.0 : d1;
+            v[SP_VR_POSE_DDOT_X + a] = outside ? 0.0 : d2;
+        }
     } else {
         const double two_pi = 2.0 * 3.14159265358979323846;
         for (int k = 0; k < 6; k++) {
@@ -166,14 +312,10 @@ static void evaluate(ps_state *st) {
 
 fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) {
     ps_state *st = (ps_state *)state;
-    char err[256];
     (void)work;
     (void)mode;
     if (!st->dirty) return FW_OK;
-    if (!check(st, err, sizeof err)) { /* in initialization mode, with the parameters set so far */
-        fw_log(fw, FW_ERROR, NULL, "%s", err);
-        return FW_ERROR;
-    }
+    if (ensure_ready(fw, st) != FW_OK) return FW_ERROR; /* in initialization mode, with the parameters so far */
     evaluate(st);
     return FW_OK;
 }
@@ -212,8 +354,17 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
             snprintf(why, why_len, "output %s is not a finite number", sp_variables[vr].name);
             return 1;
         }
+    if ((st->table.loaded & ~1) || (st->table.loaded && !table_ok(&st->table))) {
+        snprintf(why, why_len, "the csv table is inconsistent");
+        return 1;
+    }
     if ((mode == FW_STEPPING || mode == FW_TERMINATED) && !check(st, err, sizeof err)) {
         snprintf(why, why_len, "%s", err);
+        return 1;
+    }
+    if ((mode == FW_STEPPING || mode == FW_TERMINATED) && (int)st->values[SP_VR_TRAJECTORY] == SP_KIND_CSV &&
+        !st->table.loaded) {
+        snprintf(why, why_len, "a csv source without its table");
         return 1;
     }
     return 0;

@@ -72,8 +72,12 @@
 
 #define SP_KIND_P2P 0
 #define SP_KIND_SINE 1
-#define SP_N_KINDS 2
-#define SP_KIND_CHOICES "0 (p2p), 1 (sine)"
+#define SP_KIND_CSV 2
+#define SP_N_KINDS 3
+#define SP_KIND_CHOICES "0 (p2p), 1 (sine), 2 (csv)"
+#define SP_TABLE_FILE "trajectory.csv"
+#define SP_MAX_SEGMENTS 4096
+#define SP_MAX_DEGREE 5
 
 typedef enum { SP_REAL = 0, SP_INTEGER = 1, SP_BOOLEAN = 2 } sp_type;
 typedef enum { SP_INPUT = 0, SP_PARAMETER = 1, SP_OUTPUT = 2 } sp_causality;
@@ -91,7 +95,7 @@ typedef struct {
 extern const sp_variable sp_variables[SP_N_VARIABLES];
 #ifdef SP_DEFINE_VARIABLE_TABLE
 const sp_variable sp_variables[SP_N_VARIABLES] = {
-    /*   0 */ {"trajectory", SP_INTEGER, SP_PARAMETER, 0, 0.0, 0.0, 1.0},
+    /*   0 */ {"trajectory", SP_INTEGER, SP_PARAMETER, 0, 0.0, 0.0, 2.0},
     /*   1 */ {"p2p.start.x", SP_REAL, SP_PARAMETER, 0, 0.0, -HUGE_VAL, HUGE_VAL},
     /*   2 */ {"p2p.start.y", SP_REAL, SP_PARAMETER, 0, 0.0, -HUGE_VAL, HUGE_VAL},
     /*   3 */ {"p2p.start.z", SP_REAL, SP_PARAMETER, 0, 0.75, -HUGE_VAL, HUGE_VAL},
