@@ -5,9 +5,11 @@ FMU2Slave wrapper with name-based access that captures the FMU's log messages an
 from __future__ import annotations
 
 import functools
+import subprocess
 import tempfile
 from pathlib import Path
 
+import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -128,3 +130,35 @@ class ModelSlave:
         except FMICallException:
             pass
         self.fmu.freeInstance()
+
+
+def compliance_checker() -> Path | None:
+    """The FMU Compliance Checker that `python -m compat` built into its cache (compat/hosts/fmuchecker_host.py)."""
+    from compat.toolchain import DEFAULT_CACHE
+
+    exe = Path(DEFAULT_CACHE).expanduser() / "install" / "fmuchecker" / "fmuCheck.linux64"
+    return exe if exe.is_file() else None
+
+
+def run_compliance_checker(fmu: Path, work: Path, inputs: dict[str, float] | None = None, stop_s: float = 1.0):
+    """Run the checker on ``fmu`` (inputs held at ``inputs`` from a CSV, step 0.01 s); skips without the
+    checker; asserts it passed (exit 0, no ERROR or FATAL in its log, a row per step)."""
+    exe = compliance_checker()
+    if exe is None:
+        pytest.skip("needs the FMU Compliance Checker, built by `python -m compat` into its cache")
+    args = []
+    if inputs:
+        csv = work / "input.csv"
+        csv.write_text("time," + ",".join(f'"{n}"' for n in inputs) + "\n"
+                       + "".join(f"{t}," + ",".join(repr(float(v)) for v in inputs.values()) + "\n"
+                                 for t in (0.0, stop_s)))
+        args = ["-i", str(csv)]
+    out, log = work / "out.csv", work / "log.txt"
+    (work / "unzipped").mkdir(exist_ok=True)
+    proc = subprocess.run([str(exe), *args, "-o", str(out), "-e", str(log), "-l", "3", "-h", "0.01",
+                           "-s", str(stop_s), "-z", str(work / "unzipped"), str(fmu)],
+                          capture_output=True, text=True, timeout=300)
+    text = log.read_text(errors="replace")
+    assert proc.returncode == 0, text[-2000:]
+    assert "FATAL" not in text and "ERROR" not in text, text[-2000:]
+    assert len(out.read_text().splitlines()) > 50 * stop_s

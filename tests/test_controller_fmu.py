@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from model_fmu_support import ModelSlave, built_model_fmu
+from model_fmu_support import ModelSlave, built_model_fmu, run_compliance_checker
 
 from fmu import controller_interface
 
@@ -112,6 +112,10 @@ def test_fmpy_validation_passes():
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(built_model_fmu("controller"))) == []
+
+
+def test_fmu_compliance_checker_passes(tmp_path):
+    run_compliance_checker(built_model_fmu("controller"), tmp_path)
 
 
 # ------------------------------------------------------------------------ the build of the closed loop's FMUs

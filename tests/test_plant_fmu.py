@@ -9,12 +9,9 @@ the kernel's dynamics.
 
 from __future__ import annotations
 
-import subprocess
-from pathlib import Path
-
 import numpy as np
 import pytest
-from model_fmu_support import ModelSlave, built_model_fmu
+from model_fmu_support import ModelSlave, built_model_fmu, run_compliance_checker
 
 import stewart_core as sc
 from stewart_core.vocabulary import POSE_AXES
@@ -397,28 +394,5 @@ def test_e_fmpy_validation_passes():
     assert validate_fmu(str(built_model_fmu("plant"))) == []
 
 
-def _checker() -> Path | None:
-    """The checker `python -m compat` built into its cache (compat/hosts/fmuchecker_host.py), if it did."""
-    from compat.toolchain import DEFAULT_CACHE
-
-    exe = Path(DEFAULT_CACHE).expanduser() / "install" / "fmuchecker" / "fmuCheck.linux64"
-    return exe if exe.is_file() else None
-
-
 def test_e_fmu_compliance_checker_passes(tmp_path):
-    exe = _checker()
-    if exe is None:
-        pytest.skip("needs the FMU Compliance Checker, built by `python -m compat` into its cache")
-    inputs = tmp_path / "input.csv"
-    inputs.write_text("time," + ",".join(f'"{n}"' for n in FORCE) + "\n"
-                      + "".join(f"{t}," + ",".join(repr(float(f)) for f in STATIC_FORCE) + "\n" for t in (0.0, 1.0)))
-    out, log = tmp_path / "out.csv", tmp_path / "log.txt"
-    (tmp_path / "unzipped").mkdir()
-    proc = subprocess.run([str(exe), "-i", str(inputs), "-o", str(out), "-e", str(log), "-l", "3", "-h", "0.01",
-                           "-s", "1", "-z", str(tmp_path / "unzipped"), str(built_model_fmu("plant"))],
-                          capture_output=True, text=True, timeout=300)
-    text = log.read_text(errors="replace")
-    assert proc.returncode == 0, text[-2000:]
-    assert "FATAL" not in text and "ERROR" not in text, text[-2000:]
-    rows = out.read_text().splitlines()
-    assert len(rows) > 50
+    run_compliance_checker(built_model_fmu("plant"), tmp_path, forces(STATIC_FORCE))

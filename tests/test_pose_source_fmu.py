@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from model_fmu_support import ModelSlave, built_model_fmu
+from model_fmu_support import ModelSlave, built_model_fmu, run_compliance_checker
 
 import stewart_core as sc
 from pipelines import trajectories as tr
@@ -131,6 +131,10 @@ def test_fmpy_validation_passes():
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(built_model_fmu("pose_source"))) == []
+
+
+def test_fmu_compliance_checker_passes(tmp_path):
+    run_compliance_checker(built_model_fmu("pose_source"), tmp_path)
 
 
 # ------------------------------------------------------------------------ csv: the runner's interpolant as a resource
