@@ -1,5 +1,8 @@
 """A study's results: one Parquet table, the PNG plots a designer looks at, and a Markdown report.
 
+The table is written in row groups (:class:`TableWriter`: a study of any size in bounded memory),
+the charts are drawn by :mod:`sweeps.raster` (Pillow).
+
 * ``results.parquet``: a row per case (case order), the factors then the metrics as columns
   (:func:`sweeps.case.result_columns`; failed cases have ``ok = false``, ``error`` and null metrics);
 * ``peak_force_vs_<factor>.png``: peak |actuator force| of each leg against each factor (every case
