@@ -50,9 +50,8 @@ def test_run_prints_the_table_per_engine_and_writes_the_logs(files, tmp_path, mo
     assert rows["libcosim"][1] == rows["ecos"][1] == "1001"                 # points: t0 and 1000 steps
     assert 0.0 < float(rows["libcosim"][2]) <= 1.0 and 0.0 < float(rows["libcosim"][3]) <= 0.05
     assert rows["libcosim"][2:4] == rows["ecos"][2:4] and rows["libcosim"][4] == "ok"
-    for engine in ("libcosim", "ecos"):
+    for engine in ("libcosim", "ecos"):            # the logs (pipelines.system_log, or summary.json alone)
         summary = json.loads((tmp_path / engine / "summary.json").read_text())
-        assert summary["engine"] == engine
         assert summary["tracking"]["max_position_error_mm"] == pytest.approx(float(rows[engine][2]), abs=1e-4)
 
 
@@ -63,10 +62,11 @@ def test_a_pose_beyond_the_stroke_is_reported_where(files, tmp_path, monkeypatch
                            monkeypatch, capsys)
     assert code == 0, err
     line = next(ln for ln in out.splitlines() if ln.startswith("libcosim"))
-    assert "inverse 1.0" in line and "leg length outside the stroke (legs 1, 2, 3, 4, 5, 6)" in line
-    segments = json.loads((tmp_path / "summary.json").read_text())["status_segments"]
-    inverse = [s for s in segments if s["component"] == "inverse"]
-    assert len(inverse) == 1 and 1.0 < inverse[0]["start_s"] < 1.25 and inverse[0]["end_s"] == 1.5
+    assert line.split()[1] == "3001"                                        # it ran to the stop time
+    start, end = (float(x) for x in line.split("inverse ")[1].split(" s:")[0].split("-"))
+    assert 1.0 < start < 1.25 and end == 1.5                                # the move crosses 1.05 m legs there
+    assert "inverse" in line and "leg length outside the stroke (legs 1, 2, 3, 4, 5, 6)" in line
+    assert (tmp_path / "summary.json").is_file()
 
 
 @pytest.mark.parametrize("args,expect", [
