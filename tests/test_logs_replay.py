@@ -66,8 +66,12 @@ def test_mcap_keeps_what_the_run_needs(csv_run):
     assert {k: hashlib.sha256(v).hexdigest() for k, v in att.items()} == digests
     summary = json.loads((csv_run / "summary.json").read_text())["run"]
     assert digests["StewartPlatform.fmu"] == summary["fmu"]["sha256"]
-    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    assert run["project_revision"] == head == summary["project"]["revision"]
+    # the commit checked out when the run started: HEAD then, HEAD's ancestor now if commits have
+    # landed in the working tree since (a test never depends on that)
+    rev = run["project_revision"]
+    assert rev == summary["project"]["revision"] and len(rev) == 40
+    assert subprocess.run(["git", "-C", str(REPO), "merge-base", "--is-ancestor", rev, "HEAD"],
+                          capture_output=True, timeout=60).returncode == 0, rev
     assert json.loads(run["project_dirty"]) in (True, False)
 
 
