@@ -140,6 +140,18 @@ def _missing_logs(run_dir: Path) -> list[Path]:
     return [run_dir / name for name in names if not (run_dir / name).exists()]
 
 
+def _summary_kind(path: Path) -> str:
+    """``summary.json``'s ``kind`` ("system" for a system run's, written by pipelines/system_log.py;
+    "run" for `stewart run`'s, which has none); a file that cannot be read is left to the reader."""
+    import json
+
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except Exception:  # noqa: BLE001 -- the summary's reader names what is wrong
+        return "run"
+    return doc.get("kind", "run") if isinstance(doc, dict) else "run"
+
+
 def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
     """Check the files of one run directory; report through ``echo``; True if all is well."""
     from .summary import SummaryError, read_summary
@@ -182,7 +194,14 @@ def check_run(run_dir: Path, echo: Callable[[str], None]) -> bool:
                     echo(f"{rrd}: cannot read the steps back ({described(exc)})")
                     ok = False
     try:
-        doc = read_summary(run_dir / "summary.json")
+        if _summary_kind(run_dir / "summary.json") == "system":
+            from .system_log import read_system_summary
+
+            doc = read_system_summary(run_dir / "summary.json")
+            echo(f"{run_dir}: a system run (closed loop, engine {doc['run'].get('engine', '?')}): its steps are "
+                 "the communication points")
+        else:
+            doc = read_summary(run_dir / "summary.json")
     except SummaryError as exc:
         echo(str(exc))
         return False

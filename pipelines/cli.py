@@ -403,8 +403,11 @@ def cmd_view(args: argparse.Namespace) -> int:
 
         if not re.fullmatch(r"\d+x\d+", args.size):
             raise UserError(f"--size must look like 1600x1100, got {args.size!r}")
+        from .system_log import is_system_rrd
+
         drawn = screenshot(rrd, args.screenshot, args.at, args.size)
-        print(f"{args.screenshot}: {rrd} at sim time {drawn:.3f} s")
+        kind = " (a system run: the plant solid, the commanded pose as a ghost)" if is_system_rrd(rrd) else ""
+        print(f"{args.screenshot}: {rrd} at sim time {drawn:.3f} s{kind}")
         return EXIT_OK
     if args.at is not None:
         raise UserError("--at needs --screenshot")

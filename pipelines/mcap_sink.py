@@ -155,33 +155,12 @@ class McapSink:
 
     def prepare(self) -> None:
         """Create the file and its channels (what needs no run info)."""
-        level = {"compression_level": ZSTD_LEVEL} if self.compression == "zstd" else {}
-        opts = MCAPWriteOptions(compression=_COMPRESSION[self.compression], **level,
-                                # compression in the writer thread: a worker thread gave no gain on 2 cores
-                                compression_threads=0,
-                                chunk_size=CHUNK_SIZE, profile="",
-                                # each chunk built in memory and written whole at a flush: a killed
-                                # writer leaves whole chunks, never one with a placeholder length
-                                disable_seeking=True)
-        # The writer reports a failed write (full disk, vanished directory) by raising from
-        # flush/close, and also by a log line per message after it: keep those out of the
-        # runner's one-line error (FOXGLOVE_LOG_LEVEL=warn brings them back).
-        foxglove.set_log_level("CRITICAL")
-        self._context = Context()      # this file's own channels: never shared with another sink
-        try:
-            w = _open_mcap(self.path, allow_overwrite=True, context=self._context, writer_options=opts)
-        except OSError as exc:
-            raise OutputError(f"cannot create {self.path}: {exc.strerror or exc}") from None
-        self._writer = w
+        self._context, self._writer = open_writer(self.path, self.compression)
 
         def channel(topic: str, schema_name: str, data: bytes) -> BaseChannel:
-            # the channel's compiled core: its log(bytes, log_time) skips the Python wrapper's
-            # type dispatch (~0.7 us per message, 4 messages per step)
-            return Channel(topic, message_encoding="protobuf", context=self._context,
-                           schema=Schema(name=schema_name, encoding="protobuf", data=data)).base
+            return make_channel(self._context, topic, schema_name, data)
 
-        fox = {cls: build_file_descriptor_set(cls).SerializeToString()
-               for cls in (FrameTransforms, SceneUpdate, Log)}
+        fox = {cls: foxglove_schema(cls) for cls in (FrameTransforms, SceneUpdate, Log)}
         own = schemas.file_descriptor_set()
         self._ch_tf = channel("/tf", "foxglove.FrameTransforms", fox[FrameTransforms])
         self._ch_scene = channel("/scene", "foxglove.SceneUpdate", fox[SceneUpdate])
@@ -435,6 +414,40 @@ class McapSink:
             _spheres(plat, d.platform_joints, dark)
             self._plates = (base.SerializeToString(), plat.SerializeToString())
         return self._plates
+
+
+def open_writer(path: Path, compression: str) -> tuple[Context, object]:
+    """(a Context of the file's own, foxglove-sdk's MCAP writer of ``path``) with this module's
+    chunking (:data:`CHUNK_SIZE`), ``compression`` ("lz4" or "zstd") and full indexes."""
+    level = {"compression_level": ZSTD_LEVEL} if compression == "zstd" else {}
+    opts = MCAPWriteOptions(compression=_COMPRESSION[compression], **level,
+                            # compression in the writer thread: a worker thread gave no gain on 2 cores
+                            compression_threads=0,
+                            chunk_size=CHUNK_SIZE, profile="",
+                            # each chunk built in memory and written whole at a flush: a killed
+                            # writer leaves whole chunks, never one with a placeholder length
+                            disable_seeking=True)
+    # The writer reports a failed write (full disk, vanished directory) by raising from
+    # flush/close, and also by a log line per message after it: keep those out of the
+    # runner's one-line error (FOXGLOVE_LOG_LEVEL=warn brings them back).
+    foxglove.set_log_level("CRITICAL")
+    context = Context()      # this file's own channels: never shared with another file
+    try:
+        return context, _open_mcap(path, allow_overwrite=True, context=context, writer_options=opts)
+    except OSError as exc:
+        raise OutputError(f"cannot create {path}: {exc.strerror or exc}") from None
+
+
+def make_channel(context: Context, topic: str, schema_name: str, data: bytes) -> BaseChannel:
+    """A protobuf channel of ``context``: its compiled core, whose log(bytes, log_time) skips the
+    Python wrapper's type dispatch (~0.7 us per message, 4 messages per step)."""
+    return Channel(topic, message_encoding="protobuf", context=context,
+                   schema=Schema(name=schema_name, encoding="protobuf", data=data)).base
+
+
+def foxglove_schema(cls: type) -> bytes:
+    """The FileDescriptorSet of one of Foxglove's well-known message classes."""
+    return build_file_descriptor_set(cls).SerializeToString()
 
 
 def _len_field(field: int, data: bytes) -> bytes:

@@ -80,6 +80,9 @@ def read_recorded(path: Path) -> Recorded:
             text = str(exc).strip().splitlines()
             raise UserError(f"{path}: not a readable, finalised MCAP ({type(exc).__name__}: "
                             f"{text[0] if text else ''}; `stewart check` says more)") from None
+    if "stewart.system" in meta:
+        raise UserError(f"{path}: a system run (closed loop, pipelines/system_log.py): stewart replay re-runs the "
+                        "inverse FMU of a `stewart run`; run the system again with `stewart system run`")
     if "stewart.run" not in meta:
         raise UserError(f"{path}: no stewart.run metadata (not a run.mcap of `stewart run`?)")
     if FMU_ATTACHMENT not in attachments:

@@ -136,6 +136,80 @@ def leg_entities(i: int) -> tuple[str, str]:
     return f"/world/base/{name}", f"/world/base/{name}/{name}_rod"
 
 
+def log_scene_static(r: rr.RecordingStream, d: PlatformDrawing) -> None:
+    """The platform's static drawing under ``/world``: the base plate and U joints, the platform
+    plate and S joints (in the frame ``/world/platform``), each leg part's radius (solid
+    cylinders; lengths, centres and colours come per step, :func:`send_scene`)."""
+    r.log("/world/base/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.base_radius], centers=[[0, 0, -0.015]],
+                                              colors=[(140, 145, 150)]), static=True)
+    labels = [f"b{i + 1}" for i in range(N_LEGS)]
+    r.log("/world/base/joints", rr.Points3D(d.base_joints, radii=0.025, colors=(60, 60, 70), labels=labels),
+          static=True)
+    r.log("/world/platform/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.platform_radius], centers=[[0, 0, 0]],
+                                                  colors=[(90, 140, 205, 200)]), static=True)
+    r.log("/world/platform/joints", rr.Points3D(d.platform_joints, radii=0.025, colors=(60, 60, 70),
+                                                labels=[f"p{i + 1}" for i in range(N_LEGS)]), static=True)
+    # each leg's frame at its U joint (the rotation per step) and its two parts, solid
+    # cylinders of constant radius (lengths, centres and colours per step)
+    for i in range(N_LEGS):
+        leg, rod = leg_entities(i)
+        r.log(f"{leg}/cylinder", rr.Cylinders3D.from_fields(radii=[d.cylinders[i].radius], fill_mode="solid"),
+              static=True)
+        r.log(f"{rod}/rod", rr.Cylinders3D.from_fields(radii=[d.rods[i].radius], fill_mode="solid"), static=True)
+
+
+def send_scene(r: rr.RecordingStream, t: np.ndarray, step: np.ndarray, translation: np.ndarray,
+               quaternion: np.ndarray, leg_q: np.ndarray, leg_len: np.ndarray, cyl_len: np.ndarray,
+               rod_len: np.ndarray, packed: np.ndarray, base_joints: np.ndarray, last_part: dict) -> None:
+    """Send the drawing of n steps (sim times ``t`` as timedelta64[ns], step indexes ``step``):
+    the platform's pose (``translation`` (n, 3), ``quaternion`` (n, 4)), each leg's frame
+    (``leg_q`` (n, 6, 4) at the U joints ``base_joints`` (6, 3); the rod frame ``leg_len`` (n, 6)
+    up its z) and the parts' drawn lengths ``cyl_len``, ``rod_len`` (n, 6) and packed RGBA
+    colours ``packed`` (n, 12), each part only where it changed since the row before --
+    ``last_part`` remembers the last row sent of each part across calls."""
+    n = t.shape[0]
+    index = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("step", sequence=step)]
+    r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
+        translation=translation, quaternion=quaternion))
+    zeros = np.zeros(n, dtype=np.float32)
+    for i in range(N_LEGS):
+        leg, rod = leg_entities(i)
+        # the U joint's translation with every rotation: rerun resolves a transform whole from
+        # one row (a static translation beside temporal rotations put every leg at the origin)
+        r.send_columns(leg, indexes=index, columns=rr.Transform3D.columns(
+            translation=np.broadcast_to(base_joints[i], (n, 3)), quaternion=leg_q[:, i]))
+        r.send_columns(rod, indexes=index, columns=rr.Transform3D.columns(
+            translation=np.stack([zeros, zeros, leg_len[:, i]], axis=1)))
+        # a part's length, centre and colour go in at the steps they change (rerun draws each
+        # component's latest value): the lengths change only outside the stroke, the rod's
+        # colour at its mark, the cylinder's (8-bit channels of its force) every few steps
+        for part, length, sign, color in ((f"{leg}/cylinder", cyl_len[:, i], 1.0, packed[:, i]),
+                                          (f"{rod}/rod", rod_len[:, i], -1.0, packed[:, N_LEGS + i])):
+            rows = _changed_rows(last_part, part, length, color)
+            if rows.size:
+                sub = [rr.TimeColumn("sim_time", duration=t[rows]), rr.TimeColumn("step", sequence=step[rows])]
+                r.send_columns(part, indexes=sub, columns=rr.Cylinders3D.columns(
+                    lengths=length[rows], centers=np.stack([zeros[rows], zeros[rows], sign * length[rows] / 2], 1),
+                    **({} if color is None else {"colors": color[rows]})))
+
+
+def pack_rgba(colors: np.ndarray) -> np.ndarray:
+    """(...,) uint32 0xRRGGBBAA of (..., 4) uint8 RGBA colours, as rerun stores a colour."""
+    return (colors[..., 0].astype(np.uint32) << 24) | (colors[..., 1].astype(np.uint32) << 16) \
+        | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
+
+
+def _changed_rows(last_part: dict, part: str, length: np.ndarray, color: np.ndarray | None) -> np.ndarray:
+    """Rows at which ``part``'s drawn length (or its ``color``) differs from the row before --
+    the first row of the run included -- remembering the last row for the next send."""
+    # float64 holds a float32 length and a uint32 colour exactly
+    values = np.stack([length] if color is None else [length, color], axis=1).astype(np.float64)
+    last = last_part.get(part)
+    prev = np.concatenate([values[:1] * np.nan if last is None else last[None], values[:-1]])
+    last_part[part] = values[-1].copy()
+    return np.flatnonzero(np.any(values != prev, axis=1))
+
+
 def link_frames() -> dict[str, str]:
     """The URDF's links that move, each -> the rrd's frame entity of the same name whose
     Transform3D the sink streams at every step (the MCAP's /tf frames): ``base`` (= ``world``),
@@ -245,22 +319,7 @@ class RerunSink:
         assert r is not None
         r.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         r.log("/legend", rr.TextDocument(colour_legend(self.force_scale), media_type="text/markdown"), static=True)
-        r.log("/world/base/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.base_radius], centers=[[0, 0, -0.015]],
-                                                  colors=[(140, 145, 150)]), static=True)
-        labels = [f"b{i + 1}" for i in range(N_LEGS)]
-        r.log("/world/base/joints", rr.Points3D(d.base_joints, radii=0.025, colors=(60, 60, 70), labels=labels),
-              static=True)
-        r.log("/world/platform/plate", rr.Cylinders3D(lengths=[0.03], radii=[d.platform_radius], centers=[[0, 0, 0]],
-                                                      colors=[(90, 140, 205, 200)]), static=True)
-        r.log("/world/platform/joints", rr.Points3D(d.platform_joints, radii=0.025, colors=(60, 60, 70),
-                                                    labels=[f"p{i + 1}" for i in range(N_LEGS)]), static=True)
-        # each leg's frame at its U joint (the rotation per step) and its two parts, solid
-        # cylinders of constant radius (lengths, centres and colours per step)
-        for i in range(N_LEGS):
-            leg, rod = leg_entities(i)
-            r.log(f"{leg}/cylinder", rr.Cylinders3D.from_fields(radii=[d.cylinders[i].radius], fill_mode="solid"),
-                  static=True)
-            r.log(f"{rod}/rod", rr.Cylinders3D.from_fields(radii=[d.rods[i].radius], fill_mode="solid"), static=True)
+        log_scene_static(r, d)
         legs = [f"leg {i + 1}" for i in range(N_LEGS)]
         for key, _, _ in PLOTS:     # one entity per quantity, six series (one per leg)
             r.log(f"/plots/{key}", rr.SeriesLines(names=legs, colors=LEG_COLORS), static=True)
@@ -276,9 +335,8 @@ class RerunSink:
         n = batch.n
         # cylinders coloured by force (faint where the outputs are held), rods steel grey
         # (magenta outside the stroke), as packed RGBA
-        colors = part_colors(batch.outputs[:, rec.FORCE], self.force_scale, batch.valid, scene.out_of_stroke)
-        packed = (colors[..., 0].astype(np.uint32) << 24) | (colors[..., 1].astype(np.uint32) << 16) \
-            | (colors[..., 2].astype(np.uint32) << 8) | colors[..., 3].astype(np.uint32)
+        packed = pack_rgba(part_colors(batch.outputs[:, rec.FORCE], self.force_scale, batch.valid,
+                                       scene.out_of_stroke))
         # the plotted outputs of a held step are not its pose's: left out (NaN), so each curve
         # breaks where the FMU held its outputs instead of drawing a flat line beside the pose
         plotted = np.concatenate([batch.outputs[:, sl] for _, sl, _ in PLOTS], axis=1)
@@ -316,28 +374,8 @@ class RerunSink:
         del pending
         n = t.shape[0]
         index = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("step", sequence=step)]
-        r.send_columns("/world/platform", indexes=index, columns=rr.Transform3D.columns(
-            translation=translation, quaternion=quaternion))
-        zeros = np.zeros(n, dtype=np.float32)
-        for i in range(N_LEGS):
-            leg, rod = leg_entities(i)
-            # the U joint's translation with every rotation: rerun resolves a transform whole from
-            # one row (a static translation beside temporal rotations put every leg at the origin)
-            r.send_columns(leg, indexes=index, columns=rr.Transform3D.columns(
-                translation=np.broadcast_to(self._base_joints[i], (n, 3)), quaternion=leg_q[:, i]))
-            r.send_columns(rod, indexes=index, columns=rr.Transform3D.columns(
-                translation=np.stack([zeros, zeros, leg_len[:, i]], axis=1)))
-            # a part's length, centre and colour go in at the steps they change (rerun draws each
-            # component's latest value): the lengths change only outside the stroke, the rod's
-            # colour at its mark, the cylinder's (8-bit channels of its force) every few steps
-            for part, length, sign, color in ((f"{leg}/cylinder", cyl_len[:, i], 1.0, packed[:, i]),
-                                              (f"{rod}/rod", rod_len[:, i], -1.0, packed[:, N_LEGS + i])):
-                rows = self._changed_rows(part, length, color)
-                if rows.size:
-                    sub = [rr.TimeColumn("sim_time", duration=t[rows]), rr.TimeColumn("step", sequence=step[rows])]
-                    r.send_columns(part, indexes=sub, columns=rr.Cylinders3D.columns(
-                        lengths=length[rows], centers=np.stack([zeros[rows], zeros[rows], sign * length[rows] / 2], 1),
-                        **({} if color is None else {"colors": color[rows]})))
+        send_scene(r, t, step, translation, quaternion, leg_q, leg_len, cyl_len, rod_len, packed,
+                   self._base_joints, self._last_part)
         col = 0
         for key, _, _ in PLOTS:
             r.send_columns(f"/plots/{key}", indexes=index,
@@ -357,16 +395,6 @@ class RerunSink:
         self._unflushed += n
         if flush:
             self._flush(r)
-
-    def _changed_rows(self, part: str, length: np.ndarray, color: np.ndarray | None) -> np.ndarray:
-        """Rows at which ``part``'s drawn length (or its ``color``) differs from the row before --
-        the first row of the run included -- remembering the last row for the next send."""
-        # float64 holds a float32 length and a uint32 colour exactly
-        values = np.stack([length] if color is None else [length, color], axis=1).astype(np.float64)
-        last = self._last_part.get(part)
-        prev = np.concatenate([values[:1] * np.nan if last is None else last[None], values[:-1]])
-        self._last_part[part] = values[-1].copy()
-        return np.flatnonzero(np.any(values != prev, axis=1))
 
     def _flush(self, r: rr.RecordingStream) -> None:
         """Flush the stream to the file; the steps sent so far then count as written."""

@@ -41,6 +41,18 @@ _NOTES = {
     "discarded": "outputs of this step are the last valid ones, not this pose's",
     "data": "the platform's URDF (XML text, pipelines/urdf.py); Foxglove's URDF layer reads `data`",
     "held": "the values are the last valid ones, held by the FMU: not this pose's (as PlatformStatus.discarded)",
+    "pose_ref": "[m, rad] x, y, z, roll, pitch, yaw: the commanded pose (the pose source's output)",
+    "pose_plant": "[m, rad] x, y, z, roll, pitch, yaw: the plant's pose",
+    "position_error_mm": "[mm] distance between the plant's and the commanded platform origin",
+    "angle_error_deg": "[deg] largest |difference| of roll, pitch, yaw between the plant and the command",
+    "leg_length_ref": "[m] the inverse FMU's leg lengths (the controller's reference), leg i at index i-1",
+    "leg_length_plant": "[m] the plant's leg lengths, leg i at index i-1",
+    "feedforward": "[N] the feedforward part of the applied actuator force (feedforward_gain x inverse dynamics), "
+                   "leg i at index i-1",
+    "feedback": "[N] the controller's PD force, leg i at index i-1",
+    "total": "[N] the actuator force applied to the plant (feedforward + feedback), leg i at index i-1",
+    "status_inverse": "the inverse FMU's status flags",
+    "status_plant": "the plant FMU's status flags",
 }
 
 #: The messages: name -> (what one message is, its fields in number order from 1)
@@ -52,8 +64,25 @@ MESSAGES = {
 }
 
 
+#: The messages of a system run's MCAP (pipelines/system_log.py), in their own file stewart/system.proto.
+SYSTEM_FILE_NAME = "stewart/system.proto"
+SYSTEM_MESSAGES = {
+    "SystemPoses": ("commanded and plant pose of one communication point, and the tracking errors",
+                    ("timestamp", "pose_ref", "pose_plant", "position_error_mm", "angle_error_deg")),
+    "SystemLegs": ("the leg lengths of one communication point", ("timestamp", "leg_length_ref", "leg_length_plant")),
+    "SystemForces": ("the actuator forces of one communication point, split", ("timestamp", "feedforward", "feedback",
+                                                                               "total")),
+    "SystemStatus": ("the status of both FMUs at one communication point", ("timestamp", "status_inverse",
+                                                                           "status_plant")),
+}
+
+
 def _type_of(message: str, name: str) -> tuple[int, int]:
     """(type, label) of a field."""
+    if name in ("position_error_mm", "angle_error_deg"):
+        return _F.TYPE_DOUBLE, _F.LABEL_OPTIONAL
+    if name in ("status_inverse", "status_plant"):
+        return _F.TYPE_UINT32, _F.LABEL_OPTIONAL
     if name == "timestamp":
         return _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL
     if message == "RobotDescription":
@@ -66,10 +95,11 @@ def _type_of(message: str, name: str) -> tuple[int, int]:
     return _F.TYPE_DOUBLE, _F.LABEL_REPEATED
 
 
-def _file_proto() -> descriptor_pb2.FileDescriptorProto:
-    fp = descriptor_pb2.FileDescriptorProto(name=FILE_NAME, package=PACKAGE, syntax="proto3",
-                                            dependency=["google/protobuf/timestamp.proto"])
-    for mname, (_, fields) in MESSAGES.items():
+def _file_proto(system: bool = False) -> descriptor_pb2.FileDescriptorProto:
+    """stewart.proto (a run's messages) or, with ``system``, stewart/system.proto (a system run's)."""
+    fp = descriptor_pb2.FileDescriptorProto(name=SYSTEM_FILE_NAME if system else FILE_NAME, package=PACKAGE,
+                                            syntax="proto3", dependency=["google/protobuf/timestamp.proto"])
+    for mname, (_, fields) in (SYSTEM_MESSAGES if system else MESSAGES).items():
         msg = fp.message_type.add(name=mname)
         for number, fname in enumerate(fields, start=1):
             ftype, label = _type_of(mname, fname)
@@ -97,8 +127,8 @@ def proto_source() -> str:
     names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool", _F.TYPE_STRING: "string",
              _F.TYPE_MESSAGE: "google.protobuf.Timestamp"}
     lines = ['syntax = "proto3";', f"package {PACKAGE};", 'import "google/protobuf/timestamp.proto";', ""]
-    for msg in _file_proto().message_type:
-        lines.append(f"// {MESSAGES[msg.name][0]}")
+    for msg in [*_file_proto().message_type, *_file_proto(system=True).message_type]:
+        lines.append(f"// {({**MESSAGES, **SYSTEM_MESSAGES})[msg.name][0]}")
         lines.append(f"message {msg.name} {{")
         for f in msg.field:
             rep = "repeated " if f.label == _F.LABEL_REPEATED else ""
@@ -108,13 +138,14 @@ def proto_source() -> str:
 
 
 @cache
-def file_descriptor_set() -> bytes:
-    """Serialized FileDescriptorSet (timestamp.proto + stewart.proto): the MCAP schema data."""
+def file_descriptor_set(system: bool = False) -> bytes:
+    """Serialized FileDescriptorSet (timestamp.proto + stewart.proto, or with ``system`` + its
+    stewart/system.proto): the MCAP schema data."""
     fds = descriptor_pb2.FileDescriptorSet()
     ts = descriptor_pb2.FileDescriptorProto()
     timestamp_pb2.DESCRIPTOR.CopyToProto(ts)
     fds.file.append(ts)
-    fds.file.append(_file_proto())
+    fds.file.append(_file_proto(system))
     return fds.SerializeToString()
 
 
@@ -122,7 +153,7 @@ def file_descriptor_set() -> bytes:
 def message_class(name: str) -> type:
     """Python class of ``stewart.<name>`` (for decoding in tests and tools)."""
     pool = descriptor_pool.DescriptorPool()
-    fds = descriptor_pb2.FileDescriptorSet.FromString(file_descriptor_set())
+    fds = descriptor_pb2.FileDescriptorSet.FromString(file_descriptor_set(name in SYSTEM_MESSAGES))
     for f in fds.file:
         pool.Add(f)
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))

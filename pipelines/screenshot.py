@@ -57,19 +57,20 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
     import rerun as rr
 
     from .rerun_sink import APPLICATION_ID, blueprint
+    from .system_log import system_blueprint
 
     if at_s is not None and not (np.isfinite(at_s) and at_s >= 0):
         raise UserError(f"--at must be a sim time >= 0 [s], got {at_s}")
     # a time past any int64 nanosecond count (--at 1e308) is past the end: the whole run, as any T > end
     limit = None if at_s is None or at_s * 1e9 >= 2.0**63 else round(at_s * 1e9)
     try:
-        chunks, last, recording_id, ranges = _read_cut(rrd, limit)
+        chunks, last, recording_id, ranges, system = _read_cut(rrd, limit)
     except Exception as exc:  # noqa: BLE001 -- a damaged file makes the rrd reader raise anything
         raise UserError(f"{rrd}: not a readable rrd ({described(exc)}; `stewart check` says more)") from None
     if last is None:
         raise UserError(f"{rrd}: no step logged" + ("" if at_s is None else f" up to sim time {at_s} s"))
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
-    rec.save(str(out), default_blueprint=blueprint(ranges))
+    rec.save(str(out), default_blueprint=system_blueprint(ranges) if system else blueprint(ranges))
     rec.send_chunks(chunks)
     # the copy's last record: the viewer ingests a file in order, so once it holds this property
     # it holds every row before it (see _wait_loaded)
@@ -79,17 +80,20 @@ def _cut_copy(rrd: Path, out: Path, at_s: float | None) -> int:
     return last
 
 
-def _read_cut(rrd: Path, limit: int | None) -> tuple[list, int | None, str | None, dict]:
+def _read_cut(rrd: Path, limit: int | None) -> tuple[list, int | None, str | None, dict, bool]:
     """(chunks of ``rrd`` cut after sim time ``limit`` [ns], the last sim time kept (None: no
-    step), the run's recording id, the plot ranges of the whole run)."""
+    step), the run's recording id, the plot ranges of the whole run, whether it is a system run's
+    (pipelines/system_log.py: its own layout))."""
     import pyarrow as pa
     import pyarrow.compute as pc
     from rerun.chunk import Chunk, RrdReader
 
     from .checks import read_rrd_scalars
     from .rerun_sink import PLOTS, plot_range
+    from .system_log import PLOTS as SYSTEM_PLOTS
+    from .system_log import TAB_PLOTS, system_property
 
-    chunks, last, timed = [], 0, False
+    chunks, last, timed, system = [], 0, False, False
     recording_id = None
     for chunk in RrdReader(rrd).stream().to_chunks():
         entity = str(chunk.entity_path)
@@ -106,13 +110,14 @@ def _read_cut(rrd: Path, limit: int | None) -> tuple[list, int | None, str | Non
         chunks.extend(chunk if isinstance(chunk, list) else [chunk])
         if recording_id is None and entity == "/__properties/run":
             recording_id = rb.column("run_id").to_pylist()[0][0]
+        system |= entity == f"/__properties/{system_property()}"
     ranges = {}
-    for key, _, _ in PLOTS:
+    for key, *_ in (SYSTEM_PLOTS + TAB_PLOTS + (("status",),) if system else PLOTS):
         steps, values = read_rrd_scalars(rrd, f"/plots/{key}")
         finite = values[np.isfinite(values)]
         if finite.size:
             ranges[key] = plot_range(float(finite.min()), float(finite.max()))
-    return chunks, (last if timed else None), recording_id, ranges
+    return chunks, (last if timed else None), recording_id, ranges, system
 
 
 def _free_port() -> int:
