@@ -206,3 +206,20 @@ def test_osp_and_ssp_give_the_same_run(fmus, package, tmp_path):
     assert c.n == 801 and c.step_s == 2.5e-4 and c.time_s[-1] == pytest.approx(0.2)
     gap = np.max(np.abs(c.pose_plant[::2] - a.pose_plant))
     assert 0 < gap < 1e-4                                                  # half the co-simulation delay
+
+
+def test_an_engine_that_ends_the_run_early_returns_what_it_recorded(package):
+    """With the inverse FMU's policy 0 (discard) libcosim's fixed-step algorithm ends the execution at
+    the first step beyond the stroke ("Step not complete"); Ecos goes on.  Neither raises: the result
+    holds every point up to there and the engine's message."""
+    # the phase boundaries off the communication points: the engines then agree to 1e-9 (see above)
+    changes, duration = _trajectory_changes("p2p", {**BEYOND, "hold": "0.25025"})
+    changes["inverse"] = {"infeasible_pose_policy": 0}
+    a = run_system(package, "libcosim", stop_s=duration, changes=changes)
+    b = run_system(package, "ecos", stop_s=duration, changes=changes)
+    assert "inverse" in a.message and "Step not complete" in a.message
+    assert 1.0 < a.time_s[-1] < 1.25 and a.n == round(a.time_s[-1] / a.step_s) + 1
+    assert all(len(getattr(a, name)) == a.n for name in FIELDS)
+    assert not b.message and b.n == round(duration / b.step_s) + 1
+    # up to where libcosim stopped, the two ran the same loop
+    assert np.max(np.abs(a.pose_plant - b.pose_plant[:a.n])) < 1e-9
