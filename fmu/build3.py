@@ -108,25 +108,29 @@ Tunable parameters, FMU states with serialization, <code>fmi3GetDirectionalDeriv
 def build_fmu3(out_dir: str | Path = build.DEFAULT_OUT_DIR, model: str = "stewart", dest: str | Path | None = None,
                platforms: str = "host") -> Path:
     """Build the FMI 3.0 FMU into ``out_dir`` (or ``dest``); returns its path.  ``model="nothing"``
-    builds the benchmark's do-nothing FMU with the same variables."""
+    builds the benchmark's do-nothing FMU with the same variables; ``plant`` (``controller``,
+    ``pose_source``; with ``dest``) a closed-loop FMU (:func:`fmu.models.build_model_fmu3`)."""
     token, stamp = expected_token3(model, platforms), build._generation_time()
     with tempfile.TemporaryDirectory(prefix="stewart_fmu3_") as tmpd:
         tmp = Path(tmpd)
         sources = tmp / "sources"
         c_files = native_build3.stage_sources3(sources, token, model)
-        entries = native_build3.compile_binaries3(sources, c_files, tmp / "bin", platforms)
+        entries = native_build3.compile_binaries3(sources, c_files, tmp / "bin", platforms, model)
         for path in sorted(sources.iterdir()):
             entries[f"sources/{path.name}"] = path.read_bytes()
     tools = "; ".join(t.identity for t in native_build3.toolchains3(platforms))
     facts = BuildFacts(generation_tool=f"stewart-fmu native C, FMI 3.0 ({tools})", needs_execution_tool=False,
                        log_categories=LOG_CATEGORIES3)
-    entries["modelDescription.xml"] = generate3(token, stamp, facts)
+    closed_loop = native_build3.native_build._closed_loop_model(model)   # plant, controller, pose source
+    entries["modelDescription.xml"] = generate3(token, stamp, facts, None if closed_loop is None else
+                                                closed_loop.interface())
     for name, schema in (("modelDescription.xml", "fmi3ModelDescription.xsd"),
                          ("sources/buildDescription.xml", "fmi3BuildDescription.xsd")):
         problems = schema_problems3(entries[name], schema)
         if problems:
             raise RuntimeError(f"{name} does not validate against the FMI 3.0 schema:\n" + "\n".join(problems))
-    entries["documentation/index.html"] = index_html3()
+    if closed_loop is None:           # the closed loop's FMUs are documented in docs/plant.md
+        entries["documentation/index.html"] = index_html3()
     target = Path(dest) if dest is not None else fmu_path3(out_dir)
     build._write_reproducible(entries, target)
     return target
@@ -138,7 +142,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all-platforms", action="store_true",
                         help="binaries for x86_64/aarch64 Linux, x86_64 Windows, x86_64/aarch64 macOS (zig)")
     parser.add_argument("--check", action="store_true", help="exit status 1 if the FMU is stale")
+    parser.add_argument("--model", choices=("plant", "controller", "pose_source"), default=None,
+                        help="a closed-loop FMU instead -> OUT_DIR/<modelIdentifier>-fmi3.fmu (docs/plant.md)")
     args = parser.parse_args(argv)
+    if args.model is not None:
+        from . import models
+
+        if args.check:
+            stale = models.is_model_stale3(args.model, models.model_fmu_path3(args.model, args.out_dir))
+            print(f"{models.model_fmu_path3(args.model, args.out_dir)}: {'stale' if stale else 'up to date'}")
+            return 1 if stale else 0
+        try:
+            path = models.build_model_fmu3(args.model, args.all_platforms, args.out_dir, force=True)
+        except RuntimeError as exc:
+            print(f"python -m fmu.build3: {exc}", file=sys.stderr)
+            return 2
+        print(f"built {path} (instantiationToken {built_token3(path)})")
+        return 0
     target = fmu_path3(args.out_dir)
     if args.check:
         stale = is_stale3(target)

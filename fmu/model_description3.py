@@ -55,11 +55,11 @@ def _variable_element(v: Variable3) -> etree._Element:
     return el
 
 
-def _model_structure(vs: tuple[Variable3, ...]) -> etree._Element:
-    """Outputs and InitialUnknowns with the table's dependencies, as value references of whole
-    variables (FMI 3.0: dependencies name variables, not elements, without
-    providesPerElementDependencies)."""
-    deps = spi.output_dependencies()
+def _model_structure(vs: tuple[Variable3, ...], deps: dict[int, tuple[int, ...]] | None = None) -> etree._Element:
+    """Outputs and InitialUnknowns with the table's dependencies (``deps``: scalar value reference of each
+    output -> those of its inputs; default the inverse FMU's), as value references of whole variables
+    (FMI 3.0: dependencies name variables, not elements, without providesPerElementDependencies)."""
+    deps = spi.output_dependencies() if deps is None else deps
     array_of = {}
     for v in vs:
         for k in range(v.size):
@@ -76,44 +76,50 @@ def _model_structure(vs: tuple[Variable3, ...]) -> etree._Element:
     return structure
 
 
-def generate3(token: str, generation_time: str, facts: BuildFacts) -> bytes:
+def generate3(token: str, generation_time: str, facts: BuildFacts, iface=None) -> bytes:
     """The complete FMI 3.0 modelDescription.xml (UTF-8 bytes); ``token`` is the
-    instantiationToken (the build's GUID)."""
-    vs = variables3()
+    instantiationToken (the build's GUID).  ``iface``: a closed-loop model's
+    :class:`fmu.model_interface.ModelInterface` instead of the inverse FMU's table."""
+    vs = variables3(iface)
+    identifier = spi.MODEL_IDENTIFIER if iface is None else iface.model_identifier
+    derivatives = _num(iface is None)        # the closed loop's FMUs provide no derivatives
     root = etree.Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": spi.MODEL_IDENTIFIER, "instantiationToken": token,
-        "description": DESCRIPTION, "author": "stewart-fmu", "version": "0.1.0", "license": "MIT",
+        "fmiVersion": "3.0", "modelName": identifier, "instantiationToken": token,
+        "description": DESCRIPTION if iface is None else iface.description, "author": "stewart-fmu",
+        "version": "0.1.0", "license": "MIT",
         "generationTool": facts.generation_tool, "generationDateAndTime": generation_time,
         "variableNamingConvention": "structured"})
     etree.SubElement(root, "CoSimulation", {
-        "modelIdentifier": spi.MODEL_IDENTIFIER,
+        "modelIdentifier": identifier,
         "needsExecutionTool": _num(facts.needs_execution_tool),
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
-        "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true",
+        "providesDirectionalDerivatives": derivatives, "providesAdjointDerivatives": derivatives,
         "providesPerElementDependencies": "false",
         "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
         "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
         "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false"})
-    root.append(_unit_definitions())
+    root.append(_unit_definitions(None if iface is None else iface.units()))
     cats = etree.SubElement(root, "LogCategories")
     for name, text in facts.log_categories:
         etree.SubElement(cats, "Category", name=name, description=text)
-    etree.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0",
-                     stepSize=_num(spi.DEFAULT_STEP_SIZE))
+    etree.SubElement(root, "DefaultExperiment", startTime="0.0",
+                     stopTime=_num(10.0 if iface is None else float(iface.default_stop_time)),
+                     stepSize=_num(spi.DEFAULT_STEP_SIZE if iface is None else iface.default_step_size))
     variables = etree.SubElement(root, "ModelVariables")
     for v in vs:
         variables.append(_variable_element(v))
-    root.append(_model_structure(vs))
+    root.append(_model_structure(vs, None if iface is None else iface.output_dependencies()))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def build_description(source_files: tuple[str, ...]) -> bytes:
+def build_description(source_files: tuple[str, ...], model_identifier: str = spi.MODEL_IDENTIFIER) -> bytes:
     """sources/buildDescription.xml: one C99 source file set, compiled with ``-I sources`` and libm."""
     root = etree.Element("fmiBuildDescription", fmiVersion="3.0")
-    config = etree.SubElement(root, "BuildConfiguration", modelIdentifier=spi.MODEL_IDENTIFIER,
-                              description="the FMI 3.0 framework, the model and the stewart_core kernel")
+    config = etree.SubElement(root, "BuildConfiguration", modelIdentifier=model_identifier,
+                              description="the FMI 3.0 framework, the model and the stewart_core kernel"
+                              if model_identifier == spi.MODEL_IDENTIFIER else "the FMI 3.0 framework and the model")
     files = etree.SubElement(config, "SourceFileSet", language="C99")
     for name in source_files:
         etree.SubElement(files, "SourceFile", name=name)

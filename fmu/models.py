@@ -103,6 +103,36 @@ def build_model_fmu(name: str, all_platforms: bool = False, out_dir: str | Path 
     return build.build_fmu(model=name, dest=dest, platforms=platforms)
 
 
+def model_fmu_path3(name: str, out_dir: str | Path | None = None) -> Path:
+    """Where :func:`build_model_fmu3` writes the FMI 3.0 FMU of ``name``: ``<out_dir>/<modelIdentifier>-fmi3.fmu``."""
+    from .build import DEFAULT_OUT_DIR
+
+    return Path(DEFAULT_OUT_DIR if out_dir is None else out_dir) / f"{native_model(name).model_identifier}-fmi3.fmu"
+
+
+def is_model_stale3(name: str, fmu: str | Path | None = None) -> bool:
+    """True if the FMI 3.0 FMU of ``name`` is missing or was built from other sources."""
+    from . import build3
+
+    native_model(name)
+    fmu = model_fmu_path3(name) if fmu is None else Path(fmu)
+    held = build3.built_platforms3(fmu)
+    platforms = "all" if len(held) == len(build3.native_build3.ZIG_TARGETS3) else "host"
+    return build3.built_token3(fmu) != build3.expected_token3(name, platforms)
+
+
+def build_model_fmu3(name: str, all_platforms: bool = False, out_dir: str | Path | None = None,
+                     force: bool = False) -> Path:
+    """The FMI 3.0 build of ``name`` (the same model file and framework contract as the FMI 2.0 FMU, through
+    fmu/native/fmu_framework3.c; inputs and per-leg or per-axis outputs as arrays), reused when up to date."""
+    from . import build3
+
+    dest = model_fmu_path3(name, out_dir)
+    if not force and not is_model_stale3(name, dest):
+        return dest
+    return build3.build_fmu3(model=name, dest=dest, platforms="all" if all_platforms else "host")
+
+
 def pose_source_with_trajectory(csv_path: str | Path, dest: str | Path, spline: str = "not-a-knot",
                                 angles: str = "rad", all_platforms: bool = False,
                                 fmu: str | Path | None = None) -> Path:

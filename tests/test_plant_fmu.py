@@ -396,3 +396,45 @@ def test_e_fmpy_validation_passes():
 
 def test_e_fmu_compliance_checker_passes(tmp_path):
     run_compliance_checker(built_model_fmu("plant"), tmp_path, forces(STATIC_FORCE))
+
+
+# ------------------------------------------------------------------------ the FMI 3.0 build
+
+
+def test_fmi3_plant_steps_bitwise_like_the_fmi2_plant(plant, tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+    from fmpy.validation import validate_fmu
+
+    from fmu.build3 import build_fmu3
+
+    fmu3 = build_fmu3(model="plant", dest=tmp_path / "StewartPlatformPlant-fmi3.fmu")
+    assert validate_fmu(str(fmu3)) == []
+    md3 = read_model_description(str(fmu3))
+    arrays = {v.name: v for v in md3.modelVariables}
+    assert int(arrays["actuator_force"].dimensions[0].start) == 6 and arrays["pose"].valueReference == 201
+    s3 = FMU3Slave(guid=md3.guid, unzipDirectory=extract(str(fmu3)), modelIdentifier="StewartPlatformPlant",
+                   instanceName="fmi3")
+    s3.instantiate()
+    s2 = plant()
+    q0 = HOME + [0.01, -0.02, 0.03, 0.02, -0.01, 0.05]
+    params = {**initial(q0, np.zeros(6)), "max_substep": 0.004}
+    assert s2.init(**params) == 0
+    s3.enterInitializationMode(startTime=0.0)
+    for name, value in params.items():
+        s3.setFloat64([s2.vr[name]], [value])
+    s3.exitInitializationMode()
+    out2 = [s2.vr[n] for n in (*POSE, *POSE_DOT, *POSE_DDOT, *LEG_LENGTH, "kinetic_energy", "actuator_work")]
+    rng = np.random.default_rng(11)
+    for k in range(20):
+        f = STATIC_FORCE + rng.normal(0.0, 30.0, 6)
+        s2.set(**forces(f))
+        s3.setFloat64([0], list(f))
+        assert s2.step(k * 0.01, 0.01) == 0
+        s3.doStep(k * 0.01, 0.01)
+        a = np.array(s2.fmu.getReal(out2))
+        b = np.array(s3.getFloat64([201, 207, 213, 219, 231, 233], nValues=len(out2)))
+        assert a.tobytes() == b.tobytes()
+    assert s3.getInt32([s2.vr["status"]]) == [0]
+    s3.terminate()
+    s3.freeInstance()
