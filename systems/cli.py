@@ -56,8 +56,10 @@ def add_arguments(sub) -> None:
                    help="communication step [s] (default: the file's base step)")
     r.add_argument("--stop", type=float, default=None, metavar="T",
                    help="stop time [s] (default: the file's, or the --trajectory's duration)")
-    r.add_argument("--trajectory", choices=("p2p", "sine"), default=None,
-                   help="replace the file's trajectory (the plant starts on the new one; default: the file's)")
+    r.add_argument("--trajectory", default=None, metavar="SPEC",
+                   help="replace the file's trajectory: p2p | sine | csv:PATH | PATH.csv | PATH.toml, as for "
+                        "`stewart run -t` (a CSV table goes into a copy of the pose-source FMU; the plant starts on "
+                        "the new trajectory; default: the file's)")
     r.add_argument("--traj-opt", action="append", default=[], metavar="KEY=VALUE",
                    help="a --trajectory option, repeatable, as for `stewart run -o` (e.g. frequency=1,1,1,1,1,1)")
     r.add_argument("--feedback-only", action="store_true", help="feedforward_gain = 0: the PD feedback alone")
@@ -97,21 +99,30 @@ def _positive(name: str, value: float | None) -> None:
         raise UserError(f"--{name}: must be a finite number > 0, got {value}")
 
 
-def changes_for(system, args) -> tuple[dict, float | None]:
-    """(instance -> name -> value over the file's, the stop time) for the run's options."""
-    from pipelines.trajectories import parse_overrides
-    from systems.loop import trajectory_overrides
+def changes_for(system, args) -> tuple[dict, float | None, dict]:
+    """(instance -> name -> value over the file's, the stop time, instance -> FMU replacement) for the
+    run's options."""
+    import numpy as np
+
+    from pipelines.trajectories import make_trajectory, parse_overrides
+    from systems.loop import TRAJECTORY_CODES, csv_source_fmu, initial_state, trajectory_parameters
 
     changes: dict[str, dict] = {}
+    replace: dict = {}
     stop = args.stop
     if args.traj_opt and args.trajectory is None:
         raise UserError("--traj-opt needs --trajectory (the file's trajectory is given by its parameters)")
     if args.trajectory is not None:
-        source, initial, duration = trajectory_overrides(system.loop.platform, args.trajectory,
-                                                         parse_overrides(args.traj_opt))
-        changes["source"] = source
-        changes["plant"] = initial
-        stop = stop if stop is not None else duration
+        traj = make_trajectory(args.trajectory, np.asarray(system.loop.platform.home_pose, dtype=float),
+                               parse_overrides(args.traj_opt))
+        if traj.kind not in TRAJECTORY_CODES:
+            raise UserError(f"--trajectory {args.trajectory}: the pose-source FMU plays "
+                            f"{', '.join(TRAJECTORY_CODES)}, not {traj.kind}")
+        changes["source"] = trajectory_parameters(traj)
+        changes["plant"] = initial_state(traj)
+        if traj.kind == "csv":
+            replace["source"] = lambda base, dest: csv_source_fmu(traj, base, dest)
+        stop = stop if stop is not None else float(traj.duration_s)
     controller = {}
     if args.feedback_only:
         controller["feedforward_gain"] = 0.0
@@ -123,7 +134,7 @@ def changes_for(system, args) -> tuple[dict, float | None]:
             controller[name] = float(value)
     if controller:
         changes["controller"] = controller
-    return changes, stop
+    return changes, stop, replace
 
 
 def tracking_table(results) -> str:
@@ -171,16 +182,16 @@ def cmd_system_run(args: argparse.Namespace) -> int:
     _positive("stop", args.stop)
     try:
         system = open_system(args.file)
-        changes, stop = changes_for(system, args)
+        changes, stop, replace = changes_for(system, args)
     except SystemFileError as exc:
         raise UserError(str(exc)) from None
-    kind = args.trajectory or "file"
+    kind = Path(args.trajectory.removeprefix("csv:")).stem if args.trajectory else "file"
     out = args.out or Path("logs") / (datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
                                       + f"-system-{kind}")
     results = []
     for engine in engines:
         try:
-            result = run_system(args.file, engine, step_s=args.step, stop_s=stop, changes=changes)
+            result = run_system(args.file, engine, step_s=args.step, stop_s=stop, changes=changes, replace=replace)
         except SystemFileError as exc:
             raise UserError(str(exc)) from None
         except EngineUnavailable as exc:

@@ -115,17 +115,22 @@ def _plan(system: SystemFile, step_s: float | None, stop_s: float | None) -> tup
 
 
 def run_system(path: Path, engine: str = DEFAULT_ENGINE, step_s: float | None = None, stop_s: float | None = None,
-               changes: dict[str, dict[str, Value]] | None = None, record: bool = True) -> SystemResult | int:
+               changes: dict[str, dict[str, Value]] | None = None, record: bool = True,
+               replace: dict | None = None) -> SystemResult | int:
     """Run the system file on ``engine`` for round(stop / step) steps, with ``changes`` (instance ->
-    name -> value) applied over the file's parameter values.  Returns the SystemResult, or with
-    ``record=False`` (the benchmark) only the number of steps taken."""
+    name -> value) applied over the file's parameter values and ``replace`` (instance -> f(the file's
+    FMU, dest) -> the FMU to use) over its FMUs.  Returns the SystemResult, or with ``record=False``
+    (the benchmark) only the number of steps taken."""
     system = open_system(path)
     step, n = _plan(system, step_s, stop_s)
     changes = changes or {}
+    unknown = [i for i in (replace or {}) if i not in system.sources]
+    if unknown:
+        raise SystemFileError(f"{system.path}: no component {', '.join(unknown)} to replace")
     if engine == "libcosim":
-        out = _run_libcosim(system, step, n, changes, record)
+        out = _run_libcosim(system, step, n, changes, record, replace)
     elif engine == "ecos":
-        out = _run_ecos(system, step, n, changes, record)
+        out = _run_ecos(system, step, n, changes, record, replace)
     else:
         raise SystemFileError(f"unknown engine {engine!r}: choose from {', '.join(ENGINES)}")
     if not record:
@@ -161,13 +166,15 @@ def _import_libcosim():
     log_output_level(CosimLogLevel.ERROR)       # libcosim logs every FMI call at its default level
 
 
-def prepared(system: SystemFile, step: float, changes: dict, tmp: Path) -> Path:
+def prepared(system: SystemFile, step: float, changes: dict, tmp: Path, replace: dict | None = None) -> Path:
     """The file to give the engine: the system file itself, or with ``changes`` (and for OSP another
     base step: libcosim reads the step from the file) a rewritten copy in ``tmp`` -- both engines then
-    read the same parameter values from their standard file, as a user's edited file would give."""
+    read the same parameter values from their standard file, as a user's edited file would give.
+    ``replace``: instance -> f(the file's FMU, dest) writing the FMU to use instead (a CSV pose source)."""
+    replace = replace or {}
     if system.kind == "ssp":
         src = system.path.parent if system.path.suffix == ".ssd" else system.path    # Ecos reads a directory
-        if not changes:
+        if not changes and not replace:
             return src
         out = tmp / "system"
         if src.is_dir():
@@ -177,16 +184,21 @@ def prepared(system: SystemFile, step: float, changes: dict, tmp: Path) -> Path:
                 zf.extractall(out)
         ssd_path = out / ssp.SSD_NAME
         ssd_path.write_text(ssp.with_parameters(ssd_path.read_text(), changes))
+        for instance, write in replace.items():
+            fmu = out / system.sources[instance]
+            shutil.copyfile(write(fmu, tmp / f"{instance}.fmu"), fmu)
         return out
     same_step = system.loop.step_s is not None and abs(system.loop.step_s - step) <= 1e-15
-    if not changes and same_step:
+    if not changes and not replace and same_step:
         return osp.file_of(system.path)
+    base = osp.file_of(system.path).resolve().parent
+    sources = {i: write(base / system.sources[i], tmp / f"{i}.fmu") for i, write in replace.items()}
     out = tmp / osp.FILE_NAME
-    out.write_text(osp.rewritten(osp.file_of(system.path), step, changes))
+    out.write_text(osp.rewritten(osp.file_of(system.path), step, changes, sources))
     return out
 
 
-def _run_libcosim(system: SystemFile, step: float, n: int, changes: dict, record: bool):
+def _run_libcosim(system: SystemFile, step: float, n: int, changes: dict, record: bool, replace=None):
     _import_libcosim()
     from libcosimpy._internal import get_last_error_message
     from libcosimpy.CosimEnums import CosimVariableType
@@ -197,7 +209,7 @@ def _run_libcosim(system: SystemFile, step: float, n: int, changes: dict, record
     if abs(step_ns * 1e-9 - step) > 1e-12 * step:
         raise SystemFileError(f"libcosim counts time in ns: step {step} s is not a whole number of ns")
     with tempfile.TemporaryDirectory(prefix="stewart-system-") as tmp:
-        path = prepared(system, step, changes, Path(tmp))
+        path = prepared(system, step, changes, Path(tmp), replace)
         try:
             if system.kind == "ssp":
                 execution = CosimExecution.from_ssp_file(str(path), step_size=step_ns)
@@ -290,7 +302,7 @@ def _import_ecos():
     EcosLib.set_log_level("warn")
 
 
-def _run_ecos(system: SystemFile, step: float, n: int, changes: dict, record: bool):
+def _run_ecos(system: SystemFile, step: float, n: int, changes: dict, record: bool, replace=None):
     if system.kind != "ssp":
         raise SystemFileError(f"Ecos loads SSP packages, not OSP files ({system.path}): run it with --engine libcosim "
                            "or give the .ssp")
@@ -300,7 +312,12 @@ def _run_ecos(system: SystemFile, step: float, n: int, changes: dict, record: bo
 
     tmp = tempfile.TemporaryDirectory(prefix="stewart-system-")
     try:
-        sim = EcosSimulation(step_size=step, ssp_path=str(prepared(system, step, changes, Path(tmp.name))))
+        path = prepared(system, step, changes, Path(tmp.name), replace)
+    except Exception:
+        tmp.cleanup()
+        raise
+    try:
+        sim = EcosSimulation(step_size=step, ssp_path=str(path))
     except Exception as exc:                    # ecospy raises Exception with the library's last error
         tmp.cleanup()
         raise SystemFileError(f"Ecos cannot load {system.path}: {exc}") from exc

@@ -50,8 +50,9 @@ COMPONENTS: dict[str, str] = {
 #: instance name -> the name fmu.models.build_model_fmu builds it by (None: the inverse FMU, fmu.build)
 BUILD_NAMES: dict[str, str | None] = {"source": "pose_source", "inverse": None, "controller": "controller",
                                       "plant": "plant"}
-#: the pose source's codes of its Integer ``trajectory`` parameter (fmu/pose_source_interface.py KINDS)
-TRAJECTORY_CODES = {"p2p": 0, "sine": 1}
+#: the pose source's codes of its Integer ``trajectory`` parameter (fmu/pose_source_interface.py KINDS);
+#: csv plays the table in the FMU's resources (fmu.models.pose_source_with_trajectory)
+TRAJECTORY_CODES = {"p2p": 0, "sine": 1, "csv": 2}
 
 LEGS = tuple(range(1, sc.N_LEGS + 1))
 
@@ -100,11 +101,14 @@ Value = float | int
 
 
 def trajectory_parameters(trajectory) -> dict[str, Value]:
-    """The pose source's parameters for a ``pipelines.trajectories`` P2P or Sine trajectory."""
+    """The pose source's parameters for a ``pipelines.trajectories`` P2P, Sine or CSV trajectory (a CSV
+    trajectory's table is not a parameter: it goes into the FMU's resources, :func:`csv_source_fmu`)."""
     kind = trajectory.kind
     if kind not in TRAJECTORY_CODES:
-        raise ValueError(f"the pose-source FMU runs p2p and sine trajectories, not {kind!r}")
+        raise ValueError(f"the pose-source FMU runs p2p, sine and csv trajectories, not {kind!r}")
     values: dict[str, Value] = {"trajectory": TRAJECTORY_CODES[kind]}
+    if kind == "csv":
+        return values
     if kind == "p2p":
         groups = {"p2p.start": trajectory.start, "p2p.end": trajectory.end}
         values.update({"p2p.move": trajectory.move, "p2p.accel_fraction": trajectory.accel_fraction,
@@ -177,3 +181,12 @@ def trajectory_overrides(platform: sc.PlatformParams, trajectory: str, options: 
 
     traj = make_trajectory(trajectory, np.asarray(platform.home_pose, dtype=float), options or {})
     return trajectory_parameters(traj), initial_state(traj), float(traj.duration_s)
+
+
+def csv_source_fmu(trajectory, base_fmu, dest):
+    """A copy of the pose-source FMU ``base_fmu`` at ``dest`` that plays a ``pipelines.trajectories``
+    CSV trajectory (its table in the FMU's resources; the same binaries)."""
+    from fmu.models import pose_source_with_trajectory
+
+    return pose_source_with_trajectory(trajectory.path, dest, spline=trajectory.spline, angles=trajectory.angles,
+                                       fmu=base_fmu)

@@ -70,9 +70,11 @@ def read(path: Path) -> tuple[Loop, dict[str, str]]:
     return Loop(params, float(step) if step else None, float(end) if end else None), sources
 
 
-def rewritten(path: Path, step: float, changes: dict[str, dict[str, Value]]) -> str:
+def rewritten(path: Path, step: float, changes: dict[str, dict[str, Value]],
+              sources: dict[str, Path] | None = None) -> str:
     """The OSP file at ``path`` with another base step and ``changes`` (instance -> name -> value) in its
-    initial values, the FMU sources made absolute (file URIs), for a copy elsewhere."""
+    initial values, the FMU sources made absolute (file URIs; ``sources``: instance -> another FMU), for a
+    copy elsewhere."""
     ET.register_namespace("", NS)
     tree = ET.parse(path)
     root = tree.getroot()
@@ -83,8 +85,8 @@ def rewritten(path: Path, step: float, changes: dict[str, dict[str, Value]]) -> 
         step_node = ET.SubElement(root, f"{q}BaseStepSize")
     step_node.text = repr(float(step))
     sims = {s.get("name"): s for s in root.iterfind(f"{q}Simulators/{q}Simulator")}
-    for sim in sims.values():
-        sim.set("source", (base / sim.get("source")).as_uri())
+    for name, sim in sims.items():
+        sim.set("source", Path((sources or {}).get(name, base / sim.get("source"))).resolve().as_uri())
     for instance, values in changes.items():
         sim = sims.get(instance)
         if sim is None:

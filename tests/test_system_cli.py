@@ -77,6 +77,8 @@ def test_a_pose_beyond_the_stroke_is_reported_where(files, tmp_path, monkeypatch
     (["SSP", "--traj-opt", "move=1"], "--traj-opt needs --trajectory"),
     (["SSP", "--trajectory", "sine", "--traj-opt", "frequency=-1,1,1,1,1,1"], "frequencies must be >= 0"),
     (["SSP", "--kp", "-5"], "--kp: must be >= 0, got -5.0"),
+    (["SSP", "--trajectory", "spiral"], "unknown trajectory 'spiral'"),
+    (["SSP", "--trajectory", "csv:/nonexistent/t.csv"], "/nonexistent/t.csv"),
     (["SSP", "--stop", "1e9"], "steps (1 to 10^7)"),
     (["OSP", "--engine", "ecos"], "Ecos loads SSP packages, not OSP files"),
     (["DAMAGED"], "cannot read the system description"),

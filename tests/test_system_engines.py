@@ -223,3 +223,19 @@ def test_an_engine_that_ends_the_run_early_returns_what_it_recorded(package):
     assert not b.message and b.n == round(duration / b.step_s) + 1
     # up to where libcosim stopped, the two ran the same loop
     assert np.max(np.abs(a.pose_plant - b.pose_plant[:a.n])) < 1e-9
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_a_csv_trajectory_plays_in_a_copy_of_the_pose_source(package, engine):
+    from systems.loop import csv_source_fmu, initial_state, trajectory_parameters
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    traj = make_trajectory(f"csv:{examples / 'heave_yaw.csv'}", sc.builtin_params("reference").home_pose,
+                           {"angles": "deg"})
+    changes = {"source": trajectory_parameters(traj), "plant": initial_state(traj)}
+    r = run_system(package, engine, stop_s=1.0, changes=changes,
+                   replace={"source": lambda base, dest: csv_source_fmu(traj, base, dest)})
+    pose, dot, _ = traj.sample(r.time_s)
+    assert np.max(np.abs(r.pose_ref - pose)) < 1e-12 and np.max(np.abs(r.pose_ref_dot - dot)) < 1e-9
+    assert np.ptp(pose[:, 2]) > 0.01                                   # the file's heave moves
+    assert r.max_position_error_mm() <= 1.0 and r.max_angle_error_deg() <= 0.05
