@@ -149,11 +149,16 @@ def platform_values(params: sc.PlatformParams) -> dict[str, float]:
     return {k: float(v) for k, v in sc.flatten_params(params).items()}
 
 
-def platform_from_values(values: dict[str, Value], name: str = "system") -> sc.PlatformParams:
-    """The platform of a component's parameter values (the FMU's defaults, the reference platform, where absent)."""
+def platform_from_values(values: dict[str, Value]) -> sc.PlatformParams:
+    """The platform of a component's parameter values (the FMU's defaults, the reference platform, where
+    absent); named after the built-in platform it equals, else ``system``."""
     flat = sc.flatten_params(sc.builtin_params("reference"))
     flat.update({k: float(v) for k, v in values.items() if k in flat})
-    return sc.unflatten_params(flat, name=name)
+    for name in sc.BUILTIN_PLATFORMS:
+        builtin = sc.builtin_params(name)
+        if platform_values(builtin) == flat:
+            return builtin
+    return sc.unflatten_params(flat, name="system")
 
 
 def make_loop(platform: sc.PlatformParams | None = None, trajectory: str = "p2p", options: dict | None = None,
