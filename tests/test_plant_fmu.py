@@ -157,6 +157,30 @@ def test_b_plant_reproduces_the_motion_of_the_inverse_fmus_forces(plant):
         assert 3.0 < coarse / fine < 5.0, errors
 
 
+def test_b_plant_converges_at_rk4s_order_to_the_exact_motion_under_held_forces(plant):
+    """With forces that are really constant (FMI 2.0 holds inputs over a step) the plant's motion converges to
+    the exact solution at the integrator's order: against scipy's DOP853 at 1e-13 over sc.forward_dynamics."""
+    from scipy.integrate import solve_ivp
+
+    q0 = HOME + [0.01, 0.0, -0.01, 0.02, 0.0, 0.03]
+    qd0 = np.array([0.05, -0.02, 0.03, 0.2, -0.1, 0.3])
+    force = STATIC_FORCE + np.array([40.0, -25.0, 10.0, 30.0, -35.0, 5.0])
+    t_end, h = 0.3, 0.03
+    exact = solve_ivp(lambda t, y: np.concatenate([y[6:], sc.forward_dynamics(P, y[:6], y[6:], force).pose_ddot]),
+                      (0.0, t_end), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-13, atol=1e-15).y[:6, -1]
+    errors = []
+    for n in (1, 2, 4):
+        s = plant()
+        assert s.init(**initial(q0, qd0), max_substep=h / n) == 0
+        s.set(**forces(force))
+        for k in range(round(t_end / h)):
+            assert s.step(k * h, h) == 0
+        errors.append(np.max(np.abs(state(s)[0] - exact)))
+    assert errors[-1] < 1e-8
+    for coarse, fine in zip(errors, errors[1:], strict=False):
+        assert 12.0 < coarse / fine < 20.0, errors     # 2^4 per halving of the sub-step
+
+
 # ------------------------------------------------------------------------ (c) energy balance
 
 EPS = 1e-30   # complex step: exact first derivatives (no cancellation)
