@@ -325,6 +325,8 @@ class Summaries:
                     else [None] * len(self._case)
             if isinstance(col, array) and type(value) is not float:
                 col = self._cols[key] = list(col)        # not a float column after all
+            if type(value) is str and key != "case_id":
+                value = sys.intern(value)                # engine, worker, policy: one object, not one a case
             col[slot] = value
 
     def get(self, case_id: str) -> Mapping[str, Any] | None:
