@@ -162,13 +162,16 @@ def summary(result) -> dict:
 
 
 def write_logs(result, out: Path) -> dict:
-    out.mkdir(parents=True, exist_ok=True)
-    try:
+    """The run's logs through pipelines.system_log (run.mcap, run.rrd, summary.json), or summary.json
+    alone where that module is not installed."""
+    if importlib.util.find_spec("pipelines.system_log") is not None:
         from pipelines.system_log import write_system_logs
-    except ImportError:
-        write_system_logs = None
-    if write_system_logs is not None:
+
         return write_system_logs(result, out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
     path = out / "summary.json"
     path.write_text(json.dumps(summary(result), indent=2) + "\n")
     return {"summary": str(path)}
@@ -188,6 +191,8 @@ def cmd_system_run(args: argparse.Namespace) -> int:
     kind = Path(args.trajectory.removeprefix("csv:")).stem if args.trajectory else "file"
     out = args.out or Path("logs") / (datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
                                       + f"-system-{kind}")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UserError(f"-o {out}: exists and is not an empty directory (a run is never written over another)")
     results = []
     for engine in engines:
         try:

@@ -73,18 +73,15 @@ class SystemResult:
         out = []
         for component, status in (("inverse", self.status_inverse), ("plant", self.status_plant)):
             status = np.asarray(status, dtype=np.int64)
-            i = 0
-            while i < self.n:
+            # runs of equal status: their first points, then keep the non-zero ones
+            starts = np.flatnonzero(np.r_[True, status[1:] != status[:-1]])
+            ends = np.r_[starts[1:] - 1, self.n - 1]
+            for i, j in zip(starts, ends, strict=True):
                 if status[i] == 0:
-                    i += 1
                     continue
-                j = i
-                while j + 1 < self.n and status[j + 1] == status[i]:
-                    j += 1
                 out.append({"component": component, "start_s": float(self.time_s[i]), "end_s": float(self.time_s[j]),
-                            "points": j - i + 1, "status": int(status[i]), "flags": flag_texts(int(status[i])),
-                            "legs_outside_stroke": self._legs_outside(component, i, j)})
-                i = j + 1
+                            "points": int(j - i + 1), "status": int(status[i]), "flags": flag_texts(int(status[i])),
+                            "legs_outside_stroke": self._legs_outside(component, int(i), int(j))})
         return sorted(out, key=lambda s: (s["start_s"], s["component"]))
 
     def _legs_outside(self, component: str, i: int, j: int) -> list[int]:

@@ -104,3 +104,10 @@ def test_a_missing_engine_names_the_extra(files, tmp_path, monkeypatch, capsys, 
     assert code == 2
     assert err.strip() == (f"stewart system: error: --engine {engine} needs the [system] extra (the co-simulation "
                            f"engines of stewart system run; missing {module}): pip install -e '.[system]'")
+
+
+def test_a_run_is_never_written_over_another(files, tmp_path, monkeypatch, capsys):
+    (tmp_path / "summary.json").write_text("{}")
+    code, out, err = _main(["system", "run", str(files[0]), "--stop", "0.01", "-o", str(tmp_path)], monkeypatch, capsys)
+    assert code == 2 and "exists and is not an empty directory" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "summary.json").read_text() == "{}"
