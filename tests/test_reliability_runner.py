@@ -675,7 +675,10 @@ STUCK_WRITER = ("import time\n"
                 "H.SEND_TIMEOUT_S = H.FAILED_CLOSE_TIMEOUT_S = H.ORPHAN_GRACE_S = 2.0\n"
                 "_write = M.McapSink.write\n"
                 "def stuck(self, batch, *a):\n"
-                "    if batch.step[0] >= 2000: time.sleep(3600)\n"
+                "    if batch.step[0] >= 2000:\n"
+                "        import os, pathlib\n"
+                "        if os.environ.get('STUCK_MARKER'): pathlib.Path(os.environ['STUCK_MARKER']).touch()\n"
+                "        time.sleep(3600)\n"
                 "    return _write(self, batch, *a)\n"
                 "M.McapSink.write = stuck")
 
@@ -696,9 +699,8 @@ def test_an_orphaned_stuck_log_writer_ends_itself(tmp_path, fmu_file):
     proc = subprocess.Popen([sys.executable, "-c", code, "run", "--fmu", str(fmu_file), "-t", "sine", "--duration",
                              "60", "-q", "--sinks", "mcap", "--out", str(out)], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, "STEWART_NO_ISOLATION": "1"})
-    wait_for(grown(out / "run.mcap", 500_000), 300, "the run to write", proc)
-    time.sleep(0.5)                                   # the writer is now stuck in its third batch
+                            env={**os.environ, "STEWART_NO_ISOLATION": "1", "STUCK_MARKER": str(tmp_path / "stuck")})
+    wait_for((tmp_path / "stuck").exists, 300, "the writer to be stuck in its third batch", proc)
     family = descendants(proc.pid)
     assert len(family) == 1                           # the log writer (no worker process here)
     proc.kill()                                       # SIGKILL: no chance to stop the writer itself
