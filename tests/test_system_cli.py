@@ -15,9 +15,6 @@ from pipelines import cli
 from systems.build import write_osp_dir, write_package
 from systems.loop import make_loop
 
-pytest.importorskip("libcosimpy")
-pytest.importorskip("ecospy")
-
 
 @pytest.fixture(scope="module")
 def files():

@@ -19,9 +19,6 @@ from systems.build import write_osp_dir, write_package
 from systems.engines import run_system
 from systems.loop import KD, KP, make_loop
 
-pytest.importorskip("libcosimpy")
-pytest.importorskip("ecospy")
-
 SINE_1HZ = {"frequency": "1,1,1,1,1,1"}
 #: beyond the stroke: 25 cm up takes every leg past stroke.max_length = 1.05 m (0.84 m at home)
 BEYOND = {"end": "0,0,1.0,0,0,0", "move": "1.0", "hold": "0.25"}
