@@ -1,0 +1,39 @@
+"""The closed loop in the compatibility matrix (compat/loop.py): the pip engines run the SSP package as
+compat/expected.toml's [closed_loop] says, and a row that breaks a bound is named."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from compat import expectations, loop
+from compat.toolchain import Cache
+
+
+@pytest.fixture(scope="module")
+def rows(tmp_path_factory):
+    return loop.run_loop(Cache(tmp_path_factory.mktemp("compat-cache")), ["libcosim", "ecos"])
+
+
+def test_the_pip_engines_run_the_loop_as_expected(rows):
+    assert [(r.engine, r.case) for r in rows] == [(e, c) for e in ("libcosim", "ecos") for c in loop.CASES]
+    assert loop.problems(rows, expectations.load()) == []
+    for r in rows:
+        assert r.result == "completed" and r.points == r.expected_points
+        assert r.max_diff_vs_libcosim is not None          # compared with libcosim's run of the same case
+    table = "\n".join(loop.table(rows))
+    assert table.count("| completed |") == 4
+
+
+def test_a_row_out_of_bounds_is_named(rows):
+    expected = expectations.load()
+    ecos_sine = next(r for r in rows if r.engine == "ecos" and r.case == "sine 1 Hz")
+    bad = [dataclasses.replace(ecos_sine, max_position_error_mm=1.5),
+           dataclasses.replace(ecos_sine, max_diff_vs_libcosim=1e-6),
+           dataclasses.replace(ecos_sine, result="stopped", points=10),
+           dataclasses.replace(ecos_sine, engine="cosim")]
+    found = loop.problems(bad, expected)
+    assert len(found) == 4
+    assert "tracks to 1.5000 mm" in found[0] and "differs from libcosim by 1e-06" in found[1]
+    assert "stopped, 10 points of 4001" in found[2] and "no expectation" in found[3]
