@@ -3,7 +3,7 @@
 Layout (Foxglove's layout JSON: ``configById`` panel settings, ``layout`` the mosaic tree of panel
 ids): a 3D panel on the ``world`` frame with ``/scene`` and ``/tf``; beside it three plots -- actuator
 force, leg length, leg rate -- with one line per leg from the steps with valid outputs
-(``/legs{held==false}.<field>[i]``, legend in the left sidebar so it covers no curve) and the held
+(``/legs{held==false}.leg<n>.<field>``, legend in the left sidebar so it covers no curve) and the held
 values as grey dots (``/legs{held==true}...``); in the 3D panel a URDF layer of
 ``/robot_description`` (hidden at first); under the 3D panel the status (flags and held, from
 ``/status``) beside the event log (``/events``, foxglove.Log).
@@ -68,9 +68,10 @@ def layout() -> dict:
         # held values are grey dots, not a line (they are not that pose's)
         config[f"Plot!{key}"] = {
             "title": title,
-            "paths": [{"value": f"/legs{{held==false}}.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
-                       "label": f"leg {i + 1}", "color": LEG_COLORS[i]} for i in range(6)]
-            + [{"value": f"/legs{{held==true}}.{key}[{i}]", "enabled": True, "timestampMethod": "receiveTime",
+            "paths": [{"value": f"/legs{{held==false}}.leg{i + 1}.{key}", "enabled": True,
+                       "timestampMethod": "receiveTime", "label": f"leg {i + 1}", "color": LEG_COLORS[i]}
+                      for i in range(6)]
+            + [{"value": f"/legs{{held==true}}.leg{i + 1}.{key}", "enabled": True, "timestampMethod": "receiveTime",
                 "label": f"leg {i + 1} held", "color": HELD_COLOR, "showLine": False, "lineSize": 1.0}
                for i in range(6)],
             "showLegend": True,

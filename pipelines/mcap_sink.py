@@ -119,6 +119,10 @@ def _transform(ts: pw.Rows, frames: pw.Rows, translation: pw.Rows, rotation: pw.
     return pw.Rows(ts.n).sub(1, ts).sub_parts(frames).sub(4, translation).sub(5, rotation)
 
 
+#: Per leg i (a row) the key and length of LegStates' field leg<i> (number i + 1) holding a
+#: LegState of every per-leg output (fixed 64-bit doubles, fields 1..).
+_LEG_KEYS = np.stack([np.frombuffer(pw.tag(2 + i, pw.WIRE_LEN) + pw.varint(9 * len(rec.LEG_COLUMNS)), np.uint8)
+                      for i in range(N_LEGS)])
 #: The identity rotation as proto3 writes it: only w = 1 (fields 1-3, x y z = 0, left out, as
 #: the official serialiser leaves out every zero scalar; a reader takes a missing double as 0).
 _IDENTITY_QUATERNION = pw.Rows(1).double(4, np.ones(1)).messages()[0]
@@ -294,12 +298,17 @@ class McapSink:
 
     @staticmethod
     def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray, held: np.ndarray) -> pw.Rows:
+        """LegStates of the steps ``idx``: a LegState per leg (fields leg1..leg6, the outputs in
+        LegState's field order), then ``held``.  The six LegStates of a step are built as six rows
+        of one layout (each with its leg's field key) and reshaped to one row per step."""
         out = outputs[idx]
-        r = pw.Rows(idx.size).sub(1, _ts_rows(ts))
-        for field, (_, cols) in enumerate(rec.LEG_COLUMNS, start=2):     # schemas.LEG_STATES_FIELDS
-            r.packed_doubles(field, out[:, cols])
+        g = idx.size
+        m = g * N_LEGS      # rows (step, leg), step-major
+        values = np.stack([out[:, cols] for _, cols in rec.LEG_COLUMNS], axis=2).reshape(m, -1)
+        legs = pw.Rows(m).raw(np.tile(_LEG_KEYS, (g, 1))).doubles(1, values)
+        r = pw.Rows(g).sub(1, _ts_rows(ts)).raw(legs.matrix().reshape(g, -1))
         # then ``held`` (at every step, also false: one row layout for the vectorised encoder)
-        return r.small_uint(len(rec.LEG_COLUMNS) + 2, held[idx].astype(np.uint8))
+        return r.small_uint(len(schemas.LEG_FIELDS) + 2, held[idx].astype(np.uint8))
 
     @staticmethod
     def _status(idx: np.ndarray, ts: np.ndarray, batch: StepBatch) -> pw.Rows:

@@ -27,6 +27,7 @@ import numpy as np
 import stewart_core as sc
 
 from . import record as rec
+from . import schemas
 from .errors import FmuError, UserError, first_line
 from .tuning import ParamChange, ParameterChangeError, policy_code
 
@@ -109,7 +110,7 @@ def read_recorded(path: Path) -> Recorded:
         for group, cols in rec.INPUT_COLUMNS.items():
             inputs[k, cols] = getattr(i, group)
         for name, cols in rec.LEG_COLUMNS:
-            outputs[k, cols] = getattr(legs, name)
+            outputs[k, cols] = schemas.leg_values(legs, name)
         for name, col in rec.SCALAR_COLUMNS:
             outputs[k, col] = getattr(st, name)
         status[k], fmi_status[k], discarded[k] = st.status, st.fmi_status, st.discarded

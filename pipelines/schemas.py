@@ -25,8 +25,11 @@ PACKAGE = "stewart"
 FILE_NAME = "stewart/stewart.proto"
 
 _F = descriptor_pb2.FieldDescriptorProto
-#: LegStates fields 2.. in order: the per-leg outputs of the interface table (record.LEG_COLUMNS)
+#: LegState fields 1.. in order: the per-leg outputs of the interface table (record.LEG_COLUMNS)
 LEG_STATES_FIELDS = tuple(name for name, _ in rec.LEG_COLUMNS)
+#: LegStates fields 2..7: one LegState per leg, named as the legs are everywhere (1..6, no index
+#: from 0: ``/legs.leg1.actuator_force`` is leg 1's)
+LEG_FIELDS = tuple(f"leg{n}" for n in range(1, 7))
 #: PlatformInputs fields 2.. in order: the input groups of the interface table
 INPUT_FIELDS = tuple(rec.INPUT_COLUMNS)
 #: PlatformStatus fields 2.. in order: the FMU's status flags, the scalar Real outputs of the
@@ -45,22 +48,22 @@ _NOTES = {
     "pose_plant": "[m, rad] x, y, z, roll, pitch, yaw: the plant's pose",
     "position_error_mm": "[mm] distance between the plant's and the commanded platform origin",
     "angle_error_deg": "[deg] largest |difference| of roll, pitch, yaw between the plant and the command",
-    "leg_length_ref": "[m] the inverse FMU's leg lengths (the controller's reference), leg i at index i-1",
-    "leg_length_plant": "[m] the plant's leg lengths, leg i at index i-1",
-    "feedforward": "[N] the feedforward part of the applied actuator force (feedforward_gain x inverse dynamics), "
-                   "leg i at index i-1",
-    "feedback": "[N] the controller's PD force, leg i at index i-1",
-    "total": "[N] the actuator force applied to the plant (feedforward + feedback), leg i at index i-1",
+    "leg_length_ref": "[m] the inverse FMU's leg length (the controller's reference)",
+    "leg_length_plant": "[m] the plant's leg length",
+    "feedforward": "[N] the feedforward part of the applied actuator force (feedforward_gain x inverse dynamics)",
+    "feedback": "[N] the controller's PD force",
+    "total": "[N] the actuator force applied to the plant (feedforward + feedback)",
     "status_inverse": "the inverse FMU's status flags",
     "status_plant": "the plant FMU's status flags",
 }
 
 #: The messages: name -> (what one message is, its fields in number order from 1)
 MESSAGES = {
-    "LegStates": ("per-leg FMU outputs of one step (leg i at index i-1)", ("timestamp", *LEG_STATES_FIELDS, "held")),
+    "LegStates": ("per-leg FMU outputs of one step, a LegState per leg", ("timestamp", *LEG_FIELDS, "held")),
     "PlatformStatus": ("FMU status of one step", ("timestamp", *STATUS_FIELDS)),
     "PlatformInputs": ("inputs set at one communication point", ("timestamp", *INPUT_FIELDS)),
     "RobotDescription": ("the robot description, once at the start (/robot_description)", ("data",)),
+    "LegState": ("the FMU outputs of one leg at one step", LEG_STATES_FIELDS),
 }
 
 
@@ -69,12 +72,17 @@ SYSTEM_FILE_NAME = "stewart/system.proto"
 SYSTEM_MESSAGES = {
     "SystemPoses": ("commanded and plant pose of one communication point, and the tracking errors",
                     ("timestamp", "pose_ref", "pose_plant", "position_error_mm", "angle_error_deg")),
-    "SystemLegs": ("the leg lengths of one communication point", ("timestamp", "leg_length_ref", "leg_length_plant")),
-    "SystemForces": ("the actuator forces of one communication point, split", ("timestamp", "feedforward", "feedback",
-                                                                               "total")),
+    "SystemLegs": ("per leg at one communication point: the lengths and the actuator force split, a SystemLeg per leg",
+                   ("timestamp", *LEG_FIELDS)),
+    "SystemLeg": ("one leg at one communication point",
+                  ("leg_length_ref", "leg_length_plant", "feedforward", "feedback", "total")),
     "SystemStatus": ("the status of both FMUs at one communication point", ("timestamp", "status_inverse",
                                                                            "status_plant")),
 }
+
+
+#: The messages with a field per leg (leg1..leg6) -> the message of one leg.
+_LEG_MESSAGE = {"LegStates": "LegState", "SystemLegs": "SystemLeg"}
 
 
 def _type_of(message: str, name: str) -> tuple[int, int]:
@@ -83,8 +91,10 @@ def _type_of(message: str, name: str) -> tuple[int, int]:
         return _F.TYPE_DOUBLE, _F.LABEL_OPTIONAL
     if name in ("status_inverse", "status_plant"):
         return _F.TYPE_UINT32, _F.LABEL_OPTIONAL
-    if name == "timestamp":
+    if name == "timestamp" or (message in _LEG_MESSAGE and name in LEG_FIELDS):
         return _F.TYPE_MESSAGE, _F.LABEL_OPTIONAL
+    if message in _LEG_MESSAGE.values():
+        return _F.TYPE_DOUBLE, _F.LABEL_OPTIONAL
     if message == "RobotDescription":
         return _F.TYPE_STRING, _F.LABEL_OPTIONAL
     if message == "LegStates" and name == "held":     # for a plot filter: /legs{held==false}
@@ -105,7 +115,8 @@ def _file_proto(system: bool = False) -> descriptor_pb2.FileDescriptorProto:
             ftype, label = _type_of(mname, fname)
             f = msg.field.add(name=fname, number=number, type=ftype, label=label)
             if ftype == _F.TYPE_MESSAGE:
-                f.type_name = ".google.protobuf.Timestamp"
+                f.type_name = (".google.protobuf.Timestamp" if fname == "timestamp"
+                               else f".{PACKAGE}.{_LEG_MESSAGE[mname]}")
     return fp
 
 
@@ -113,6 +124,8 @@ def _field_note(name: str) -> str:
     """Unit and meaning of a field, from the interface table (``joint_force_x`` is ``joint_force``'s x)."""
     if name in _NOTES:
         return _NOTES[name]
+    if name in LEG_FIELDS:
+        return f"leg {name[3:]}'s outputs"
     base, axis = (name[:-2], name[-1]) if name[-2:] in ("_x", "_y", "_z") else (name, "")
     for o in interface.OUTPUTS:
         if o.name == base:
@@ -124,17 +137,23 @@ def _field_note(name: str) -> str:
 
 def proto_source() -> str:
     """The messages as .proto text, rendered from the descriptor that the MCAP files carry."""
-    names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool", _F.TYPE_STRING: "string",
-             _F.TYPE_MESSAGE: "google.protobuf.Timestamp"}
+    names = {_F.TYPE_DOUBLE: "double", _F.TYPE_UINT32: "uint32", _F.TYPE_BOOL: "bool", _F.TYPE_STRING: "string"}
     lines = ['syntax = "proto3";', f"package {PACKAGE};", 'import "google/protobuf/timestamp.proto";', ""]
     for msg in [*_file_proto().message_type, *_file_proto(system=True).message_type]:
         lines.append(f"// {({**MESSAGES, **SYSTEM_MESSAGES})[msg.name][0]}")
         lines.append(f"message {msg.name} {{")
         for f in msg.field:
             rep = "repeated " if f.label == _F.LABEL_REPEATED else ""
-            lines.append(f"  {rep}{names[f.type]} {f.name} = {f.number};  // {_field_note(f.name)}")
+            kind = f.type_name.lstrip(".").removeprefix(f"{PACKAGE}.") if f.type == _F.TYPE_MESSAGE else names[f.type]
+            lines.append(f"  {rep}{kind} {f.name} = {f.number};  // {_field_note(f.name)}")
         lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def leg_values(msg, name: str) -> list:
+    """The six values of the per-leg field ``name`` of a decoded LegStates (or SystemLegs)
+    message, legs 1..6: ``[msg.leg1.<name>, ..., msg.leg6.<name>]``."""
+    return [getattr(getattr(msg, leg), name) for leg in LEG_FIELDS]
 
 
 @cache

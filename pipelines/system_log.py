@@ -16,7 +16,8 @@ its ``step`` k):
 run.mcap: ``/tf`` (world -> base once; per point world -> platform, base -> leg<n>, leg<n> ->
 leg<n>_rod of the plant, world -> platform_ref of the command), ``/scene`` (the plates, the legs
 and the ghost, every ``SCENE_PERIOD_S`` and where a drawn part changes), ``/system/poses``
-(stewart.SystemPoses), ``/system/legs``, ``/system/forces``, ``/status`` (stewart.SystemStatus,
+(stewart.SystemPoses), ``/system/legs`` (stewart.SystemLegs: ``leg1`` .. ``leg6``, each its lengths
+commanded and measured and its force split), ``/status`` (stewart.SystemStatus,
 one per point: ``stewart check`` counts them), ``/events`` (each status change of either FMU),
 ``/robot_description`` and the attachment ``platform.urdf``; metadata ``stewart.system``.
 run.rrd: the run's entities for the plant (rerun_sink: ``/world/platform``, ``/world/base/leg<n>``
@@ -169,7 +170,6 @@ class SystemLog:
               "scene": make_channel(context, "/scene", "foxglove.SceneUpdate", foxglove_schema(SceneUpdate)),
               "poses": make_channel(context, "/system/poses", "stewart.SystemPoses", own),
               "legs": make_channel(context, "/system/legs", "stewart.SystemLegs", own),
-              "forces": make_channel(context, "/system/forces", "stewart.SystemForces", own),
               "status": make_channel(context, "/status", "stewart.SystemStatus", own),
               "robot": make_channel(context, "/robot_description", "stewart.RobotDescription",
                                     schemas.file_descriptor_set())}
@@ -197,11 +197,13 @@ class SystemLog:
                 ch["poses"].log(cls["SystemPoses"](**stamp, pose_ref=r.pose_ref[k], pose_plant=r.pose_plant[k],
                                                    position_error_mm=self.position_error_mm[k],
                                                    angle_error_deg=self.angle_error_deg[k]).SerializeToString(), t)
-                ch["legs"].log(cls["SystemLegs"](**stamp, leg_length_ref=r.leg_length_ref[k],
-                                                 leg_length_plant=r.leg_length_plant[k]).SerializeToString(), t)
-                ch["forces"].log(cls["SystemForces"](**stamp, feedforward=r.force_feedforward[k],
-                                                     feedback=r.force_feedback[k],
-                                                     total=r.force_total[k]).SerializeToString(), t)
+                legs = cls["SystemLegs"](**stamp)
+                for i, name in enumerate(schemas.LEG_FIELDS):
+                    leg = getattr(legs, name)
+                    leg.leg_length_ref, leg.leg_length_plant = r.leg_length_ref[k, i], r.leg_length_plant[k, i]
+                    leg.feedforward, leg.feedback = r.force_feedforward[k, i], r.force_feedback[k, i]
+                    leg.total = r.force_total[k, i]
+                ch["legs"].log(legs.SerializeToString(), t)
                 ch["status"].log(cls["SystemStatus"](**stamp, status_inverse=int(r.status_inverse[k]),
                                                      status_plant=int(r.status_plant[k])).SerializeToString(), t)
                 for ev in event_at.get(k, ()):

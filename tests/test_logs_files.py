@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 import stewart_core as sc
 from pipelines.checks import read_mcap_topic
 from pipelines.errors import UserError
+from pipelines.schemas import leg_values
 
 REPO = Path(__file__).resolve().parents[1]
 STEP_S = 0.002
@@ -228,7 +229,8 @@ def test_leg_colours_follow_a_scale_taken_from_the_run(sweep_run):
     with open(sweep_run / "run.mcap", "rb") as fh:
         meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
     scale = float(meta["stewart.run"]["force_color_scale_N"])
-    forces = {t: (np.array(m.actuator_force), m) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
+    forces = {t: (np.array(leg_values(m, "actuator_force")), m)
+              for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
     status = {t: m.discarded for t, m in read_mcap_topic(sweep_run / "run.mcap", "/status")}
     peak = max(np.abs(f).max() for t, (f, _) in forces.items() if not status[t])
     assert peak <= scale <= 1.1 * peak
@@ -272,7 +274,8 @@ def test_per_step_data_is_lean(sweep_run):
              for p in ("", "/cylinder", f"/leg{i}_rod", f"/leg{i}_rod/rod")}   # one entity per frame and part
     assert temporal == {"/world/platform", "/plots/actuator_force", "/plots/leg_length", "/plots/leg_rate",
                         "/plots/status", "/plots/jacobian_cond", "/events"} | parts
-    legs = {t: (np.array(m.leg_length), m.held) for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
+    legs = {t: (np.array(leg_values(m, "leg_length")), m.held)
+            for t, m in read_mcap_topic(sweep_run / "run.mcap", "/legs")}
     steps, values = read_rrd_scalars(sweep_run / "run.rrd", "/plots/leg_length")
     np.testing.assert_array_equal(steps, np.arange(n))
     held = np.array([legs[t][1] for t in sorted(legs)])

@@ -26,17 +26,20 @@ def test_layout_panels_read_the_mcap_topics_and_fields():
     assert three_d["followTf"] == "world" and three_d["topics"]["/scene"]["visible"] is True
     assert doc["configById"]["RosOut!events"]["topicToRender"] == "/events"
     fields = {f.name: f for f in schemas.message_class("LegStates").DESCRIPTOR.fields}
+    leg_fields = {f.name: f for f in schemas.message_class("LegState").DESCRIPTOR.fields}
     plots = [c for k, c in doc["configById"].items() if k.startswith("Plot!") and k != "Plot!status"]
     assert len(plots) == 3
     assert fields["held"].type == fields["held"].TYPE_BOOL
     for plot in plots:
         paths = [p["value"] for p in plot["paths"]]
-        field = paths[0].split(".")[1].split("[")[0]
-        # per leg a line of the valid steps, and the held steps as dots without a line
-        assert paths == [f"/legs{{held==false}}.{field}[{i}]" for i in range(6)] \
-            + [f"/legs{{held==true}}.{field}[{i}]" for i in range(6)]
+        field = paths[0].split(".")[2]
+        # per leg a line of the valid steps, and the held steps as dots without a line; legs by
+        # their numbers (leg1 .. leg6: the LegStates fields), as in every label and text
+        assert paths == [f"/legs{{held==false}}.leg{n}.{field}" for n in range(1, 7)] \
+            + [f"/legs{{held==true}}.leg{n}.{field}" for n in range(1, 7)]
         assert [p.get("showLine", True) for p in plot["paths"]] == [True] * 6 + [False] * 6
-        assert fields[field].is_repeated and fields[field].type == fields[field].TYPE_DOUBLE
+        assert all(fields[f"leg{n}"].message_type.name == "LegState" for n in range(1, 7))
+        assert leg_fields[field].type == leg_fields[field].TYPE_DOUBLE and not leg_fields[field].is_repeated
         assert [p["label"] for p in plot["paths"]][:6] == [f"leg {i}" for i in range(1, 7)]
         assert plot["showLegend"] and plot["legendDisplay"] == "left"       # beside the curves, not over them
 

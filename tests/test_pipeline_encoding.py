@@ -64,10 +64,15 @@ def test_frame_transforms_and_leg_states_decode_exactly():
         assert rod.child_frame_id == "leg1_rod" and rod.translation.z == scene.leg_length[k, 0]
         ls = LegStates.FromString(legs[k])
         assert ls.timestamp.ToNanoseconds() == ns[k]
-        np.testing.assert_array_equal(ls.actuator_force, batch.outputs[k, rec.FORCE])
-        np.testing.assert_array_equal(ls.leg_rate, batch.outputs[k, rec.RATE])
-        np.testing.assert_array_equal(ls.joint_force_y, batch.outputs[k, rec.JOINT_FORCE].reshape(6, 3)[:, 1])
-        np.testing.assert_array_equal(ls.ujoint_moment_z, batch.outputs[k, rec.UJOINT_MOMENT].reshape(6, 3)[:, 2])
+        # legs by name, leg1 .. leg6 (LegStates' fields), each a LegState of its outputs
+        np.testing.assert_array_equal([ls.leg1.actuator_force, ls.leg6.actuator_force],
+                                      batch.outputs[k, rec.FORCE][[0, 5]])
+        np.testing.assert_array_equal(schemas.leg_values(ls, "actuator_force"), batch.outputs[k, rec.FORCE])
+        np.testing.assert_array_equal(schemas.leg_values(ls, "leg_rate"), batch.outputs[k, rec.RATE])
+        np.testing.assert_array_equal(schemas.leg_values(ls, "joint_force_y"),
+                                      batch.outputs[k, rec.JOINT_FORCE].reshape(6, 3)[:, 1])
+        np.testing.assert_array_equal(schemas.leg_values(ls, "ujoint_moment_z"),
+                                      batch.outputs[k, rec.UJOINT_MOMENT].reshape(6, 3)[:, 2])
         assert ls.held == (batch.fmi_status[k] > 1 or batch.status[k] != 0)    # as PlatformStatus.discarded
         st = PlatformStatus.FromString(status[k])
         assert st.status == batch.status[k] and st.fmi_status == batch.fmi_status[k]
@@ -102,14 +107,16 @@ def test_proto_source_renders_the_descriptor_the_files_carry():
     text = schemas.proto_source()
     fds = descriptor_pb2.FileDescriptorSet.FromString(schemas.file_descriptor_set())
     own = [f for f in fds.file if f.package == "stewart"][0]
-    assert [m.name for m in own.message_type] == ["LegStates", "PlatformStatus", "PlatformInputs", "RobotDescription"]
+    assert [m.name for m in own.message_type] == ["LegStates", "PlatformStatus", "PlatformInputs", "RobotDescription",
+                                                  "LegState"]
     for msg in own.message_type:
         block = text.split(f"message {msg.name} {{", 1)[1].split("}", 1)[0]
         assert len(block.strip().splitlines()) == len(msg.field), msg.name
         for f in msg.field:
             assert f" {f.name} = {f.number};" in block, (msg.name, f.name)
-    assert "repeated double actuator_force = 2;  // [N] actuator force of leg i" in text
-    assert "repeated double ujoint_moment_z = 11;  // [N.m]" in text
+    assert "LegState leg1 = 2;  // leg 1's outputs" in text and "LegState leg6 = 7;" in text
+    assert "double actuator_force = 1;  // [N] actuator force of leg i" in text
+    assert "double ujoint_moment_z = 10;  // [N.m]" in text
     assert "double jacobian_cond = 3;  // [1]" in text
     assert "uint32 fmi_status = 4;" in text and "bool discarded = 5;" in text
     assert "repeated double pose = 2;  // x, y, z, roll, pitch, yaw [m, m, m, rad, rad, rad]" in text

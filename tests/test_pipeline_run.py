@@ -17,6 +17,7 @@ import pytest
 
 import stewart_core as sc
 from pipelines.checks import check_mcap, read_mcap_topic, read_rrd_scalars
+from pipelines.schemas import leg_values
 from pipelines.tools import rerun_exe
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,7 +98,7 @@ def test_every_step_in_both_logs_matches_the_fmu(default_run, fmu_file):
     assert times[0] >= start
     for t, m in legs[:5]:
         assert m.timestamp.ToNanoseconds() == t
-    logged = np.array([m.actuator_force for _, m in legs])
+    logged = np.array([leg_values(m, "actuator_force") for _, m in legs])
     rows = np.array([[*m.pose, *m.pose_dot, *m.pose_ddot, *m.f_ext, *m.m_ext] for _, m in inputs])
     reference = _reference_forces(fmu_file, rows, h)
     np.testing.assert_array_equal(logged, reference)

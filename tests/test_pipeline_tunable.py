@@ -16,6 +16,7 @@ import pytest
 
 import stewart_core as sc
 from pipelines.checks import read_mcap_topic
+from pipelines.schemas import leg_values
 
 REPO = Path(__file__).resolve().parents[1]
 CHANGE_T = 0.5            # s
@@ -81,7 +82,7 @@ def _rrd(path: Path) -> tuple[dict[str, dict], list[tuple[int, str]]]:
 
 def _legs(path: Path) -> np.ndarray:
     """(n, 6) actuator force [N] of every step in run.mcap."""
-    return np.array([m.actuator_force for _, m in read_mcap_topic(path, "/legs")])
+    return np.array([leg_values(m, "actuator_force") for _, m in read_mcap_topic(path, "/legs")])
 
 
 def _inputs(path: Path) -> dict[str, np.ndarray]:

@@ -27,6 +27,7 @@ import pytest
 from system_tools import require
 
 from pipelines.checks import check_mcap, read_mcap_topic
+from pipelines.schemas import leg_values
 
 REPO = Path(__file__).resolve().parents[1]
 ANSI = re.compile(r"\x1b\[")
@@ -635,7 +636,7 @@ def test_huge_finite_inputs_never_break_the_summary(tmp_path, fmu_file):
     legs = read_mcap_topic(out / "run.mcap", "/legs")
     # a step is valid only if every output is finite, whatever fmi2 status came with it
     for (_, s), (_, leg) in zip(status, legs, strict=True):
-        finite = all(math.isfinite(v) for v in [*leg.actuator_force, *leg.leg_length])
+        finite = all(math.isfinite(v) for v in [*leg_values(leg, "actuator_force"), *leg_values(leg, "leg_length")])
         assert s.discarded or finite
     for leg in doc["legs"]:
         for key in ("peak_force_N", "rms_force_N"):

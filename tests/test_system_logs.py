@@ -100,16 +100,17 @@ def test_the_mcap_holds_every_point_the_two_poses_and_the_force_split(written):
     np.testing.assert_allclose([m.angle_error_deg for _, m in poses],
                                np.degrees(np.abs(result.pose_plant[:, 3:] - result.pose_ref[:, 3:]).max(axis=1)),
                                rtol=1e-12, atol=1e-12)
-    forces = read_mcap_topic(out / "run.mcap", "/system/forces")
-    assert [t for t, _ in forces] == want_ns.tolist()
+    legs = read_mcap_topic(out / "run.mcap", "/system/legs")
+    assert [t for t, _ in legs] == want_ns.tolist()
     for field, want in (("feedforward", result.force_feedforward), ("feedback", result.force_feedback),
-                        ("total", result.force_total)):
-        np.testing.assert_array_equal([list(getattr(m, field)) for _, m in forces], want)
+                        ("total", result.force_total), ("leg_length_ref", result.leg_length_ref),
+                        ("leg_length_plant", result.leg_length_plant)):
+        # legs by name, leg1 .. leg6 (no index from 0)
+        np.testing.assert_array_equal([[getattr(getattr(m, f"leg{n}"), field) for n in range(1, 7)]
+                                       for _, m in legs], want)
     status = read_mcap_topic(out / "run.mcap", "/status")
     np.testing.assert_array_equal([(m.status_inverse, m.status_plant) for _, m in status],
                                   np.stack([result.status_inverse, result.status_plant], axis=1))
-    legs = read_mcap_topic(out / "run.mcap", "/system/legs")
-    np.testing.assert_array_equal([list(m.leg_length_plant) for _, m in legs], result.leg_length_plant)
     tf = read_mcap_topic(out / "run.mcap", "/tf")
     per_point = [m for _, m in tf if any(x.child_frame_id == "platform_ref" for x in m.transforms)]
     assert len(per_point) == N
