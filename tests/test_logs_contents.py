@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +82,8 @@ def test_no_absolute_path_of_the_writing_machine_in_any_file(tmp_path):
     out = work / "run"
     stewart("run", "-t", f"csv:{work / 'moves.csv'}", "-o", "angles=deg", "-p", str(work / "my_platform.toml"),
             "--fmu", str(work / "mine.fmu"), "--duration", "0.05", "--out", str(out), "-q", cwd=tmp_path)
-    forbidden = [str(work), str(tmp_path), str(REPO)]
+    # ... nor the temporary file the rrd writer hands rerun's URDF loader (rerun_sink.log_urdf)
+    forbidden = [str(work), str(tmp_path), str(REPO), str(Path(tempfile.gettempdir()) / "stewart_urdf_")]
 
     texts = [(out / "summary.json").read_text()]
     with open(out / "run.mcap", "rb") as f:
