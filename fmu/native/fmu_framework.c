@@ -481,11 +481,35 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
+#ifdef SP_MAX_INPUT_DERIVATIVE_ORDER /* the model interpolates its inputs over a step (canInterpolateInputs) */
+    static const char call[] = "fmi2SetRealInputDerivatives";
+    ENTER(call, M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
+    if (nvr > 0 && (!vr || !order || !value)) {
+        fw_log(fw, FW_ERROR, NULL, "%s: nvr = %zu but vr, order or value is NULL", call, nvr);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) { /* check every value first: a rejected call changes nothing */
+        char b[32];
+        if (vr[i] >= SP_N_VARIABLES || sp_variables[vr[i]].type != SP_REAL || sp_variables[vr[i]].causality != SP_INPUT) {
+            fw_log(fw, FW_ERROR, NULL, "%s: value reference %u is not a Real input of this FMU", call, (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        if (order[i] < 1 || order[i] > SP_MAX_INPUT_DERIVATIVE_ORDER || !isfinite(value[i])) {
+            fw_log(fw, FW_ERROR, NULL, "%s: derivative of order %d = %s of %s: the order must be 1..%d and the value "
+                   "finite", call, (int)order[i], fw_repr(b, value[i]), sp_variables[vr[i]].name,
+                   SP_MAX_INPUT_DERIVATIVE_ORDER);
+            return fmi2Error;
+        }
+    }
+    for (size_t i = 0; i < nvr; i++) model_set_input_derivative(fw->state, vr[i], (int)order[i], value[i]);
+    return fmi2OK;
+#else
     (void)vr; (void)order; (void)value;
     ENTER("fmi2SetRealInputDerivatives", ANY_MODE);
     if (nvr == 0) return fmi2OK;
     fw_log(fw, FW_ERROR, NULL, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=false)");
     return fmi2Error;
+#endif
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {

@@ -115,6 +115,12 @@ fw_status model_tune(fw_instance *fw, void *state, void *work);
 /* fmi2DoStep in FW_STEPPING: check the communication point, evaluate, advance time. */
 fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h);
 
+/* Only for a model whose sp_variables.h defines SP_MAX_INPUT_DERIVATIVE_ORDER (it interpolates its inputs,
+ * canInterpolateInputs; the FMI 2.0 framework then implements fmi2SetRealInputDerivatives): store the
+ * derivative of order 1..SP_MAX_INPUT_DERIVATIVE_ORDER of Real input `vr` at the current communication
+ * point, checked by the framework (a Real input, the order in range, the value finite), for the next step. */
+void model_set_input_derivative(void *state, fw_vr vr, int order, double value);
+
 /* The current communication point [s] (fmi2LastSuccessfulTime). */
 double model_time(const void *state);
 
