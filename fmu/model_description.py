@@ -112,7 +112,8 @@ def generate(guid: str, generation_time: str, facts: BuildFacts, iface: ModelInt
     cs = etree.SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier,
         "needsExecutionTool": _num(facts.needs_execution_tool),
-        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": _num(iface is not None and iface.can_interpolate_inputs),
         "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canNotUseMemoryManagementFunctions": _num(not facts.uses_memory_callbacks),

@@ -37,6 +37,8 @@ class ModelInterface:
     default_stop_time: float = 10.0
     #: extra lines of the generated C header (#defines the model file reads)
     c_defines: tuple[str, ...] = ()
+    #: the FMU takes input derivatives (fmi2SetRealInputDerivatives) and follows them within a step
+    can_interpolate_inputs: bool = False
     #: units beyond the inverse FMU's (fmu.stewart_platform_interface.UNITS): name -> SI base-unit exponents
     extra_units: tuple[tuple[str, tuple[tuple[str, int], ...]], ...] = ()
 

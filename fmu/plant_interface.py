@@ -27,6 +27,10 @@ DESCRIPTION = ("Forward dynamics of a 6-UPS Stewart platform (the inverse-dynami
 DEFAULT_MAX_SUBSTEP = 1e-3
 #: At most this many RK4 sub-steps in one fmi2DoStep (a larger h / max_substep is refused: never a hang).
 MAX_SUBSTEPS_PER_STEP = 1_000_000
+#: The highest order of input derivative fmi2SetRealInputDerivatives takes (canInterpolateInputs): over a step
+#: the inputs follow their Taylor polynomial of orders 1..3 in the time since the step's start, so forces a
+#: master knows to third order keep the integration fourth order.
+MAX_INPUT_DERIVATIVE_ORDER = 3
 
 #: The status bits of the plant: the inverse dynamics' flags and the forward dynamics' mass-matrix flag.
 PLANT_STATUS_FLAGS = (*STATUS_FLAGS, MASS_MATRIX_FLAG)
@@ -112,6 +116,7 @@ def _c_defines(spec: tuple[Variable, ...]) -> tuple[str, ...]:
              '#define SP_POLICY_CHOICES "' + ", ".join(f"{i} ({n})" for i, (n, _) in enumerate(POLICIES)) + '"',
              "#define SP_POLICY_DISCARD 0", "#define SP_POLICY_WARNING 1", "#define SP_POLICY_HOLD 2",
              f"#define SP_MAX_SUBSTEPS {MAX_SUBSTEPS_PER_STEP}",
+             f"#define SP_MAX_INPUT_DERIVATIVE_ORDER {MAX_INPUT_DERIVATIVE_ORDER} /* canInterpolateInputs */",
              "#define SP_POSE_AXES {" + ", ".join(f'"{k}"' for k in spi.POSE_AXES) + "}",
              "/* index of each platform-wide parameter in the parameter vector */"]
     lines += [f"#define SP_P_{c_name(spec[vr].name)} {vr - p0}"
@@ -130,4 +135,4 @@ def interface() -> ModelInterface:
             "potential_energy": (), "actuator_work": (), "friction_loss": (),
             "pose_ddot": _FLOW, "status": _FLOW}
     return ModelInterface(MODEL_IDENTIFIER, DESCRIPTION, spec, deps, c_defines=_c_defines(spec),
-                          extra_units=(("J", (("kg", 1), ("m", 2), ("s", -2))),))
+                          can_interpolate_inputs=True, extra_units=(("J", (("kg", 1), ("m", 2), ("s", -2))),))

@@ -130,31 +130,76 @@ def test_b_forward_of_inverse_is_the_identity_through_the_fmus(plant):
         inv.free()
 
 
-def track_error(plant, inv, h, t_end=0.4):
-    """Drive the plant from the motion's state at 0 with the inverse FMU's forces at each step's
-    midpoint (held over the step, as FMI 2.0 inputs are); the pose error at t_end."""
+DELTA = 1e-3   # the time step of the derivative stencils [s]
+
+
+def force_derivatives(inv, t):
+    """The inverse FMU's forces for the motion at t and their time derivatives 1..3 (central differences of
+    its outputs at t +- DELTA, t +- 2 DELTA: errors O(DELTA^4), O(DELTA^4), O(DELTA^2))."""
+    f = {k: inverse_forces(inv, t + k * DELTA) for k in (-2, -1, 0, 1, 2)}
+    d1 = (-f[2] + 8 * f[1] - 8 * f[-1] + f[-2]) / (12 * DELTA)
+    d2 = (-f[2] + 16 * f[1] - 30 * f[0] + 16 * f[-1] - f[-2]) / (12 * DELTA**2)
+    d3 = (f[2] - 2 * f[1] + 2 * f[-1] - f[-2]) / (2 * DELTA**3)
+    return f[0], (d1, d2, d3)
+
+
+def track_error(plant, inv, h, order, t_end=0.4):
+    """Drive the plant from the motion's state at 0 with the inverse FMU's forces at each communication point
+    and their derivatives up to ``order`` (fmi2SetRealInputDerivatives: the plant follows their Taylor
+    polynomial over the step), one RK4 step per communication step h; the pose error at t_end."""
     q0, qd0, _ = motion(0.0)
     s = plant()
     assert s.init(**initial(q0, qd0), max_substep=h) == 0
+    vr = [s.vr[name] for name in FORCE]
     n = round(t_end / h)
     for k in range(n):
-        s.set(**forces(inverse_forces(inv, (k + 0.5) * h)))
+        f, ders = force_derivatives(inv, k * h)
+        s.set(**forces(f))
+        for o, d in enumerate(ders[:order], start=1):
+            s.fmu.setRealInputDerivatives(vr, [o] * 6, list(d))
         assert s.step(k * h, h) == 0
     q, _ = state(s)
     return np.max(np.abs(q - motion(n * h)[0]))
 
 
-def test_b_plant_reproduces_the_motion_of_the_inverse_fmus_forces(plant):
+@pytest.mark.parametrize("order", [0, 1, 2, 3])
+def test_b_plant_reproduces_the_motion_of_the_inverse_fmus_forces(plant, order):
+    """FD(ID) through the FMUs over a run: with the forces' derivatives up to 3 the error falls as h^4 (RK4's
+    order); with fewer the held input's order (h^(order + 1)) limits it, as it must."""
     inv = ModelSlave("inverse")
     try:
         assert inv.init() == 0
-        errors = [track_error(plant, inv, h) for h in (0.01, 0.005, 0.0025)]
+        errors = [track_error(plant, inv, h, order) for h in (0.02, 0.01, 0.005)]
     finally:
         inv.free()
-    # the forces are held over each step (sampled at its midpoint): second order in h, the input's order
-    assert errors[0] < 1e-4
+    rate = 2.0 ** min(order + 1, 4)
     for coarse, fine in zip(errors, errors[1:], strict=False):
-        assert 3.0 < coarse / fine < 5.0, errors
+        assert 0.85 * rate < coarse / fine < 1.15 * rate, errors
+    if order == 3:
+        assert errors[-1] < 1e-8           # the motion reproduced to a nanometre
+
+
+def test_input_derivatives_are_checked(plant):
+    s = plant()
+    assert s.init() == 0
+    st, _ = s.call(s.fmu.setRealInputDerivatives, [s.vr["actuator_force[2]"]], [4], [1.0])
+    assert st == 3 and any("order 4" in m and "actuator_force[2]" in m for m in s.errors())
+    st, _ = s.call(s.fmu.setRealInputDerivatives, [s.vr["pose.x"]], [1], [1.0])
+    assert st == 3 and any("is not a Real input" in m for m in s.errors())
+    st, _ = s.call(s.fmu.setRealInputDerivatives, [s.vr["f_ext.z"]], [1], [float("nan")])
+    assert st == 3 and any("= nan of f_ext.z" in m for m in s.errors())
+    # a derivative is the next step's only: after it, the inputs are held again
+    s.set(**forces(STATIC_FORCE))
+    assert s.call(s.fmu.setRealInputDerivatives, [s.vr["actuator_force[1]"]], [1], [1000.0])[0] == 0
+    assert s.step(0.0, 0.01) == 0
+    saved = s.fmu.getFMUState()
+    assert s.step(0.01, 0.01) == 0
+    once = state(s)
+    s.fmu.setFMUState(saved)
+    assert s.call(s.fmu.setRealInputDerivatives, [s.vr["actuator_force[1]"]], [1], [0.0])[0] == 0
+    assert s.step(0.01, 0.01) == 0
+    assert all(np.array_equal(a, b) for a, b in zip(once, state(s), strict=True))
+    s.fmu.freeFMUState(saved)
 
 
 def test_b_plant_converges_at_rk4s_order_to_the_exact_motion_under_held_forces(plant):

@@ -11,7 +11,8 @@
  * the power the joints dissipate.
  *
  * fmi2DoStep(t, h): n = ceil(h / max_substep) RK4 steps of h / n with the inputs (actuator forces,
- * external wrench) held; no direct feedthrough to the state outputs (pose, pose_dot, leg lengths
+ * external wrench) held, or following their Taylor polynomial if the master gave their derivatives
+ * (fmi2SetRealInputDerivatives, orders 1..3, canInterpolateInputs; cleared after the step); no direct feedthrough to the state outputs (pose, pose_dot, leg lengths
  * and rates, energies), so a controller fed from them closes no algebraic loop; pose_ddot and status
  * are evaluated at the current state with the current inputs (lazily, on a get).
  * A stage that cannot be evaluated (a non-finite input or acceleration, a degenerate leg, a singular
@@ -52,6 +53,7 @@ typedef struct {
     int32_t started;               /* y is the integrator's (after ExitInitializationMode), else the initial state */
     int32_t dirty;                 /* outputs stale w.r.t. state, inputs or parameters */
     int32_t padding_;
+    double input_derivative[SP_MAX_INPUT_DERIVATIVE_ORDER][12]; /* of the inputs at `time`, for the next step */
     char message[MESSAGE_LEN];     /* why the last step could not be integrated */
 } plant_state;
 
@@ -91,6 +93,18 @@ void model_set(void *state, void *work, fw_vr vr, double value) {
     st->values[vr] = value;
     st->dirty = 1;
     if (sp_variables[vr].causality == SP_PARAMETER) ((plant_work *)work)->built = 0;
+}
+
+void model_set_input_derivative(void *state, fw_vr vr, int order, double value) {
+    plant_state *st = (plant_state *)state;
+    if (memcmp(&st->input_derivative[order - 1][vr], &value, sizeof value) != 0) st->discarded_at = NAN;
+    st->input_derivative[order - 1][vr] = value; /* inputs are value references 0..11 */
+}
+
+/* The inputs tau [s] after the step's start: their Taylor polynomial of the given derivatives (0 if none). */
+static void inputs_at(const plant_state *st, double tau, double in[12]) {
+    const double *d1 = st->input_derivative[0], *d2 = st->input_derivative[1], *d3 = st->input_derivative[2];
+    for (int k = 0; k < 12; k++) in[k] = st->values[k] + tau * (d1[k] + tau * (d2[k] / 2.0 + tau * (d3[k] / 6.0)));
 }
 
 /* ------------------------------------------------------------------ parameters */
@@ -339,12 +353,15 @@ fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
 /* n RK4 steps of dt from st->y into y_out; 0 if every stage could be evaluated, else the blocking
  * flags, with the reason in st->message. */
 static int32_t integrate(plant_state *st, const plant_work *w, double t, long n, double dt, double y_out[NY]) {
-    const double *in = st->values; /* actuator_force[6], f_ext[3], m_ext[3]: value references 0..11 */
+    double in[12]; /* actuator_force[6], f_ext[3], m_ext[3] (value references 0..11) at the stage's time */
     double y[NY], k1[NY], k2[NY], k3[NY], k4[NY], tmp[NY];
     memcpy(y, st->y, sizeof y);
+    inputs_at(st, 0.0, in);
     int32_t flags = derivative(w, y, in, k1);
     for (long s = 0; s < n && !(flags & BLOCKING); s++) {
+        const double tau = (double)s * dt; /* the sub-step's start, from the step's */
         for (int k = 0; k < NY; k++) tmp[k] = y[k] + 0.5 * dt * k1[k];
+        inputs_at(st, tau + 0.5 * dt, in);
         flags = derivative(w, tmp, in, k2);
         if (!(flags & BLOCKING)) {
             for (int k = 0; k < NY; k++) tmp[k] = y[k] + 0.5 * dt * k2[k];
@@ -352,6 +369,7 @@ static int32_t integrate(plant_state *st, const plant_work *w, double t, long n,
         }
         if (!(flags & BLOCKING)) {
             for (int k = 0; k < NY; k++) tmp[k] = y[k] + dt * k3[k];
+            inputs_at(st, tau + dt, in);
             flags = derivative(w, tmp, in, k4);
         }
         if (flags & BLOCKING) {
@@ -362,7 +380,8 @@ static int32_t integrate(plant_state *st, const plant_work *w, double t, long n,
             return flags & BLOCKING;
         }
         for (int k = 0; k < NY; k++) y[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
-        flags = derivative(w, y, in, k1); /* the next sub-step's first stage; after the last: the end state's check */
+        flags = derivative(w, y, in, k1); /* the next sub-step's first stage (in: at tau + dt); after the last:
+                                             the end state's check */
     }
     if (flags & BLOCKING) {
         size_t len = (size_t)snprintf(st->message, MESSAGE_LEN, "the state is not integrable: ");
@@ -433,6 +452,7 @@ fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, doub
         st->discarded_at = NAN;
         st->last_start = t;
         st->time = t + h;
+        memset(st->input_derivative, 0, sizeof st->input_derivative); /* they were the step's */
         return status;
     }
     if (!isnan(st->segment_start)) {
@@ -441,6 +461,7 @@ fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, doub
         st->segment_start = NAN;
     }
     memcpy(st->y, y, sizeof y);
+    memset(st->input_derivative, 0, sizeof st->input_derivative); /* they were the step's */
     st->step_flags = 0;
     st->discarded_at = NAN;
     st->last_start = t;
@@ -465,6 +486,11 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
             return 1;
         }
     }
+    for (int k = 0; k < SP_MAX_INPUT_DERIVATIVE_ORDER * 12; k++)
+        if (!isfinite(st->input_derivative[k / 12][k % 12])) {
+            snprintf(why, why_len, "an input derivative is not a finite number");
+            return 1;
+        }
     for (int k = 0; k < NY; k++)
         if (!isfinite(st->y[k])) {
             snprintf(why, why_len, "the integrator's state y[%d] = %s is not a finite number", k, fw_repr(b, st->y[k]));

@@ -258,6 +258,7 @@
 #define SP_POLICY_WARNING 1
 #define SP_POLICY_HOLD 2
 #define SP_MAX_SUBSTEPS 1000000
+#define SP_MAX_INPUT_DERIVATIVE_ORDER 3 /* canInterpolateInputs */
 #define SP_POSE_AXES {"x", "y", "z", "roll", "pitch", "yaw"}
 /* index of each platform-wide parameter in the parameter vector */
 #define SP_P_PLATFORM_MASS 150
