@@ -119,10 +119,22 @@ def _transform(ts: pw.Rows, frames: pw.Rows, translation: pw.Rows, rotation: pw.
     return pw.Rows(ts.n).sub(1, ts).sub_parts(frames).sub(4, translation).sub(5, rotation)
 
 
-#: Per leg i (a row) the key and length of LegStates' field leg<i> (number i + 1) holding a
-#: LegState of every per-leg output (fixed 64-bit doubles, fields 1..).
-_LEG_KEYS = np.stack([np.frombuffer(pw.tag(2 + i, pw.WIRE_LEN) + pw.varint(9 * len(rec.LEG_COLUMNS)), np.uint8)
-                      for i in range(N_LEGS)])
+def _leg_layout() -> tuple[np.ndarray, int, np.ndarray]:
+    """(the bytes of a step's six LegStates fields with every value zero, the width of a field's
+    key + length, (6, fields) the output columns of each leg's values in LegState's field order)."""
+    k = len(rec.LEG_COLUMNS)
+    body = pw.Rows(1).doubles(1, np.zeros((1, k))).messages()[0]          # a LegState: tag + 8 bytes each
+    keys = [pw.tag(2 + i, pw.WIRE_LEN) + pw.varint(len(body)) for i in range(N_LEGS)]
+    if len({len(key) for key in keys}) != 1:
+        raise AssertionError("LegStates' leg keys differ in width")
+    template = np.frombuffer(b"".join(key + body for key in keys), dtype=np.uint8)
+    columns = np.array([[np.arange(len(rec.OUTPUT_NAMES))[cols][i] for _, cols in rec.LEG_COLUMNS]
+                        for i in range(N_LEGS)])
+    return template, len(keys[0]), columns
+
+
+#: See _leg_layout: LegStates' six leg fields, as one block per step.
+_LEG_TEMPLATE, _LEG_KEY_WIDTH, _LEG_COLUMNS = _leg_layout()
 #: The identity rotation as proto3 writes it: only w = 1 (fields 1-3, x y z = 0, left out, as
 #: the official serialiser leaves out every zero scalar; a reader takes a missing double as 0).
 _IDENTITY_QUATERNION = pw.Rows(1).double(4, np.ones(1)).messages()[0]
@@ -299,14 +311,19 @@ class McapSink:
     @staticmethod
     def _leg_states(idx: np.ndarray, ts: np.ndarray, outputs: np.ndarray, held: np.ndarray) -> pw.Rows:
         """LegStates of the steps ``idx``: a LegState per leg (fields leg1..leg6, the outputs in
-        LegState's field order), then ``held``.  The six LegStates of a step are built as six rows
-        of one layout (each with its leg's field key) and reshaped to one row per step."""
-        out = outputs[idx]
+        LegState's field order, fixed 64-bit doubles), then ``held``.  The six LegStates of a
+        step have one layout, so a step's are one block: the keys in place (:data:`_LEG_TEMPLATE`)
+        and the values copied in as 8-byte items, gathered by one index (:data:`_LEG_COLUMNS`)."""
         g = idx.size
-        m = g * N_LEGS      # rows (step, leg), step-major
-        values = np.stack([out[:, cols] for _, cols in rec.LEG_COLUMNS], axis=2).reshape(m, -1)
-        legs = pw.Rows(m).raw(np.tile(_LEG_KEYS, (g, 1))).doubles(1, values)
-        r = pw.Rows(g).sub(1, _ts_rows(ts)).raw(legs.matrix().reshape(g, -1))
+        values = np.ascontiguousarray(outputs[idx][:, _LEG_COLUMNS], dtype="<f8")     # (g, 6, fields)
+        block = np.empty((g, _LEG_TEMPLATE.size), dtype=np.uint8)
+        block[...] = _LEG_TEMPLATE
+        if g:
+            k = _LEG_COLUMNS.shape[1]
+            dst = np.ndarray((g, N_LEGS, k), dtype="V8", buffer=block, offset=_LEG_KEY_WIDTH + 1,
+                             strides=(_LEG_TEMPLATE.size, _LEG_TEMPLATE.size // N_LEGS, 9))
+            dst[...] = values.view("V8")
+        r = pw.Rows(g).sub(1, _ts_rows(ts)).raw(block)
         # then ``held`` (at every step, also false: one row layout for the vectorised encoder)
         return r.small_uint(len(schemas.LEG_FIELDS) + 2, held[idx].astype(np.uint8))
 
