@@ -8,8 +8,9 @@ times its size and reduced by averaging: the lines and points come out anti-alia
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from functools import cache
 from importlib.util import find_spec
 from pathlib import Path
@@ -107,9 +108,45 @@ class Chart:
         return Panel(self, box, xlim, ylim, title, xlabel, ylabel, xticks)
 
     def save(self, path: Path) -> Path:
-
-        self.image.reduce(self.s).save(path, "PNG", compress_level=1)
+        """Write the PNG (in a background thread inside :func:`saving_in_background`)."""
+        if _background is not None:
+            _background.append(_pool().submit(_write_png, self.image, self.s, path))
+        else:
+            _write_png(self.image, self.s, path)
         return path
+
+
+def _write_png(image, scale: int, path: Path) -> None:
+    image.reduce(scale).save(path, "PNG", compress_level=1)
+
+
+#: The PNG writes pending inside :func:`saving_in_background` (None outside it).
+_background: list | None = None
+
+
+@cache
+def _pool():
+    from concurrent.futures import ThreadPoolExecutor
+
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
+
+
+@contextlib.contextmanager
+def saving_in_background() -> Iterator[None]:
+    """Charts saved inside are reduced and encoded in a thread (Pillow releases the GIL there) while
+    the caller draws the next chart or writes the report; all are written when it exits, and the
+    first error (a full disk: OSError) is raised there."""
+    global _background
+    outer, _background = _background, []
+    pending = _background
+    try:
+        yield
+    finally:
+        _background = outer
+        errors = [f.exception() for f in pending]
+        first = next((e for e in errors if e is not None), None)
+        if first is not None:
+            raise first
 
 
 class Panel:

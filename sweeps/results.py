@@ -476,7 +476,8 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     whole rows read back from ``OUT/cases``), default ``rows``.  objectives: the two of the Pareto
     view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`); actuators: (force [N], speed [m/s])
     ratings to list the designs they fit."""
-    from .analysis import DEFAULT_OBJECTIVES, pareto_front
+    from .analysis import DEFAULT_OBJECTIVES
+    from .raster import saving_in_background
 
     objectives = tuple(objectives) or DEFAULT_OBJECTIVES
     actuators = list(actuators or [])
@@ -487,6 +488,19 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = ""
     files = {"results table": write_parquet(study, rows if table is None else table, out_dir / "results.parquet",
                                             fmu_sha256)}
+    with saving_in_background():                 # PNGs encoded while the next chart and the report are made
+        files.update(_charts(study, rows, out_dir, objectives, actuators, fronts))
+        head, body = answer_lines(study, rows, objectives, actuators)
+        files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
+    return files
+
+
+def _charts(study: Study, rows, out_dir: Path, objectives: tuple[str, ...], actuators: list[tuple[float, float]],
+            fronts) -> dict[str, Path]:
+    """The PNG charts of a study, by label."""
+    from .analysis import pareto_front
+
+    files: dict[str, Path] = {}
     if any(r.get("ok") for r in rows):
         files["actuator requirements"] = plot_requirements(study, rows, out_dir / "actuator_requirements.png")
         for f in study.factors:
@@ -496,6 +510,4 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         front = pareto_front(rows, objectives)
         if front and len(objectives) == 2:
             files["Pareto front"] = plot_pareto(rows, objectives, front, out_dir / "pareto.png")  # type: ignore[arg-type]
-    head, body = answer_lines(study, rows, objectives, actuators)
-    files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files
