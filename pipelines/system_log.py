@@ -409,11 +409,18 @@ def system_property() -> str:
 
 
 def is_system_rrd(path: Path) -> bool:
-    """Whether the rrd at ``path`` is a system run's (it carries the :func:`system_property`)."""
+    """Whether the rrd at ``path`` is a system run's: by the summary.json beside it (its ``kind``)
+    when there is one, else by the rrd's :func:`system_property` (a read of the whole file: the
+    viewer's order of chunks puts the properties anywhere)."""
+    summary = Path(path).with_name("summary.json")
+    try:
+        return json.loads(summary.read_text(encoding="utf-8")).get("kind") == KIND
+    except (OSError, ValueError, AttributeError):
+        pass
     from rerun.chunk import RrdReader
 
     return any(str(c.entity_path) == f"/__properties/{system_property()}"
-               for c in RrdReader(path).stream().to_chunks() if c.is_static)
+               for c in RrdReader(path).stream() if c.is_static)
 
 
 def read_system_summary(path: Path) -> dict:
