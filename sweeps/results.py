@@ -194,7 +194,7 @@ def plot_factor(study: Study, rows: list[dict[str, Any]], factor: str, path: Pat
         x = np.array([cats.index(v) for v in values], dtype=float)
         ticks = [(float(k), str(t)) for k, t in enumerate(cats)]
         xlim = (-0.5, len(cats) - 0.5)
-    levels = np.unique(x)
+    levels = np.array(sorted(set(x.tolist())), dtype=float)   # np.unique would import numpy.ma (40 ms)
     jitter = 0.0 if numeric else 0.1
     ys = [np.array([r[f"leg{i + 1}.peak_force_N"] for r in ok], dtype=float) for i in range(N_LEGS)]
     others = len(study.factors) - 1
