@@ -471,9 +471,14 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     workers = 0
     check = None
     if pending and client is None:       # in this process: a small study is done before a cluster starts
+        early = None
+        if crosscheck and engine == "kernel" and blob is not None:
+            # the sample is drawn now and run on the FMU in a forked process while the kernel runs here
+            pick = _sample(study, [c for c in pending if not c.estimate_derivatives], crosscheck)
+            early = (pick, _fmu_rows_elsewhere(pick, blob)) if pick else None
         evaluated, interrupted = _run_here(pending, blob, record_root, store, done, on_row, pbar, engine)
         if crosscheck and engine == "kernel" and not interrupted:
-            check = _crosscheck(None, study, pending, done, store, blob, crosscheck)
+            check = _crosscheck(None, study, pending, done, store, blob, crosscheck, early)
     elif pending:
         with client() if callable(client) else contextlib.nullcontext(client) as cl:
             workers = worker_count(cl)
@@ -592,27 +597,68 @@ def _wait_for_workers(client: Any, say) -> None:
         time.sleep(0.2)
 
 
-def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries, store: CaseStore,
-                blob: FmuBlob | None, n: int) -> CrossCheck:
-    """Run ``n`` of this run's kernel cases (seeded random sample) on the FMU; compare every metric."""
-    import math
-
+def _sample(study: Study, cases: list[Case], n: int) -> list[Case]:
+    """``n`` of ``cases`` (a random sample seeded by the study's seed), in case order."""
     import numpy as np
+
+    if not cases:
+        return []
+    rng = np.random.default_rng(study.seed)
+    return [cases[i] for i in sorted(rng.choice(len(cases), size=min(n, len(cases)), replace=False))]
+
+
+def _fmu_rows(cases: list[Case], blob: FmuBlob) -> list[dict[str, Any]]:
+    return [run_batch([c], blob, None, "fmu")[0] for c in cases]
+
+
+def _fmu_rows_elsewhere(cases: list[Case], blob: FmuBlob) -> Any:
+    """A future of :func:`_fmu_rows` computed in a forked process (it inherits this one's imports),
+    so that the cross-check's FMU -- importing fmpy, loading the FMU, running it: 0.3 s for the
+    payload example's 2 cases -- runs on the second core while this process runs the kernel's cases;
+    None where there is no fork (the cross-check then runs after the cases)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    if "fork" not in mp.get_all_start_methods():
+        return None
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+    future = pool.submit(_fmu_rows, cases, blob)
+    pool.shutdown(wait=False)           # its process ends when the rows are made
+    return future
+
+
+def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries, store: CaseStore,
+                blob: FmuBlob | None, n: int, early: tuple[list[Case], Any] | None = None) -> CrossCheck:
+    """Run ``n`` of this run's kernel cases (seeded random sample) on the FMU; compare every metric.
+    early: (the sample, a future of its FMU rows or None) drawn before the cases ran (in this
+    process: :func:`_fmu_rows_elsewhere`); a case of it that failed on the kernel is not compared."""
+    import math
 
     from .case import RUN_COLUMNS
 
-    ran = [c for c in pending if (row := done.get(c.case_id)) is not None and row.get("ok")
-           and row.get("engine") == "kernel"]
-    if not ran or blob is None:
+    def ran(c: Case) -> bool:
+        row = done.get(c.case_id)
+        return row is not None and bool(row.get("ok")) and row.get("engine") == "kernel"
+
+    if blob is None:
         return CrossCheck([], [])
-    rng = np.random.default_rng(study.seed)
-    pick = [ran[i] for i in sorted(rng.choice(len(ran), size=min(n, len(ran)), replace=False))]
-    if client is None:
-        fmu_rows = [run_batch([c], blob, None, "fmu")[0] for c in pick]
+    if early is not None:
+        pick, future = early
+        try:
+            fmu_rows = future.result() if future is not None else _fmu_rows(pick, blob)
+        except Exception as exc:   # noqa: BLE001 -- the forked process died (BrokenProcessPool): say so
+            fmu_rows = [{"ok": False, "error": f"the FMU's process failed: {type(exc).__name__}: {exc}"}
+                        for _ in pick]
+        kept = [(c, r) for c, r in zip(pick, fmu_rows, strict=True) if ran(c)]
+        pick, fmu_rows = [c for c, _ in kept], [r for _, r in kept]
     else:
-        blob_future = client.scatter(blob, broadcast=True, hash=False)
-        futures = [client.submit(run_batch, [c], blob_future, None, "fmu", pure=False) for c in pick]
-        fmu_rows = [f.result()[0] for f in futures]
+        pick = _sample(study, [c for c in pending if ran(c)], n)
+        if client is None:
+            fmu_rows = _fmu_rows(pick, blob)
+        else:
+            blob_future = client.scatter(blob, broadcast=True, hash=False)
+            futures = [client.submit(run_batch, [c], blob_future, None, "fmu", pure=False) for c in pick]
+            fmu_rows = [f.result()[0] for f in futures]
     mismatches = []
     for case, fmu_row in zip(pick, fmu_rows, strict=True):
         kernel_row = store.read(case.case_id)          # the whole row: the fronts are compared too
@@ -628,6 +674,7 @@ def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries,
             if not same:
                 mismatches.append((case.index, col, value, other))
     return CrossCheck([c.index for c in pick], mismatches)
+
 
 def _progress(enabled: bool, total: int, skipped: int, n: int):
     if not enabled or total == 0:
