@@ -7,7 +7,7 @@
   finished yet, and writes each result as it arrives to ``<out>/cases/<case_id>.json`` (atomically),
   so an interrupted study loses only the cases in flight: running it again skips the finished ones.
   A case that fails is a finished case with its error (``--retry-failed`` runs those again); a
-  worker that dies is recorded the same way, and the study goes on.
+  task whose worker is lost runs again (:func:`_submit`), and the study goes on.
 * What the client keeps of each finished case is its :class:`Summaries` entry (the row without its
   force-speed fronts, about 1 KB); the whole rows stay on disk and :meth:`StudyRun.table` streams
   them back for the results table, so the client's memory per case is small and fixed.
