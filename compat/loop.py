@@ -44,15 +44,10 @@ class LoopRow:
 
 
 def _package(cache: Cache) -> Path:
-    from fmu import build as inverse_build
-    from fmu import models
-    from systems.build import shipped_loop, write_package
+    from systems.build import ensure_fmus, shipped_loop, write_package
 
     out = cache.root / "loop"
-    fmus = {"source": models.build_model_fmu("pose_source", out_dir=out),
-            "inverse": inverse_build.build_fmu(out),
-            "controller": models.build_model_fmu("controller", out_dir=out),
-            "plant": models.build_model_fmu("plant", out_dir=out)}
+    fmus = ensure_fmus(log=progress, out_dir=out)           # rebuilt when the sources changed
     return write_package(shipped_loop(), fmus, out / "closed_loop.ssp")
 
 

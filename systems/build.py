@@ -39,23 +39,23 @@ def texts(loop: Loop | None = None) -> dict[Path, str]:
     return {SSP_DIR / ssp.SSD_NAME: ssp.write_ssd(loop, DESCRIPTION), OSP_DIR / osp.FILE_NAME: osp.write_osp(loop)}
 
 
-def ensure_fmus(log=print, force: bool = False) -> dict[str, Path]:
-    """instance -> the FMU file, each (re)built when missing or stale."""
+def ensure_fmus(log=print, force: bool = False, out_dir: Path | None = None) -> dict[str, Path]:
+    """instance -> the FMU file in ``out_dir`` (default fmu/build), each (re)built when missing or stale."""
     from fmu import build as inverse_build
     from fmu import models
 
     out = {}
     for instance, name in BUILD_NAMES.items():
         if name is None:
-            target = inverse_build.fmu_path()
+            target = inverse_build.fmu_path() if out_dir is None else inverse_build.fmu_path(out_dir)
             if force or inverse_build.is_stale(target):
                 log(f"building {target.name} ...")
-                target = inverse_build.build_fmu()
+                target = inverse_build.build_fmu() if out_dir is None else inverse_build.build_fmu(out_dir)
             out[instance] = Path(target)
         else:
-            if force or models.is_model_stale(name):
+            if force or models.is_model_stale(name, models.model_fmu_path(name, out_dir)):
                 log(f"building {COMPONENTS[instance]}.fmu ...")
-            out[instance] = Path(models.build_model_fmu(name, force=force))
+            out[instance] = Path(models.build_model_fmu(name, out_dir=out_dir, force=force))
     return out
 
 

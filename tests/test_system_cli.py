@@ -6,26 +6,22 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import tempfile
 from pathlib import Path
 
 import pytest
 
 from pipelines import cli
-from systems.build import write_osp_dir, write_package
+from systems.build import ensure_fmus, write_osp_dir, write_package
 from systems.loop import make_loop
 
 
 @pytest.fixture(scope="module")
 def files():
-    from fmu import build as inverse_build
-    from fmu import models
-
+    # the FMUs in the session's folder shared by the test_system_* modules (each built once)
+    fmus = ensure_fmus(log=lambda m: None, out_dir=Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}")
     out = Path(tempfile.mkdtemp(prefix="stewart-system-cli-"))
-    fmus = {"source": models.build_model_fmu("pose_source", out_dir=out / "fmus"),
-            "inverse": inverse_build.build_fmu(out / "fmus"),
-            "controller": models.build_model_fmu("controller", out_dir=out / "fmus"),
-            "plant": models.build_model_fmu("plant", out_dir=out / "fmus")}
     return write_package(make_loop(), fmus, out / "closed_loop.ssp"), write_osp_dir(make_loop(), fmus, out / "osp")
 
 

@@ -7,6 +7,7 @@ not crash the loop and the status says where."""
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import pytest
 
 import stewart_core as sc
 from pipelines.trajectories import make_trajectory
-from systems.build import write_osp_dir, write_package
+from systems.build import ensure_fmus, write_osp_dir, write_package
 from systems.engines import run_system
 from systems.loop import KD, KP, make_loop
 
@@ -26,14 +27,8 @@ BEYOND = {"end": "0,0,1.0,0,0,0", "move": "1.0", "hold": "0.25"}
 
 @pytest.fixture(scope="module")
 def fmus():
-    from fmu import build as inverse_build
-    from fmu import models
-
-    out = Path(tempfile.mkdtemp(prefix="stewart-system-test-"))
-    return {"source": models.build_model_fmu("pose_source", out_dir=out),
-            "inverse": inverse_build.build_fmu(out),
-            "controller": models.build_model_fmu("controller", out_dir=out),
-            "plant": models.build_model_fmu("plant", out_dir=out)}
+    # one folder per test session, shared by the test_system_* modules: each FMU built once
+    return ensure_fmus(log=lambda m: None, out_dir=Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}")
 
 
 @pytest.fixture(scope="module")
