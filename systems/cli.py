@@ -142,10 +142,12 @@ def tracking_table(results) -> str:
              f"{'':10} {'':>7} {'[mm]':>20} {'[deg]':>17}"]
     for r in results:
         segs = r.status_segments()
-        status = "ok" if not segs else "; ".join(
+        status = "ok" if not segs and not r.message else "; ".join(
             f"{s['component']} {s['start_s']:.4g}-{s['end_s']:.4g} s: {', '.join(s['flags'])}"
             + (f" (legs {', '.join(map(str, s['legs_outside_stroke']))})" if s["legs_outside_stroke"] else "")
             for s in segs[:4]) + (f"; ... {len(segs) - 4} more" if len(segs) > 4 else "")
+        if r.message:
+            status = f"ended at t = {r.time_s[-1]:.6g} s" + (f"; {status}" if segs else "")
         lines.append(f"{r.engine:10} {r.n:7d} {r.max_position_error_mm():20.4f} {r.max_angle_error_deg():17.5f}  "
                      f"{status}")
         if r.message:

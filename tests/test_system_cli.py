@@ -104,3 +104,20 @@ def test_a_run_is_never_written_over_another(files, tmp_path, monkeypatch, capsy
     code, out, err = _main(["system", "run", str(files[0]), "--stop", "0.01", "-o", str(tmp_path)], monkeypatch, capsys)
     assert code == 2 and "exists and is not an empty directory" in err and len(err.strip().splitlines()) == 1
     assert (tmp_path / "summary.json").read_text() == "{}"
+
+
+def test_an_engine_ending_the_run_is_exit_1_with_its_message(files, tmp_path, monkeypatch, capsys):
+    from systems.loop import Loop
+
+    shipped = make_loop()
+    params = {**shipped.parameters, "inverse": {**shipped.parameters["inverse"], "infeasible_pose_policy": 0}}
+    fmus_dir = Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}"
+    package = write_package(Loop(params, shipped.step_s, shipped.stop_s), ensure_fmus(lambda m: None, out_dir=fmus_dir),
+                            tmp_path / "discard.ssp")
+    code, out, err = _main(["system", "run", str(package), "--trajectory", "p2p", "--traj-opt", "end=0,0,1.0,0,0,0",
+                            "-o", str(tmp_path / "out")], monkeypatch, capsys)
+    assert code == 1
+    assert "ended at t = " in next(ln for ln in out.splitlines() if ln.startswith("libcosim"))
+    message = next(ln for ln in out.splitlines() if "libcosim ended the run" in ln).strip()
+    assert "Step not complete" in message and err.strip() == f"stewart system: FMU error: {message}"
+    assert (tmp_path / "out" / "summary.json").is_file()        # the points up to there are logged
