@@ -19,7 +19,8 @@ DESCRIPTION = """\
 Run the StewartPlatform FMU (native build) in every host that can be installed or built here, each
 with infeasible_pose_policy 0, 1, 2 and its default, over one scenario (compat/scenario.py), and
 compare the forces with stewart_core; then the FMI 3.0 FMU (fmu/build3.py) in the hosts that load
-FMI 3.0 (fmpy, fmusim), the others one row each saying why not.
+FMI 3.0 (fmpy, fmusim), the others one row each saying why not; then the closed loop's SSP package
+(docs/system.md, compat/loop.py) on the selected engines that load SSP (libcosim, ecos, omsimulator).
 
 Hosts: fmpy, libcosim (libcosimpy), ecos (ecospy): pip; fmusim (Reference-FMUs + CVODE), fmuchecker
 (FMU Compliance Checker + FMI Library), omsimulator: built from source; vdmcheck2: Maven; wine: the
