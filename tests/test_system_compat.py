@@ -22,6 +22,12 @@ def test_the_pip_engines_run_the_loop_as_expected(rows):
     for r in rows:
         assert r.result == "completed" and r.points == r.expected_points
         assert r.max_diff_vs_libcosim is not None          # compared with libcosim's run of the same case
+        assert 0.0 < r.max_position_error_mm and 0.0 < r.max_angle_error_deg   # a delayed loop never tracks exactly
+    by = {(r.engine, r.case): r for r in rows}
+    for case in loop.CASES:                                # the same loop on both: the same errors
+        a, b = by[("libcosim", case)], by[("ecos", case)]
+        assert abs(a.max_position_error_mm - b.max_position_error_mm) < 1e-5
+        assert a.max_diff_vs_libcosim == 0.0 and b.max_diff_vs_libcosim > 0.0
     table = "\n".join(loop.table(rows))
     assert table.count("| completed |") == 4
 
