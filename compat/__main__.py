@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from compat import expectations, hosts, loop, report
+from compat import expectations, hosts, loop, models, report
 from compat.matrix import run_matrix
 from compat.toolchain import DEFAULT_CACHE, Cache, progress
 
@@ -20,7 +20,9 @@ Run the StewartPlatform FMU (native build) in every host that can be installed o
 with infeasible_pose_policy 0, 1, 2 and its default, over one scenario (compat/scenario.py), and
 compare the forces with stewart_core; then the FMI 3.0 FMU (fmu/build3.py) in the hosts that load
 FMI 3.0 (fmpy, fmusim), the others one row each saying why not; then the closed loop's SSP package
-(docs/system.md, compat/loop.py) on the selected engines that load SSP (libcosim, ecos, omsimulator).
+(docs/system.md, compat/loop.py) on the selected engines that load SSP (libcosim, ecos, omsimulator);
+then the closed loop's three FMUs (plant, controller, pose source; compat/models.py) on the selected
+checkers among fmusim, fmuchecker, vdmcheck2 (and VDMCheck3) and wine, FMI 2.0 and FMI 3.0.
 
 Hosts: fmpy, libcosim (libcosimpy), ecos (ecospy): pip; fmusim (Reference-FMUs + CVODE), fmuchecker
 (FMU Compliance Checker + FMI Library), omsimulator: built from source; vdmcheck2: Maven; wine: the
@@ -82,6 +84,13 @@ def main(argv: list[str] | None = None) -> int:
     # the closed loop's SSP package on the selected engines that load SSP (compat/loop.py)
     loop_rows = loop.run_loop(cache, [a.NAME for a in adapters])
     found += loop.problems(loop_rows, expected)
+    # the closed loop's three FMUs on the checkers (compat/models.py)
+    model_rows = []
+    if any(a.NAME in models.HOSTS for a in adapters):
+        progress("building the plant, controller and pose source FMUs (FMI 2.0 all platforms, FMI 3.0)")
+        model_rows = models.run_models(cache, adapters, models.model_fmus(cache, fmi3=False),
+                                       None if args.no_fmi3 else models.model_fmus(cache, fmi3=True))
+        found += models.problems(model_rows, expected)
     for rep in reports:
         if rep.info is None:
             print(f"{rep.name:12} unavailable: {rep.reason}")
@@ -92,12 +101,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'loop ' + r.engine:16} {r.case:10} {r.result:10} points {r.points} ({r.expected_points}) "
               f"{report._num(r.max_position_error_mm, '{:.3g}')} mm {report._num(r.max_angle_error_deg, '{:.3g}')} deg "
               f"vs libcosim {report._num(r.max_diff_vs_libcosim, '{:.2g}')} {r.message[:60]}")
+    for r in model_rows:
+        print(f"{r.model:12} {r.host:20} {r.result:12} rows {r.rows} ({r.expected_rows}) "
+              f"diff {report._num(r.max_diff, '{:.2g}')} {r.message[:60]}")
     for p in found:
         print(f"differs from compat/expected.toml: {p}")
     out = args.report or (DOC if args.hosts == "all" else None)
     if out is not None:
         command = "python -m compat " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-        report.write(out, reports, fmu, command.strip(), found, fmu3, loop_rows)
+        report.write(out, reports, fmu, command.strip(), found, fmu3, loop_rows, model_rows)
         progress(f"wrote {out}")
     return 1 if args.check and found else 0
 

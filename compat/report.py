@@ -73,7 +73,7 @@ def _policy_note(row: Row) -> str:
 
 
 def write(path: Path, reports: list[HostReport], fmu: Path, command: str, problems: list[str],
-          fmu3: Path | None = None, loop_rows: list | None = None) -> None:
+          fmu3: Path | None = None, loop_rows: list | None = None, model_rows: list | None = None) -> None:
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     digest = hashlib.sha256(fmu.read_bytes()).hexdigest()[:16]
     fmi3_text = "" if fmu3 is None else (
@@ -125,6 +125,17 @@ def write(path: Path, reports: list[HostReport], fmu: Path, command: str, proble
                   "point-to-point move and on the 1 Hz six-axis sine with feedforward; *max pose diff vs libcosim* "
                   "is the largest difference of the plant's pose from libcosim's run at the same step.", ""]
         lines += table(loop_rows)
+    if model_rows:
+        from compat import models
+
+        refs = "; ".join(f"{c.model}: {c.reference}" for c in models.CASES.values())
+        lines += ["", "## The closed loop's FMUs (plant, controller, pose source)", "",
+                  "The three FMUs of [plant.md](plant.md), FMI 2.0 (the all-platforms build: wine runs its win64 "
+                  "binary) and FMI 3.0, on the checkers the inverse FMU passes (`compat/models.py`): each model's own "
+                  "case of smooth, feasible inputs (the pose source: its default move), every host's rows compared "
+                  f"with a reference independent of the hosts ({refs}); *max abs diff* in the outputs' units "
+                  "(m, m/s, rad, N); a status other than 0 stops the row.", ""]
+        lines += models.table(model_rows)
     lines += ["", "## Against the expectation (`compat/expected.toml`)", ""]
     lines += [f"* {p}" for p in problems] if problems else ["Every run as expected."]
     lines += ["", "## Hosts", ""]

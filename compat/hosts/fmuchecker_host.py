@@ -75,22 +75,48 @@ def _input_csv(path: Path, step_s: float, policy: int | None) -> None:
         csv.writer(f).writerows(rows)
 
 
-def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
-    inputs, out, log = work / "input.csv", work / "result.csv", work / "checker.log"
+def _check(info: HostInfo, fmu: Path, inputs: Path | None, step_s: float, stop_s: float, work: Path):
+    """Run the checker; (header, rows, ok, message, time it says the loop ended), rows None without a result."""
+    out, log = work / "result.csv", work / "checker.log"
+    out.unlink(missing_ok=True)
     (work / "unzipped").mkdir(exist_ok=True)    # -z needs the folder to exist
-    _input_csv(inputs, info.step_s, policy)
-    cmd = [info.extra["exe"], "-i", str(inputs), "-o", str(out), "-e", str(log), "-f", "-l", "3",
-           "-h", str(info.step_s), "-s", str(scenario.STOP_S), "-n", "0", "-z", str(work / "unzipped"), str(fmu)]
-    progress(f"fmuchecker policy {scenario.policy_label(policy)}")
+    cmd = [info.extra["exe"], *(["-i", str(inputs)] if inputs else []), "-o", str(out), "-e", str(log), "-f",
+           "-l", "3", "-h", str(step_s), "-s", str(stop_s), "-n", "0", "-z", str(work / "unzipped"), str(fmu)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     text = log.read_text(errors="replace") if log.exists() else proc.stderr
     fatal = [ln for ln in text.splitlines() if "FATAL" in ln or "ERROR" in ln]
     message = last_line(fatal[-1] if fatal else "") or last_line(text)
     if not out.exists() or out.stat().st_size == 0:
-        return Outcome.failed(f"exit {proc.returncode}: {message}")
+        return None, None, False, f"exit {proc.returncode}: {message}", None
     with open(out, newline="") as f:
         rows = list(csv.reader(f))
-    table = scenario.table_from_rows(rows[0], rows[1:])
     at = _TERMINATED_AT.search(message)
-    return Outcome.from_table(table, proc.returncode == 0 and not fatal, message if fatal else "",
-                              float(at.group(1)) if at else None)
+    return (rows[0], rows[1:], proc.returncode == 0 and not fatal, message if fatal else "",
+            float(at.group(1)) if at else None)
+
+
+def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    inputs = work / "input.csv"
+    _input_csv(inputs, info.step_s, policy)
+    progress(f"fmuchecker policy {scenario.policy_label(policy)}")
+    header, rows, ok, message, at = _check(info, fmu, inputs, info.step_s, scenario.STOP_S, work)
+    if rows is None:
+        return Outcome.failed(message)
+    return Outcome.from_table(scenario.table_from_rows(header, rows), ok, message, at)
+
+
+def run_case(info: HostInfo, fmu: Path, case, work: Path) -> Outcome:
+    """A closed-loop model's case (compat/models.py): its inputs as the checker's input CSV."""
+    inputs = None
+    if case.inputs:
+        inputs = work / "input.csv"
+        t = case.times()
+        with open(inputs, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", *case.inputs])
+            w.writerows([repr(float(tk)), *(repr(float(v)) for v in row)] for tk, row in zip(t, case.signal(t),
+                                                                                              strict=True))
+    header, rows, ok, message, at = _check(info, fmu, inputs, case.step_s, case.stop_s, work)
+    if rows is None:
+        return Outcome.failed(message)
+    return Outcome.from_table(scenario.table_from_rows(header, rows), ok, message, at)

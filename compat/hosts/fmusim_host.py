@@ -18,6 +18,8 @@ import csv
 import subprocess
 from pathlib import Path
 
+import numpy as np
+
 from compat import fmi3 as fmi3_scenario
 from compat import scenario
 from compat.hosts.base import HostInfo, Outcome, last_line
@@ -87,24 +89,71 @@ def prepare(cache: Cache) -> HostInfo:
     return HostInfo(NAME, REFERENCE_FMUS[1], versions, {"exe": str(exe)})
 
 
-def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
-    from fmpy import read_model_description
-    fmi3 = read_model_description(str(fmu), validate=False).fmiVersion.startswith("3")
-    input_csv = work / "input.csv"
-    (fmi3_scenario.write_input_csv3 if fmi3 else scenario.write_input_csv)(input_csv, info.step_s)
+def _simulate(info: HostInfo, fmu: Path, input_csv: Path | None, recorded, start_values: dict, stop_s: float,
+              step_s: float, work: Path):
+    """Run fmusim; (header, rows, exit code, message), rows None without a result file."""
     out = work / "result.csv"
-    cmd = [info.extra["exe"], "--interface-type", "cs", "--stop-time", str(scenario.STOP_S),
-           "--output-interval", str(info.step_s), "--input-file", str(input_csv), "--output-file", str(out)]
-    for name in (fmi3_scenario.RECORDED3 if fmi3 else scenario.RECORDED):
+    out.unlink(missing_ok=True)
+    cmd = [info.extra["exe"], "--interface-type", "cs", "--stop-time", str(stop_s),
+           "--output-interval", str(step_s), "--output-file", str(out)]
+    if input_csv is not None:
+        cmd += ["--input-file", str(input_csv)]
+    for name in recorded:
         cmd += ["--output-variable", name]
-    if policy is not None:
-        cmd += ["--start-value", scenario.POLICY_PARAMETER, str(policy)]
-    progress(f"fmusim policy {scenario.policy_label(policy)}")
+    for name, value in start_values.items():
+        cmd += ["--start-value", name, str(value)]
     proc = subprocess.run(cmd + [str(fmu)], capture_output=True, text=True, timeout=600)
     message = last_line(proc.stderr) or last_line(proc.stdout)
     if not out.exists() or out.stat().st_size == 0:
-        return Outcome.failed(f"exit {proc.returncode}: {message}")
+        return None, None, proc.returncode, message
     with open(out, newline="") as f:
         rows = list(csv.reader(f))
-    table = (fmi3_scenario.table_from_rows3 if fmi3 else scenario.table_from_rows)(rows[0], rows[1:])
-    return Outcome.from_table(table, proc.returncode == 0, message if proc.returncode else "")
+    return rows[0], rows[1:], proc.returncode, message
+
+
+def _is_fmi3(fmu: Path) -> bool:
+    from fmpy import read_model_description
+    return read_model_description(str(fmu), validate=False).fmiVersion.startswith("3")
+
+
+def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    fmi3 = _is_fmi3(fmu)
+    input_csv = work / "input.csv"
+    (fmi3_scenario.write_input_csv3 if fmi3 else scenario.write_input_csv)(input_csv, info.step_s)
+    progress(f"fmusim policy {scenario.policy_label(policy)}")
+    header, rows, code, message = _simulate(
+        info, fmu, input_csv, fmi3_scenario.RECORDED3 if fmi3 else scenario.RECORDED,
+        {} if policy is None else {scenario.POLICY_PARAMETER: policy}, scenario.STOP_S, info.step_s, work)
+    if rows is None:
+        return Outcome.failed(f"exit {code}: {message}")
+    table = (fmi3_scenario.table_from_rows3 if fmi3 else scenario.table_from_rows)(header, rows)
+    return Outcome.from_table(table, code == 0, message if code else "")
+
+
+def run_case(info: HostInfo, fmu: Path, case, work: Path) -> Outcome:
+    """A closed-loop model's case (compat/models.py): its inputs as a CSV (FMI 3.0: one column per array)."""
+    from compat import models
+
+    fmi3 = _is_fmi3(fmu)
+    t = case.times()
+    values = case.signal(t)
+    input_csv = None
+    if case.inputs:
+        input_csv = work / "input.csv"
+        groups = models.arrays(case.inputs) if fmi3 else {n: [n] for n in case.inputs}
+        column = {n: i for i, n in enumerate(case.inputs)}
+        with open(input_csv, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", *groups])
+            for k, tk in enumerate(t):
+                w.writerow([repr(float(tk)), *(" ".join(repr(float(values[k, column[e]])) for e in elements)
+                                               for elements in groups.values())])
+    recorded = (*case.reals, *case.integers)
+    names = list(models.arrays(recorded)) if fmi3 else list(recorded)
+    header, rows, code, message = _simulate(info, fmu, input_csv, names, {}, case.stop_s, case.step_s, work)
+    if rows is None:
+        return Outcome.failed(f"exit {code}: {message}")
+    names = [h.strip().strip('"') for h in header]
+    table = {n: np.array([[float(x) for x in r[i].split()] for r in rows if r]) for i, n in enumerate(names)}
+    table = models.to_scalars(table, recorded) if fmi3 else {n: v[:, 0] for n, v in table.items()}
+    return Outcome.from_table(table, code == 0, message if code else "")

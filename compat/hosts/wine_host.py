@@ -52,7 +52,10 @@ def _windows_path(path: Path) -> str:
     return "Z:" + str(path).replace("/", "\\")
 
 
-def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+def _play(info: HostInfo, fmu: Path, inputs, values, reals, integers, params, step_s: float, work: Path,
+          ) -> Outcome:
+    """Run table_host on the FMU's win64 DLL: ``values`` (n, len(inputs)) set at the n points, ``reals`` and
+    ``integers`` recorded (names), ``params`` [(name, integer)] set before initialization."""
     from fmpy import read_model_description
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -63,20 +66,15 @@ def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
     dll = unzipped / "binaries" / "win64" / f"{md.coSimulation.modelIdentifier}.dll"
     if not dll.exists():
         return Outcome.failed(f"the FMU has no {dll.relative_to(unzipped)}")
-    t, values = scenario.input_rows(info.step_s)
-    real_names = (*scenario.INPUTS, *scenario.FORCES)
-    int_names = (scenario.STATUS, scenario.POLICY_PARAMETER)
-    params = [] if policy is None else [(vr[scenario.POLICY_PARAMETER], policy)]
     lines = [f"{_windows_path(dll)} {md.guid} file:///{_windows_path(unzipped / 'resources').replace(chr(92), '/')}",
-             f"{info.step_s!r} {len(t) - 1}",
-             " ".join(map(str, [len(scenario.INPUTS), *(vr[n] for n in scenario.INPUTS)])),
-             " ".join(map(str, [len(real_names), *(vr[n] for n in real_names)])),
-             " ".join(map(str, [len(int_names), *(vr[n] for n in int_names)])),
-             " ".join(map(str, [len(params), *(x for p in params for x in p)]))]
+             f"{step_s!r} {len(values) - 1}",
+             " ".join(map(str, [len(inputs), *(vr[n] for n in inputs)])),
+             " ".join(map(str, [len(reals), *(vr[n] for n in reals)])),
+             " ".join(map(str, [len(integers), *(vr[n] for n in integers)])),
+             " ".join(map(str, [len(params), *(x for name, value in params for x in (vr[name], value))]))]
     lines += [" ".join(repr(float(v)) for v in row) for row in values]
     plan = work / "plan.txt"
     plan.write_text("\n".join(lines) + "\n")
-    progress(f"wine policy {scenario.policy_label(policy)}")
     proc = subprocess.run([info.extra["wine"], info.extra["exe"], _windows_path(plan)], capture_output=True,
                           text=True, timeout=900,
                           env={**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": info.extra["prefix"]})
@@ -87,6 +85,19 @@ def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
     rows = [ln.split(",") for ln in proc.stdout.splitlines() if ln and ln[0].isdigit()]
     if not rows:
         return Outcome.failed(message or "no output")
-    table = scenario.table_from_rows(["time", *real_names, *int_names], rows)
+    table = scenario.table_from_rows(["time", *reals, *integers], rows)
     return Outcome.from_table(table, proc.returncode == 0, message)
 
+
+def run(info: HostInfo, fmu: Path, policy: int | None, work: Path) -> Outcome:
+    _, values = scenario.input_rows(info.step_s)
+    params = [] if policy is None else [(scenario.POLICY_PARAMETER, policy)]
+    progress(f"wine policy {scenario.policy_label(policy)}")
+    return _play(info, fmu, scenario.INPUTS, values, (*scenario.INPUTS, *scenario.FORCES),
+                 (scenario.STATUS, scenario.POLICY_PARAMETER), params, info.step_s, work)
+
+
+def run_case(info: HostInfo, fmu: Path, case, work: Path) -> Outcome:
+    """A closed-loop model's case (compat/models.py) on the win64 binary of its all-platforms build."""
+    values = case.signal(case.times())
+    return _play(info, fmu, case.inputs, values, case.reals, case.integers, [], case.step_s, work)
