@@ -209,9 +209,11 @@ def model_fmus(cache: Cache, fmi3: bool) -> dict[str, Path]:
     return {m: models.build_model_fmu(m, all_platforms=True, out_dir=out) for m in CASES}
 
 
-def run_models(cache: Cache, adapters, fmus: dict[str, Path], fmus3: dict[str, Path] | None = None) -> list[ModelRow]:
+def run_models(cache: Cache, adapters, fmus: dict[str, Path], fmus3: dict[str, Path] | None = None,
+               work: Path | None = None) -> list[ModelRow]:
     """One row per model, host (of :data:`HOSTS` among ``adapters``) and FMI version; a host that cannot run
-    a version, or cannot be had, is one row saying why."""
+    a version, or cannot be had, is one row saying why.  The runs' files go to the cache's ``runs/``, or
+    under ``work``."""
     from compat.matrix import os_arch, report_name
 
     chosen = [a for a in adapters if a.NAME in HOSTS]
@@ -235,11 +237,13 @@ def run_models(cache: Cache, adapters, fmus: dict[str, Path], fmus3: dict[str, P
                 continue
             for model, fmu in files.items():
                 case = CASES[model]
-                work = cache.runs(f"model-{model}-{name.replace(' (FMI 3.0)', '-fmi3')}")
+                slug = f"model-{model}-{name.replace(' (FMI 3.0)', '-fmi3')}"
+                folder = cache.runs(slug) if work is None else work / slug
+                folder.mkdir(parents=True, exist_ok=True)
                 start = time.perf_counter()
                 try:
-                    outcome = (adapter.run(info, fmu, None, work) if getattr(adapter, "STATIC", False)
-                               else adapter.run_case(info, fmu, case, work))
+                    outcome = (adapter.run(info, fmu, None, folder) if getattr(adapter, "STATIC", False)
+                               else adapter.run_case(info, fmu, case, folder))
                 except Exception as exc:        # an adapter bug is the row's message, the matrix goes on
                     outcome = Outcome.failed(f"{type(exc).__name__}: {exc}")
                     progress(traceback.format_exc())

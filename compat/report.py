@@ -134,7 +134,12 @@ def write(path: Path, reports: list[HostReport], fmu: Path, command: str, proble
                   "binary) and FMI 3.0, on the checkers the inverse FMU passes (`compat/models.py`): each model's own "
                   "case of smooth, feasible inputs (the pose source: its default move), every host's rows compared "
                   f"with a reference independent of the hosts ({refs}); *max abs diff* in the outputs' units "
-                  "(m, m/s, rad, N); a status other than 0 stops the row.", ""]
+                  "(m, m/s, rad, N); a status other than 0 stops the row. The plant's rows on the Compliance Checker "
+                  "and wine differ from fmpy's by up to 7e-13 (pose_dot.roll, rad/s): the hosts hand the FMU the "
+                  "table's forces within an ulp of each other (fmpy, fmusim and the checker interpolate the CSV at "
+                  "their own time stamps, table_host reads the values as written), and the platform, driven open "
+                  "loop, tilts away from home (pitch -0.06 rad after 1 s), which grows such a difference over the "
+                  "run; `compat/expected.toml` bounds it at 1e-10.", ""]
         lines += models.table(model_rows)
     lines += ["", "## Against the expectation (`compat/expected.toml`)", ""]
     lines += [f"* {p}" for p in problems] if problems else ["Every run as expected."]

@@ -38,6 +38,14 @@ def built_model_fmu(name: str) -> Path:
 
 
 @functools.cache
+def built_model_fmu3(name: str) -> Path:
+    """The FMI 3.0 FMU of closed-loop model ``name``, built once per session (host binary)."""
+    from fmu.build3 import build_fmu3
+
+    return build_fmu3(model=name, dest=_root() / f"{models.native_model(name).model_identifier}-fmi3.fmu")
+
+
+@functools.cache
 def built_inverse_fmu() -> Path:
     """The inverse-dynamics FMU (StewartPlatform), host binary, built once per session."""
     return build_fmu(_root() / "inverse")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from model_fmu_support import ModelSlave, built_model_fmu, run_compliance_checker
+from model_fmu_support import ModelSlave, built_model_fmu, built_model_fmu3, run_compliance_checker
 
 import stewart_core as sc
 from stewart_core.vocabulary import POSE_AXES
@@ -470,14 +470,12 @@ def test_e_fmu_compliance_checker_passes(tmp_path):
 # ------------------------------------------------------------------------ the FMI 3.0 build
 
 
-def test_fmi3_plant_steps_bitwise_like_the_fmi2_plant(plant, tmp_path):
+def test_fmi3_plant_steps_bitwise_like_the_fmi2_plant(plant):
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Slave
     from fmpy.validation import validate_fmu
 
-    from fmu.build3 import build_fmu3
-
-    fmu3 = build_fmu3(model="plant", dest=tmp_path / "StewartPlatformPlant-fmi3.fmu")
+    fmu3 = built_model_fmu3("plant")
     assert validate_fmu(str(fmu3)) == []
     md3 = read_model_description(str(fmu3))
     arrays = {v.name: v for v in md3.modelVariables}
