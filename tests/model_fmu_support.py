@@ -5,6 +5,7 @@ FMU2Slave wrapper with name-based access that captures the FMU's log messages an
 from __future__ import annotations
 
 import functools
+import os
 import subprocess
 import tempfile
 from pathlib import Path
@@ -23,18 +24,20 @@ from fmpy.fmi2 import calloc as fmpy_calloc
 from fmpy.fmi2 import free as fmpy_free
 
 from fmu import models
-from fmu.build import build_fmu
+from fmu.build import build_fmu, fmu_path, is_stale
 
 
-@functools.lru_cache(maxsize=1)
-def _root() -> Path:
-    return Path(tempfile.mkdtemp(prefix="stewart_model_fmu_test_"))
+def session_fmu_dir() -> Path:
+    """The session's folder of host-binary FMUs (inverse and closed loop), shared with the test_system_*
+    modules (:func:`systems.build.ensure_fmus` there finds them up to date), so each is built once."""
+    return Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}"
 
 
 @functools.cache
 def built_model_fmu(name: str) -> Path:
-    """The FMU of closed-loop model ``name``, built once per session (host binary)."""
-    return build_fmu(model=name, dest=_root() / f"{models.native_model(name).model_identifier}.fmu")
+    """The FMU of closed-loop model ``name``, built once per session (host binary; reused when another
+    module of the session built it already: the build's staleness check)."""
+    return models.build_model_fmu(name, out_dir=session_fmu_dir())
 
 
 @functools.cache
@@ -42,13 +45,14 @@ def built_model_fmu3(name: str) -> Path:
     """The FMI 3.0 FMU of closed-loop model ``name``, built once per session (host binary)."""
     from fmu.build3 import build_fmu3
 
-    return build_fmu3(model=name, dest=_root() / f"{models.native_model(name).model_identifier}-fmi3.fmu")
+    return build_fmu3(model=name, dest=session_fmu_dir() / f"{models.native_model(name).model_identifier}-fmi3.fmu")
 
 
 @functools.cache
 def built_inverse_fmu() -> Path:
     """The inverse-dynamics FMU (StewartPlatform), host binary, built once per session."""
-    return build_fmu(_root() / "inverse")
+    target = fmu_path(session_fmu_dir())
+    return target if not is_stale(target, platforms="host") else build_fmu(session_fmu_dir())
 
 
 @functools.cache

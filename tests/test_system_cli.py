@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import tempfile
 from pathlib import Path
 
 import pytest
+from model_fmu_support import session_fmu_dir
 
 from pipelines import cli
 from systems.build import ensure_fmus, write_osp_dir, write_package
@@ -20,7 +20,7 @@ from systems.loop import make_loop
 @pytest.fixture(scope="module")
 def files():
     # the FMUs in the session's folder shared by the test_system_* modules (each built once)
-    fmus = ensure_fmus(log=lambda m: None, out_dir=Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}")
+    fmus = ensure_fmus(log=lambda m: None, out_dir=session_fmu_dir())
     out = Path(tempfile.mkdtemp(prefix="stewart-system-cli-"))
     return write_package(make_loop(), fmus, out / "closed_loop.ssp"), write_osp_dir(make_loop(), fmus, out / "osp")
 
@@ -111,7 +111,7 @@ def test_an_engine_ending_the_run_is_exit_1_with_its_message(files, tmp_path, mo
 
     shipped = make_loop()
     params = {**shipped.parameters, "inverse": {**shipped.parameters["inverse"], "infeasible_pose_policy": 0}}
-    fmus_dir = Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}"
+    fmus_dir = session_fmu_dir()
     package = write_package(Loop(params, shipped.step_s, shipped.stop_s), ensure_fmus(lambda m: None, out_dir=fmus_dir),
                             tmp_path / "discard.ssp")
     code, out, err = _main(["system", "run", str(package), "--trajectory", "p2p", "--traj-opt", "end=0,0,1.0,0,0,0",

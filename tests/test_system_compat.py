@@ -4,16 +4,25 @@ compat/expected.toml's [closed_loop] says, and a row that breaks a bound is name
 from __future__ import annotations
 
 import dataclasses
+import shutil
 
 import pytest
+from model_fmu_support import session_fmu_dir
 
 from compat import expectations, loop
 from compat.toolchain import Cache
+from systems.build import ensure_fmus
 
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory):
-    return loop.run_loop(Cache(tmp_path_factory.mktemp("compat-cache")), ["libcosim", "ecos"])
+    cache = Cache(tmp_path_factory.mktemp("compat-cache"))
+    # the session's FMUs (built once, shared with the test_system_* modules) seed the loop's folder, which
+    # run_loop's staleness check (systems.build.ensure_fmus) then reuses instead of building them again
+    (cache.root / "loop").mkdir()
+    for fmu in ensure_fmus(log=lambda m: None, out_dir=session_fmu_dir()).values():
+        shutil.copyfile(fmu, cache.root / "loop" / fmu.name)
+    return loop.run_loop(cache, ["libcosim", "ecos"])
 
 
 def test_the_pip_engines_run_the_loop_as_expected(rows):

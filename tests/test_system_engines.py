@@ -7,12 +7,11 @@ not crash the loop and the status says where."""
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from model_fmu_support import session_fmu_dir
 
 import stewart_core as sc
 from pipelines.trajectories import make_trajectory
@@ -28,7 +27,7 @@ BEYOND = {"end": "0,0,1.0,0,0,0", "move": "1.0", "hold": "0.25"}
 @pytest.fixture(scope="module")
 def fmus():
     # one folder per test session, shared by the test_system_* modules: each FMU built once
-    return ensure_fmus(log=lambda m: None, out_dir=Path(tempfile.gettempdir()) / f"stewart-system-fmus-{os.getpid()}")
+    return ensure_fmus(log=lambda m: None, out_dir=session_fmu_dir())
 
 
 @pytest.fixture(scope="module")
