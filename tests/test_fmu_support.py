@@ -8,6 +8,7 @@ from __future__ import annotations
 import functools
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +23,12 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi2 import calloc as fmpy_calloc
 from fmpy.fmi2 import free as fmpy_free
+from lxml import etree
 
 import stewart_core as sc
+from fmu import build
 from fmu import stewart_platform_interface as spi
-from fmu.build import KINDS, build_fmu
+from fmu.build import KINDS, build_fmu, fmu_path, is_stale
 
 POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
 INPUT_NAMES = [v.name for v in spi.variables() if v.causality == "input"]
@@ -43,7 +46,20 @@ def _build_root() -> Path:
 @functools.cache
 def built_fmu(kind: str = "native") -> Path:
     """The FMU of ``kind`` (``native`` or ``pythonfmu``), built once per test session into a
-    temporary folder; the native one with every platform's binary (the distributable FMU)."""
+    temporary folder; the native one with every platform's binary (the distributable FMU).  A native
+    FMU in fmu/build that is up to date with every platform (CI's ``stewart build-fmu --all-platforms``
+    before pytest) is copied instead of built again: the same bytes (the build is reproducible), and the
+    copy is checked by the same staleness test (GUID = hash of the current sources and toolchains)."""
+    target = fmu_path(_build_root(), kind)
+    if kind == "native" and not is_stale(fmu_path(), platforms="all"):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(fmu_path(), target)     # a copy: a later rebuild of fmu/build cannot change it
+        # and with this process's time stamp (a build of an older commit of the same sources has another
+        # generationDateAndTime, which test_fmu_build's byte-for-byte rebuild would rightly tell apart)
+        with zipfile.ZipFile(target) as zf:
+            stamp = etree.fromstring(zf.read("modelDescription.xml")).get("generationDateAndTime")
+        if not is_stale(target, platforms="all") and stamp == build._generation_time():
+            return target
     return build_fmu(_build_root(), kind=kind, platforms="all")
 
 
