@@ -9,6 +9,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from model_fmu_support import built_inverse_fmu
 from test_fmu_support import built_fmu
 
 from fmu import build, native_build
@@ -19,8 +20,9 @@ ALL = ("linux64", "win64", "darwin64")
 
 
 @pytest.fixture(scope="module")
-def host_fmu(tmp_path_factory) -> Path:
-    return build.build_fmu(tmp_path_factory.mktemp("host"), platforms="host")
+def host_fmu() -> Path:
+    # the session's host build (build.build_fmu(..., platforms="host"), shared with the closed-loop tests)
+    return built_inverse_fmu()
 
 
 def binaries(fmu: Path) -> list[str]:
