@@ -1,10 +1,11 @@
-"""The closed loop's three FMUs in the compatibility matrix (compat/models.py, docs/compatibility.md): fmusim
-(FMI 2.0 and 3.0) and the FMU Compliance Checker, as `python -m compat` built them into its cache, run each
-model's case on the session's FMUs (tests/model_fmu_support.py) and must match compat/expected.toml's
-[models] (a row per point, status 0, within the tolerance of the model's reference); the FMI 3.0 row of a
-host without FMI 3.0 says why.  Also: the references catch a wrong output, and the comparison a stop, a
-short run, a failed static check and a host without an expectation.  (VDMCheck and wine run in the full
-matrix only: a JVM per FMU, the all-platforms build.)"""
+"""The closed loop's three FMUs in the compatibility matrix (compat/models.py, docs/compatibility.md): the
+references each host's run is compared with catch a wrong output, and the comparison a stop, a short run,
+a failed static check and a host without an expectation.
+
+The host runs themselves (fmusim in FMI 2.0 and 3.0, the FMU Compliance Checker, VDMCheck2/3, wine) need
+tools built from fetched sources, which a CI machine cannot fetch: they run in the full matrix,
+`python -m compat --hosts all --check`, whose result docs/compatibility.md records -- not here, where
+they could only skip."""
 
 from __future__ import annotations
 
@@ -12,35 +13,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from model_fmu_support import built_model_fmu, built_model_fmu3
 
-from compat import expectations, hosts, models
-from compat.toolchain import DEFAULT_CACHE, Cache
-
-TOOLS = {"fmusim": "install/fmusim/fmusim", "fmuchecker": "install/fmuchecker/fmuCheck.linux64"}
-
-
-@pytest.fixture(scope="module")
-def model_rows(tmp_path_factory):
-    missing = [n for n, rel in TOOLS.items() if not (DEFAULT_CACHE / rel).is_file()]
-    if missing:
-        pytest.skip(f"needs {', '.join(missing)}, built by `python -m compat --hosts all` into {DEFAULT_CACHE}")
-    fmus = {m: built_model_fmu(m) for m in models.CASES}
-    fmus3 = {m: built_model_fmu3(m) for m in models.CASES}
-    return models.run_models(Cache(DEFAULT_CACHE), hosts.select(",".join(TOOLS)), fmus, fmus3,
-                             work=tmp_path_factory.mktemp("model_runs"))
-
-
-def test_the_models_run_on_fmusim_and_the_checker_as_compat_expected_toml_says(model_rows):
-    assert [(r.model, r.host) for r in model_rows] == [
-        (m, h) for h in ("fmusim", "fmusim (FMI 3.0)", "fmuchecker", "fmuchecker (FMI 3.0)") for m in models.CASES]
-    problems = models.problems(model_rows, expectations.load())
-    assert problems == [], "\n".join(problems)
-    ran = [r for r in model_rows if r.result != "unavailable"]
-    assert all(r.rows == r.expected_rows == len(models.CASES[r.model].times()) for r in ran)
-    assert all(r.max_diff is not None and r.max_diff < 1e-9 for r in ran)
-    assert {r.message for r in model_rows if r.result == "unavailable"} == {
-        "no FMI 3.0: the FMU Compliance Checker checks FMI 1.0 and 2.0 FMUs only"}
+from compat import expectations, models
 
 
 def _table(case: models.Case, outputs: np.ndarray) -> dict[str, np.ndarray]:
