@@ -7,19 +7,11 @@
  * variables mean is the model's (fmu_model.h).  No global mutable state: everything lives in the
  * instance, allocated with the host's allocateMemory callback.
  *
- * FMU states: an fmi2FMUstate is the serialized byte image itself, so get/set and
- * serialize/deserialize share one validated format:
- *     0  char[8]   magic "SPFMUST\0"
- *     8  uint32    format version (SP_STATE_VERSION)
- *    12  uint32    byte-order mark 0x01020304 (the bytes are native-endian)
- *    16  uint64    total size in bytes
- *    24  char[40]  GUID of the FMU that wrote it (NUL-padded)
- *    64  int32     instance mode (fw_mode), int32 0
- *    72  ...       the model's state (model_state_size bytes)
- *   end  uint64    FNV-1a 64 checksum of every byte before it
- * fmi2SetFMUstate / fmi2DeSerializeFMUstate check magic, version, byte order, size, GUID and
- * checksum, then let the model check the content into scratch memory; only a state that passed
- * every check is copied into the instance (nothing is applied partly).
+ * FMU states: an fmi2FMUstate is the serialized byte image itself (fw_common.h's format, magic
+ * SP_STATE_MAGIC, the GUID as identity), so get/set and serialize/deserialize share one validated
+ * format.  fmi2SetFMUstate / fmi2DeSerializeFMUstate check magic, version, byte order, size, GUID and
+ * checksum (fw_state_read), then let the model check the content into scratch memory; only a state
+ * that passed every check is copied into the instance (nothing is applied partly).
  *
  * Build: compiled with -fvisibility=hidden; only the fmi2* functions (FMI2_Export) are exported.
  */
@@ -37,9 +29,6 @@
 
 #define SP_STATE_MAGIC "SPFMUST"
 #define SP_STATE_VERSION 2u /* 2: held-segment fields, tunable parameters */
-#define SP_STATE_BOM 0x01020304u
-#define SP_HEADER_SIZE 72u
-#define SP_GUID_FIELD 40u
 #define FW_NAME_LEN 128
 #define FW_MESSAGE_LEN 2048
 #define FW_RESOURCE_LEN 4096
@@ -559,69 +548,26 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 /* ------------------------------------------------------------------ FMU states */
 
-static size_t state_bytes(void) { return SP_HEADER_SIZE + model_state_size + 8u; }
+/* FMU states in fw_common.h's byte format; magic "SPFMUST" (FMI 2.0), identity the GUID */
+static const fw_state_format STATE_FORMAT = {SP_STATE_MAGIC, SP_STATE_VERSION, "GUID",
+                                             FMU_GUID, "a " SP_MODEL_IDENTIFIER " FMU state"};
+
+static size_t state_bytes(void) { return fw_state_bytes(model_state_size); }
 
 static void write_state(const fw_instance *fw, unsigned char *buf) {
-    size_t n = state_bytes();
-    memset(buf, 0, SP_HEADER_SIZE);
-    memcpy(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC);
-    uint32_t version = SP_STATE_VERSION, bom = SP_STATE_BOM;
-    uint64_t size = n;
-    int32_t mode = (int32_t)fw->mode;
-    memcpy(buf + 8, &version, 4);
-    memcpy(buf + 12, &bom, 4);
-    memcpy(buf + 16, &size, 8);
-    memcpy(buf + 24, FMU_GUID, strlen(FMU_GUID) < SP_GUID_FIELD ? strlen(FMU_GUID) : SP_GUID_FIELD - 1);
-    memcpy(buf + 64, &mode, 4);
-    memcpy(buf + SP_HEADER_SIZE, fw->state, model_state_size);
-    uint64_t sum = fw_fnv1a64(buf, n - 8);
-    memcpy(buf + n - 8, &sum, 8);
+    fw_state_write(&STATE_FORMAT, (int)fw->mode, fw->state, model_state_size, buf);
 }
 
-/* Validate serialized bytes into the scratch state.  Returns 0 and the mode if usable, else logs
- * an fmi2Error naming the problem and returns 1.  The instance's live state is not touched. */
+/* Validate serialized bytes into the scratch state (the format's checks, then the model's); 0 and
+ * the mode if usable, else an error message naming the problem and 1.  The live state is not touched. */
 static int check_state(fw_instance *fw, const char *call, const unsigned char *buf, size_t size, fw_mode *mode_out) {
-    size_t n = state_bytes();
-    const char *why = NULL;
-    char detail[256];
-    if (!buf) why = "the state is NULL";
-    else if (size < SP_HEADER_SIZE) {
-        snprintf(detail, sizeof detail, "%zu bytes is shorter than the %u-byte header", size, SP_HEADER_SIZE);
-        why = detail;
-    } else if (memcmp(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) why = "not a StewartPlatform FMU state (bad magic)";
-    else {
-        uint32_t version, bom;
-        uint64_t stored_size, sum;
-        int32_t mode;
-        memcpy(&version, buf + 8, 4);
-        memcpy(&bom, buf + 12, 4);
-        memcpy(&stored_size, buf + 16, 8);
-        char guid[SP_GUID_FIELD + 1] = {0};
-        memcpy(guid, buf + 24, SP_GUID_FIELD);
-        memcpy(&mode, buf + 64, 4);
-        if (version != SP_STATE_VERSION) {
-            snprintf(detail, sizeof detail, "format version %u, this FMU reads version %u", version, SP_STATE_VERSION);
-            why = detail;
-        } else if (bom != SP_STATE_BOM) why = "written on a machine with another byte order";
-        else if (stored_size != n || size != n) {
-            snprintf(detail, sizeof detail, "size %zu (header says %llu), expected %zu", size,
-                     (unsigned long long)stored_size, n);
-            why = detail;
-        } else if (strcmp(guid, FMU_GUID) != 0) {
-            snprintf(detail, sizeof detail, "written by another FMU (GUID %.40s, this FMU is %s)", guid, FMU_GUID);
-            why = detail;
-        } else if (memcpy(&sum, buf + n - 8, 8), sum != fw_fnv1a64(buf, n - 8)) why = "checksum mismatch (corrupted bytes)";
-        else if (mode < 0 || mode >= FW_N_MODES) {
-            snprintf(detail, sizeof detail, "invalid instance state %d", (int)mode);
-            why = detail;
-        } else {
-            memcpy(fw->scratch_state, buf + SP_HEADER_SIZE, model_state_size);
-            if (model_restore(fw->scratch_state, fw->scratch_work, (fw_mode)mode, detail, sizeof detail) == 0) {
-                *mode_out = (fw_mode)mode;
-                return 0;
-            }
-            why = detail;
-        }
+    char why[256];
+    int mode;
+    if (fw_state_read(&STATE_FORMAT, buf, size, FW_N_MODES, fw->scratch_state, model_state_size, &mode, why,
+                      sizeof why) == 0 &&
+        model_restore(fw->scratch_state, fw->scratch_work, (fw_mode)mode, why, sizeof why) == 0) {
+        *mode_out = (fw_mode)mode;
+        return 0;
     }
     fw_log(fw, FW_ERROR, NULL, "%s: rejected FMU state: %s; the instance is unchanged", call, why);
     return 1;
@@ -668,7 +614,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ENTER("fmi2FreeFMUstate", ANY_MODE);
     if (!FMUstate || !*FMUstate) return fmi2OK;
-    memset(*FMUstate, 0, SP_HEADER_SIZE); /* a freed state can no longer pass as valid */
+    memset(*FMUstate, 0, FW_STATE_HEADER_SIZE); /* a freed state can no longer pass as valid */
     if (fw->cb.freeMemory) fw->cb.freeMemory(*FMUstate);
     else free(*FMUstate);
     *FMUstate = NULL;

@@ -1,8 +1,9 @@
 /*
  * fw_common.c: what both FMI frameworks (fmu_framework.c for FMI 2.0, fmu_framework3.c for FMI
  * 3.0) share and that names no FMI version: Python-style number text for messages (fw_repr, a
- * service for the model too, fmu_model.h), the FNV-1a 64 checksum of serialized FMU states, and
- * the joining of a resource folder and a file name into a local path (fw_join_resource).
+ * service for the model too, fmu_model.h), the byte format of FMU states (fw_state_*, with its
+ * FNV-1a 64 checksum), and the joining of a resource folder and a file name into a local path
+ * (fw_join_resource).
  */
 #include <math.h>
 #include <stdio.h>
@@ -95,4 +96,70 @@ const char *fw_join_resource(const char *location, int is_uri, const char *file,
     if (j + strlen(file) + 1 > n) return NULL;
     strcpy(buf + j, file);
     return buf;
+}
+
+/* ------------------------------------------------------------------ FMU states */
+
+#define FW_STATE_ID_FIELD 40u
+#define FW_STATE_BOM 0x01020304u
+
+size_t fw_state_bytes(size_t state_size) { return FW_STATE_HEADER_SIZE + state_size + 8u; }
+
+void fw_state_write(const fw_state_format *f, int mode, const void *state, size_t state_size, unsigned char *buf) {
+    size_t n = fw_state_bytes(state_size), id_len = strlen(f->id);
+    memset(buf, 0, FW_STATE_HEADER_SIZE);
+    memcpy(buf, f->magic, strlen(f->magic) + 1);
+    uint32_t version = f->version, bom = FW_STATE_BOM;
+    uint64_t size = n;
+    int32_t mode32 = (int32_t)mode;
+    memcpy(buf + 8, &version, 4);
+    memcpy(buf + 12, &bom, 4);
+    memcpy(buf + 16, &size, 8);
+    memcpy(buf + 24, f->id, id_len < FW_STATE_ID_FIELD ? id_len : FW_STATE_ID_FIELD - 1);
+    memcpy(buf + 64, &mode32, 4);
+    memcpy(buf + FW_STATE_HEADER_SIZE, state, state_size);
+    uint64_t sum = fw_fnv1a64(buf, n - 8);
+    memcpy(buf + n - 8, &sum, 8);
+}
+
+int fw_state_read(const fw_state_format *f, const unsigned char *buf, size_t size, int n_modes, void *scratch,
+                  size_t state_size, int *mode, char *why, size_t why_len) {
+    size_t n = fw_state_bytes(state_size);
+    if (!buf) {
+        snprintf(why, why_len, "the state is NULL");
+        return 1;
+    }
+    if (size < FW_STATE_HEADER_SIZE) {
+        snprintf(why, why_len, "%zu bytes is shorter than the %u-byte header", size, FW_STATE_HEADER_SIZE);
+        return 1;
+    }
+    if (memcmp(buf, f->magic, strlen(f->magic) + 1) != 0) {
+        snprintf(why, why_len, "not %s (bad magic)", f->what);
+        return 1;
+    }
+    uint32_t version, bom;
+    uint64_t stored_size, sum;
+    int32_t mode32;
+    char id[FW_STATE_ID_FIELD + 1] = {0};
+    memcpy(&version, buf + 8, 4);
+    memcpy(&bom, buf + 12, 4);
+    memcpy(&stored_size, buf + 16, 8);
+    memcpy(id, buf + 24, FW_STATE_ID_FIELD);
+    memcpy(&mode32, buf + 64, 4);
+    if (version != f->version)
+        snprintf(why, why_len, "format version %u, this FMU reads version %u", version, f->version);
+    else if (bom != FW_STATE_BOM) snprintf(why, why_len, "written on a machine with another byte order");
+    else if (stored_size != n || size != n)
+        snprintf(why, why_len, "size %zu (header says %llu), expected %zu", size, (unsigned long long)stored_size, n);
+    else if (strcmp(id, f->id) != 0)
+        snprintf(why, why_len, "written by another FMU (%s %.40s, this FMU is %s)", f->id_name, id, f->id);
+    else if (memcpy(&sum, buf + n - 8, 8), sum != fw_fnv1a64(buf, n - 8))
+        snprintf(why, why_len, "checksum mismatch (corrupted bytes)");
+    else if (mode32 < 0 || mode32 >= n_modes) snprintf(why, why_len, "invalid instance state %d", (int)mode32);
+    else {
+        memcpy(scratch, buf + FW_STATE_HEADER_SIZE, state_size);
+        *mode = (int)mode32;
+        return 0;
+    }
+    return 1;
 }
