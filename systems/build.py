@@ -59,6 +59,27 @@ def ensure_fmus(log=print, force: bool = False, out_dir: Path | None = None) -> 
     return out
 
 
+def is_built() -> bool:
+    """Every shipped binary is there and holds the current FMUs (none of the four stale)."""
+    from fmu import build as inverse_build
+    from fmu import models
+
+    fmus = {}
+    for instance, name in BUILD_NAMES.items():
+        path = Path(inverse_build.fmu_path() if name is None else models.model_fmu_path(name))
+        if inverse_build.is_stale(path) if name is None else models.is_model_stale(name, path):
+            return False
+        fmus[instance] = path
+    if not SSP_FILE.is_file():
+        return False
+    for instance, model in COMPONENTS.items():
+        current = fmus[instance].read_bytes()
+        for copy in (SSP_DIR / ssp.resource(instance), OSP_DIR / f"{model}.fmu"):
+            if not copy.is_file() or copy.read_bytes() != current:
+                return False
+    return True
+
+
 def _copy(src: Path, dst: Path) -> None:
     dst.parent.mkdir(parents=True, exist_ok=True)
     if not dst.exists() or dst.read_bytes() != src.read_bytes():

@@ -179,12 +179,33 @@ def write_logs(result, out: Path) -> dict:
     return {"summary": str(path)}
 
 
+def _build_shipped_if_needed(path: Path) -> None:
+    """The shipped examples' binaries are written by `stewart system build`, not committed: a first
+    `stewart system run examples/closed_loop.ssp` on a fresh clone builds them, as `stewart run` builds
+    its FMU (and again when an FMU is stale, so the run never uses FMUs older than the sources)."""
+    from systems import build
+
+    try:
+        target = path.resolve()
+    except OSError:
+        return
+    shipped = {build.SSP_FILE, build.SSP_DIR, build.SSP_DIR / "SystemStructure.ssd", build.OSP_DIR,
+               build.OSP_DIR / "OspSystemStructure.xml"}
+    if target not in {p.resolve() for p in shipped}:
+        return
+    if build.is_built():
+        return
+    print("building the shipped closed loop (stewart system build) ...", file=sys.stderr, flush=True)
+    build.build(log=lambda *a: print(*a, file=sys.stderr, flush=True))
+
+
 def cmd_system_run(args: argparse.Namespace) -> int:
     from systems.engines import EngineUnavailable, SystemFileError, open_system, run_system
 
     engines = _engines(args.engine)
     _positive("step", args.step)
     _positive("stop", args.stop)
+    _build_shipped_if_needed(Path(args.file))
     try:
         system = open_system(args.file)
         changes, stop, replace = changes_for(system, args)

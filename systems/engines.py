@@ -91,6 +91,13 @@ def open_system(path: Path) -> SystemFile:
     missing = [i for i in COMPONENTS if i not in loop.parameters]
     if missing:
         raise SystemFileError(f"{path}: not the closed loop of docs/system.md: no component named {', '.join(missing)}")
+    if path.suffix != ".ssp":    # an unpacked file: its FMUs lie beside it (an engine's own message names none)
+        base = path if path.is_dir() else path.parent
+        for instance in COMPONENTS:
+            source = sources.get(instance)
+            if source and not source.startswith("file:") and not (base / source).is_file():
+                raise SystemFileError(f"{path}: the FMU of component {instance!r} ({base / source}) is missing "
+                                      "(`stewart system build` writes the shipped loop's)")
     return SystemFile(path, kind, loop, sources)
 
 

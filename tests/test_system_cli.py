@@ -121,3 +121,42 @@ def test_an_engine_ending_the_run_is_exit_1_with_its_message(files, tmp_path, mo
     message = next(ln for ln in out.splitlines() if "libcosim ended the run" in ln).strip()
     assert "Step not complete" in message and err.strip() == f"stewart system: FMU error: {message}"
     assert (tmp_path / "out" / "summary.json").is_file()        # the points up to there are logged
+
+
+def test_the_shipped_examples_are_built_on_first_run_and_nothing_else_is(tmp_path, monkeypatch, capsys):
+    """`stewart system run examples/closed_loop.ssp` on a fresh clone (the binaries are not committed)
+    builds them first, also through the unpacked directories and their files; a system file of the
+    user's is never built over, and a shipped loop that is built and current is not rebuilt."""
+    from systems import build
+    from systems import cli as system_cli
+
+    built = []
+    monkeypatch.setattr(build, "build", lambda log=print, force=False: built.append(force) or {})
+    monkeypatch.setattr(build, "is_built", lambda: False)
+    shipped = [build.SSP_FILE, build.SSP_DIR, build.SSP_DIR / "SystemStructure.ssd", build.OSP_DIR,
+               build.OSP_DIR / "OspSystemStructure.xml"]
+    for path in shipped:
+        system_cli._build_shipped_if_needed(path)
+    assert len(built) == len(shipped)
+    assert "stewart system build" in capsys.readouterr().err
+    mine = tmp_path / "closed_loop.ssp"
+    mine.write_bytes(b"")
+    system_cli._build_shipped_if_needed(mine)
+    assert len(built) == len(shipped)
+    monkeypatch.setattr(build, "is_built", lambda: True)
+    system_cli._build_shipped_if_needed(build.SSP_FILE)
+    assert len(built) == len(shipped)
+
+
+def test_an_unpacked_system_without_one_of_its_fmus_names_it(files, tmp_path, monkeypatch, capsys):
+    """libcosim's own message for a missing FMU names a zip error; the run names the component."""
+    import shutil
+
+    osp_dir = tmp_path / "osp"
+    shutil.copytree(files[1].parent if files[1].is_file() else files[1], osp_dir)
+    (osp_dir / "StewartController.fmu").unlink()
+    code, out, err = _main(["system", "run", str(osp_dir), "-o", str(tmp_path / "o")], monkeypatch, capsys)
+    assert code == 2
+    assert err.strip() == (f"stewart system: error: {osp_dir}: the FMU of component 'controller' "
+                           f"({osp_dir / 'StewartController.fmu'}) is missing (`stewart system build` writes the "
+                           "shipped loop's)")
