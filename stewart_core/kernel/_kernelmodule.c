@@ -197,53 +197,138 @@ static PyObject *k_validate(PyObject *mod, PyObject *arg) {
     return Py_BuildValue("is", bad, bad >= 0 ? err : "");
 }
 
-static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    double in[24];
-    Py_buffer out;
-    int32_t status;
-    (void)mod;
-    if (nargs != 7) {
-        PyErr_SetString(PyExc_TypeError, "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out)");
-        return NULL;
-    }
-    if (Py_TYPE(args[0]) != &ModelType) {
-        PyErr_SetString(PyExc_TypeError, "evaluate: model must be a stewart_core.kernel._kernel.Model");
-        return NULL;
-    }
+/* ------------------------------------------------------------------------------------------ */
+/* the arguments the evaluation functions share (each checked in the order of the call's arguments,
+ * so the first bad one is the one named) */
+
+#define JAC_BYTES ((Py_ssize_t)(SK_JAC_ROWS * SK_JAC_COLS * sizeof(double)))
+
+/* The sk_model of args[0] when the call has `want` arguments and args[0] is a Model; else NULL with
+ * TypeError(usage), or TypeError(not_model) (if not NULL) when only the model is wrong. */
+static const sk_model *model_arg(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, const char *usage,
+                                 const char *not_model) {
+    if (nargs == want && Py_TYPE(args[0]) == &ModelType) return &((ModelObject *)args[0])->model;
+    PyErr_SetString(PyExc_TypeError, nargs == want && not_model != NULL ? not_model : usage);
+    return NULL;
+}
+
+/* One sample's inputs, args[1..5], into in[24]: pose [0, 6), pose_dot [6, 12), the third 6-vector
+ * `third` (pose_ddot, or actuator_force, which may be None when none_ok: left unread) [12, 18),
+ * f_ext [18, 21), m_ext [21, 24). */
+static int read_sample(PyObject *const *args, const char *third, int none_ok, double in[24]) {
     if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
-        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
-        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
-        return NULL;
+        (!(none_ok && args[3] == Py_None) && read_doubles(args[3], in + 12, 6, third) < 0) ||
+        read_doubles(args[4], in + 18, 3, "f_ext") < 0 || read_doubles(args[5], in + 21, 3, "m_ext") < 0)
+        return -1;
+    return 0;
+}
+
+/* sk_evaluate of the sample in[24] (read_sample's layout), or sk_evaluate_jacobian when jac is not NULL */
+static int32_t evaluate_sample(const sk_model *model, const double in[24], sk_result *out, double *jac) {
+    return jac != NULL ? sk_evaluate_jacobian(model, in, in + 6, in + 12, in + 18, in + 21, out, jac)
+                       : sk_evaluate(model, in, in + 6, in + 12, in + 18, in + 21, out);
+}
+
+/* evaluate and evaluate_jacobian: one sample into out = args[6] (and its Jacobian into jac_arg if not NULL) */
+static PyObject *evaluate_into(const sk_model *model, PyObject *const *args, PyObject *jac_arg) {
+    double in[24];
+    Py_buffer out, jac;
+    int32_t status;
+    if (read_sample(args, "pose_ddot", 0, in) < 0) return NULL;
     if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_result), "out") < 0) return NULL;
-    status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21, (sk_result *)out.buf);
+    if (jac_arg != NULL && get_doubles(jac_arg, &jac, 1, JAC_BYTES, "jac") < 0) {
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    status = evaluate_sample(model, in, (sk_result *)out.buf, jac_arg != NULL ? (double *)jac.buf : NULL);
+    if (jac_arg != NULL) PyBuffer_Release(&jac);
     PyBuffer_Release(&out);
     return PyLong_FromLong(status);
 }
 
-static PyObject *k_evaluate_jacobian(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    double in[24];
-    Py_buffer out, jac;
-    int32_t status;
+static PyObject *k_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    const sk_model *model = model_arg(args, nargs, 7, "evaluate(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out)",
+                                      "evaluate: model must be a stewart_core.kernel._kernel.Model");
     (void)mod;
-    if (nargs != 8 || Py_TYPE(args[0]) != &ModelType) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out, jac) "
-                                         "with a stewart_core.kernel._kernel.Model");
-        return NULL;
+    return model == NULL ? NULL : evaluate_into(model, args, NULL);
+}
+
+static PyObject *k_evaluate_jacobian(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    const sk_model *model = model_arg(args, nargs, 8,
+                                      "evaluate_jacobian(model, pose, pose_dot, pose_ddot, f_ext, m_ext, out, jac) "
+                                      "with a stewart_core.kernel._kernel.Model", NULL);
+    (void)mod;
+    return model == NULL ? NULL : evaluate_into(model, args, args[7]);
+}
+
+/* The inputs and output of a batch call: args[1..5] C-contiguous doubles, names[0..2] N x 6 each
+ * (names[2] may be None when none_ok: not held, its buf NULL), names[3..4] N x 3 (stride 3) or 3
+ * (stride 0, one vector for every sample); out = args[6], writable, N rows of row_bytes. */
+typedef struct {
+    Py_buffer in[5], out;
+    int held[5], held_out;
+    size_t n, stride[2];
+} batch_args;
+
+static void release_batch(batch_args *b) {
+    int k;
+    for (k = 0; k < 5; ++k)
+        if (b->held[k]) PyBuffer_Release(&b->in[k]);
+    if (b->held_out) PyBuffer_Release(&b->out);
+}
+
+static int get_batch(PyObject *const *args, const char *fn, const char *const names[5], int none_ok,
+                     size_t row_bytes, batch_args *b) {
+    int k;
+    memset(b->held, 0, sizeof b->held);
+    b->held_out = 0;
+    for (k = 0; k < 5; ++k) {
+        if (k == 2 && none_ok && args[3] == Py_None) {
+            b->in[k].buf = NULL, b->in[k].len = 0, b->in[k].obj = NULL;
+            continue;
+        }
+        if (get_doubles(args[1 + k], &b->in[k], 0, 0, names[k]) < 0) goto fail;
+        b->held[k] = 1;
     }
-    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
-        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
-        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
-        return NULL;
-    if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_result), "out") < 0) return NULL;
-    if (get_doubles(args[7], &jac, 1, (Py_ssize_t)(SK_JAC_ROWS * SK_JAC_COLS * sizeof(double)), "jac") < 0) {
-        PyBuffer_Release(&out);
-        return NULL;
+    b->n = (size_t)b->in[0].len / (6 * sizeof(double));
+    if ((size_t)b->in[0].len != b->n * 6 * sizeof(double) || (size_t)b->in[1].len != (size_t)b->in[0].len ||
+        (b->held[2] && (size_t)b->in[2].len != (size_t)b->in[0].len)) {
+        PyErr_Format(PyExc_ValueError, "%s: %s, %s, %s must all be N x 6", fn, names[0], names[1], names[2]);
+        goto fail;
     }
-    status = sk_evaluate_jacobian(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
-                                  (sk_result *)out.buf, (double *)jac.buf);
-    PyBuffer_Release(&jac);
-    PyBuffer_Release(&out);
-    return PyLong_FromLong(status);
+    for (k = 0; k < 2; ++k) {
+        const size_t len = (size_t)b->in[3 + k].len;
+        if (len == 3 * sizeof(double))
+            b->stride[k] = 0;
+        else if (len == b->n * 3 * sizeof(double))
+            b->stride[k] = 3;
+        else {
+            PyErr_Format(PyExc_ValueError, "%s: %s must be N x 3 or 3", fn, names[3 + k]);
+            goto fail;
+        }
+    }
+    if (get_doubles(args[6], &b->out, 1, (Py_ssize_t)(b->n * row_bytes), "out") < 0) goto fail;
+    b->held_out = 1;
+    return 0;
+fail:
+    release_batch(b);
+    return -1;
+}
+
+static const double *batch_in(const batch_args *b, int k) {
+    return (const double *)b->in[k].buf;
+}
+
+/* The index of the first of n result rows (row_bytes each, an int32_t status at status_at) flagged
+ * SK_STATUS_INVALID_INPUT (a NaN/inf input), or -1. */
+static Py_ssize_t first_invalid(const void *rows, size_t n, size_t row_bytes, size_t status_at) {
+    size_t s;
+    for (s = 0; s < n; ++s) {
+        int32_t status;
+        memcpy(&status, (const char *)rows + s * row_bytes + status_at, sizeof status);
+        if (status & SK_STATUS_INVALID_INPUT) return (Py_ssize_t)s;
+    }
+    return -1;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -413,114 +498,73 @@ done:
 
 /* evaluate_result and evaluate_jacobian_result: the sample (and, if jac is not NULL, its Jacobian)
  * into a fresh block, returned as the result tuple, or None for a NaN/inf input. */
-static PyObject *evaluate_into_result(PyObject *const *args, Py_buffer *jac) {
+static PyObject *evaluate_into_result(const sk_model *model, PyObject *const *args, Py_buffer *jac) {
     double in[24];
     Py_buffer view;
     int32_t status;
     PyObject *block, *res = NULL;
-    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
-        read_doubles(args[3], in + 12, 6, "pose_ddot") < 0 || read_doubles(args[4], in + 18, 3, "f_ext") < 0 ||
-        read_doubles(args[5], in + 21, 3, "m_ext") < 0)
-        return NULL;
+    if (read_sample(args, "pose_ddot", 0, in) < 0) return NULL;
     block = PyObject_CallOneArg(g_empty, g_block_len);
     if (block == NULL) return NULL;
     if (get_doubles(block, &view, 1, (Py_ssize_t)sizeof(sk_result), "block") < 0) {
         Py_DECREF(block);
         return NULL;
     }
-    if (jac != NULL)
-        status = sk_evaluate_jacobian(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
-                                      (sk_result *)view.buf, (double *)jac->buf);
-    else
-        status = sk_evaluate(&((ModelObject *)args[0])->model, in, in + 6, in + 12, in + 18, in + 21,
-                             (sk_result *)view.buf);
+    status = evaluate_sample(model, in, (sk_result *)view.buf, jac != NULL ? (double *)jac->buf : NULL);
     res = status & SK_STATUS_INVALID_INPUT ? Py_NewRef(Py_None) : result_from_block(block, (const char *)view.buf);
     PyBuffer_Release(&view);
     Py_DECREF(block);
     return res;
 }
 
-static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    (void)mod;
-    if (nargs != 6 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext) after "
-                                         "bind_result(numpy.empty, result_type)");
+/* the model of evaluate_result / evaluate_jacobian_result (`want` arguments), NULL with TypeError(usage)
+ * also before bind_result */
+static const sk_model *result_model_arg(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want,
+                                        const char *usage) {
+    if (g_empty == NULL) {
+        PyErr_SetString(PyExc_TypeError, usage);
         return NULL;
     }
-    return evaluate_into_result(args, NULL);
+    return model_arg(args, nargs, want, usage, NULL);
+}
+
+static PyObject *k_evaluate_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    const sk_model *model = result_model_arg(args, nargs, 6, "evaluate_result(model, pose, pose_dot, pose_ddot, "
+                                             "f_ext, m_ext) after bind_result(numpy.empty, result_type)");
+    (void)mod;
+    return model == NULL ? NULL : evaluate_into_result(model, args, NULL);
 }
 
 /* evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, jac) -> result or None:
  * evaluate_result with sk_evaluate_jacobian, the Jacobian into jac (JAC_ROWS x JAC_COLS doubles) */
 static PyObject *k_evaluate_jacobian_result(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    const sk_model *model = result_model_arg(args, nargs, 7, "evaluate_jacobian_result(model, pose, pose_dot, "
+                                             "pose_ddot, f_ext, m_ext, jac) after bind_result(numpy.empty, result_type)");
     Py_buffer jac;
     PyObject *res;
     (void)mod;
-    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType || g_empty == NULL) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_jacobian_result(model, pose, pose_dot, pose_ddot, f_ext, m_ext, "
-                                         "jac) after bind_result(numpy.empty, result_type)");
-        return NULL;
-    }
-    if (get_doubles(args[6], &jac, 1, (Py_ssize_t)(SK_JAC_ROWS * SK_JAC_COLS * sizeof(double)), "jac") < 0)
-        return NULL;
-    res = evaluate_into_result(args, &jac);
+    if (model == NULL || get_doubles(args[6], &jac, 1, JAC_BYTES, "jac") < 0) return NULL;
+    res = evaluate_into_result(model, args, &jac);
     PyBuffer_Release(&jac);
     return res;
 }
 
 static PyObject *k_evaluate_batch(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    static const char *names[5] = {"poses", "pose_dots", "pose_ddots", "f_ext", "m_ext"};
-    Py_buffer in[5], out;
-    size_t n, s, stride[2];
-    Py_ssize_t first_bad = -1;
-    int k, got = 0;
-    const sk_result *res;
+    static const char *const names[5] = {"poses", "pose_dots", "pose_ddots", "f_ext", "m_ext"};
+    const sk_model *model = model_arg(args, nargs, 7,
+                                      "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out)",
+                                      "evaluate_batch: model must be a stewart_core.kernel._kernel.Model");
+    batch_args b;
+    Py_ssize_t first_bad;
     (void)mod;
-    if (nargs != 7) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_batch(model, poses, pose_dots, pose_ddots, f_ext, m_ext, out)");
-        return NULL;
-    }
-    if (Py_TYPE(args[0]) != &ModelType) {
-        PyErr_SetString(PyExc_TypeError, "evaluate_batch: model must be a stewart_core.kernel._kernel.Model");
-        return NULL;
-    }
-    for (k = 0; k < 5; ++k, ++got)
-        if (get_doubles(args[1 + k], &in[k], 0, 0, names[k]) < 0) goto fail;
-    n = (size_t)in[0].len / (6 * sizeof(double));
-    if ((size_t)in[0].len != n * 6 * sizeof(double) || (size_t)in[1].len != (size_t)in[0].len ||
-        (size_t)in[2].len != (size_t)in[0].len) {
-        PyErr_SetString(PyExc_ValueError, "evaluate_batch: poses, pose_dots, pose_ddots must all be N x 6");
-        goto fail;
-    }
-    for (k = 0; k < 2; ++k) {
-        const size_t len = (size_t)in[3 + k].len;
-        if (len == 3 * sizeof(double))
-            stride[k] = 0;
-        else if (len == n * 3 * sizeof(double))
-            stride[k] = 3;
-        else {
-            PyErr_Format(PyExc_ValueError, "evaluate_batch: %s must be N x 3 or 3", names[3 + k]);
-            goto fail;
-        }
-    }
-    if (get_doubles(args[6], &out, 1, (Py_ssize_t)(n * sizeof(sk_result)), "out") < 0) goto fail;
+    if (model == NULL || get_batch(args, "evaluate_batch", names, 0, sizeof(sk_result), &b) < 0) return NULL;
     Py_BEGIN_ALLOW_THREADS;
-    sk_evaluate_batch(&((ModelObject *)args[0])->model, n, (const double *)in[0].buf, (const double *)in[1].buf,
-                      (const double *)in[2].buf, (const double *)in[3].buf, stride[0], (const double *)in[4].buf,
-                      stride[1], (sk_result *)out.buf);
+    sk_evaluate_batch(model, b.n, batch_in(&b, 0), batch_in(&b, 1), batch_in(&b, 2), batch_in(&b, 3), b.stride[0],
+                      batch_in(&b, 4), b.stride[1], (sk_result *)b.out.buf);
     Py_END_ALLOW_THREADS;
-    res = (const sk_result *)out.buf;
-    for (s = 0; s < n; ++s)
-        if (res[s].status & SK_STATUS_INVALID_INPUT) {
-            first_bad = (Py_ssize_t)s;
-            break;
-        }
-    PyBuffer_Release(&out);
-    for (k = 0; k < 5; ++k) PyBuffer_Release(&in[k]);
+    first_bad = first_invalid(b.out.buf, b.n, sizeof(sk_result), offsetof(sk_result, status));
+    release_batch(&b);
     return PyLong_FromSsize_t(first_bad);
-fail:
-    for (k = 0; k < got; ++k) PyBuffer_Release(&in[k]);
-    return NULL;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -532,19 +576,11 @@ static PyObject *k_forward(PyObject *mod, PyObject *const *args, Py_ssize_t narg
     double in[24];
     Py_buffer out;
     int32_t status;
-    const sk_model *model;
+    const sk_model *model = model_arg(args, nargs, 7, "forward(model, pose, pose_dot, actuator_force or None, f_ext, "
+                                      "m_ext, out) with a stewart_core.kernel._kernel.Model", NULL);
     (void)mod;
-    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType) {
-        PyErr_SetString(PyExc_TypeError, "forward(model, pose, pose_dot, actuator_force or None, f_ext, m_ext, out) "
-                                         "with a stewart_core.kernel._kernel.Model");
-        return NULL;
-    }
-    if (read_doubles(args[1], in, 6, "pose") < 0 || read_doubles(args[2], in + 6, 6, "pose_dot") < 0 ||
-        (args[3] != Py_None && read_doubles(args[3], in + 12, 6, "actuator_force") < 0) ||
-        read_doubles(args[4], in + 18, 3, "f_ext") < 0 || read_doubles(args[5], in + 21, 3, "m_ext") < 0)
-        return NULL;
+    if (model == NULL || read_sample(args, "actuator_force", 1, in) < 0) return NULL;
     if (get_doubles(args[6], &out, 1, (Py_ssize_t)sizeof(sk_forward_result), "out") < 0) return NULL;
-    model = &((ModelObject *)args[0])->model;
     status = args[3] == Py_None
                  ? sk_mass_matrix_bias(model, in, in + 6, in + 18, in + 21, (sk_forward_result *)out.buf)
                  : sk_forward_dynamics(model, in, in + 6, in + 12, in + 18, in + 21, (sk_forward_result *)out.buf);
@@ -555,63 +591,20 @@ static PyObject *k_forward(PyObject *mod, PyObject *const *args, Py_ssize_t narg
 /* forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, m_ext, out) -> first invalid or -1
  * N samples (C-contiguous doubles: (N, 6) x 3, (N, 3) or (3,) x 2; out N * FORWARD_BYTES); releases the GIL */
 static PyObject *k_forward_batch(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
-    static const char *names[5] = {"poses", "pose_dots", "actuator_forces", "f_ext", "m_ext"};
-    Py_buffer in[5], out;
-    size_t n, s, stride[2];
-    Py_ssize_t first_bad = -1;
-    int k, got = 0;
-    const int has_force = nargs == 7 && args[3] != Py_None;
-    const sk_forward_result *res;
+    static const char *const names[5] = {"poses", "pose_dots", "actuator_forces", "f_ext", "m_ext"};
+    const sk_model *model = model_arg(args, nargs, 7, "forward_batch(model, poses, pose_dots, actuator_forces or None, "
+                                      "f_ext, m_ext, out) with a stewart_core.kernel._kernel.Model", NULL);
+    batch_args b;
+    Py_ssize_t first_bad;
     (void)mod;
-    if (nargs != 7 || Py_TYPE(args[0]) != &ModelType) {
-        PyErr_SetString(PyExc_TypeError, "forward_batch(model, poses, pose_dots, actuator_forces or None, f_ext, "
-                                         "m_ext, out) with a stewart_core.kernel._kernel.Model");
-        return NULL;
-    }
-    for (k = 0; k < 5; ++k, ++got) {
-        if (k == 2 && !has_force) {
-            in[k].buf = NULL, in[k].len = 0, in[k].obj = NULL;
-            continue;
-        }
-        if (get_doubles(args[1 + k], &in[k], 0, 0, names[k]) < 0) goto fail;
-    }
-    n = (size_t)in[0].len / (6 * sizeof(double));
-    if ((size_t)in[0].len != n * 6 * sizeof(double) || (size_t)in[1].len != (size_t)in[0].len ||
-        (has_force && (size_t)in[2].len != (size_t)in[0].len)) {
-        PyErr_SetString(PyExc_ValueError, "forward_batch: poses, pose_dots, actuator_forces must all be N x 6");
-        goto fail;
-    }
-    for (k = 0; k < 2; ++k) {
-        const size_t len = (size_t)in[3 + k].len;
-        if (len == 3 * sizeof(double))
-            stride[k] = 0;
-        else if (len == n * 3 * sizeof(double))
-            stride[k] = 3;
-        else {
-            PyErr_Format(PyExc_ValueError, "forward_batch: %s must be N x 3 or 3", names[3 + k]);
-            goto fail;
-        }
-    }
-    if (get_doubles(args[6], &out, 1, (Py_ssize_t)(n * sizeof(sk_forward_result)), "out") < 0) goto fail;
+    if (model == NULL || get_batch(args, "forward_batch", names, 1, sizeof(sk_forward_result), &b) < 0) return NULL;
     Py_BEGIN_ALLOW_THREADS;
-    sk_forward_dynamics_batch(&((ModelObject *)args[0])->model, n, (const double *)in[0].buf,
-                              (const double *)in[1].buf, (const double *)in[2].buf, (const double *)in[3].buf,
-                              stride[0], (const double *)in[4].buf, stride[1], (sk_forward_result *)out.buf);
+    sk_forward_dynamics_batch(model, b.n, batch_in(&b, 0), batch_in(&b, 1), batch_in(&b, 2), batch_in(&b, 3),
+                              b.stride[0], batch_in(&b, 4), b.stride[1], (sk_forward_result *)b.out.buf);
     Py_END_ALLOW_THREADS;
-    res = (const sk_forward_result *)out.buf;
-    for (s = 0; s < n; ++s)
-        if (res[s].status & SK_STATUS_INVALID_INPUT) {
-            first_bad = (Py_ssize_t)s;
-            break;
-        }
-    PyBuffer_Release(&out);
-    for (k = 0; k < 5; ++k)
-        if (k != 2 || has_force) PyBuffer_Release(&in[k]);
+    first_bad = first_invalid(b.out.buf, b.n, sizeof(sk_forward_result), offsetof(sk_forward_result, status));
+    release_batch(&b);
     return PyLong_FromSsize_t(first_bad);
-fail:
-    for (k = 0; k < got; ++k)
-        if (k != 2 || has_force) PyBuffer_Release(&in[k]);
-    return NULL;
 }
 
 static PyObject *k_version(PyObject *mod, PyObject *unused) {
