@@ -48,7 +48,7 @@ def trajectory_table(csv_path, spline: str = "not-a-knot", angles: str = "rad") 
     from pipelines import trajectories as tr
 
     traj = tr.CsvTrajectory(csv_path, spline, angles)
-    poly = traj._p          # the runner's interpolant of pose (CubicSpline or BPoly), as its sample() evaluates
+    poly = traj.pose_interpolant     # what its sample() evaluates: a CubicSpline or a BPoly
     pp = PPoly.from_bernstein_basis(poly) if isinstance(poly, BPoly) else poly
     coef, breaks = np.asarray(pp.c, dtype=float), np.asarray(pp.x, dtype=float)   # (K + 1, N, 6), (N + 1,)
     degree, n_seg = coef.shape[0] - 1, coef.shape[1]

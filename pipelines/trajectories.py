@@ -353,6 +353,14 @@ class CsvTrajectory(Trajectory):
     def duration_s(self) -> float:
         return float(self.t[-1])
 
+    @property
+    def pose_interpolant(self):
+        """The pose interpolant :meth:`sample` evaluates on [t[0], t[-1]] (and differentiates for pose_dot
+        and pose_ddot): a scipy piecewise polynomial of t [s] (a ``CubicSpline``, or a ``BPoly`` when the file
+        gives derivatives) whose value is the row x, y, z [m], roll, pitch, yaw [rad] (radians also for a file
+        in degrees).  Outside that interval sample() holds the end pose with zero derivatives instead."""
+        return self._p
+
     def sample(self, t: np.ndarray) -> Samples:
         t = np.asarray(t, dtype=float)
         tc = np.clip(t, self.t[0], self.t[-1])

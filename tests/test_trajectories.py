@@ -138,6 +138,20 @@ def test_csv_with_derivative_columns_matches_them_at_the_samples(tmp_path):
     _finite_difference_check(traj, [0.11, 0.5, 0.93])
 
 
+def test_csv_pose_interpolant_passes_through_the_samples_in_metres_and_radians(tmp_path):
+    # fmu.pose_source_interface.trajectory_table exports this polynomial: at the file's times it is the file's
+    # pose, its angles in radians for a file in degrees, and in between it is what sample() returns
+    rows = [(0.0, 0.0, 0.01, 0.75, 0.0, 5.0, 0.0), (0.5, 0.02, 0.0, 0.76, 10.0, 0.0, -20.0),
+            (1.0, 0.0, -0.01, 0.74, 0.0, -5.0, 30.0), (2.0, 0.01, 0.0, 0.75, 2.0, 0.0, 0.0)]
+    text = "t,x,y,z,roll,pitch,yaw\n" + "\n".join(",".join(str(v) for v in r) for r in rows)
+    traj = CsvTrajectory(_write(tmp_path / "deg.csv", text), angles="deg")
+    poly = traj.pose_interpolant
+    for t, *pose in rows:
+        np.testing.assert_allclose(poly(t), pose[:3] + [math.radians(a) for a in pose[3:]], atol=1e-15)
+    tq = np.array([0.1, 0.77, 1.5])
+    np.testing.assert_array_equal(poly(tq), traj.sample(tq)[0])
+
+
 @pytest.mark.parametrize("text, expected", [
     ("t,x,y,z,roll,pitch,yaw\n0,0,0,0.75,0,0,0\n0.1,0,0,abc,0,0,0\n", r"line 3, column 4 \(z\): 'abc' is not a number"),
     ("t,x,y,z,roll,pitch\n0,0,0,0.75,0,0\n", r"line 1: missing column 'yaw'"),
