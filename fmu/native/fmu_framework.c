@@ -1,11 +1,13 @@
 /*
  * fmu_framework.c: the FMI 2.0 Co-Simulation entry points of the native StewartPlatform FMU.
  *
- * Owns the instance, the FMI state machine (every call is checked against the instance's mode;
- * an illegal call returns fmi2Error with a message naming the call and the mode), the checks of
- * value references against sp_variables.h, logging with categories, and FMU states.  What the
- * variables mean is the model's (fmu_model.h).  No global mutable state: everything lives in the
- * instance, allocated with the host's allocateMemory callback.
+ * The FMI 2.0 API layer over the frameworks' core (fw_common.c, which owns the instance, the state
+ * machine: every call is checked against the instance's mode, an illegal call returns fmi2Error
+ * with a message naming the call and the mode; logging with categories; FMU states): here are the
+ * FMI 2.0 types, the checks of value references against sp_variables.h and what only FMI 2.0 has
+ * (the status getters, input derivatives).  What the variables mean is the model's (fmu_model.h).
+ * No global mutable state: everything lives in the instance, allocated with the host's
+ * allocateMemory callback.
  *
  * FMU states: an fmi2FMUstate is the serialized byte image itself (fw_common.h's format, magic
  * SP_STATE_MAGIC, the GUID as identity), so get/set and serialize/deserialize share one validated
@@ -16,7 +18,6 @@
  * Build: compiled with -fvisibility=hidden; only the fmi2* functions (FMI2_Export) are exported.
  */
 #include <math.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -29,50 +30,18 @@
 
 #define SP_STATE_MAGIC "SPFMUST"
 #define SP_STATE_VERSION 2u /* 2: held-segment fields, tunable parameters */
-#define FW_NAME_LEN 128
-#define FW_MESSAGE_LEN 2048
-#define FW_RESOURCE_LEN 4096
 
-/* Log categories (declared in modelDescription.xml in this order). */
-enum { CAT_ERROR = 0, CAT_DISCARD, CAT_WARNING, CAT_FATAL, CAT_EVENTS, CAT_CALLS, N_CATEGORIES };
-static const char *const category_names[N_CATEGORIES] = {
-    "logStatusError", "logStatusDiscard", "logStatusWarning", "logStatusFatal", "logEvents", "logCalls"};
-
-static const char *const mode_names[FW_N_MODES] = {
-    "instantiated", "initialization", "stepping", "terminated", "invalid parameters"};
-
-struct fw_instance {
-    uint32_t magic;                      /* FW_MAGIC while alive: catches some foreign pointers */
+/* the core's instance, then the host's callbacks */
+typedef struct {
+    fw_instance core;
     fmi2CallbackFunctions cb;
-    char name[FW_NAME_LEN];
-    int logging_on;
-    unsigned char category_on[N_CATEGORIES];
-    fw_mode mode;
-    void *state, *work;                  /* the model's memory */
-    void *scratch_state, *scratch_work;  /* candidate state while an FMU state is validated */
-    char resources[FW_RESOURCE_LEN];     /* fmuResourceLocation as given ("" if none or too long) */
-};
-#define FW_MAGIC 0x53504657u
+} fw2_instance;
 
-/* ------------------------------------------------------------------ logging */
+static const fmi2CallbackFunctions *callbacks(const fw_instance *fw) { return &((const fw2_instance *)fw)->cb; }
 
-static int status_category(fw_status status) {
-    switch (status) {
-    case FW_WARNING: return CAT_WARNING;
-    case FW_DISCARD: return CAT_DISCARD;
-    case FW_ERROR: return CAT_ERROR;
-    case FW_FATAL: return CAT_FATAL;
-    default: return CAT_EVENTS;
-    }
-}
-
-static void vlog(const fw_instance *fw, fw_status status, int category, int notice, const char *fmt, va_list ap) {
-    if (!fw || !fw->cb.logger) return;
-    if (notice ? !fw->category_on[category]
-               : status < FW_WARNING && !(fw->logging_on && fw->category_on[category]))
-        return;
-    char text[FW_MESSAGE_LEN], escaped[2 * FW_MESSAGE_LEN];
-    vsnprintf(text, sizeof text, fmt, ap);
+static void emit(const fw_instance *fw, fw_status status, const char *category, const char *text) {
+    const fmi2CallbackFunctions *cb = callbacks(fw);
+    char escaped[2 * FW_MESSAGE_LEN];
     /* the logger's message is a printf format (FMI 2.0): escape '%' */
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
@@ -80,35 +49,33 @@ static void vlog(const fw_instance *fw, fw_status status, int category, int noti
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
-    fw->cb.logger(fw->cb.componentEnvironment, fw->name, (fmi2Status)status, category_names[category], escaped);
+    cb->logger(cb->componentEnvironment, fw->name, (fmi2Status)status, category, escaped);
 }
 
-void fw_log(const fw_instance *fw, fw_status status, const char *category, const char *fmt, ...) {
-    int cat = status_category(status);
-    if (category)
-        for (int i = 0; i < N_CATEGORIES; i++)
-            if (strcmp(category, category_names[i]) == 0) cat = i;
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(fw, status, cat, 0, fmt, ap);
-    va_end(ap);
+static void *alloc(const fw_instance *fw, size_t n) {
+    const fmi2CallbackFunctions *cb = callbacks(fw);
+    return cb->allocateMemory ? cb->allocateMemory(1, n) : calloc(1, n);
 }
 
-void fw_notice(const fw_instance *fw, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(fw, FW_OK, CAT_WARNING, 1, fmt, ap);
-    va_end(ap);
+static void release(const fw_instance *fw, void *p) {
+    fmi2CallbackFreeMemory free_memory = callbacks(fw)->freeMemory; /* read before p may free fw itself */
+    if (free_memory) free_memory(p);
+    else free(p);
 }
 
-const char *fw_prefix(const fw_instance *fw) {
-    (void)fw;
-    return "fmi2";
-}
+static const char *const mode_names[FW_N_MODES] = {
+    "instantiated", "initialization", "stepping", "terminated", "invalid parameters"};
 
-const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n) {
-    return fw_join_resource(fw->resources, 1, file, buf, n);
-}
+/* FMU states in fw_common.h's byte format; magic "SPFMUST" (FMI 2.0), identity the GUID */
+static const fw_state_format STATE_FORMAT = {SP_STATE_MAGIC, SP_STATE_VERSION, "GUID",
+                                             FMU_GUID, "a " SP_MODEL_IDENTIFIER " FMU state"};
+
+static const fw_version FMI2 = {"fmi2", 0x53504657u, mode_names, 1, "exitInitializationMode", "after initialization",
+                                "FMUstate", &STATE_FORMAT, emit, alloc, release};
+
+#define ENTER(call, allowed)                             \
+    fw_instance *fw = fw_enter(&FMI2, c, call, allowed); \
+    if (!fw) return fmi2Error
 
 /* log before an instance exists (fmi2Instantiate failures) */
 static void log_early(const fmi2CallbackFunctions *cb, fmi2String name, const char *msg) {
@@ -116,40 +83,10 @@ static void log_early(const fmi2CallbackFunctions *cb, fmi2String name, const ch
         cb->logger(cb->componentEnvironment, name ? name : "?", fmi2Error, "logStatusError", msg);
 }
 
-/* ------------------------------------------------------------------ state machine */
-
-#define M(x) (1u << (x))
-#define ANY_MODE (M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED) | M(FW_INVALID))
-#define AFTER_INIT_START (M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED) | M(FW_INVALID))
-
-/* Start of every entry point: NULL/foreign instance check, call log, mode check. */
-static fw_instance *enter(fmi2Component c, const char *call, unsigned allowed) {
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return NULL;
-    fw_log(fw, FW_OK, "logCalls", "%s (instance state '%s')", call, mode_names[fw->mode]);
-    if (!(allowed & M(fw->mode))) {
-        fw_log(fw, FW_ERROR, NULL, "%s called in state '%s': not allowed there%s", call, mode_names[fw->mode],
-               fw->mode == FW_INVALID ? " (the parameters are invalid; fmi2Reset to start over)" : "");
-        return NULL;
-    }
-    return fw;
-}
-#define ENTER(call, allowed)                              \
-    fw_instance *fw = enter(c, call, allowed);            \
-    if (!fw) return fmi2Error
-
-static void set_mode(fw_instance *fw, fw_mode mode) {
-    if (fw->mode != mode)
-        fw_log(fw, FW_OK, "logEvents", "state '%s' -> '%s'", mode_names[fw->mode], mode_names[mode]);
-    fw->mode = mode;
-}
-
 /* ------------------------------------------------------------------ life cycle */
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
-
-static size_t round_up(size_t n) { return (n + 15u) & ~(size_t)15u; }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
@@ -167,106 +104,54 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_early(functions, instanceName, msg);
         return NULL;
     }
-    size_t a = round_up(sizeof(fw_instance)), s = round_up(model_state_size), w = round_up(model_work_size);
-    size_t total = a + 2 * (s + w);
-    unsigned char *mem = functions->allocateMemory ? functions->allocateMemory(1, total) : calloc(1, total);
+    size_t total = fw_instance_bytes(sizeof(fw2_instance));
+    fw2_instance *mem = functions->allocateMemory ? functions->allocateMemory(1, total) : calloc(1, total);
     if (!mem) {
         log_early(functions, instanceName, "fmi2Instantiate: out of memory");
         return NULL;
     }
-    memset(mem, 0, total);
-    fw_instance *fw = (fw_instance *)mem;
-    fw->magic = FW_MAGIC;
-    fw->cb = *functions;
-    snprintf(fw->name, sizeof fw->name, "%s", instanceName ? instanceName : "");
-    /* kept for a model that reads a resource (fw_resource_path); any location (or NULL) is fine otherwise */
-    if (fmuResourceLocation && strlen(fmuResourceLocation) < sizeof fw->resources)
-        strcpy(fw->resources, fmuResourceLocation);
-    fw->logging_on = loggingOn ? 1 : 0;
-    memset(fw->category_on, 1, sizeof fw->category_on);
-    fw->state = mem + a;
-    fw->work = mem + a + s;
-    fw->scratch_state = mem + a + s + w;
-    fw->scratch_work = mem + a + 2 * s + w;
-    fw->mode = FW_INSTANTIATED;
-    model_start(fw->state, fw->work);
-    fw_log(fw, FW_OK, "logCalls", "fmi2Instantiate (instance state 'instantiated')");
-    return fw;
+    fw_instance_init(&mem->core, sizeof(fw2_instance), &FMI2, instanceName, fmuResourceLocation,
+                     functions->logger != NULL, loggingOn);
+    mem->cb = *functions;
+    fw_log(&mem->core, FW_OK, "logCalls", "fmi2Instantiate (instance state 'instantiated')");
+    return mem;
 }
 
-void fmi2FreeInstance(fmi2Component c) {
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return;
-    fw->magic = 0;
-    if (fw->cb.freeMemory) fw->cb.freeMemory(fw);
-    else free(fw);
-}
+void fmi2FreeInstance(fmi2Component c) { fw_instance_free(&FMI2, c); }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    ENTER("fmi2SetDebugLogging", ANY_MODE);
-    fw->logging_on = loggingOn ? 1 : 0;
-    if (nCategories == 0) {
-        memset(fw->category_on, 1, sizeof fw->category_on);
-        return fmi2OK;
-    }
-    if (!categories) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2SetDebugLogging: nCategories = %zu but categories is NULL", nCategories);
-        return fmi2Error;
-    }
-    unsigned char on[N_CATEGORIES] = {0};
-    for (size_t i = 0; i < nCategories; i++) {
-        int found = -1;
-        for (int k = 0; k < N_CATEGORIES; k++)
-            if (categories[i] && strcmp(categories[i], category_names[k]) == 0) found = k;
-        if (found < 0) {
-            fw_log(fw, FW_ERROR, NULL, "fmi2SetDebugLogging: unknown log category '%s'",
-                   categories[i] ? categories[i] : "(null)");
-            return fmi2Error;
-        }
-        on[found] = 1;
-    }
-    memcpy(fw->category_on, on, sizeof on);
-    return fmi2OK;
+    ENTER("fmi2SetDebugLogging", FW_ANY_MODE);
+    return (fmi2Status)fw_set_debug_logging(fw, "fmi2SetDebugLogging", loggingOn, nCategories, categories);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    ENTER("fmi2SetupExperiment", M(FW_INSTANTIATED));
-    if (!isfinite(startTime)) {
-        char b[32];
-        fw_log(fw, FW_ERROR, NULL, "fmi2SetupExperiment: startTime = %s must be finite", fw_repr(b, startTime));
-        return fmi2Error;
-    }
-    model_setup(fw->state, startTime);
-    return fmi2OK;
+    ENTER("fmi2SetupExperiment", FW_M(FW_INSTANTIATED));
+    return (fmi2Status)fw_setup(fw, "fmi2SetupExperiment", startTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    ENTER("fmi2EnterInitializationMode", M(FW_INSTANTIATED));
-    set_mode(fw, FW_INITIALIZATION);
+    ENTER("fmi2EnterInitializationMode", FW_M(FW_INSTANTIATED));
+    fw_set_mode(fw, FW_INITIALIZATION);
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    ENTER("fmi2ExitInitializationMode", M(FW_INITIALIZATION));
-    fw_status st = model_exit_initialization(fw, fw->state, fw->work);
-    set_mode(fw, st <= FW_WARNING ? FW_STEPPING : FW_INVALID);
-    return (fmi2Status)st;
+    ENTER("fmi2ExitInitializationMode", FW_M(FW_INITIALIZATION));
+    return (fmi2Status)fw_exit_initialization(fw);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    ENTER("fmi2Terminate", M(FW_STEPPING) | M(FW_INVALID));
-    set_mode(fw, FW_TERMINATED);
+    ENTER("fmi2Terminate", FW_M(FW_STEPPING) | FW_M(FW_INVALID));
+    fw_set_mode(fw, FW_TERMINATED);
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    ENTER("fmi2Reset", ANY_MODE);
-    model_start(fw->state, fw->work);
-    set_mode(fw, FW_INSTANTIATED);
-    return fmi2OK;
+    ENTER("fmi2Reset", FW_ANY_MODE);
+    return (fmi2Status)fw_reset(fw);
 }
 
 /* ------------------------------------------------------------------ get / set */
@@ -294,21 +179,15 @@ static int check_vrs(fw_instance *fw, const char *call, const fmi2ValueReference
 
 static fmi2Status get_values(fmi2Component c, const char *call, const fmi2ValueReference vr[], size_t nvr,
                              int type, void *out) {
-    ENTER(call, AFTER_INIT_START);
+    ENTER(call, FW_AFTER_INIT_START);
     int any_output;
     if (!check_vrs(fw, call, vr, nvr, type, &any_output)) return fmi2Error;
     if (nvr > 0 && !out) {
         fw_log(fw, FW_ERROR, NULL, "%s: value is NULL", call);
         return fmi2Error;
     }
-    fmi2Status st = fmi2OK;
-    if (any_output && fw->mode == FW_INVALID) {
-        /* no model to evaluate: an output would be NaN or stale, never returned as fmi2OK */
-        fw_log(fw, FW_ERROR, NULL, "%s: outputs are not available, the parameters are invalid (fmi2Reset to "
-               "start over)", call);
-        return fmi2Error;
-    }
-    if (any_output) st = (fmi2Status)model_refresh(fw, fw->state, fw->work, fw->mode);
+    fw_status st = fw_refresh_outputs(fw, call, any_output);
+    if (st == FW_ERROR) return fmi2Error;
     const double *values = (const double *)fw->state;
     for (size_t i = 0; i < nvr; i++) {
         double x = values[vr[i]];
@@ -316,7 +195,7 @@ static fmi2Status get_values(fmi2Component c, const char *call, const fmi2ValueR
         else if (type == SP_INTEGER) ((fmi2Integer *)out)[i] = (fmi2Integer)x;
         else ((fmi2Boolean *)out)[i] = x != 0.0 ? fmi2True : fmi2False;
     }
-    return st;
+    return (fmi2Status)st;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
@@ -330,7 +209,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     (void)value;
-    ENTER("fmi2GetString", AFTER_INIT_START);
+    ENTER("fmi2GetString", FW_AFTER_INIT_START);
     if (nvr == 0) return fmi2OK;
     fw_log(fw, FW_ERROR, NULL, "fmi2GetString: value reference %u: this FMU has no String variables",
            vr ? (unsigned)vr[0] : 0u);
@@ -343,9 +222,22 @@ static double value_at(int type, const void *in, size_t i) {
                               : (double)(((const fmi2Boolean *)in)[i] != fmi2False);
 }
 
+/* the values of one set, for fw_store */
+typedef struct {
+    const fmi2ValueReference *vr;
+    size_t nvr;
+    int type;
+    const void *in;
+} set_request;
+
+static void store(void *state, void *work, const void *values) {
+    const set_request *r = (const set_request *)values;
+    for (size_t i = 0; i < r->nvr; i++) model_set(state, work, r->vr[i], value_at(r->type, r->in, i));
+}
+
 static fmi2Status set_values(fmi2Component c, const char *call, const fmi2ValueReference vr[], size_t nvr,
                              int type, const void *in) {
-    ENTER(call, M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
+    ENTER(call, FW_SET_MODES);
     int any_output, any_parameter = 0;
     if (!check_vrs(fw, call, vr, nvr, type, &any_output)) return fmi2Error;
     if (nvr > 0 && !in) {
@@ -353,36 +245,11 @@ static fmi2Status set_values(fmi2Component c, const char *call, const fmi2ValueR
         return fmi2Error;
     }
     /* check every value first: a rejected call changes nothing */
-    for (size_t i = 0; i < nvr; i++) {
-        const sp_variable *v = &sp_variables[vr[i]];
-        char b[32];
-        if (v->causality == SP_OUTPUT) {
-            fw_log(fw, FW_ERROR, NULL, "%s: cannot set output %s", call, v->name);
+    for (size_t i = 0; i < nvr; i++)
+        if (!fw_settable(fw, call, vr[i], sp_variables[vr[i]].name, value_at(type, in, i), &any_parameter))
             return fmi2Error;
-        }
-        if (v->causality == SP_PARAMETER && fw->mode == FW_STEPPING) {
-            if (!v->tunable) {
-                fw_log(fw, FW_ERROR, NULL,
-                       "%s: cannot set parameter %s = %s after initialization (variability fixed; only tunable "
-                       "parameters may change during a run)", call, v->name, fw_repr(b, value_at(type, in, i)));
-                return fmi2Error;
-            }
-            any_parameter = 1;
-        }
-    }
-    if (!any_parameter) {
-        for (size_t i = 0; i < nvr; i++) model_set(fw->state, fw->work, vr[i], value_at(type, in, i));
-        return fmi2OK;
-    }
-    /* tunable parameters while stepping: applied to a copy that the model validates whole; only a
-     * valid set replaces the live state, so a rejected value changes nothing */
-    memcpy(fw->scratch_state, fw->state, model_state_size);
-    memcpy(fw->scratch_work, fw->work, model_work_size);
-    for (size_t i = 0; i < nvr; i++) model_set(fw->scratch_state, fw->scratch_work, vr[i], value_at(type, in, i));
-    if (model_tune(fw, fw->scratch_state, fw->scratch_work) != FW_OK) return fmi2Error;
-    memcpy(fw->state, fw->scratch_state, model_state_size);
-    memcpy(fw->work, fw->scratch_work, model_work_size);
-    return fmi2OK;
+    const set_request r = {vr, nvr, type, in};
+    return (fmi2Status)fw_store(fw, any_parameter, store, &r);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
@@ -396,7 +263,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     (void)value;
-    ENTER("fmi2SetString", M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
+    ENTER("fmi2SetString", FW_SET_MODES);
     if (nvr == 0) return fmi2OK;
     fw_log(fw, FW_ERROR, NULL, "fmi2SetString: value reference %u: this FMU has no String variables",
            vr ? (unsigned)vr[0] : 0u);
@@ -408,36 +275,24 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return fmi2Error;
-    fw_log(fw, FW_OK, "logCalls", "fmi2DoStep (instance state '%s')", mode_names[fw->mode]);
-    if (fw->mode != FW_STEPPING) {
-        char b1[32], b2[32];
-        fw_log(fw, FW_ERROR, NULL,
-               "doStep(currentCommunicationPoint=%s, communicationStepSize=%s) rejected: %s",
-               fw_repr(b1, currentCommunicationPoint), fw_repr(b2, communicationStepSize),
-               fw->mode == FW_INVALID ? "the parameters are invalid"
-               : fw->mode == FW_TERMINATED ? "the FMU is in state 'terminated'; call fmi2Reset first"
-                                           : "the FMU is not initialized; call exitInitializationMode first");
-        return fmi2Error;
-    }
+    fw_instance *fw = fw_enter_step(&FMI2, c, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+    if (!fw) return fmi2Error;
     return (fmi2Status)model_do_step(fw, fw->state, fw->work, currentCommunicationPoint, communicationStepSize);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    ENTER("fmi2CancelStep", ANY_MODE);
-    fw_log(fw, FW_ERROR, NULL, "fmi2CancelStep: fmi2DoStep always completes synchronously; nothing to cancel");
-    return fmi2Error;
+    ENTER("fmi2CancelStep", FW_ANY_MODE);
+    return (fmi2Status)fw_refuse(fw, "fmi2CancelStep", "fmi2DoStep always completes synchronously; nothing to cancel");
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    ENTER("fmi2GetStatus", AFTER_INIT_START);
+    ENTER("fmi2GetStatus", FW_AFTER_INIT_START);
     (void)value;
     fw_log(fw, FW_DISCARD, NULL, "fmi2GetStatus(%d): no asynchronous step is ever pending", (int)s);
     return fmi2Discard;
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    ENTER("fmi2GetRealStatus", AFTER_INIT_START);
+    ENTER("fmi2GetRealStatus", FW_AFTER_INIT_START);
     if (s == fmi2LastSuccessfulTime && value) {
         *value = model_time(fw->state);
         return fmi2OK;
@@ -446,13 +301,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2Discard;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    ENTER("fmi2GetIntegerStatus", AFTER_INIT_START);
+    ENTER("fmi2GetIntegerStatus", FW_AFTER_INIT_START);
     (void)value;
     fw_log(fw, FW_DISCARD, NULL, "fmi2GetIntegerStatus(%d): no integer status is defined", (int)s);
     return fmi2Discard;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    ENTER("fmi2GetBooleanStatus", AFTER_INIT_START);
+    ENTER("fmi2GetBooleanStatus", FW_AFTER_INIT_START);
     if (s == fmi2Terminated && value) {
         /* never true: a discarded step (infeasible pose) does not end the simulation */
         *value = fmi2False;
@@ -462,7 +317,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     return fmi2Discard;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    ENTER("fmi2GetStringStatus", AFTER_INIT_START);
+    ENTER("fmi2GetStringStatus", FW_AFTER_INIT_START);
     (void)value;
     fw_log(fw, FW_DISCARD, NULL, "fmi2GetStringStatus(%d): no asynchronous step is ever pending", (int)s);
     return fmi2Discard;
@@ -472,7 +327,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[]) {
 #ifdef SP_MAX_INPUT_DERIVATIVE_ORDER /* the model interpolates its inputs over a step (canInterpolateInputs) */
     static const char call[] = "fmi2SetRealInputDerivatives";
-    ENTER(call, M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
+    ENTER(call, FW_SET_MODES);
     if (nvr > 0 && (!vr || !order || !value)) {
         fw_log(fw, FW_ERROR, NULL, "%s: nvr = %zu but vr, order or value is NULL", call, nvr);
         return fmi2Error;
@@ -494,19 +349,17 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
     return fmi2OK;
 #else
     (void)vr; (void)order; (void)value;
-    ENTER("fmi2SetRealInputDerivatives", ANY_MODE);
+    ENTER("fmi2SetRealInputDerivatives", FW_ANY_MODE);
     if (nvr == 0) return fmi2OK;
-    fw_log(fw, FW_ERROR, NULL, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=false)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(fw, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs=false)");
 #endif
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
-    ENTER("fmi2GetRealOutputDerivatives", ANY_MODE);
+    ENTER("fmi2GetRealOutputDerivatives", FW_ANY_MODE);
     if (nvr == 0) return fmi2OK;
-    fw_log(fw, FW_ERROR, NULL, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=0)");
-    return fmi2Error;
+    return (fmi2Status)fw_refuse(fw, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder=0)");
 }
 /* dvUnknown = J dvKnown (J = d unknown / d known) at the current inputs: FMI 2.0 allows it in
  * Co-Simulation from initialization mode on, while stepping and after fmi2Terminate.  Every
@@ -516,7 +369,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     static const char call[] = "fmi2GetDirectionalDerivative";
-    ENTER(call, M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED));
+    ENTER(call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
     if ((nUnknown > 0 && (!vUnknown_ref || !dvUnknown)) || (nKnown > 0 && (!vKnown_ref || !dvKnown))) {
         fw_log(fw, FW_ERROR, NULL, "%s: nUnknown = %zu, nKnown = %zu, but %s is NULL", call, nUnknown, nKnown,
                nUnknown > 0 && !vUnknown_ref ? "vUnknown_ref" : nUnknown > 0 && !dvUnknown ? "dvUnknown"
@@ -546,127 +399,37 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         dvKnown, dvUnknown);
 }
 
-/* ------------------------------------------------------------------ FMU states */
-
-/* FMU states in fw_common.h's byte format; magic "SPFMUST" (FMI 2.0), identity the GUID */
-static const fw_state_format STATE_FORMAT = {SP_STATE_MAGIC, SP_STATE_VERSION, "GUID",
-                                             FMU_GUID, "a " SP_MODEL_IDENTIFIER " FMU state"};
-
-static size_t state_bytes(void) { return fw_state_bytes(model_state_size); }
-
-static void write_state(const fw_instance *fw, unsigned char *buf) {
-    fw_state_write(&STATE_FORMAT, (int)fw->mode, fw->state, model_state_size, buf);
-}
-
-/* Validate serialized bytes into the scratch state (the format's checks, then the model's); 0 and
- * the mode if usable, else an error message naming the problem and 1.  The live state is not touched. */
-static int check_state(fw_instance *fw, const char *call, const unsigned char *buf, size_t size, fw_mode *mode_out) {
-    char why[256];
-    int mode;
-    if (fw_state_read(&STATE_FORMAT, buf, size, FW_N_MODES, fw->scratch_state, model_state_size, &mode, why,
-                      sizeof why) == 0 &&
-        model_restore(fw->scratch_state, fw->scratch_work, (fw_mode)mode, why, sizeof why) == 0) {
-        *mode_out = (fw_mode)mode;
-        return 0;
-    }
-    fw_log(fw, FW_ERROR, NULL, "%s: rejected FMU state: %s; the instance is unchanged", call, why);
-    return 1;
-}
+/* ------------------------------------------------------------------ FMU states (fw_common.h's format) */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    ENTER("fmi2GetFMUstate", ANY_MODE);
-    if (!FMUstate) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2GetFMUstate: FMUstate is NULL");
-        return fmi2Error;
-    }
-    unsigned char *buf = (unsigned char *)*FMUstate;
-    if (buf && memcmp(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2GetFMUstate: *FMUstate is not NULL and not a state of this FMU");
-        return fmi2Error;
-    }
-    if (!buf) {
-        buf = fw->cb.allocateMemory ? fw->cb.allocateMemory(1, state_bytes()) : calloc(1, state_bytes());
-        if (!buf) {
-            fw_log(fw, FW_ERROR, NULL, "fmi2GetFMUstate: out of memory");
-            return fmi2Error;
-        }
-    }
-    write_state(fw, buf);
-    *FMUstate = buf;
-    return fmi2OK;
-}
-
-static void apply_scratch(fw_instance *fw, fw_mode mode) {
-    memcpy(fw->state, fw->scratch_state, model_state_size);
-    memcpy(fw->work, fw->scratch_work, model_work_size);
-    set_mode(fw, mode);
+    ENTER("fmi2GetFMUstate", FW_ANY_MODE);
+    return (fmi2Status)fw_get_state(fw, "fmi2GetFMUstate", FMUstate);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    ENTER("fmi2SetFMUstate", ANY_MODE);
-    fw_mode mode;
-    if (check_state(fw, "fmi2SetFMUstate", (const unsigned char *)FMUstate, FMUstate ? state_bytes() : 0, &mode))
-        return fmi2Error;
-    apply_scratch(fw, mode);
-    return fmi2OK;
+    ENTER("fmi2SetFMUstate", FW_ANY_MODE);
+    return (fmi2Status)fw_set_state(fw, "fmi2SetFMUstate", FMUstate);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    ENTER("fmi2FreeFMUstate", ANY_MODE);
-    if (!FMUstate || !*FMUstate) return fmi2OK;
-    memset(*FMUstate, 0, FW_STATE_HEADER_SIZE); /* a freed state can no longer pass as valid */
-    if (fw->cb.freeMemory) fw->cb.freeMemory(*FMUstate);
-    else free(*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    ENTER("fmi2FreeFMUstate", FW_ANY_MODE);
+    return (fmi2Status)fw_free_state(fw, FMUstate);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    ENTER("fmi2SerializedFMUstateSize", ANY_MODE);
-    if (!FMUstate || !size) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2SerializedFMUstateSize: FMUstate or size is NULL");
-        return fmi2Error;
-    }
-    *size = state_bytes();
-    return fmi2OK;
+    ENTER("fmi2SerializedFMUstateSize", FW_ANY_MODE);
+    return (fmi2Status)fw_state_size(fw, "fmi2SerializedFMUstateSize", FMUstate, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    ENTER("fmi2SerializeFMUstate", ANY_MODE);
-    if (!FMUstate || !serializedState || size < state_bytes()) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2SerializeFMUstate: need a state and a buffer of %zu bytes (got %zu)",
-               state_bytes(), size);
-        return fmi2Error;
-    }
-    if (memcmp(FMUstate, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2SerializeFMUstate: not a state of this FMU");
-        return fmi2Error;
-    }
-    memcpy(serializedState, FMUstate, state_bytes());
-    return fmi2OK;
+    ENTER("fmi2SerializeFMUstate", FW_ANY_MODE);
+    return (fmi2Status)fw_serialize_state(fw, "fmi2SerializeFMUstate", FMUstate, (unsigned char *)serializedState,
+                                          size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    ENTER("fmi2DeSerializeFMUstate", ANY_MODE);
-    fw_mode mode;
-    if (!FMUstate) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2DeSerializeFMUstate: FMUstate is NULL");
-        return fmi2Error;
-    }
-    if (check_state(fw, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size, &mode))
-        return fmi2Error;
-    unsigned char *buf = (unsigned char *)*FMUstate; /* non-NULL: overwrite that state (FMI 2.0) */
-    if (buf && memcmp(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2DeSerializeFMUstate: *FMUstate is not NULL and not a state of this FMU");
-        return fmi2Error;
-    }
-    if (!buf) buf = fw->cb.allocateMemory ? fw->cb.allocateMemory(1, size) : calloc(1, size);
-    if (!buf) {
-        fw_log(fw, FW_ERROR, NULL, "fmi2DeSerializeFMUstate: out of memory");
-        return fmi2Error;
-    }
-    memcpy(buf, serializedState, size);
-    *FMUstate = buf;
-    return fmi2OK;
+    ENTER("fmi2DeSerializeFMUstate", FW_ANY_MODE);
+    return (fmi2Status)fw_deserialize_state(fw, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState,
+                                            size, FMUstate);
 }

@@ -2,11 +2,12 @@
  * fmu_framework3.c: the FMI 3.0 Co-Simulation entry points of the native StewartPlatform FMU.
  *
  * The FMI 3.0 counterpart of fmu_framework.c (FMI 2.0), over the same model (fmu_model.h,
- * stewart_model.c): it owns the instance, the FMI 3.0 state machine (Co-Simulation without event
- * mode, clocks or intermediate update: instantiated -> initialization -> step mode -> terminated;
- * every call is checked against the instance's mode, and an illegal call returns fmi3Error with a
- * message naming the call and the mode), the value references, logging with categories, and FMU
- * states.  The model computes.
+ * stewart_model.c) and the same core (fw_common.c: the instance, the state machine, here
+ * Co-Simulation without event mode, clocks or intermediate update: instantiated -> initialization
+ * -> step mode -> terminated; every call is checked against the instance's mode, and an illegal
+ * call returns fmi3Error with a message naming the call and the mode; logging with categories; FMU
+ * states).  Here are the FMI 3.0 types, its arrays and value references, and what FMI 3.0 has
+ * that FMI 2.0 has not.  The model computes.
  *
  * Arrays: an FMI 3.0 variable is a run of the model's scalars (sp_arrays.h, generated from the
  * interface table): value reference vr with size n stands for the scalars vr .. vr + n - 1 of
@@ -25,7 +26,6 @@
  * FMI 3.0 has no memory callbacks: the instance and FMU states live in calloc'ed memory.
  */
 #include <math.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -40,116 +40,55 @@
 
 #define SP_STATE_MAGIC "SPFMU3S"
 #define SP_STATE_VERSION 2u /* the model's state layout, as in fmu_framework.c */
-#define FW_NAME_LEN 128
-#define FW_MESSAGE_LEN 2048
 
 typedef char sp3_types_follow_sp_types[(int)SP3_FLOAT64 == (int)SP_REAL && (int)SP3_INT32 == (int)SP_INTEGER &&
                                            (int)SP3_BOOLEAN == (int)SP_BOOLEAN
                                            ? 1 : -1];
 
-/* Log categories (declared in modelDescription.xml in this order). */
-enum { CAT_ERROR = 0, CAT_DISCARD, CAT_WARNING, CAT_FATAL, CAT_EVENTS, CAT_CALLS, N_CATEGORIES };
-static const char *const category_names[N_CATEGORIES] = {
-    "logStatusError", "logStatusDiscard", "logStatusWarning", "logStatusFatal", "logEvents", "logCalls"};
+static const char *const type_names[3] = {"Float64", "Int32", "Boolean"};
+
+/* the core's instance, then the host's environment and logger */
+typedef struct {
+    fw_instance core;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback logger;
+} fw3_instance;
+
+static void emit(const fw_instance *fw, fw_status status, const char *category, const char *text) {
+    const fw3_instance *f = (const fw3_instance *)fw;
+    f->logger(f->env, (fmi3Status)status, category, text); /* FMI 3.0: the message is plain text, no printf format */
+}
+
+/* FMI 3.0 has no memory callbacks: the instance and FMU states live in calloc'ed memory */
+static void *alloc(const fw_instance *fw, size_t n) {
+    (void)fw;
+    return calloc(1, n);
+}
+
+static void release(const fw_instance *fw, void *p) {
+    (void)fw;
+    free(p);
+}
 
 static const char *const mode_names[FW_N_MODES] = {
     "instantiated", "initialization", "step mode", "terminated", "invalid parameters"};
-static const char *const type_names[3] = {"Float64", "Int32", "Boolean"};
 
-struct fw_instance {
-    uint32_t magic; /* FW_MAGIC while alive: catches some foreign pointers */
-    fmi3InstanceEnvironment env;
-    fmi3LogMessageCallback logger;
-    char name[FW_NAME_LEN];
-    int logging_on;
-    unsigned char category_on[N_CATEGORIES];
-    fw_mode mode;
-    void *state, *work;                 /* the model's memory */
-    void *scratch_state, *scratch_work; /* candidate state while an FMU state is validated */
-    char resources[4096];               /* resourcePath as given ("" if none or too long) */
-};
-#define FW_MAGIC 0x53504633u
+/* FMU states in fw_common.h's byte format; magic "SPFMU3S" (a state of the FMI 2.0 build is refused),
+ * identity the instantiationToken */
+static const fw_state_format STATE_FORMAT = {SP_STATE_MAGIC, SP_STATE_VERSION,
+                                             "token", FMU_GUID,
+                                             "a state of the " SP_MODEL_IDENTIFIER " FMI 3.0 FMU"};
 
-/* ------------------------------------------------------------------ logging */
+static const fw_version FMI3 = {"fmi3", 0x53504633u, mode_names, 0, "fmi3ExitInitializationMode", "in step mode",
+                                "FMUState", &STATE_FORMAT, emit, alloc, release};
 
-const char *fw_prefix(const fw_instance *fw) {
-    (void)fw;
-    return "fmi3";
-}
-
-const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n) {
-    return fw_join_resource(fw->resources, 0, file, buf, n);
-}
-
-static int status_category(fw_status status) {
-    switch (status) {
-    case FW_WARNING: return CAT_WARNING;
-    case FW_DISCARD: return CAT_DISCARD;
-    case FW_ERROR: return CAT_ERROR;
-    case FW_FATAL: return CAT_FATAL;
-    default: return CAT_EVENTS;
-    }
-}
-
-static void vlog(const fw_instance *fw, fw_status status, int category, int notice, const char *fmt, va_list ap) {
-    if (!fw || !fw->logger) return;
-    if (notice ? !fw->category_on[category] : status < FW_WARNING && !(fw->logging_on && fw->category_on[category]))
-        return;
-    char text[FW_MESSAGE_LEN]; /* FMI 3.0: the message is plain text, no printf format */
-    vsnprintf(text, sizeof text, fmt, ap);
-    fw->logger(fw->env, (fmi3Status)status, category_names[category], text);
-}
-
-void fw_log(const fw_instance *fw, fw_status status, const char *category, const char *fmt, ...) {
-    int cat = status_category(status);
-    if (category)
-        for (int i = 0; i < N_CATEGORIES; i++)
-            if (strcmp(category, category_names[i]) == 0) cat = i;
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(fw, status, cat, 0, fmt, ap);
-    va_end(ap);
-}
-
-void fw_notice(const fw_instance *fw, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(fw, FW_OK, CAT_WARNING, 1, fmt, ap);
-    va_end(ap);
-}
-
-/* ------------------------------------------------------------------ state machine */
-
-#define M(x) (1u << (x))
-#define ANY_MODE (M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED) | M(FW_INVALID))
-#define AFTER_INIT_START (M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED) | M(FW_INVALID))
-
-static fw_instance *enter(fmi3Instance c, const char *call, unsigned allowed) {
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return NULL;
-    fw_log(fw, FW_OK, "logCalls", "%s (instance state '%s')", call, mode_names[fw->mode]);
-    if (!(allowed & M(fw->mode))) {
-        fw_log(fw, FW_ERROR, NULL, "%s called in state '%s': not allowed there%s", call, mode_names[fw->mode],
-               fw->mode == FW_INVALID ? " (the parameters are invalid; fmi3Reset to start over)" : "");
-        return NULL;
-    }
-    return fw;
-}
-#define ENTER(call, allowed)                   \
-    fw_instance *fw = enter(c, call, allowed); \
+#define ENTER(call, allowed)                             \
+    fw_instance *fw = fw_enter(&FMI3, c, call, allowed); \
     if (!fw) return fmi3Error
-
-static void set_mode(fw_instance *fw, fw_mode mode) {
-    if (fw->mode != mode)
-        fw_log(fw, FW_OK, "logEvents", "state '%s' -> '%s'", mode_names[fw->mode], mode_names[mode]);
-    fw->mode = mode;
-}
 
 /* ------------------------------------------------------------------ life cycle */
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
-
-static size_t round_up(size_t n) { return (n + 15u) & ~(size_t)15u; }
 
 static void log_early(fmi3InstanceEnvironment env, fmi3LogMessageCallback logger, const char *msg) {
     if (logger) logger(env, fmi3Error, "logStatusError", msg);
@@ -184,29 +123,19 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                   "given, but this FMU provides no intermediate update");
         return NULL;
     }
-    size_t a = round_up(sizeof(fw_instance)), s = round_up(model_state_size), w = round_up(model_work_size);
-    unsigned char *mem = calloc(1, a + 2 * (s + w));
+    size_t total = fw_instance_bytes(sizeof(fw3_instance));
+    fw3_instance *mem = calloc(1, total);
     if (!mem) {
         log_early(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
         return NULL;
     }
-    fw_instance *fw = (fw_instance *)mem;
-    fw->magic = FW_MAGIC;
-    fw->env = instanceEnvironment;
-    fw->logger = logMessage;
-    snprintf(fw->name, sizeof fw->name, "%s", instanceName ? instanceName : "");
-    /* kept for a model that reads a resource (fw_resource_path); any path (or NULL) is fine otherwise */
-    if (resourcePath && strlen(resourcePath) < sizeof fw->resources) strcpy(fw->resources, resourcePath);
-    fw->logging_on = loggingOn ? 1 : 0;
-    memset(fw->category_on, 1, sizeof fw->category_on);
-    fw->state = mem + a;
-    fw->work = mem + a + s;
-    fw->scratch_state = mem + a + s + w;
-    fw->scratch_work = mem + a + 2 * s + w;
-    fw->mode = FW_INSTANTIATED;
-    model_start(fw->state, fw->work);
-    fw_log(fw, FW_OK, "logCalls", "fmi3InstantiateCoSimulation (instance '%s', state 'instantiated')", fw->name);
-    return fw;
+    fw_instance_init(&mem->core, sizeof(fw3_instance), &FMI3, instanceName, resourcePath, logMessage != NULL,
+                     loggingOn);
+    mem->env = instanceEnvironment;
+    mem->logger = logMessage;
+    fw_log(&mem->core, FW_OK, "logCalls", "fmi3InstantiateCoSimulation (instance '%s', state 'instantiated')",
+           mem->core.name);
+    return mem;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -232,73 +161,37 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance c) {
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return;
-    fw->magic = 0;
-    free(fw);
-}
+void fmi3FreeInstance(fmi3Instance c) { fw_instance_free(&FMI3, c); }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    ENTER("fmi3SetDebugLogging", ANY_MODE);
-    fw->logging_on = loggingOn ? 1 : 0;
-    if (nCategories == 0) {
-        memset(fw->category_on, 1, sizeof fw->category_on);
-        return fmi3OK;
-    }
-    if (!categories) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3SetDebugLogging: nCategories = %zu but categories is NULL", nCategories);
-        return fmi3Error;
-    }
-    unsigned char on[N_CATEGORIES] = {0};
-    for (size_t i = 0; i < nCategories; i++) {
-        int found = -1;
-        for (int k = 0; k < N_CATEGORIES; k++)
-            if (categories[i] && strcmp(categories[i], category_names[k]) == 0) found = k;
-        if (found < 0) {
-            fw_log(fw, FW_ERROR, NULL, "fmi3SetDebugLogging: unknown log category '%s'",
-                   categories[i] ? categories[i] : "(null)");
-            return fmi3Error;
-        }
-        on[found] = 1;
-    }
-    memcpy(fw->category_on, on, sizeof on);
-    return fmi3OK;
+    ENTER("fmi3SetDebugLogging", FW_ANY_MODE);
+    return (fmi3Status)fw_set_debug_logging(fw, "fmi3SetDebugLogging", loggingOn, nCategories, categories);
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    ENTER("fmi3EnterInitializationMode", M(FW_INSTANTIATED));
-    if (!isfinite(startTime)) {
-        char b[32];
-        fw_log(fw, FW_ERROR, NULL, "fmi3EnterInitializationMode: startTime = %s must be finite", fw_repr(b, startTime));
-        return fmi3Error;
-    }
-    model_setup(fw->state, startTime);
-    set_mode(fw, FW_INITIALIZATION);
+    ENTER("fmi3EnterInitializationMode", FW_M(FW_INSTANTIATED));
+    if (fw_setup(fw, "fmi3EnterInitializationMode", startTime) != FW_OK) return fmi3Error;
+    fw_set_mode(fw, FW_INITIALIZATION);
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    ENTER("fmi3ExitInitializationMode", M(FW_INITIALIZATION));
-    fw_status st = model_exit_initialization(fw, fw->state, fw->work);
-    set_mode(fw, st <= FW_WARNING ? FW_STEPPING : FW_INVALID); /* no event mode: straight to step mode */
-    return (fmi3Status)st;
+    ENTER("fmi3ExitInitializationMode", FW_M(FW_INITIALIZATION));
+    return (fmi3Status)fw_exit_initialization(fw); /* no event mode: straight to step mode */
 }
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
-    ENTER("fmi3Terminate", M(FW_STEPPING) | M(FW_INVALID));
-    set_mode(fw, FW_TERMINATED);
+    ENTER("fmi3Terminate", FW_M(FW_STEPPING) | FW_M(FW_INVALID));
+    fw_set_mode(fw, FW_TERMINATED);
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance c) {
-    ENTER("fmi3Reset", ANY_MODE);
-    model_start(fw->state, fw->work);
-    set_mode(fw, FW_INSTANTIATED);
-    return fmi3OK;
+    ENTER("fmi3Reset", FW_ANY_MODE);
+    return (fmi3Status)fw_reset(fw);
 }
 
 /* ------------------------------------------------------------------ get / set */
@@ -344,20 +237,15 @@ static unsigned elements(fmi3ValueReference vr) { return vr == SP3_VR_TIME ? 1u 
 
 static fmi3Status get_values(fmi3Instance c, const char *call, const fmi3ValueReference vr[], size_t nvr, int type,
                              void *out, size_t n_values) {
-    ENTER(call, AFTER_INIT_START);
+    ENTER(call, FW_AFTER_INIT_START);
     int any_output;
     if (!check_vrs(fw, call, vr, nvr, type, n_values, 1, &any_output)) return fmi3Error;
     if (n_values > 0 && !out) {
         fw_log(fw, FW_ERROR, NULL, "%s: values is NULL", call);
         return fmi3Error;
     }
-    fw_status st = FW_OK;
-    if (any_output && fw->mode == FW_INVALID) {
-        fw_log(fw, FW_ERROR, NULL, "%s: outputs are not available, the parameters are invalid (fmi3Reset to start "
-               "over)", call);
-        return fmi3Error;
-    }
-    if (any_output) st = model_refresh(fw, fw->state, fw->work, fw->mode);
+    fw_status st = fw_refresh_outputs(fw, call, any_output);
+    if (st == FW_ERROR) return fmi3Error;
     const double *values = (const double *)fw->state;
     size_t j = 0;
     for (size_t i = 0; i < nvr; i++)
@@ -376,17 +264,25 @@ static double value_at(int type, const void *in, size_t j) {
                               : (double)(((const fmi3Boolean *)in)[j] ? 1 : 0);
 }
 
-static void store(fw_instance *fw, void *state, void *work, const fmi3ValueReference vr[], size_t nvr, int type,
-                  const void *in) {
-    (void)fw;
+/* the values of one set, for fw_store */
+typedef struct {
+    const fmi3ValueReference *vr;
+    size_t nvr;
+    int type;
+    const void *in;
+} set_request;
+
+static void store(void *state, void *work, const void *values) {
+    const set_request *r = (const set_request *)values;
     size_t j = 0;
-    for (size_t i = 0; i < nvr; i++)
-        for (unsigned e = 0; e < elements(vr[i]); e++, j++) model_set(state, work, vr[i] + e, value_at(type, in, j));
+    for (size_t i = 0; i < r->nvr; i++)
+        for (unsigned e = 0; e < elements(r->vr[i]); e++, j++)
+            model_set(state, work, r->vr[i] + e, value_at(r->type, r->in, j));
 }
 
 static fmi3Status set_values(fmi3Instance c, const char *call, const fmi3ValueReference vr[], size_t nvr, int type,
                              const void *in, size_t n_values) {
-    ENTER(call, M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING));
+    ENTER(call, FW_SET_MODES);
     int any_output, any_parameter = 0;
     if (!check_vrs(fw, call, vr, nvr, type, n_values, 0, &any_output)) return fmi3Error;
     if (n_values > 0 && !in) {
@@ -396,35 +292,12 @@ static fmi3Status set_values(fmi3Instance c, const char *call, const fmi3ValueRe
     /* check every value reference first: a rejected call changes nothing */
     size_t j = 0;
     for (size_t i = 0; i < nvr; i++) {
-        const sp_variable *v = &sp_variables[vr[i]];
-        char b[32];
-        if (v->causality == SP_OUTPUT) {
-            fw_log(fw, FW_ERROR, NULL, "%s: cannot set output %s", call, sp3_variables[sp3_index[vr[i]]].name);
+        if (!fw_settable(fw, call, vr[i], sp3_variables[sp3_index[vr[i]]].name, value_at(type, in, j), &any_parameter))
             return fmi3Error;
-        }
-        if (v->causality == SP_PARAMETER && fw->mode == FW_STEPPING) {
-            if (!v->tunable) {
-                fw_log(fw, FW_ERROR, NULL,
-                       "%s: cannot set parameter %s = %s in step mode (variability fixed; only tunable parameters "
-                       "may change during a run)", call, v->name, fw_repr(b, value_at(type, in, j)));
-                return fmi3Error;
-            }
-            any_parameter = 1;
-        }
         j += elements(vr[i]);
     }
-    if (!any_parameter) {
-        store(fw, fw->state, fw->work, vr, nvr, type, in);
-        return fmi3OK;
-    }
-    /* tunable parameters in step mode: applied to a copy that the model validates whole */
-    memcpy(fw->scratch_state, fw->state, model_state_size);
-    memcpy(fw->scratch_work, fw->work, model_work_size);
-    store(fw, fw->scratch_state, fw->scratch_work, vr, nvr, type, in);
-    if (model_tune(fw, fw->scratch_state, fw->scratch_work) != FW_OK) return fmi3Error;
-    memcpy(fw->state, fw->scratch_state, model_state_size);
-    memcpy(fw->work, fw->scratch_work, model_work_size);
-    return fmi3OK;
+    const set_request r = {vr, nvr, type, in};
+    return (fmi3Status)fw_store(fw, any_parameter, store, &r);
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
@@ -461,16 +334,15 @@ static fmi3Status no_such_type(fmi3Instance c, const char *call, const fmi3Value
            vr ? (unsigned)vr[0] : 0u);
     return fmi3Error;
 }
-#define SET_MODES (M(FW_INSTANTIATED) | M(FW_INITIALIZATION) | M(FW_STEPPING))
 #define NO_SUCH_TYPE(T, CT)                                                                                         \
     fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[], size_t nValues) {  \
         (void)values; (void)nValues;                                                                                \
-        return no_such_type(c, "fmi3Get" #T, vr, nvr, AFTER_INIT_START);                                            \
+        return no_such_type(c, "fmi3Get" #T, vr, nvr, FW_AFTER_INIT_START);                                            \
     }                                                                                                               \
     fmi3Status fmi3Set##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const CT values[],             \
                           size_t nValues) {                                                                         \
         (void)values; (void)nValues;                                                                                \
-        return no_such_type(c, "fmi3Set" #T, vr, nvr, SET_MODES);                                                   \
+        return no_such_type(c, "fmi3Set" #T, vr, nvr, FW_SET_MODES);                                                 \
     }
 NO_SUCH_TYPE(Float32, fmi3Float32)
 NO_SUCH_TYPE(Int8, fmi3Int8)
@@ -485,20 +357,20 @@ NO_SUCH_TYPE(String, fmi3String)
 fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
                          fmi3Binary values[], size_t nValues) {
     (void)valueSizes; (void)values; (void)nValues;
-    return no_such_type(c, "fmi3GetBinary", vr, nvr, AFTER_INIT_START);
+    return no_such_type(c, "fmi3GetBinary", vr, nvr, FW_AFTER_INIT_START);
 }
 fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const size_t valueSizes[],
                          const fmi3Binary values[], size_t nValues) {
     (void)valueSizes; (void)values; (void)nValues;
-    return no_such_type(c, "fmi3SetBinary", vr, nvr, SET_MODES);
+    return no_such_type(c, "fmi3SetBinary", vr, nvr, FW_SET_MODES);
 }
 fmi3Status fmi3GetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
     (void)values;
-    return no_such_type(c, "fmi3GetClock", vr, nvr, ANY_MODE);
+    return no_such_type(c, "fmi3GetClock", vr, nvr, FW_ANY_MODE);
 }
 fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
     (void)values;
-    return no_such_type(c, "fmi3SetClock", vr, nvr, ANY_MODE);
+    return no_such_type(c, "fmi3SetClock", vr, nvr, FW_ANY_MODE);
 }
 
 /* ------------------------------------------------------------------ stepping */
@@ -507,18 +379,8 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    fw_instance *fw = (fw_instance *)c;
-    if (!fw || fw->magic != FW_MAGIC) return fmi3Error;
-    fw_log(fw, FW_OK, "logCalls", "fmi3DoStep (instance state '%s')", mode_names[fw->mode]);
-    if (fw->mode != FW_STEPPING) {
-        char b1[32], b2[32];
-        fw_log(fw, FW_ERROR, NULL, "doStep(currentCommunicationPoint=%s, communicationStepSize=%s) rejected: %s",
-               fw_repr(b1, currentCommunicationPoint), fw_repr(b2, communicationStepSize),
-               fw->mode == FW_INVALID ? "the parameters are invalid"
-               : fw->mode == FW_TERMINATED ? "the FMU is in state 'terminated'; call fmi3Reset first"
-                                           : "the FMU is not initialized; call fmi3ExitInitializationMode first");
-        return fmi3Error;
-    }
+    fw_instance *fw = fw_enter_step(&FMI3, c, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    if (!fw) return fmi3Error;
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
         fw_log(fw, FW_ERROR, NULL, "fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
                "lastSuccessfulTime must not be NULL");
@@ -533,7 +395,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance c) {
-    ENTER("fmi3EnterStepMode", ANY_MODE);
+    ENTER("fmi3EnterStepMode", FW_ANY_MODE);
     fw_log(fw, FW_ERROR, NULL, "fmi3EnterStepMode: this FMU has no event mode; fmi3ExitInitializationMode enters "
            "step mode");
     return fmi3Error;
@@ -542,7 +404,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance c) {
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                     const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues) {
     (void)vr; (void)orders; (void)values; (void)nValues;
-    ENTER("fmi3GetOutputDerivatives", ANY_MODE);
+    ENTER("fmi3GetOutputDerivatives", FW_ANY_MODE);
     if (nvr == 0) return fmi3OK;
     fw_log(fw, FW_ERROR, NULL, "fmi3GetOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
     return fmi3Error;
@@ -623,7 +485,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     static const char call[] = "fmi3GetDirectionalDerivative";
-    ENTER(call, M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED));
+    ENTER(call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
     fw_vr *u, *k;
     size_t nu, nk;
     if (!derivative_args(fw, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity, 0, &u,
@@ -643,7 +505,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unk
                                     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     static const char call[] = "fmi3GetAdjointDerivative";
-    ENTER(call, M(FW_INITIALIZATION) | M(FW_STEPPING) | M(FW_TERMINATED));
+    ENTER(call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
     fw_vr *u, *k;
     size_t nu, nk;
     if (!derivative_args(fw, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity, 1, &u,
@@ -678,7 +540,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unk
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference valueReference,
                                                size_t *nDependencies) {
     (void)valueReference; (void)nDependencies;
-    ENTER("fmi3GetNumberOfVariableDependencies", ANY_MODE);
+    ENTER("fmi3GetNumberOfVariableDependencies", FW_ANY_MODE);
     fw_log(fw, FW_ERROR, NULL, "fmi3GetNumberOfVariableDependencies: not provided; the modelDescription's "
            "ModelStructure lists every dependency");
     return fmi3Error;
@@ -688,127 +550,43 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference depend
                                        fmi3DependencyKind dependencyKinds[], size_t nDependencies) {
     (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents;
     (void)dependencyKinds; (void)nDependencies;
-    ENTER("fmi3GetVariableDependencies", ANY_MODE);
+    ENTER("fmi3GetVariableDependencies", FW_ANY_MODE);
     fw_log(fw, FW_ERROR, NULL, "fmi3GetVariableDependencies: not provided; the modelDescription's ModelStructure "
            "lists every dependency");
     return fmi3Error;
 }
 
-/* ------------------------------------------------------------------ FMU states */
-
-/* FMU states in fw_common.h's byte format; magic "SPFMU3S" (a state of the FMI 2.0 build is refused),
- * identity the instantiationToken */
-static const fw_state_format STATE_FORMAT = {SP_STATE_MAGIC, SP_STATE_VERSION,
-                                             "token", FMU_GUID,
-                                             "a state of the " SP_MODEL_IDENTIFIER " FMI 3.0 FMU"};
-
-static size_t state_bytes(void) { return fw_state_bytes(model_state_size); }
-
-static void write_state(const fw_instance *fw, unsigned char *buf) {
-    fw_state_write(&STATE_FORMAT, (int)fw->mode, fw->state, model_state_size, buf);
-}
-
-/* Validate serialized bytes into the scratch state (the format's checks, then the model's); 0 and
- * the mode if usable, else an error message naming the problem and 1.  The live state is not touched. */
-static int check_state(fw_instance *fw, const char *call, const unsigned char *buf, size_t size, fw_mode *mode_out) {
-    char why[256];
-    int mode;
-    if (fw_state_read(&STATE_FORMAT, buf, size, FW_N_MODES, fw->scratch_state, model_state_size, &mode, why,
-                      sizeof why) == 0 &&
-        model_restore(fw->scratch_state, fw->scratch_work, (fw_mode)mode, why, sizeof why) == 0) {
-        *mode_out = (fw_mode)mode;
-        return 0;
-    }
-    fw_log(fw, FW_ERROR, NULL, "%s: rejected FMU state: %s; the instance is unchanged", call, why);
-    return 1;
-}
+/* ------------------------------------------------------------------ FMU states (fw_common.h's format) */
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    ENTER("fmi3GetFMUState", ANY_MODE);
-    if (!FMUState) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3GetFMUState: FMUState is NULL");
-        return fmi3Error;
-    }
-    unsigned char *buf = (unsigned char *)*FMUState;
-    if (buf && memcmp(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3GetFMUState: *FMUState is not NULL and not a state of this FMU");
-        return fmi3Error;
-    }
-    if (!buf && !(buf = calloc(1, state_bytes()))) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3GetFMUState: out of memory");
-        return fmi3Error;
-    }
-    write_state(fw, buf);
-    *FMUState = buf;
-    return fmi3OK;
+    ENTER("fmi3GetFMUState", FW_ANY_MODE);
+    return (fmi3Status)fw_get_state(fw, "fmi3GetFMUState", FMUState);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState) {
-    ENTER("fmi3SetFMUState", ANY_MODE);
-    fw_mode mode;
-    if (check_state(fw, "fmi3SetFMUState", (const unsigned char *)FMUState, FMUState ? state_bytes() : 0, &mode))
-        return fmi3Error;
-    memcpy(fw->state, fw->scratch_state, model_state_size);
-    memcpy(fw->work, fw->scratch_work, model_work_size);
-    set_mode(fw, mode);
-    return fmi3OK;
+    ENTER("fmi3SetFMUState", FW_ANY_MODE);
+    return (fmi3Status)fw_set_state(fw, "fmi3SetFMUState", FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    ENTER("fmi3FreeFMUState", ANY_MODE);
-    if (!FMUState || !*FMUState) return fmi3OK;
-    memset(*FMUState, 0, FW_STATE_HEADER_SIZE); /* a freed state can no longer pass as valid */
-    free(*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    ENTER("fmi3FreeFMUState", FW_ANY_MODE);
+    return (fmi3Status)fw_free_state(fw, FMUState);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size) {
-    ENTER("fmi3SerializedFMUStateSize", ANY_MODE);
-    if (!FMUState || !size) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3SerializedFMUStateSize: FMUState or size is NULL");
-        return fmi3Error;
-    }
-    *size = state_bytes();
-    return fmi3OK;
+    ENTER("fmi3SerializedFMUStateSize", FW_ANY_MODE);
+    return (fmi3Status)fw_state_size(fw, "fmi3SerializedFMUStateSize", FMUState, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
-    ENTER("fmi3SerializeFMUState", ANY_MODE);
-    if (!FMUState || !serializedState || size < state_bytes()) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3SerializeFMUState: need a state and a buffer of %zu bytes (got %zu)",
-               state_bytes(), size);
-        return fmi3Error;
-    }
-    if (memcmp(FMUState, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3SerializeFMUState: not a state of this FMU");
-        return fmi3Error;
-    }
-    memcpy(serializedState, FMUState, state_bytes());
-    return fmi3OK;
+    ENTER("fmi3SerializeFMUState", FW_ANY_MODE);
+    return (fmi3Status)fw_serialize_state(fw, "fmi3SerializeFMUState", FMUState, serializedState, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    ENTER("fmi3DeserializeFMUState", ANY_MODE);
-    fw_mode mode;
-    if (!FMUState) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3DeserializeFMUState: FMUState is NULL");
-        return fmi3Error;
-    }
-    if (check_state(fw, "fmi3DeserializeFMUState", serializedState, size, &mode)) return fmi3Error;
-    unsigned char *buf = (unsigned char *)*FMUState; /* non-NULL: overwrite that state */
-    if (buf && memcmp(buf, SP_STATE_MAGIC, sizeof SP_STATE_MAGIC) != 0) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3DeserializeFMUState: *FMUState is not NULL and not a state of this FMU");
-        return fmi3Error;
-    }
-    if (!buf && !(buf = calloc(1, size))) {
-        fw_log(fw, FW_ERROR, NULL, "fmi3DeserializeFMUState: out of memory");
-        return fmi3Error;
-    }
-    memcpy(buf, serializedState, size);
-    *FMUState = buf;
-    return fmi3OK;
+    ENTER("fmi3DeserializeFMUState", FW_ANY_MODE);
+    return (fmi3Status)fw_deserialize_state(fw, "fmi3DeserializeFMUState", serializedState, size, FMUState);
 }
 
 /* ------------------------------------------------------------------ what this FMU does not have */
@@ -817,9 +595,8 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedStat
  * pose-to-force Co-Simulation FMU has none of them (hasEventMode = false, no clocks, no
  * structural parameters).  Each call is an fmi3Error naming what is missing. */
 static fmi3Status not_provided(fmi3Instance c, const char *call, const char *why) {
-    ENTER(call, ANY_MODE);
-    fw_log(fw, FW_ERROR, NULL, "%s: %s", call, why);
-    return fmi3Error;
+    ENTER(call, FW_ANY_MODE);
+    return (fmi3Status)fw_refuse(fw, call, why);
 }
 #define NO_EVENTS "this FMU has no event mode (hasEventMode = false)"
 #define NO_CLOCKS "this FMU has no clocks"
