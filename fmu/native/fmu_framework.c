@@ -285,42 +285,37 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return (fmi2Status)fw_refuse(fw, "fmi2CancelStep", "fmi2DoStep always completes synchronously; nothing to cancel");
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    ENTER("fmi2GetStatus", FW_AFTER_INIT_START);
-    (void)value;
-    fw_log(fw, FW_DISCARD, NULL, "fmi2GetStatus(%d): no asynchronous step is ever pending", (int)s);
+/* A status this FMU does not have (the kind s of the call): fmi2Discard, saying why. */
+static fmi2Status no_status(fmi2Component c, const char *call, fmi2StatusKind s, const char *why) {
+    ENTER(call, FW_AFTER_INIT_START);
+    fw_log(fw, FW_DISCARD, NULL, "%s(%d): %s", call, (int)s, why);
     return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)value;
+    return no_status(c, "fmi2GetStatus", s, "no asynchronous step is ever pending");
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    if (s != fmi2LastSuccessfulTime || !value)
+        return no_status(c, "fmi2GetRealStatus", s, "only fmi2LastSuccessfulTime is available");
     ENTER("fmi2GetRealStatus", FW_AFTER_INIT_START);
-    if (s == fmi2LastSuccessfulTime && value) {
-        *value = model_time(fw->state);
-        return fmi2OK;
-    }
-    fw_log(fw, FW_DISCARD, NULL, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is available", (int)s);
-    return fmi2Discard;
+    *value = model_time(fw->state);
+    return fmi2OK;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    ENTER("fmi2GetIntegerStatus", FW_AFTER_INIT_START);
     (void)value;
-    fw_log(fw, FW_DISCARD, NULL, "fmi2GetIntegerStatus(%d): no integer status is defined", (int)s);
-    return fmi2Discard;
+    return no_status(c, "fmi2GetIntegerStatus", s, "no integer status is defined");
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (s != fmi2Terminated || !value) return no_status(c, "fmi2GetBooleanStatus", s, "only fmi2Terminated is available");
     ENTER("fmi2GetBooleanStatus", FW_AFTER_INIT_START);
-    if (s == fmi2Terminated && value) {
-        /* never true: a discarded step (infeasible pose) does not end the simulation */
-        *value = fmi2False;
-        return fmi2OK;
-    }
-    fw_log(fw, FW_DISCARD, NULL, "fmi2GetBooleanStatus(%d): only fmi2Terminated is available", (int)s);
-    return fmi2Discard;
+    *value = fmi2False; /* never true: a discarded step (infeasible pose) does not end the simulation */
+    return fmi2OK;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    ENTER("fmi2GetStringStatus", FW_AFTER_INIT_START);
     (void)value;
-    fw_log(fw, FW_DISCARD, NULL, "fmi2GetStringStatus(%d): no asynchronous step is ever pending", (int)s);
-    return fmi2Discard;
+    return no_status(c, "fmi2GetStringStatus", s, "no asynchronous step is ever pending");
 }
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
