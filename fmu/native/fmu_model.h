@@ -81,6 +81,31 @@ const char *fw_prefix(const fw_instance *fw);
  * no (local) resource location.  For a model that reads a resource (the pose source's table). */
 const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf, size_t n);
 
+/* ---- helpers for what every model does alike (fw_common.c) ---- */
+
+/* A doStep's communicationStepSize h must be a finite number > 0: 1, else 0 and an error naming h. */
+int fw_step_size_ok(const fw_instance *fw, double h);
+
+/* A doStep of a model whose communication points only go forward: h as fw_step_size_ok, then t
+ * finite and not before last_start (the last accepted communication point, -inf before the first
+ * step), and not `bad` (the model's own reason to refuse t).  1, else 0 and an error naming them. */
+int fw_step_ok(const fw_instance *fw, double t, double h, double last_start, int bad);
+
+/* model_tune's refusal: an error saying the parameters keep their values, and why (err); FW_ERROR. */
+fw_status fw_tune_rejected(const fw_instance *fw, const char *err);
+
+/* Defines model_directional_derivative for a model without one (providesDirectionalDerivative =
+ * false): FW_ERROR, with a message naming the call. */
+fw_status fw_no_directional_derivative(const fw_instance *fw);
+#define FW_MODEL_WITHOUT_DIRECTIONAL_DERIVATIVE                                                                     \
+    fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,                  \
+                                            const fw_vr unknown[], size_t n_unknown, const fw_vr known[],            \
+                                            size_t n_known, const double dv_known[], double dv_unknown[]) {          \
+        (void)state; (void)work; (void)mode; (void)unknown; (void)n_unknown; (void)known; (void)n_known;           \
+        (void)dv_known; (void)dv_unknown;                                                                           \
+        return fw_no_directional_derivative(fw);                                                                    \
+    }
+
 /* ---- provided by the model file ---- */
 
 extern const size_t model_state_size; /* bytes of the serialized per-instance state */

@@ -500,3 +500,35 @@ fw_status fw_deserialize_state(fw_instance *fw, const char *call, const unsigned
     *state = buf;
     return FW_OK;
 }
+
+/* ------------------------------------------------------------------ helpers for the models */
+
+int fw_step_size_ok(const fw_instance *fw, double h) {
+    char b[32];
+    if (h > 0.0 && isfinite(h)) return 1;
+    fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0", fw_repr(b, h));
+    return 0;
+}
+
+int fw_step_ok(const fw_instance *fw, double t, double h, double last_start, int bad) {
+    char b1[32], b2[32];
+    if (!fw_step_size_ok(fw, h)) return 0;
+    if (!isfinite(t) || t < last_start || bad) {
+        fw_log(fw, FW_ERROR, NULL,
+               "doStep rejected: currentCommunicationPoint = %s does not follow the last accepted communication "
+               "point %s", fw_repr(b1, t), isfinite(last_start) ? fw_repr(b2, last_start) : "None");
+        return 0;
+    }
+    return 1;
+}
+
+fw_status fw_tune_rejected(const fw_instance *fw, const char *err) {
+    fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
+    return FW_ERROR;
+}
+
+fw_status fw_no_directional_derivative(const fw_instance *fw) {
+    fw_log(fw, FW_ERROR, NULL, "%sGetDirectionalDerivative: not provided by this FMU "
+           "(providesDirectionalDerivative=false)", fw_prefix(fw));
+    return FW_ERROR;
+}

@@ -148,10 +148,7 @@ static int ensure_model(fw_instance *fw, const sp_state *st, sp_work *w) {
 fw_status model_tune(fw_instance *fw, void *state, void *work) {
     sp_state *st = (sp_state *)state;
     char err[768];
-    if (!build_model(st, (sp_work *)work, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
-        return FW_ERROR;
-    }
+    if (!build_model(st, (sp_work *)work, err, sizeof err)) return fw_tune_rejected(fw, err);
     st->dirty = 1;
     return FW_OK;
 }
@@ -404,17 +401,7 @@ fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, doub
     sp_state *st = (sp_state *)state;
     sp_work *w = (sp_work *)work;
     char b1[32], b2[32];
-    if (!(h > 0.0 && isfinite(h))) {
-        fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
-               fw_repr(b1, h));
-        return FW_ERROR;
-    }
-    if (!isfinite(t) || t < st->last_start) {
-        fw_log(fw, FW_ERROR, NULL,
-               "doStep rejected: currentCommunicationPoint = %s does not follow the last accepted communication "
-               "point %s", fw_repr(b1, t), isfinite(st->last_start) ? fw_repr(b2, st->last_start) : "None");
-        return FW_ERROR;
-    }
+    if (!fw_step_ok(fw, t, h, st->last_start, 0)) return FW_ERROR;
     if (t == st->last_start) {
         /* the master repeats the last accepted step (e.g. another FMU discarded it): roll back */
         if (st->last_pushed) st->n_hist--;

@@ -83,10 +83,7 @@ fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
 fw_status model_tune(fw_instance *fw, void *state, void *work) {
     char err[256];
     (void)work;
-    if (!check_gains((ctl_state *)state, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
-        return FW_ERROR;
-    }
+    if (!check_gains((ctl_state *)state, err, sizeof err)) return fw_tune_rejected(fw, err);
     ((ctl_state *)state)->dirty = 1;
     return FW_OK;
 }
@@ -150,19 +147,8 @@ fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) 
 
 fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, double h) {
     ctl_state *st = (ctl_state *)state;
-    char b1[32], b2[32];
     (void)work;
-    if (!(h > 0.0 && isfinite(h))) {
-        fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
-               fw_repr(b1, h));
-        return FW_ERROR;
-    }
-    if (!isfinite(t) || t < st->last_start) {
-        fw_log(fw, FW_ERROR, NULL,
-               "doStep rejected: currentCommunicationPoint = %s does not follow the last accepted communication "
-               "point %s", fw_repr(b1, t), isfinite(st->last_start) ? fw_repr(b2, st->last_start) : "None");
-        return FW_ERROR;
-    }
+    if (!fw_step_ok(fw, t, h, st->last_start, 0)) return FW_ERROR;
     if (st->dirty) evaluate(fw, st); /* the outputs of this step's inputs (a notice if held) */
     st->last_start = t;
     st->time = t + h;
@@ -201,13 +187,4 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
     return 0;
 }
 
-fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
-                                        const fw_vr unknown[], size_t n_unknown,
-                                        const fw_vr known[], size_t n_known, const double dv_known[],
-                                        double dv_unknown[]) {
-    (void)state; (void)work; (void)mode; (void)unknown; (void)n_unknown; (void)known; (void)n_known; (void)dv_known;
-    (void)dv_unknown;
-    fw_log(fw, FW_ERROR, NULL, "%sGetDirectionalDerivative: not provided by this FMU "
-           "(providesDirectionalDerivative=false)", fw_prefix(fw));
-    return FW_ERROR;
-}
+FW_MODEL_WITHOUT_DIRECTIONAL_DERIVATIVE

@@ -316,10 +316,7 @@ fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) 
 fw_status model_tune(fw_instance *fw, void *state, void *work) {
     plant_state *st = (plant_state *)state;
     char err[768];
-    if (!build_model(st, (plant_work *)work, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
-        return FW_ERROR;
-    }
+    if (!build_model(st, (plant_work *)work, err, sizeof err)) return fw_tune_rejected(fw, err);
     st->dirty = 1;
     return FW_OK;
 }
@@ -396,11 +393,7 @@ fw_status model_do_step(fw_instance *fw, void *state, void *work, double t, doub
     plant_state *st = (plant_state *)state;
     plant_work *w = (plant_work *)work;
     char b1[32], b2[32], b3[32];
-    if (!(h > 0.0 && isfinite(h))) {
-        fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
-               fw_repr(b1, h));
-        return FW_ERROR;
-    }
+    if (!fw_step_size_ok(fw, h)) return FW_ERROR;
     /* the state is at st->time: a master's accumulated time may differ from it by rounding only */
     if (!isfinite(t) || fabs(t - st->time) > 1e-9 * fmax(1.0, fabs(t))) {
         fw_log(fw, FW_ERROR, NULL,
@@ -515,13 +508,4 @@ int model_restore(const void *state, void *work, fw_mode mode, char *why, size_t
     return 0;
 }
 
-fw_status model_directional_derivative(fw_instance *fw, void *state, void *work, fw_mode mode,
-                                        const fw_vr unknown[], size_t n_unknown,
-                                        const fw_vr known[], size_t n_known, const double dv_known[],
-                                        double dv_unknown[]) {
-    (void)state; (void)work; (void)mode; (void)unknown; (void)n_unknown; (void)known; (void)n_known; (void)dv_known;
-    (void)dv_unknown;
-    fw_log(fw, FW_ERROR, NULL, "%sGetDirectionalDerivative: not provided by this FMU "
-           "(providesDirectionalDerivative=false)", fw_prefix(fw));
-    return FW_ERROR;
-}
+FW_MODEL_WITHOUT_DIRECTIONAL_DERIVATIVE
