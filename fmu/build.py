@@ -10,6 +10,10 @@ both modelDescriptions and the native C header):
 * pythonfmu (``--pythonfmu``) -> ``fmu/build/pythonfmu/StewartPlatform.fmu``: the Python slave in
   embedded CPython (:mod:`fmu.pythonfmu_build`), linux64 only.
 
+The FMI 3.0 FMU (``--fmi3``, :mod:`fmu.build3`) is the native build with the FMI 3.0 row of
+:mod:`fmu.fmi_versions` (every function here takes ``fmi``, default FMI 2.0): its framework,
+platform folders, file name and token attribute; the code path is this one.
+
 Both archives are written reproducibly (sorted entries, fixed timestamps and permissions), and the
 GUID is a hash of every input that determines the FMU (sources, build tooling, toolchain versions,
 build kind), so the same sources give the same bytes, different builds get different GUIDs, and
@@ -30,12 +34,14 @@ import tempfile
 import time
 import uuid
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 from lxml import etree
 
-from . import model_description, native_build
-from .documentation import index_html
+from . import native_build
+from .fmi_versions import FMI2, FmiVersion
+from .model_description import BuildFacts
 from .stewart_platform_interface import MODEL_IDENTIFIER
 
 FMU_DIR = Path(__file__).resolve().parent
@@ -45,20 +51,11 @@ KINDS = ("native", "pythonfmu")
 #: Zip timestamp of every entry (the earliest a zip can store): content, not build time, decides.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
-NATIVE_FACTS_LOG_CATEGORIES = (
-    ("logStatusError", "fmi2Error messages (always passed to the logger)"),
-    ("logStatusDiscard", "fmi2Discard messages (always passed to the logger)"),
-    ("logStatusWarning", "fmi2Warning messages (always passed to the logger)"),
-    ("logStatusFatal", "fmi2Fatal messages (always passed to the logger)"),
-    ("logEvents", "instance state changes and step roll-backs (with logging on)"),
-    ("logCalls", "every FMI call (with logging on)"),
-)
 
-
-def fmu_path(out_dir: str | Path = DEFAULT_OUT_DIR, kind: str = "native") -> Path:
+def fmu_path(out_dir: str | Path = DEFAULT_OUT_DIR, kind: str = "native", fmi: FmiVersion = FMI2) -> Path:
     """Where :func:`build_fmu` writes the FMU of ``kind`` for ``out_dir``."""
     out_dir = Path(out_dir)
-    return (out_dir if kind == "native" else out_dir / kind) / f"{MODEL_IDENTIFIER}.fmu"
+    return (out_dir if kind == "native" else out_dir / kind) / f"{MODEL_IDENTIFIER}{fmi.fmu_suffix}.fmu"
 
 
 def _tooling_files() -> list[Path]:
@@ -70,14 +67,15 @@ def _tooling_files() -> list[Path]:
     return files
 
 
-@functools.lru_cache(maxsize=8)
-def source_digest(kind: str = "native", model: str = "stewart", platforms: str = "host") -> str:
+@functools.lru_cache(maxsize=16)
+def source_digest(kind: str = "native", model: str = "stewart", platforms: str = "host",
+                  fmi: FmiVersion = FMI2) -> str:
     """SHA-256 over the inputs of a build of ``kind``: tooling, sources, toolchains (native: those
-    of ``platforms``, so a host-only and an all-platform build have different GUIDs)."""
-    h = hashlib.sha256(f"stewart-fmu build {kind} {model}\n".encode())
+    of ``platforms``, so a host-only and an all-platform build have different GUIDs), FMI version."""
+    h = hashlib.sha256(f"stewart-fmu build {kind} {fmi.digest_tag}{model}\n".encode())
     files = list(_tooling_files())
     if kind == "native":
-        h.update(native_build.input_digest(model, platforms).encode())
+        h.update(native_build.input_digest(model, platforms, fmi).encode())
     else:
         from . import pythonfmu_build
 
@@ -88,61 +86,66 @@ def source_digest(kind: str = "native", model: str = "stewart", platforms: str =
     return h.hexdigest()
 
 
-def expected_guid(kind: str = "native", model: str = "stewart", platforms: str = "host") -> str:
-    """The GUID a build of the current sources gets: a UUID made of the source digest."""
-    return "{" + str(uuid.UUID(source_digest(kind, model, "host" if kind != "native" else platforms)[:32])) + "}"
+def expected_guid(kind: str = "native", model: str = "stewart", platforms: str = "host",
+                  fmi: FmiVersion = FMI2) -> str:
+    """The GUID (FMI 3.0: instantiationToken) a build of the current sources gets: a UUID made of
+    the source digest."""
+    return "{" + str(uuid.UUID(source_digest(kind, model, "host" if kind != "native" else platforms,
+                                             fmi)[:32])) + "}"
 
 
-def built_platforms(fmu: str | Path) -> tuple[str, ...]:
+def built_platforms(fmu: str | Path, fmi: FmiVersion = FMI2) -> tuple[str, ...]:
     """The platform folders under ``binaries/`` of a built FMU, in build order; () if unreadable."""
     try:
         with zipfile.ZipFile(fmu) as zf:
             found = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and n.count("/") >= 2}
     except (OSError, zipfile.BadZipFile):
         return ()
-    known = tuple(native_build.ZIG_TARGETS)
+    known = tuple(fmi.zig_targets)
     return tuple(p for p in known if p in found) + tuple(sorted(found - set(known)))
 
 
-def platform_set(fmu: str | Path) -> str | None:
+def platform_set(fmu: str | Path, fmi: FmiVersion = FMI2) -> str | None:
     """Which build a native FMU's binaries are (``host`` or ``all``), None if neither."""
-    held = built_platforms(fmu)
+    held = built_platforms(fmu, fmi)
     for platforms in native_build.PLATFORM_SETS:
-        if held == native_build.platforms_of(platforms):
+        if held == native_build.platforms_of(platforms, fmi):
             return platforms
     return None
 
 
 def describe_platforms(fmu: str | Path) -> str:
-    """One line saying which binaries ``fmu`` holds, and which it lacks."""
+    """One line saying which binaries the FMI 2.0 ``fmu`` holds, and which it lacks."""
     held = built_platforms(fmu)
-    lacking = [p for p in native_build.ZIG_TARGETS if p not in held]
+    lacking = [p for p in FMI2.zig_targets if p not in held]
     if not lacking:
         return f"binaries: {', '.join(held)} (every platform)"
     return (f"binaries: {', '.join(held) or 'none'} only -- no {', '.join(lacking)}: "
             "`stewart build-fmu --all-platforms` builds the distributable FMU")
 
 
-def built_guid(fmu: str | Path) -> str | None:
-    """The GUID in a built FMU's modelDescription.xml, None if it cannot be read."""
+def built_guid(fmu: str | Path, fmi: FmiVersion = FMI2) -> str | None:
+    """The GUID (FMI 3.0: instantiationToken) in a built FMU's modelDescription.xml, None if it
+    cannot be read."""
     try:
         with zipfile.ZipFile(fmu) as zf:
-            return etree.fromstring(zf.read("modelDescription.xml")).get("guid")
+            return etree.fromstring(zf.read("modelDescription.xml")).get(fmi.token_attribute)
     except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
         return None
 
 
-def is_stale(fmu: str | Path | None = None, kind: str = "native", platforms: str | None = None) -> bool:
+def is_stale(fmu: str | Path | None = None, kind: str = "native", platforms: str | None = None,
+             model: str = "stewart", fmi: FmiVersion = FMI2) -> bool:
     """True if ``fmu`` (default: the ``kind`` FMU in fmu/build) is missing or was built from other
     sources than the current ones (its GUID differs from :func:`expected_guid`).  A native FMU is
-    compared with the build of the binaries it holds (host only or every platform), or with a
-    build of ``platforms`` if given (an FMU holding other platforms is stale)."""
-    fmu = fmu_path(kind=kind) if fmu is None else fmu
+    compared with the build of the binaries it holds (host only or every platform; neither: stale),
+    or with a build of ``platforms`` if given (an FMU holding other platforms is stale)."""
+    fmu = fmu_path(kind=kind, fmi=fmi) if fmu is None else fmu
     if kind == "native":
-        held = platform_set(fmu)
+        held = platform_set(fmu, fmi)
         if held is None or (platforms is not None and held != platforms):
             return True
-        return built_guid(fmu) != expected_guid(kind, platforms=held)
+        return built_guid(fmu, fmi) != expected_guid(kind, model, held, fmi)
     return built_guid(fmu) != expected_guid(kind)
 
 
@@ -189,48 +192,53 @@ def _write_reproducible(entries: dict[str, bytes], dest: Path) -> None:
     tmp.replace(dest)             # atomic: a reader never sees a half-written FMU
 
 
-def _native_entries(tmp: Path, guid: str, stamp: str, model: str, platforms: str) -> dict[str, bytes]:
+def _native_entries(tmp: Path, guid: str, stamp: str, model: str, platforms: str,
+                    fmi: FmiVersion) -> dict[str, bytes]:
     sources = tmp / "sources"
-    c_files = native_build.stage_sources(sources, guid, model)
-    entries = native_build.compile_binaries(sources, c_files, tmp / "bin", platforms, model)
+    c_files = native_build.stage_sources(sources, guid, model, fmi)
+    entries = native_build.compile_binaries(sources, c_files, tmp / "bin", platforms, model, fmi)
     for path in sorted(sources.iterdir()):
         entries[f"sources/{path.name}"] = path.read_bytes()
-    facts = model_description.BuildFacts(
-        generation_tool=f"stewart-fmu native C ({'; '.join(t.identity for t in native_build.toolchains(platforms))})",
-        needs_execution_tool=False, log_categories=NATIVE_FACTS_LOG_CATEGORIES, source_files=tuple(c_files),
-        provides_directional_derivative=model in native_build.MODEL_SOURCES)
+    tools = "; ".join(t.identity for t in native_build.toolchains(platforms, fmi))
+    facts = BuildFacts(generation_tool=f"{fmi.generation_tool} ({tools})", needs_execution_tool=False,
+                       log_categories=fmi.log_categories, source_files=tuple(c_files),
+                       provides_directional_derivative=model in native_build.MODEL_SOURCES)
     closed_loop = native_build._closed_loop_model(model)    # plant, controller, pose source: fmu.models
     iface = None if closed_loop is None else closed_loop.interface()
-    entries["modelDescription.xml"] = model_description.generate(guid, stamp, facts, iface)
+    entries["modelDescription.xml"] = fmi.generate(guid, stamp, facts, iface)
     return entries
 
 
 def build_fmu(out_dir: str | Path = DEFAULT_OUT_DIR, use_shim: bool = True, kind: str = "native",
-              model: str = "stewart", dest: str | Path | None = None, platforms: str = "host") -> Path:
+              model: str = "stewart", dest: str | Path | None = None, platforms: str = "host",
+              fmi: FmiVersion = FMI2) -> Path:
     """Build the FMU of ``kind`` (``native`` or ``pythonfmu``) into ``out_dir``; returns its path
     (:func:`fmu_path`, or ``dest`` if given).  ``platforms`` (native only): ``host`` this machine's
     binary only, ``all`` every platform (zig).  ``use_shim=False`` (pythonfmu only) keeps pythonfmu's
     binary as the entry point.  ``model="nothing"`` (native only) builds the benchmark's do-nothing
     FMU with the same variables; ``plant``, ``controller``, ``pose_source`` (native only, with ``dest``)
-    the closed loop's FMUs (:func:`fmu.models.build_model_fmu` is their entry point)."""
+    the closed loop's FMUs (:func:`fmu.models.build_model_fmu` is their entry point).  ``fmi``: the
+    version (:data:`fmu.fmi_versions.FMI3`: the FMI 3.0 FMU, native only)."""
     if kind not in KINDS:
         raise ValueError(f"unknown FMU build kind {kind!r}: use one of {', '.join(KINDS)}")
-    native_build.platforms_of(platforms)              # an unknown set fails here, before any work
-    guid, stamp = expected_guid(kind, model, platforms), _generation_time()
+    if kind != "native" and fmi is not FMI2:
+        raise ValueError(f"the {kind} build is FMI 2.0 only")
+    native_build.platforms_of(platforms, fmi)         # an unknown set fails here, before any work
+    guid, stamp = expected_guid(kind, model, platforms, fmi), _generation_time()
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_") as tmpd:
         if kind == "native":
-            entries = _native_entries(Path(tmpd), guid, stamp, model, platforms)
+            entries = _native_entries(Path(tmpd), guid, stamp, model, platforms, fmi)
         else:
             from . import pythonfmu_build
 
             entries = pythonfmu_build.build_entries(Path(tmpd), guid, stamp, use_shim=use_shim)
-    problems = model_description.schema_problems(entries["modelDescription.xml"])
-    if problems:
-        raise RuntimeError("modelDescription.xml does not validate against the FMI 2.0 schema:\n"
-                           + "\n".join(problems))
+    for name, problems_of in fmi.schemas:
+        problems = problems_of(entries[name])
+        if problems:
+            raise RuntimeError(f"{name} does not validate against the {fmi.name} schema:\n" + "\n".join(problems))
     if model in native_build.MODEL_SOURCES:    # the closed loop's FMUs are documented in docs/plant.md
-        entries["documentation/index.html"] = index_html(kind)
-    target = Path(dest) if dest is not None else fmu_path(out_dir, kind)
+        entries["documentation/index.html"] = fmi.documentation(kind)
+    target = Path(dest) if dest is not None else fmu_path(out_dir, kind, fmi)
     _write_reproducible(entries, target)
     return target
 
@@ -240,6 +248,25 @@ def _importable(module: str) -> bool:
         return importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
         return False
+
+
+def check_or_build(prog: str, target: Path, check: bool, stale: Callable[[], bool], build: Callable[[], Path],
+                   fmi: FmiVersion = FMI2) -> int:
+    """The end of a build command (``prog``): with ``check`` say whether ``target`` is stale (exit
+    status 1 if so), else build it (exit status 2 and one line for a RuntimeError) and say what was
+    built: its token (FMI 2.0: and the binaries it holds)."""
+    if check:
+        is_old = stale()
+        print(f"{target}: {'stale' if is_old else 'up to date'}")
+        return 1 if is_old else 0
+    try:
+        path = build()
+    except RuntimeError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    holds = f"; {describe_platforms(path)}" if fmi is FMI2 else ""
+    print(f"built {path} ({fmi.token_attribute} {built_guid(path, fmi)}){holds}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -269,17 +296,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     target = fmu_path(args.out_dir, kind)
-    if args.check:
-        stale = is_stale(target, kind, platforms if args.all_platforms else None)
-        print(f"{target}: {'stale' if stale else 'up to date'}")
-        return 1 if stale else 0
-    try:
-        path = build_fmu(args.out_dir, use_shim=not args.no_shim, kind=kind, platforms=platforms)
-    except RuntimeError as exc:
-        print(f"python -m fmu.build: {exc}", file=sys.stderr)
-        return 2
-    print(f"built {path} (guid {built_guid(path)}); {describe_platforms(path)}")
-    return 0
+    return check_or_build("python -m fmu.build", target, args.check,
+                          lambda: is_stale(target, kind, platforms if args.all_platforms else None),
+                          lambda: build_fmu(args.out_dir, use_shim=not args.no_shim, kind=kind, platforms=platforms))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 import html
 
 from . import stewart_platform_interface as spi
+from .fmi3_interface import start_text, variables3
 
 _HOSTS = {
     "native": ("<p>The binaries are plain C (no Python, no other runtime): linux64 (needs glibc &ge; 2.17 "
@@ -78,6 +79,37 @@ and carry the GUID; a corrupted or foreign state is rejected with fmi2Error and 
 <h2>Variables</h2>
 <table border="1" cellspacing="0" cellpadding="2">
 <tr><th>vr</th><th>name</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>[min, max]</th>
+<th>description</th></tr>
+{chr(10).join(rows)}
+</table>
+</body></html>
+"""
+    return text.encode()
+
+
+def index_html3() -> bytes:
+    """documentation/index.html: the FMI 3.0 variables; the behaviour is the FMI 2.0 FMU's."""
+    rows = []
+    for v in variables3():
+        dims = "".join(f"[{d}]" for d in v.dims)
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in (
+            v.value_reference, v.name + dims, v.causality, v.variability, v.type, v.unit or "",
+            start_text(v) or "", v.description)) + "</tr>")
+    text = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{spi.MODEL_IDENTIFIER} FMU (FMI 3.0)</title></head>
+<body>
+<h1>{spi.MODEL_IDENTIFIER}: inverse dynamics of a 6-UPS Stewart platform (FMI 3.0 Co-Simulation)</h1>
+<p>The same model as the FMI 2.0 FMU, with the inputs and per-leg outputs as arrays (element order
+row-major: <code>joint_force[i][k]</code> is leg i+1, component x, y, z). Outputs are bit-identical to the
+FMI 2.0 FMU's on the same inputs. Co-Simulation only; no event mode, clocks or intermediate update.
+<code>fmi3DoStep</code> reports an infeasible pose per <code>infeasible_pose_policy</code> (0 discard: fmi3Discard,
+nothing changes, <code>lastSuccessfulTime</code> stays at the communication point; 1 warning; 2 hold, the
+default); the getters return fmi3OK with the last valid outputs and <code>status</code> tells why.
+Tunable parameters, FMU states with serialization, <code>fmi3GetDirectionalDerivative</code> and
+<code>fmi3GetAdjointDerivative</code> (the kernel's exact Jacobian). Plain C binaries (libc and libm only),
+<code>sources/buildDescription.xml</code> for a source build; no environment variables, no resources.</p>
+<table border="1" cellspacing="0" cellpadding="2">
+<tr><th>vr</th><th>name</th><th>causality</th><th>variability</th><th>type</th><th>unit</th><th>start</th>
 <th>description</th></tr>
 {chr(10).join(rows)}
 </table>

@@ -23,6 +23,17 @@ DESCRIPTION = ("Inverse dynamics of a 6-UPS Stewart platform (Newton-Euler, Pedr
                "forces and joint reactions for a prescribed pose trajectory")
 
 
+#: The log categories of the FMI 2.0 framework (fmu_framework.c), in its order.
+LOG_CATEGORIES = (
+    ("logStatusError", "fmi2Error messages (always passed to the logger)"),
+    ("logStatusDiscard", "fmi2Discard messages (always passed to the logger)"),
+    ("logStatusWarning", "fmi2Warning messages (always passed to the logger)"),
+    ("logStatusFatal", "fmi2Fatal messages (always passed to the logger)"),
+    ("logEvents", "instance state changes and step roll-backs (with logging on)"),
+    ("logCalls", "every FMI call (with logging on)"),
+)
+
+
 @dataclass(frozen=True)
 class BuildFacts:
     """What differs between the builds' modelDescriptions.

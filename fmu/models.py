@@ -18,6 +18,8 @@ import importlib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .fmi_versions import FMI2, FMI3, FmiVersion
+
 FMU_DIR = Path(__file__).resolve().parent
 NATIVE_DIR = FMU_DIR / "native"
 
@@ -66,71 +68,58 @@ def native_model(name: str) -> NativeModel:
     return MODELS[name]
 
 
-def model_fmu_path(name: str, out_dir: str | Path | None = None) -> Path:
-    """Where :func:`build_model_fmu` writes the FMU of ``name``: ``<out_dir>/<modelIdentifier>.fmu``."""
+def model_fmu_path(name: str, out_dir: str | Path | None = None, fmi: FmiVersion = FMI2) -> Path:
+    """Where :func:`build_model_fmu` writes the FMU of ``name``: ``<out_dir>/<modelIdentifier>.fmu``
+    (``fmi`` :data:`fmu.fmi_versions.FMI3`: ``<modelIdentifier>-fmi3.fmu``; default FMI 2.0)."""
     from .build import DEFAULT_OUT_DIR
 
-    return Path(DEFAULT_OUT_DIR if out_dir is None else out_dir) / f"{native_model(name).model_identifier}.fmu"
+    return Path(DEFAULT_OUT_DIR if out_dir is None else out_dir) / \
+        f"{native_model(name).model_identifier}{fmi.fmu_suffix}.fmu"
 
 
-def is_model_stale(name: str, fmu: str | Path | None = None, all_platforms: bool | None = None) -> bool:
+def is_model_stale(name: str, fmu: str | Path | None = None, all_platforms: bool | None = None,
+                   fmi: FmiVersion = FMI2) -> bool:
     """True if the FMU of ``name`` (default: its :func:`model_fmu_path`) is missing or was built from other
     sources; with ``all_platforms`` given, also if it holds another set of binaries."""
     from . import build
 
     native_model(name)
-    fmu = model_fmu_path(name) if fmu is None else Path(fmu)
-    held = build.platform_set(fmu)
+    fmu = model_fmu_path(name, fmi=fmi) if fmu is None else Path(fmu)
     want = None if all_platforms is None else ("all" if all_platforms else "host")
-    if held is None or (want is not None and held != want):
-        return True
-    return build.built_guid(fmu) != build.expected_guid("native", name, held)
+    return build.is_stale(fmu, "native", want, name, fmi)
 
 
 def build_model_fmu(name: str, all_platforms: bool = False, out_dir: str | Path | None = None,
-                    force: bool = False) -> Path:
+                    force: bool = False, fmi: FmiVersion = FMI2) -> Path:
     """Build the FMU of ``name`` (``plant``, ``controller``, ``pose_source``) into ``out_dir`` (default
     fmu/build), or reuse the one there if it is up to date (the staleness check of the inverse FMU:
     its GUID is the hash of the current sources and toolchains); returns its path.  ``all_platforms``:
-    linux64, win64 and darwin64 with zig, else this machine's binary only."""
+    linux64, win64 and darwin64 with zig, else this machine's binary only.  ``fmi``: the FMI version
+    (default FMI 2.0; :func:`build_model_fmu3`)."""
     from . import build
 
     native_model(name)
-    dest = model_fmu_path(name, out_dir)
-    platforms = "all" if all_platforms else "host"
-    if not force and not is_model_stale(name, dest, all_platforms):
+    dest = model_fmu_path(name, out_dir, fmi)
+    if not force and not is_model_stale(name, dest, all_platforms, fmi):
         return dest
-    return build.build_fmu(model=name, dest=dest, platforms=platforms)
+    return build.build_fmu(model=name, dest=dest, platforms="all" if all_platforms else "host", fmi=fmi)
 
 
 def model_fmu_path3(name: str, out_dir: str | Path | None = None) -> Path:
     """Where :func:`build_model_fmu3` writes the FMI 3.0 FMU of ``name``: ``<out_dir>/<modelIdentifier>-fmi3.fmu``."""
-    from .build import DEFAULT_OUT_DIR
-
-    return Path(DEFAULT_OUT_DIR if out_dir is None else out_dir) / f"{native_model(name).model_identifier}-fmi3.fmu"
+    return model_fmu_path(name, out_dir, FMI3)
 
 
 def is_model_stale3(name: str, fmu: str | Path | None = None) -> bool:
     """True if the FMI 3.0 FMU of ``name`` is missing or was built from other sources."""
-    from . import build3
-
-    native_model(name)
-    fmu = model_fmu_path3(name) if fmu is None else Path(fmu)
-    held = build3.built_platforms3(fmu)
-    platforms = "all" if len(held) == len(build3.native_build3.ZIG_TARGETS3) else "host"
-    return build3.built_token3(fmu) != build3.expected_token3(name, platforms)
+    return is_model_stale(name, fmu, fmi=FMI3)
 
 
 def build_model_fmu3(name: str, all_platforms: bool = False, out_dir: str | Path | None = None,
                      force: bool = False) -> Path:
     """The FMI 3.0 build of ``name`` (the same model file and framework contract as the FMI 2.0 FMU, through
     fmu/native/fmu_framework3.c; inputs and per-leg or per-axis outputs as arrays), reused when up to date."""
-    from . import build3
-
-    dest = model_fmu_path3(name, out_dir)
-    if not force and not is_model_stale3(name, dest):
-        return dest
-    return build3.build_fmu3(model=name, dest=dest, platforms="all" if all_platforms else "host")
+    return build_model_fmu(name, all_platforms, out_dir, force, FMI3)
 
 
 def pose_source_with_trajectory(csv_path: str | Path, dest: str | Path, spline: str = "not-a-knot",

@@ -1,20 +1,23 @@
-"""Compile the native FMU's binaries (``fmu/native`` + the stewart_core kernel) for each platform.
+"""Stage and compile a native FMU's sources (``fmu/native`` + the stewart_core kernel) for each platform,
+for FMI 2.0 or FMI 3.0 (the row of :mod:`fmu.fmi_versions` every function takes: the framework, FMI
+headers and platform folders of that version; the default ``FMI2``).
 
 Toolchains, chosen once per build:
 
 * a ``host`` build (the default, what `stewart run` builds): this machine's platform only, on Linux
   with the host's ``cc`` (``$CC`` if set) -- seconds, where zig's first build takes minutes;
 * an ``all`` build (``--all-platforms``, the distributable FMU, CI) with zig (the ``[cross]`` extra):
-  linux64 ``-target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17), win64 (``x86_64-windows-gnu``),
-  darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0``, each image rid of the two header
-  symbols zig exports by :mod:`fmu.macho_exports`, then joined into one universal dylib by
-  :mod:`fmu.macho_fat`).
+  FMI 2.0's linux64 ``-target x86_64-linux-gnu.2.17`` (loads on glibc >= 2.17), win64
+  (``x86_64-windows-gnu``), darwin64 (``x86_64-macos.11.0`` and ``aarch64-macos.11.0`` joined into
+  one universal dylib by :mod:`fmu.macho_fat`); FMI 3.0's x86_64/aarch64-linux, x86_64-windows,
+  x86_64/aarch64-darwin, one image each.  Every Mach-O image is rid of the two header symbols zig
+  exports by :mod:`fmu.macho_exports`.
 
 Either way the FMU carries its ``sources/``, from which any importer can compile it.
 
 Every binary is built from the staged ``sources/`` folder that goes into the FMU, so what ships
-compiles.  Flags: C99, -O2, warnings as errors, symbols hidden except the fmi2* functions (the
-FMI headers mark them exported), stripped; no timestamps or paths end up in the output, so the
+compiles.  Flags: C99, -O2, warnings as errors, symbols hidden except the fmi2* / fmi3* functions
+(the FMI headers mark them exported), stripped; no timestamps or paths end up in the output, so the
 same sources and toolchain give the same bytes.
 """
 
@@ -33,41 +36,38 @@ from pathlib import Path
 
 from . import macho_exports, macho_fat
 from .c_header import c_header
+from .fmi_versions import FMI2, FmiVersion
 
 FMU_DIR = Path(__file__).resolve().parent
 REPO = FMU_DIR.parent
 NATIVE_DIR = FMU_DIR / "native"
 KERNEL_DIR = REPO / "stewart_core" / "kernel"
 
-#: The FMU's C sources (sources/ in the FMU; <SourceFiles> lists the .c files).  The framework
-#: and model files, and the kernel.  nothing_model.c replaces stewart_model.c in the benchmark's
-#: do-nothing FMU.
+#: The FMU's sources (sources/ in the FMU, staged flat: sources/fmi2Functions.h, ...; <SourceFiles>
+#: and buildDescription.xml list the .c files), for every model and both FMI versions:
+#: SHARED_SOURCES + the version's framework (FmiVersion.framework) + the model file [+ the kernel's
+#: KERNEL_SOURCES], compiled in that order (:func:`c_sources`); COMMON_HEADERS + the version's headers.
+SHARED_SOURCES = ("fw_common.c",)          # fmu/native/: the code both FMI frameworks share
+COMMON_HEADERS = ("fmu_model.h", "fw_common.h", "sp_variables.h")
+#: The inverse FMU's and the benchmark's do-nothing FMU's model files (the closed loop's: fmu.models)
 MODEL_SOURCES = {"stewart": "stewart_model.c", "nothing": "nothing_model.c"}
-FRAMEWORK_SOURCES = ("fw_common.c", "fmu_framework.c")  # fw_common.c: shared with the FMI 3.0 framework
 KERNEL_SOURCES = ("stewart_kernel.c", "sk_params.c", "sk_jacobian.c", "sk_forward.c")
-HEADERS = ("fmu_model.h", "fw_common.h", "sp_variables.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
-           "fmi2/fmi2TypesPlatform.h")  # staged flat: sources/fmi2Functions.h, ...
 KERNEL_HEADERS = ("stewart_kernel.h", "sk_param_layout.h", "sk_result_layout.h", "sk_internal.h")
 # -ffp-contract=off: no fused multiply-add, so every platform's binary rounds like stewart_core's
 # extension (same flag in setup.py) and results are bitwise reproducible
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 
-#: FMI platform folder -> (zig target of each image, library suffix).  darwin64 is one universal
-#: dylib: FMI 2.0 has one folder for both Mac CPUs, and a host on Apple silicon loads it into an
-#: arm64 process.  macOS 11.0 is the first release on arm64; zig's linker signs the arm64 image
-#: ad hoc (LC_CODE_SIGNATURE, also with -s), without which Apple silicon refuses to map its code.
-ZIG_TARGETS = {"linux64": (("x86_64-linux-gnu.2.17",), ".so"), "win64": (("x86_64-windows-gnu",), ".dll"),
-               "darwin64": (("x86_64-macos.11.0", "aarch64-macos.11.0"), ".dylib")}
 #: zig's Mach-O linker exports these linker-defined symbols from every dylib (Apple's ld64 keeps
-#: them private) and no option stops it; the darwin64 images are edited after the link so they
-#: export the fmi2* functions only
+#: them private) and no option stops it; the Mach-O images are edited after the link so they
+#: export the fmi2* / fmi3* functions only
 ZIG_DYLIB_HEADER_SYMBOLS = ("__mh_dylib_header", "___dso_handle")
 
 
 @dataclass(frozen=True)
 class Toolchain:
     """How one platform's binary is compiled: the command prefix and a text identifying the
-    compiler (its version), which is part of the GUID."""
+    compiler (its version), which is part of the GUID.  The platform's kind is its library's
+    suffix: .so Linux, .dylib macOS, .dll Windows."""
 
     platform: str
     command: tuple[str, ...]
@@ -75,6 +75,7 @@ class Toolchain:
     suffix: str
     #: ``-target`` of each image; several = one Mach-O universal binary; () = the compiler's own
     targets: tuple[str, ...] = ()
+    label: str = FMI2.compile_label      # what failed to compile, in the error
 
     def compile(self, sources: Path, names: list[str], dest: Path) -> None:
         if len(self.targets) <= 1:
@@ -85,21 +86,23 @@ class Toolchain:
             image = dest.parent / target / dest.name
             image.parent.mkdir(parents=True, exist_ok=True)
             self._compile_image(sources, names, image, (target,))
-            images.append(macho_exports.unexport(image.read_bytes(), ZIG_DYLIB_HEADER_SYMBOLS))
+            images.append(image.read_bytes())
         dest.write_bytes(macho_fat.universal_binary(images))
 
     def _compile_image(self, sources: Path, names: list[str], dest: Path, target: tuple[str, ...]) -> None:
         target_args = ["-target", *target] if target else []
         cmd = [*self.command, *target_args, "-shared", *CFLAGS, "-s", "-I.", "-o", str(dest), *names, "-lm"]
-        if self.platform == "linux64":
+        if self.suffix == ".so":
             cmd[-1:-1] = ["-fPIC", "-Wl,--no-undefined"]
-        elif self.platform == "darwin64":   # else the (temporary) output path becomes the install name
+        elif self.suffix == ".dylib":   # else the (temporary) output path becomes the install name
             cmd[-1:-1] = [f"-Wl,-install_name,@rpath/{dest.name}"]
         # relative paths from inside sources/: nothing of the build machine's layout gets in
         result = subprocess.run(cmd, cwd=sources, capture_output=True, text=True, timeout=600)
         if result.returncode != 0:
-            raise RuntimeError(f"compiling the native FMU for {self.platform} failed:\n{shlex.join(cmd)}\n"
+            raise RuntimeError(f"compiling the {self.label} for {self.platform} failed:\n{shlex.join(cmd)}\n"
                                f"{result.stdout}{result.stderr}")
+        if self.suffix == ".dylib":
+            dest.write_bytes(macho_exports.unexport(dest.read_bytes(), ZIG_DYLIB_HEADER_SYMBOLS))
 
 
 def zig_available() -> bool:
@@ -118,57 +121,61 @@ def _version(cmd: list[str]) -> str:
     return (out.stdout or out.stderr).strip().splitlines()[0] if (out.stdout or out.stderr).strip() else "?"
 
 
-def _host_cc() -> list[str]:
+def host_cc() -> list[str] | None:
+    """The host's C compiler command: ``$CC``, else the first of cc, gcc, clang on PATH; None without one."""
     if os.environ.get("CC"):
         return shlex.split(os.environ["CC"])
     for name in ("cc", "gcc", "clang"):
         if shutil.which(name):
             return [name]
-    raise RuntimeError("the native FMU needs a C compiler: install cc/gcc/clang (or set $CC), or "
-                       "`pip install ziglang`")
+    return None
 
 
 #: which binaries a build makes: ``host`` this machine's platform only (seconds, what `stewart run`
-#: needs), ``all`` every platform of :data:`ZIG_TARGETS` (the distributable FMU, cross-compiled with zig)
+#: needs), ``all`` every platform of the version's zig_targets (the distributable FMU, cross-compiled with zig)
 PLATFORM_SETS = ("host", "all")
-_FMI_PLATFORM_OF = {"linux": "linux64", "darwin": "darwin64", "win32": "win64"}
 
 
-def host_platform() -> str:
-    """The FMI platform folder of this machine (the x86_64/arm64 desktop systems FMI 2.0 names)."""
-    if sys.platform not in _FMI_PLATFORM_OF:
-        raise RuntimeError(f"no FMI 2.0 platform for {sys.platform}: build with --all-platforms")
-    return _FMI_PLATFORM_OF[sys.platform]
+def host_platform(fmi: FmiVersion = FMI2) -> str:
+    """The platform folder of this machine in an ``fmi`` FMU (FMI 2.0 names the x86_64/arm64 desktop
+    systems; the FMI 3.0 host build is x86_64-linux)."""
+    if sys.platform not in fmi.host_platforms:
+        raise RuntimeError(f"no {fmi.name} platform for {sys.platform}: build with --all-platforms")
+    return fmi.host_platforms[sys.platform]
 
 
-def platforms_of(platforms: str) -> tuple[str, ...]:
+def platforms_of(platforms: str, fmi: FmiVersion = FMI2) -> tuple[str, ...]:
     """The platform folders a build of ``platforms`` (one of :data:`PLATFORM_SETS`) holds."""
     if platforms not in PLATFORM_SETS:
         raise ValueError(f"unknown platform set {platforms!r}: use one of {', '.join(PLATFORM_SETS)}")
-    return tuple(ZIG_TARGETS) if platforms == "all" else (host_platform(),)
+    return tuple(fmi.zig_targets) if platforms == "all" else (host_platform(fmi),)
 
 
-def _zig_toolchain(plat: str) -> Toolchain:
-    targets, suffix = ZIG_TARGETS[plat]
+def _zig_toolchain(plat: str, fmi: FmiVersion) -> Toolchain:
+    targets, suffix = fmi.zig_targets[plat]
     version = "zig " + _version([sys.executable, "-m", "ziglang", "version"])
     return Toolchain(plat, (sys.executable, "-m", "ziglang", "cc"), f"{version} -target {' + '.join(targets)}",
-                     suffix, targets)
+                     suffix, targets, fmi.compile_label)
 
 
-@functools.lru_cache(maxsize=4)
-def toolchains(platforms: str = "host") -> tuple[Toolchain, ...]:
+@functools.lru_cache(maxsize=8)
+def toolchains(platforms: str = "host", fmi: FmiVersion = FMI2) -> tuple[Toolchain, ...]:
     """The toolchains of a build of ``platforms``: ``all`` = zig for every platform (RuntimeError
-    without the ``ziglang`` package); ``host`` on Linux = the host's cc (``$CC``; zig's linux64 only
+    without the ``ziglang`` package); ``host`` on Linux = the host's cc (``$CC``; zig's only
     without one), elsewhere zig for the host's platform."""
-    if platforms_of(platforms) == ("linux64",):
-        has_cc = bool(os.environ.get("CC")) or any(shutil.which(n) for n in ("cc", "gcc", "clang"))
-        if has_cc or not zig_available():     # the host's compiler: seconds, where zig's first build takes minutes
-            cc = _host_cc()
-            return (Toolchain("linux64", tuple(cc), _version([*cc, "--version"]), ".so"),)
+    held = platforms_of(platforms, fmi)
+    if platforms == "host" and sys.platform == "linux":
+        cc = host_cc()
+        if cc is not None or not zig_available():    # the host's cc: seconds, where zig's first build takes minutes
+            if cc is None:
+                raise RuntimeError("the native FMU needs a C compiler: install cc/gcc/clang (or set $CC), or "
+                                   "`pip install ziglang`")
+            return (Toolchain(held[0], tuple(cc), _version([*cc, "--version"]), fmi.zig_targets[held[0]][1],
+                              label=fmi.compile_label),)
     if not zig_available():
-        raise RuntimeError("the win64 and darwin64 binaries are cross-compiled with zig: "
+        raise RuntimeError(f"{fmi.cross_compiled} are cross-compiled with zig: "
                            "pip install -e '.[cross]' (the ziglang package)")
-    return tuple(_zig_toolchain(plat) for plat in platforms_of(platforms))
+    return tuple(_zig_toolchain(plat, fmi) for plat in held)
 
 
 def _closed_loop_model(model: str):
@@ -188,6 +195,14 @@ def _variables_header(model: str) -> str:
     from .c_header import model_header
 
     return model_header(spec.interface(), f"fmu/{spec.interface_module}.py")
+
+
+def _generated_headers(model: str, fmi: FmiVersion) -> dict[str, str]:
+    """The model's generated headers in an ``fmi`` FMU: sp_variables.h (and FMI 3.0's sp_arrays.h)."""
+    spec = _closed_loop_model(model)
+    iface, source = (None, "fmu/stewart_platform_interface.py") if spec is None else \
+        (spec.interface(), f"fmu/{spec.interface_module}.py")
+    return {"sp_variables.h": _variables_header(model), **fmi.generated_headers(iface, source)}
 
 
 def _model_file(model: str) -> Path:
@@ -214,55 +229,60 @@ def model_identifier(model: str) -> str:
     return MODEL_IDENTIFIER if spec is None else spec.model_identifier
 
 
-def stage_sources(dest: Path, guid: str, model: str = "stewart") -> list[str]:
+def c_sources(model: str = "stewart", fmi: FmiVersion = FMI2) -> list[str]:
+    """The .c files of the FMU of ``model`` (flat names under sources/), in compile order."""
+    c_files = [*SHARED_SOURCES, fmi.framework, _model_file(model).name]
+    return c_files + list(KERNEL_SOURCES) if _uses_kernel(model) else c_files
+
+
+def _source_paths(model: str, fmi: FmiVersion) -> list[Path]:
+    """Every file of sources/ that is a copy (all but the generated ones), under fmu/native or the kernel."""
+    files = [NATIVE_DIR / n for n in (*COMMON_HEADERS, *fmi.headers) if n not in _generated_headers(model, fmi)]
+    files += [NATIVE_DIR / n for n in (*SHARED_SOURCES, fmi.framework)] + [_model_file(model)]
+    files += [KERNEL_DIR / n for n in KERNEL_HEADERS] if _kernel_headers(model) else []
+    return files + ([KERNEL_DIR / n for n in KERNEL_SOURCES] if _uses_kernel(model) else [])
+
+
+def stage_sources(dest: Path, guid: str, model: str = "stewart", fmi: FmiVersion = FMI2) -> list[str]:
     """Write the FMU's sources/ into ``dest``, flat (an importer compiles it with only ``-I sources``),
-    including the generated ``sp_variables.h`` (the model's own: the inverse FMU's, or a closed-loop
-    model's, :mod:`fmu.models`) and ``fmu_guid.h``; returns the .c file names."""
+    including the generated headers (the model's own ``sp_variables.h``: the inverse FMU's, or a
+    closed-loop model's, :mod:`fmu.models`; FMI 3.0's ``sp_arrays.h``), ``fmu_guid.h`` (the token)
+    and the version's further files (FMI 3.0's ``buildDescription.xml``); returns the .c file names."""
     dest.mkdir(parents=True, exist_ok=True)
-    for name in HEADERS:
-        text = _variables_header(model) if name == "sp_variables.h" else (NATIVE_DIR / name).read_text()
-        (dest / Path(name).name).write_text(text)
-    for name in KERNEL_HEADERS if _kernel_headers(model) else ():
-        shutil.copyfile(KERNEL_DIR / name, dest / name)
-    for name in FRAMEWORK_SOURCES:
-        shutil.copyfile(NATIVE_DIR / name, dest / name)
-    model_file = _model_file(model)
-    shutil.copyfile(model_file, dest / model_file.name)
-    c_files = [*FRAMEWORK_SOURCES, model_file.name]
-    if _uses_kernel(model):
-        for name in KERNEL_SOURCES:
-            shutil.copyfile(KERNEL_DIR / name, dest / name)
-        c_files += list(KERNEL_SOURCES)
+    for name, text in _generated_headers(model, fmi).items():
+        (dest / name).write_text(text)
+    for path in _source_paths(model, fmi):
+        shutil.copyfile(path, dest / path.name)
+    c_files = c_sources(model, fmi)
     (dest / "fmu_guid.h").write_text(
-        "/* generated by fmu/native_build.py: the GUID of this build (hash of its inputs) */\n"
+        f"/* generated by fmu/native_build.py: the {fmi.token_name} of this build (hash of its inputs) */\n"
         f'#define FMU_GUID "{guid}"\n')
+    for name, data in fmi.extra_sources(tuple(c_files), model_identifier(model)).items():
+        (dest / name).write_bytes(data)
     return c_files
 
 
-def input_digest(model: str = "stewart", platforms: str = "host") -> str:
-    """SHA-256 over what determines the binaries: the staged sources (without the GUID header),
+def input_digest(model: str = "stewart", platforms: str = "host", fmi: FmiVersion = FMI2) -> str:
+    """SHA-256 over what determines the binaries: the staged sources (without the token header),
     the compiler flags and the toolchains' identities (one per platform of ``platforms``)."""
     h = hashlib.sha256()
-    h.update(f"model {model}\nflags {' '.join(CFLAGS)}\n".encode())
-    for tc in toolchains(platforms):
+    h.update(f"{fmi.digest_tag}model {model}\nflags {' '.join(CFLAGS)}\n".encode())
+    for tc in toolchains(platforms, fmi):
         h.update(f"toolchain {tc.platform}: {tc.identity}\n".encode())
-    files = [NATIVE_DIR / n for n in (*HEADERS, *FRAMEWORK_SOURCES) if n != "sp_variables.h"] + [_model_file(model)]
-    files += [KERNEL_DIR / n for n in KERNEL_HEADERS] if _kernel_headers(model) else []
-    if _uses_kernel(model):
-        files += [KERNEL_DIR / n for n in KERNEL_SOURCES]
-    for path in files:
+    for path in _source_paths(model, fmi):
         h.update(path.relative_to(REPO).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    h.update(b"sp_variables.h\0" + _variables_header(model).encode())
+    for name, text in sorted(_generated_headers(model, fmi).items()):
+        h.update(name.encode() + b"\0" + text.encode())
     return h.hexdigest()
 
 
 def compile_binaries(sources: Path, c_files: list[str], work: Path, platforms: str = "host",
-                     model: str = "stewart") -> dict[str, bytes]:
+                     model: str = "stewart", fmi: FmiVersion = FMI2) -> dict[str, bytes]:
     """Compile the staged sources for each platform of ``platforms``; returns {zip entry name: bytes}."""
     MODEL_IDENTIFIER = model_identifier(model)
     out: dict[str, bytes] = {}
     work.mkdir(parents=True, exist_ok=True)
-    for tc in toolchains(platforms):
+    for tc in toolchains(platforms, fmi):
         dest = work / tc.platform / f"{MODEL_IDENTIFIER}{tc.suffix}"
         dest.parent.mkdir(parents=True, exist_ok=True)
         tc.compile(sources, c_files, dest)

@@ -8,12 +8,11 @@ or ``$CC``) at build time only; the FMI headers are the standard's, in ``fmu/nat
 
 from __future__ import annotations
 
-import os
 import shlex
-import shutil
 import subprocess
 from pathlib import Path
 
+from .native_build import host_cc
 from .stewart_platform_interface import MODEL_IDENTIFIER
 
 SOURCE = Path(__file__).resolve().parent / "shim" / "status_shim.c"
@@ -23,11 +22,9 @@ PLATFORM = "linux64"
 
 def compiler() -> list[str]:
     """The C compiler command (``$CC`` or the first of cc/gcc/clang on PATH)."""
-    if os.environ.get("CC"):
-        return shlex.split(os.environ["CC"])
-    for name in ("cc", "gcc", "clang"):
-        if shutil.which(name):
-            return [name]
+    cc = host_cc()
+    if cc is not None:
+        return cc
     raise RuntimeError("the FMU's status shim needs a C compiler (cc, gcc or clang, or set $CC); "
                        "or build with --no-shim")
 

@@ -32,7 +32,7 @@ from system_tools import require
 from test_fmu_binaries import check_code_signature, check_macho_exports
 from test_fmu_support import built_fmu, unzipped
 
-from fmu import build3, native_build, native_build3
+from fmu import build, build3, native_build
 from fmu import stewart_platform_interface as spi
 from fmu.model_description3 import schema_problems3
 
@@ -159,12 +159,35 @@ def test_fmpy_validates_the_fmu_and_the_build_description(fmu3):
     assert schema_problems3(build_xml, "fmi3BuildDescription.xsd") == []
     listed = {f.get("name") for f in etree.fromstring(build_xml).iter("SourceFile")}
     assert listed == {n.removeprefix("sources/") for n in names if n.endswith(".c")}
-    assert {f"binaries/{p}/StewartPlatform{s}" for p, (_, s) in native_build3.ZIG_TARGETS3.items()} <= names
+    # the FMI 3.0 standard's platform tuples, one image each (no universal dylib)
+    assert {"binaries/x86_64-linux/StewartPlatform.so", "binaries/aarch64-linux/StewartPlatform.so",
+            "binaries/x86_64-windows/StewartPlatform.dll", "binaries/x86_64-darwin/StewartPlatform.dylib",
+            "binaries/aarch64-darwin/StewartPlatform.dylib"} <= names
     cs = md.find("CoSimulation")
     assert md.get("fmiVersion") == "3.0" and md.get("instantiationToken") == build3.expected_token3(platforms="all")
     assert cs.get("hasEventMode") == "false" and cs.get("providesIntermediateUpdate") == "false"
     assert cs.get("providesDirectionalDerivatives") == cs.get("providesAdjointDerivatives") == "true"
     assert cs.get("canSerializeFMUState") == "true"
+
+
+def test_staleness_is_the_fmi2_rule_with_the_fmi3_token(fmu3, tmp_path, monkeypatch):
+    """One staleness check for both versions (fmu.build.is_stale with the version's row): fresh when the
+    token is this build's; stale for other inputs, for an FMU that lost a platform, and across versions."""
+    token = build3.built_token3(fmu3)
+    assert token == build3.expected_token3(platforms="all") and not build3.is_stale3(fmu3)
+    assert token != build.expected_guid("native", platforms="all") and build.is_stale(fmu3)   # not an FMI 2.0 FMU
+    # five platform folders, one of them not the build's: neither the host nor the all build, whatever its token
+    odd = tmp_path / "odd.fmu"
+    with zipfile.ZipFile(fmu3) as src, zipfile.ZipFile(odd, "w") as dst:
+        for name in src.namelist():
+            dst.writestr(name.replace("binaries/aarch64-darwin/", "binaries/riscv64-linux/"), src.read(name))
+    assert build3.built_token3(odd) == token and build3.is_stale3(odd)
+    build.source_digest.cache_clear()                   # other compiler flags: other inputs, another token
+    monkeypatch.setattr(native_build, "CFLAGS", (*native_build.CFLAGS, "-DOTHER"))
+    try:
+        assert build3.is_stale3(fmu3)
+    finally:
+        build.source_digest.cache_clear()
 
 
 def test_arrays_units_ranges_and_dependencies_are_the_interface_tables(fmu3):
