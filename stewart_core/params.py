@@ -421,10 +421,14 @@ def _checks() -> tuple[Check, ...]:
     parts: all lower parts, then all upper parts; then the platform-wide fields)."""
     index = {s.name: k for k, s in enumerate(PARAM_SPECS)}
     per_leg = {f.flat for f in _LEG_FIELDS}
+    firsts: dict[str, int] = {}         # "a.b" -> the index of the first spec named "a.b.<...>"
+    for k, s in enumerate(PARAM_SPECS):
+        parts = s.name.split(".")
+        for j in range(1, len(parts)):
+            firsts.setdefault(".".join(parts[:j]), k)
 
     def first(name: str) -> int:        # a vector's or tensor's first component, or the scalar
-        return index[name] if name in index else next(k for k, s in enumerate(PARAM_SPECS)
-                                                      if s.name.startswith(name + "."))
+        return index[name] if name in index else firsts[name]
 
     def named(flat: str, leg: int) -> str:
         return f"leg[{leg + 1}].{flat}" if flat in per_leg else flat

@@ -176,7 +176,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         c.record or c.estimate_derivatives for c in study.cases[:1])
     try:
         fmu_file = ensure_fmu(args.fmu, say)
-        checked_model_description(fmu_file)   # a file that is no (or another) FMU: one error now, not one per case
+        if needs_fmu:
+            # a file that is no (or another) FMU: one error now, not one per case.  The default FMU of
+            # a kernel study is this project's own build, checked fresh by ensure_fmu; its only use is
+            # the cross-check, which reads it in its own process (fmpy is not imported here: 0.05 s)
+            checked_model_description(fmu_file)
         blob = FmuBlob.read(fmu_file)
     except FmuError as exc:
         if needs_fmu:
@@ -202,7 +206,7 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
                     cases_per_task=args.cases_per_task, crosscheck=args.crosscheck,
                     say=lambda m: print(m, file=sys.stderr))
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
-    where = "in this process" if here else f"in {run.tasks} Dask tasks on {_workers(run.workers)}"
+    where = _here(run.processes) if here else f"in {run.tasks} Dask tasks on {_workers(run.workers)}"
     note = (f"This run: {run.evaluated} cases ({args.engine} engine) {where} in {run.wall_s:.2f} s "
             f"({rate:.2f} cases/s); {run.skipped} were already done.")
     if run.resubmitted:
@@ -219,7 +223,7 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
               f"{run.evaluated}, skipped (done before): {run.skipped}; {time.perf_counter() - t0:.1f} s, "
-              f"{rate:.2f} cases/s in {'this process' if here else _workers(run.workers)}")
+              f"{rate:.2f} cases/s {_here(run.processes) if here else 'in ' + _workers(run.workers)}")
         for label, path in files.items():
             print(f"  {label:<28} {path}")
         if run.failed:
@@ -300,6 +304,10 @@ def _output_errors(out: Path) -> Iterator[None]:
         yield
     except OSError as exc:
         raise OutputError(f"writing the results into {out} failed: {exc.strerror or exc}") from None
+
+
+def _here(processes: int) -> str:
+    return "in this process" if processes == 1 else f"in this process and {processes - 1} forked (no Dask)"
 
 
 def _workers(n: int) -> str:

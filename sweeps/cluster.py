@@ -390,6 +390,7 @@ class StudyRun:
     crosscheck: CrossCheck | None = None
     fronts: list[Any] = field(default_factory=list)   # per leg, the study's force-speed front (k, 2) [m/s, N]
     store: CaseStore | None = None
+    processes: int = 1      # without Dask: this process, and a forked second one where it ran
 
     @property
     def violations(self) -> list[Mapping[str, Any]]:
@@ -470,19 +471,19 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     record_root = str((Path(out_dir) / "cases").resolve()) if any(c.record for c in pending) else None
     t0 = time.perf_counter()
     evaluated, interrupted, tasks, again = 0, False, 0, 0
-    pbar = _progress(progress, len(pending), skipped, len(study.cases))
-    workers = 0
+    workers, processes = 0, 1
     check = None
     if pending and client is None:       # in this process: a small study is done before a cluster starts
-        early = None
+        pick = []
         if crosscheck and engine == "kernel" and blob is not None:
-            # the sample is drawn now and run on the FMU in a forked process while the kernel runs here
+            # the sample is drawn before the cases run: its FMU runs go first in the second process
             pick = _sample(study, [c for c in pending if not c.estimate_derivatives], crosscheck)
-            early = (pick, _fmu_rows_elsewhere(pick, blob)) if pick else None
-        evaluated, interrupted = _run_here(pending, blob, record_root, store, done, on_row, pbar, engine)
-        if crosscheck and engine == "kernel" and not interrupted:
-            check = _crosscheck(None, study, pending, done, store, blob, crosscheck, early)
+        evaluated, interrupted, fmu_rows, processes = _run_here(pending, blob, record_root, store, done, on_row,
+                                                                progress, (skipped, len(study.cases)), engine, pick)
+        if pick and not interrupted:
+            check = _crosscheck(None, study, pending, done, store, blob, crosscheck, (pick, fmu_rows))
     elif pending:
+        pbar = _progress(progress, len(pending), skipped, len(study.cases))
         with client() if callable(client) else contextlib.nullcontext(client) as cl:
             workers = worker_count(cl)
             groups = batches(pending, workers, cases_per_task)
@@ -491,10 +492,8 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
             workers = max(workers, worker_count(cl))
             if crosscheck and engine == "kernel" and not interrupted:
                 check = _crosscheck(cl, study, pending, done, store, blob, crosscheck)
-    elif pbar is not None:
-        pbar.close()
     return StudyRun(done.rows(), skipped, evaluated, done.failed(), interrupted, time.perf_counter() - t0, workers,
-                    tasks, again, check, done.fronts, store)
+                    tasks, again, check, done.fronts, store, processes)
 
 
 def _is_cancel(exc: BaseException) -> bool:
@@ -576,18 +575,77 @@ def _keep(rows: list[dict[str, Any]], store: CaseStore, done: Summaries, on_row,
 
 
 def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
-              done: Summaries, on_row, pbar, engine: str) -> tuple[int, bool]:
-    """The cases one after the other in this process; (cases evaluated, interrupted)."""
+              done: Summaries, on_row, progress: bool, counts: tuple[int, int], engine: str,
+              fmu_sample: list[Case]) -> tuple[int, bool, list[dict[str, Any]] | None, int]:
+    """The cases without Dask: in this process and, where it can fork (:mod:`sweeps.forked`), in a
+    second process on the other core.  The second process first runs ``fmu_sample`` on the FMU (the
+    cross-check: importing fmpy and loading the FMU included, 0.1 s for the payload example's 2
+    cases), then both take the next case from one shared counter until none is left (so the faster
+    one does more); its rows are saved here when it ends, and a case it did not finish (it was
+    killed) is run here after it.  Ctrl-C keeps the rows saved so far (this process's: the second
+    one's are lost, and run again on resume).  Returns (cases evaluated, interrupted, the sample's FMU
+    rows or None where they were not run: the cross-check runs them, processes used).  counts: (cases
+    skipped, cases in the study) for the progress bar."""
+    import multiprocessing as mp
+
+    from . import forked
+
     count = [0]
+    next_case = None
+    if forked.can_fork():
+        try:
+            next_case = mp.get_context("fork").Value("q", 0)    # a counter and its lock in shared memory
+        except OSError:               # no shared memory (a container without /dev/shm): one process
+            next_case = None
+    helper = (forked.start(_second_process, pending, blob, record_root, engine, fmu_sample, next_case,
+                           what="the study's second process")
+              if next_case is not None and (len(pending) > 1 or fmu_sample) else None)
+    pbar = _progress(progress, len(pending), *counts)     # after the fork: its monitor thread would forbid it
+    fmu_rows = None
     try:
-        for case in pending:
-            _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar, count)
+        for k in _claims(next_case, len(pending)):
+            _keep(run_batch([pending[k]], blob, record_root, engine), store, done, on_row, pbar, count)
+        if helper is not None:
+            try:
+                fmu_rows, rows = helper.result()
+            except forked.ChildFailed as exc:
+                fmu_rows = [{"ok": False, "error": str(exc)} for _ in fmu_sample]
+                rows = []
+            _keep(rows, store, done, on_row, pbar, count)
+        for case in pending:             # the cases of a second process that died
+            if case.case_id not in done:
+                _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar, count)
     except KeyboardInterrupt:
-        return count[0], True
+        return count[0], True, None, 1 + (helper is not None)
     finally:
+        if helper is not None:
+            helper.cancel()              # an interrupted run: the second process ends now (else a no-op)
         if pbar is not None:
             pbar.close()
-    return count[0], False
+    return count[0], False, fmu_rows, 1 + (helper is not None)
+
+
+def _claims(next_case: Any, n: int) -> Iterator[int]:
+    """The case numbers 0..n-1 this process takes, one at a time from the counter ``next_case``
+    shared with the second process (a ``multiprocessing.Value``), or all of them without one."""
+    if next_case is None:
+        yield from range(n)
+        return
+    while True:
+        with next_case.get_lock():
+            k = next_case.value
+            next_case.value = k + 1
+        if k >= n:
+            return
+        yield k
+
+
+def _second_process(pending: list[Case], blob: FmuBlob | None, record_root: str | None, engine: str,
+                     fmu_sample: list[Case], next_case: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it took."""
+    fmu_rows = _fmu_rows(fmu_sample, blob) if fmu_sample and blob is not None else []
+    rows = [row for k in _claims(next_case, len(pending)) for row in run_batch([pending[k]], blob, record_root, engine)]
+    return fmu_rows, rows
 
 
 def _wait_for_workers(client: Any, say) -> None:
@@ -614,27 +672,12 @@ def _fmu_rows(cases: list[Case], blob: FmuBlob) -> list[dict[str, Any]]:
     return [run_batch([c], blob, None, "fmu")[0] for c in cases]
 
 
-def _fmu_rows_elsewhere(cases: list[Case], blob: FmuBlob) -> Any:
-    """A future of :func:`_fmu_rows` computed in a forked process (it inherits this one's imports),
-    so that the cross-check's FMU -- importing fmpy, loading the FMU, running it: 0.3 s for the
-    payload example's 2 cases -- runs on the second core while this process runs the kernel's cases;
-    None where there is no fork (the cross-check then runs after the cases)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    if "fork" not in mp.get_all_start_methods():
-        return None
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
-    future = pool.submit(_fmu_rows, cases, blob)
-    pool.shutdown(wait=False)           # its process ends when the rows are made
-    return future
-
-
 def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries, store: CaseStore,
                 blob: FmuBlob | None, n: int, early: tuple[list[Case], Any] | None = None) -> CrossCheck:
     """Run ``n`` of this run's kernel cases (seeded random sample) on the FMU; compare every metric.
-    early: (the sample, a future of its FMU rows or None) drawn before the cases ran (in this
-    process: :func:`_fmu_rows_elsewhere`); a case of it that failed on the kernel is not compared."""
+    early: (the sample, its FMU rows or None) drawn before the cases ran (without Dask: the rows from
+    :func:`_run_here`'s second process, None where it did not run them); a case of it that failed on
+    the kernel is not compared."""
     import math
 
     from .case import RUN_COLUMNS
@@ -646,12 +689,9 @@ def _crosscheck(client: Any, study: Study, pending: list[Case], done: Summaries,
     if blob is None:
         return CrossCheck([], [])
     if early is not None:
-        pick, future = early
-        try:
-            fmu_rows = future.result() if future is not None else _fmu_rows(pick, blob)
-        except Exception as exc:   # noqa: BLE001 -- the forked process died (BrokenProcessPool): say so
-            fmu_rows = [{"ok": False, "error": f"the FMU's process failed: {type(exc).__name__}: {exc}"}
-                        for _ in pick]
+        pick, fmu_rows = early
+        if fmu_rows is None:
+            fmu_rows = _fmu_rows(pick, blob)
         kept = [(c, r) for c, r in zip(pick, fmu_rows, strict=True) if ran(c)]
         pick, fmu_rows = [c for c, _ in kept], [r for _, r in kept]
     else:

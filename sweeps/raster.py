@@ -110,41 +110,68 @@ class Chart:
     def save(self, path: Path) -> Path:
         """Write the PNG (in a background thread inside :func:`saving_in_background`)."""
         if _background is not None:
-            _background.append(_pool().submit(_write_png, self.image, self.s, path))
+            pool, pending = _background
+            pending.append(pool.submit(_write_png, self.image, self.s, path))
         else:
             _write_png(self.image, self.s, path)
         return path
 
 
 def _write_png(image, scale: int, path: Path) -> None:
-    image.reduce(scale).save(path, "PNG", compress_level=1)
+    small = image.reduce(scale)
+    Path(path).write_bytes(png_rgb8(small.tobytes(), *small.size))
 
 
-#: The PNG writes pending inside :func:`saving_in_background` (None outside it).
-_background: list | None = None
+def png_rgb8(rgb: bytes, width: int, height: int, level: int = 1) -> bytes:
+    """The PNG file of an 8-bit RGB image (``rgb``: its rows top to bottom, 3 bytes a pixel).
+
+    Written here rather than by Pillow's ``save``, which imports five image plugins and tries a filter
+    on every row (8 ms a chart, our 2.6 ms for the same bytes of pixels): a chart is flat colour, so
+    rows without a filter, deflated at ``level`` 1, are as small.  The layout (PNG specification, ISO/IEC
+    15948): the signature, IHDR (size, bit depth 8, colour type 2 = RGB, no interlace), one IDAT
+    holding the zlib stream of the rows each led by its filter type byte (0 = none), IEND; each chunk
+    is length, type, data and the CRC-32 of type and data."""
+    import struct
+    import zlib
+
+    stride = 3 * width
+    if len(rgb) != stride * height:
+        raise ValueError(f"{len(rgb)} bytes of pixels for a {width} x {height} RGB image ({stride * height} expected)")
+    rows = b"".join(b"\0" + rgb[y * stride:(y + 1) * stride] for y in range(height))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows, level))
+            + chunk(b"IEND", b""))
 
 
-@cache
-def _pool():
-    from concurrent.futures import ThreadPoolExecutor
-
-    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
+#: The thread and the PNG writes pending inside :func:`saving_in_background` (None outside it).
+_background: tuple | None = None
 
 
 @contextlib.contextmanager
 def saving_in_background() -> Iterator[None]:
-    """Charts saved inside are reduced and encoded in a thread (Pillow releases the GIL there) while
-    the caller draws the next chart or writes the report; all are written when it exits, and the
-    first error (a full disk: OSError) is raised there."""
+    """Charts saved inside are reduced and encoded in a thread (Pillow's reduction and zlib release
+    the GIL) while the caller draws the next chart; all are written when it exits, and the first error
+    (a full disk: OSError) is raised there.  The thread ends with the outermost block: a process
+    left with no thread of ours can fork (:mod:`sweeps.forked`)."""
     global _background
-    outer, _background = _background, []
-    pending = _background
+    if _background is not None:      # nested: the outer block's thread writes these too
+        yield
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
+    pending: list = []
+    _background = (pool, pending)
     try:
         yield
     finally:
-        _background = outer
-        errors = [f.exception() for f in pending]
-        first = next((e for e in errors if e is not None), None)
+        _background = None
+        pool.shutdown(wait=True)
+        first = next((e for e in (f.exception() for f in pending) if e is not None), None)
         if first is not None:
             raise first
 

@@ -14,6 +14,7 @@ the charts are drawn by :mod:`sweeps.raster` (Pillow).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -476,8 +477,8 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     whole rows read back from ``OUT/cases``), default ``rows``.  objectives: the two of the Pareto
     view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`); actuators: (force [N], speed [m/s])
     ratings to list the designs they fit."""
+    from . import forked
     from .analysis import DEFAULT_OBJECTIVES
-    from .raster import saving_in_background
 
     objectives = tuple(objectives) or DEFAULT_OBJECTIVES
     actuators = list(actuators or [])
@@ -486,13 +487,24 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
     except (OSError, ValueError):
         fmu_sha256 = ""
-    files = {"results table": write_parquet(study, rows if table is None else table, out_dir / "results.parquet",
-                                            fmu_sha256)}
-    with saving_in_background():                 # PNGs encoded while the next chart and the report are made
-        files.update(_charts(study, rows, out_dir, objectives, actuators, fronts))
+    chart_args = (study, rows, out_dir, objectives, actuators, fronts)
+    # the charts are drawn in a forked process while this one writes the table (each about 0.1 s for
+    # the payload example); where there is no fork, here after the table
+    with forked.start(_saved_charts, *chart_args, what="the charts") or contextlib.nullcontext() as charts:
+        files = {"results table": write_parquet(study, rows if table is None else table,
+                                                out_dir / "results.parquet", fmu_sha256)}
         head, body = answer_lines(study, rows, objectives, actuators)
-        files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
+        files.update(_saved_charts(*chart_args) if charts is None else charts.result())
+    files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files
+
+
+def _saved_charts(*chart_args) -> dict[str, Path]:
+    """:func:`_charts`, every PNG written when it returns (encoded in a thread while the next is drawn)."""
+    from .raster import saving_in_background
+
+    with saving_in_background():
+        return _charts(*chart_args)
 
 
 def _charts(study: Study, rows, out_dir: Path, objectives: tuple[str, ...], actuators: list[tuple[float, float]],

@@ -52,9 +52,10 @@ def test_the_sample_runs_on_the_fmu_and_agrees_bitwise(study, blob, tmp_path):
     assert again.crosscheck.cases == run.crosscheck.cases
 
 
-@pytest.mark.parametrize("forked", [True, False])
-def test_a_difference_on_the_fmu_is_found_and_named(study, blob, tmp_path, monkeypatch, forked):
-    """An FMU row one ulp off in one leg's peak force (the forked process inherits the patched module)."""
+def test_a_difference_on_the_fmu_is_found_and_named(study, blob, tmp_path, monkeypatch):
+    """An FMU row one ulp off in one leg's peak force, the sample run here (its rows from the study's
+    second process go through the same comparison: tests/test_sweep_forked.py)."""
+    from sweeps import forked
     real = cluster.run_batch
 
     def off_by_one_ulp(cases, blob_, record_root=None, engine="kernel"):
@@ -67,8 +68,7 @@ def test_a_difference_on_the_fmu_is_found_and_named(study, blob, tmp_path, monke
         return rows
 
     monkeypatch.setattr(cluster, "run_batch", off_by_one_ulp)
-    if not forked:
-        monkeypatch.setattr(cluster, "_fmu_rows_elsewhere", lambda cases, blob_: None)
+    monkeypatch.setattr(forked, "can_fork", lambda: False)
     run = cluster.run_cases(None, study, blob, tmp_path / "out", crosscheck=2)
     assert {(case, col) for case, col, _, _ in run.crosscheck.mismatches} == {
         (c, "leg2.peak_force_N") for c in run.crosscheck.cases}

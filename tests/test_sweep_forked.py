@@ -1,0 +1,234 @@
+"""The second core of a small study: sweeps.forked (a function in a forked child), the cases, the
+cross-check and the charts run there, and the charts' PNG encoder (decoded by Pillow, an independent
+reader).
+
+:mod:`sweeps.forked` forks only a process without other threads, and a test session that ran a Dask
+cluster keeps Dask's threads (its IO loop, its offload pool): so every test of the fork runs in a
+fresh interpreter (:func:`fresh_python`) and reports what it saw as JSON."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from sweeps.raster import png_rgb8
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
+REPO = Path(__file__).resolve().parents[1]
+PAYLOAD = REPO / "examples" / "sweep_payload.toml"
+
+
+def fresh_python(code: str, tmp_path: Path) -> dict:
+    """Run ``code`` in a new interpreter (cwd ``tmp_path``, this checkout first on the path); the JSON
+    object it prints last."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+MECHANISM = """
+    import atexit, json, os, signal, threading, sys
+    from pathlib import Path
+    from sweeps import forked
+
+    def square(x): return x * x
+    def fail(text): raise ValueError(text)
+    def die(): os.kill(os.getpid(), signal.SIGKILL)
+    def wait_forever(path):
+        Path(path).write_text("started")
+        threading.Event().wait()
+
+    out = {"can_fork": forked.can_fork()}
+    job = forked.start(square, 12, what="a square")
+    out["square"] = job.result()
+    out["child_pid_differs"] = forked.start(os.getpid).result() != os.getpid()
+    try:
+        forked.start(fail, "bad value 3.5").result()
+    except ValueError as exc:
+        out["raised"] = ["ValueError", str(exc)]
+    try:
+        forked.start(die, what="the charts").result()
+    except forked.ChildFailed as exc:
+        out["died"] = str(exc)
+    flag = Path("started")
+    job = forked.start(wait_forever, str(flag))
+    for _ in range(6000):                    # wait for the child to run (an event, not a duration)
+        if flag.exists():
+            break
+        threading.Event().wait(0.01)
+    out["child_started"] = flag.exists()
+    job.cancel()
+    try:
+        os.waitpid(job.pid, os.WNOHANG)
+        out["reaped"] = False
+    except ChildProcessError:                # reaped: no such child any more
+        out["reaped"] = True
+    job.cancel()                             # idempotent
+    marker = Path("exit-handler-ran")
+    atexit.register(lambda: marker.write_text("ran") if os.getpid() != PARENT else None)
+    out["exit_result"] = forked.start(len, "abc").result()
+    out["child_ran_exit_handler"] = marker.exists()
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    out["with_thread"] = [forked.can_fork(), forked.start(square, 2) is None]
+    stop.set()
+    t.join()
+    out["after_thread"] = forked.can_fork()
+    print(json.dumps(out))
+"""
+
+
+def test_fork_mechanism_in_a_fresh_process(tmp_path):
+    got = fresh_python("PARENT = __import__('os').getpid()\n" + textwrap.dedent(MECHANISM), tmp_path)
+    assert got["can_fork"] is True
+    assert got["square"] == 144 and got["child_pid_differs"]               # computed in another process
+    assert got["raised"] == ["ValueError", "bad value 3.5"]                 # its exception, with its message
+    assert "the charts" in got["died"] and "signal 9" in got["died"]       # a killed child is named
+    assert got["child_started"] and got["reaped"]                           # cancel kills and reaps
+    assert got["exit_result"] == 3 and not got["child_ran_exit_handler"]   # os._exit: no exit handlers
+    assert got["with_thread"] == [False, True] and got["after_thread"]     # no fork while a thread runs
+
+
+# --- the PNG encoder -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("size", [(1, 1), (7, 3), (301, 97)])
+def test_png_decodes_to_the_same_pixels(tmp_path, size):
+    w, h = size
+    rgb = np.random.default_rng(w * h).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    path = tmp_path / "x.png"
+    path.write_bytes(png_rgb8(rgb.tobytes(), w, h))
+    with Image.open(path) as im:
+        assert im.format == "PNG" and im.mode == "RGB" and im.size == (w, h)
+        assert np.array_equal(np.asarray(im), rgb)
+
+
+def test_png_chunks_carry_their_crc():
+    data = png_rgb8(bytes(3 * 4 * 2), 4, 2)
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, kinds = 8, []
+    while pos < len(data):                   # walk the chunks: length, type, data, CRC-32(type + data)
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
+        assert int.from_bytes(data[pos + 8 + n:pos + 12 + n], "big") == zlib.crc32(kind + body)
+        kinds.append(kind)
+        pos += 12 + n
+    assert kinds == [b"IHDR", b"IDAT", b"IEND"]
+
+
+def test_png_refuses_pixels_of_another_size():
+    with pytest.raises(ValueError, match=r"23 bytes of pixels for a 4 x 2 RGB image \(24 expected\)"):
+        png_rgb8(bytes(23), 4, 2)
+
+
+# --- a study with and without the second process: the same results ------------------------------
+
+STUDY = """
+    import json, os, sys, threading
+    from pathlib import Path
+    import sweeps.cluster as cluster
+    from sweeps import forked
+    from sweeps.case import RUN_COLUMNS
+    from sweeps.cli import main
+
+    seen = []
+    real_start = forked.start
+    def counting_start(fn, *args, **kw):
+        job = real_start(fn, *args, **kw)
+        seen.append([kw.get("what"), job is not None])
+        return job
+    forked.start = counting_start
+
+    parent, marker = os.getpid(), Path("second-process-took-a-case")
+    real_batch = cluster.run_batch
+    def run_batch(cases, *args):       # the parent's first case waits until the child has taken one
+        if os.getpid() != parent:
+            marker.touch()
+        elif not getattr(run_batch, "waited", False):
+            run_batch.waited = True
+            for _ in range(6000):
+                if marker.exists():
+                    break
+                threading.Event().wait(0.01)
+        return real_batch(cases, *args)
+    cluster.run_batch = run_batch
+
+    def table(out):
+        import pyarrow.parquet as pq
+        rows = pq.read_table(Path(out) / "results.parquet").to_pylist()
+        same = lambda v: "nan" if isinstance(v, float) and v != v else v     # NaN == NaN, as in a table
+        return ([{k: same(v) for k, v in r.items() if k not in RUN_COLUMNS} for r in rows],
+                len({r["worker"] for r in rows}))
+
+    result = {}
+    for name, fork in (("a", True), ("b", False)):
+        if not fork:
+            forked.can_fork = lambda: False
+        seen.clear()
+        rc = main([sys.argv[1], "--out", name, "--fresh"])
+        rows, workers = table(name)
+        result[name] = {"rc": rc, "seen": list(seen), "workers": workers,
+                        "pngs": {p.name: p.read_bytes().hex() for p in sorted(Path(name).glob("*.png"))},
+                        "report": (Path(name) / "report.md").read_text(), "rows": rows}
+    result["marker"] = marker.exists()
+    print(json.dumps(result, default=str))
+"""
+
+
+def test_study_with_and_without_the_second_process(tmp_path):
+    code = STUDY.replace("sys.argv[1]", repr(str(PAYLOAD)))
+    got = fresh_python(code, tmp_path)
+    a, b = got["a"], got["b"]
+    assert a["rc"] == b["rc"] == 0
+    assert ["the study's second process", True] in a["seen"] and ["the charts", True] in a["seen"]
+    assert b["seen"] and not any(ran for _, ran in b["seen"])             # the same run, no fork at all
+    assert got["marker"] and a["workers"] == 2 and b["workers"] == 1        # cases from both processes
+    assert a["rows"] == b["rows"] and len(a["rows"]) == 36                  # every metric equal
+    assert len(a["pngs"]) == 7 and a["pngs"] == b["pngs"]                   # the same charts, byte for byte
+    for report in (a["report"], b["report"]):
+        assert "every metric bitwise equal" in report
+        for name in a["pngs"]:                                              # linked: the child's files came back
+            assert f"({name})" in report
+    assert "in this process and 1 forked (no Dask)" in a["report"]
+    assert "in this process and" not in b["report"]
+
+
+KILLED = """
+    import json, os, signal, sys
+    import sweeps.cluster as cluster
+    from sweeps.case import FmuBlob
+    from sweeps.design import load_study
+    from pipelines.runner import ensure_fmu
+
+    def dies_after_taking_a_case(pending, blob, record_root, engine, fmu_sample, next_case):
+        next(cluster._claims(next_case, len(pending)), None)     # takes a case (if one is left) ...
+        os.kill(os.getpid(), signal.SIGKILL)                    # ... and dies without its rows
+    cluster._second_process = dies_after_taking_a_case
+
+    study = load_study(sys.argv[1])
+    blob = FmuBlob.read(ensure_fmu(None, lambda _m: None))
+    run = cluster.run_cases(None, study, blob, "out", fresh=True, crosscheck=2)
+    print(json.dumps({"cases": [r["case"] for r in run.rows], "study": [c.index for c in study.cases],
+                      "failed": run.failed, "processes": run.processes,
+                      "mismatches": [list(m) for m in run.crosscheck.mismatches]}, default=str))
+"""
+
+
+def test_a_killed_second_process_loses_no_case(tmp_path):
+    got = fresh_python(KILLED.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
+    assert got["processes"] == 2
+    assert got["cases"] == got["study"] and len(got["cases"]) == 36 and got["failed"] == 0
+    # the cross-check's FMU rows died with it: said, not passed
+    case, col, _, error = got["mismatches"][0]
+    assert col == "ok" and "killed by signal 9" in error
