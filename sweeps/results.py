@@ -282,7 +282,8 @@ def violation_line(violating: list[dict[str, Any]]) -> str:
     for r in violating:
         flags |= int(r.get("status_flags") or 0)
     what = sc.vocabulary.status_labels(flags) if flags else "limits"
-    return (f"{len(violating)} cases violate the limits ({what}): worst stroke margin "
+    n = len(violating)
+    return (f"{n} {'case violates' if n == 1 else 'cases violate'} the limits ({what}): worst stroke margin "
             f"{_fmt(worst.get('stroke_margin_m'), '+.4f')} m (case {worst['case']}, "
             f"{worst.get('violating_steps')} of {worst.get('steps')} steps, first at t = "
             f"{_fmt(worst.get('first_violation_s'), '.4g')} s)")

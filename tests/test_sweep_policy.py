@@ -115,3 +115,12 @@ def test_a_trajectory_with_parameter_changes_is_refused(tmp_path):
     path.write_text(f'[trajectory]\nspec = "{traj.name}"\n[factors]\n"platform.mass" = [50.0]\n')
     with pytest.raises(SweepError, match=r"changing.toml: parameter changes during a run \(\[\[set\]\]\) are for "):
         load_study(path)
+
+
+def test_the_violation_line_counts_one_case_in_the_singular():
+    row = {"case": 4, "stroke_margin_m": -0.0123, "status_flags": int(sc.Status.STROKE_LIMIT),
+           "violating_steps": 7, "steps": 100, "first_violation_s": 0.5}
+    one = results.violation_line([row])
+    assert one.startswith("1 case violates the limits (stroke limit): worst stroke margin -0.0123 m (case 4, "
+                          "7 of 100 steps, first at t = 0.5 s)")
+    assert results.violation_line([row, {**row, "case": 5}]).startswith("2 cases violate the limits")
