@@ -36,7 +36,6 @@ import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +55,6 @@ from .stopflag import StopFlag, handling, stop_if_asked
 from .summary import Summary, format_table, write_json
 from .trajectories import DEFAULT_TRAJECTORY, Trajectory, make_trajectory
 from .tuning import DEFAULT_POLICY, POLICY_NAMES, VARIANT_NAMES, Schedule, parse_set_option, plan_changes, policy_code
-from .urdf import ROBOT_DESCRIPTION_ATTACHMENT, urdf
 
 SINKS = ("mcap", "rrd")
 #: Longest batch [s of sim time]: the sinks flush once per batch, so this bounds what a crash loses.
@@ -166,6 +164,8 @@ def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = Fals
 
 
 def package_versions() -> dict[str, str]:
+    from importlib import metadata  # here, not at the top: 9 ms of every study's start (sweeps imports this module)
+
     out = {"python": sys.version.split()[0]}
     for name in ("stewart-fmu", "fmpy", "numpy", "scipy", "mcap", "mcap-protobuf-support",
                  "foxglove-schemas-protobuf", "protobuf", "rerun-sdk", "pythonfmu"):
@@ -440,6 +440,8 @@ def _machine_free_paths(described: dict[str, Any]) -> dict[str, Any]:
 
 def _run_info(plan: RunPlan, session: FmuSession, force_scale_N: float, run_id: str) -> RunInfo:
     """What the sinks record about the run before its first step."""
+    from .urdf import ROBOT_DESCRIPTION_ATTACHMENT, urdf  # here: xml.sax imports urllib and ssl (15 ms a study)
+
     cfg = plan.cfg
     attached = _attachments(cfg, plan.traj, session.fmu_path)
     robot = urdf(plan.params)
