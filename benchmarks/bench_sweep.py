@@ -14,8 +14,9 @@
      with ``git archive`` and its extensions built in a temporary directory;
    * **FMU engine**: today's ``--engine fmu --cases-per-task 1 --workers 2 --crosscheck 0`` (one FMU
      co-simulation per Dask task, as the issue describes the baseline);
-   * **default**: the kernel engine; a study this small runs in the command's process, with the
-     cross-check of 2 cases on the FMU.
+   * **default**: the kernel engine; a study this small runs without Dask, in the command's process
+     and a forked second one (which runs the cross-check's 2 cases on the FMU first), the charts
+     drawn in a forked child while the table is written (docs/sweeps.md).
 
    Then the cases alone on one running 2-worker cluster, FMU one per task against kernel batched
    (bitwise equal rows asserted, fronts included).
