@@ -1,8 +1,9 @@
 """What the closed-loop FMUs (plant, controller, pose source; FMI 2.0) refuse alike, through the helpers
 they share (fw_common.c): a step size that is not a finite number > 0, a communication point before
 the last accepted one (the controller and the pose source; the plant checks its own time), a
-directional derivative (none of them provides one), and an invalid tunable parameter while
-stepping.  Each an fmi2Error with the one message naming the value."""
+directional derivative (none of them provides one), invalid parameters at
+fmi2ExitInitializationMode (the plant's and the inverse FMU's kernel errors name the parameter), and
+an invalid tunable parameter while stepping.  Each an fmi2Error with the one message naming the value."""
 
 from __future__ import annotations
 
@@ -79,3 +80,24 @@ def test_an_invalid_tunable_parameter_is_refused_and_keeps_its_value(stepped, na
     assert message.startswith("tunable parameter change rejected, the parameters keep their values: "), message
     assert reason in message, message
     assert s.get(parameter) == before
+
+
+@pytest.mark.parametrize("name, parameter, value, message", [
+    ("plant", "platform.mass", -5.0,
+     "invalid parameter platform.mass = -5.0: mass must be positive [parameter platform.mass = -5.0]"),
+    ("inverse", "platform.mass", -5.0,
+     "invalid parameter platform.mass = -5.0: mass must be positive [parameter platform.mass = -5.0]"),
+    ("controller", "kp", -1.0, "invalid parameter kp = -1.0: must be a finite number >= 0"),
+    ("pose_source", "trajectory", 9, "invalid parameter trajectory = 9: must be one of 0 (p2p), 1 (sine), 2 (csv)"),
+])
+def test_invalid_parameters_end_initialization_with_one_error_naming_them(name, parameter, value, message):
+    s = ModelSlave(name)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        assert s.set(**{parameter: value}) == OK
+        status, _ = s.call(s.fmu.exitInitializationMode)
+        assert status == ERROR
+        assert s.errors() == [message]
+    finally:
+        s.fmu.freeInstance()

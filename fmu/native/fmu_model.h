@@ -94,6 +94,15 @@ int fw_step_ok(const fw_instance *fw, double t, double h, double last_start, int
 /* model_tune's refusal: an error saying the parameters keep their values, and why (err); FW_ERROR. */
 fw_status fw_tune_rejected(const fw_instance *fw, const char *err);
 
+/* The model's refusal of its parameters or inputs (err, naming the value) as an error; FW_ERROR. */
+fw_status fw_invalid(const fw_instance *fw, const char *err);
+
+/* sk_model_init's refusal (kernel_err, and `bad`: the index of the parameter it names) as a message
+ * into err[n]: "<kernel_err> [parameter <name> = <value>]" when that parameter is one of the n_named
+ * variables from value reference `first` (values: the model's values by value reference). */
+void fw_kernel_error(char *err, size_t n, const char *kernel_err, int bad, fw_vr first, int n_named,
+                     const double *values);
+
 /* Defines model_directional_derivative for a model without one (providesDirectionalDerivative =
  * false): FW_ERROR, with a message naming the call. */
 fw_status fw_no_directional_derivative(const fw_instance *fw);

@@ -506,7 +506,8 @@ fw_status fw_deserialize_state(fw_instance *fw, const char *call, const unsigned
 int fw_step_size_ok(const fw_instance *fw, double h) {
     char b[32];
     if (h > 0.0 && isfinite(h)) return 1;
-    fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0", fw_repr(b, h));
+    fw_log(fw, FW_ERROR, NULL, "doStep rejected: communicationStepSize = %s must be a finite number > 0",
+           fw_repr(b, h));
     return 0;
 }
 
@@ -525,6 +526,21 @@ int fw_step_ok(const fw_instance *fw, double t, double h, double last_start, int
 fw_status fw_tune_rejected(const fw_instance *fw, const char *err) {
     fw_log(fw, FW_ERROR, NULL, "tunable parameter change rejected, the parameters keep their values: %s", err);
     return FW_ERROR;
+}
+
+fw_status fw_invalid(const fw_instance *fw, const char *err) {
+    fw_log(fw, FW_ERROR, NULL, "%s", err);
+    return FW_ERROR;
+}
+
+void fw_kernel_error(char *err, size_t n, const char *kernel_err, int bad, fw_vr first, int n_named,
+                     const double *values) {
+    char b[32];
+    if (bad < n_named)
+        snprintf(err, n, "%s [parameter %s = %s]", kernel_err, sp_variables[first + bad].name,
+                 fw_repr(b, values[first + bad]));
+    else
+        snprintf(err, n, "%s", kernel_err);
 }
 
 fw_status fw_no_directional_derivative(const fw_instance *fw) {

@@ -72,10 +72,7 @@ static int check_gains(const ctl_state *st, char *err, size_t n) {
 fw_status model_exit_initialization(fw_instance *fw, void *state, void *work) {
     char err[256];
     (void)work;
-    if (!check_gains((ctl_state *)state, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "%s", err);
-        return FW_ERROR;
-    }
+    if (!check_gains((ctl_state *)state, err, sizeof err)) return fw_invalid(fw, err);
     ((ctl_state *)state)->dirty = 1;
     return FW_OK;
 }
@@ -137,10 +134,8 @@ fw_status model_refresh(fw_instance *fw, void *state, void *work, fw_mode mode) 
     (void)work;
     (void)mode;
     if (!st->dirty) return FW_OK;
-    if (!check_gains(st, err, sizeof err)) { /* in initialization mode, with the parameters set so far */
-        fw_log(fw, FW_ERROR, NULL, "%s", err);
-        return FW_ERROR;
-    }
+    /* in initialization mode, with the parameters set so far */
+    if (!check_gains(st, err, sizeof err)) return fw_invalid(fw, err);
     evaluate(fw, st);
     return FW_OK;
 }

@@ -138,11 +138,7 @@ static int build_model(const plant_state *st, plant_work *w, char *err, size_t n
     char kernel_err[512];
     int bad = sk_model_init(&w->model, &v[SP_VR_PARAMS], (int)variant, kernel_err, sizeof kernel_err);
     if (bad >= 0) {
-        if (bad < SP_N_PLATFORM_PARAMS)
-            snprintf(err, n, "%s [parameter %s = %s]", kernel_err, sp_variables[SP_VR_PARAMS + bad].name,
-                     fw_repr(b, v[SP_VR_PARAMS + bad]));
-        else
-            snprintf(err, n, "%s", kernel_err);
+        fw_kernel_error(err, n, kernel_err, bad, SP_VR_PARAMS, SP_N_PLATFORM_PARAMS, v);
         return 0;
     }
     memcpy(p0, &v[SP_VR_PARAMS], sizeof p0);
@@ -156,10 +152,9 @@ static int build_model(const plant_state *st, plant_work *w, char *err, size_t n
 }
 
 static int ensure_model(fw_instance *fw, const plant_state *st, plant_work *w) {
-    if (w->built) return 1;
     char err[768];
-    if (build_model(st, w, err, sizeof err)) return 1;
-    fw_log(fw, FW_ERROR, NULL, "%s", err);
+    if (w->built || build_model(st, w, err, sizeof err)) return 1;
+    fw_invalid(fw, err);
     return 0;
 }
 

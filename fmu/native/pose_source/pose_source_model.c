@@ -210,14 +210,9 @@ static int load_table(fw_instance *fw, ps_state *st, char *err, size_t n) {
 /* The parameters checked, and the csv table read if that kind is chosen.  FW_OK or FW_ERROR (logged). */
 static fw_status ensure_ready(fw_instance *fw, ps_state *st) {
     char err[8400];
-    if (!check(st, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "%s", err);
-        return FW_ERROR;
-    }
-    if ((int)st->values[SP_VR_TRAJECTORY] == SP_KIND_CSV && !st->table.loaded && !load_table(fw, st, err, sizeof err)) {
-        fw_log(fw, FW_ERROR, NULL, "%s", err);
-        return FW_ERROR;
-    }
+    if (!check(st, err, sizeof err)) return fw_invalid(fw, err);
+    if ((int)st->values[SP_VR_TRAJECTORY] == SP_KIND_CSV && !st->table.loaded && !load_table(fw, st, err, sizeof err))
+        return fw_invalid(fw, err);
     return FW_OK;
 }
 
