@@ -46,7 +46,7 @@ KERNEL_DIR = REPO / "stewart_core" / "kernel"
 #: The FMU's sources (sources/ in the FMU, staged flat: sources/fmi2Functions.h, ...; <SourceFiles>
 #: and buildDescription.xml list the .c files), for every model and both FMI versions:
 #: SHARED_SOURCES + the version's framework (FmiVersion.framework) + the model file [+ the kernel's
-#: KERNEL_SOURCES], compiled in that order (:func:`c_sources`); COMMON_HEADERS + the version's headers.
+#: KERNEL_SOURCES], compiled in that order (:func:`_c_files`); COMMON_HEADERS + the version's headers.
 SHARED_SOURCES = ("fw_common.c",)          # fmu/native/: the code both FMI frameworks share
 COMMON_HEADERS = ("fmu_model.h", "fw_common.h", "sp_variables.h")
 #: The inverse FMU's and the benchmark's do-nothing FMU's model files (the closed loop's: fmu.models)
@@ -229,18 +229,22 @@ def model_identifier(model: str) -> str:
     return MODEL_IDENTIFIER if spec is None else spec.model_identifier
 
 
+def _c_files(model: str, fmi: FmiVersion) -> list[Path]:
+    """The C files compiled into the FMU of ``model``, in compile order: the one list of them."""
+    files = [NATIVE_DIR / n for n in (*SHARED_SOURCES, fmi.framework)] + [_model_file(model)]
+    return files + ([KERNEL_DIR / n for n in KERNEL_SOURCES] if _uses_kernel(model) else [])
+
+
 def c_sources(model: str = "stewart", fmi: FmiVersion = FMI2) -> list[str]:
     """The .c files of the FMU of ``model`` (flat names under sources/), in compile order."""
-    c_files = [*SHARED_SOURCES, fmi.framework, _model_file(model).name]
-    return c_files + list(KERNEL_SOURCES) if _uses_kernel(model) else c_files
+    return [path.name for path in _c_files(model, fmi)]
 
 
-def _source_paths(model: str, fmi: FmiVersion) -> list[Path]:
-    """Every file of sources/ that is a copy (all but the generated ones), under fmu/native or the kernel."""
-    files = [NATIVE_DIR / n for n in (*COMMON_HEADERS, *fmi.headers) if n not in _generated_headers(model, fmi)]
-    files += [NATIVE_DIR / n for n in (*SHARED_SOURCES, fmi.framework)] + [_model_file(model)]
+def _source_paths(model: str, fmi: FmiVersion, generated: dict[str, str]) -> list[Path]:
+    """Every file of sources/ that is a copy (all but the ``generated`` headers), under fmu/native or the kernel."""
+    files = [NATIVE_DIR / n for n in (*COMMON_HEADERS, *fmi.headers) if n not in generated]
     files += [KERNEL_DIR / n for n in KERNEL_HEADERS] if _kernel_headers(model) else []
-    return files + ([KERNEL_DIR / n for n in KERNEL_SOURCES] if _uses_kernel(model) else [])
+    return files + _c_files(model, fmi)
 
 
 def stage_sources(dest: Path, guid: str, model: str = "stewart", fmi: FmiVersion = FMI2) -> list[str]:
@@ -249,9 +253,10 @@ def stage_sources(dest: Path, guid: str, model: str = "stewart", fmi: FmiVersion
     closed-loop model's, :mod:`fmu.models`; FMI 3.0's ``sp_arrays.h``), ``fmu_guid.h`` (the token)
     and the version's further files (FMI 3.0's ``buildDescription.xml``); returns the .c file names."""
     dest.mkdir(parents=True, exist_ok=True)
-    for name, text in _generated_headers(model, fmi).items():
+    generated = _generated_headers(model, fmi)
+    for name, text in generated.items():
         (dest / name).write_text(text)
-    for path in _source_paths(model, fmi):
+    for path in _source_paths(model, fmi, generated):
         shutil.copyfile(path, dest / path.name)
     c_files = c_sources(model, fmi)
     (dest / "fmu_guid.h").write_text(
@@ -269,9 +274,10 @@ def input_digest(model: str = "stewart", platforms: str = "host", fmi: FmiVersio
     h.update(f"{fmi.digest_tag}model {model}\nflags {' '.join(CFLAGS)}\n".encode())
     for tc in toolchains(platforms, fmi):
         h.update(f"toolchain {tc.platform}: {tc.identity}\n".encode())
-    for path in _source_paths(model, fmi):
+    generated = _generated_headers(model, fmi)
+    for path in _source_paths(model, fmi, generated):
         h.update(path.relative_to(REPO).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    for name, text in sorted(_generated_headers(model, fmi).items()):
+    for name, text in sorted(generated.items()):
         h.update(name.encode() + b"\0" + text.encode())
     return h.hexdigest()
 
