@@ -76,9 +76,16 @@ def singularity_margin(platform, platform_joints_m: np.ndarray) -> np.ndarray:
     """(n,) min over the legs of |n_i x u_i|, the sine of the angle between leg i and its fixed U
     axis (the kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`).  ``platform``:
     anything with ``base_joints_m`` and ``base_axes`` (6, 3): a PlatformParams or a case's geometry."""
-    legs = platform_joints_m - platform.base_joints_m
-    unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-    return np.min(np.linalg.norm(np.cross(unit, platform.base_axes), axis=-1), axis=-1)
+    # |n x u| = |l x n| / |l| for the leg vector l (n is a unit vector): squared, per component
+    # (np.cross and np.linalg.norm cost 40 % of a case's limits in their generic code), and the
+    # square root once, of the minimum
+    l = platform_joints_m - platform.base_joints_m
+    n = np.asarray(platform.base_axes, dtype=float)
+    lx, ly, lz = l[..., 0], l[..., 1], l[..., 2]
+    cx = ly * n[:, 2] - lz * n[:, 1]
+    cy = lz * n[:, 0] - lx * n[:, 2]
+    cz = lx * n[:, 1] - ly * n[:, 0]
+    return np.sqrt(np.min((cx * cx + cy * cy + cz * cz) / (lx * lx + ly * ly + lz * lz), axis=-1))
 
 
 class CaseMetrics:

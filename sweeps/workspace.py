@@ -58,6 +58,7 @@ import stewart_core as sc
 from pipelines.fmu_session import VARIANTS
 
 from .design import SweepError, read_toml, resolve_platform
+from .metrics import singularity_margin
 
 AXES = sc.vocabulary.POSE_AXES
 AXIS_UNITS = sc.vocabulary.POSE_UNITS
@@ -431,10 +432,7 @@ def _pose_quantities(params: sc.PlatformParams, r: sc.InverseDynamicsResult, fir
     """Leg lengths, stroke excursion, singularity margin, condition number and status per pose (of
     the evaluations ``first``, one per pose; the status ORed over a pose's ``S`` evaluations)."""
     length = r.leg_length_m[first]
-    a = r.platform_joints_m[first]                       # S joints in {W}
-    legs = a - params.base_joints_m
-    n = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-    margin = np.min(np.linalg.norm(np.cross(n, params.base_axes), axis=-1), axis=1)
+    margin = singularity_margin(params, r.platform_joints_m[first])     # the study's definition, once
     lo, hi = params.stroke_min_m, params.stroke_max_m
     use = np.max(np.abs(length - 0.5 * (lo + hi)), axis=1) / (0.5 * (hi - lo))
     status = np.bitwise_or.reduce(np.asarray(r.status).reshape(m, S), axis=1)
