@@ -7,8 +7,12 @@ an invalid tunable parameter while stepping.  Each an fmi2Error with the one mes
 
 from __future__ import annotations
 
+import math
+
 import pytest
-from model_fmu_support import ModelSlave
+from fmpy import extract, read_model_description
+from fmpy.fmi3 import FMU3Slave, fmi3Float64, fmi3ValueReference
+from model_fmu_support import ModelSlave, built_model_fmu3
 
 OK, ERROR = 0, 3
 MODELS = ("plant", "controller", "pose_source")
@@ -101,3 +105,44 @@ def test_invalid_parameters_end_initialization_with_one_error_naming_them(name, 
         assert s.errors() == [message]
     finally:
         s.fmu.freeInstance()
+
+
+def _size(v) -> int:
+    return math.prod(int(d.start) for d in v.dimensions) if v.dimensions else 1
+
+
+@pytest.mark.parametrize("name", ["controller", "plant"])
+def test_fmi3_derivatives_are_refused_outside_their_modes_and_where_not_provided(name):
+    """FMI 3.0: both derivative calls check the mode first (the framework), then the model says it
+    provides none, naming the FMI 3.0 call."""
+    fmu = built_model_fmu3(name)
+    md = read_model_description(str(fmu))
+    output = next(v for v in md.modelVariables if v.causality == "output" and v.type == "Float64")
+    given = next(v for v in md.modelVariables if v.causality == "input" and v.type == "Float64")
+    messages: list[tuple[int, str]] = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier)
+    s.instantiate(logMessage=lambda env, status, category, message: messages.append((status, message.decode())))
+    n_out, n_in = _size(output), _size(given)
+
+    def call(function: str, n_seed: int, n_sensitivity: int) -> int:
+        return getattr(s.dll, function)(s.component, (fmi3ValueReference * 1)(output.valueReference), 1,
+                                        (fmi3ValueReference * 1)(given.valueReference), 1,
+                                        (fmi3Float64 * n_seed)(*([1.0] * n_seed)), n_seed,
+                                        (fmi3Float64 * n_sensitivity)(), n_sensitivity)
+
+    try:
+        for function in ("fmi3GetDirectionalDerivative", "fmi3GetAdjointDerivative"):
+            messages.clear()
+            assert call(function, 1, 1) == ERROR
+            assert [m for st, m in messages if st >= ERROR] == [
+                f"{function} called in state 'instantiated': not allowed there"]
+        s.enterInitializationMode(startTime=0.0)
+        s.exitInitializationMode()
+        for function, n_seed, n_sensitivity in (("fmi3GetDirectionalDerivative", n_in, n_out),
+                                                ("fmi3GetAdjointDerivative", n_out, n_in)):
+            messages.clear()
+            assert call(function, n_seed, n_sensitivity) == ERROR
+            assert [m for st, m in messages if st >= ERROR] == [
+                "fmi3GetDirectionalDerivative: not provided by this FMU (providesDirectionalDerivative=false)"]
+    finally:
+        s.freeInstance()

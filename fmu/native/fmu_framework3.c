@@ -444,28 +444,31 @@ static fw_vr *expand(fw_instance *fw, const char *call, const char *what, const 
     return out;
 }
 
-/* The shared part of the directional and the adjoint derivative: argument checks, the expanded
- * scalar unknowns and knowns. */
-static int derivative_args(fw_instance *fw, const char *call, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                           const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                           const fmi3Float64 sensitivity[], size_t nSensitivity, int adjoint, fw_vr **u, size_t *nu,
-                           fw_vr **k, size_t *nk) {
+/* The shared start of the directional and the adjoint derivative: the mode check, the argument
+ * checks, the expanded scalar unknowns and knowns (calloc'ed, for the caller to free).  The
+ * instance, or NULL for fmi3Error. */
+static fw_instance *derivative_args(fmi3Instance c, const char *call, const fmi3ValueReference unknowns[],
+                                    size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                    const fmi3Float64 seed[], size_t nSeed, const fmi3Float64 sensitivity[],
+                                    size_t nSensitivity, int adjoint, fw_vr **u, size_t *nu, fw_vr **k, size_t *nk) {
     *u = *k = NULL;
+    fw_instance *fw = fw_enter(&FMI3, c, call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
+    if (!fw) return NULL;
     if ((nUnknowns > 0 && !unknowns) || (nKnowns > 0 && !knowns) || (nSeed > 0 && !seed) ||
         (nSensitivity > 0 && !sensitivity)) {
         fw_log(fw, FW_ERROR, NULL, "%s: an array argument is NULL with a non-zero count", call);
-        return 0;
+        return NULL;
     }
     /* directional: seed over the knowns, sensitivity over the unknowns; adjoint the other way */
     *nu = adjoint ? nSeed : nSensitivity;
     *nk = adjoint ? nSensitivity : nSeed;
     *u = expand(fw, call, "unknowns", unknowns, nUnknowns, SP_OUTPUT, *nu, adjoint ? "nSeed" : "nSensitivity");
-    if (!*u) return 0;
+    if (!*u) return NULL;
     *k = expand(fw, call, "knowns", knowns, nKnowns, SP_INPUT, *nk, adjoint ? "nSensitivity" : "nSeed");
     if (!*k) {
         free(*u);
         *u = NULL;
-        return 0;
+        return NULL;
     }
     for (size_t j = 0; j < nSeed; j++)
         if (!isfinite(seed[j])) {
@@ -475,9 +478,9 @@ static int derivative_args(fw_instance *fw, const char *call, const fmi3ValueRef
             free(*u);
             free(*k);
             *u = *k = NULL;
-            return 0;
+            return NULL;
         }
-    return 1;
+    return fw;
 }
 
 /* sensitivity = J seed, J = d unknowns / d knowns (the kernel's exact Jacobian, through the model). */
@@ -485,12 +488,11 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     static const char call[] = "fmi3GetDirectionalDerivative";
-    ENTER(call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
     fw_vr *u, *k;
     size_t nu, nk;
-    if (!derivative_args(fw, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity, 0, &u,
-                         &nu, &k, &nk))
-        return fmi3Error;
+    fw_instance *fw = derivative_args(c, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity,
+                                      nSensitivity, 0, &u, &nu, &k, &nk);
+    if (!fw) return fmi3Error;
     fw_status st = nu == 0 ? FW_OK
                            : model_directional_derivative(fw, fw->state, fw->work, fw->mode, u, nu, k, nk, seed,
                                                           sensitivity);
@@ -505,12 +507,11 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unk
                                     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     static const char call[] = "fmi3GetAdjointDerivative";
-    ENTER(call, FW_M(FW_INITIALIZATION) | FW_M(FW_STEPPING) | FW_M(FW_TERMINATED));
     fw_vr *u, *k;
     size_t nu, nk;
-    if (!derivative_args(fw, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity, 1, &u,
-                         &nu, &k, &nk))
-        return fmi3Error;
+    fw_instance *fw = derivative_args(c, call, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity,
+                                      nSensitivity, 1, &u, &nu, &k, &nk);
+    if (!fw) return fmi3Error;
     fw_status st = FW_OK;
     double *column = calloc(nu ? nu : 1, sizeof *column);
     if (!column) {

@@ -83,6 +83,10 @@ const char *fw_resource_path(const fw_instance *fw, const char *file, char *buf,
 
 /* ---- helpers for what every model does alike (fw_common.c) ---- */
 
+/* values[SP_N_VARIABLES] (by value reference): every variable's start value (sp_variables.h), and
+ * `output` for the outputs, which have no value before the model's first evaluation. */
+void fw_start_values(double values[], double output);
+
 /* A doStep's communicationStepSize h must be a finite number > 0: 1, else 0 and an error naming h. */
 int fw_step_size_ok(const fw_instance *fw, double h);
 

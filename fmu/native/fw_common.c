@@ -503,6 +503,11 @@ fw_status fw_deserialize_state(fw_instance *fw, const char *call, const unsigned
 
 /* ------------------------------------------------------------------ helpers for the models */
 
+void fw_start_values(double values[], double output) {
+    for (int vr = 0; vr < SP_N_VARIABLES; vr++)
+        values[vr] = sp_variables[vr].causality == SP_OUTPUT ? output : sp_variables[vr].start;
+}
+
 int fw_step_size_ok(const fw_instance *fw, double h) {
     char b[32];
     if (h > 0.0 && isfinite(h)) return 1;

@@ -82,8 +82,7 @@ void model_start(void *state, void *work) {
     sp_state *st = (sp_state *)state;
     memset(st, 0, sizeof *st); /* padding too: FMU states are compared and checksummed bytewise */
     memset(work, 0, sizeof(sp_work));
-    for (int vr = 0; vr < SP_N_VARIABLES; vr++)
-        st->values[vr] = sp_variables[vr].causality == SP_OUTPUT ? NAN : sp_variables[vr].start;
+    fw_start_values(st->values, NAN);
     st->values[SP_VR_STATUS] = 0.0;
     st->last_start = -INFINITY;
     st->discarded_at = NAN;

@@ -37,8 +37,7 @@ void model_start(void *state, void *work) {
     ctl_state *st = (ctl_state *)state;
     (void)work;
     memset(st, 0, sizeof *st); /* padding too: FMU states are checksummed bytewise */
-    for (int vr = 0; vr < SP_N_VARIABLES; vr++)
-        st->values[vr] = sp_variables[vr].causality == SP_OUTPUT ? 0.0 : sp_variables[vr].start;
+    fw_start_values(st->values, 0.0);
     st->last_start = -INFINITY;
     st->dirty = 1;
 }

@@ -75,8 +75,7 @@ void model_start(void *state, void *work) {
     plant_state *st = (plant_state *)state;
     memset(st, 0, sizeof *st); /* padding too: FMU states are checksummed bytewise */
     memset(work, 0, sizeof(plant_work));
-    for (int vr = 0; vr < SP_N_VARIABLES; vr++)
-        st->values[vr] = sp_variables[vr].causality == SP_OUTPUT ? 0.0 : sp_variables[vr].start;
+    fw_start_values(st->values, 0.0);
     st->last_start = -INFINITY;
     st->discarded_at = NAN;
     st->segment_start = NAN;
