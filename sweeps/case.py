@@ -22,13 +22,14 @@ an FMU error or a bug is returned as a row with ``error`` set, so the study goes
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
 import shutil
 import socket
-import tempfile
 import time
 import traceback
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ import stewart_core as sc
 from pipelines import record as rec
 from pipelines.errors import FmuError, UserError
 from pipelines.fmu_session import FmuSession
+from pipelines.tempdirs import make_owned_dir, owned_prefix, remove_stale
 from pipelines.tuning import POLICY_NAMES
 from stewart_core import kernel as sc_kernel
 
@@ -174,28 +176,51 @@ class WorkerFmu:
 
 #: The worker process's FMUs by SHA-256 (module state survives between the tasks of one worker).
 _WORKER_FMUS: dict[str, WorkerFmu] = {}
+#: Where they are written: ``stewart_sweep_<pid>_<random>`` (:mod:`pipelines.tempdirs`), None until the first.
+_WORKER_DIR: Path | None = None
+WORKER_DIR_PREFIX = "stewart_sweep_"
 
 
 def worker_fmu(blob: FmuBlob) -> WorkerFmu:
     """This process's :class:`WorkerFmu` for ``blob``, written and extracted on first use (and
-    removed when the worker process exits)."""
+    removed when the worker process exits; the folders of workers that were killed are removed by
+    the next process that writes one)."""
+    global _WORKER_DIR
     fmu = _WORKER_FMUS.get(blob.sha256)
     if fmu is None:
-        folder = Path(tempfile.gettempdir()) / f"stewart_sweep_{os.getpid()}"
-        if not _WORKER_FMUS:
-            atexit.register(_remove_worker_files, folder)
-        folder.mkdir(exist_ok=True)
-        path = folder / f"{blob.sha256[:16]}-{blob.name}"
+        if _WORKER_DIR is None:
+            remove_stale(WORKER_DIR_PREFIX)
+            _WORKER_DIR = make_owned_dir(WORKER_DIR_PREFIX)
+            atexit.register(_remove_worker_files)
+        path = _WORKER_DIR / f"{blob.sha256[:16]}-{blob.name}"
         path.write_bytes(blob.data)
         fmu = _WORKER_FMUS[blob.sha256] = WorkerFmu(path)
     return fmu
 
 
-def _remove_worker_files(folder: Path) -> None:
+def _remove_worker_files() -> None:
+    global _WORKER_DIR
     for fmu in _WORKER_FMUS.values():
         fmu.close()
     _WORKER_FMUS.clear()
-    shutil.rmtree(folder, ignore_errors=True)
+    if _WORKER_DIR is not None and _WORKER_DIR.name.startswith(owned_prefix(WORKER_DIR_PREFIX)):
+        shutil.rmtree(_WORKER_DIR, ignore_errors=True)
+    _WORKER_DIR = None
+
+
+@contextlib.contextmanager
+def own_worker_fmus() -> Iterator[None]:
+    """For a forked process (:mod:`sweeps.forked`): the FMUs it runs are its own, not the ones it
+    inherited from its parent (their instances and files are the parent's), and they are closed and
+    their folder removed when the block ends: such a process leaves with ``os._exit``, without the
+    exit handler that does it for a worker."""
+    global _WORKER_DIR
+    _WORKER_FMUS.clear()          # the child's copies of the parent's entries: dropped, not closed
+    _WORKER_DIR = None
+    try:
+        yield
+    finally:
+        _remove_worker_files()
 
 
 # --------------------------------------------------------------------------------------------

@@ -76,13 +76,16 @@ def connect(scheduler: str | None = None, workers: int | None = None,
     try:
         yield client
     finally:
-        # the in-process scheduler logs every task cancelled by Ctrl-C as CRITICAL: not the user's news
+        # the in-process scheduler logs every task cancelled by Ctrl-C as CRITICAL: not the user's news;
+        # and a second Ctrl-C during the close is ignored: interrupting it left the scheduler running
+        # with its logs on again, and it logged tracebacks of writes to the closed client
         quiet = logging.getLogger("distributed")
         level = quiet.level
         quiet.setLevel(logging.CRITICAL + 1)
         try:
-            client.close()
-            cluster.close()
+            with _sigint_ignored():
+                client.close()
+                cluster.close()
         finally:
             quiet.setLevel(level)
 
@@ -643,8 +646,12 @@ def _claims(next_case: Any, n: int) -> Iterator[int]:
 def _second_process(pending: list[Case], blob: FmuBlob | None, record_root: str | None, engine: str,
                      fmu_sample: list[Case], next_case: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it took."""
-    fmu_rows = _fmu_rows(fmu_sample, blob) if fmu_sample and blob is not None else []
-    rows = [row for k in _claims(next_case, len(pending)) for row in run_batch([pending[k]], blob, record_root, engine)]
+    from .case import own_worker_fmus
+
+    with own_worker_fmus():
+        fmu_rows = _fmu_rows(fmu_sample, blob) if fmu_sample and blob is not None else []
+        rows = [row for k in _claims(next_case, len(pending))
+                for row in run_batch([pending[k]], blob, record_root, engine)]
     return fmu_rows, rows
 
 

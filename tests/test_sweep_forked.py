@@ -28,12 +28,19 @@ PAYLOAD = REPO / "examples" / "sweep_payload.toml"
 
 
 def fresh_python(code: str, tmp_path: Path) -> dict:
-    """Run ``code`` in a new interpreter (cwd ``tmp_path``, this checkout first on the path); the JSON
-    object it prints last."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    """Run ``code`` in a new interpreter (cwd ``tmp_path``, this checkout first on the path, its own
+    TMPDIR); the JSON object it prints last.  Every process it forked left nothing in TMPDIR: no
+    worker folder with a copy of the FMU, no extracted FMU (a forked process leaves with
+    ``os._exit``, without exit handlers)."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+           "TMPDIR": str(tmp)}
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    left = sorted(p.name for p in tmp.iterdir() if p.name.startswith(("stewart_sweep_", "stewart_fmu_run_")))
+    assert left == []
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
