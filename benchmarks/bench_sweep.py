@@ -265,8 +265,9 @@ def main() -> int:
         ways = {"fmu": (REPO, [sys.executable, "-m", "sweeps", *example, "--fmu", str(blob_path), "--out",
                                str(tmp / "cmd_fmu"), "--engine", "fmu", "--cases-per-task", "1", "--workers", "2",
                                "--crosscheck", "0"]),
-                "default": (REPO, [sys.executable, "-m", "sweeps", *example, "--fmu", str(blob_path), "--out",
-                                   str(tmp / "cmd")])}
+                # as a user runs it: the project's FMU (built by the warm-up round if stale), not --fmu,
+                # whose user-given file the command must first check with fmpy
+                "default": (REPO, [sys.executable, "-m", "sweeps", *example, "--out", str(tmp / "cmd")])}
         if "payload" not in parts:
             ways = {}
         elif args.old_rev:

@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import stewart_core as sc
 
@@ -589,5 +590,13 @@ def main(argv: list[str] | None = None) -> int:
     return _isolated(args) if args.command in ISOLATED else _dispatch(args)
 
 
+def console() -> NoReturn:
+    """The ``stewart`` script and ``python -m``: :func:`main`, its status the process's
+    (:func:`pipelines.errors.exit_process`)."""
+    from pipelines.errors import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

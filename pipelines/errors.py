@@ -6,8 +6,10 @@ its traceback.
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable
+from typing import NoReturn
 
 import stewart_core as sc
 
@@ -60,6 +62,16 @@ def run_command(prog: str, command: Callable[[], int], *, too_large: str) -> int
         return EXIT_INTERRUPTED
     except BrokenPipeError:    # output piped into `head` and closed: not an error of the command
         return EXIT_FAILED
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a command's process with exit status ``code`` (its scripts and ``python -m``): the exit
+    handlers run and the output is flushed as by ``sys.exit``, but the interpreter's final garbage
+    collection skips the objects alive now (``gc.freeze``): with numpy, pyarrow and Pillow loaded it
+    took 70 of the 100 ms a study's process spent ending (a sweep's whole command is 0.5 s), to free
+    memory the system takes back anyway.  Not for a process that goes on (a test calling ``main``)."""
+    gc.freeze()
+    sys.exit(code)
 
 
 def first_line(exc: BaseException) -> str:

@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import NoReturn
 
 from pipelines.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, run_command
 
@@ -332,5 +333,13 @@ def main(argv: list[str] | None = None) -> int:
     return run_command("stewart-sweep", lambda: cmd_sweep(args), too_large=TOO_LARGE)
 
 
+def console() -> NoReturn:
+    """The ``stewart-sweep`` script and ``python -m``: :func:`main`, its status the process's
+    (:func:`pipelines.errors.exit_process`)."""
+    from pipelines.errors import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

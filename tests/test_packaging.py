@@ -186,3 +186,19 @@ def test_stewart_run_works_from_an_installed_wheel(wheel, tmp_path):
     assert (venv / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages" / "fmu"
             / "build" / "StewartPlatform.fmu").is_file()
     assert (tmp_path / "run" / "summary.json").is_file()
+
+
+@pytest.mark.parametrize(("script", "args", "message"), [
+    ("stewart", ["check", "no-such-run-dir"], "stewart check: error: no-such-run-dir: no such file or directory"),
+    ("stewart-sweep", ["no-such-study.toml"], "stewart-sweep: error: no-such-study.toml: no such sweep file"),
+])
+def test_each_script_ends_its_process_with_the_commands_status(script, args, message, tmp_path):
+    """The console scripts' functions (what pip writes into bin/) end the process with the command's
+    exit status and its one-line error, as ``sys.exit(main())`` did (pipelines.errors.exit_process)."""
+    module, func = PYPROJECT["project"]["scripts"][script].split(":")
+    code = f"import sys; sys.argv = [{script!r}, *{args!r}]; from {module} import {func}; {func}()"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [message]
