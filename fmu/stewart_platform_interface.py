@@ -15,6 +15,7 @@ pythonfmu FMUs loaded into one process share a single ``sys.modules``.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -236,8 +237,11 @@ def _outputs() -> list[Variable]:
     return out
 
 
+@functools.cache
 def variables() -> tuple[Variable, ...]:
-    """All variables in value-reference order: inputs, parameters, outputs."""
+    """All variables in value-reference order: inputs, parameters, outputs.  Made once per process
+    (frozen records: the table is read at the import of the recorder, the tuner and the builds, and
+    each making parses the reference platform's TOML)."""
     ref = sc.builtin_params("reference")
     flat = sc.flatten_params(ref)
     return tuple(_inputs(tuple(float(x) for x in ref.home_pose)) + _parameters(flat) + _outputs())
