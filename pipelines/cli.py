@@ -302,7 +302,7 @@ def _build_inverse_fmu(args: argparse.Namespace) -> int:
         print(f"{target} is up to date (guid {build.built_guid(target)}; --force rebuilds); "
               f"{build.describe_platforms(target)}")
         return EXIT_OK
-    from .runner import ensure_fmu
+    from .run_inputs import ensure_fmu
 
     path = ensure_fmu(None, lambda m: print(m, file=sys.stderr), force=True, platforms=platforms or "host")
     print(f"{path} (guid {build.built_guid(path)}); {build.describe_platforms(path)}")
@@ -312,7 +312,7 @@ def _build_inverse_fmu(args: argparse.Namespace) -> int:
 def cmd_validate_fmu(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
-    from .runner import default_fmu_path
+    from .run_inputs import default_fmu_path
 
     path = args.fmu or default_fmu_path()
     if not Path(path).is_file():
@@ -357,7 +357,7 @@ def cmd_platforms(args: argparse.Namespace) -> int:
             print(f"{name}: {p.description}")
         print("\nA TOML parameter file works too: --platform FILE.toml (see stewart_core/platforms/reference.toml).")
         return EXIT_OK
-    from .runner import load_platform
+    from .run_inputs import load_platform
 
     p = load_platform(args.name)
     specs = {s.name: s for s in sc.PARAM_SPECS}
@@ -367,7 +367,7 @@ def cmd_platforms(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from .runner import load_platform
+    from .run_inputs import load_platform
     from .urdf import urdf
 
     text = urdf(load_platform(args.platform))

@@ -49,6 +49,7 @@ from .fmu_session import FmuSession, remove_stale_extractions
 from .leg_events import LegStrokeDetector
 from .outdir import OutputDir
 from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch, machine_free
+from .run_inputs import MAX_STEPS, ensure_fmu, load_platform
 from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
 from .sink_host import SinkSetup, make_host, prestart_writers, uses_process
 from .stopflag import StopFlag, handling, stop_if_asked
@@ -64,8 +65,6 @@ MAX_BATCH_STEPS = 20_000
 #: The last batch's worth of steps goes in this many smaller batches: the log writers are a batch
 #: behind the FMU, so their work after the last step (the run's tail) is one of these.
 TAIL_SPLIT = 4
-#: Most steps per run: 10^8 steps are a day of sim time at 1 kHz and ~50 GB of logs; more is a typo.
-MAX_STEPS = 100_000_000
 
 
 @dataclass
@@ -106,61 +105,6 @@ class RunResult:
     steps: int
     wall_s: float
     note: str = ""                       # e.g. where a failed replacement left its logs
-
-
-def load_platform(spec: str) -> sc.PlatformParams:
-    """A built-in platform name (``reference``, ``irregular``) or a TOML file path."""
-    if spec in sc.BUILTIN_PLATFORMS:
-        return sc.builtin_params(spec)
-    if spec.endswith(".toml") or Path(spec).exists():
-        path = Path(spec)
-        if path.is_dir():
-            raise UserError(f"--platform {spec}: is a directory, not a platform TOML file")
-        try:
-            return sc.load_params(path)
-        except sc.ParameterError:
-            raise        # names the file and what is wrong (also an unreadable or non-UTF-8 file)
-        except (TypeError, KeyError, AttributeError, ValueError, RecursionError) as exc:
-            # a safety net: a structure the parameter checks do not name (they name a non-table
-            # where a table belongs, a missing key, a value that is not a number)
-            raise UserError(f"--platform {spec}: not a valid platform file ({type(exc).__name__}: {exc}; see "
-                            "stewart_core/platforms/reference.toml for the layout)") from None
-    raise UserError(f"unknown platform {spec!r}: use one of {', '.join(sc.BUILTIN_PLATFORMS)} or a .toml file")
-
-
-def default_fmu_path() -> Path:
-    from fmu.build import fmu_path
-
-    return fmu_path()
-
-
-def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = False,
-               platforms: str | None = None) -> Path:
-    """The FMU to run.  The default one is (re)built when missing or stale (sources changed since
-    its build, per ``fmu.build.is_stale``; with ``platforms``, also when it holds other binaries);
-    a user-given path is used as it is."""
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise UserError(f"no FMU at {path}")
-        return path
-    from fmu import build
-
-    target = build.fmu_path()
-    # a fresh FMU is kept whichever binaries it holds (an --all-platforms build too); a rebuild makes
-    # this machine's binary only (seconds; zig's cross-compilation is `stewart build-fmu --all-platforms`)
-    if force or build.is_stale(target, platforms=platforms):
-        why = "forced" if force else ("missing" if not target.exists() else "stale: sources changed")
-        log(f"building the FMU ({why}) -> {target} ...")
-        t0 = time.perf_counter()
-        try:
-            target = build.build_fmu(platforms=platforms or "host")
-        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-            # the build shells out to pythonfmu and compilers: report their failure in one line;
-            # anything else is a bug in the build and keeps its traceback
-            raise FmuError(f"building the FMU failed: {first_line(exc)}") from exc
-        log(f"built {target} in {time.perf_counter() - t0:.1f} s; {build.describe_platforms(target)}")
-    return target
 
 
 def package_versions() -> dict[str, str]:

@@ -39,7 +39,6 @@ import numpy as np
 import stewart_core as sc
 from pipelines import record as rec
 from pipelines.errors import FmuError, UserError
-from pipelines.fmu_session import FmuSession
 from pipelines.tempdirs import make_owned_dir, owned_prefix, remove_stale
 from pipelines.tuning import POLICY_NAMES
 from stewart_core import kernel as sc_kernel
@@ -129,6 +128,8 @@ class WorkerFmu:
     :class:`~pipelines.fmu_session.FmuSession` that every case of this worker resets."""
 
     def __init__(self, fmu_file: Path):
+        from pipelines.fmu_session import FmuSession  # here: a kernel study's process never loads an FMU
+
         self.fmu_file = Path(fmu_file)
         self.session = FmuSession.instantiated(self.fmu_file)
 

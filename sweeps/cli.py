@@ -160,9 +160,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                   + f"  ({c.n_steps} steps of {c.step_size_s:g} s, {c.variant})")
         return EXIT_OK
     from pipelines.errors import FmuError
-    from pipelines.fmu_session import checked_model_description
     from pipelines.outdir import DirLock
-    from pipelines.runner import ensure_fmu
+    from pipelines.run_inputs import ensure_fmu
 
     from .case import FmuBlob
 
@@ -181,6 +180,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             # a file that is no (or another) FMU: one error now, not one per case.  The default FMU of
             # a kernel study is this project's own build, checked fresh by ensure_fmu; its only use is
             # the cross-check, which reads it in its own process (fmpy is not imported here: 0.05 s)
+            from pipelines.fmu_session import checked_model_description
+
             checked_model_description(fmu_file)
         blob = FmuBlob.read(fmu_file)
     except FmuError as exc:

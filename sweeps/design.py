@@ -52,11 +52,11 @@ import numpy as np
 import stewart_core as sc
 from pipelines import tomlfile
 from pipelines.errors import TrajectoryError, UserError
-from pipelines.fmu_session import VARIANTS
-from pipelines.runner import MAX_STEPS, load_platform
+from pipelines.run_inputs import MAX_STEPS, load_platform
 from pipelines.trajectories import Trajectory, make_trajectory
 from pipelines.trajectories import _load_toml as read_trajectory_file
 from pipelines.tuning import DEFAULT_POLICY, POLICY_NAMES, policy_code
+from pipelines.tuning import VARIANT_NAMES as VARIANTS
 from stewart_core import kernel as sc_kernel
 
 #: full_factorial: every combination of levels; sampled: independent random draws; latin_hypercube and

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 import stewart_core as sc
-from pipelines.fmu_session import VARIANTS
+from pipelines.tuning import VARIANT_NAMES as VARIANTS
 
 from .design import SweepError, read_toml, resolve_platform
 from .metrics import singularity_margin
@@ -143,7 +143,7 @@ def load_workspace(path: str | Path) -> Workspace:
     if bad:
         raise SweepError(f"{where}: unknown key {sorted(bad)[0]!r} (keys: {', '.join(sorted(_KEYS))})")
     platform = resolve_platform(table.get("platform", "reference"), path.parent, f"{where}.platform")
-    from pipelines.runner import load_platform
+    from pipelines.run_inputs import load_platform
 
     try:
         params = load_platform(platform)
