@@ -7,11 +7,12 @@ are written).  :func:`start` forks a child that inherits everything in memory (n
 study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result, pickled
 through a pipe.
 
-Forking is used only where it is safe and cheap: a POSIX system (``os.fork``) and a process that runs
-no other thread (a Dask client's event loop, a thread pool: a lock held by another thread at the
-fork would stay held in the child).  Elsewhere :func:`start` returns None and the caller runs the
-function itself.  The child never runs this process's exit handlers or ``finally`` blocks (it
-leaves with ``os._exit``): a lock file or a worker's files stay the parent's to remove.
+Forking is used only where it is safe and cheap: Linux (``os.fork``; not macOS, whose system libraries
+a forked child may not use) and a process that runs no other thread (a Dask client's event loop, a
+thread pool: a lock held by another thread at the fork would stay held in the child).  Elsewhere
+:func:`start` returns None and the caller runs the function itself.  The child never runs this
+process's exit handlers or ``finally`` blocks (it leaves with ``os._exit``): a lock file or a
+worker's files stay the parent's to remove.
 """
 
 from __future__ import annotations
@@ -77,8 +78,10 @@ class Forked:
 
 
 def can_fork() -> bool:
-    """True where :func:`start` forks: ``os.fork`` exists and this process runs no other thread."""
-    return hasattr(os, "fork") and threading.active_count() == 1
+    """True where :func:`start` forks: Linux (macOS has ``os.fork``, but its system libraries are not
+    safe in a forked child without exec: Python's multiprocessing spawns there) and a process that
+    runs no other thread."""
+    return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
 
 
 def start(fn: Callable[..., Any], *args: Any, what: str = "a background job") -> Forked | None:

@@ -490,12 +490,16 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = ""
     chart_args = (study, rows, out_dir, objectives, actuators, fronts)
     # the charts are drawn in a forked process while this one writes the table (each about 0.1 s for
-    # the payload example); where there is no fork, here after the table
+    # the payload example); where there is no fork, or the child died, here after the table
     with forked.start(_saved_charts, *chart_args, what="the charts") or contextlib.nullcontext() as charts:
         files = {"results table": write_parquet(study, rows if table is None else table,
                                                 out_dir / "results.parquet", fmu_sha256)}
         head, body = answer_lines(study, rows, objectives, actuators)
-        files.update(_saved_charts(*chart_args) if charts is None else charts.result())
+        try:
+            drawn = None if charts is None else charts.result()
+        except forked.ChildFailed:       # killed (out of memory?): its error is not the study's
+            drawn = None
+        files.update(_saved_charts(*chart_args) if drawn is None else drawn)
     files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files
 

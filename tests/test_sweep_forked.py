@@ -22,7 +22,7 @@ from PIL import Image
 
 from sweeps.raster import png_rgb8
 
-pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="sweeps.forked forks on Linux only")
 REPO = Path(__file__).resolve().parents[1]
 PAYLOAD = REPO / "examples" / "sweep_payload.toml"
 
@@ -239,3 +239,37 @@ def test_a_killed_second_process_loses_no_case(tmp_path):
     # the cross-check's FMU rows died with it: said, not passed
     case, col, _, error = got["mismatches"][0]
     assert col == "ok" and "killed by signal 9" in error
+
+
+CHARTS_KILLED = """
+    import json, os, signal, sys
+    from pathlib import Path
+    import sweeps.results as results
+    from sweeps.cli import main
+
+    parent = os.getpid()
+    real = results._saved_charts
+    def dies_in_the_child(*args):
+        if os.getpid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)     # the chart process dies (out of memory, say)
+        return real(*args)
+    results._saved_charts = dies_in_the_child
+    rc = main([sys.argv[1], "--out", "out", "--fresh", "-q", "--crosscheck", "0"])
+    print(json.dumps({"rc": rc, "pngs": sorted(p.name for p in Path("out").glob("*.png")),
+                      "report": (Path("out") / "report.md").read_text()}))
+"""
+
+
+def test_a_killed_chart_process_leaves_the_charts_to_the_command(tmp_path):
+    got = fresh_python(CHARTS_KILLED.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
+    assert got["rc"] == 0 and len(got["pngs"]) == 7
+    for name in got["pngs"]:
+        assert f"({name})" in got["report"]
+
+
+def test_no_fork_outside_linux(monkeypatch):
+    from sweeps import forked
+
+    monkeypatch.setattr(sys, "platform", "darwin")      # os.fork exists there, but is not used
+    assert not forked.can_fork()
+    assert forked.start(len, "abc") is None
