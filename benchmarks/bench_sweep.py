@@ -16,7 +16,9 @@
      co-simulation per Dask task, as the issue describes the baseline);
    * **default**: the kernel engine; a study this small runs without Dask, in the command's process
      and a forked second one (which runs the cross-check's 2 cases on the FMU first), the charts
-     drawn in a forked child while the table is written (docs/sweeps.md).
+     drawn in a forked child while the table is written (docs/sweeps.md);
+   * **floor**: Python's start, the default's imports and its exit, nothing else: what no change to the
+     study can remove (and "10x of as filed", the issue's target, beside it).
 
    Then the cases alone on one running 2-worker cluster, FMU one per task against kernel batched
    (bitwise equal rows asserted, fronts included).
@@ -115,6 +117,11 @@ if __name__ == "__main__":          # not again in a spawned worker
     print(json.dumps({"rc": rc, "wall_s": time.perf_counter() - t0, "peak_rss_MB": peak_rss_MB()}))
 """
 
+#: The default command's imports and nothing else (its floor: Python's start, site, these modules).
+FLOOR = ("import numpy, pyarrow.parquet, PIL.Image, PIL.ImageDraw, PIL.ImageFont, stewart_core, sweeps.cli, "
+         "sweeps.design, sweeps.case, sweeps.cluster, sweeps.results, sweeps.metrics, sweeps.raster, sweeps.forked, "
+         "pipelines.run_inputs, fmu.build; from pipelines.errors import exit_process; exit_process(0)")
+
 PLAN_CHILD = PEAK_RSS + """
 import json, sys, time
 t0 = time.perf_counter()
@@ -192,7 +199,7 @@ def results(out: dict, best: dict[str, float], ways: dict, payload, args, ws) ->
         out["payload command study phase"] = {k: best[f"command {k} study"] for k in ways
                                               if f"command {k} study" in best}
         out["payload command speedup"] = {k: best[f"command {k}"] / best["command default"] for k in ways
-                                          if k != "default"}
+                                          if k not in ("default", "floor")}
         out["payload"] = {"cases": len(payload.cases), "fmu_1_per_task_s": best["payload fmu, 1 case/task"],
                           "kernel_batched_s": best["payload kernel, batched"]}
         out["payload"]["speedup"] = out["payload"]["fmu_1_per_task_s"] / out["payload"]["kernel_batched_s"]
@@ -267,7 +274,9 @@ def main() -> int:
                                "--crosscheck", "0"]),
                 # as a user runs it: the project's FMU (built by the warm-up round if stale), not --fmu,
                 # whose user-given file the command must first check with fmpy
-                "default": (REPO, [sys.executable, "-m", "sweeps", *example, "--out", str(tmp / "cmd")])}
+                "default": (REPO, [sys.executable, "-m", "sweeps", *example, "--out", str(tmp / "cmd")]),
+                # what no change to the study can remove: Python's start and the default's imports
+                "floor": (REPO, [sys.executable, "-c", FLOOR])}
         if "payload" not in parts:
             ways = {}
         elif args.old_rev:
@@ -280,6 +289,8 @@ def main() -> int:
         for _round in range(args.repeat):
             for key, (cwd, cmd) in ways.items():
                 keep(f"command {key}", timed(cmd, cwd, env))
+                if "--out" not in cmd:
+                    continue
                 # the study phase (cluster start, cases, cross-check; not imports and plots), from the report
                 report = (Path(cmd[cmd.index("--out") + 1]) / "report.md").read_text()
                 found = re.search(r"This run: .*? in ([0-9.]+) s \(", report)
@@ -318,11 +329,14 @@ def main() -> int:
         pc, ph, sp = out["payload command"], out["payload command study phase"], out["payload command speedup"]
         print("payload example, the whole command (best of the rounds):")
         labels = {"as filed": f"as filed ({args.old_rev}: FMU per case, matplotlib)",
-                  "fmu": "--engine fmu, 1 case/task, 2 workers", "default": "default (kernel)"}
+                  "fmu": "--engine fmu, 1 case/task, 2 workers", "default": "default (kernel)",
+                  "floor": "floor: Python's start + the default's imports"}
         for key, wall in pc.items():
             ratio = f"  default is {sp[key]:.1f}x faster" if key in sp else ""
             phase = f"  (study phase {ph[key]:.2f} s)" if key in ph else ""
             print(f"  {labels[key]:<48} {wall:6.2f} s{phase}{ratio}")
+        if "as filed" in pc:
+            print(f"  10x of as filed would be {pc['as filed'] / 10:.2f} s")
         p = out["payload"]
         print(f"  the cases alone on a running 2-worker cluster ({p['cases']} cases): FMU 1 case/task "
               f"{p['fmu_1_per_task_s']:.2f} s ({out['payload_tasks']['fmu']} tasks), kernel batched "
