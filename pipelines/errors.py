@@ -68,8 +68,9 @@ def exit_process(code: int) -> NoReturn:
     """End a command's process with exit status ``code`` (its scripts and ``python -m``): the exit
     handlers run and the output is flushed as by ``sys.exit``, but the interpreter's final garbage
     collection skips the objects alive now (``gc.freeze``): with numpy, pyarrow and Pillow loaded it
-    took 70 of the 100 ms a study's process spent ending (a sweep's whole command is 0.5 s), to free
-    memory the system takes back anyway.  Not for a process that goes on (a test calling ``main``)."""
+    was most of a study's exit (the ``exit`` phase of ``benchmarks/bench_sweep_phases.py``), spent
+    freeing memory the system takes back anyway.  Not for a process that goes on (a test calling
+    ``main``)."""
     gc.freeze()
     sys.exit(code)
 

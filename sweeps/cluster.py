@@ -459,7 +459,8 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
 
     client: a ``distributed.Client``, or a function returning a context manager that gives one
     (e.g. ``lambda: connect(None, 2)``), entered only if some case is left to run; None runs the
-    cases in this process, one after the other (no Dask: for studies smaller than a cluster's start).  Ctrl-C cancels
+    cases without Dask, in this process and a forked second one (:func:`_run_here`: for studies
+    smaller than a cluster's start).  Ctrl-C cancels
     the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
     crosscheck: with the kernel engine, run that many of this run's cases (a seeded random sample)
     on the FMU as well and compare every metric bitwise (:class:`CrossCheck`).
