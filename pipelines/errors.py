@@ -6,8 +6,11 @@ its traceback.
 
 from __future__ import annotations
 
+import atexit
 import gc
+import os
 import sys
+import threading
 from collections.abc import Callable
 from typing import NoReturn
 
@@ -66,13 +69,25 @@ def run_command(prog: str, command: Callable[[], int], *, too_large: str) -> int
 
 def exit_process(code: int) -> NoReturn:
     """End a command's process with exit status ``code`` (its scripts and ``python -m``): the exit
-    handlers run and the output is flushed as by ``sys.exit``, but the interpreter's final garbage
-    collection skips the objects alive now (``gc.freeze``): with numpy, pyarrow and Pillow loaded it
-    was most of a study's exit (the ``exit`` phase of ``benchmarks/bench_sweep_phases.py``), spent
-    freeing memory the system takes back anyway.  Not for a process that goes on (a test calling
-    ``main``)."""
-    gc.freeze()
-    sys.exit(code)
+    handlers run and the standard streams are flushed, as by ``sys.exit``, and then the process
+    ends (``os._exit``) without the interpreter's teardown: with numpy, pyarrow and Pillow loaded,
+    freeing every module and object was most of a study's exit (the ``exit`` phase of
+    ``benchmarks/bench_sweep_phases.py``: 16 ms of the payload example's 0.4 s), spent on memory the
+    system takes back anyway.  The files a command writes are closed when it returns, so nothing
+    waits on that teardown.  Where another thread still runs, the interpreter's own exit (which
+    waits for it) is used.  Not for a process that goes on (a test calling ``main``)."""
+    if threading.active_count() > 1:
+        gc.freeze()                # the final collection skips the objects alive now
+        sys.exit(code)
+    try:
+        atexit._run_exitfuncs()    # what Py_Finalize would run first: temporary files, logging
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):   # a closed pipe (`| head`), a closed stream
+                pass
+        os._exit(code)
 
 
 def first_line(exc: BaseException) -> str:

@@ -29,7 +29,6 @@ import hashlib
 import math
 import os
 import shlex
-import subprocess
 import sys
 import time
 import uuid
@@ -48,6 +47,7 @@ from .errors import FmuError, OutputError, TrajectoryError, UserError, first_lin
 from .fmu_session import FmuSession, remove_stale_extractions
 from .leg_events import LegStrokeDetector
 from .outdir import OutputDir
+from .provenance import project_revision
 from .record import MCAP_COMPRESSIONS, EventDetector, RunInfo, StepBatch, machine_free
 from .run_inputs import MAX_STEPS, ensure_fmu, load_platform
 from .scene import SCALE_SAMPLES, PlatformDrawing, RunScales, run_scales, scene_batch
@@ -517,22 +517,6 @@ def _finalise(plan: RunPlan, claim: OutputDir, info: RunInfo, sinks, summary: Su
 def _epoch_ns(now: datetime) -> int:
     """``now`` [aware datetime] as integer ns since the Unix epoch (exact: microsecond arithmetic)."""
     return (now - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
-
-
-def project_revision() -> dict[str, Any]:
-    """The stewart-fmu checkout that ran: ``revision`` (git commit, or "unknown" outside a git
-    checkout) and ``dirty`` (tracked files modified; None if unknown)."""
-    repo = Path(__file__).resolve().parents[1]
-    try:
-        rev = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10)
-        if rev.returncode != 0:
-            return {"revision": "unknown", "dirty": None}
-        st = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                            capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return {"revision": "unknown", "dirty": None}
-    return {"revision": rev.stdout.strip(), "dirty": bool(st.stdout.strip()) if st.returncode == 0 else None}
 
 
 def _attachments(cfg: RunConfig, traj: Trajectory, fmu_path: Path) -> dict[str, str]:

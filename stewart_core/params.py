@@ -41,6 +41,7 @@ module, never the other way round (no circle, no formula kept twice).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import tomllib
@@ -872,8 +873,11 @@ def save_params(params: PlatformParams, path: str | Path, comment: str = "") -> 
 BUILTIN_PLATFORMS = ("reference", "irregular")
 
 
+@functools.cache
 def builtin_params(name: str = "reference") -> PlatformParams:
-    """One of the shipped platforms: ``reference`` (documented in its TOML) or ``irregular``."""
+    """One of the shipped platforms: ``reference`` (documented in its TOML) or ``irregular``.  Read
+    once per process (the parameters are immutable, their arrays read-only): the FMU's interface
+    table, a run and a study's planning each ask for it."""
     if name not in BUILTIN_PLATFORMS:
         raise ParameterError("platform", name, f"unknown built-in platform; choose from {BUILTIN_PLATFORMS}")
     ref = resources.files("stewart_core").joinpath("platforms", f"{name}.toml")

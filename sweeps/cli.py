@@ -147,6 +147,22 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     require_extra("sweep")     # Dask and matplotlib are not in the default install
     if args.workspace:
         return _workspace(args)
+    from .cluster import prestart_second_process
+
+    # a study small enough to run without Dask (most of those run here) uses a second process: forked
+    # now, it imports what the cross-check needs while this one plans the study and checks the FMU
+    second = (prestart_second_process(crosscheck=args.crosscheck > 0)
+              if not args.dry_run and args.scheduler is None and args.workers is None and args.engine == "kernel"
+              else None)
+    try:
+        return _sweep(args, second)
+    finally:
+        if second is not None:
+            second.cancel()          # a no-op once its result was taken
+
+
+def _sweep(args: argparse.Namespace, second) -> int:
+    """Plan the study, check its FMU, run it (``second``: its second process, or None)."""
     from .design import load_study
 
     progress = not args.quiet and (args.progress or sys.stderr.isatty())
@@ -190,10 +206,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"stewart-sweep: warning: no FMU, so no cross-check ({exc})".replace("\n", " "), file=sys.stderr)
         blob, args.crosscheck = None, 0
     with DirLock(out, "study"):        # one study at a time in OUT, as one run at a time in a run's --out
-        return _run_study(args, study, blob, out, progress, say)
+        return _run_study(args, study, blob, out, progress, say, second)
 
 
-def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool, say) -> int:
+def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool, say, second=None) -> int:
     """Run the cases (in this process or on Dask), write the table, plots and report, say the outcome."""
     from . import results
     from .cluster import IN_PROCESS_STEPS, connect, run_cases
@@ -203,10 +219,13 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
     here = (args.scheduler is None and args.workers is None and args.engine == "kernel"
             and _steps(study) <= IN_PROCESS_STEPS)
     cluster = None if here else (lambda: connect(args.scheduler, args.workers))
+    if second is not None and not here:
+        second.cancel()              # on Dask: its workers are the other processes
+        second = None
     run = run_cases(cluster, study, blob, out, fresh=args.fresh,
                     retry_failed=args.retry_failed, progress=progress, engine=args.engine,
                     cases_per_task=args.cases_per_task, crosscheck=args.crosscheck,
-                    say=lambda m: print(m, file=sys.stderr))
+                    say=lambda m: print(m, file=sys.stderr), second=second)
     rate = run.evaluated / run.wall_s if run.wall_s > 0 and run.evaluated else 0.0
     where = _here(run.processes) if here else f"in {run.tasks} Dask tasks on {_workers(run.workers)}"
     note = (f"This run: {run.evaluated} cases ({args.engine} engine) {where} in {run.wall_s:.2f} s "

@@ -454,7 +454,7 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
               retry_failed: bool = False, progress: bool = False,
               on_row: Callable[[dict[str, Any]], None] | None = None, engine: str = "kernel",
               cases_per_task: int | None = None, crosscheck: int = 0, say: Callable[[str], None] | None = None,
-              ) -> StudyRun:
+              second: SecondProcess | None = None) -> StudyRun:
     """Run the unfinished cases of ``study`` on ``client`` (see the module docstring).
 
     client: a ``distributed.Client``, or a function returning a context manager that gives one
@@ -464,6 +464,8 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     the cases in flight and returns with ``interrupted`` set; the finished ones are on disk.
     crosscheck: with the kernel engine, run that many of this run's cases (a seeded random sample)
     on the FMU as well and compare every metric bitwise (:class:`CrossCheck`).
+    second: the second process of a study without Dask, forked before the study was planned
+    (:func:`prestart_second_process`); by default it is forked here.
     """
     store = CaseStore(out_dir)
     store.open(study, fresh, blob.sha256 if blob is not None else "")
@@ -483,7 +485,8 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
             # the sample is drawn before the cases run: its FMU runs go first in the second process
             pick = _sample(study, [c for c in pending if not c.estimate_derivatives], crosscheck)
         evaluated, interrupted, fmu_rows, processes = _run_here(pending, blob, record_root, store, done, on_row,
-                                                                progress, (skipped, len(study.cases)), engine, pick)
+                                                                progress, (skipped, len(study.cases)), engine, pick,
+                                                                second)
         if pick and not interrupted:
             check = _crosscheck(None, study, pending, done, store, blob, crosscheck, (pick, fmu_rows))
     elif pending:
@@ -578,32 +581,88 @@ def _keep(rows: list[dict[str, Any]], store: CaseStore, done: Summaries, on_row,
                 pbar.set_postfix_str(f"failed: {done.failed()}")
 
 
-def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
-              done: Summaries, on_row, progress: bool, counts: tuple[int, int], engine: str,
-              fmu_sample: list[Case]) -> tuple[int, bool, list[dict[str, Any]] | None, int]:
-    """The cases without Dask: in this process and, where it can fork (:mod:`sweeps.forked`), in a
-    second process on the other core.  The second process first runs ``fmu_sample`` on the FMU (the
-    cross-check: importing fmpy and loading the FMU included, 0.1 s for the payload example's 2
-    cases), then both take the next case from one shared counter until none is left (so the faster
-    one does more); its rows are saved here when it ends, and a case it did not finish (it was
-    killed) is run here after it.  Ctrl-C keeps the rows saved so far (this process's: the second
-    one's are lost, and run again on resume).  Returns (cases evaluated, interrupted, the sample's FMU
-    rows or None where they were not run: the cross-check runs them, processes used).  counts: (cases
-    skipped, cases in the study) for the progress bar."""
+@dataclass
+class SecondProcess:
+    """The second process of a study run without Dask, forked and waiting for its cases
+    (:func:`prestart_second_process`), and the case counter it shares with this process."""
+
+    child: Any                 # forked.Waiting
+    next_case: Any             # multiprocessing.Value("q"): the next case number to take
+
+    def cancel(self) -> None:
+        """End it if it was not used (a study run on Dask, an error before the cases)."""
+        self.child.cancel()
+
+
+def prestart_second_process(crosscheck: bool) -> SecondProcess | None:
+    """Fork the study's second process now, before the study is planned and its FMU checked: while
+    this process does that, it imports what its first job needs (with ``crosscheck``: fmpy and the
+    FMU session, 0.05 s), then waits for :func:`run_cases` to give it its cases.  None where this
+    process cannot fork (:mod:`sweeps.forked`) or has no shared memory; the caller cancels it if no
+    case runs here."""
+    from . import forked
+
+    counter = _shared_counter()
+    if counter is None:
+        return None
+    child = forked.start_waiting(_second_process, counter, prepare=_prepare_fmu if crosscheck else None,
+                                 what="the study's second process")
+    return None if child is None else SecondProcess(child, counter)
+
+
+def _shared_counter() -> Any:
+    """A counter and its lock in shared memory for a forked process, None where it cannot be made
+    (no fork; a container without /dev/shm)."""
     import multiprocessing as mp
 
     from . import forked
 
+    if not forked.can_fork():
+        return None
+    try:
+        return mp.get_context("fork").Value("q", 0)
+    except OSError:
+        return None
+
+
+def _prepare_fmu() -> None:
+    """The imports of the cross-check's FMU runs, done while the parent plans the study."""
+    import fmpy.fmi2  # noqa: F401
+
+    import pipelines.fmu_session  # noqa: F401
+
+
+def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
+              done: Summaries, on_row, progress: bool, counts: tuple[int, int], engine: str,
+              fmu_sample: list[Case], second: SecondProcess | None = None,
+              ) -> tuple[int, bool, list[dict[str, Any]] | None, int]:
+    """The cases without Dask: in this process and, where it can fork (:mod:`sweeps.forked`), in a
+    second process on the other core (``second``, forked before the study was planned, or forked
+    here).  The second process first runs ``fmu_sample`` on the FMU (the cross-check: loading the
+    FMU included, 0.04 s for the payload example's 2 cases), then both take the next case from one
+    shared counter until none is left (so the faster one does more); its rows are saved here when it
+    ends, and a case it did not finish (it was killed) is run here after it.  Ctrl-C keeps the rows
+    saved so far (this process's: the second one's are lost, and run again on resume).  Returns
+    (cases evaluated, interrupted, the sample's FMU rows or None where they were not run: the
+    cross-check runs them, processes used).  counts: (cases skipped, cases in the study) for the
+    progress bar."""
+    from . import forked
+
     count = [0]
-    next_case = None
-    if forked.can_fork():
-        try:
-            next_case = mp.get_context("fork").Value("q", 0)    # a counter and its lock in shared memory
-        except OSError:               # no shared memory (a container without /dev/shm): one process
-            next_case = None
-    helper = (forked.start(_second_process, pending, blob, record_root, engine, fmu_sample, next_case,
-                           what="the study's second process")
-              if next_case is not None and (len(pending) > 1 or fmu_sample) else None)
+    wanted = len(pending) > 1 or bool(fmu_sample)
+    helper, next_case = None, None
+    if second is not None and wanted:
+        helper, next_case = second.child, second.next_case
+        helper.send(pending, blob, record_root, engine, fmu_sample)
+    elif second is not None:
+        second.cancel()
+    elif wanted:
+        next_case = _shared_counter()
+        if next_case is not None:
+            helper = forked.start(_second_process, next_case, pending, blob, record_root, engine, fmu_sample,
+                                  what="the study's second process")
+    if helper is None:
+        next_case = None
     pbar = _progress(progress, len(pending), *counts)     # after the fork: its monitor thread would forbid it
     fmu_rows = None
     try:
@@ -644,8 +703,8 @@ def _claims(next_case: Any, n: int) -> Iterator[int]:
         yield k
 
 
-def _second_process(pending: list[Case], blob: FmuBlob | None, record_root: str | None, engine: str,
-                     fmu_sample: list[Case], next_case: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def _second_process(next_case: Any, pending: list[Case], blob: FmuBlob | None, record_root: str | None,
+                    engine: str, fmu_sample: list[Case]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it took."""
     from .case import own_worker_fmus
 
@@ -667,13 +726,14 @@ def _wait_for_workers(client: Any, say) -> None:
 
 
 def _sample(study: Study, cases: list[Case], n: int) -> list[Case]:
-    """``n`` of ``cases`` (a random sample seeded by the study's seed), in case order."""
-    import numpy as np
+    """``n`` of ``cases`` (a random sample seeded by the study's seed), in case order.  Python's
+    generator, not numpy's: a study of fixed levels (a full factorial) imports no numpy.random."""
+    import random
 
     if not cases:
         return []
-    rng = np.random.default_rng(study.seed)
-    return [cases[i] for i in sorted(rng.choice(len(cases), size=min(n, len(cases)), replace=False))]
+    picks = random.Random(study.seed).sample(range(len(cases)), min(n, len(cases)))
+    return [cases[i] for i in sorted(picks)]
 
 
 def _fmu_rows(cases: list[Case], blob: FmuBlob) -> list[dict[str, Any]]:

@@ -432,7 +432,7 @@ def load_study(path: str | Path, progress: bool = False) -> Study:
     elif "samples" in study:
         raise SweepError(f"{where}: study.samples is only for designs {', '.join(SAMPLED_DESIGNS)} (this design is "
                          f"{design!r})")
-    factors = [parse_factor(k, v, design, factor_rng(seed, k), f"{where}: factors")
+    factors = [parse_factor(k, v, design, seed, f"{where}: factors")
                for k, v in _table(doc, "factors", where).items()]
     if not factors:
         raise SweepError(f"{where}: [factors] is empty: a study needs at least one factor")
@@ -658,10 +658,11 @@ def factor_kind(name: str, where: str) -> str:
                      f"leg[*].lower.mass), trajectory.<option>, variant, f_ext.x|y|z or m_ext.x|y|z{hint}")
 
 
-def parse_factor(name: str, spec: Any, design: str, rng: np.random.Generator, where: str) -> Factor:
+def parse_factor(name: str, spec: Any, design: str, seed: int, where: str) -> Factor:
     """One ``[factors]`` entry: a list of levels, ``{from, to, num}``, ``{from, to, step}`` or a
     random distribution ``{uniform|loguniform = [a, b]}`` / ``{normal = [mean, std]}`` (with
-    ``count = n`` levels in a full factorial; a sampled design draws one value per case)."""
+    ``count = n`` levels in a full factorial, drawn from :func:`factor_rng` of ``seed``; a sampled
+    design draws one value per case)."""
     kind = factor_kind(name, where)
     label = f"{where}: {name}"
     if isinstance(spec, list):
@@ -677,7 +678,7 @@ def parse_factor(name: str, spec: Any, design: str, rng: np.random.Generator, wh
     keys = set(spec)
     dist = [d for d in DISTRIBUTIONS if d in keys]
     if dist:
-        return _random_factor(name, kind, spec, dist, design, rng, label)
+        return _random_factor(name, kind, spec, dist, design, seed, label)
     if keys in ({"from", "to", "num"}, {"from", "to", "step"}):
         lo, hi = (_number(spec[k], f"{label}.{k}") for k in ("from", "to"))
         if "num" in keys:
@@ -707,7 +708,7 @@ def _check_level_count(n: int, label: str) -> None:
         raise SweepError(f"{label} = {n}: more levels than a study may have ({MAX_CASES})")
 
 
-def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
+def _random_factor(name, kind, spec, dist, design, seed, label) -> Factor:
     if len(dist) > 1:
         raise SweepError(f"{label}: give one distribution, got {', '.join(dist)}")
     d = dist[0]
@@ -734,7 +735,7 @@ def _random_factor(name, kind, spec, dist, design, rng, label) -> Factor:
         raise SweepError(f"{label}.count = {count!r}: a random factor in a full factorial needs count = "
                          "number of levels (an integer >= 1)")
     _check_level_count(count, f"{label}.count")
-    levels = tuple(_level(float(v), kind, label) for v in _sample(factor.distribution, count, rng))
+    levels = tuple(_level(float(v), kind, label) for v in _sample(factor.distribution, count, factor_rng(seed, name)))
     return Factor(name, kind, levels, factor.distribution)
 
 

@@ -42,18 +42,15 @@ class Forked:
         if self._done:
             raise RuntimeError(f"the result of {self.what} was already taken")
         self._done = True
-        chunks = []
         try:
-            with os.fdopen(self._fd, "rb") as pipe:
-                while chunk := pipe.read(1 << 16):
-                    chunks.append(chunk)
+            data = _read_all(self._fd)
         finally:
             _, status = os.waitpid(self.pid, 0)
-        if not chunks:
+        if not data:
             how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                    else f"exit status {os.waitstatus_to_exitcode(status)}")
             raise ChildFailed(f"the process of {self.what} ended without a result ({how})")
-        ok, value = pickle.loads(b"".join(chunks))
+        ok, value = pickle.loads(data)
         if ok:
             return value
         raise value
@@ -89,6 +86,66 @@ def start(fn: Callable[..., Any], *args: Any, what: str = "a background job") ->
     ``what`` names the job in the error of a child that died."""
     if not can_fork():
         return None
+    return _fork(fn, args, None, None, what)
+
+
+def start_waiting(fn: Callable[..., Any], *args: Any, prepare: Callable[[], Any] | None = None,
+                  what: str = "a background job") -> Waiting | None:
+    """A child forked now that runs ``prepare()`` at once and ``fn(*args, *more)`` when
+    :meth:`Waiting.send` gives it ``more``: forked before this process knows the rest of the job, so
+    the child's slow preparation (its imports) overlaps this process's work (planning the study).
+    ``args`` are inherited, not pickled (a ``multiprocessing.Value`` shared with the child), ``more``
+    is pickled.  An error in ``prepare`` is ignored (``fn`` meets it again, and it is raised there).
+    A child that is never sent its job ends when :meth:`Waiting.cancel` kills it.  None where
+    :func:`can_fork` is False."""
+    if not can_fork():
+        return None
+    job_read, job_write = os.pipe()
+    try:
+        child = _fork(fn, args, prepare, (job_read, job_write), what)
+    finally:
+        os.close(job_read)
+    if child is None:
+        os.close(job_write)
+        return None
+    return Waiting(child.pid, child._fd, job_write, what)
+
+
+class Waiting(Forked):
+    """A child of :func:`start_waiting`: :meth:`send` the rest of its arguments, then :meth:`result`."""
+
+    def __init__(self, pid: int, read_fd: int, job_fd: int, what: str):
+        super().__init__(pid, read_fd, what)
+        self._job_fd: int | None = job_fd
+
+    def send(self, *more: Any) -> None:
+        """Give the child the rest of its arguments (once); it starts ``fn`` when they arrive."""
+        if self._job_fd is None:
+            raise RuntimeError(f"the job of {self.what} was already sent")
+        fd, self._job_fd = self._job_fd, None
+        try:
+            with os.fdopen(fd, "wb") as pipe:
+                pipe.write(pickle.dumps(more))
+        except BrokenPipeError:          # the child died: result() says how
+            pass
+
+    def cancel(self) -> None:
+        if self._job_fd is not None:
+            os.close(self._job_fd)
+            self._job_fd = None
+        super().cancel()
+
+
+def _read_all(fd: int) -> bytes:
+    chunks = []
+    with os.fdopen(fd, "rb") as pipe:
+        while chunk := pipe.read(1 << 16):
+            chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None,
+          job_pipe: tuple[int, int] | None, what: str) -> Forked | None:
     sys.stdout.flush()
     sys.stderr.flush()
     read_fd, write_fd = os.pipe()
@@ -98,8 +155,20 @@ def start(fn: Callable[..., Any], *args: Any, what: str = "a background job") ->
         try:
             os.close(read_fd)
             signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle (it kills us)
+            more: tuple = ()
+            if job_pipe is not None:
+                os.close(job_pipe[1])    # else the job pipe never ends here
+                if prepare is not None:
+                    try:
+                        prepare()
+                    except Exception:  # noqa: BLE001, S110 -- an optimisation only: fn meets the error again
+                        pass
+                data = _read_all(job_pipe[0])
+                if not data:             # no job came (the parent went on without us)
+                    os._exit(0)
+                more = pickle.loads(data)
             try:
-                payload = (True, fn(*args))
+                payload = (True, fn(*args, *more))
             except BaseException as exc:  # noqa: BLE001 -- every failure goes back to the parent
                 payload = (False, exc)
             try:

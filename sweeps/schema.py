@@ -17,10 +17,10 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import subprocess
-from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from pipelines.provenance import package_versions, project_revision
 
 #: File metadata key of the provenance (JSON).
 META_KEY = b"stewart_sweep"
@@ -147,22 +147,10 @@ def file_sha256(path: str | Path) -> str:
 
 def revision() -> str:
     """The project's git revision (``+dirty`` when the checkout has changes), or its version."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10,
-                             check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return rev + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return f"stewart-fmu {_version('stewart-fmu')}"
-
-
-def _version(package: str) -> str:
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return "-"
+    rev = project_revision()
+    if rev["revision"] == "unknown":
+        return f"stewart-fmu {package_versions(['stewart-fmu'])['stewart-fmu']}"
+    return rev["revision"] + ("+dirty" if rev["dirty"] else "")
 
 
 def provenance(what: str, inputs: dict[str, str | Path | None], extra: dict[str, Any]) -> str:
@@ -171,5 +159,5 @@ def provenance(what: str, inputs: dict[str, str | Path | None], extra: dict[str,
     hashes = {label: {"path": str(p), "sha256": file_sha256(p)} for label, p in inputs.items()
               if p is not None and Path(p).is_file()}
     return json.dumps({"table": what, "revision": revision(),
-                       "packages": {p: _version(p) for p in PACKAGES}, **extra, "inputs": hashes},
+                       "packages": package_versions(PACKAGES), **extra, "inputs": hashes},
                       sort_keys=True, default=str)

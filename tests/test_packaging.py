@@ -202,3 +202,26 @@ def test_each_script_ends_its_process_with_the_commands_status(script, args, mes
                           timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [message]
+
+
+def test_exit_process_runs_the_exit_handlers_and_flushes_before_it_ends(tmp_path):
+    """exit_process ends the process without the interpreter's teardown, but as sys.exit would for a
+    user: the status, the exit handlers (in reverse order of registration), every buffered byte of
+    stdout and stderr; with a thread still running it waits for it (the interpreter's own exit)."""
+    code = ("import atexit, sys, threading, time\n"
+            "from pipelines.errors import exit_process\n"
+            "atexit.register(lambda: print('handler 1', flush=False))\n"
+            "atexit.register(lambda: sys.stderr.write('handler 2\\n'))\n"
+            "sys.stdout.write('buffered ' * 1000)\n"
+            "if sys.argv[1] == 'thread':\n"
+            "    threading.Thread(target=lambda: (time.sleep(0.2), print('thread done'))).start()\n"
+            "exit_process(7)\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}     # stdout is block-buffered
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
+    for mode in ("alone", "thread"):
+        proc = subprocess.run([sys.executable, "-c", code, mode], cwd=tmp_path, env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 7, proc.stderr
+        assert proc.stdout.startswith("buffered " * 1000) and proc.stdout.rstrip().endswith("handler 1")
+        assert proc.stderr == "handler 2\n"
+        assert ("thread done" in proc.stdout) == (mode == "thread")

@@ -194,7 +194,8 @@ def test_the_keys_a_platform_file_may_hold_are_those_of_the_parameter_table():
 
 
 def test_params_compare_by_value_and_hash_alike():
-    a, b = sc.builtin_params("reference"), sc.builtin_params("reference")
+    a = sc.builtin_params("reference")
+    b = sc.load_params(Path(sc.__file__).parent / "platforms" / "reference.toml")    # read again: another object
     assert a is not b and a == b and hash(a) == hash(b)
     assert a.lower[2] == b.lower[2] and hash(a.lower[2]) == hash(b.lower[2])
     changed = a.replace(platform_mass_kg=a.platform_mass_kg + 1e-9)

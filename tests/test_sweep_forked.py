@@ -108,6 +108,58 @@ def test_fork_mechanism_in_a_fresh_process(tmp_path):
     assert got["with_thread"] == [False, True] and got["after_thread"]     # no fork while a thread runs
 
 
+
+WAITING = """
+    import json, os, sys, threading
+    from pathlib import Path
+    from sweeps import forked
+
+    def prepare():
+        Path("prepared").write_text(str(os.getpid()))
+        import json                       # (stands for the slow imports of the real job)
+    def failing_prepare():
+        raise ImportError("no fmpy here")
+    def job(shared, *more):
+        return [Path("prepared").exists() and Path("prepared").read_text() == str(os.getpid()), shared, list(more)]
+
+    out = {}
+    w = forked.start_waiting(job, "inherited", prepare=prepare, what="the waiting job")
+    for _ in range(6000):                    # the child prepares before it has its job (an event, not a duration)
+        if Path("prepared").exists():
+            break
+        threading.Event().wait(0.01)
+    out["prepared_first"] = Path("prepared").exists()
+    w.send(1.5, {"cases": [3, 4]})
+    out["result"] = w.result()
+    try:
+        w.send(2)
+    except RuntimeError as exc:
+        out["second_send"] = str(exc)
+    w = forked.start_waiting(job, "x", prepare=failing_prepare)
+    w.send("still runs")
+    out["after_failed_prepare"] = w.result()[1:]
+    w = forked.start_waiting(job, "never sent", prepare=prepare)
+    pid = w.pid
+    w.cancel()                               # never sent its job: it ends, and is reaped
+    try:
+        os.waitpid(pid, os.WNOHANG)
+        out["unused_reaped"] = False
+    except ChildProcessError:
+        out["unused_reaped"] = True
+    w.cancel()                               # idempotent
+    print(json.dumps(out))
+"""
+
+
+def test_a_waiting_child_prepares_then_runs_the_job_it_is_sent(tmp_path):
+    got = fresh_python(WAITING, tmp_path)
+    assert got["prepared_first"]
+    # prepare() ran in the child that ran the job; the inherited argument first, then the sent ones
+    assert got["result"] == [True, "inherited", [1.5, {"cases": [3, 4]}]]
+    assert "already sent" in got["second_send"]
+    assert got["after_failed_prepare"] == ["x", ["still runs"]]   # a failed preparation is only lost time
+    assert got["unused_reaped"]
+
 # --- the PNG encoder -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("size", [(1, 1), (7, 3), (301, 97)])
@@ -150,12 +202,13 @@ STUDY = """
     from sweeps.cli import main
 
     seen = []
-    real_start = forked.start
-    def counting_start(fn, *args, **kw):
-        job = real_start(fn, *args, **kw)
-        seen.append([kw.get("what"), job is not None])
-        return job
-    forked.start = counting_start
+    def counting(real):
+        def start(fn, *args, **kw):
+            job = real(fn, *args, **kw)
+            seen.append([kw.get("what"), job is not None])
+            return job
+        return start
+    forked.start, forked.start_waiting = counting(forked.start), counting(forked.start_waiting)
 
     parent, marker = os.getpid(), Path("second-process-took-a-case")
     real_batch = cluster.run_batch
@@ -218,7 +271,7 @@ KILLED = """
     from sweeps.design import load_study
     from pipelines.runner import ensure_fmu
 
-    def dies_after_taking_a_case(pending, blob, record_root, engine, fmu_sample, next_case):
+    def dies_after_taking_a_case(next_case, pending, blob, record_root, engine, fmu_sample):
         next(cluster._claims(next_case, len(pending)), None)     # takes a case (if one is left) ...
         os.kill(os.getpid(), signal.SIGKILL)                    # ... and dies without its rows
     cluster._second_process = dies_after_taking_a_case
