@@ -168,7 +168,14 @@ def old_tree(rev: str, dest: Path) -> Path:
     return dest
 
 
+#: Pause before each timed command [s]: the previous command's exiting processes (a Dask cluster's
+#: workers and nanny, which outlive the client's exit for a moment) would otherwise share the cores
+#: with the next command.
+SETTLE_S = 1.0
+
+
 def timed(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
+    time.sleep(SETTLE_S)
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=cwd, env=env, check=True)
     return time.perf_counter() - t0

@@ -39,7 +39,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from . import native_build
+from . import freshness, native_build
 from .fmi_versions import FMI2, FmiVersion
 from .model_description import BuildFacts
 from .stewart_platform_interface import MODEL_IDENTIFIER
@@ -142,11 +142,24 @@ def is_stale(fmu: str | Path | None = None, kind: str = "native", platforms: str
     or with a build of ``platforms`` if given (an FMU holding other platforms is stale)."""
     fmu = fmu_path(kind=kind, fmi=fmi) if fmu is None else fmu
     if kind == "native":
+        check = freshness.check_name(kind, model, fmi.digest_tag)
+        if freshness.still_fresh(fmu, check, platforms):
+            return False
         held = platform_set(fmu, fmi)
         if held is None or (platforms is not None and held != platforms):
             return True
-        return built_guid(fmu, fmi) != expected_guid(kind, model, held, fmi)
+        stale = built_guid(fmu, fmi) != expected_guid(kind, model, held, fmi)
+        if stale:
+            freshness.forget(fmu)
+        else:
+            freshness.record(fmu, check, held, input_files(model, fmi), native_build.toolchain_executables(held, fmi))
+        return stale
     return built_guid(fmu) != expected_guid(kind)
+
+
+def input_files(model: str = "stewart", fmi: FmiVersion = FMI2) -> list[Path]:
+    """Every file :func:`source_digest` reads for a native build of ``model``."""
+    return _tooling_files() + native_build.source_files(model, fmi)
 
 
 @functools.cache

@@ -178,6 +178,24 @@ def toolchains(platforms: str = "host", fmi: FmiVersion = FMI2) -> tuple[Toolcha
     return tuple(_zig_toolchain(plat, fmi) for plat in held)
 
 
+def toolchain_executables(platforms: str = "host", fmi: FmiVersion = FMI2) -> list[Path]:
+    """The executables behind :func:`toolchains` (what their versions come from): the host's
+    compiler as found on PATH, or the Python that runs zig and the ``ziglang`` package's zig."""
+    found: list[Path] = []
+    for tc in toolchains(platforms, fmi):
+        for word in tc.command:      # every word that is a program ($CC="ccache gcc": both)
+            exe = shutil.which(word) if not word.startswith("-") else None
+            if exe is not None:
+                found.append(Path(exe))
+        if tc.command[1:3] == ("-m", "ziglang"):
+            spec = importlib.util.find_spec("ziglang")
+            for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+                zig = Path(folder) / ("zig.exe" if sys.platform == "win32" else "zig")
+                if zig.is_file():
+                    found.append(zig)
+    return found
+
+
 def _closed_loop_model(model: str):
     """The :class:`fmu.models.NativeModel` of a closed-loop FMU, None for ``stewart``/``nothing``."""
     if model in MODEL_SOURCES:
@@ -245,6 +263,12 @@ def _source_paths(model: str, fmi: FmiVersion, generated: dict[str, str]) -> lis
     files = [NATIVE_DIR / n for n in (*COMMON_HEADERS, *fmi.headers) if n not in generated]
     files += [KERNEL_DIR / n for n in KERNEL_HEADERS] if _kernel_headers(model) else []
     return files + _c_files(model, fmi)
+
+
+def source_files(model: str = "stewart", fmi: FmiVersion = FMI2) -> list[Path]:
+    """The files :func:`input_digest` reads (the staged copies: the generated headers are made from
+    the interface tables, files of the build tooling)."""
+    return _source_paths(model, fmi, _generated_headers(model, fmi))
 
 
 def stage_sources(dest: Path, guid: str, model: str = "stewart", fmi: FmiVersion = FMI2) -> list[str]:

@@ -54,6 +54,10 @@ def ensure_fmu(path: Path | None, log: Callable[[str], None], force: bool = Fals
         if not path.is_file():
             raise UserError(f"no FMU at {path}")
         return path
+    from fmu import freshness
+
+    if not force and freshness.still_fresh(freshness.DEFAULT_FMU, freshness.DEFAULT_CHECK, platforms):
+        return freshness.DEFAULT_FMU      # found fresh before, and nothing it was built from changed since
     from fmu import build
 
     target = build.fmu_path()

@@ -602,27 +602,12 @@ def prestart_second_process(crosscheck: bool) -> SecondProcess | None:
     case runs here."""
     from . import forked
 
-    counter = _shared_counter()
+    counter = forked.shared_counter()
     if counter is None:
         return None
     child = forked.start_waiting(_second_process, counter, prepare=_prepare_fmu if crosscheck else None,
                                  what="the study's second process")
     return None if child is None else SecondProcess(child, counter)
-
-
-def _shared_counter() -> Any:
-    """A counter and its lock in shared memory for a forked process, None where it cannot be made
-    (no fork; a container without /dev/shm)."""
-    import multiprocessing as mp
-
-    from . import forked
-
-    if not forked.can_fork():
-        return None
-    try:
-        return mp.get_context("fork").Value("q", 0)
-    except OSError:
-        return None
 
 
 def _prepare_fmu() -> None:
@@ -657,7 +642,7 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     elif second is not None:
         second.cancel()
     elif wanted:
-        next_case = _shared_counter()
+        next_case = forked.shared_counter()
         if next_case is not None:
             helper = forked.start(_second_process, next_case, pending, blob, record_root, engine, fmu_sample,
                                   what="the study's second process")
@@ -666,7 +651,7 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     pbar = _progress(progress, len(pending), *counts)     # after the fork: its monitor thread would forbid it
     fmu_rows = None
     try:
-        for k in _claims(next_case, len(pending)):
+        for k in forked.claims(next_case, len(pending)):
             _keep(run_batch([pending[k]], blob, record_root, engine), store, done, on_row, pbar, count)
         if helper is not None:
             try:
@@ -688,29 +673,15 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     return count[0], False, fmu_rows, 1 + (helper is not None)
 
 
-def _claims(next_case: Any, n: int) -> Iterator[int]:
-    """The case numbers 0..n-1 this process takes, one at a time from the counter ``next_case``
-    shared with the second process (a ``multiprocessing.Value``), or all of them without one."""
-    if next_case is None:
-        yield from range(n)
-        return
-    while True:
-        with next_case.get_lock():
-            k = next_case.value
-            next_case.value = k + 1
-        if k >= n:
-            return
-        yield k
-
-
 def _second_process(next_case: Any, pending: list[Case], blob: FmuBlob | None, record_root: str | None,
                     engine: str, fmu_sample: list[Case]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it took."""
+    from . import forked
     from .case import own_worker_fmus
 
     with own_worker_fmus():
         fmu_rows = _fmu_rows(fmu_sample, blob) if fmu_sample and blob is not None else []
-        rows = [row for k in _claims(next_case, len(pending))
+        rows = [row for k in forked.claims(next_case, len(pending))
                 for row in run_batch([pending[k]], blob, record_root, engine)]
     return fmu_rows, rows
 

@@ -22,7 +22,7 @@ import pickle
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 
@@ -79,6 +79,36 @@ def can_fork() -> bool:
     safe in a forked child without exec: Python's multiprocessing spawns there) and a process that
     runs no other thread."""
     return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def shared_counter() -> Any:
+    """A counter (from 0) and its lock in shared memory, for this process and the children it forks
+    next (a ``multiprocessing.Value``: inherited, not pickled); None where :func:`can_fork` is False
+    or no shared memory can be made (a container without /dev/shm)."""
+    import multiprocessing as mp
+
+    if not can_fork():
+        return None
+    try:
+        return mp.get_context("fork").Value("q", 0)
+    except OSError:
+        return None
+
+
+def claims(counter: Any, n: int) -> Iterator[int]:
+    """The job numbers 0..n-1 this process takes, one at a time from the :func:`shared_counter`
+    ``counter`` shared with a forked process (each number goes to one of them: the faster does
+    more), or all of them without a counter."""
+    if counter is None:
+        yield from range(n)
+        return
+    while True:
+        with counter.get_lock():
+            k = counter.value
+            counter.value = k + 1
+        if k >= n:
+            return
+        yield k
 
 
 def start(fn: Callable[..., Any], *args: Any, what: str = "a background job") -> Forked | None:

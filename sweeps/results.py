@@ -18,7 +18,7 @@ import contextlib
 import json
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -488,43 +488,56 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
     except (OSError, ValueError):
         fmu_sha256 = ""
-    chart_args = (study, rows, out_dir, objectives, actuators, fronts)
-    # the charts are drawn in a forked process while this one writes the table (each about 0.1 s for
-    # the payload example); where there is no fork, or the child died, here after the table
-    with forked.start(_saved_charts, *chart_args, what="the charts") or contextlib.nullcontext() as charts:
+    jobs = chart_jobs(study, rows, out_dir, objectives, actuators, fronts)
+    # the charts (0.1 s for the payload example) are drawn by a forked process while this one writes
+    # the table, then by both, each taking the next chart from a shared counter; where there is no
+    # fork, or the child died, every chart it did not return is drawn here
+    next_chart = forked.shared_counter()
+    with forked.start(_saved_charts, jobs, next_chart, what="the charts") or contextlib.nullcontext() as charts:
         files = {"results table": write_parquet(study, rows if table is None else table,
                                                 out_dir / "results.parquet", fmu_sha256)}
         head, body = answer_lines(study, rows, objectives, actuators)
+        drawn = _saved_charts(jobs, next_chart if charts is not None else None)
         try:
-            drawn = None if charts is None else charts.result()
+            drawn.update({} if charts is None else charts.result())
         except forked.ChildFailed:       # killed (out of memory?): its error is not the study's
-            drawn = None
-        files.update(_saved_charts(*chart_args) if drawn is None else drawn)
+            pass
+        left = [job for job in jobs if job[0] not in drawn]
+        drawn.update(_saved_charts(left, None))
+    files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs
     files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files
 
 
-def _saved_charts(*chart_args) -> dict[str, Path]:
-    """:func:`_charts`, every PNG written when it returns (encoded in a thread while the next is drawn)."""
+def _saved_charts(jobs: list[tuple[str, Callable[[], Path]]], next_chart: Any) -> dict[str, Path]:
+    """The charts of ``jobs`` this process takes from the counter ``next_chart`` (all of them
+    without one: :func:`sweeps.forked.claims`), every PNG written when it returns; by label.  Drawn
+    alone, a chart's PNG is encoded in a thread while the next is drawn; shared with a second
+    process, where both cores are busy, it is encoded in turn: a thread's backlog would finish
+    after the other process ran out of charts."""
+    from . import forked
     from .raster import saving_in_background
 
-    with saving_in_background():
-        return _charts(*chart_args)
+    with saving_in_background() if next_chart is None else contextlib.nullcontext():
+        return {jobs[k][0]: jobs[k][1]() for k in forked.claims(next_chart, len(jobs))}
 
 
-def _charts(study: Study, rows, out_dir: Path, objectives: tuple[str, ...], actuators: list[tuple[float, float]],
-            fronts) -> dict[str, Path]:
-    """The PNG charts of a study, by label."""
+def chart_jobs(study: Study, rows, out_dir: Path, objectives: tuple[str, ...],
+               actuators: list[tuple[float, float]], fronts) -> list[tuple[str, Callable[[], Path]]]:
+    """The PNG charts of a study: (label, a function drawing it and returning its file), in report order."""
     from .analysis import pareto_front
 
-    files: dict[str, Path] = {}
+    jobs: list[tuple[str, Callable[[], Path]]] = []
     if any(r.get("ok") for r in rows):
-        files["actuator requirements"] = plot_requirements(study, rows, out_dir / "actuator_requirements.png")
+        jobs.append(("actuator requirements",
+                     lambda: plot_requirements(study, rows, out_dir / "actuator_requirements.png")))
         for f in study.factors:
-            files[f"peak force vs {f.name}"] = plot_factor(study, rows, f.name,
-                                                           out_dir / f"peak_force_vs_{_safe(f.name)}.png")
-        files["force-speed demand"] = plot_force_speed(rows, actuators, out_dir / "force_speed.png", fronts)
+            jobs.append((f"peak force vs {f.name}",
+                         lambda f=f: plot_factor(study, rows, f.name, out_dir / f"peak_force_vs_{_safe(f.name)}.png")))
+        jobs.append(("force-speed demand", lambda: plot_force_speed(rows, actuators, out_dir / "force_speed.png",
+                                                                    fronts)))
         front = pareto_front(rows, objectives)
         if front and len(objectives) == 2:
-            files["Pareto front"] = plot_pareto(rows, objectives, front, out_dir / "pareto.png")  # type: ignore[arg-type]
-    return files
+            jobs.append(("Pareto front", lambda: plot_pareto(rows, objectives, front,  # type: ignore[arg-type]
+                                                             out_dir / "pareto.png")))
+    return jobs

@@ -32,7 +32,7 @@ from system_tools import require
 from test_fmu_binaries import check_code_signature, check_macho_exports
 from test_fmu_support import built_fmu, unzipped
 
-from fmu import build, build3, native_build
+from fmu import build, build3, freshness, native_build
 from fmu import stewart_platform_interface as spi
 from fmu.model_description3 import schema_problems3
 
@@ -184,6 +184,9 @@ def test_staleness_is_the_fmi2_rule_with_the_fmi3_token(fmu3, tmp_path, monkeypa
     assert build3.built_token3(odd) == token and build3.is_stale3(odd)
     build.source_digest.cache_clear()                   # other compiler flags: other inputs, another token
     monkeypatch.setattr(native_build, "CFLAGS", (*native_build.CFLAGS, "-DOTHER"))
+    # (a change of the flags edits fmu/native_build.py, which the FMU's freshness record would see;
+    # patched in memory here, the record is dropped as that edit would void it)
+    freshness.forget(fmu3)
     try:
         assert build3.is_stale3(fmu3)
     finally:

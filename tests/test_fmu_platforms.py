@@ -12,7 +12,7 @@ import pytest
 from model_fmu_support import built_inverse_fmu
 from test_fmu_support import built_fmu
 
-from fmu import build, native_build
+from fmu import build, freshness, native_build
 from pipelines import runner
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the host build tested is linux64")
@@ -88,6 +88,7 @@ def test_stewart_run_keeps_a_fresh_fmu_whatever_it_holds_and_rebuilds_the_host_b
     target.write_bytes(built_fmu("native").read_bytes())
     calls = []
     monkeypatch.setattr(build, "fmu_path", lambda *a, **k: target)
+    monkeypatch.setattr(freshness, "DEFAULT_FMU", target)     # the quick check's name of the same file
     monkeypatch.setattr(build, "build_fmu", lambda **kw: calls.append(kw) or target)
     logs: list[str] = []
     assert runner.ensure_fmu(None, logs.append) == target and calls == [] and logs == []

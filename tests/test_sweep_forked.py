@@ -267,12 +267,13 @@ def test_study_with_and_without_the_second_process(tmp_path):
 KILLED = """
     import json, os, signal, sys
     import sweeps.cluster as cluster
+    from sweeps import forked
     from sweeps.case import FmuBlob
     from sweeps.design import load_study
     from pipelines.runner import ensure_fmu
 
     def dies_after_taking_a_case(next_case, pending, blob, record_root, engine, fmu_sample):
-        next(cluster._claims(next_case, len(pending)), None)     # takes a case (if one is left) ...
+        next(forked.claims(next_case, len(pending)), None)     # takes a case (if one is left) ...
         os.kill(os.getpid(), signal.SIGKILL)                    # ... and dies without its rows
     cluster._second_process = dies_after_taking_a_case
 
