@@ -13,7 +13,8 @@ and the exit measured from the last exit handler to the end of the process, seen
 * imports: until ``sweeps.cli`` is imported; then the command's own imports until planning begins;
 * planning (``load_study``), the FMU's staleness check (``ensure_fmu``);
 * cases: ``run_cases`` (both processes), with the second process's cross-check FMU runs inside it;
-* table (``write_parquet``) and charts (``_saved_charts``, in a forked child), side by side;
+* table (``write_parquet``) beside the charts (``_saved_charts``: a forked child's share of them, and
+  this process's after the table);
 * report; exit (the exit handlers' end to the process's end: ``pipelines.errors.exit_process``).
 
 A phase's figure is its shortest over the runs (the machine's load only lengthens them); the total is
@@ -35,8 +36,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
 import atexit, functools, importlib, os, sys, time
-def mark(what):
-    print(f"MARK {time.time():.6f} {os.getpid()} {what}", file=sys.stderr, flush=True)
+def mark(what):   # one write of a whole line: the processes' lines never interleave
+    os.write(2, f"MARK {time.time():.6f} {os.getpid()} {what}\n".encode())
 mark("first line")
 atexit.register(lambda: mark("exit handlers done"))      # registered first: runs last
 import sweeps.cli as cli
@@ -83,11 +84,12 @@ def one_run(out: Path, env: dict[str, str]) -> dict[str, float]:
             "imports to sweeps.cli": span("first line", "imported sweeps.cli"),
             "the command's imports": span("imported sweeps.cli", "> load_study"),
             "planning": span("> load_study", "< load_study"),
-            "FMU staleness check": span("> ensure_fmu", "< ensure_fmu"),
+            "FMU staleness check (its freshness record)": span("> ensure_fmu", "< ensure_fmu"),
             "cases and cross-check (both cores)": span("> run_cases", "< run_cases"),
             "  of which: cross-check FMU runs (second process)": span("child > _fmu_rows", "child < _fmu_rows"),
             "table (this process)": span("> write_parquet", "< write_parquet"),
-            "charts (forked child)": span("child > _saved_charts", "child < _saved_charts"),
+            "charts, the forked child's share": span("child > _saved_charts", "child < _saved_charts"),
+            "charts, this process's share (after the table)": span("> _saved_charts", "< _saved_charts"),
             "report": span("> write_report", "< write_report"),
             "exit": t_end - marks["exit handlers done"],
             "total": t_end - t0}

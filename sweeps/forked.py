@@ -5,7 +5,10 @@ jobs besides its cases that need no result of this process's next step: the cros
 co-simulations (while the kernel runs the cases) and the PNG charts (while the table and the report
 are written).  :func:`start` forks a child that inherits everything in memory (no pickling of the
 study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result, pickled
-through a pipe.
+through a pipe.  :func:`start_waiting` forks the child before the job is known and sends the rest of
+its arguments later: the study's second process is forked before the study is planned, so that its
+own imports (fmpy) overlap the planning.  :func:`shared_counter` and :func:`claims` share a list of
+jobs (cases, charts) between this process and a child: each takes the next one until none is left.
 
 Forking is used only where it is safe and cheap: Linux (``os.fork``; not macOS, whose system libraries
 a forked child may not use) and a process that runs no other thread (a Dask client's event loop, a
