@@ -160,6 +160,54 @@ def test_a_waiting_child_prepares_then_runs_the_job_it_is_sent(tmp_path):
     assert got["after_failed_prepare"] == ["x", ["still runs"]]   # a failed preparation is only lost time
     assert got["unused_reaped"]
 
+
+UNUSED = """
+    import json, os, sys
+    from pathlib import Path
+    import sweeps.cluster as cluster
+    from sweeps import forked
+    from sweeps.cli import main
+
+    children = []
+    real = forked.start_waiting
+    def recording(*a, **k):
+        w = real(*a, **k)
+        children.append(w.pid)
+        return w
+    forked.start_waiting = recording
+
+    class NoCluster(Exception):
+        pass
+    def connect(*a, **k):                    # the study is too large to run here: it would go to Dask
+        raise NoCluster("no cluster in this test")
+    out = {}
+    bad = Path("bad.toml")
+    bad.write_text(chr(10).join(["[study]", "name = 'x'", "[factors]", "not_a_factor = [1, 2]", ""]))
+    out["bad_rc"] = main([str(bad), "--out", "bad", "-q"])
+    cluster.IN_PROCESS_STEPS, cluster.connect = 0, connect
+    try:
+        main([sys.argv[1], "--out", "big", "-q"])
+    except NoCluster:
+        out["went_to_dask"] = True
+    def reaped(pid):
+        try:
+            os.waitpid(pid, os.WNOHANG)
+            return False
+        except ChildProcessError:
+            return True
+    out["children"] = len(children)
+    out["all_reaped"] = all(reaped(pid) for pid in children)
+    print(json.dumps(out))
+"""
+
+
+def test_an_unused_second_process_ends_with_the_command(tmp_path):
+    """Forked before planning, the second process is ended and reaped when the study turns out to be
+    bad input (exit 2) or too large to run without Dask (it goes to the cluster instead)."""
+    got = fresh_python(UNUSED.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
+    assert got["bad_rc"] == 2 and got["went_to_dask"]
+    assert got["children"] == 2 and got["all_reaped"]
+
 # --- the PNG encoder -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("size", [(1, 1), (7, 3), (301, 97)])
