@@ -102,10 +102,12 @@ def kernel_valid(r: sc.InverseDynamicsResult) -> np.ndarray:
     n = len(r.status)
     fields = (r.actuator_force_N, r.joint_force_N, r.ujoint_moment_N_m, r.leg_length_m, r.leg_rate_m_s,
               r.leg_accel_m_s2, r.jacobian_cond)
-    finite = np.ones(n, dtype=bool)
+    ok = np.asarray(r.status) == 0
+    if all(np.isfinite(f).all() for f in fields):      # the usual case: one pass a field, not one a row
+        return ok
     for f in fields:
-        finite &= np.isfinite(np.asarray(f).reshape(n, -1)).all(axis=1)
-    return (np.asarray(r.status) == 0) & finite
+        ok &= np.isfinite(np.asarray(f).reshape(n, -1)).all(axis=1)
+    return ok
 
 
 def simulate_kernel(case: Case) -> dict[str, Any]:

@@ -56,7 +56,7 @@ def coarse_front(front: np.ndarray, k: int = FRONT_POINTS) -> np.ndarray:
     if len(front) <= k:
         return front
     edges = np.linspace(0, len(front), k + 1).astype(int)
-    return np.array([[front[b - 1, 0], front[a, 1]] for a, b in zip(edges[:-1], edges[1:], strict=True)])
+    return np.column_stack([front[edges[1:] - 1, 0], front[edges[:-1], 1]])
 
 
 def force_speed_front(points: np.ndarray) -> np.ndarray:
@@ -65,6 +65,11 @@ def force_speed_front(points: np.ndarray) -> np.ndarray:
     A point is kept when its force is above that of every point at least as fast."""
     if len(points) == 0:
         return np.zeros((0, 2))
+    # the fastest point (the largest force among the fastest) is on the front and is sorted first: a
+    # point of smaller force is below it, so it is dropped before the sort (most of a case's points)
+    speed, force = points[:, 0], points[:, 1]
+    fastest = speed == speed.max()
+    points = points[force >= force[fastest].max()]
     order = np.lexsort((-points[:, 1], -points[:, 0]))     # fastest first; at equal speed the larger force
     p = points[order]
     best_after = np.concatenate([[-np.inf], np.maximum.accumulate(p[:, 1])[:-1]])
@@ -75,17 +80,30 @@ def force_speed_front(points: np.ndarray) -> np.ndarray:
 def singularity_margin(platform, platform_joints_m: np.ndarray) -> np.ndarray:
     """(n,) min over the legs of |n_i x u_i|, the sine of the angle between leg i and its fixed U
     axis (the kernel flags NEAR_SINGULAR below :data:`stewart_core.UJOINT_MIN_SIN`).  ``platform``:
-    anything with ``base_joints_m`` and ``base_axes`` (6, 3): a PlatformParams or a case's geometry."""
+    anything with ``base_joints_m`` and ``base_axes`` (6, 3): a PlatformParams or a case's geometry.
+    ``platform_joints_m``: (..., 6, 3) [m]."""
     # |n x u| = |l x n| / |l| for the leg vector l (n is a unit vector): squared, per component
     # (np.cross and np.linalg.norm cost 40 % of a case's limits in their generic code), and the
-    # square root once, of the minimum
-    l = platform_joints_m - platform.base_joints_m
+    # square root once, of the minimum.  On a batch, in (leg, xyz, step) order: each operation then
+    # runs along the steps, contiguous (the kernel's rows are 80 doubles apart)
+    b = np.asarray(platform.base_joints_m, dtype=float)
     n = np.asarray(platform.base_axes, dtype=float)
-    lx, ly, lz = l[..., 0], l[..., 1], l[..., 2]
-    cx = ly * n[:, 2] - lz * n[:, 1]
-    cy = lz * n[:, 0] - lx * n[:, 2]
-    cz = lx * n[:, 1] - ly * n[:, 0]
-    return np.sqrt(np.min((cx * cx + cy * cy + cz * cz) / (lx * lx + ly * ly + lz * lz), axis=-1))
+    joints = np.asarray(platform_joints_m, dtype=float)
+    if joints.ndim == 3:
+        p = np.ascontiguousarray(joints.transpose(1, 2, 0))          # (6, 3, n)
+        b, n = b[:, :, None], n[:, :, None]
+        lx, ly, lz = p[:, 0] - b[:, 0], p[:, 1] - b[:, 1], p[:, 2] - b[:, 2]   # (6, n)
+        nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+        leg_axis = 0
+    else:
+        l = joints - b
+        lx, ly, lz = l[..., 0], l[..., 1], l[..., 2]
+        nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+        leg_axis = -1
+    cx = ly * nz - lz * ny
+    cy = lz * nx - lx * nz
+    cz = lx * ny - ly * nx
+    return np.sqrt(np.min((cx * cx + cy * cy + cz * cz) / (lx * lx + ly * ly + lz * lz), axis=leg_axis))
 
 
 class CaseMetrics:
@@ -121,8 +139,9 @@ class CaseMetrics:
         length = kernel.leg_length_m
         finite = np.isfinite(length).all(axis=1)
         if finite.any():
-            self.lmin = np.minimum(self.lmin, length[finite].min(axis=0))
-            self.lmax = np.maximum(self.lmax, length[finite].max(axis=0))
+            seen = np.ascontiguousarray((length if finite.all() else length[finite]).T)    # (6, n): see add_loads
+            self.lmin = np.minimum(self.lmin, seen.min(axis=1))
+            self.lmax = np.maximum(self.lmax, seen.max(axis=1))
         margin = singularity_margin(self.platform, kernel.platform_joints_m)
         if np.isfinite(margin).any():
             self.margin_sin = min(self.margin_sin, float(np.nanmin(margin)))
@@ -136,18 +155,25 @@ class CaseMetrics:
         ``valid`` (n,) which steps have outputs of their own pose, ``status`` (n,) the engine's flags."""
         if len(status):
             self.status_flags |= int(np.bitwise_or.reduce(np.asarray(status, dtype=np.int64)))
-        f, v = force_N[valid], rate_m_s[valid]
-        self.valid += int(valid.sum())
-        if len(f):
-            self.peak = np.maximum(self.peak, np.max(np.abs(f), axis=0))
-            self.sumsq += np.sum(f * f, axis=0)
-            self.power = np.maximum(self.power, np.max(np.abs(f * v), axis=0))
-            self.speed = np.maximum(self.speed, np.max(np.abs(v), axis=0))
-            self.push = np.maximum(self.push, np.max(np.maximum(f, 0.0), axis=0))
-            self.pull = np.maximum(self.pull, np.max(np.maximum(-f, 0.0), axis=0))
+        n_valid = int(valid.sum())
+        self.valid += n_valid
+        if n_valid:
+            # leg-major copies, (6, n): a reduction along the steps then runs over contiguous memory
+            # (over the rows of an (n, 6) view of the kernel's or the FMU's outputs it took 6x longer)
+            f = np.ascontiguousarray((force_N if n_valid == len(valid) else force_N[valid]).T)
+            v = np.ascontiguousarray((rate_m_s if n_valid == len(valid) else rate_m_s[valid]).T)
+            # max |x| = max(max x, -min x), and the push/pull split from the same extremes (exact)
+            f_max, f_min = np.max(f, axis=1), np.min(f, axis=1)
+            v_max, v_min = np.max(v, axis=1), np.min(v, axis=1)
+            self.peak = np.maximum(self.peak, np.maximum(f_max, -f_min))
+            self.sumsq += np.sum(f * f, axis=1)
+            self.power = np.maximum(self.power, np.max(np.abs(f * v), axis=1))
+            self.speed = np.maximum(self.speed, np.maximum(v_max, -v_min))
+            self.push = np.maximum(self.push, np.maximum(f_max, 0.0))
+            self.pull = np.maximum(self.pull, np.maximum(-f_min, 0.0))
             for i in range(N_LEGS):
-                points = np.vstack([self.front[i], np.column_stack([np.abs(v[:, i]), np.abs(f[:, i])])])
-                self.front[i] = force_speed_front(points)
+                points = np.column_stack([np.abs(v[i]), np.abs(f[i])])      # (|rate|, |force|)
+                self.front[i] = force_speed_front(np.concatenate([self.front[i], points]))
 
     def result(self, step_size_s: float) -> dict[str, Any]:
         """The metric columns (:func:`metric_columns`); loads are NaN without a valid step."""

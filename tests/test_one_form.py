@@ -15,6 +15,7 @@ CHANGES = ("0.3:platform.mass=90", "0.5:leg[1].lower.mass=5", "0.5:leg[2].lower.
 
 
 def _counting(monkeypatch) -> dict[str, list]:
+    P.builtin_params.cache_clear()      # read once per process: this run's plan reads the platform afresh
     calls: dict[str, list] = {"make_params": [], "_flatten": []}
     for name, seen in calls.items():
         real = getattr(P, name)
