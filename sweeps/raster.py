@@ -38,6 +38,19 @@ def _font(size_px: int):
         return ImageFont.load_default()
 
 
+#: The text sizes the charts use [px of the final image].
+TEXT_SIZES = (9, 10, 11, 13)
+
+
+def load_pillow() -> None:
+    """Import Pillow's drawing modules and open the fonts now: before a process forks the children
+    that draw charts, so that it and they do not each pay for them (15-20 ms)."""
+    from PIL import Image, ImageDraw  # noqa: F401
+
+    for size in TEXT_SIZES:
+        _font(size * SUPERSAMPLE)
+
+
 def colour(hex_rgb: str) -> tuple[int, int, int]:
     h = hex_rgb.lstrip("#")
     return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)

@@ -493,6 +493,10 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     # the table, then by both, each taking the next chart from a shared counter; where there is no
     # fork, or the child died, every chart it did not return is drawn here
     next_chart = forked.shared_counter()
+    if jobs and next_chart is not None:
+        from .raster import load_pillow
+
+        load_pillow()                    # once, inherited by the child: both draw
     with forked.start(_saved_charts, jobs, next_chart, what="the charts") or contextlib.nullcontext() as charts:
         files = {"results table": write_parquet(study, rows if table is None else table,
                                                 out_dir / "results.parquet", fmu_sha256)}
