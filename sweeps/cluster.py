@@ -587,11 +587,12 @@ class SecondProcess:
     (:func:`prestart_second_process`), and the case counter it shares with this process."""
 
     child: Any                 # forked.Waiting
-    next_case: Any             # multiprocessing.Value("q"): the next case number to take
+    next_case: Any             # forked.JobNumbers: the case numbers, filled when the cases are known
 
     def cancel(self) -> None:
         """End it if it was not used (a study run on Dask, an error before the cases)."""
         self.child.cancel()
+        self.next_case.close()
 
 
 def prestart_second_process(crosscheck: bool) -> SecondProcess | None:
@@ -602,12 +603,15 @@ def prestart_second_process(crosscheck: bool) -> SecondProcess | None:
     case runs here."""
     from . import forked
 
-    counter = forked.shared_counter()
-    if counter is None:
+    if not forked.can_fork():
         return None
-    child = forked.start_waiting(_second_process, counter, prepare=_prepare_fmu if crosscheck else None,
+    numbers = forked.JobNumbers()            # filled with the case numbers once they are known
+    child = forked.start_waiting(_second_process, numbers, prepare=_prepare_fmu if crosscheck else None,
                                  what="the study's second process")
-    return None if child is None else SecondProcess(child, counter)
+    if child is None:
+        numbers.close()
+        return None
+    return SecondProcess(child, numbers)
 
 
 def _prepare_fmu() -> None:
@@ -636,17 +640,18 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     count = [0]
     wanted = len(pending) > 1 or bool(fmu_sample)
     helper, next_case = None, None
-    if second is not None and wanted:
+    if second is not None and wanted and second.next_case.fill(len(pending)):
         helper, next_case = second.child, second.next_case
         helper.send(pending, blob, record_root, engine, fmu_sample)
     elif second is not None:
         second.cancel()
     elif wanted:
-        next_case = forked.shared_counter()
+        next_case = forked.job_numbers(len(pending))
         if next_case is not None:
             helper = forked.start(_second_process, next_case, pending, blob, record_root, engine, fmu_sample,
                                   what="the study's second process")
-    if helper is None:
+    if helper is None and next_case is not None:
+        next_case.close()
         next_case = None
     pbar = _progress(progress, len(pending), *counts)     # after the fork: its monitor thread would forbid it
     fmu_rows = None
@@ -668,6 +673,7 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     finally:
         if helper is not None:
             helper.cancel()              # an interrupted run: the second process ends now (else a no-op)
+            next_case.close()
         if pbar is not None:
             pbar.close()
     return count[0], False, fmu_rows, 1 + (helper is not None)

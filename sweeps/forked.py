@@ -7,7 +7,7 @@ are written).  :func:`start` forks a child that inherits everything in memory (n
 study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result, pickled
 through a pipe.  :func:`start_waiting` forks the child before the job is known and sends the rest of
 its arguments later: the study's second process is forked before the study is planned, so that its
-own imports (fmpy) overlap the planning.  :func:`shared_counter` and :func:`claims` share a list of
+own imports (fmpy) overlap the planning.  :class:`JobNumbers` and :func:`claims` share a list of
 jobs (cases, charts) between this process and a child: each takes the next one until none is left.
 
 Forking is used only where it is safe and cheap: Linux (``os.fork``; not macOS, whose system libraries
@@ -84,33 +84,71 @@ def can_fork() -> bool:
     return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
 
 
-def shared_counter() -> Any:
-    """A counter (from 0) and its lock in shared memory, for this process and the children it forks
-    next (a ``multiprocessing.Value``: inherited, not pickled); None where :func:`can_fork` is False
-    or no shared memory can be made (a container without /dev/shm)."""
-    import multiprocessing as mp
+class JobNumbers:
+    """The numbers 0..n-1 of a list of jobs, shared with the children forked after it is made: written
+    into a pipe, 4 bytes each, which this process and its children read, one number a read, until it
+    is empty.  Each number goes to exactly one reader (on Linux a pipe's reads do not interleave: a
+    read of 4 bytes gets the 4 bytes of one number), the faster reader takes more, a reader that is
+    killed takes no more, and there is no lock that a killed process could leave held.  It does what a
+    ``multiprocessing.Value`` and its lock did, without importing multiprocessing (10-15 ms of a
+    study's start).  The pipe holds at most :meth:`fill`'s capacity (1 MiB: 262 144 jobs)."""
 
+    _SIZE = 4
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._read, False)        # an empty pipe: no job left (not: wait for one)
+
+    def fill(self, n: int) -> bool:
+        """Put the numbers 0..n-1 in (once, before any reader takes one); False if they do not fit."""
+        import array
+        import fcntl  # Linux (the only system that forks here)
+
+        size = n * self._SIZE
+        try:
+            if size > fcntl.fcntl(self._write, fcntl.F_GETPIPE_SZ):
+                fcntl.fcntl(self._write, fcntl.F_SETPIPE_SZ, size)
+        except OSError:                           # above the system's pipe-max-size
+            return False
+        data = array.array("I", range(n)).tobytes()      # 4 bytes each (checked here), native order
+        return len(data) == size and (os.write(self._write, data) == size if n else True)
+
+    def take(self) -> int | None:
+        """The next job's number, or None when none is left."""
+        try:
+            got = os.read(self._read, self._SIZE)
+        except BlockingIOError:
+            return None
+        return int.from_bytes(got, sys.byteorder) if len(got) == self._SIZE else None
+
+    def close(self) -> None:
+        for fd in (self._read, self._write):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._read = self._write = -1
+
+
+def job_numbers(n: int) -> JobNumbers | None:
+    """The :class:`JobNumbers` 0..n-1 for this process and the children it forks next; None where
+    :func:`can_fork` is False or they do not fit (then this process does every job itself)."""
     if not can_fork():
         return None
-    try:
-        return mp.get_context("fork").Value("q", 0)
-    except OSError:
+    numbers = JobNumbers()
+    if not numbers.fill(n):
+        numbers.close()
         return None
+    return numbers
 
 
-def claims(counter: Any, n: int) -> Iterator[int]:
-    """The job numbers 0..n-1 this process takes, one at a time from the :func:`shared_counter`
-    ``counter`` shared with a forked process (each number goes to one of them: the faster does
-    more), or all of them without a counter."""
-    if counter is None:
+def claims(numbers: JobNumbers | None, n: int) -> Iterator[int]:
+    """The job numbers this process takes, one at a time from ``numbers`` (shared with a forked
+    process: each number goes to one of them), or all of 0..n-1 without them."""
+    if numbers is None:
         yield from range(n)
         return
-    while True:
-        with counter.get_lock():
-            k = counter.value
-            counter.value = k + 1
-        if k >= n:
-            return
+    while (k := numbers.take()) is not None:
         yield k
 
 

@@ -492,8 +492,8 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     # the charts (0.1 s for the payload example) are drawn by a forked process while this one writes
     # the table, then by both, each taking the next chart from a shared counter; where there is no
     # fork, or the child died, every chart it did not return is drawn here
-    next_chart = forked.shared_counter()
-    if jobs and next_chart is not None:
+    next_chart = forked.job_numbers(len(jobs)) if jobs else None
+    if next_chart is not None:
         from .raster import load_pillow
 
         load_pillow()                    # once, inherited by the child: both draw
@@ -508,6 +508,8 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
             pass
         left = [job for job in jobs if job[0] not in drawn]
         drawn.update(_saved_charts(left, None))
+    if next_chart is not None:
+        next_chart.close()
     files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs
     files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files

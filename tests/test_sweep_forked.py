@@ -208,6 +208,38 @@ def test_an_unused_second_process_ends_with_the_command(tmp_path):
     assert got["bad_rc"] == 2 and got["went_to_dask"]
     assert got["children"] == 2 and got["all_reaped"]
 
+
+NUMBERS = """
+    import json, os, sys
+    from sweeps import forked
+
+    def take_all(numbers):
+        return list(forked.claims(numbers, 0))
+
+    out = {}
+    numbers = forked.job_numbers(5000)
+    child = forked.start(take_all, numbers)
+    mine = list(forked.claims(numbers, 5000))
+    theirs = child.result()
+    out["mine"], out["theirs"] = len(mine), len(theirs)
+    out["union_is_all"] = sorted(mine + theirs) == list(range(5000))
+    out["none_twice"] = len(set(mine) | set(theirs)) == len(mine) + len(theirs)
+    out["empty_after"] = numbers.take() is None
+    numbers.close()
+    out["too_many"] = forked.job_numbers(10 ** 7) is None          # 40 MB: more than a pipe may hold
+    out["without"] = list(forked.claims(None, 3))
+    out["imports_multiprocessing"] = "multiprocessing" in sys.modules
+    print(json.dumps(out))
+"""
+
+
+def test_job_numbers_go_to_exactly_one_of_two_processes(tmp_path):
+    got = fresh_python(NUMBERS, tmp_path)
+    assert got["union_is_all"] and got["none_twice"] and got["empty_after"]
+    assert got["mine"] + got["theirs"] == 5000
+    assert got["too_many"] and got["without"] == [0, 1, 2]
+    assert not got["imports_multiprocessing"]
+
 # --- the PNG encoder -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("size", [(1, 1), (7, 3), (301, 97)])
