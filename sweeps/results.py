@@ -300,7 +300,8 @@ def write_report(study: Study, rows: list[dict[str, Any]], out_dir: Path, files:
     failed = [r for r in rows if not r.get("ok")]
     req = requirements(rows)
     violating = [r for r in ok if r.get("violation")]
-    verdict = (f"**{violation_line(violating)}.** Their loads cover the steps inside the limits only; "
+    verdict = (f"**{violation_line(violating)}.** {'Its' if len(violating) == 1 else 'Their'} loads cover the steps "
+               "inside the limits only; "
                "see [Limit violations](#limit-violations)." if violating else
                f"No case violates a limit: every commanded step of the {len(ok)} finished cases is inside the "
                f"stroke, at least {sc.UJOINT_MIN_SIN} from a U-joint singularity and conditioned below "
