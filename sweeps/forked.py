@@ -165,7 +165,7 @@ def start_waiting(fn: Callable[..., Any], *args: Any, prepare: Callable[[], Any]
     """A child forked now that runs ``prepare()`` at once and ``fn(*args, *more)`` when
     :meth:`Waiting.send` gives it ``more``: forked before this process knows the rest of the job, so
     the child's slow preparation (its imports) overlaps this process's work (planning the study).
-    ``args`` are inherited, not pickled (a ``multiprocessing.Value`` shared with the child), ``more``
+    ``args`` are inherited, not pickled (the :class:`JobNumbers` shared with the child), ``more``
     is pickled.  An error in ``prepare`` is ignored (``fn`` meets it again, and it is raised there).
     A child that is never sent its job ends when :meth:`Waiting.cancel` kills it.  None where
     :func:`can_fork` is False."""
