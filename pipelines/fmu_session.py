@@ -111,13 +111,15 @@ def _fmu_call(what: str, path: Path, fn: Any, *args: Any, **kwargs: Any) -> Any:
         raise FmuError(f"{what} the FMU {path} failed: {described(exc)}") from None
 
 
-def checked_model_description(fmu_path: Path) -> Any:
+def checked_model_description(fmu_path: Path, validate: bool = True) -> Any:
     """fmpy's model description of the FMU at ``fmu_path``, once it is known to be a Co-Simulation
     FMU with every variable the runner sets and reads.  Raises :class:`FmuError` naming the file
-    (a file that is no FMU, another model, an FMU of an older interface)."""
+    (a file that is no FMU, another model, an FMU of an older interface).  ``validate``: check the
+    XML against the FMI schema too (fmpy's default; loading the schema is 20 ms of a process's first
+    read): False for a file already checked, e.g. the copy a study's worker runs."""
     from fmpy import read_model_description
 
-    md = _fmu_call("reading", Path(fmu_path), read_model_description, str(fmu_path))
+    md = _fmu_call("reading", Path(fmu_path), read_model_description, str(fmu_path), validate=validate)
     if md.coSimulation is None:
         raise FmuError(f"{fmu_path} is not a Co-Simulation FMU")
     # FMI 3.0: the scalars the runner names are elements of the FMU's arrays (pipelines.fmu3_api)
@@ -156,13 +158,14 @@ class FmuSession:
             raise
 
     @classmethod
-    def instantiated(cls, fmu_path: Path) -> FmuSession:
-        """The FMU extracted, loaded and instantiated, nothing set up: call :meth:`reset` before stepping."""
+    def instantiated(cls, fmu_path: Path, validate: bool = True) -> FmuSession:
+        """The FMU extracted, loaded and instantiated, nothing set up: call :meth:`reset` before stepping.
+        ``validate``: its model description against the FMI schema (:func:`checked_model_description`)."""
         self = cls.__new__(cls)
-        self._open(fmu_path)
+        self._open(fmu_path, validate)
         return self
 
-    def _open(self, fmu_path: Path) -> None:
+    def _open(self, fmu_path: Path, validate: bool = True) -> None:
         """Read the model description, extract the FMU, load its library and instantiate it."""
         from fmpy import extract
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real
@@ -176,7 +179,7 @@ class FmuSession:
         self._initialized = False
         self._failed = False
         self._unzip_dir: str | None = None
-        self.model_description = md = checked_model_description(self.fmu_path)
+        self.model_description = md = checked_model_description(self.fmu_path, validate)
         self.guid = md.guid
         #: FMI 3.0 FMU (arrays, fmpy's FMU3Slave; pipelines.fmu3_api) or FMI 2.0
         self.fmi3 = fmu3_api.is_fmi3(md)

@@ -17,19 +17,59 @@ from typing import Any
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
+_GIT_REV = ("rev-parse", "HEAD")
+_GIT_STATUS = ("status", "--porcelain", "--untracked-files=no")
+#: Revisions being found (:func:`start_project_revision`): {repo: (the process that started them, the two git processes)}.
+_PENDING: dict[Path, tuple[int, Any, Any]] = {}
+
+
+def start_project_revision(repo: Path = PROJECT_ROOT) -> None:
+    """Start the two ``git`` commands of :func:`project_revision` now, in the background: a command
+    that needs the revision at its end (a study's table) does not wait for them then (5-10 ms), and
+    they run on a core that is idle while the command starts.  Nothing happens where git is missing."""
+    repo = Path(repo)
+    if repo in _PENDING:
+        return
+    try:
+        procs = [subprocess.Popen(["git", "-C", str(repo), *args], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                  stdin=subprocess.DEVNULL, text=True) for args in (_GIT_REV, _GIT_STATUS)]
+    except OSError:
+        return
+    _PENDING[repo] = (os.getpid(), *procs)
+
+
+def _git(repo: Path, args: tuple[str, ...], started: Any) -> tuple[int, str]:
+    """(exit status, output) of ``git -C repo args``: the process ``started`` for it, else a new one."""
+    if started is not None:
+        try:
+            out, _ = started.communicate(timeout=10)
+            return started.returncode, out
+        except subprocess.TimeoutExpired:
+            started.kill()
+            started.communicate()
+            raise
+    done = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10)
+    return done.returncode, done.stdout
+
+
 def project_revision(repo: Path = PROJECT_ROOT) -> dict[str, Any]:
     """The stewart-fmu checkout that ran: ``revision`` (git commit, or "unknown" outside a git
-    checkout or without git) and ``dirty`` (tracked files modified; None if unknown)."""
+    checkout or without git) and ``dirty`` (tracked files modified; None if unknown).  Uses the git
+    commands :func:`start_project_revision` started, if this process started them."""
+    repo = Path(repo)
+    pid, *started = _PENDING.pop(repo, (None, None, None))
+    if pid != os.getpid():            # started by the process this one was forked from: not ours to wait for
+        started = [None, None]
     try:
-        rev = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10)
-        if rev.returncode != 0:
+        code, rev = _git(repo, _GIT_REV, started[0])
+        if code != 0:
+            if started[1] is not None:
+                _git(repo, _GIT_STATUS, started[1])      # reaped
             return {"revision": "unknown", "dirty": None}
-        st = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                            capture_output=True, text=True, timeout=10)
+        code, status = _git(repo, _GIT_STATUS, started[1])
     except (OSError, subprocess.SubprocessError):
         return {"revision": "unknown", "dirty": None}
-    return {"revision": rev.stdout.strip(), "dirty": bool(st.stdout.strip()) if st.returncode == 0 else None}
+    return {"revision": rev.strip(), "dirty": bool(status.strip()) if code == 0 else None}
 
 
 def _normalized(name: str) -> str:

@@ -133,7 +133,10 @@ class WorkerFmu:
         from pipelines.fmu_session import FmuSession  # here: a kernel study's process never loads an FMU
 
         self.fmu_file = Path(fmu_file)
-        self.session = FmuSession.instantiated(self.fmu_file)
+        # a copy of the study's FMU: checked by the client (checked_model_description, when the user
+        # gave it) or this project's own build (generated from the interface table, checked fresh by
+        # ensure_fmu), so each worker checks its variables, not its XML against the FMI schema again
+        self.session = FmuSession.instantiated(self.fmu_file, validate=False)
 
     @property
     def instances(self) -> int:

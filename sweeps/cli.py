@@ -147,8 +147,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     require_extra("sweep")     # Dask and matplotlib are not in the default install
     if args.workspace:
         return _workspace(args)
+    from pipelines.provenance import start_project_revision
+
     from .cluster import prestart_second_process
 
+    if not args.dry_run:
+        start_project_revision()     # for the table's provenance, found while the study starts
     # a study small enough to run without Dask (most of those run here) uses a second process: forked
     # now, it imports what the cross-check needs while this one plans the study and checks the FMU
     second = (prestart_second_process(crosscheck=args.crosscheck > 0)

@@ -102,13 +102,9 @@ class JobNumbers:
     def fill(self, n: int) -> bool:
         """Put the numbers 0..n-1 in (once, before any reader takes one); False if they do not fit."""
         import array
-        import fcntl  # Linux (the only system that forks here)
 
         size = n * self._SIZE
-        try:
-            if size > fcntl.fcntl(self._write, fcntl.F_GETPIPE_SZ):
-                fcntl.fcntl(self._write, fcntl.F_SETPIPE_SZ, size)
-        except OSError:                           # above the system's pipe-max-size
+        if not _fit_pipe(self._write, size):      # above the system's pipe-max-size
             return False
         data = array.array("I", range(n)).tobytes()      # 4 bytes each (checked here), native order
         return len(data) == size and (os.write(self._write, data) == size if n else True)
@@ -194,9 +190,14 @@ class Waiting(Forked):
         if self._job_fd is None:
             raise RuntimeError(f"the job of {self.what} was already sent")
         fd, self._job_fd = self._job_fd, None
+        data = pickle.dumps(more)
+        # the child reads its job only when its preparation is done: a job larger than the pipe
+        # (64 KiB; the study's cases and its FMU's bytes are about 0.16 MB) would block this process
+        # until then (30 ms of the payload example).  A pipe that holds it all lets this one go on
+        _fit_pipe(fd, len(data))
         try:
             with os.fdopen(fd, "wb") as pipe:
-                pipe.write(pickle.dumps(more))
+                pipe.write(data)
         except BrokenPipeError:          # the child died: result() says how
             pass
 
@@ -205,6 +206,19 @@ class Waiting(Forked):
             os.close(self._job_fd)
             self._job_fd = None
         super().cancel()
+
+
+def _fit_pipe(fd: int, size: int) -> bool:
+    """Grow the pipe written through ``fd`` to hold ``size`` bytes (Linux: ``F_SETPIPE_SZ``, up to
+    the system's pipe-max-size, 1 MiB by default); False where it cannot (a write may then block)."""
+    try:
+        import fcntl
+
+        if size > fcntl.fcntl(fd, fcntl.F_GETPIPE_SZ):
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+        return True
+    except (ImportError, AttributeError, OSError):
+        return False
 
 
 def _read_all(fd: int) -> bytes:

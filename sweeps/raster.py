@@ -147,10 +147,15 @@ def png_rgb8(rgb: bytes, width: int, height: int, level: int = 1) -> bytes:
     import struct
     import zlib
 
+    import numpy as np
+
     stride = 3 * width
     if len(rgb) != stride * height:
         raise ValueError(f"{len(rgb)} bytes of pixels for a {width} x {height} RGB image ({stride * height} expected)")
-    rows = b"".join(b"\0" + rgb[y * stride:(y + 1) * stride] for y in range(height))
+    # each row led by its filter type byte 0: one copy of the pixels (a join of row slices was 3 ms a chart)
+    framed = np.zeros((height, stride + 1), dtype=np.uint8)
+    framed[:, 1:] = np.frombuffer(rgb, dtype=np.uint8).reshape(height, stride)
+    rows = framed.tobytes()
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))

@@ -492,13 +492,12 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     jobs = chart_jobs(study, rows, out_dir, objectives, actuators, fronts)
     # the charts (0.1 s for the payload example) are drawn by a forked process while this one writes
     # the table, then by both, each taking the next chart from a shared counter; where there is no
-    # fork, or the child died, every chart it did not return is drawn here
+    # fork, or the child died, every chart it did not return is drawn here.  The child is forked
+    # first and loads Pillow itself (15-20 ms) while this process imports pyarrow: this one loads
+    # Pillow only if a chart is left for it when the table is written
     next_chart = forked.job_numbers(len(jobs)) if jobs else None
-    if next_chart is not None:
-        from .raster import load_pillow
-
-        load_pillow()                    # once, inherited by the child: both draw
-    with forked.start(_saved_charts, jobs, next_chart, what="the charts") or contextlib.nullcontext() as charts:
+    with (forked.start(_charts_child, jobs, next_chart, what="the charts") if jobs else None
+          ) or contextlib.nullcontext() as charts:
         files = {"results table": write_parquet(study, rows if table is None else table,
                                                 out_dir / "results.parquet", fmu_sha256)}
         head, body = answer_lines(study, rows, objectives, actuators)
@@ -514,6 +513,14 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs
     files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files
+
+
+def _charts_child(jobs: list[tuple[str, Callable[[], Path]]], next_chart: Any) -> dict[str, Path]:
+    """The forked chart process of :func:`write_all`: Pillow and its fonts, then its share of the charts."""
+    from .raster import load_pillow
+
+    load_pillow()
+    return _saved_charts(jobs, next_chart)
 
 
 def _saved_charts(jobs: list[tuple[str, Callable[[], Path]]], next_chart: Any) -> dict[str, Path]:
