@@ -19,7 +19,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 _GIT_REV = ("rev-parse", "HEAD")
 _GIT_STATUS = ("status", "--porcelain", "--untracked-files=no")
-#: Revisions being found (:func:`start_project_revision`): {repo: (the process that started them, the two git processes)}.
+#: Revisions being found (:func:`start_project_revision`): {repo: (the pid that started them, its 2 gits)}.
 _PENDING: dict[Path, tuple[int, Any, Any]] = {}
 
 
