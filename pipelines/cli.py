@@ -13,8 +13,10 @@ the logs are finalised up to that step).  Errors are one line; a traceback means
 from __future__ import annotations
 
 from . import stopflag
+from .blas_threads import single_threaded_blas
 
 stopflag.install_early()         # a Ctrl-C during the imports below is kept, not a traceback
+single_threaded_blas()           # before numpy is loaded (pipelines.blas_threads)
 
 import argparse
 import contextlib

@@ -5,7 +5,12 @@ or the FMU/cluster failed; 2 bad command line or sweep file (one line, nothing r
 (the finished cases are kept: the same command resumes).
 """
 
+# ruff: noqa: E402 -- the BLAS threads are set before the imports below load numpy
 from __future__ import annotations
+
+from pipelines.blas_threads import single_threaded_blas
+
+single_threaded_blas()
 
 import argparse
 import contextlib
