@@ -47,9 +47,14 @@ class Forked:
         self._done = True
         try:
             data = _read_all(self._fd)
-        finally:
+        except BaseException:
+            os.waitpid(self.pid, 0)
+            raise
+        if data:                 # its exit (the teardown of its copy of this memory, 3-5 ms) is not waited for
+            _ENDING.append(self.pid)
+            _reap_ended()
+        else:
             _, status = os.waitpid(self.pid, 0)
-        if not data:
             how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                    else f"exit status {os.waitstatus_to_exitcode(status)}")
             raise ChildFailed(f"the process of {self.what} ended without a result ({how})")
@@ -75,6 +80,21 @@ class Forked:
 
     def __exit__(self, *exc: object) -> None:
         self.cancel()
+
+
+#: Children that sent their result and were ending then, not yet reaped: :func:`_reap_ended` does it
+#: when the next child is forked or a result is taken (a zombie until then; none outlives this process).
+_ENDING: list[int] = []
+
+
+def _reap_ended() -> None:
+    for pid in list(_ENDING):
+        try:
+            done, _ = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:            # reaped elsewhere
+            done = pid
+        if done:
+            _ENDING.remove(pid)
 
 
 def can_fork() -> bool:
@@ -233,6 +253,7 @@ def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None
           job_pipe: tuple[int, int] | None, what: str) -> Forked | None:
     sys.stdout.flush()
     sys.stderr.flush()
+    _reap_ended()
     read_fd, write_fd = os.pipe()
     pid = os.fork()
     if pid == 0:                     # the child: compute, send, leave without the parent's exit handlers

@@ -507,7 +507,8 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         except forked.ChildFailed:       # killed (out of memory?): its error is not the study's
             pass
         left = [job for job in jobs if job[0] not in drawn]
-        drawn.update(_saved_charts(left, None))
+        if left:
+            drawn.update(_saved_charts(left, None))
     if next_chart is not None:
         next_chart.close()
     files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs

@@ -109,6 +109,35 @@ def test_fork_mechanism_in_a_fresh_process(tmp_path):
 
 
 
+ENDING = """
+    import json, os, threading
+    from sweeps import forked
+
+    def state(pid):                           # the process's state letter (Z: ended, not reaped), or None
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            return None
+    job = forked.start(os.getpid)
+    pid = job.result()
+    out = {"result_is_child": pid == job.pid != os.getpid()}
+    for _ in range(6000):                     # the child ends by itself (an event, not a duration)
+        if state(pid) in ("Z", None):
+            break
+        threading.Event().wait(0.01)
+    out["zombie_after_result"] = state(pid) == "Z"
+    forked.start(len, "ab").result()          # the next fork reaps it
+    out["reaped_by_next_fork"] = state(pid) is None
+    print(json.dumps(out))
+"""
+
+
+def test_a_child_that_sent_its_result_is_reaped_without_waiting_for_its_exit(tmp_path):
+    got = fresh_python(ENDING, tmp_path)
+    assert got == {"result_is_child": True, "zombie_after_result": True, "reaped_by_next_fork": True}
+
+
 WAITING = """
     import json, os, sys, threading
     from pathlib import Path
