@@ -19,6 +19,7 @@ import json
 import math
 import re
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -97,29 +98,47 @@ def column_kinds(study: Study) -> dict[str, str]:
 ROW_GROUP = 2000
 
 
+@dataclass(frozen=True)
+class TableSpec:
+    """What a study's table holds: each column's kind (:func:`column_kinds`), the factors' units and
+    the provenance (JSON, :func:`sweeps.schema.provenance`).  Made from the study by
+    :func:`table_spec`; small and picklable, so another process (the study's second one) can write
+    the table from it without the study."""
+
+    kinds: dict[str, str]
+    units: dict[str, str]
+    provenance: str
+
+
+def table_spec(study: Study, fmu_sha256: str = "") -> TableSpec:
+    from .schema import provenance
+
+    spec, options = study.base["trajectory"]
+    inputs = {"sweep_file": study.path, "platform_file": study.platform,
+              "trajectory_file": spec if str(spec).lower().endswith((".toml", ".csv")) else None,
+              "trajectory_csv": options.get("path") or (spec[4:] if str(spec).startswith("csv:") else None)}
+    extra = {"study": study.name, "design": study.design, "seed": study.seed, "cases": len(study.cases),
+             "factors": [f.name for f in study.factors], "digest": study.digest, "fmu_sha256": fmu_sha256,
+             "infeasible_pose_policy": study.base["infeasible_pose_policy"]}
+    return TableSpec(column_kinds(study), {f.name: factor_unit(f.name) for f in study.factors},
+                     provenance("results", inputs, extra))
+
+
 class TableWriter:
     """``results.parquet`` written in row groups (:data:`ROW_GROUP` rows each), atomically (a reader
     never sees half a file): SQL-friendly column names, each column's unit and description, the
     provenance (:mod:`sweeps.schema`).  The columns are built without pandas (:mod:`sweeps.arrow`)."""
 
-    def __init__(self, study: Study, path: Path, fmu_sha256: str = ""):
+    def __init__(self, spec: TableSpec, path: Path):
         import pyarrow.parquet as pq
 
         from .arrow import arrow_type
-        from .schema import documented_schema, provenance
+        from .schema import documented_schema
 
-        self.study, self.path = study, Path(path)
-        self.kinds = column_kinds(study)
-        spec, options = study.base["trajectory"]
-        inputs = {"sweep_file": study.path, "platform_file": study.platform,
-                  "trajectory_file": spec if str(spec).lower().endswith((".toml", ".csv")) else None,
-                  "trajectory_csv": options.get("path") or (spec[4:] if str(spec).startswith("csv:") else None)}
-        extra = {"study": study.name, "design": study.design, "seed": study.seed, "cases": len(study.cases),
-                 "factors": [f.name for f in study.factors], "digest": study.digest, "fmu_sha256": fmu_sha256,
-                 "infeasible_pose_policy": study.base["infeasible_pose_policy"]}
-        units = {f.name: factor_unit(f.name) for f in study.factors}
-        self.schema = documented_schema(list(self.kinds), [arrow_type(k) for k in self.kinds.values()], units,
-                                        provenance("results", inputs, extra))
+        self.path = Path(path)
+        self.kinds = spec.kinds
+        self.schema = documented_schema(list(self.kinds), [arrow_type(k) for k in self.kinds.values()], spec.units,
+                                        spec.provenance)
         self.tmp = self.path.with_name(self.path.name + ".tmp")
         self.writer = pq.ParquetWriter(self.tmp, self.schema)
         self.rows = 0
@@ -150,7 +169,12 @@ class TableWriter:
 def write_parquet(study: Study, rows, path: Path, fmu_sha256: str = "") -> Path:
     """The results table from ``rows`` (a list of rows, or an iterable of lists of rows, each a row
     group: the table streamed from disk in bounded memory)."""
-    writer = TableWriter(study, path, fmu_sha256)
+    return write_table(table_spec(study, fmu_sha256), rows, path)
+
+
+def write_table(spec: TableSpec, rows, path: Path) -> Path:
+    """:func:`write_parquet` from the study's :class:`TableSpec`."""
+    writer = TableWriter(spec, path)
     try:
         if isinstance(rows, list) and (not rows or isinstance(rows[0], Mapping)):
             for i in range(0, len(rows), ROW_GROUP):
