@@ -248,7 +248,9 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
                     f"{len(check.mismatches)} metrics differ."))
     with _output_errors(out):
         files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
-                                  actuators=args.actuator, fronts=run.fronts, table=run.table())
+                                  actuators=args.actuator, fronts=run.fronts,
+                                  table=run.held_rows if run.held_rows is not None else run.table(),
+                                  table_process=second.idle if second is not None else None)
     violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "

@@ -394,13 +394,19 @@ class StudyRun:
     fronts: list[Any] = field(default_factory=list)   # per leg, the study's force-speed front (k, 2) [m/s, N]
     store: CaseStore | None = None
     processes: int = 1      # without Dask: this process, and a forked second one where it ran
+    #: the whole rows in case order when this run ran every case of the study without Dask (and
+    #: they are few: :data:`HELD_ROWS`): the table is written from them, not read back from OUT/cases
+    held_rows: list[dict[str, Any]] | None = None
 
     @property
     def violations(self) -> list[Mapping[str, Any]]:
         return [r for r in self.rows if r.get("ok") and r.get("violation")]
 
     def table(self, group: int = 2000) -> Iterator[list[dict[str, Any]]]:
-        """The whole rows (fronts included), case order, ``group`` at a time, read from ``OUT/cases``."""
+        """The whole rows (fronts included), case order, ``group`` at a time: :attr:`held_rows`, or
+        read from ``OUT/cases``."""
+        if self.held_rows is not None:
+            return (self.held_rows[i:i + group] for i in range(0, len(self.held_rows), group))
         assert self.store is not None
         return self.store.table([r["case_id"] for r in self.rows], group)
 
@@ -427,6 +433,8 @@ TASKS_PER_WORKER = 4
 IN_PROCESS_STEPS = 300_000
 #: How often a single-case task is run again after its worker was lost before the case is failed.
 MAX_LOST = 2
+#: At most this many whole rows are kept in memory for the table (:attr:`StudyRun.held_rows`).
+HELD_ROWS = 2000
 
 
 def failed_row(case: Case, error: str) -> dict[str, Any]:
@@ -478,15 +486,18 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
     t0 = time.perf_counter()
     evaluated, interrupted, tasks, again = 0, False, 0, 0
     workers, processes = 0, 1
-    check = None
+    check, held_rows = None, None
     if pending and client is None:       # in this process: a small study is done before a cluster starts
         pick = []
         if crosscheck and engine == "kernel" and blob is not None:
             # the sample is drawn before the cases run: its FMU runs go first in the second process
             pick = _sample(study, [c for c in pending if not c.estimate_derivatives], crosscheck)
+        held = [] if not skipped and len(pending) <= HELD_ROWS else None
         evaluated, interrupted, fmu_rows, processes = _run_here(pending, blob, record_root, store, done, on_row,
                                                                 progress, (skipped, len(study.cases)), engine, pick,
-                                                                second)
+                                                                second, held)
+        if held is not None and not interrupted and len(held) == len(study.cases):
+            held_rows = sorted(held, key=lambda r: r["case"])
         if pick and not interrupted:
             check = _crosscheck(None, study, pending, done, store, blob, crosscheck, (pick, fmu_rows))
     elif pending:
@@ -500,7 +511,7 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
             if crosscheck and engine == "kernel" and not interrupted:
                 check = _crosscheck(cl, study, pending, done, store, blob, crosscheck)
     return StudyRun(done.rows(), skipped, evaluated, done.failed(), interrupted, time.perf_counter() - t0, workers,
-                    tasks, again, check, done.fronts, store, processes)
+                    tasks, again, check, done.fronts, store, processes, held_rows)
 
 
 def _is_cancel(exc: BaseException) -> bool:
@@ -589,9 +600,16 @@ class SecondProcess:
     child: Any                 # forked.Waiting
     next_case: Any             # forked.JobNumbers: the case numbers, filled when the cases are known
 
+    @property
+    def idle(self) -> Any:
+        """The child, when it ran its cases and waits for another job (the study's table:
+        :func:`sweeps.results.write_all`); else None."""
+        return self.child if self.child.idle else None
+
     def cancel(self) -> None:
-        """End it if it was not used (a study run on Dask, an error before the cases)."""
-        self.child.cancel()
+        """End it: unused (a study run on Dask, an error before the cases), or done.  A child that
+        finished its jobs leaves by itself; one still at work is killed."""
+        self.child.finish()
         self.next_case.close()
 
 
@@ -624,7 +642,7 @@ def _prepare_fmu() -> None:
 def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None, store: CaseStore,
               done: Summaries, on_row, progress: bool, counts: tuple[int, int], engine: str,
               fmu_sample: list[Case], second: SecondProcess | None = None,
-              ) -> tuple[int, bool, list[dict[str, Any]] | None, int]:
+              held: list[dict[str, Any]] | None = None) -> tuple[int, bool, list[dict[str, Any]] | None, int]:
     """The cases without Dask: in this process and, where it can fork (:mod:`sweeps.forked`), in a
     second process on the other core (``second``, forked before the study was planned, or forked
     here).  The second process first runs ``fmu_sample`` on the FMU (the cross-check: loading the
@@ -634,7 +652,9 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     saved so far (this process's: the second one's are lost, and run again on resume).  Returns
     (cases evaluated, interrupted, the sample's FMU rows or None where they were not run: the
     cross-check runs them, processes used).  counts: (cases skipped, cases in the study) for the
-    progress bar."""
+    progress bar; ``held``: a list that gets every row (see :attr:`StudyRun.held_rows`).  A second
+    process forked before the study (``second``) is left waiting for another job when its cases
+    are done: its owner ends it."""
     from . import forked
 
     count = [0]
@@ -655,24 +675,33 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
         next_case = None
     pbar = _progress(progress, len(pending), *counts)     # after the fork: its monitor thread would forbid it
     fmu_rows = None
+    kept = held.extend if held is not None else (lambda _rows: None)
+
+    def keep(rows: list[dict[str, Any]]) -> None:
+        _keep(rows, store, done, on_row, pbar, count)
+        kept(rows)
+
+    finished = False
     try:
         for k in forked.claims(next_case, len(pending)):
-            _keep(run_batch([pending[k]], blob, record_root, engine), store, done, on_row, pbar, count)
+            keep(run_batch([pending[k]], blob, record_root, engine))
         if helper is not None:
             try:
                 fmu_rows, rows = helper.result()
             except forked.ChildFailed as exc:
                 fmu_rows = [{"ok": False, "error": str(exc)} for _ in fmu_sample]
                 rows = []
-            _keep(rows, store, done, on_row, pbar, count)
+            keep(rows)
         for case in pending:             # the cases of a second process that died
             if case.case_id not in done:
-                _keep(run_batch([case], blob, record_root, engine), store, done, on_row, pbar, count)
+                keep(run_batch([case], blob, record_root, engine))
+        finished = True
     except KeyboardInterrupt:
         return count[0], True, None, 1 + (helper is not None)
     finally:
         if helper is not None:
-            helper.cancel()              # an interrupted run: the second process ends now (else a no-op)
+            if not (finished and second is not None):
+                helper.cancel()          # an interrupted run: the second process ends now (else a no-op)
             next_case.close()
         if pbar is not None:
             pbar.close()

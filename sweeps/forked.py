@@ -37,43 +37,64 @@ class Forked:
     """A function running in a forked child; :meth:`result` waits for it and returns its value or
     raises its exception.  Use :meth:`cancel` (or ``with``) to end a child whose result is not wanted."""
 
-    def __init__(self, pid: int, read_fd: int, what: str):
+    def __init__(self, pid: int, read_fd: int, what: str, job_fd: int | None = None):
         self.pid, self._fd, self.what = pid, read_fd, what
-        self._done = False
+        self._job_fd = job_fd          # a child of start_waiting: where its jobs are sent
+        self._due = 0 if job_fd is not None else 1      # results sent for and not yet taken
+        self._ended = False            # reaped, or ending by itself (its pipes closed here)
 
     def result(self) -> Any:
-        if self._done:
+        """The value of the oldest job whose result was not taken yet (or its exception, raised)."""
+        if self._ended or self._due == 0:
             raise RuntimeError(f"the result of {self.what} was already taken")
-        self._done = True
+        self._due -= 1
         try:
-            data = _read_all(self._fd)
-        except BaseException:
-            os.waitpid(self.pid, 0)
+            got, payload = _read_message(self._fd)
+        except BaseException:          # interrupted while waiting: the child's work is not wanted
+            self.cancel()
             raise
-        if data:                 # its exit (the teardown of its copy of this memory, 3-5 ms) is not waited for
-            _ENDING.append(self.pid)
-            _reap_ended()
-        else:
+        if not got:
+            self._close_pipes()
+            self._ended = True
             _, status = os.waitpid(self.pid, 0)
             how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                    else f"exit status {os.waitstatus_to_exitcode(status)}")
             raise ChildFailed(f"the process of {self.what} ended without a result ({how})")
-        ok, value = pickle.loads(data)
+        if self._job_fd is None:       # a child of start(): it leaves after its one result
+            self._end()
+        ok, value = payload
         if ok:
             return value
         raise value
 
     def cancel(self) -> None:
         """Kill the child (if it still runs) and reap it."""
-        if self._done:
+        if self._ended:
             return
-        self._done = True
+        self._ended = True
         try:
             os.kill(self.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-        os.close(self._fd)
+        self._close_pipes()
         os.waitpid(self.pid, 0)
+
+    def _end(self) -> None:
+        """The child leaves by itself: its exit (the teardown of its copy of this memory, 3-5 ms) is
+        not waited for (:func:`_reap_ended`)."""
+        self._ended = True
+        self._close_pipes()
+        _ENDING.append(self.pid)
+        _reap_ended()
+
+    def _close_pipes(self) -> None:
+        for fd in (self._fd, self._job_fd):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._fd = self._job_fd = None  # type: ignore[assignment]
 
     def __enter__(self) -> Forked:
         return self
@@ -199,33 +220,54 @@ def start_waiting(fn: Callable[..., Any], *args: Any, prepare: Callable[[], Any]
 
 
 class Waiting(Forked):
-    """A child of :func:`start_waiting`: :meth:`send` the rest of its arguments, then :meth:`result`."""
+    """A child of :func:`start_waiting`: :meth:`send` the rest of its first job's arguments, then
+    :meth:`result`; :meth:`submit` more jobs (each a result, in order); :meth:`finish` when done."""
 
     def __init__(self, pid: int, read_fd: int, job_fd: int, what: str):
-        super().__init__(pid, read_fd, what)
-        self._job_fd: int | None = job_fd
+        super().__init__(pid, read_fd, what, job_fd)
+        self._sent = False
 
     def send(self, *more: Any) -> None:
         """Give the child the rest of its arguments (once); it starts ``fn`` when they arrive."""
-        if self._job_fd is None:
+        if self._sent:
             raise RuntimeError(f"the job of {self.what} was already sent")
-        fd, self._job_fd = self._job_fd, None
-        data = pickle.dumps(more)
+        self._sent = True
+        self._post(more)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
+        """A further job: ``fn(*args)`` in the child once its earlier jobs are done (``fn`` a
+        module-level function; both are pickled).  Its result is the next :meth:`result` but one
+        for each job still due."""
+        if not self._sent:
+            raise RuntimeError(f"the first job of {self.what} was not sent yet")
+        self._post((fn, args))
+
+    def _post(self, message: Any) -> None:
+        if self._ended:
+            raise RuntimeError(f"{self.what} has ended")
+        self._due += 1
         # the child reads its job only when its preparation is done: a job larger than the pipe
         # (64 KiB; the study's cases and its FMU's bytes are about 0.16 MB) would block this process
         # until then (30 ms of the payload example).  A pipe that holds it all lets this one go on
-        _fit_pipe(fd, len(data))
         try:
-            with os.fdopen(fd, "wb") as pipe:
-                pipe.write(data)
+            _write_message(self._job_fd, message)
         except BrokenPipeError:          # the child died: result() says how
             pass
 
-    def cancel(self) -> None:
-        if self._job_fd is not None:
-            os.close(self._job_fd)
-            self._job_fd = None
-        super().cancel()
+    @property
+    def idle(self) -> bool:
+        """Its first job was sent, every result taken, and it waits for another (:meth:`submit`)."""
+        return self._sent and not self._due and not self._ended
+
+    def finish(self) -> None:
+        """No more jobs: the child leaves, not waited for.  One never sent its job, or with a result
+        still due (whose work is not wanted), is killed and reaped (:meth:`cancel`)."""
+        if self._ended:
+            return
+        if not self._sent or self._due:
+            self.cancel()
+        else:
+            self._end()
 
 
 def _fit_pipe(fd: int, size: int) -> bool:
@@ -241,12 +283,45 @@ def _fit_pipe(fd: int, size: int) -> bool:
         return False
 
 
-def _read_all(fd: int) -> bytes:
-    chunks = []
-    with os.fdopen(fd, "rb") as pipe:
-        while chunk := pipe.read(1 << 16):
-            chunks.append(chunk)
+#: A message on a pipe: its length (8 bytes, little-endian), then the pickled object.
+_HEADER = 8
+
+
+def _write_message(fd: int, obj: Any) -> None:
+    """Write ``obj`` pickled; raises BrokenPipeError when the reader is gone."""
+    try:
+        data = pickle.dumps(obj)
+    except Exception as exc:  # noqa: BLE001 -- an unpicklable exception or value: its text
+        data = pickle.dumps((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
+    framed = memoryview(len(data).to_bytes(_HEADER, "little") + data)
+    _fit_pipe(fd, len(framed))
+    while framed:
+        framed = framed[os.write(fd, framed):]
+
+
+def _read_message(fd: int) -> tuple[bool, Any]:
+    """(True, the next object) or (False, None) when the pipe ended first (its writer closed or died)."""
+    head = _read_exactly(fd, _HEADER)
+    body = None if head is None else _read_exactly(fd, int.from_bytes(head, "little"))
+    return (False, None) if body is None else (True, pickle.loads(body))
+
+
+def _read_exactly(fd: int, n: int) -> bytes | None:
+    chunks, got = [], 0
+    while got < n:
+        chunk = os.read(fd, min(n - got, 1 << 20))
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        got += len(chunk)
     return b"".join(chunks)
+
+
+def _outcome(fn: Callable[..., Any], args: tuple) -> tuple[bool, Any]:
+    try:
+        return True, fn(*args)
+    except BaseException as exc:  # noqa: BLE001 -- every failure goes back to the parent
+        return False, exc
 
 
 def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None,
@@ -261,7 +336,7 @@ def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None
         try:
             os.close(read_fd)
             signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle (it kills us)
-            more: tuple = ()
+            more: Any = ()
             if job_pipe is not None:
                 os.close(job_pipe[1])    # else the job pipe never ends here
                 if prepare is not None:
@@ -269,20 +344,15 @@ def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None
                         prepare()
                     except Exception:  # noqa: BLE001, S110 -- an optimisation only: fn meets the error again
                         pass
-                data = _read_all(job_pipe[0])
-                if not data:             # no job came (the parent went on without us)
+                got, more = _read_message(job_pipe[0])
+                if not got:              # no job came (the parent went on without us)
                     os._exit(0)
-                more = pickle.loads(data)
-            try:
-                payload = (True, fn(*args, *more))
-            except BaseException as exc:  # noqa: BLE001 -- every failure goes back to the parent
-                payload = (False, exc)
-            try:
-                data = pickle.dumps(payload)
-            except Exception as exc:  # noqa: BLE001 -- an unpicklable exception: its text
-                data = pickle.dumps((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
-            with os.fdopen(write_fd, "wb") as pipe:
-                pipe.write(data)
+            _write_message(write_fd, _outcome(fn, (*args, *more)))
+            while job_pipe is not None:  # a waiting child's further jobs, until the parent closes the pipe
+                got, job = _read_message(job_pipe[0])
+                if not got:
+                    break
+                _write_message(write_fd, _outcome(*job))
         except BaseException:  # noqa: BLE001 -- a broken pipe (the parent is gone): nothing to tell
             code = 1
         finally:

@@ -494,7 +494,7 @@ def answer_lines(study: Study, rows: list[dict[str, Any]], objectives: tuple[str
 
 def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "",
               objectives: tuple[str, ...] = (), actuators: list[tuple[float, float]] | None = None, *,
-              fronts: list[np.ndarray] | None = None, table=None) -> dict[str, Path]:
+              fronts: list[np.ndarray] | None = None, table=None, table_process=None) -> dict[str, Path]:
     """Table, plots and report of a study into ``out_dir``; returns the files by label.
 
     rows: the finished cases (case order), whole or without their force-speed fronts (a
@@ -502,7 +502,10 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     when the rows do not carry theirs; table: the table's rows as an iterable of row groups (the
     whole rows read back from ``OUT/cases``), default ``rows``.  objectives: the two of the Pareto
     view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`); actuators: (force [N], speed [m/s])
-    ratings to list the designs they fit."""
+    ratings to list the designs they fit.  table_process: a forked process waiting for a job (the
+    study's second one, :class:`sweeps.forked.Waiting`) that writes the table when ``table`` is a
+    list of rows, while this one and a forked child draw the charts (its imports, pyarrow's 35-45 ms,
+    leave this process's path); if it dies, the table is written here."""
     from . import forked
     from .analysis import DEFAULT_OBJECTIVES
 
@@ -513,17 +516,29 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         fmu_sha256 = json.loads((out_dir / "study.json").read_text()).get("fmu_sha256", "")
     except (OSError, ValueError):
         fmu_sha256 = ""
+    table_rows = rows if table is None else table
+    table_path = out_dir / "results.parquet"
+    spec = table_spec(study, fmu_sha256)
+    if table_process is not None and isinstance(table_rows, list):
+        table_process.submit(write_table, spec, table_rows, table_path)
+    else:
+        table_process = None
     jobs = chart_jobs(study, rows, out_dir, objectives, actuators, fronts)
     # the charts (0.1 s for the payload example) are drawn by a forked process while this one writes
     # the table, then by both, each taking the next chart from a shared counter; where there is no
     # fork, or the child died, every chart it did not return is drawn here.  The child is forked
     # first and loads Pillow itself (15-20 ms) while this process imports pyarrow: this one loads
-    # Pillow only if a chart is left for it when the table is written
+    # Pillow only if a chart is left for it when the table is written.  With a table_process, both
+    # draw from the start, with Pillow loaded here before the fork
     next_chart = forked.job_numbers(len(jobs)) if jobs else None
+    if next_chart is not None and table_process is not None:
+        from .raster import load_pillow
+
+        load_pillow()      # the table is written elsewhere: Pillow loaded once, for this process and the child
     with (forked.start(_charts_child, jobs, next_chart, what="the charts") if jobs else None
           ) or contextlib.nullcontext() as charts:
-        files = {"results table": write_parquet(study, rows if table is None else table,
-                                                out_dir / "results.parquet", fmu_sha256)}
+        if table_process is None:
+            files = {"results table": write_table(spec, table_rows, table_path)}
         head, body = answer_lines(study, rows, objectives, actuators)
         drawn = _saved_charts(jobs, next_chart if charts is not None else None)
         try:
@@ -535,6 +550,11 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
             drawn.update(_saved_charts(left, None))
     if next_chart is not None:
         next_chart.close()
+    if table_process is not None:
+        try:
+            files = {"results table": table_process.result()}
+        except forked.ChildFailed:       # killed: the table is written here
+            files = {"results table": write_table(spec, table_rows, table_path)}
     files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs
     files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
     return files

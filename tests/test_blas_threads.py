@@ -18,8 +18,12 @@ print(json.dumps({{"threads": len(os.listdir("/proc/self/task")),
 """
 
 
+#: Every variable OpenBLAS sizes its threads by (a Dask nanny sets some in the process that started it).
+READ_BY_OPENBLAS = (*BLAS_THREAD_VARIABLES, "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
 def probe(imports: str, **env: str) -> dict:
-    clean = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+    clean = {k: v for k, v in os.environ.items() if k not in READ_BY_OPENBLAS}
     out = subprocess.run([sys.executable, "-c", PROBE.format(imports=imports, names=BLAS_THREAD_VARIABLES)],
                          env={**clean, **env}, capture_output=True, text=True, check=True, timeout=300)
     return json.loads(out.stdout)

@@ -190,6 +190,75 @@ def test_a_waiting_child_prepares_then_runs_the_job_it_is_sent(tmp_path):
     assert got["unused_reaped"]
 
 
+JOBS = """
+    import json, os, signal, threading
+    from sweeps import forked
+
+    def state(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            return None
+    def wait_ended(pid):                     # an event: the process is a zombie or gone
+        for _ in range(6000):
+            if state(pid) in ("Z", None):
+                return True
+            threading.Event().wait(0.01)
+        return False
+
+    out = {}
+    w = forked.start_waiting(divmod, 17)
+    w.send(5)
+    out["first"] = list(w.result())
+    w.submit(pow, 2, 10)                     # further jobs: module-level functions, pickled
+    w.submit(os.getpid)
+    w.submit(int, "not a number")
+    out["idle_with_jobs_due"] = w.idle
+    out["later"] = [w.result(), w.result() == w.pid]
+    try:
+        w.result()
+    except ValueError as exc:                # a job's exception, raised here; the child goes on
+        out["error"] = str(exc)
+    out["idle"] = w.idle
+    w.submit(len, "abc")
+    out["after_error"] = w.result()
+    w.finish()                               # no more jobs: it leaves by itself
+    out["left"] = wait_ended(w.pid)
+    try:
+        w.submit(len, "x")
+    except RuntimeError as exc:
+        out["after_finish"] = str(exc)
+    killed = forked.start_waiting(divmod, 7)
+    killed.send(2)
+    killed.result()
+    killed.submit(os.kill, killed.pid, signal.SIGKILL)   # dies in its second job
+    try:
+        killed.result()
+    except forked.ChildFailed as exc:
+        out["died"] = str(exc)
+    busy = forked.start_waiting(threading.Event().wait)
+    busy.send()                              # never returns: finish() with a result due kills it
+    busy.finish()
+    try:
+        os.waitpid(busy.pid, os.WNOHANG)
+        out["busy_reaped"] = False
+    except ChildProcessError:
+        out["busy_reaped"] = True
+    print(json.dumps(out))
+"""
+
+
+def test_a_waiting_child_runs_further_jobs_in_order_until_finished(tmp_path):
+    got = fresh_python(JOBS, tmp_path)
+    assert got["first"] == [3, 2]                                     # divmod(17, 5)
+    assert got["later"] == [1024, True] and not got["idle_with_jobs_due"]
+    assert "not a number" in got["error"] and got["idle"] and got["after_error"] == 3
+    assert got["left"] and "has ended" in got["after_finish"]
+    assert "killed by signal 9" in got["died"]
+    assert got["busy_reaped"]
+
+
 UNUSED = """
     import json, os, sys
     from pathlib import Path
@@ -428,6 +497,40 @@ def test_a_killed_chart_process_leaves_the_charts_to_the_command(tmp_path):
     assert got["rc"] == 0 and len(got["pngs"]) == 7
     for name in got["pngs"]:
         assert f"({name})" in got["report"]
+
+
+TABLE = """
+    import functools, json, os, signal, sys
+    from pathlib import Path
+    import pyarrow.parquet as pq
+    import sweeps.results as results
+    from sweeps.cli import main
+
+    parent, writers = os.getpid(), Path("writers")
+    real = results.write_table
+    @functools.wraps(real)                   # pickled by name, as the real one
+    def write_table(*args):
+        with writers.open("a") as f:
+            f.write(("here" if os.getpid() == parent else "second process") + chr(10))
+        if os.getpid() != parent and os.environ.get("KILL_TABLE"):
+            os.kill(os.getpid(), signal.SIGKILL)     # the second process dies writing it
+        return real(*args)
+    results.write_table = write_table
+    out = {}
+    for name, kill in (("written", ""), ("killed", "1")):
+        os.environ["KILL_TABLE"] = kill
+        writers.write_text("")
+        rc = main([sys.argv[1], "--out", name, "--fresh", "-q"])
+        out[name] = {"rc": rc, "writers": writers.read_text().splitlines(),
+                     "rows": pq.read_table(Path(name) / "results.parquet").num_rows}
+    print(json.dumps(out))
+"""
+
+
+def test_the_second_process_writes_the_table_and_a_killed_one_leaves_it_to_the_command(tmp_path):
+    got = fresh_python(TABLE.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
+    assert got["written"] == {"rc": 0, "writers": ["second process"], "rows": 36}
+    assert got["killed"] == {"rc": 0, "writers": ["second process", "here"], "rows": 36}
 
 
 def test_no_fork_outside_linux(monkeypatch):

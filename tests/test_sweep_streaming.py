@@ -100,9 +100,21 @@ def test_the_client_keeps_a_small_fixed_size_per_case(ran):
     assert len(kept) == 3000 and kept.get(f"{2999:016x}")["case"] == 2999
 
 
+def test_a_small_study_run_here_holds_the_rows_its_case_files_hold(ran):
+    """Its table is written from the rows in memory (:attr:`StudyRun.held_rows`): the very values a
+    resumed run reads back from OUT/cases (same keys, same types: a list is no tuple there)."""
+    _, run = ran
+    disk = [r for chunk in run.store.table([r["case_id"] for r in run.rows]) for r in chunk]
+    assert run.held_rows is not None and len(run.held_rows) == len(disk) == 12
+    for held, read in zip(run.held_rows, disk, strict=True):
+        assert set(held) == set(read)
+        assert all(same(held[k], read[k]) and type(held[k]) is type(read[k]) for k in held), held["case"]
+
+
 def test_the_table_streams_in_row_groups_from_the_case_files(ran, tmp_path):
     study, run = ran
-    path = results.write_parquet(study, run.table(group=5), tmp_path / "t.parquet")
+    path = results.write_parquet(study, run.store.table([r["case_id"] for r in run.rows], group=5),
+                                 tmp_path / "t.parquet")
     assert pq.ParquetFile(path).metadata.num_row_groups == 3            # 12 rows, 5 at a time
     table = pq.read_table(path)
     full = run.full_rows()
