@@ -13,8 +13,8 @@ and the exit measured from the last exit handler to the end of the process, seen
 * imports: until ``sweeps.cli`` is imported; then the command's own imports until planning begins;
 * planning (``load_study``), the FMU's staleness check (``ensure_fmu``);
 * cases: ``run_cases`` (both processes), with the second process's cross-check FMU runs inside it;
-* table (``write_parquet``) beside the charts (``_saved_charts``: a forked child's share of them, and
-  this process's after the table);
+* table (``write_table``: written by the study's second process, or by this one when there is none)
+  beside the charts (``_saved_charts``: a forked child's share of them, and this process's);
 * report; exit (the exit handlers' end to the process's end: ``pipelines.errors.exit_process``).
 
 A phase's figure is its shortest over the runs (the machine's load only lengthens them); the total is
@@ -54,7 +54,7 @@ def wrap(module, name):
             mark(f"< {name}")
     setattr(m, name, timed)
 for spec in ("sweeps.design.load_study", "pipelines.run_inputs.ensure_fmu", "sweeps.cluster.run_cases",
-             "sweeps.cluster._fmu_rows", "sweeps.results.write_parquet", "sweeps.results._saved_charts",
+             "sweeps.cluster._fmu_rows", "sweeps.results.write_table", "sweeps.results._saved_charts",
              "sweeps.results.write_report"):
     wrap(*spec.rsplit(".", 1))
 from pipelines.errors import exit_process
@@ -87,9 +87,11 @@ def one_run(out: Path, env: dict[str, str]) -> dict[str, float]:
             "FMU staleness check (its freshness record)": span("> ensure_fmu", "< ensure_fmu"),
             "cases and cross-check (both cores)": span("> run_cases", "< run_cases"),
             "  of which: cross-check FMU runs (second process)": span("child > _fmu_rows", "child < _fmu_rows"),
-            "table (this process)": span("> write_parquet", "< write_parquet"),
+            "table (the second process)" if "child > write_table" in marks else "table (this process)":
+                span("child > write_table", "child < write_table") if "child > write_table" in marks
+                else span("> write_table", "< write_table"),
             "charts, the forked child's share": span("child > _saved_charts", "child < _saved_charts"),
-            "charts, this process's share (after the table)": span("> _saved_charts", "< _saved_charts"),
+            "charts, this process's share": span("> _saved_charts", "< _saved_charts"),
             "report": span("> write_report", "< write_report"),
             "exit": t_end - marks["exit handlers done"],
             "total": t_end - t0}
