@@ -24,7 +24,6 @@ ones in one ``fmi2SetInteger`` call (the FMU validates each call as a whole).  E
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -93,6 +92,8 @@ def _real(value: Any, where: str, name: str) -> float:
 def tunable_variable(name: Any, where: str) -> interface.Variable:
     """The interface variable of a tunable parameter; a fixed or unknown name raises, naming it."""
     if not isinstance(name, str) or name not in _VARIABLES:
+        import difflib  # only for the message of a name that is not known
+
         close = difflib.get_close_matches(str(name), sorted(TUNABLE), n=3)
         hint = f" (did you mean {', '.join(close)}?)" if close else ""
         raise ParameterChangeError(f"{where}: unknown parameter {name!r}: name a tunable FMU parameter such as "

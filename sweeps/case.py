@@ -26,9 +26,7 @@ import contextlib
 import hashlib
 import os
 import shutil
-import socket
 import time
-import traceback
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -233,6 +231,16 @@ def own_worker_fmus() -> Iterator[None]:
 # the task
 
 
+def _hostname() -> str:
+    """This machine's name, as ``socket.gethostname`` gives it (without importing socket: 3 ms of a
+    small study's start, where the name is all it is needed for)."""
+    if hasattr(os, "uname"):
+        return os.uname().nodename
+    import socket
+
+    return socket.gethostname()
+
+
 def run_case(case: Case, blob: FmuBlob | None, record_root: str | None = None,
              engine: str = "kernel") -> dict[str, Any]:
     """Run ``case`` with ``engine`` (the FMU for a case with ``estimate_derivatives``); the result row
@@ -245,7 +253,7 @@ def run_case(case: Case, blob: FmuBlob | None, record_root: str | None = None,
     if case.estimate_derivatives:
         engine = "fmu"
     row: dict[str, Any] = {"case": case.index, "case_id": case.case_id, **case.factors,
-                           "ok": False, "error": "", "worker": f"{socket.gethostname()}:{os.getpid()}",
+                           "ok": False, "error": "", "worker": f"{_hostname()}:{os.getpid()}",
                            "record_dir": "", "infeasible_pose_policy": POLICY_NAMES[case.policy], "engine": engine}
     try:
         case.check()          # the file's validation, wherever the case runs (one message for both engines)
@@ -263,6 +271,8 @@ def run_case(case: Case, blob: FmuBlob | None, record_root: str | None = None,
     except Exception as exc:   # recorded with the case; the study goes on
         detail = str(exc) or type(exc).__name__
         if not isinstance(exc, (FmuError, RuntimeError, UserError)):
+            import traceback
+
             detail = f"{type(exc).__name__}: {detail} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
         row["error"] = detail.replace("\n", " ")
         row["ok"] = False

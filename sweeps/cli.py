@@ -190,10 +190,6 @@ def _sweep(args: argparse.Namespace, second) -> int:
 
     from .case import FmuBlob
 
-    if args.quiet:
-        import logging
-
-        logging.getLogger("distributed").setLevel(logging.ERROR)
     out = args.out or Path("logs") / f"sweep-{study.name}"
     # the kernel engine needs the FMU only for the cross-check, recording and derivative estimation:
     # when the default FMU cannot be built, such a study runs without the cross-check (and says so)
@@ -228,6 +224,10 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
     here = (args.scheduler is None and args.workers is None and args.engine == "kernel"
             and _steps(study) <= IN_PROCESS_STEPS)
     cluster = None if here else (lambda: connect(args.scheduler, args.workers))
+    if args.quiet and not here:
+        import logging  # Dask's: a study run here has none
+
+        logging.getLogger("distributed").setLevel(logging.ERROR)
     if second is not None and not here:
         second.cancel()              # on Dask: its workers are the other processes
         second = None

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import logging
 import math
 import os
 import shutil
@@ -51,6 +50,8 @@ def connect(scheduler: str | None = None, workers: int | None = None,
     """A ``distributed.Client`` for the study: the scheduler at ``scheduler`` (``tcp://HOST:8786``),
     which must answer within ``timeout_s`` (:func:`_probe_scheduler`), or a new local cluster of
     ``workers`` processes (default: the cores, at most 8)."""
+    import logging  # here: a study run without Dask does not import it
+
     from distributed import Client, LocalCluster
 
     if scheduler:

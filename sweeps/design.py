@@ -35,7 +35,6 @@ naming the file, the field and the value.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import itertools
 import json
@@ -652,6 +651,8 @@ def factor_kind(name: str, where: str) -> str:
         return "load"
     if name in _PARAM_NAMES or (name.startswith("leg[*].") and name.replace("leg[*].", "leg[1].", 1) in _PARAM_NAMES):
         return "param"
+    import difflib  # only for the message of a name that is not known
+
     close = difflib.get_close_matches(name, sorted(_PARAM_NAMES), n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
     raise SweepError(f"{where}: unknown factor {name!r}: expected a flat platform parameter (e.g. platform.mass, "
