@@ -49,6 +49,7 @@ def load_pillow() -> None:
 
     for size in TEXT_SIZES:
         _font(size * SUPERSAMPLE)
+        _font(size)                  # a chart drawn at its own size (Chart's supersample 1)
 
 
 def colour(hex_rgb: str) -> tuple[int, int, int]:
@@ -88,11 +89,14 @@ def limits(values: Sequence[float], pad: float = 0.05, zero: bool = False) -> tu
 class Chart:
     """A PNG of ``width`` x ``height`` pixels holding one or more :class:`Panel` s."""
 
-    def __init__(self, width: int, height: int, title: str = ""):
+    def __init__(self, width: int, height: int, title: str = "", supersample: int = SUPERSAMPLE):
+        """``supersample``: the drawing scale; 1 for a chart of axis-aligned shapes and text only (bars,
+        grid lines, horizontal levels), which have no edge to anti-alias (FreeType smooths the text at
+        any size): a quarter of the pixels to fill, draw and reduce."""
         from PIL import Image, ImageDraw
 
         self.size = (width, height)
-        self.s = SUPERSAMPLE
+        self.s = supersample
         self.image = Image.new("RGB", (width * self.s, height * self.s), "white")
         self.draw = ImageDraw.Draw(self.image)
         if title:
@@ -131,7 +135,7 @@ class Chart:
 
 
 def _write_png(image, scale: int, path: Path) -> None:
-    small = image.reduce(scale)
+    small = image.reduce(scale) if scale > 1 else image
     Path(path).write_bytes(png_rgb8(small.tobytes(), *small.size))
 
 

@@ -268,7 +268,8 @@ def plot_requirements(study: Study, rows: list[dict[str, Any]], path: Path) -> P
     ticks = [(float(k), str(k)) for k in range(1, N_LEGS + 1)]
     xlim = (0.4, N_LEGS + 0.6)
     n_ok = sum(bool(r.get("ok")) for r in rows)
-    chart = Chart(1430, 495, f"{study.name}: actuator requirements over {n_ok} cases")
+    # bars, grid lines and horizontal levels only: drawn at its own size (nothing to anti-alias)
+    chart = Chart(1430, 495, f"{study.name}: actuator requirements over {n_ok} cases", supersample=1)
     a1 = chart.panel((80, 60, 470, 440), xlim, limits([*req["peak_force_N"], *req["rms_force_N"]], zero=True),
                      "required actuator force", "leg", "actuator force [N]", ticks)
     a1.bars(legs - 0.2, req["peak_force_N"], 0.4, colour("#d62728"), label="peak |F| (worst case)")
