@@ -7,8 +7,11 @@ are written).  :func:`start` forks a child that inherits everything in memory (n
 study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result, pickled
 through a pipe.  :func:`start_waiting` forks the child before the job is known and sends the rest of
 its arguments later: the study's second process is forked before the study is planned, so that its
-own imports (fmpy) overlap the planning.  :class:`JobNumbers` and :func:`claims` share a list of
-jobs (cases, charts) between this process and a child: each takes the next one until none is left.
+own imports (fmpy) overlap the planning; then it takes further jobs (:meth:`Waiting.submit`: the
+study's table) until :meth:`Waiting.finish`.  Messages both ways are pickled objects, each led by
+its length.  A child that sent its last result leaves by itself and is reaped later, not waited
+for.  :class:`JobNumbers` and :func:`claims` share a list of jobs (cases, charts) between this
+process and a child: each takes the next one until none is left.
 
 Forking is used only where it is safe and cheap: Linux (``os.fork``; not macOS, whose system libraries
 a forked child may not use) and a process that runs no other thread (a Dask client's event loop, a
@@ -204,8 +207,8 @@ def start_waiting(fn: Callable[..., Any], *args: Any, prepare: Callable[[], Any]
     the child's slow preparation (its imports) overlaps this process's work (planning the study).
     ``args`` are inherited, not pickled (the :class:`JobNumbers` shared with the child), ``more``
     is pickled.  An error in ``prepare`` is ignored (``fn`` meets it again, and it is raised there).
-    A child that is never sent its job ends when :meth:`Waiting.cancel` kills it.  None where
-    :func:`can_fork` is False."""
+    A child that is never sent its job ends when :meth:`Waiting.finish` or :meth:`Waiting.cancel`
+    kills it.  None where :func:`can_fork` is False."""
     if not can_fork():
         return None
     job_read, job_write = os.pipe()
