@@ -536,19 +536,25 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
         from .raster import load_pillow
 
         load_pillow()      # the table is written elsewhere: Pillow loaded once, for this process and the child
-    with (forked.start(_charts_child, jobs, next_chart, what="the charts") if jobs else None
-          ) or contextlib.nullcontext() as charts:
-        if table_process is None:
-            files = {"results table": write_table(spec, table_rows, table_path)}
-        head, body = answer_lines(study, rows, objectives, actuators)
-        drawn = _saved_charts(jobs, next_chart if charts is not None else None)
-        try:
-            drawn.update({} if charts is None else charts.result())
-        except forked.ChildFailed:       # killed (out of memory?): its error is not the study's
-            pass
-        left = [job for job in jobs if job[0] not in drawn]
-        if left:
-            drawn.update(_saved_charts(left, None))
+    try:
+        with (forked.start(_charts_child, jobs, next_chart, what="the charts") if jobs else None
+              ) or contextlib.nullcontext() as charts:
+            if table_process is None:
+                files = {"results table": write_table(spec, table_rows, table_path)}
+            head, body = answer_lines(study, rows, objectives, actuators)
+            drawn = _saved_charts(jobs, next_chart if charts is not None else None)
+            try:
+                drawn.update({} if charts is None else charts.result())
+            except forked.ChildFailed:       # killed (out of memory?): its error is not the study's
+                pass
+            left = [job for job in jobs if job[0] not in drawn]
+            if left:
+                drawn.update(_saved_charts(left, None))
+    except BaseException:
+        if table_process is not None:    # let its table be finished or aborted, not killed half-written
+            with contextlib.suppress(Exception):
+                table_process.result()
+        raise
     if next_chart is not None:
         next_chart.close()
     if table_process is not None:

@@ -500,7 +500,7 @@ def test_a_killed_chart_process_leaves_the_charts_to_the_command(tmp_path):
 
 
 TABLE = """
-    import functools, json, os, signal, sys
+    import functools, json, os, signal, sys, threading
     from pathlib import Path
     import pyarrow.parquet as pq
     import sweeps.results as results
@@ -514,6 +514,12 @@ TABLE = """
             f.write(("here" if os.getpid() == parent else "second process") + chr(10))
         if os.getpid() != parent and os.environ.get("KILL_TABLE"):
             os.kill(os.getpid(), signal.SIGKILL)     # the second process dies writing it
+        if os.getpid() != parent and os.environ.get("AFTER_FAILURE"):
+            while not Path("charts-failed").exists():    # the table is still being written when the charts fail
+                threading.Event().wait(0.005)
+            # and for a while after: a command that did not wait for it would kill it now (the correct
+            # one waits whatever the delay; this only widens the window in which a wrong one shows)
+            threading.Event().wait(0.3)
         return real(*args)
     results.write_table = write_table
     out = {}
@@ -523,6 +529,13 @@ TABLE = """
         rc = main([sys.argv[1], "--out", name, "--fresh", "-q"])
         out[name] = {"rc": rc, "writers": writers.read_text().splitlines(),
                      "rows": pq.read_table(Path(name) / "results.parquet").num_rows}
+    def full_disk(*args):                     # the command's charts fail while the table is being written
+        Path("charts-failed").touch()
+        raise OSError(28, "No space left on device")
+    results._saved_charts = full_disk
+    os.environ["KILL_TABLE"], os.environ["AFTER_FAILURE"] = "", "1"
+    rc = main([sys.argv[1], "--out", "full", "--fresh", "-q"])
+    out["full"] = {"rc": rc, "files": sorted(p.name for p in Path("full").iterdir() if p.is_file())}
     print(json.dumps(out))
 """
 
@@ -531,6 +544,8 @@ def test_the_second_process_writes_the_table_and_a_killed_one_leaves_it_to_the_c
     got = fresh_python(TABLE.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
     assert got["written"] == {"rc": 0, "writers": ["second process"], "rows": 36}
     assert got["killed"] == {"rc": 0, "writers": ["second process", "here"], "rows": 36}
+    # an output error here (exit 2) waits for the table being written: whole, not killed half-written
+    assert got["full"] == {"rc": 2, "files": ["results.parquet", "study.json"]}
 
 
 def test_no_fork_outside_linux(monkeypatch):
