@@ -291,11 +291,21 @@ _HEADER = 8
 
 
 def _write_message(fd: int, obj: Any) -> None:
-    """Write ``obj`` pickled; raises BrokenPipeError when the reader is gone."""
+    """Write ``obj`` pickled (an unpicklable job raises here); raises BrokenPipeError when the reader
+    is gone."""
+    _write_pickled(fd, pickle.dumps(obj))
+
+
+def _write_outcome(fd: int, outcome: tuple[bool, Any]) -> None:
+    """The child's ``(ok, value)`` of a job; an unpicklable value or exception goes as its text."""
     try:
-        data = pickle.dumps(obj)
-    except Exception as exc:  # noqa: BLE001 -- an unpicklable exception or value: its text
+        data = pickle.dumps(outcome)
+    except Exception as exc:  # noqa: BLE001 -- its text, as a failure of the job
         data = pickle.dumps((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
+    _write_pickled(fd, data)
+
+
+def _write_pickled(fd: int, data: bytes) -> None:
     framed = memoryview(len(data).to_bytes(_HEADER, "little") + data)
     _fit_pipe(fd, len(framed))
     while framed:
@@ -350,12 +360,12 @@ def _fork(fn: Callable[..., Any], args: tuple, prepare: Callable[[], Any] | None
                 got, more = _read_message(job_pipe[0])
                 if not got:              # no job came (the parent went on without us)
                     os._exit(0)
-            _write_message(write_fd, _outcome(fn, (*args, *more)))
+            _write_outcome(write_fd, _outcome(fn, (*args, *more)))
             while job_pipe is not None:  # a waiting child's further jobs, until the parent closes the pipe
                 got, job = _read_message(job_pipe[0])
                 if not got:
                     break
-                _write_message(write_fd, _outcome(*job))
+                _write_outcome(write_fd, _outcome(*job))
         except BaseException:  # noqa: BLE001 -- a broken pipe (the parent is gone): nothing to tell
             code = 1
         finally:
