@@ -167,7 +167,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _sweep(args, second)
     finally:
         if second is not None:
-            second.cancel()          # a no-op once its result was taken
+            second.close()           # it leaves by itself once its jobs are done; unused, it is killed
 
 
 def _sweep(args: argparse.Namespace, second) -> int:
@@ -229,7 +229,7 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
 
         logging.getLogger("distributed").setLevel(logging.ERROR)
     if second is not None and not here:
-        second.cancel()              # on Dask: its workers are the other processes
+        second.close()               # on Dask: its workers are the other processes
         second = None
     run = run_cases(cluster, study, blob, out, fresh=args.fresh,
                     retry_failed=args.retry_failed, progress=progress, engine=args.engine,

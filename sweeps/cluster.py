@@ -607,7 +607,7 @@ class SecondProcess:
         :func:`sweeps.results.write_all`); else None."""
         return self.child if self.child.idle else None
 
-    def cancel(self) -> None:
+    def close(self) -> None:
         """End it: unused (a study run on Dask, an error before the cases), or done.  A child that
         finished its jobs leaves by itself; one still at work is killed."""
         self.child.finish()
@@ -618,8 +618,8 @@ def prestart_second_process(crosscheck: bool) -> SecondProcess | None:
     """Fork the study's second process now, before the study is planned and its FMU checked: while
     this process does that, it imports what its first job needs (with ``crosscheck``: fmpy and the
     FMU session, 0.05 s), then waits for :func:`run_cases` to give it its cases.  None where this
-    process cannot fork (:mod:`sweeps.forked`) or has no shared memory; the caller cancels it if no
-    case runs here."""
+    process cannot fork (:mod:`sweeps.forked`) or has no shared memory; the caller closes it (it is
+    killed if no case ran there)."""
     from . import forked
 
     if not forked.can_fork():
@@ -665,7 +665,7 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
         helper, next_case = second.child, second.next_case
         helper.send(pending, blob, record_root, engine, fmu_sample)
     elif second is not None:
-        second.cancel()
+        second.close()
     elif wanted:
         next_case = forked.job_numbers(len(pending))
         if next_case is not None:
