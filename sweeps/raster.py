@@ -2,15 +2,17 @@
 
 A study's plots are a few hundred points and lines each; matplotlib took 3.4 of the 4.3 s of the
 payload example's command (importing pyplot, laying out text, Agg rendering), 15x the study
-itself.  Pillow draws the same charts in milliseconds.  Each chart is drawn at :data:`SUPERSAMPLE`
-times its size and reduced by averaging: the lines and points come out anti-aliased.
+itself.  Pillow draws the same charts in milliseconds.  Each chart's shapes are drawn at
+:data:`SUPERSAMPLE` times its size and reduced by averaging (the lines and points come out
+anti-aliased); its text is drawn after the reduction, at the chart's own size, where FreeType
+smooths it as well (a quarter of the glyph pixels to render: text at twice the size took 18 of
+the 105 ms of the payload example's 7 charts).
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from functools import cache
 from importlib.util import find_spec
 from pathlib import Path
@@ -48,8 +50,7 @@ def load_pillow() -> None:
     from PIL import Image, ImageDraw  # noqa: F401
 
     for size in TEXT_SIZES:
-        _font(size * SUPERSAMPLE)
-        _font(size)                  # a chart drawn at its own size (Chart's supersample 1)
+        _font(size)
 
 
 def colour(hex_rgb: str) -> tuple[int, int, int]:
@@ -87,37 +88,37 @@ def limits(values: Sequence[float], pad: float = 0.05, zero: bool = False) -> tu
 
 
 class Chart:
-    """A PNG of ``width`` x ``height`` pixels holding one or more :class:`Panel` s."""
+    """A PNG of ``width`` x ``height`` pixels holding one or more :class:`Panel` s.  Positions and
+    sizes are pixels of the final image; the shapes are drawn on :attr:`draw` at ``s`` times them."""
 
     def __init__(self, width: int, height: int, title: str = "", supersample: int = SUPERSAMPLE):
-        """``supersample``: the drawing scale; 1 for a chart of axis-aligned shapes and text only (bars,
-        grid lines, horizontal levels), which have no edge to anti-alias (FreeType smooths the text at
-        any size): a quarter of the pixels to fill, draw and reduce."""
+        """``supersample``: the drawing scale of the shapes; 1 for a chart of axis-aligned shapes and
+        text only (bars, grid lines, horizontal levels), which have no edge to anti-alias: a quarter
+        of the pixels to fill, draw and reduce."""
         from PIL import Image, ImageDraw
 
         self.size = (width, height)
         self.s = supersample
         self.image = Image.new("RGB", (width * self.s, height * self.s), "white")
         self.draw = ImageDraw.Draw(self.image)
+        #: the text, drawn by :meth:`save` after the reduction: (xy, text, size, anchor, fill, vertical)
+        self._labels: list[tuple[tuple[float, float], str, int, str, tuple[int, int, int], bool]] = []
         if title:
             self.text((width / 2, 6), title, 13, anchor="ma")
 
     def text(self, xy: tuple[float, float], text: str, size: int = 11, anchor: str = "la",
              fill: tuple[int, int, int] = INK) -> None:
-        """Text at ``xy`` (pixels of the final image), one or more lines."""
-        self.draw.multiline_text((xy[0] * self.s, xy[1] * self.s), text, font=_font(size * self.s), fill=fill,
-                                 anchor=anchor, align="center" if anchor[0] == "m" else "left")
+        """Text at ``xy``, one or more lines, ``size`` px high (Pillow's ``anchor``); on top of every shape."""
+        self._labels.append((xy, text, size, anchor, fill, False))
 
     def vertical_text(self, xy: tuple[float, float], text: str, size: int = 11) -> None:
         """Text rotated by 90 degrees, centred on ``xy`` (a y-axis label)."""
-        from PIL import Image, ImageDraw
+        self._labels.append((xy, text, size, "mm", INK, True))
 
-        font = _font(size * self.s)
-        box = self.draw.textbbox((0, 0), text, font=font)
-        strip = Image.new("RGB", (box[2] - box[0] + 4, box[3] - box[1] + 4), "white")
-        ImageDraw.Draw(strip).text((2 - box[0], 2 - box[1]), text, font=font, fill=INK)
-        strip = strip.rotate(90, expand=True)
-        self.image.paste(strip, (int(xy[0] * self.s - strip.width / 2), int(xy[1] * self.s - strip.height / 2)))
+    @staticmethod
+    def text_width(text: str, size: int) -> float:
+        """The width of one line of ``text`` at ``size`` [px of the final image]."""
+        return _font(size).getlength(text)
 
     def panel(self, box: tuple[float, float, float, float], xlim: tuple[float, float], ylim: tuple[float, float],
               title: str = "", xlabel: str = "", ylabel: str = "",
@@ -125,26 +126,47 @@ class Chart:
         return Panel(self, box, xlim, ylim, title, xlabel, ylabel, xticks)
 
     def save(self, path: Path) -> Path:
-        """Write the PNG (in a background thread inside :func:`saving_in_background`)."""
-        if _background is not None:
-            pool, pending = _background
-            pending.append(pool.submit(_write_png, self.image, self.s, path))
-        else:
-            _write_png(self.image, self.s, path)
+        """Reduce the shapes to the chart's size, draw the text on them and write the PNG."""
+        from PIL import Image, ImageDraw
+
+        small = self.image.reduce(self.s) if self.s > 1 else self.image
+        draw = ImageDraw.Draw(small)
+        for (x, y), text, size, anchor, fill, vertical in self._labels:
+            font = _font(size)
+            if not vertical:
+                draw.multiline_text((x, y), text, font=font, fill=fill, anchor=anchor,
+                                    align="center" if anchor[0] == "m" else "left")
+                continue
+            box = draw.textbbox((0, 0), text, font=font)
+            strip = Image.new("RGB", (box[2] - box[0] + 4, box[3] - box[1] + 4), "white")
+            ImageDraw.Draw(strip).text((2 - box[0], 2 - box[1]), text, font=font, fill=fill)
+            strip = strip.transpose(Image.Transpose.ROTATE_90)
+            small.paste(strip, (int(x - strip.width / 2), int(y - strip.height / 2)))
+        Path(path).write_bytes(png_rgb8(small.tobytes(), *small.size))
         return path
 
 
-def _write_png(image, scale: int, path: Path) -> None:
-    small = image.reduce(scale) if scale > 1 else image
-    Path(path).write_bytes(png_rgb8(small.tobytes(), *small.size))
+def _deflate(data, level: int) -> bytes:
+    """The zlib stream (RFC 1950, what a PNG's IDAT holds) of ``data``, a bytes-like object: by ISA-L
+    (python-isal, in the [sweep] extra) where it is installed, else by zlib.  ISA-L's level 1
+    deflated the payload example's 10 MB of chart rows in 2.3 ms, zlib's level 1 in 23 ms, into 10 %
+    fewer bytes."""
+    try:
+        from isal import isal_zlib
+    except ImportError:
+        import zlib
+
+        return zlib.compress(data, level)
+    return isal_zlib.compress(data, min(level, isal_zlib.ISAL_BEST_COMPRESSION))
 
 
 def png_rgb8(rgb: bytes, width: int, height: int, level: int = 1) -> bytes:
     """The PNG file of an 8-bit RGB image (``rgb``: its rows top to bottom, 3 bytes a pixel).
 
     Written here rather than by Pillow's ``save``, which imports five image plugins and tries a filter
-    on every row (8 ms a chart, our 2.6 ms for the same bytes of pixels): a chart is flat colour, so
-    rows without a filter, deflated at ``level`` 1, are as small.  The layout (PNG specification, ISO/IEC
+    on every row (8 ms a chart, ours 2.6 ms with zlib for the same bytes of pixels, 0.4 ms with
+    ISA-L): a chart is flat colour, so rows without a filter, deflated at ``level`` 1
+    (:func:`_deflate`), are as small.  The layout (PNG specification, ISO/IEC
     15948): the signature, IHDR (size, bit depth 8, colour type 2 = RGB, no interlace), one IDAT
     holding the zlib stream of the rows each led by its filter type byte (0 = none), IEND; each chunk
     is length, type, data and the CRC-32 of type and data."""
@@ -159,43 +181,13 @@ def png_rgb8(rgb: bytes, width: int, height: int, level: int = 1) -> bytes:
     # each row led by its filter type byte 0: one copy of the pixels (a join of row slices was 3 ms a chart)
     framed = np.zeros((height, stride + 1), dtype=np.uint8)
     framed[:, 1:] = np.frombuffer(rgb, dtype=np.uint8).reshape(height, stride)
-    rows = framed.tobytes()
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows, level))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", _deflate(framed, level))
             + chunk(b"IEND", b""))
-
-
-#: The thread and the PNG writes pending inside :func:`saving_in_background` (None outside it).
-_background: tuple | None = None
-
-
-@contextlib.contextmanager
-def saving_in_background() -> Iterator[None]:
-    """Charts saved inside are reduced and encoded in a thread (Pillow's reduction and zlib release
-    the GIL) while the caller draws the next chart; all are written when it exits, and the first error
-    (a full disk: OSError) is raised there.  The thread ends with the outermost block: a process
-    left with no thread of ours can fork (:mod:`sweeps.forked`)."""
-    global _background
-    if _background is not None:      # nested: the outer block's thread writes these too
-        yield
-        return
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
-    pending: list = []
-    _background = (pool, pending)
-    try:
-        yield
-    finally:
-        _background = None
-        pool.shutdown(wait=True)
-        first = next((e for e in (f.exception() for f in pending) if e is not None), None)
-        if first is not None:
-            raise first
 
 
 class Panel:
@@ -224,7 +216,7 @@ class Panel:
         if xlabel:
             chart.text(((left + right) / 2, bottom + 22), xlabel, 11, anchor="ma")
         if ylabel:
-            width = max((chart.draw.textlength(label, font=_font(10 * s)) for _, label in yt), default=0) / s
+            width = max((chart.text_width(label, 10) for _, label in yt), default=0)
             chart.vertical_text((left - width - 18, (top + bottom) / 2), ylabel)
 
     def x(self, v: float) -> float:
@@ -288,8 +280,7 @@ class Panel:
         if not self._legend:
             return
         c, s = self.c, self.c.s
-        font = _font(9 * s)
-        widths = [c.draw.textlength(label, font=font) / s + 24 for label, _, _ in self._legend]
+        widths = [c.text_width(label, 9) + 24 for label, _, _ in self._legend]
         col_w = max(widths)
         rows = -(-len(self._legend) // columns)
         w, h = col_w * columns + 6, rows * 14 + 6

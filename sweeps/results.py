@@ -577,15 +577,10 @@ def _charts_child(jobs: list[tuple[str, Callable[[], Path]]], next_chart: Any) -
 
 def _saved_charts(jobs: list[tuple[str, Callable[[], Path]]], next_chart: Any) -> dict[str, Path]:
     """The charts of ``jobs`` this process takes from the counter ``next_chart`` (all of them
-    without one: :func:`sweeps.forked.claims`), every PNG written when it returns; by label.  Drawn
-    alone, a chart's PNG is encoded in a thread while the next is drawn; shared with a second
-    process, where both cores are busy, it is encoded in turn: a thread's backlog would finish
-    after the other process ran out of charts."""
+    without one: :func:`sweeps.forked.claims`), each PNG written as it is drawn; by label."""
     from . import forked
-    from .raster import saving_in_background
 
-    with saving_in_background() if next_chart is None else contextlib.nullcontext():
-        return {jobs[k][0]: jobs[k][1]() for k in forked.claims(next_chart, len(jobs))}
+    return {jobs[k][0]: jobs[k][1]() for k in forked.claims(next_chart, len(jobs))}
 
 
 def chart_jobs(study: Study, rows, out_dir: Path, objectives: tuple[str, ...],

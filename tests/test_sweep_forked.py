@@ -8,6 +8,7 @@ fresh interpreter (:func:`fresh_python`) and reports what it saw as JSON."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -340,10 +341,17 @@ def test_job_numbers_go_to_exactly_one_of_two_processes(tmp_path):
 
 # --- the PNG encoder -------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("deflater", ["isal", "zlib"])
 @pytest.mark.parametrize("size", [(1, 1), (7, 3), (301, 97)])
-def test_png_decodes_to_the_same_pixels(tmp_path, size):
+def test_png_decodes_to_the_same_pixels(tmp_path, monkeypatch, size, deflater):
+    """With ISA-L (the [sweep] extra) and without it (zlib): Pillow reads back the pixels written."""
+    if deflater == "zlib":
+        monkeypatch.setitem(sys.modules, "isal", None)       # not installed: import isal raises
+    else:
+        assert importlib.util.find_spec("isal") is not None   # installed with the [sweep] extra
     w, h = size
     rgb = np.random.default_rng(w * h).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    rgb[: h // 2] = (255, 255, 255)                           # a chart's flat colour beside noise
     path = tmp_path / "x.png"
     path.write_bytes(png_rgb8(rgb.tobytes(), w, h))
     with Image.open(path) as im:
