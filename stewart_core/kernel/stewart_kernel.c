@@ -224,23 +224,28 @@ double sk_solve6(const double a_in[6][6], const double rhs[6], double x[6], sk_s
             for (j = k + 1; j < 6; ++j) lu[i][j] -= f * lu[k][j];
         }
     }
-    /* x: forward and back substitution of P rhs; columns of A^-1 likewise for the unit vectors */
-    for (c = -1; c < 6; ++c) {
-        double y[6];
+    /* x and the columns of A^-1: forward and back substitution of P rhs and of P e_c, the seven
+     * right-hand sides side by side (column 0: rhs, column 1 + c: e_c).  Each element sees the
+     * operations of a substitution of its own column alone, in the same order (so the same bits),
+     * but the seven dependency chains interleave instead of running one after another: the
+     * substitutions took most of this function's time, waiting on each subtraction's latency. */
+    {
+        double y[6][7];
         for (i = 0; i < 6; ++i) {
-            double sum = c < 0 ? rhs[perm[i]] : (perm[i] == c ? 1.0 : 0.0);
-            for (j = 0; j < i; ++j) sum -= lu[i][j] * y[j];
-            y[i] = sum;
+            y[i][0] = rhs[perm[i]];
+            for (c = 0; c < 6; ++c) y[i][1 + c] = perm[i] == c ? 1.0 : 0.0;
+            for (j = 0; j < i; ++j)
+                for (c = 0; c < 7; ++c) y[i][c] -= lu[i][j] * y[j][c];
         }
         for (i = 5; i >= 0; --i) {
-            double sum = y[i];
-            for (j = i + 1; j < 6; ++j) sum -= lu[i][j] * y[j];
-            y[i] = sum / lu[i][i];
+            for (j = i + 1; j < 6; ++j)
+                for (c = 0; c < 7; ++c) y[i][c] -= lu[i][j] * y[j][c];
+            for (c = 0; c < 7; ++c) y[i][c] /= lu[i][i];
         }
-        if (c < 0)
-            for (i = 0; i < 6; ++i) x[i] = y[i];
-        else
-            for (i = 0; i < 6; ++i) inv[i][c] = y[i];
+        for (i = 0; i < 6; ++i) {
+            x[i] = y[i][0];
+            for (c = 0; c < 6; ++c) inv[i][c] = y[i][1 + c];
+        }
     }
     for (j = 0; j < 6; ++j) {
         double col = 0.0;
