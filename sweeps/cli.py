@@ -241,16 +241,22 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
             f"({rate:.2f} cases/s); {run.skipped} were already done.")
     if run.resubmitted:
         note += f" {run.resubmitted} tasks were run again after their worker was lost."
-    check = run.crosscheck
-    if check is not None and check.cases:
-        note += (f" Cross-check: cases {', '.join(map(str, check.cases))} run on the FMU too: "
-                 + ("every metric bitwise equal." if not check.mismatches else
-                    f"{len(check.mismatches)} metrics differ."))
+
+    def run_note() -> str:
+        # taken when the report is written: the cross-check's FMU runs may still be going on in the
+        # study's second process while the table and the charts are made
+        check = run.crosscheck
+        if check is None or not check.cases:
+            return note
+        return note + (f" Cross-check: cases {', '.join(map(str, check.cases))} run on the FMU too: "
+                       + ("every metric bitwise equal." if not check.mismatches else
+                          f"{len(check.mismatches)} metrics differ."))
+
     with _output_errors(out):
-        files = results.write_all(study, run.rows, Path(out), note, objectives=args.objectives or (),
+        files = results.write_all(study, run.rows, Path(out), run_note, objectives=args.objectives or (),
                                   actuators=args.actuator, fronts=run.fronts,
                                   table=run.held_rows if run.held_rows is not None else run.table(),
-                                  table_process=second.idle if second is not None else None)
+                                  table_process=second.taking_jobs if second is not None else None)
     violating = run.violations
     if not args.quiet:
         print(f"{len(run.rows)} of {len(study.cases)} cases finished ({run.failed} failed); evaluated now: "
@@ -268,6 +274,7 @@ def _run_study(args: argparse.Namespace, study, blob, out: Path, progress: bool,
             fit = sum(passes(r, force, speed) for r in run.rows)
             print(f"{fit} of {sum(bool(r.get('ok')) for r in run.rows)} designs fit a {force:g} N, {speed:g} m/s "
                   "actuator (see the report)")
+    check = run.crosscheck
     if check is not None and check.mismatches:
         case, col, k, f = check.mismatches[0]
         print(f"stewart-sweep: error: cross-check failed: case {case}: {col} = {k!r} (kernel) but {f!r} (FMU); "

@@ -391,13 +391,23 @@ class StudyRun:
     workers: int
     tasks: int = 0          # Dask tasks this run submitted (resubmissions included)
     resubmitted: int = 0    # tasks run again because their worker was lost
-    crosscheck: CrossCheck | None = None
+    #: the cross-check, or a function that finishes it (its FMU runs still going on in the study's
+    #: second process when the cases were done: :attr:`crosscheck` waits for them)
+    crosscheck_due: CrossCheck | Callable[[], CrossCheck] | None = None
     fronts: list[Any] = field(default_factory=list)   # per leg, the study's force-speed front (k, 2) [m/s, N]
     store: CaseStore | None = None
     processes: int = 1      # without Dask: this process, and a forked second one where it ran
     #: the whole rows in case order when this run ran every case of the study without Dask (and
     #: they are few: :data:`HELD_ROWS`): the table is written from them, not read back from OUT/cases
     held_rows: list[dict[str, Any]] | None = None
+
+    @property
+    def crosscheck(self) -> CrossCheck | None:
+        """The cross-check's cases and mismatches (None without one); the first use may wait for
+        the FMU runs of a study's second process."""
+        if callable(self.crosscheck_due):
+            self.crosscheck_due = self.crosscheck_due()
+        return self.crosscheck_due
 
     @property
     def violations(self) -> list[Mapping[str, Any]]:
@@ -499,7 +509,12 @@ def run_cases(client: Any, study: Study, blob: FmuBlob | None, out_dir: Path, *,
                                                                 second, held)
         if held is not None and not interrupted and len(held) == len(study.cases):
             held_rows = sorted(held, key=lambda r: r["case"])
-        if pick and not interrupted:
+        if pick and not interrupted and isinstance(fmu_rows, _Later):
+            later = fmu_rows
+
+            def check() -> CrossCheck:     # StudyRun.crosscheck: when the report needs it
+                return _crosscheck(None, study, pending, done, store, blob, crosscheck, (pick, later.rows()))
+        elif pick and not interrupted:
             check = _crosscheck(None, study, pending, done, store, blob, crosscheck, (pick, fmu_rows))
     elif pending:
         pbar = _progress(progress, len(pending), skipped, len(study.cases))
@@ -602,10 +617,10 @@ class SecondProcess:
     next_case: Any             # forked.JobNumbers: the case numbers, filled when the cases are known
 
     @property
-    def idle(self) -> Any:
-        """The child, when it ran its cases and waits for another job (the study's table:
-        :func:`sweeps.results.write_all`); else None."""
-        return self.child if self.child.idle else None
+    def taking_jobs(self) -> Any:
+        """The child, once it was sent its cases and while it has not ended: it takes further jobs
+        after them (the study's table: :func:`sweeps.results.write_all`); else None."""
+        return self.child if self.child.working else None
 
     def close(self) -> None:
         """End it: unused (a study run on Dask, an error before the cases), or done.  A child that
@@ -651,11 +666,12 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     shared counter until none is left (so the faster one does more); its rows are saved here when it
     ends, and a case it did not finish (it was killed) is run here after it.  Ctrl-C keeps the rows
     saved so far (this process's: the second one's are lost, and run again on resume).  Returns
-    (cases evaluated, interrupted, the sample's FMU rows or None where they were not run: the
-    cross-check runs them, processes used).  counts: (cases skipped, cases in the study) for the
-    progress bar; ``held``: a list that gets every row (see :attr:`StudyRun.held_rows`).  A second
-    process forked before the study (``second``) is left waiting for another job when its cases
-    are done: its owner ends it."""
+    (cases evaluated, interrupted, the sample's FMU rows -- a :class:`_Later` when every case ran
+    here, so that they are taken from the second process only when the cross-check is needed; None
+    where they were not run: the cross-check runs them -- processes used).  counts: (cases skipped,
+    cases in the study) for the progress bar; ``held``: a list that gets every row (see
+    :attr:`StudyRun.held_rows`).  A second process forked before the study (``second``) is left
+    waiting for another job when its cases are done: its owner ends it."""
     from . import forked
 
     count = [0]
@@ -663,7 +679,8 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     helper, next_case = None, None
     if second is not None and wanted and second.next_case.fill(len(pending)):
         helper, next_case = second.child, second.next_case
-        helper.send(pending, blob, record_root, engine, fmu_sample)
+        # rows held here: the table is its next job (sweeps.results.write_all), its libraries loaded now
+        helper.send(pending, blob, record_root, engine, fmu_sample, held is not None)
     elif second is not None:
         second.close()
     elif wanted:
@@ -684,14 +701,18 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
 
     finished = False
     try:
+        mine = 0
         for k in forked.claims(next_case, len(pending)):
             keep(run_batch([pending[k]], blob, record_root, engine))
-        if helper is not None:
-            try:
-                fmu_rows, rows = helper.result()
-            except forked.ChildFailed as exc:
-                fmu_rows = [{"ok": False, "error": str(exc)} for _ in fmu_sample]
-                rows = []
+            mine += 1
+        if helper is not None and second is not None and mine == len(pending):
+            # every case ran here, so the second process has none (each number goes to one reader):
+            # what it still owes is the sample's FMU rows, taken when the cross-check is needed
+            # (StudyRun.crosscheck: by the report), not now; until then it goes on to its next job
+            # (the table), and this process to the charts, instead of waiting on it
+            fmu_rows = _Later(helper, len(fmu_sample))
+        elif helper is not None:
+            fmu_rows, rows = _second_result(helper, len(fmu_sample))
             keep(rows)
         for case in pending:             # the cases of a second process that died
             if case.case_id not in done:
@@ -709,14 +730,48 @@ def _run_here(pending: list[Case], blob: FmuBlob | None, record_root: str | None
     return count[0], False, fmu_rows, 1 + (helper is not None)
 
 
+def _second_result(helper: Any, n_fmu: int,
+                   job: int | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(the sample's FMU rows, the rows of the cases it ran) from :func:`_second_process`; a process
+    that died gives an error row for each FMU case (the cross-check fails on them) and no rows."""
+    from . import forked
+
+    try:
+        return helper.result() if job is None else helper.result(job)
+    except forked.ChildFailed as exc:
+        return [{"ok": False, "error": str(exc)} for _ in range(n_fmu)], []
+
+
+class _Later:
+    """The FMU rows of the second process's first job, taken from it on first use."""
+
+    def __init__(self, helper: Any, n_fmu: int):
+        self.helper, self.n_fmu, self._rows = helper, n_fmu, None
+
+    def rows(self) -> list[dict[str, Any]]:
+        if self._rows is None:
+            self._rows, case_rows = _second_result(self.helper, self.n_fmu, 0)
+            if case_rows:              # impossible: every case number was this process's
+                raise RuntimeError("the study's second process ran cases this process ran too")
+        return self._rows
+
+
 def _second_process(next_case: Any, pending: list[Case], blob: FmuBlob | None, record_root: str | None,
-                    engine: str, fmu_sample: list[Case]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it took."""
+                    engine: str, fmu_sample: list[Case], table_next: bool = False
+                    ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The second process of :func:`_run_here`: the sample's FMU rows, then the rows of the cases it
+    took.  ``table_next``: the study's table is its next job; it loads the table's libraries first
+    (while this process runs cases), so that the table is not a long chain of work after the last
+    case, beside the charts, at the end of the command."""
     from . import forked
     from .case import own_worker_fmus
 
     with own_worker_fmus():
         fmu_rows = _fmu_rows(fmu_sample, blob) if fmu_sample and blob is not None else []
+        if table_next:
+            from .results import load_table_writer
+
+            load_table_writer()
         rows = [row for k in forked.claims(next_case, len(pending))
                 for row in run_batch([pending[k]], blob, record_root, engine)]
     return fmu_rows, rows

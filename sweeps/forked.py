@@ -4,14 +4,17 @@ A study small enough to run without Dask (:data:`sweeps.cluster.IN_PROCESS_STEPS
 jobs besides its cases that need no result of this process's next step: the cross-check's FMU
 co-simulations (while the kernel runs the cases) and the PNG charts (while the table and the report
 are written).  :func:`start` forks a child that inherits everything in memory (no pickling of the
-study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result, pickled
-through a pipe.  :func:`start_waiting` forks the child before the job is known and sends the rest of
-its arguments later: the study's second process is forked before the study is planned, so that its
-own imports (fmpy) overlap the planning; then it takes further jobs (:meth:`Waiting.submit`: the
-study's table) until :meth:`Waiting.finish`.  Messages both ways are pickled objects, each led by
-its length.  A child that sent its last result leaves by itself and is reaped later, not waited
-for.  :class:`JobNumbers` and :func:`claims` share a list of jobs (cases, charts) between this
-process and a child: each takes the next one until none is left.
+study or the FMU's bytes, no interpreter start, no re-import) and sends back only the result,
+pickled through a pipe.  :func:`start_waiting` forks the child before the job is known and sends the
+rest of its arguments later: the study's second process is forked before the study is planned, so
+that its own imports (fmpy) overlap the planning; then it takes further jobs
+(:meth:`Waiting.submit`: the study's table) until :meth:`Waiting.finish`.  Its jobs are numbered (0
+the first); their results come back in that order, and one may be taken before an earlier one, which
+is then kept until it is asked for (the study's table, while its cross-check's result is left for
+the report).  Messages both ways are pickled objects, each led by its length.  A child that sent its
+last result leaves by itself and is reaped later, not waited for.  :class:`JobNumbers` and
+:func:`claims` share a list of jobs (cases, charts) between this process and a child: each takes the
+next one until none is left.
 
 Forking is used only where it is safe and cheap: Linux (``os.fork``; not macOS, whose system libraries
 a forked child may not use) and a process that runs no other thread (a Dask client's event loop, a
@@ -51,6 +54,15 @@ class Forked:
         if self._ended or self._due == 0:
             raise RuntimeError(f"the result of {self.what} was already taken")
         self._due -= 1
+        ok, value = self._read_outcome()
+        if self._job_fd is None:       # a child of start(): it leaves after its one result
+            self._end()
+        if ok:
+            return value
+        raise value
+
+    def _read_outcome(self) -> tuple[bool, Any]:
+        """The next ``(ok, value)`` the child sent; ChildFailed when it ended without one."""
         try:
             got, payload = _read_message(self._fd)
         except BaseException:          # interrupted while waiting: the child's work is not wanted
@@ -63,12 +75,7 @@ class Forked:
             how = (f"killed by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
                    else f"exit status {os.waitstatus_to_exitcode(status)}")
             raise ChildFailed(f"the process of {self.what} ended without a result ({how})")
-        if self._job_fd is None:       # a child of start(): it leaves after its one result
-            self._end()
-        ok, value = payload
-        if ok:
-            return value
-        raise value
+        return payload
 
     def cancel(self) -> None:
         """Kill the child (if it still runs) and reap it."""
@@ -223,29 +230,34 @@ def start_waiting(fn: Callable[..., Any], *args: Any, prepare: Callable[[], Any]
 
 
 class Waiting(Forked):
-    """A child of :func:`start_waiting`: :meth:`send` the rest of its first job's arguments, then
-    :meth:`result`; :meth:`submit` more jobs (each a result, in order); :meth:`finish` when done."""
+    """A child of :func:`start_waiting`: :meth:`send` the rest of its first job's arguments (job 0),
+    :meth:`submit` more jobs (1, 2, ...), take each job's :meth:`result` (by its number, or the
+    oldest one not taken), :meth:`finish` when done."""
 
     def __init__(self, pid: int, read_fd: int, job_fd: int, what: str):
         super().__init__(pid, read_fd, what, job_fd)
         self._sent = False
+        self._posted = 0                 # jobs sent: their numbers are 0 .. _posted - 1
+        self._read = 0                   # the number of the next job whose outcome is to be read
+        self._kept: dict[int, tuple[bool, Any]] = {}   # outcomes read before they were asked for
+        self._taken: set[int] = set()
 
-    def send(self, *more: Any) -> None:
-        """Give the child the rest of its arguments (once); it starts ``fn`` when they arrive."""
+    def send(self, *more: Any) -> int:
+        """Give the child the rest of its arguments (once); it starts ``fn`` when they arrive.  Returns
+        the job's number, 0."""
         if self._sent:
             raise RuntimeError(f"the job of {self.what} was already sent")
         self._sent = True
-        self._post(more)
+        return self._post(more)
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
+    def submit(self, fn: Callable[..., Any], *args: Any) -> int:
         """A further job: ``fn(*args)`` in the child once its earlier jobs are done (``fn`` a
-        module-level function; both are pickled).  Its result is the next :meth:`result` but one
-        for each job still due."""
+        module-level function; both are pickled).  Returns its number, for :meth:`result`."""
         if not self._sent:
             raise RuntimeError(f"the first job of {self.what} was not sent yet")
-        self._post((fn, args))
+        return self._post((fn, args))
 
-    def _post(self, message: Any) -> None:
+    def _post(self, message: Any) -> int:
         if self._ended:
             raise RuntimeError(f"{self.what} has ended")
         self._due += 1
@@ -256,11 +268,39 @@ class Waiting(Forked):
             _write_message(self._job_fd, message)
         except BrokenPipeError:          # the child died: result() says how
             pass
+        self._posted += 1
+        return self._posted - 1
+
+    def result(self, job: int | None = None) -> Any:
+        """The value of job ``job`` (default: the oldest one whose result was not taken), or its
+        exception, raised.  The results of the jobs before it that were not taken yet are read on
+        the way and kept for their own call.  ChildFailed if the child ended before it sent it."""
+        if job is None:
+            job = next((k for k in range(self._posted) if k not in self._taken), self._posted)
+        if not 0 <= job < self._posted or job in self._taken:
+            raise RuntimeError(f"the result of job {job} of {self.what} was "
+                               + ("already taken" if job in self._taken else "never asked for"))
+        while job not in self._kept:
+            if self._ended:
+                raise ChildFailed(f"the process of {self.what} ended before the result of job {job}")
+            self._kept[self._read] = self._read_outcome()
+            self._read += 1
+        self._taken.add(job)
+        self._due -= 1
+        ok, value = self._kept.pop(job)
+        if ok:
+            return value
+        raise value
 
     @property
     def idle(self) -> bool:
         """Its first job was sent, every result taken, and it waits for another (:meth:`submit`)."""
         return self._sent and not self._due and not self._ended
+
+    @property
+    def working(self) -> bool:
+        """Its first job was sent and it has not ended: it runs or waits for jobs (:meth:`submit`)."""
+        return self._sent and not self._ended
 
     def finish(self) -> None:
         """No more jobs: the child leaves, not waited for.  One never sent its job, or with a result

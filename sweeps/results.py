@@ -166,6 +166,15 @@ class TableWriter:
         self.tmp.unlink(missing_ok=True)
 
 
+def load_table_writer() -> None:
+    """Import what :class:`TableWriter` needs (pyarrow's Parquet writer, 40-55 ms) ahead of the table:
+    a study's second process does it while the cases still run (:func:`sweeps.cluster._run_here`),
+    so that writing the table is a short job once the last case is done, not the end of the command."""
+    import pyarrow.parquet  # noqa: F401
+
+    from . import arrow, schema  # noqa: F401
+
+
 def write_parquet(study: Study, rows, path: Path, fmu_sha256: str = "") -> Path:
     """The results table from ``rows`` (a list of rows, or an iterable of lists of rows, each a row
     group: the table streamed from disk in bounded memory)."""
@@ -493,7 +502,7 @@ def answer_lines(study: Study, rows: list[dict[str, Any]], objectives: tuple[str
     return head, body
 
 
-def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str = "",
+def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note: str | Callable[[], str] = "",
               objectives: tuple[str, ...] = (), actuators: list[tuple[float, float]] | None = None, *,
               fronts: list[np.ndarray] | None = None, table=None, table_process=None) -> dict[str, Path]:
     """Table, plots and report of a study into ``out_dir``; returns the files by label.
@@ -503,10 +512,12 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     when the rows do not carry theirs; table: the table's rows as an iterable of row groups (the
     whole rows read back from ``OUT/cases``), default ``rows``.  objectives: the two of the Pareto
     view (default :data:`sweeps.analysis.DEFAULT_OBJECTIVES`); actuators: (force [N], speed [m/s])
-    ratings to list the designs they fit.  table_process: a forked process waiting for a job (the
-    study's second one, :class:`sweeps.forked.Waiting`) that writes the table when ``table`` is a
-    list of rows, while this one and a forked child draw the charts (its imports, pyarrow's 35-45 ms,
-    leave this process's path); if it dies, the table is written here."""
+    ratings to list the designs they fit.  table_process: a forked process taking jobs (the study's
+    second one, :class:`sweeps.forked.Waiting`, perhaps still at its first: the cross-check's FMU
+    runs) that writes the table when ``table`` is a list of rows, while this one and a forked child
+    draw the charts (its imports, pyarrow's 35-45 ms, leave this process's path); if it dies, the
+    table is written here.  run_note: the report's note on the run, or a function giving it, called
+    when the report is written (a cross-check finished by then: :attr:`sweeps.cluster.StudyRun.crosscheck`)."""
     from . import forked
     from .analysis import DEFAULT_OBJECTIVES
 
@@ -521,7 +532,7 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     table_path = out_dir / "results.parquet"
     spec = table_spec(study, fmu_sha256)
     if table_process is not None and isinstance(table_rows, list):
-        table_process.submit(write_table, spec, table_rows, table_path)
+        table_job = table_process.submit(write_table, spec, table_rows, table_path)
     else:
         table_process = None
     jobs = chart_jobs(study, rows, out_dir, objectives, actuators, fronts)
@@ -553,17 +564,18 @@ def write_all(study: Study, rows: list[dict[str, Any]], out_dir: Path, run_note:
     except BaseException:
         if table_process is not None:    # let its table be finished or aborted, not killed half-written
             with contextlib.suppress(Exception):
-                table_process.result()
+                table_process.result(table_job)
         raise
     if next_chart is not None:
         next_chart.close()
     if table_process is not None:
         try:
-            files = {"results table": table_process.result()}
+            files = {"results table": table_process.result(table_job)}
         except forked.ChildFailed:       # killed: the table is written here
             files = {"results table": write_table(spec, table_rows, table_path)}
     files.update({label: drawn[label] for label, _ in jobs})      # in the order of the jobs
-    files["report"] = write_report(study, rows, out_dir, files, run_note, head, body)
+    note = run_note() if callable(run_note) else run_note
+    files["report"] = write_report(study, rows, out_dir, files, note, head, body)
     return files
 
 

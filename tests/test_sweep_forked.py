@@ -339,6 +339,43 @@ def test_job_numbers_go_to_exactly_one_of_two_processes(tmp_path):
     assert got["too_many"] and got["without"] == [0, 1, 2]
     assert not got["imports_multiprocessing"]
 
+NUMBERED = """
+    import json, os, signal
+    from sweeps import forked
+
+    out = {}
+    w = forked.start_waiting(divmod, 17)
+    out["numbers"] = [w.send(5), w.submit(pow, 2, 10), w.submit(os.getpid)]
+    out["second_first"] = w.result(1)          # job 0's result is read on the way and kept
+    out["kept"] = list(w.result(0))
+    out["oldest_left"] = w.result() == w.pid   # no number: the oldest not taken (job 2)
+    for job in (1, 7):
+        try:
+            w.result(job)
+        except RuntimeError as exc:
+            out[f"again_{job}"] = str(exc)
+    w.finish()
+    k = forked.start_waiting(divmod, 7)
+    k.send(2)
+    dying = k.submit(os.kill, k.pid, signal.SIGKILL)
+    try:
+        k.result(dying)
+    except forked.ChildFailed as exc:
+        out["died"] = str(exc)
+    out["kept_after_death"] = list(k.result(0))   # sent before it died
+    print(json.dumps(out))
+"""
+
+
+def test_a_waiting_childs_results_are_taken_by_job_number(tmp_path):
+    got = fresh_python(NUMBERED, tmp_path)
+    assert got["numbers"] == [0, 1, 2]
+    assert got["second_first"] == 1024 and got["kept"] == [3, 2] and got["oldest_left"]
+    assert "job 1" in got["again_1"] and "already taken" in got["again_1"]
+    assert "job 7" in got["again_7"] and "never asked for" in got["again_7"]
+    assert "killed by signal 9" in got["died"] and got["kept_after_death"] == [3, 1]
+
+
 # --- the PNG encoder -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("deflater", ["isal", "zlib"])
@@ -448,6 +485,51 @@ def test_study_with_and_without_the_second_process(tmp_path):
             assert f"({name})" in report
     assert "in this process and 1 forked (no Dask)" in a["report"]
     assert "in this process and" not in b["report"]
+
+
+GOES_ON = """
+    import json, os, sys, threading
+    from pathlib import Path
+    import sweeps.cluster as cluster
+    import sweeps.results as results
+    from sweeps.cli import main
+
+    parent, marker = os.getpid(), Path("the-command-went-on")
+    real_fmu_rows, real_write_all, real_write_table = cluster._fmu_rows, results.write_all, results.write_table
+    def fmu_rows(cases, blob):      # the cross-check's FMU runs: held until the command makes its outputs
+        seen = False
+        for _ in range(2000):
+            if marker.exists():
+                seen = True
+                break
+            threading.Event().wait(0.01)
+        Path("fmu-runs-saw-the-outputs-begin").write_text(json.dumps(seen))
+        return real_fmu_rows(cases, blob)
+    def write_all(*args, **kwargs):
+        marker.touch()
+        return real_write_all(*args, **kwargs)
+    def write_table(*args):
+        Path(f"table-by-{'parent' if os.getpid() == parent else 'child'}").touch()
+        return real_write_table(*args)
+    cluster._fmu_rows, results.write_all, results.write_table = fmu_rows, write_all, write_table
+
+    rc = main([sys.argv[1], "--out", "out", "--fresh", "-q"])
+    import pyarrow.parquet as pq
+    print(json.dumps({"rc": rc, "saw": json.loads(Path("fmu-runs-saw-the-outputs-begin").read_text()),
+                      "table_by": sorted(p.name for p in Path(".").glob("table-by-*")),
+                      "rows": pq.read_table("out/results.parquet").num_rows,
+                      "report": Path("out/report.md").read_text()}))
+"""
+
+
+def test_the_command_makes_its_outputs_while_the_cross_check_still_runs(tmp_path):
+    """Every case ran in the command's process while the second one ran the cross-check's FMU
+    cases: the command goes on to the table and the charts without waiting for them; the second
+    process writes the table after them, and the report has the cross-check's outcome."""
+    got = fresh_python(GOES_ON.replace("sys.argv[1]", repr(str(PAYLOAD))), tmp_path)
+    assert got["rc"] == 0 and got["saw"]                 # the FMU runs went on after the outputs began
+    assert got["table_by"] == ["table-by-child"] and got["rows"] == 36
+    assert "Cross-check: cases" in got["report"] and "every metric bitwise equal" in got["report"]
 
 
 KILLED = """
