@@ -504,7 +504,10 @@ GOES_ON = """
                 break
             threading.Event().wait(0.01)
         Path("fmu-runs-saw-the-outputs-begin").write_text(json.dumps(seen))
-        return real_fmu_rows(cases, blob)
+        rows = real_fmu_rows(cases, blob)
+        if os.environ.get("FMU_DIFFERS"):     # the second run: one metric of the FMU's rows differs
+            rows[0]["leg2.peak_force_N"] += 1.0
+        return rows
     def write_all(*args, **kwargs):
         marker.touch()
         return real_write_all(*args, **kwargs)
@@ -515,10 +518,15 @@ GOES_ON = """
 
     rc = main([sys.argv[1], "--out", "out", "--fresh", "-q"])
     import pyarrow.parquet as pq
-    print(json.dumps({"rc": rc, "saw": json.loads(Path("fmu-runs-saw-the-outputs-begin").read_text()),
-                      "table_by": sorted(p.name for p in Path(".").glob("table-by-*")),
-                      "rows": pq.read_table("out/results.parquet").num_rows,
-                      "report": Path("out/report.md").read_text()}))
+    got = {"rc": rc, "saw": json.loads(Path("fmu-runs-saw-the-outputs-begin").read_text()),
+           "table_by": sorted(p.name for p in Path(".").glob("table-by-*")),
+           "rows": pq.read_table("out/results.parquet").num_rows, "report": Path("out/report.md").read_text()}
+    marker.unlink()
+    os.environ["FMU_DIFFERS"] = "1"
+    got["rc_differs"] = main([sys.argv[1], "--out", "out2", "--fresh", "-q"])
+    got["saw_differs"] = json.loads(Path("fmu-runs-saw-the-outputs-begin").read_text())
+    got["report_differs"] = Path("out2/report.md").read_text()
+    print(json.dumps(got))
 """
 
 
@@ -530,6 +538,9 @@ def test_the_command_makes_its_outputs_while_the_cross_check_still_runs(tmp_path
     assert got["rc"] == 0 and got["saw"]                 # the FMU runs went on after the outputs began
     assert got["table_by"] == ["table-by-child"] and got["rows"] == 36
     assert "Cross-check: cases" in got["report"] and "every metric bitwise equal" in got["report"]
+    # a difference found that late still fails the command and is in its report
+    assert got["rc_differs"] == 1 and got["saw_differs"]
+    assert "1 metrics differ" in got["report_differs"]
 
 
 KILLED = """
