@@ -46,17 +46,14 @@ class Forked:
     def __init__(self, pid: int, read_fd: int, what: str, job_fd: int | None = None):
         self.pid, self._fd, self.what = pid, read_fd, what
         self._job_fd = job_fd          # a child of start_waiting: where its jobs are sent
-        self._due = 0 if job_fd is not None else 1      # results sent for and not yet taken
         self._ended = False            # reaped, or ending by itself (its pipes closed here)
 
     def result(self) -> Any:
-        """The value of the oldest job whose result was not taken yet (or its exception, raised)."""
-        if self._ended or self._due == 0:
+        """Its value (or its exception, raised); the child leaves after it."""
+        if self._ended:
             raise RuntimeError(f"the result of {self.what} was already taken")
-        self._due -= 1
         ok, value = self._read_outcome()
-        if self._job_fd is None:       # a child of start(): it leaves after its one result
-            self._end()
+        self._end()
         if ok:
             return value
         raise value
@@ -260,7 +257,6 @@ class Waiting(Forked):
     def _post(self, message: Any) -> int:
         if self._ended:
             raise RuntimeError(f"{self.what} has ended")
-        self._due += 1
         # the child reads its job only when its preparation is done: a job larger than the pipe
         # (64 KiB; the study's cases and its FMU's bytes are about 0.16 MB) would block this process
         # until then (30 ms of the payload example).  A pipe that holds it all lets this one go on
@@ -286,11 +282,15 @@ class Waiting(Forked):
             self._kept[self._read] = self._read_outcome()
             self._read += 1
         self._taken.add(job)
-        self._due -= 1
         ok, value = self._kept.pop(job)
         if ok:
             return value
         raise value
+
+    @property
+    def _due(self) -> int:
+        """Jobs sent whose results were not taken yet."""
+        return self._posted - len(self._taken)
 
     @property
     def idle(self) -> bool:
