@@ -5,8 +5,8 @@ payload example's command (importing pyplot, laying out text, Agg rendering), 15
 itself.  Pillow draws the same charts in milliseconds.  Each chart's shapes are drawn at
 :data:`SUPERSAMPLE` times its size and reduced by averaging (the lines and points come out
 anti-aliased); its text is drawn after the reduction, at the chart's own size, where FreeType
-smooths it as well (a quarter of the glyph pixels to render: text at twice the size took 18 of
-the 105 ms of the payload example's 7 charts).
+smooths it as well (a quarter of the glyph pixels to render).  ``benchmarks/bench_charts.py``
+measures the payload example's 7 charts, their text and their PNG deflate.
 """
 
 from __future__ import annotations
@@ -149,8 +149,8 @@ class Chart:
 def _deflate(data, level: int) -> bytes:
     """The zlib stream (RFC 1950, what a PNG's IDAT holds) of ``data``, a bytes-like object: by ISA-L
     (python-isal, in the [sweep] extra) where it is installed, else by zlib.  ISA-L's level 1
-    deflated the payload example's 10 MB of chart rows in 2.3 ms, zlib's level 1 in 23 ms, into 10 %
-    fewer bytes."""
+    deflated the payload example's 10 MB of chart rows 15x faster than zlib's level 1, into 12 %
+    fewer bytes (``benchmarks/bench_charts.py``: 2.2 against 34 ms)."""
     try:
         from isal import isal_zlib
     except ImportError:
@@ -164,8 +164,7 @@ def png_rgb8(rgb: bytes, width: int, height: int, level: int = 1) -> bytes:
     """The PNG file of an 8-bit RGB image (``rgb``: its rows top to bottom, 3 bytes a pixel).
 
     Written here rather than by Pillow's ``save``, which imports five image plugins and tries a filter
-    on every row (8 ms a chart, ours 2.6 ms with zlib for the same bytes of pixels, 0.4 ms with
-    ISA-L): a chart is flat colour, so rows without a filter, deflated at ``level`` 1
+    on every row: a chart is flat colour, so rows without a filter, deflated at ``level`` 1
     (:func:`_deflate`), are as small.  The layout (PNG specification, ISO/IEC
     15948): the signature, IHDR (size, bit depth 8, colour type 2 = RGB, no interlace), one IDAT
     holding the zlib stream of the rows each led by its filter type byte (0 = none), IEND; each chunk
