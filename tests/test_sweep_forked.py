@@ -112,6 +112,7 @@ def test_fork_mechanism_in_a_fresh_process(tmp_path):
 
 ENDING = """
     import json, os, threading
+    from pathlib import Path
     from sweeps import forked
 
     def state(pid):                           # the process's state letter (Z: ended, not reaped), or None
@@ -120,14 +121,26 @@ ENDING = """
                 return f.read().rsplit(")", 1)[1].split()[0]
         except FileNotFoundError:
             return None
+    def wait_for(ready):                      # an event, not a duration (generous bound)
+        for _ in range(6000):
+            if ready():
+                return True
+            threading.Event().wait(0.01)
+        return False
+    parent, real_exit, may_exit = os.getpid(), os._exit, Path("child-may-exit")
+    def held_exit(code):                      # a child's exit waits for the file: it outlives its result
+        if os.getpid() != parent:
+            wait_for(may_exit.exists)
+        real_exit(code)
+    os._exit = held_exit
     job = forked.start(os.getpid)
     pid = job.result()
-    out = {"result_is_child": pid == job.pid != os.getpid()}
-    for _ in range(6000):                     # the child ends by itself (an event, not a duration)
-        if state(pid) in ("Z", None):
-            break
-        threading.Event().wait(0.01)
-    out["zombie_after_result"] = state(pid) == "Z"
+    out = {"result_is_child": pid == job.pid != os.getpid(),
+           "alive_after_result": state(pid) not in ("Z", None)}   # result() did not wait for its exit
+    may_exit.touch()
+    out["zombie_after_exit"] = wait_for(lambda: state(pid) == "Z")  # ended, not reaped yet
+    may_exit.unlink()
+    os._exit = real_exit
     forked.start(len, "ab").result()          # the next fork reaps it
     out["reaped_by_next_fork"] = state(pid) is None
     print(json.dumps(out))
@@ -136,7 +149,8 @@ ENDING = """
 
 def test_a_child_that_sent_its_result_is_reaped_without_waiting_for_its_exit(tmp_path):
     got = fresh_python(ENDING, tmp_path)
-    assert got == {"result_is_child": True, "zombie_after_result": True, "reaped_by_next_fork": True}
+    assert got == {"result_is_child": True, "alive_after_result": True, "zombie_after_exit": True,
+                   "reaped_by_next_fork": True}
 
 
 WAITING = """
@@ -437,7 +451,8 @@ STUDY = """
     real_batch = cluster.run_batch
     def run_batch(cases, *args):       # the parent's first case waits until the child has taken one
         if os.getpid() != parent:
-            marker.touch()
+            if args[-1] == "kernel":    # a kernel case, not one of the cross-check's FMU runs
+                marker.touch()
         elif not getattr(run_batch, "waited", False):
             run_batch.waited = True
             for _ in range(6000):
