@@ -316,7 +316,7 @@ def _magenta_pixels(png: Path) -> int:
     return int(((r > 120) & (b > 100) & (g < 60) & (r - g > 100)).sum())
 
 
-def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path):
+def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path, monkeypatch):
     """The headless picture is taken with the time cursor at T: at 0.5 s the run is beyond the
     upper stroke end (magenta rods), at 1.0 s inside the stroke (none).  A viewer that shows
     another time (rerun 0.47's --screenshot-to plays from the start) fails one of the two.
@@ -328,10 +328,19 @@ def test_screenshot_shows_the_platform_at_the_requested_time(sweep_run, tmp_path
 
     from pipelines.screenshot import screenshot
 
+    # the viewers this test starts inherit this tag: another run of the suite on the machine has its own
+    monkeypatch.setenv("STEWART_TEST_VIEWER_TAG", str(tmp_path))
+
+    def ours(p) -> bool:
+        try:
+            return p.environ().get("STEWART_TEST_VIEWER_TAG") == str(tmp_path)
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            return False
+
     def viewers() -> set[int]:
-        """Headless rerun viewers of this test's window size (ours: no one else uses 800x550)."""
+        """Headless rerun viewers started by this test (its window size and its tag)."""
         return {p.pid for p in psutil.process_iter(["cmdline"])
-                if "--headless" in (p.info["cmdline"] or []) and "800x550" in (p.info["cmdline"] or [])}
+                if "--headless" in (p.info["cmdline"] or []) and "800x550" in (p.info["cmdline"] or []) and ours(p)}
 
     before = viewers()
     out_of_stroke, inside = tmp_path / "at-0.5.png", tmp_path / "at-1.0.png"
